@@ -1,0 +1,5 @@
+import sys
+
+from pgmarl_sumo.cli import main
+
+sys.exit(main())

@@ -1,0 +1,64 @@
+"""Synchronous two-phase moves: collect intents, resolve conflicts, commit.
+
+The collision model of the project (DESIGN.md, "Collision model"):
+
+1. A move into a barrier, a closed edge or the boundary leaves the agent in
+   place and counts one *static* collision for it.
+2. Then moves that would put two or more agents in one node (vertex conflict)
+   or make two agents swap nodes (edge conflict) are blocked: those agents
+   stay, and blocking repeats until no conflict remains (a blocked agent can
+   block the agent that wanted its node: cascades, like POGEMA's
+   ``block_both``). Each agent whose move was blocked this way counts one
+   *agent* collision.
+3. An agent that stays, or whose move succeeds, counts none.
+
+Invariants (each has a test): after :func:`resolve` no two agents share a
+node, no two agents swapped, the outcome does not depend on agent order, and
+an agent only ever ends at its intended node or its start node. Following
+(moving into a node its occupant leaves in the same step) and rotations of
+three or more agents are allowed.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Resolution(NamedTuple):
+    """Outcome of one synchronous step."""
+
+    new_pos: np.ndarray  #: node of each agent after the step
+    moved: np.ndarray  #: the agent changed node
+    static_blocked: np.ndarray  #: blocked by a barrier, closure or the boundary
+    agent_blocked: np.ndarray  #: blocked by a vertex or swap conflict
+
+
+def resolve(pos: np.ndarray, intended: np.ndarray, n_nodes: int) -> Resolution:
+    """Resolve one synchronous step.
+
+    Args:
+        pos: ``(k,)`` current node per agent (distinct).
+        intended: ``(k,)`` node each agent tries to reach; its own node for a
+            stay, -1 for a move blocked by the static world.
+        n_nodes: number of nodes (sizes the occupancy tables).
+    """
+    static = intended < 0
+    nxt = np.where(static, pos, intended)
+    moving = nxt != pos
+    agent_blocked = np.zeros(pos.size, dtype=bool)
+    occupant = np.full(n_nodes, -1, dtype=np.int64)
+    occupant[pos] = np.arange(pos.size)
+    while moving.any():
+        counts = np.bincount(nxt, minlength=n_nodes)
+        vertex = moving & (counts[nxt] > 1)
+        j = occupant[nxt]
+        swap = moving & (j >= 0) & (nxt[np.maximum(j, 0)] == pos)
+        block = vertex | swap
+        if not block.any():
+            break
+        nxt = np.where(block, pos, nxt)
+        moving &= ~block
+        agent_blocked |= block
+    return Resolution(nxt, moving, static, agent_blocked)

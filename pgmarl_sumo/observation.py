@@ -1,0 +1,95 @@
+"""The PG-MARL observation: direction signs and a 4-bit O_local, as one state index.
+
+``state = ((sx + 1) * 3 + (sy + 1)) * 16 + bits`` with ``sx, sy ∈ {-1, 0, 1}``
+and ``bits`` the O_local proximity bits in action order (up, down, left,
+right): 9 × 16 = 144 states. Two kinds of direction signal exist:
+
+- ``target-sign`` (the paper): the sign of the displacement to the assigned target;
+- ``next-hop-sign``: the sign of the displacement to the next node on a
+  shortest path (a descent of the broadcast potential field), which points
+  around walls instead of into them.
+
+Sensing is ``static`` (the paper: a bit is 1 where a barrier, closure or the
+boundary blocks that direction) or ``static+teammates`` (a fleet vehicle in
+the adjacent node sets the bit too). An agent without a target sees signs 0.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from pgmarl_sumo.topology import DIRECTION_VECTORS, Topology
+
+StateKind = Literal["target-sign", "next-hop-sign"]
+Sensing = Literal["static", "static+teammates"]
+STATE_KINDS: tuple[str, ...] = ("target-sign", "next-hop-sign")
+SENSINGS: tuple[str, ...] = ("static", "static+teammates")
+N_STATES = 144
+
+
+def signs(topology: Topology, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """``(k, 2)`` signs of the displacement from each node to its target (-1 target: 0)."""
+    delta = topology.xy[np.where(targets >= 0, targets, nodes)] - topology.xy[nodes]
+    out = np.sign(delta).astype(np.int64)
+    out[np.abs(delta) <= topology.sign_tol] = 0
+    return out
+
+
+def descent_moves(
+    topology: Topology, nodes: np.ndarray, dist: np.ndarray, rng: np.random.Generator | None = None
+) -> np.ndarray:
+    """Per agent, the compass move (0..3) that descends its distance row most, or 4 (stay).
+
+    ``dist`` is ``(k, n)``: row i is agent i's distance field (all ``inf`` for
+    no target). Among moves to a strictly closer node the one reaching the
+    smallest distance wins; ties go to the first in action order, or to a
+    uniformly random one when ``rng`` is given. None descending gives 4.
+    """
+    k = len(nodes)
+    moves = topology.move_table()[nodes, :4]
+    d_next = np.where(moves >= 0, dist[np.arange(k)[:, None], np.where(moves >= 0, moves, 0)], np.inf)
+    d_here = dist[np.arange(k), nodes]
+    d_next = np.where(d_next < d_here[:, None], d_next, np.inf)
+    best = d_next == d_next.min(axis=1, keepdims=True)
+    pick = np.argmax(best if rng is None else best * rng.random(best.shape), axis=1)
+    return np.where(np.isfinite(d_next[np.arange(k), pick]), pick, 4)
+
+
+def local_bits(topology: Topology, nodes: np.ndarray, sensing: Sensing) -> np.ndarray:
+    """O_local per agent; with teammate sensing, a fleet vehicle next door sets the bit."""
+    bits = topology.blocked_bits()[nodes]
+    if sensing == "static+teammates":
+        occupied = np.zeros(topology.n_nodes, dtype=bool)
+        occupied[nodes] = True
+        moves = topology.move_table()[nodes, :4]
+        mate = (moves >= 0) & occupied[np.where(moves >= 0, moves, 0)]
+        bits = bits | (mate * (1 << np.arange(4))).sum(axis=1)
+    return bits
+
+
+def encode(
+    topology: Topology,
+    nodes: np.ndarray,
+    targets: np.ndarray,
+    dist: np.ndarray,
+    state_kind: StateKind = "target-sign",
+    sensing: Sensing = "static",
+) -> np.ndarray:
+    """State index per agent.
+
+    Args:
+        nodes: ``(k,)`` agent nodes; targets: ``(k,)`` target node or -1.
+        dist: ``(k, n)`` each agent's distance field (used by ``next-hop-sign``).
+    """
+    if state_kind == "target-sign":
+        s = signs(topology, nodes, targets)
+    elif state_kind == "next-hop-sign":
+        move = descent_moves(topology, nodes, dist)
+        s = np.vstack([DIRECTION_VECTORS, [[0, 0]]])[move]
+        s[targets < 0] = 0
+    else:
+        raise ValueError(f"unknown state kind {state_kind!r}; valid: {', '.join(STATE_KINDS)}")
+    bits = local_bits(topology, nodes, sensing)
+    return ((s[:, 0] + 1) * 3 + (s[:, 1] + 1)) * 16 + bits

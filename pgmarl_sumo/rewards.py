@@ -1,0 +1,74 @@
+"""PG-MARL reward terms, returned by name so reports can split the return.
+
+Defaults are the paper's (Section 3.1): task +200, collision −15, step −0.5,
+shaping weight η = 1.5 with Φ the BFS distance to the agent's target.
+
+Shaping forms:
+
+- ``paper``: ``η·(d(s) − d(s′))`` (Equation 3; drops γ);
+- ``ng``: ``η·(d(s) − γ·d(s′))``, the Ng–Harada–Russell form ``γΦ′(s′) − Φ′(s)``
+  with ``Φ′ = −η·d``, which leaves optimal policies unchanged;
+- ``none``.
+
+When an agent reaches its target the terminal potential is 0 (``d(s′) = 0``);
+when the target changes because a task was completed, the shaping of that
+step still uses the old target, so the distance jump is never charged.
+Agents without a target get no reward at all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from pgmarl_sumo.fleet import StepOutcome
+
+Shaping = Literal["paper", "ng", "none"]
+SHAPINGS: tuple[str, ...] = ("paper", "ng", "none")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward weights; defaults are the paper's values."""
+
+    task: float = 200.0
+    """Reward for completing a task (any task the agent steps onto)."""
+    collision: float = -15.0
+    """Penalty per blocked move (static or agent collision)."""
+    step: float = -0.5
+    """Cost per time step while the agent has a target."""
+    eta: float = 1.5
+    """Shaping weight η."""
+    shaping: Shaping = "paper"
+    """Shaping form: paper, ng or none."""
+    gamma: float = 0.95
+    """Discount used by the ng form (the Q-learning γ)."""
+
+    def __post_init__(self) -> None:
+        if self.shaping not in SHAPINGS:
+            raise ValueError(f"unknown shaping {self.shaping!r}; valid: {', '.join(SHAPINGS)}")
+
+
+def reward_terms(cfg: RewardConfig, out: StepOutcome) -> dict[str, np.ndarray]:
+    """Per-agent reward terms of one step: task, collision, step, shaping."""
+    active = out.active
+    finite = np.isfinite(out.dist_before) & np.isfinite(out.dist_after)
+    if cfg.shaping == "paper":
+        shaping = cfg.eta * (out.dist_before - out.dist_after)
+    elif cfg.shaping == "ng":
+        shaping = cfg.eta * (out.dist_before - cfg.gamma * out.dist_after)
+    else:
+        shaping = np.zeros(active.size)
+    return {
+        "task": np.where(active, cfg.task * out.completed, 0.0),
+        "collision": np.where(active, cfg.collision * out.collided, 0.0),
+        "step": np.where(active, cfg.step, 0.0),
+        "shaping": np.where(active & finite, shaping, 0.0),
+    }
+
+
+def total_reward(terms: dict[str, np.ndarray]) -> np.ndarray:
+    """Sum of the reward terms per agent."""
+    return terms["task"] + terms["collision"] + terms["step"] + terms["shaping"]
