@@ -87,6 +87,8 @@ class FleetEnv:
         """Start an episode with agents and tasks at the given (distinct) nodes."""
         self.pos = np.asarray(agents, dtype=np.int64).copy()
         self.tasks = np.asarray(tasks, dtype=np.int64).copy()
+        if self.tasks.size == 0:
+            raise ValueError("an episode needs at least one task")
         self.remaining = np.ones(self.tasks.size, dtype=bool)
         self.done_at = np.full(self.tasks.size, -1, dtype=np.int64)
         self.done_by = np.full(self.tasks.size, -1, dtype=np.int64)

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 from scipy.sparse.csgraph import connected_components
 
 from allocation.routing import distances_to

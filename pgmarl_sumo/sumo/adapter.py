@@ -1,0 +1,250 @@
+"""SUMO network → :class:`~pgmarl_sumo.topology.Topology` (the graph adapter).
+
+:func:`load_network` reads a ``.net.xml`` (or the net-file of a ``.sumocfg``)
+with :func:`sumolib.net.readNet` and keeps what the fleet can drive:
+
+- **Arcs** are the SUMO edges (internal ``:`` edges excluded) with at least one
+  lane allowing the fleet's vClass (:data:`FLEET_VCLASS` unless told); arc id =
+  edge id, arc length = edge length (m).
+- **Nodes** are the junctions those edges touch, at their SUMO coordinates
+  (x east, y north, metres).
+- **Compass directions.** Each node's outgoing arcs are matched to the four
+  directions N, S, W, E (:data:`~pgmarl_sumo.topology.DIRECTION_VECTORS`) by
+  the angle of the vector from the edge's from-junction to its to-junction.
+  Clash rule: the matching assigns each direction at most one arc and each arc
+  at most one direction, an arc only to a direction less than 90° away; among
+  those matchings it takes one with the most arcs, then the least total angular
+  deviation (:func:`scipy.optimize.linear_sum_assignment`). Exact ties go to
+  the lower direction index (N, S, W, E: a 1e-9 rad bias per index), then to
+  the arc with the smaller edge id. When no two arcs of a node share their
+  nearest direction this is simply "nearest direction"; only clashing nodes
+  are solved one by one. Arcs left over (more than four, parallel, or loops)
+  get no direction but still count for shortest paths; a direction without an
+  arc stays -1.
+- **Signs.** ``Topology.sign_tol`` = :data:`SIGN_TOL_FRACTION` × the median
+  arc length, so junctions offset by less than a quarter block count as
+  aligned. On a netgenerate grid junctions sit on exact multiples of the
+  block length, so signs there are exact.
+- **Turns.** :attr:`SumoNetwork.successors` holds, per arc, the arcs reachable
+  through a connection whose lanes and permissions allow the vClass
+  (:meth:`sumolib.net.edge.Edge.getAllowedOutgoing`); :attr:`SumoNetwork.turn_ok`
+  says which compass moves at an arc's end are connected from it.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax import SAXException
+
+import numpy as np
+import sumolib
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.topology import Topology
+
+#: vClass of the inspection fleet: arcs need a lane allowing it.
+FLEET_VCLASS = "delivery"
+#: ``sign_tol`` as a fraction of the median arc length.
+SIGN_TOL_FRACTION = 0.25
+#: Compass angles (radians) in action order: north, south, west, east.
+COMPASS = np.array([0.5, 1.5, 1.0, 0.0]) * np.pi
+_TIE_BIAS = 1e-9 * np.arange(4)
+_FORBIDDEN = 1e6
+
+
+@dataclass(frozen=True, eq=False)
+class SumoNetwork:
+    """A SUMO network as a Topology plus what the runner needs to drive it.
+
+    Attributes:
+        topology: nodes = junctions, arcs = fleet-usable edges.
+        net_file: the ``.net.xml`` read.
+        vclass: the fleet vClass the arcs were filtered with.
+        lanes: per arc id, its lane ids that allow ``vclass``, by lane index.
+        lane_arc: per such lane id, ``(arc index, position in lanes[arc id])``.
+        successors: ``(m, m)`` CSR, ``successors[a, b] = 1`` where a connection
+            allowed for ``vclass`` leads from arc a onto arc b.
+        turn_ok: ``(m, 4)`` whether the compass move d at arc a's end node
+            exists and is connected from a.
+        ignored_ids: edge and lane ids of the file the fleet cannot use
+            (closing them is valid and has no effect on the Topology).
+    """
+
+    topology: Topology
+    net_file: Path
+    vclass: str
+    lanes: dict[str, tuple[str, ...]]
+    lane_arc: dict[str, tuple[int, int]]
+    successors: csr_matrix
+    turn_ok: np.ndarray
+    ignored_ids: frozenset[str]
+
+    def next_arcs(self, arc: int) -> np.ndarray:
+        """Arc indices connected from ``arc`` for the fleet (closures not applied)."""
+        s = self.successors
+        return s.indices[s.indptr[arc] : s.indptr[arc + 1]]
+
+
+def config_files(cfg: str | Path, option: str) -> list[Path]:
+    """Files named by ``option`` (e.g. ``"net-file"``) in a ``.sumocfg``.
+
+    The value is a comma-separated list, resolved relative to the cfg's
+    folder; the ``<gui_only>`` section is ignored. Missing option: ``[]``.
+    """
+    cfg = Path(cfg)
+    try:
+        root = ET.parse(cfg).getroot()
+    except FileNotFoundError:
+        raise InputError(f"{cfg}: file not found") from None
+    except (ET.ParseError, OSError) as exc:
+        raise InputError(f"{cfg}: malformed XML ({exc})") from None
+    values = [
+        el.get("value", "")
+        for section in root
+        if section.tag != "gui_only"
+        for el in section
+        if el.tag == option
+    ]
+    names = [v.strip() for value in values for v in value.split(",") if v.strip()]
+    return [p if p.is_absolute() else cfg.parent / p for p in map(Path, names)]
+
+
+def net_file_of(path: str | Path) -> Path:
+    """The ``.net.xml`` behind ``path``: itself, or a ``.sumocfg``'s net-file."""
+    path = Path(path)
+    if path.suffix != ".sumocfg":
+        return path
+    nets = config_files(path, "net-file")
+    if len(nets) != 1:
+        raise InputError(f"{path}: input/net-file must name exactly one file, found {len(nets)}")
+    return nets[0]
+
+
+def load_network(
+    path: str | Path,
+    vclass: str = FLEET_VCLASS,
+    sign_tol_fraction: float = SIGN_TOL_FRACTION,
+) -> SumoNetwork:
+    """Read a ``.net.xml`` or ``.sumocfg`` into a :class:`SumoNetwork`.
+
+    >>> import sumo_nets
+    >>> net = load_network(sumo_nets.scenario_path("district10"))
+    >>> net.topology.n_nodes, net.topology.n_arcs
+    (100, 360)
+    >>> a0 = net.topology.node_index("A0")
+    >>> [net.topology.arc_ids[a] for a in net.topology.dir_arc[a0] if a >= 0]
+    ['A0A1', 'A0B0']
+    """
+    if not sumolib.net.lane.is_vehicle_class(vclass):
+        raise InputError(f"vclass: unknown SUMO vehicle class {vclass!r}")
+    net_file = net_file_of(path)
+    if not net_file.is_file():
+        raise InputError(f"{net_file}: net file not found")
+    try:
+        net = sumolib.net.readNet(str(net_file), withFoes=False)
+    except (SAXException, ValueError, KeyError, AttributeError, TypeError) as exc:
+        raise InputError(f"{net_file}: not a readable SUMO network ({exc})") from None
+
+    usable, ignored = [], set()
+    for e in net.getEdges(withInternal=False):
+        lanes = [lane for lane in e.getLanes() if lane.allows(vclass)]
+        if lanes and not e.getID().startswith(":"):
+            usable.append((e, lanes))
+            ignored.update(lane.getID() for lane in e.getLanes() if not lane.allows(vclass))
+        else:
+            ignored.add(e.getID())
+            ignored.update(lane.getID() for lane in e.getLanes())
+    if not usable:
+        raise InputError(f"{net_file}: no edges usable by vClass {vclass!r}")
+
+    nodes = net.getNodes()
+    node_pos = {n.getID(): i for i, n in enumerate(nodes)}
+    src_all = np.array([node_pos[e.getFromNode().getID()] for e, _ in usable])
+    dst_all = np.array([node_pos[e.getToNode().getID()] for e, _ in usable])
+    kept = np.unique(np.concatenate([src_all, dst_all]))
+    renum = np.full(len(nodes), -1, dtype=np.int64)
+    renum[kept] = np.arange(kept.size)
+    src, dst = renum[src_all], renum[dst_all]
+    xy = np.array([nodes[i].getCoord()[:2] for i in kept], dtype=np.float64)
+    arc_ids = tuple(e.getID() for e, _ in usable)
+    length = np.array([e.getLength() for e, _ in usable], dtype=np.float64)
+
+    dir_arc = assign_directions(xy, src, dst, arc_ids)
+    topology = Topology(
+        node_ids=tuple(nodes[i].getID() for i in kept),
+        xy=xy,
+        arc_src=src,
+        arc_dst=dst,
+        arc_ids=arc_ids,
+        arc_length=length,
+        dir_arc=dir_arc,
+        sign_tol=float(sign_tol_fraction * np.median(length)),
+    )
+    arc_of = {a: i for i, a in enumerate(arc_ids)}
+    pairs = np.array(
+        [(i, arc_of[t.getID()]) for i, (e, _) in enumerate(usable)
+         for t in e.getAllowedOutgoing(vclass) if t.getID() in arc_of],
+        dtype=np.int64,
+    ).reshape(-1, 2)
+    m = len(arc_ids)
+    successors = csr_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])),
+                            shape=(m, m))
+    successors.sum_duplicates()
+    lanes = {e.getID(): tuple(lane.getID() for lane in ls) for e, ls in usable}
+    lane_arc = {lane: (arc_of[a], k) for a, ls in lanes.items() for k, lane in enumerate(ls)}
+    return SumoNetwork(
+        topology=topology,
+        net_file=net_file,
+        vclass=vclass,
+        lanes=lanes,
+        lane_arc=lane_arc,
+        successors=successors,
+        turn_ok=_turn_table(topology, successors),
+        ignored_ids=frozenset(ignored),
+    )
+
+
+def assign_directions(
+    xy: np.ndarray, src: np.ndarray, dst: np.ndarray, arc_ids: tuple[str, ...]
+) -> np.ndarray:
+    """``(n, 4)`` arc per node and compass direction by the module's clash rule (-1: none)."""
+    n = len(xy)
+    vec = xy[dst] - xy[src]
+    angle = np.arctan2(vec[:, 1], vec[:, 0])
+    dev = np.abs((angle[:, None] - COMPASS[None, :] + np.pi) % (2 * np.pi) - np.pi)
+    cost = np.where(dev < np.pi / 2 - 1e-9, dev + _TIE_BIAS, _FORBIDDEN)
+    ok = (src != dst) & np.any(vec != 0, axis=1)
+    nearest = np.argmin(cost, axis=1)
+    key = src * 4 + nearest
+    count = np.bincount(key[ok], minlength=4 * n)
+    clash = np.zeros(n, dtype=bool)
+    clash[src[ok][count[key[ok]] > 1]] = True
+
+    dir_arc = np.full((n, 4), -1, dtype=np.int64)
+    easy = ok & ~clash[src]
+    dir_arc[src[easy], nearest[easy]] = np.flatnonzero(easy)
+    hard = np.flatnonzero(ok & clash[src])
+    if hard.size:
+        order = hard[np.lexsort((np.array([arc_ids[a] for a in hard]), src[hard]))]
+        bounds = np.flatnonzero(np.diff(src[order])) + 1
+        for group in np.split(order, bounds):
+            rows, cols = linear_sum_assignment(cost[group])
+            good = cost[group[rows], cols] < _FORBIDDEN
+            dir_arc[src[group[0]], cols[good]] = group[rows[good]]
+    return dir_arc
+
+
+def _turn_table(topology: Topology, successors: csr_matrix) -> np.ndarray:
+    """``(m, 4)`` compass moves at each arc's end node that a connection allows."""
+    cand = topology.dir_arc[topology.arc_dst]
+    m = topology.n_arcs
+    s = successors.tocoo()
+    keys = np.sort(s.row.astype(np.int64) * m + s.col)
+    want = np.arange(m)[:, None] * m + np.where(cand >= 0, cand, 0)
+    pos = np.clip(np.searchsorted(keys, want), 0, max(keys.size - 1, 0))
+    hit = keys[pos] == want if keys.size else np.zeros_like(want, dtype=bool)
+    return (cand >= 0) & hit

@@ -1,0 +1,20 @@
+"""Shared fixtures: tiny maps and one short paper run reused by several tests."""
+
+from __future__ import annotations
+
+import pytest
+
+from pgmarl_sumo.experiment import PaperConfig, run_paper
+from pgmarl_sumo.qlearning import QConfig
+
+
+@pytest.fixture(scope="session")
+def short_paper_cfg() -> PaperConfig:
+    return PaperConfig(tests=6, seed=3, q=QConfig(episodes=150))
+
+
+@pytest.fixture(scope="session")
+def short_paper_run(short_paper_cfg, tmp_path_factory):
+    report = run_paper(short_paper_cfg, progress=False)
+    out = report.save(tmp_path_factory.mktemp("paper") / "out")
+    return report, out
