@@ -1,0 +1,50 @@
+"""Reader-facing names and colours for strategies and metrics."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+__all__ = ["metric_label", "strategy_colors", "strategy_label"]
+
+STRATEGY_LABELS = {
+    "greedy": "Greedy",
+    "hungarian-bfs": "Auction+BFS",
+    "pgmarl": "PG-MARL",
+}
+
+# Fixed colours for the paper's strategies (PG-MARL green, as in its Figure 5).
+_STRATEGY_COLORS = {"greedy": "C0", "hungarian-bfs": "C1", "pgmarl": "C2"}
+
+METRIC_LABELS = {
+    "total_steps": "Total steps (cell moves of the fleet)",
+    "makespan": "Makespan (time steps)",
+    "collisions": "Collisions per episode",
+    "static_collisions": "Collisions with obstacles per episode",
+    "agent_collisions": "Collisions between agents per episode",
+    "return": "Episode return",
+    "exec_s": "Execution time (s)",
+    "makespan_s": "Makespan (s)",
+    "distance_m": "Distance driven (m)",
+    "conflicts": "Cell-sharing conflicts per episode",
+    "teleports": "Teleports per episode",
+    "emergency_stops": "Emergency stops per episode",
+    "reroutes": "Reroutes per episode",
+    "tasks_done": "Tasks done",
+    "compute_s": "Decision time (s)",
+}
+
+
+def strategy_label(name: str) -> str:
+    """The paper's name for a strategy id (``hungarian-bfs`` → ``Auction+BFS``)."""
+    return STRATEGY_LABELS.get(name, name)
+
+
+def metric_label(name: str) -> str:
+    """A readable axis label for a record column."""
+    return METRIC_LABELS.get(name, name.replace("_", " "))
+
+
+def strategy_colors(names: Iterable[str]) -> dict[str, str]:
+    """A colour per strategy: fixed ones for the paper's, the next free cycle colours after."""
+    spare = (f"C{i}" for i in range(3, 100))
+    return {name: _STRATEGY_COLORS.get(name) or next(spare) for name in names}

@@ -1,0 +1,358 @@
+"""Tests of the analysis package on small synthetic records with hand-computed values."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.collections import LineCollection, PathCollection, PolyCollection
+from matplotlib.figure import Figure
+from scipy import stats as sps
+
+import analysis
+from analysis import (
+    ablation_bars,
+    as_bool,
+    check_claims,
+    collisions_box,
+    compute_time,
+    describe,
+    episode_boxes,
+    network_map,
+    paper_claims,
+    ratio_to,
+    seed_level,
+    steps_box,
+    strategy_table,
+    success_rate,
+    table,
+    training_collisions,
+    training_curve,
+    training_steps,
+)
+
+N = 20
+
+
+def make_eval(steps: dict[str, np.ndarray], collisions: dict[str, np.ndarray]) -> pd.DataFrame:
+    frames = []
+    for name, s in steps.items():
+        c = np.asarray(collisions[name], dtype=float)
+        frames.append(pd.DataFrame({
+            "strategy": name,
+            "iteration": np.arange(len(s)),
+            "total_steps": np.asarray(s, dtype=float),
+            "static_collisions": 0.0,
+            "agent_collisions": c,
+            "collisions": c,
+            "makespan": np.asarray(s, dtype=float) / 3,
+            "success": True,
+            "exec_s": 0.001,
+            "decisions": 30,
+        }))
+    return pd.concat(frames, ignore_index=True)
+
+
+def make_timing(exec_s: dict[str, float], train_s: float = 30.0) -> pd.DataFrame:
+    rows = [(s, "exec", t, 1000) for s, t in exec_s.items()]
+    rows.append(("pgmarl", "train", train_s, 200_000))
+    return pd.DataFrame(rows, columns=["strategy", "phase", "seconds", "decisions"])
+
+
+def make_train_log(steps: np.ndarray, collisions: np.ndarray, seeds: int = 1) -> pd.DataFrame:
+    episodes = np.arange(1, len(steps) + 1)
+    return pd.concat([
+        pd.DataFrame({
+            "seed": seed,
+            "episode": episodes,
+            "epsilon": np.linspace(0.9, 0.05, len(steps)),
+            "total_steps": steps + seed,
+            "collisions": collisions,
+            "makespan": steps / 3,
+            "return": -steps,
+        })
+        for seed in range(seeds)
+    ], ignore_index=True)
+
+
+def spike(n: int, where: dict[int, float]) -> np.ndarray:
+    x = np.zeros(n)
+    for i, v in where.items():
+        x[i] = v
+    return x
+
+
+@pytest.fixture
+def agreeing() -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    i = np.arange(N)
+    ev = make_eval(
+        {
+            "greedy": np.linspace(30, 60, N),
+            "hungarian-bfs": 25 + i % 3,
+            "pgmarl": 28 + i % 2,
+            "cbs": np.full(N, 1.0),  # unknown strategy: must be ignored
+        },
+        {
+            "greedy": 5 + i % 5,
+            "hungarian-bfs": spike(N, {2: 3, 9: 7, 15: 10}),
+            "pgmarl": spike(N, {4: 1}),
+            "cbs": np.zeros(N),
+        },
+    )
+    ep = np.arange(1, 2501)
+    log = make_train_log(200 * np.exp(-ep / 200) + 30, 50 * np.exp(-ep / 200) + 0.5)
+    timing = make_timing({"greedy": 0.01, "hungarian-bfs": 0.05, "pgmarl": 0.2, "cbs": 9.0})
+    return ev, log, timing
+
+
+@pytest.fixture
+def violating() -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    i = np.arange(N)
+    ev = make_eval(
+        {"greedy": np.full(N, 20.0), "hungarian-bfs": 25 + i % 3, "pgmarl": 40 + i % 5},
+        {"greedy": np.ones(N), "hungarian-bfs": np.zeros(N), "pgmarl": np.full(N, 2.0)},
+    )
+    log = make_train_log(np.full(2500, 200.0), np.full(2500, 20.0))
+    timing = make_timing({"greedy": 0.3, "hungarian-bfs": 0.05, "pgmarl": 0.2})
+    return ev, log, timing
+
+
+# ---------------------------------------------------------------- stats
+
+
+def test_describe_matches_hand_computed_t_interval() -> None:
+    x = np.array([3.0, 5.0, 4.0, 8.0, 10.0])
+    df = pd.DataFrame({"g": ["b"] * 5 + ["a"], "v": [*x, 7.0]})
+    out = describe(df, "g", ["v"])
+    assert list(out["g"]) == ["b", "a"]  # order of appearance
+    row = out.iloc[0]
+    low, high = sps.t.interval(0.95, df=4, loc=x.mean(), scale=x.std(ddof=1) / np.sqrt(5))
+    assert row["n"] == 5 and row["mean"] == pytest.approx(6.0)
+    assert row["std"] == pytest.approx(x.std(ddof=1))
+    assert (row["ci_low"], row["ci_high"]) == pytest.approx((low, high))
+    assert (row["q1"], row["median"], row["q3"], row["iqr"]) == pytest.approx((4, 5, 8, 4))
+    assert (row["min"], row["max"]) == (3.0, 10.0)
+    single = out.iloc[1]
+    assert single["n"] == 1 and single["ci_low"] == single["ci_high"] == 7.0
+    assert np.isnan(single["std"])
+
+
+def test_describe_zero_variance_and_failed_rows() -> None:
+    df = pd.DataFrame({
+        "s": ["x"] * 4,
+        "v": [2.0, 2.0, 2.0, 99.0],
+        "error": ["", np.nan, "", "libsumo crashed"],
+    })
+    row = describe(df, ["s"], ["v"]).iloc[0]
+    assert row["n"] == 3 and row["n_failed"] == 1
+    assert row["ci_low"] == row["ci_high"] == row["mean"] == 2.0
+    assert describe(df, "s", ["v"]).equals(describe(df, "s", ["v"]))  # deterministic
+
+
+def test_wilson_interval_for_9_of_10() -> None:
+    df = pd.DataFrame({"s": ["a"] * 10, "success": [True] * 9 + [False]})
+    row = success_rate(df, "s").iloc[0]
+    assert (row["n"], row["successes"], row["rate"]) == (10, 9, 0.9)
+    assert row["ci_low"] == pytest.approx(0.5958, abs=1e-4)
+    assert row["ci_high"] == pytest.approx(0.9821, abs=1e-4)
+
+
+def test_as_bool_reads_csv_text() -> None:
+    assert list(as_bool(pd.Series(["True", "false", "1", None]))) == [True, False, True, False]
+    assert list(as_bool(pd.Series([1.0, np.nan, 0.0]))) == [True, False, False]
+    assert list(as_bool(pd.Series([True, pd.NA], dtype="boolean"))) == [True, False]
+    with pytest.raises(ValueError):
+        as_bool(pd.Series(["maybe"]))
+
+
+def test_ratio_to_paired_and_unpaired() -> None:
+    df = pd.DataFrame({
+        "strategy": ["a", "a", "a", "base", "base"],
+        "iteration": [0, 1, 2, 0, 1],
+        "steps": [10.0, 20.0, 30.0, 10.0, 10.0],
+    })
+    paired = ratio_to(df, "strategy", "steps", "base", pair_on="iteration").set_index("strategy")
+    assert paired.at["a", "ratio"] == pytest.approx(1.5) and paired.at["a", "n"] == 2
+    assert paired.at["base", "ratio"] == 1.0
+    unpaired = ratio_to(df, "strategy", "steps", "base").set_index("strategy")
+    assert unpaired.at["a", "ratio"] == pytest.approx(2.0)
+    median = ratio_to(df, "strategy", "steps", "base", stat="median").set_index("strategy")
+    assert median.at["a", "value"] == 20.0
+    with pytest.raises(KeyError):
+        ratio_to(df, "strategy", "steps", "missing")
+
+
+def test_seed_level_intervals_across_seed_means() -> None:
+    df = pd.DataFrame({
+        "variant": "v1",
+        "seed": [0, 0, 1, 1, 2, 2],
+        "steps": [1.0, 3.0, 4.0, 6.0, 8.0, 10.0],  # seed means 2, 5, 9
+    })
+    row = seed_level(df, "variant", ["steps"]).iloc[0]
+    means = np.array([2.0, 5.0, 9.0])
+    low, high = sps.t.interval(0.95, df=2, loc=means.mean(), scale=means.std(ddof=1) / np.sqrt(3))
+    assert row["n"] == 3 and row["mean"] == pytest.approx(means.mean())
+    assert (row["ci_low"], row["ci_high"]) == pytest.approx((low, high))
+
+
+def test_training_curve_is_a_trailing_mean_per_seed() -> None:
+    log = make_train_log(np.array([4.0, 2.0, 0.0, 6.0]), np.zeros(4), seeds=2)
+    curve = training_curve(log, "total_steps", window=2)
+    assert list(curve.columns) == [0, 1]
+    assert list(curve[0]) == [4.0, 3.0, 1.0, 3.0]
+    assert list(curve[1]) == [5.0, 4.0, 2.0, 4.0]
+
+
+# ---------------------------------------------------------------- markdown
+
+
+def test_table_text() -> None:
+    df = pd.DataFrame(
+        {"name": ["a|b", "c"], "x": [1.234, np.nan], "k": [3, 4], "ok": [True, False]}
+    )
+    assert table(df, floatfmt=".1f") == (
+        "| name | x | k | ok |\n"
+        "| --- | ---: | ---: | --- |\n"
+        "| a\\|b | 1.2 | 3 | yes |\n"
+        "| c | n/a | 4 | no |"
+    )
+
+
+def test_strategy_table_formats_each_strategy(agreeing) -> None:
+    ev = agreeing[0]
+    ev = pd.concat([ev, ev.iloc[[0]].assign(error="crash")], ignore_index=True)
+    text = strategy_table(ev, ["total_steps"])
+    lines = text.splitlines()
+    assert lines[0].startswith("| Strategy | n | total steps mean [95% CI] | total steps median")
+    pg = next(line for line in lines if line.startswith("| PG-MARL "))
+    x = 28 + np.arange(N) % 2
+    low, high = sps.t.interval(0.95, df=N - 1, loc=x.mean(), scale=x.std(ddof=1) / np.sqrt(N))
+    assert f"| {x.mean():.1f} [{low:.1f}, {high:.1f}] | 28.5 (1.0) | 100% [84%, 100%] |" in pg
+    assert pg.endswith("| 0.0333 |")  # 20 × 1 ms over 20 × 30 decisions
+    assert "1 run(s) ended with an error" in text
+    episodes = pd.DataFrame({"strategy": ["s"] * 2, "makespan_s": [10.0, 20.0],
+                             "success": [True, False], "compute_s": [0.5, 1.5],
+                             "decisions": [100, 100]})
+    row = strategy_table(episodes, ["makespan_s"]).splitlines()[2]
+    assert row.endswith("| 50% [9%, 91%] | 10 |")
+
+
+# ---------------------------------------------------------------- claims
+
+
+def test_claims_agree_on_data_built_to_satisfy_them(agreeing) -> None:
+    checked = check_claims(*agreeing).set_index("claim")
+    assert (checked["verdict"] == "agrees").all(), checked.loc[checked["verdict"] != "agrees"]
+    text = paper_claims(*agreeing)
+    assert text.count("**agrees**") == len(checked) and "**disagrees**" not in text
+    assert "ratio 1.096" in checked.at["b", "evidence"]  # 28.5 / 26
+    assert "3 outlier episode(s)" in checked.at["f", "evidence"]
+
+
+def test_claims_disagree_on_data_built_to_violate_them(violating) -> None:
+    checked = check_claims(*violating).set_index("claim")
+    assert (checked["verdict"] == "disagrees").all(), checked.loc[checked["verdict"] != "disagrees"]
+    assert paper_claims(*violating).count("**disagrees**") == len(checked)
+
+
+def test_claims_unchecked_when_strategies_are_missing(agreeing) -> None:
+    ev, log, _ = agreeing
+    checked = check_claims(ev[ev["strategy"] != "hungarian-bfs"], log, None).set_index("claim")
+    for claim in ("a", "b", "d", "f"):
+        assert checked.at[claim, "verdict"] == "could not be checked"
+    assert checked.at["c", "verdict"] == "agrees"
+    with pytest.raises(ValueError, match="variant"):
+        check_claims(ev.assign(variant=np.where(ev.index % 2, "x", "y")), log, None)
+
+
+# ---------------------------------------------------------------- figures
+
+
+def _saves(fig: Figure, tmp_path, name: str) -> None:
+    assert isinstance(fig, Figure)
+    path = tmp_path / f"{name}.png"
+    fig.savefig(path, dpi=40)
+    assert path.stat().st_size > 0
+
+
+def test_training_figures(agreeing, tmp_path) -> None:
+    log = make_train_log(np.linspace(100, 30, 300), np.linspace(20, 0, 300), seeds=3)
+    fig = training_steps(log, window=20)
+    (ax,) = fig.axes
+    assert len(ax.lines) == 2 and any(isinstance(c, PolyCollection) for c in ax.collections)
+    _saves(fig, tmp_path, "fig2")
+    fig = training_collisions(agreeing[1].drop(columns="seed"))
+    assert len(fig.axes) == 1 and not fig.axes[0].collections
+    _saves(fig, tmp_path, "fig3")
+
+
+def test_box_figures(agreeing, tmp_path) -> None:
+    ev = agreeing[0]
+    for fn, name in ((steps_box, "fig4"), (collisions_box, "fig6")):
+        fig = fn(ev)
+        (ax,) = fig.axes
+        assert len(ax.patches) == 4  # one box per strategy
+        assert [t.get_text().split("\n")[0] for t in ax.get_xticklabels()] == [
+            "Greedy", "Auction+BFS", "PG-MARL", "cbs"]
+        _saves(fig, tmp_path, name)
+
+
+def test_compute_time_figure(agreeing, tmp_path) -> None:
+    fig = compute_time(agreeing[2])
+    (ax,) = fig.axes
+    assert len(ax.patches) == 5  # four execution bars, one training bar
+    assert ax.get_yscale() == "log"  # 30 s vs 0.01 s
+    assert any("ms\nper decision" in t.get_text() for t in ax.texts)
+    _saves(fig, tmp_path, "fig5")
+
+
+def test_episode_boxes(tmp_path) -> None:
+    episodes = pd.DataFrame({
+        "strategy": ["greedy", "pgmarl"] * 3,
+        "makespan_s": [100.0, 120, 110, 130, 90, 125],
+        "distance_m": [900.0, 1000, 950, 1100, 800, 1050],
+        "conflicts": [2, 0, 3, 1, 4, 0],
+        "error": ["", "", "", "", "", "timeout in libsumo"],
+    })
+    fig = episode_boxes(episodes)
+    assert len(fig.axes) == 3 and all(len(ax.patches) == 2 for ax in fig.axes)
+    assert "1 failed" in fig.get_suptitle()
+    _saves(fig, tmp_path, "episodes")
+
+
+def test_network_map(tmp_path) -> None:
+    edges = pd.DataFrame({
+        "edge": ["e1", "e1", "e2", "e3"],
+        "x0": [0, 50, 100, 0], "y0": [0, 0, 0, 0],
+        "x1": [50, 100, 100, 0], "y1": [0, 0, 100, 100],
+    })
+    depots = pd.DataFrame({"x": [0.0], "y": [0.0], "label": ["depot"]})
+    tasks = pd.DataFrame({"x": [100.0, 0.0], "y": [100.0, 100.0]})
+    fig = network_map(edges, ["e1", "unknown"], depots, tasks, "District")
+    (ax,) = fig.axes
+    lines = [c for c in ax.collections if isinstance(c, LineCollection)]
+    assert [len(c.get_segments()) for c in lines] == [2, 2]  # open, closed (both e1 pieces)
+    assert sum(isinstance(c, PathCollection) for c in ax.collections) == 2
+    assert ax.get_aspect() == 1.0 and ax.get_title() == "District"
+    assert [t.get_text() for t in ax.texts] == ["depot"]
+    _saves(fig, tmp_path, "map")
+
+
+def test_ablation_bars(tmp_path) -> None:
+    df = pd.DataFrame({
+        "variant": np.repeat(["paper", "ng-shaping", "no-shaping"], 6),
+        "seed": np.tile([0, 0, 1, 1, 2, 2], 3),
+        "total_steps": np.arange(18, dtype=float),
+        "collisions": np.zeros(18),
+    })
+    summary = seed_level(df, "variant", ["total_steps", "collisions"])
+    fig = ablation_bars(summary, "total_steps")
+    (ax,) = fig.axes
+    assert len(ax.patches) == 3
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["paper", "ng-shaping", "no-shaping"]
+    _saves(fig, tmp_path, "ablation")
+
+
+def test_public_names_are_exported() -> None:
+    for name in analysis.__all__:
+        assert callable(getattr(analysis, name))
