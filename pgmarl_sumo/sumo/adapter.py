@@ -15,8 +15,9 @@ with :func:`sumolib.net.readNet` and keeps what the fleet can drive:
   at most one direction, an arc only to a direction less than 90° away; among
   those matchings it takes one with the most arcs, then the least total angular
   deviation (:func:`scipy.optimize.linear_sum_assignment`). Exact ties go to
-  the lower direction index (N, S, W, E: a 1e-9 rad bias per index), then to
-  the arc with the smaller edge id. When no two arcs of a node share their
+  the lower direction indices (N, S, W, E: a 1e-9 rad bias per index), then to
+  scipy's deterministic choice over the node's arcs sorted by edge id, so a
+  network always gets the same sectors. When no two arcs of a node share their
   nearest direction this is simply "nearest direction"; only clashing nodes
   are solved one by one. Arcs left over (more than four, parallel, or loops)
   get no direction but still count for shortest paths; a direction without an
@@ -114,9 +115,9 @@ def config_files(cfg: str | Path, option: str) -> list[Path]:
 
 
 def net_file_of(path: str | Path) -> Path:
-    """The ``.net.xml`` behind ``path``: itself, or a ``.sumocfg``'s net-file."""
+    """The ``.net.xml`` behind ``path``: itself, or a ``.sumocfg``/``.cfg``'s net-file."""
     path = Path(path)
-    if path.suffix != ".sumocfg":
+    if path.suffix not in (".sumocfg", ".cfg"):
         return path
     nets = config_files(path, "net-file")
     if len(nets) != 1:
@@ -152,7 +153,7 @@ def load_network(
     usable, ignored = [], set()
     for e in net.getEdges(withInternal=False):
         lanes = [lane for lane in e.getLanes() if lane.allows(vclass)]
-        if lanes and not e.getID().startswith(":"):
+        if lanes:
             usable.append((e, lanes))
             ignored.update(lane.getID() for lane in e.getLanes() if not lane.allows(vclass))
         else:
@@ -241,10 +242,6 @@ def assign_directions(
 def _turn_table(topology: Topology, successors: csr_matrix) -> np.ndarray:
     """``(m, 4)`` compass moves at each arc's end node that a connection allows."""
     cand = topology.dir_arc[topology.arc_dst]
-    m = topology.n_arcs
-    s = successors.tocoo()
-    keys = np.sort(s.row.astype(np.int64) * m + s.col)
-    want = np.arange(m)[:, None] * m + np.where(cand >= 0, cand, 0)
-    pos = np.clip(np.searchsorted(keys, want), 0, max(keys.size - 1, 0))
-    hit = keys[pos] == want if keys.size else np.zeros_like(want, dtype=bool)
-    return (cand >= 0) & hit
+    rows = np.repeat(np.arange(topology.n_arcs), 4)
+    hit = np.asarray(successors[rows, np.where(cand >= 0, cand, 0).ravel()]).reshape(cand.shape)
+    return (cand >= 0) & (hit > 0)
