@@ -9,6 +9,9 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from pgmarl_sumo.ablation import register_cli as register_ablate
 from pgmarl_sumo.errors import InputError
 
 
@@ -27,9 +30,86 @@ def _paper(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
+def _scenario(arg: str | None) -> Path:
+    """A ``.sumocfg`` path, or a bundled scenario name, or the default district."""
+    from sumo_nets import BUNDLED, scenario_path
+
+    if arg is None or arg in BUNDLED:
+        return scenario_path(*(() if arg is None else (arg,)))
+    path = Path(arg)
+    if not path.exists():
+        raise InputError(f"{path}: scenario file not found (bundled: {', '.join(BUNDLED)})")
+    return path
+
+
+def _run(args: argparse.Namespace) -> None:
+    from pgmarl_sumo.closures import load_closures, parse_close_option
+    from pgmarl_sumo.sumo.run import RunConfig, default_closures, run_scenario
+
+    scenario = _scenario(args.scenario)
+    closures = tuple(load_closures(args.closures)) if args.closures else ()
+    closures += tuple(parse_close_option(c) for c in args.close)
+    if args.scenario is None and not args.closures and not args.close:
+        closures = default_closures(scenario)
+    strategies = tuple(s.strip() for s in args.strategies.split(",") if s.strip())
+    cfg = RunConfig(
+        scenario=scenario, fleet=args.fleet, tasks=args.tasks, tasks_file=args.tasks_file,
+        strategies=strategies, closures=closures, policy=args.policy, episodes=args.episodes,
+        seed=args.seed, horizon_s=args.horizon, service_s=args.service, train_episodes=args.train_episodes,
+        workers=args.workers, gui=args.gui, taxi_dispatch=args.taxi_dispatch,
+    )
+    report = run_scenario(cfg, progress=not args.quiet)
+    out = report.save(args.out)
+    for line in report.errors:
+        print(f"pgmarl-sumo: episode failed: {line}", file=sys.stderr)
+    print(f"wrote {out}")
+
+
+def _train(args: argparse.Namespace) -> None:
+    from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
+    from pgmarl_sumo.policies import QPolicy
+    from pgmarl_sumo.policy_file import save_policy
+    from pgmarl_sumo.qlearning import QConfig, train
+    from pgmarl_sumo.rewards import RewardConfig
+
+    q_cfg = QConfig(episodes=args.episodes, state_kind=args.state, sensing=args.sensing)
+    rewards = RewardConfig(shaping=args.shaping, gamma=q_cfg.gamma)
+    rng = np.random.default_rng(args.seed)
+    if args.grid or args.scenario is None and args.grid is None:
+        grid = GridMap(PAPER_MAP)
+
+        def sampler(r):
+            s = sample_scenario(grid, args.fleet, args.tasks, r)
+            return grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks)
+
+        where = "grid"
+    else:
+        from pgmarl_sumo.closures import sumocfg_closures
+        from pgmarl_sumo.sumo.adapter import load_network
+
+        scenario = _scenario(args.scenario)
+        network = load_network(scenario)
+        sumocfg_closures(scenario).validate(network).apply(network, 0.0)
+        topo = network.topology
+        pool = topo.largest_component()
+
+        def sampler(r):
+            pick = r.choice(pool, size=args.fleet + args.tasks, replace=False)
+            return topo, pick[: args.fleet], pick[args.fleet :]
+
+        where = str(scenario)
+    q, log = train(sampler, args.fleet, q_cfg, rewards, rng, progress=not args.quiet)
+    save_policy(args.out, QPolicy(q, q_cfg), rewards, where)
+    last = log.tail(100)
+    print(f"wrote {args.out} (last 100 training episodes: success {last.success.mean():.0%}, "
+          f"mean collisions {last.collisions.mean():.1f})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(prog="pgmarl-sumo", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="pgmarl-sumo", description="Inspection-fleet scheduling: PG-MARL versus planners, on the "
+        "paper's grid and in SUMO districts with runtime closures.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("paper", help="the paper's grid experiment (Figures 2-6)")
@@ -43,6 +123,46 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("runs/paper"), help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_paper)
+
+    p = sub.add_parser("run", help="the inspection fleet in a SUMO scenario")
+    p.add_argument("scenario", nargs="?", help="a .sumocfg, or a bundled name (default: district10 "
+                   "with its example closure schedule)")
+    p.add_argument("--fleet", type=int, default=3, help="inspection vehicles (3)")
+    p.add_argument("--tasks", type=int, default=6, help="tasks drawn per episode (6)")
+    p.add_argument("--tasks-file", type=Path, help="tasks CSV: task_id,edge,pos,service_s")
+    p.add_argument("--strategies", default="pgmarl,hungarian-bfs,hungarian-bfs-replan,greedy,sumo-taxi")
+    p.add_argument("--closures", type=Path,
+                   help="closure schedule: CSV (target,begin_s,end_s) or rerouter XML")
+    p.add_argument("--close", action="append", default=[], metavar="EDGE@BEGIN:END",
+                   help="close an edge or lane during [BEGIN, END) s (repeatable)")
+    p.add_argument("--policy", type=Path, help="a trained policy file (default: train one first)")
+    p.add_argument("--episodes", type=int, default=1, help="episodes per strategy (1)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--horizon", type=float, default=1800.0, help="simulated seconds (1800)")
+    p.add_argument("--service", type=float, default=30.0, help="inspection time of drawn tasks, s (30)")
+    p.add_argument("--train-episodes", type=int, default=2500, help="training episodes without --policy")
+    p.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core)")
+    p.add_argument("--taxi-dispatch", default="greedy",
+                   choices=("greedy", "greedyClosest", "greedyShared", "routeExtension"))
+    p.add_argument("--gui", action="store_true", help="watch it in sumo-gui (needs a display)")
+    p.add_argument("--out", type=Path, default=Path("runs/sumo"), help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+    p = sub.add_parser("train", help="train a PG-MARL policy file")
+    p.add_argument("scenario", nargs="?", help="a .sumocfg or bundled name; without it, the paper's grid")
+    p.add_argument("--grid", action="store_true", default=None, help="train on the paper's grid")
+    p.add_argument("--episodes", type=int, default=2500)
+    p.add_argument("--fleet", type=int, default=3)
+    p.add_argument("--tasks", type=int, default=6)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--shaping", choices=("paper", "ng", "none"), default="ng")
+    p.add_argument("--state", choices=("target-sign", "next-hop-sign"), default="next-hop-sign")
+    p.add_argument("--sensing", choices=("static", "static+teammates"), default="static+teammates")
+    p.add_argument("--out", type=Path, default=Path("policy.npz"))
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_train)
+    register_ablate(sub)
     return parser
 
 

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
 
 from allocation.routing import distances_to
 from pgmarl_sumo.errors import InputError
@@ -148,9 +147,7 @@ def sample_scenario(
     Cells are drawn from the largest strongly connected region, so every draw
     is valid on maps with isolated pockets too.
     """
-    _, label = connected_components(grid.topology.graph(), directed=True, connection="strong")
-    biggest = np.bincount(label).argmax()
-    pool = np.flatnonzero(label == biggest)
+    pool = grid.topology.largest_component()
     if pool.size < n_agents + n_tasks:
         raise ScenarioError(
             f"map: {pool.size} connected free cells cannot hold {n_agents} agents and {n_tasks} tasks"

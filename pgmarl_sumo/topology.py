@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 ACTIONS: tuple[str, ...] = ("up", "down", "left", "right", "stay")
 UP, DOWN, LEFT, RIGHT, STAY = range(5)
@@ -183,3 +184,8 @@ class Topology:
             return csr_matrix((w[first], (src[first], dst[first])), shape=(n, n))
 
         return self._cached(f"graph-{weight}", build)
+
+    def largest_component(self) -> np.ndarray:
+        """Nodes of the largest strongly connected part under the current closures."""
+        _, label = connected_components(self.graph(), directed=True, connection="strong")
+        return np.flatnonzero(label == np.bincount(label).argmax())

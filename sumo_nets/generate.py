@@ -151,7 +151,7 @@ def district10(folder: Path) -> None:
               "--remove-edges.explicit", ",".join(closed), "--no-warnings"], work)
         _routes(work / "open.net.xml", folder / "district10.rou.xml", GRID_SEED, 3.0, work)
     (folder / "closures.csv").write_text(
-        "target,begin_s,end_s\nE4F4,300,1500\nF4E4,300,1500\nD5D6_0,600,900\nD5D6_1,600,1200\n",
+        "target,begin_s,end_s\nE4F4,30,600\nF4E4,30,600\nE5E6,30,600\nE6E5,30,600\nD5D6_0,30,900\n",
         encoding="utf-8",
     )
     _sumocfg(folder / "district10.sumocfg", "district10", additional=True, gui_only=False)

@@ -141,8 +141,10 @@ def test_from_objects_accepts_closures_tuples_and_mappings():
                                      "source": "python[1]"}
 
 
-def test_lane_closures_close_an_edge_only_when_all_fleet_lanes_are_closed(district10):
-    schedule = load_closures(sumo_nets.scenario_dir("district10") / "closures.csv")
+def test_lane_closures_close_an_edge_only_when_all_fleet_lanes_are_closed(district10, tmp_path):
+    path = tmp_path / "closures.csv"
+    path.write_text("target,begin_s,end_s\nE4F4,300,1500\nF4E4,300,1500\nD5D6_0,600,900\nD5D6_1,600,1200\n")
+    schedule = load_closures(path)
     assert schedule.change_times().tolist() == [300, 600, 900, 1200, 1500]
     assert _ids(district10, schedule.closed_mask(district10, 0)) == []
     assert _ids(district10, schedule.closed_mask(district10, 300)) == ["E4F4", "F4E4"]
@@ -207,3 +209,11 @@ def test_closure_rejects_empty_or_reversed_intervals():
         Closure("E", 5, 5, "x.csv")
     with pytest.raises(InputError, match="non-empty"):
         Closure("", 0, 1)
+
+
+def test_bundled_example_schedules_are_valid():
+    for name in sumo_nets.BUNDLED:
+        schedule = load_closures(sumo_nets.scenario_dir(name) / "closures.csv")
+        net = load_network(sumo_nets.scenario_path(name))
+        assert len(schedule.validate(net)) > 0
+        assert schedule.closed_mask(net, schedule.change_times()[0]).any()

@@ -1,0 +1,307 @@
+"""How each strategy drives the fleet in SUMO.
+
+Two families share the dispatch rule (Hungarian assignment over shortest
+route lengths on the turn graph (:mod:`pgmarl_sumo.sumo.routes`) from each
+free vehicle's edge to each open task
+edge, run at the start and whenever a service ends):
+
+- **route strategies** fix a whole shortest route at dispatch and set the service
+  stop at once. ``hungarian-bfs`` (the paper's baseline) is then blind to later
+  closures: a vehicle whose route is cut waits at the closure (SUMO may
+  teleport it after ``time-to-teleport``). ``hungarian-bfs-replan`` re-plans
+  the routes that a closure change cuts, and re-dispatches a vehicle whose
+  task it cut off.
+- **edge-by-edge strategies** decide at every edge entry which edge to take at
+  the junction ahead, keeping the SUMO route one edge ahead. Moves are the
+  compass arcs of the Topology that are open and connected from the current
+  edge (a vehicle cannot stand still at a junction, so ``stay`` is never
+  chosen while a move exists). At the task edge's from-junction the vehicle
+  takes the task edge. ``pgmarl`` picks the move with the highest Q-value for
+  its PG-MARL observation (targets broadcast by the platform's Hungarian
+  dispatch; live closures in O_local; with teammate sensing a fleet vehicle on
+  or heading into the adjacent edge sets the bit). ``greedy`` heads for the
+  Manhattan-nearest open task and takes the move that brings it closest.
+
+An edge-by-edge vehicle with no open compass move takes the connected open
+edge nearest its target, and with none it waits at the end of its edge.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from allocation.assignment import hungarian
+from pgmarl_sumo.observation import encode
+from pgmarl_sumo.potentials import Potentials
+
+
+class Controller:
+    """Shared dispatch; subclasses decide how a dispatched vehicle drives."""
+
+    name = ""
+
+    def __init__(self, episode) -> None:
+        self.ep = episode
+        self.router = episode.router
+
+    # --- dispatch -------------------------------------------------------------------
+    def route_arc(self, v: int) -> int:
+        """The arc vehicle v's route is on now (also while it crosses a junction)."""
+        ep = self.ep
+        vid = ep.vehicles[v]
+        edge = ep.sim.vehicle.getRoute(vid)[ep.sim.vehicle.getRouteIndex(vid)]
+        return ep.topology.arc_index(edge)
+
+    def candidates(self) -> np.ndarray:
+        """Vehicles that may get a (new) target: on the road and not committed."""
+        ep = self.ep
+        return np.flatnonzero((ep.arc >= 0) & ~ep.committed)
+
+    def dispatch(self) -> None:
+        """Assign open tasks to candidate vehicles, then start or park each."""
+        ep = self.ep
+        free = self.candidates()
+        if free.size == 0:
+            return
+        tasks = np.flatnonzero(ep.task_state == 0)
+        arcs = np.array([self.route_arc(v) for v in free])
+        ep.arc[free] = arcs
+        d, _ = self.router.hops(arcs)
+        pick = hungarian(d[:, ep.task_arc[tasks]]) if tasks.size else np.full(free.size, -1)
+        for v, p in zip(free, pick, strict=True):
+            new = tasks[p] if p >= 0 else -1
+            if new < 0:
+                ep.target[v] = -1
+                ep.park(v)
+            elif new != ep.target[v] or not self.driving(v):
+                ep.target[v] = new
+                ep.unpark(v)
+                self.start(v)
+
+    def driving(self, v: int) -> bool:
+        """Whether vehicle v already follows a plan for its target."""
+        return not self.ep.parked[v]
+
+    def start(self, v: int) -> None:
+        raise NotImplementedError
+
+    def on_closure(self) -> None:
+        """A closure changed; the default is to notice nothing."""
+
+    def on_enter(self, vehicles: list[int]) -> None:
+        """Vehicles entered a new edge; route strategies do nothing."""
+
+
+class RouteController(Controller):
+    """``hungarian-bfs``: a BFS route and the service stop fixed at dispatch."""
+
+    name = "hungarian-bfs"
+    replan = False
+
+    def start(self, v: int) -> None:
+        ep = self.ep
+        k = ep.target[v]
+        source, target = self.route_arc(v), int(ep.task_arc[k])
+        ep.decisions += 1
+        for leave_first in (False, True):
+            route = self.router.route(source, target, leave_first=leave_first)
+            if route is None:
+                break
+            ep.set_route(v, route)
+            if ep.commit(v, k):
+                return
+        ep.target[v] = -1
+        ep.park(v)
+
+    def on_closure(self) -> None:
+        if not self.replan:
+            return
+        ep = self.ep
+        closed = ep.topology.closed
+        for v in np.flatnonzero(ep.committed):
+            vid = ep.vehicles[v]
+            route = ep.sim.vehicle.getRoute(vid)
+            ahead = [ep.topology.arc_index(e) for e in route[ep.sim.vehicle.getRouteIndex(vid) + 1:]]
+            if closed[ahead].any():
+                k = ep.target[v]
+                ep.release(v)
+                ep.target[v] = k
+                ep.reroutes += 1
+                self.start(v)
+        self.dispatch()
+
+
+class ReplanController(RouteController):
+    """``hungarian-bfs-replan``: re-plan routes cut by a closure change."""
+
+    name = "hungarian-bfs-replan"
+    replan = True
+
+
+class EdgeController(Controller):
+    """Edge-by-edge driving: subclasses choose the compass move."""
+
+    def __init__(self, episode) -> None:
+        super().__init__(episode)
+        topo = episode.topology
+        self.task_node = topo.arc_src[episode.task_arc]
+        self.rng = np.random.default_rng(episode.job.seed)
+
+    def start(self, v: int) -> None:
+        """Decide now, unless the vehicle is crossing a junction (it decides on entry)."""
+        if not self.ep.on_internal[v]:
+            self.ep.arc[v] = self.route_arc(v)
+            self.decide(v)
+
+    def driving(self, v: int) -> bool:
+        return False
+
+    def on_enter(self, vehicles: list[int]) -> None:
+        ep = self.ep
+        for v in vehicles:
+            if ep.target[v] < 0 and not self.retarget(v):
+                ep.park(v)
+            elif not (ep.committed[v] and ep.arc[v] == ep.task_arc[ep.target[v]]):
+                self.decide(v)
+
+    def on_closure(self) -> None:
+        self.dispatch()
+
+    def retarget(self, v: int) -> bool:
+        """Give an idle vehicle a target; the base rule gives none between dispatches."""
+        return False
+
+    def moves(self, v: int) -> tuple[int, np.ndarray]:
+        """(junction ahead, ``(4,)`` arc of each feasible compass move or -1)."""
+        ep = self.ep
+        topo = ep.topology
+        a = ep.arc[v]
+        u = int(topo.arc_dst[a])
+        arcs = topo.dir_arc[u].copy()
+        ok = (arcs >= 0) & ep.network.turn_ok[a]
+        ok[ok] = ~topo.closed[arcs[ok]]
+        return u, np.where(ok, arcs, -1)
+
+    def decide(self, v: int) -> None:
+        ep = self.ep
+        k = ep.target[v]
+        a = ep.arc[v]
+        u, arcs = self.moves(v)
+        ep.decisions += 1
+        t_arc = int(ep.task_arc[k])
+        if ep.topology.arc_src[t_arc] == u and not ep.topology.closed[t_arc] \
+                and t_arc in ep.network.next_arcs(a):
+            ep.set_route(v, [a, t_arc])
+            if ep.commit(v, k):
+                return
+        if (arcs >= 0).any():
+            nxt = int(arcs[self.choose(v, u, arcs)])
+        else:
+            nxt = self.fallback(v, a)
+        if nxt >= 0:
+            ep.set_route(v, [a, nxt])
+
+    def fallback(self, v: int, a: int) -> int:
+        """The connected open edge whose end is nearest the target, else any connected edge."""
+        ep = self.ep
+        nxt = ep.network.next_arcs(a)
+        if nxt.size == 0:
+            return -1
+        open_ = nxt[~ep.topology.closed[nxt]]
+        if open_.size == 0:
+            return int(nxt[0])
+        d, _ = self.router.hops(open_)
+        return int(open_[np.argmin(d[:, ep.task_arc[ep.target[v]]])])
+
+    def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
+        raise NotImplementedError
+
+
+class GreedyController(EdgeController):
+    """``greedy``: Manhattan-nearest open task, the move that gets closest to it."""
+
+    name = "greedy"
+
+    def nearest(self, v: int) -> int:
+        ep = self.ep
+        tasks = np.flatnonzero(ep.task_state == 0)
+        if tasks.size == 0:
+            return -1
+        xy = ep.topology.xy
+        here = xy[ep.topology.arc_dst[ep.arc[v]]]
+        return int(tasks[np.argmin(np.abs(xy[self.task_node[tasks]] - here).sum(axis=1))])
+
+    def dispatch(self) -> None:
+        ep = self.ep
+        for v in self.candidates():
+            if not self.retarget(v):
+                ep.park(v)
+            else:
+                ep.unpark(v)
+                self.start(v)
+
+    def retarget(self, v: int) -> bool:
+        self.ep.target[v] = self.nearest(v)
+        return self.ep.target[v] >= 0
+
+    def decide(self, v: int) -> None:
+        if not self.ep.committed[v]:
+            self.retarget(v)
+        if self.ep.target[v] >= 0:
+            super().decide(v)
+
+    def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
+        topo = self.ep.topology
+        goal = topo.xy[self.task_node[self.ep.target[v]]]
+        ends = topo.xy[topo.arc_dst[np.maximum(arcs, 0)]]
+        dist = np.where(arcs >= 0, np.abs(ends - goal).sum(axis=1), np.inf)
+        return int(np.argmin(dist))
+
+
+class QController(EdgeController):
+    """``pgmarl``: the learned Q-tables on the live PG-MARL observation."""
+
+    name = "pgmarl"
+
+    def __init__(self, episode) -> None:
+        super().__init__(episode)
+        from pgmarl_sumo.policy_file import load_policy
+
+        self.policy, _ = load_policy(episode.job.policy_file)
+        self.potentials = Potentials(episode.topology, self.task_node, weight="length")
+
+    def teammate_bits(self, v: int, u: int) -> int:
+        ep = self.ep
+        if self.policy.cfg.sensing != "static+teammates":
+            return 0
+        others = [w for w in range(len(ep.vehicles)) if w != v and ep.arc[w] >= 0]
+        busy = {int(ep.arc[w]) for w in others}
+        for w in others:
+            route = ep.sim.vehicle.getRoute(ep.vehicles[w])
+            busy.update(ep.topology.arc_index(e) for e in route[-1:])
+        arcs = ep.topology.dir_arc[u]
+        return sum(1 << d for d in range(4) if arcs[d] >= 0 and int(arcs[d]) in busy)
+
+    def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
+        ep = self.ep
+        k = ep.target[v]
+        field = self.potentials.field[[k]]
+        state = encode(ep.topology, np.array([u]), self.task_node[[k]], field,
+                       self.policy.cfg.state_kind, "static")[0]
+        state |= self.teammate_bits(v, u)
+        q = self.policy.q[v % len(self.policy.q), state, :4]
+        q = np.where(arcs >= 0, q, -np.inf)
+        best = np.flatnonzero(q == q.max())
+        return int(self.rng.choice(best))
+
+
+CONTROLLERS = {c.name: c for c in (RouteController, ReplanController, GreedyController, QController)}
+
+
+def make_controller(name: str, episode) -> Controller:
+    """The controller of strategy ``name``; ``KeyError`` lists the valid names."""
+    try:
+        return CONTROLLERS[name](episode)
+    except KeyError:
+        valid = ", ".join([*CONTROLLERS, "sumo-taxi"])
+        raise KeyError(f"unknown SUMO strategy {name!r}; valid: {valid}") from None

@@ -1,0 +1,369 @@
+"""``pgmarl-sumo run``: every strategy on the same tasks, depots and closures in SUMO.
+
+:func:`run_scenario` loads the scenario's network, draws tasks and depots per
+episode from the seed (or reads a tasks CSV), trains a PG-MARL policy on the
+scenario's Topology when none is given, then runs every (strategy, episode)
+in its own spawned worker process — libsumo holds one simulation per process
+— in parallel on the machine's cores. A failed episode is reported with its
+error; the others are kept. The returned :class:`SumoReport` holds the
+DataFrames and writes the output folder atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+import platform
+import shutil
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures, sumocfg_closures
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.outputs import atomic_dir
+from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
+from pgmarl_sumo.sumo.episode import Job, run_job
+from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
+
+SUMO_STRATEGIES: tuple[str, ...] = ("pgmarl", "hungarian-bfs", "hungarian-bfs-replan", "greedy", "sumo-taxi")
+EPISODE_COLUMNS: tuple[str, ...] = (
+    "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
+    "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
+    "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
+    "compute_s", "sumo_s", "controller_s", "error",
+)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One ``run``: the scenario, the fleet, the strategies, the closures."""
+
+    scenario: Path
+    """The ``.sumocfg`` (its own background traffic and static closures are used)."""
+    fleet: int = 3
+    """Inspection vehicles N."""
+    tasks: int = 6
+    """Tasks M drawn per episode (ignored with ``tasks_file``)."""
+    tasks_file: Path | None = None
+    """A tasks CSV ``task_id,edge,pos,service_s`` used in every episode."""
+    strategies: tuple[str, ...] = SUMO_STRATEGIES
+    """Strategies to run, each on the same tasks, depots and closures."""
+    closures: tuple[Closure, ...] = ()
+    """Temporary closures injected at run time."""
+    depots: tuple[tuple[str, float], ...] = ()
+    """Fixed (edge, pos) start points, one per vehicle (default: drawn per episode)."""
+    policy: Path | None = None
+    """A trained policy file; without one a policy is trained on the scenario first."""
+    episodes: int = 1
+    """Episodes per strategy."""
+    seed: int = 0
+    """Master seed: tasks, depots, SUMO ``--seed`` and tie-breaking derive from it."""
+    horizon_s: float = 1800.0
+    """Simulated seconds before remaining tasks time out."""
+    service_s: float = 30.0
+    """Inspection time at a sampled task (s)."""
+    train_episodes: int = 2500
+    """Training episodes when no policy is given."""
+    state_kind: str = "next-hop-sign"
+    """Observation of the trained policy (see ``pgmarl-sumo paper --state``)."""
+    sensing: str = "static+teammates"
+    """O_local of the trained policy."""
+    shaping: str = "ng"
+    """Shaping form of the trained policy."""
+    workers: int = 0
+    """Worker processes (0: one per core)."""
+    decision_window_s: float = 10.0
+    """Two fleet vehicles entering one edge within this window is a conflict."""
+    gui: bool = False
+    """Open sumo-gui through traci (needs a display; runs one job at a time)."""
+    taxi_dispatch: str = "greedy"
+    """``device.taxi.dispatch-algorithm`` of the ``sumo-taxi`` strategy."""
+    vclass: str = FLEET_VCLASS
+    """vClass of the fleet."""
+
+
+@dataclass
+class SumoReport:
+    """Everything one ``run`` measured."""
+
+    config: RunConfig
+    episodes: pd.DataFrame
+    tasks: pd.DataFrame
+    trajectories: pd.DataFrame
+    closures: pd.DataFrame
+    manifest: dict
+    edges: pd.DataFrame
+    depots: pd.DataFrame
+    task_points: pd.DataFrame
+    policy_file: Path | None = None
+    errors: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
+        from analysis.markdown import strategy_table
+        from analysis.stats import ratio_to
+
+        cfg = self.config
+        ok = self.episodes[self.episodes.error.fillna("") == ""]
+        lines = [
+            f"# Inspection fleet in SUMO: {cfg.scenario.name}",
+            "",
+            f"{cfg.fleet} vehicles, {int(self.episodes.n_tasks.max())} tasks, "
+            f"{cfg.episodes} episode(s) per strategy, horizon {cfg.horizon_s:g} s, seed {cfg.seed}; "
+            f"{len(self.closures)} closure(s) injected at run time. Collisions: SUMO collisions "
+            "involving fleet vehicles (`--collision.action warn --collision.check-junctions`); "
+            "near misses: SSM conflicts of fleet vehicles; conflicts: two fleet vehicles entering "
+            f"the same edge within {cfg.decision_window_s:g} s.",
+            "",
+            strategy_table(self.episodes, ["makespan_s", "distance_m", "conflicts", "collisions",
+                                           "near_misses", "teleports"]),
+            "",
+        ]
+        if len(ok) and {"pgmarl", "hungarian-bfs-replan"} <= set(ok.strategy):
+            r = ratio_to(ok, "strategy", "makespan_s", "hungarian-bfs-replan", pair_on="episode")
+            row = r[r.strategy == "pgmarl"] if "strategy" in r else r.loc[["pgmarl"]]
+            if len(row):
+                lines.append(f"PG-MARL makespan / hungarian-bfs-replan makespan (paired on episode): "
+                             f"{float(row.ratio.iloc[0]):.3f}.")
+                lines.append("")
+        if self.errors:
+            lines += ["## Failed episodes", ""] + [f"- {e}" for e in self.errors] + [""]
+        timing = self.manifest["timing"]
+        lines.append(f"Wall time {timing['wall_s']:.1f} s: inside SUMO {timing['sumo_s']:.1f} s, inside the "
+                     f"controllers {timing['controller_s']:.2f} s (summed over workers), training "
+                     f"{timing['train_s']:.1f} s.")
+        return "\n".join(lines) + "\n"
+
+    def figures(self) -> dict:
+        from analysis import figures
+
+        closed = set(self.closures.target) if len(self.closures) else set()
+        closed |= set(self.manifest.get("static_closed_edges", []))
+        ok = self.episodes[self.episodes.error == ""]
+        return {
+            **({"boxes": figures.episode_boxes(ok)} if len(ok) else {}),
+            "map": figures.network_map(self.edges, closed, self.depots, self.task_points,
+                                       title=f"{self.config.scenario.stem}: closures, depots, tasks"),
+        }
+
+    def save(self, out: str | Path) -> Path:
+        """Write the output folder atomically; returns its path."""
+        out = Path(out)
+        with atomic_dir(out) as tmp:
+            self.episodes.to_csv(tmp / "episodes.csv", index=False)
+            self.episodes.to_parquet(tmp / "episodes.parquet", index=False)
+            self.tasks.to_csv(tmp / "tasks.csv", index=False)
+            self.trajectories.to_parquet(tmp / "trajectories.parquet", index=False)
+            self.closures.to_csv(tmp / "closures.csv", index=False)
+            (tmp / "manifest.json").write_text(json.dumps(self.manifest, indent=1, default=str))
+            if self.policy_file is not None:
+                shutil.copy(self.policy_file, tmp / "policy.npz")
+            for stem, fig in self.figures().items():
+                fig.savefig(tmp / f"{stem}.png", dpi=120, bbox_inches="tight")
+            (tmp / "summary.md").write_text(self.summary())
+        return out
+
+
+def versions() -> dict[str, str]:
+    """Installed versions of the packages a run depends on."""
+    out = {"python": platform.python_version()}
+    for name in ("pgmarl-sumo", "eclipse-sumo", "libsumo", "sumolib", "numpy", "scipy", "pandas",
+                 "networkx", "pyarrow"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def edge_segments(net_file: Path) -> pd.DataFrame:
+    """One row per straight piece of every non-internal edge's shape (for the map)."""
+    import sumolib
+
+    rows = []
+    for e in sumolib.net.readNet(str(net_file)).getEdges(withInternal=False):
+        shape = e.getShape()
+        rows += [(e.getID(), *a, *b) for a, b in zip(shape[:-1], shape[1:], strict=True)]
+    return pd.DataFrame(rows, columns=["edge", "x0", "y0", "x1", "y1"])
+
+
+def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress: bool) -> float:
+    """Train PG-MARL on the scenario's Topology (closures at t = 0); returns seconds."""
+    from pgmarl_sumo.policies import QPolicy
+    from pgmarl_sumo.policy_file import save_policy
+    from pgmarl_sumo.qlearning import QConfig, train
+    from pgmarl_sumo.rewards import RewardConfig
+
+    topo = network.topology
+    pool = topo.largest_component()
+    n_tasks = cfg.tasks if cfg.tasks_file is None else max(cfg.tasks, 1)
+    if pool.size < cfg.fleet + n_tasks:
+        raise InputError(f"{cfg.scenario}: {pool.size} connected junctions are too few to train on")
+
+    def sampler(rng: np.random.Generator):
+        pick = rng.choice(pool, size=cfg.fleet + n_tasks, replace=False)
+        return topo, pick[: cfg.fleet], pick[cfg.fleet :]
+
+    q_cfg = QConfig(episodes=cfg.train_episodes, state_kind=cfg.state_kind, sensing=cfg.sensing)
+    rewards = RewardConfig(shaping=cfg.shaping, gamma=q_cfg.gamma)
+    start = time.perf_counter()
+    seq = np.random.SeedSequence([cfg.seed, 1])
+    q, _ = train(sampler, cfg.fleet, q_cfg, rewards, np.random.default_rng(seq), progress=progress)
+    save_policy(out_file, QPolicy(q, q_cfg), rewards, str(cfg.scenario))
+    return time.perf_counter() - start
+
+
+def resolve_closures(cfg: RunConfig, network: SumoNetwork) -> tuple[ClosureSchedule, ClosureSchedule]:
+    """(runtime, static) closure schedules, validated against the network."""
+    runtime = ClosureSchedule.from_objects(cfg.closures).validate(network)
+    static = sumocfg_closures(cfg.scenario).validate(network)
+    return runtime, static
+
+
+def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule):
+    """Per episode: (SUMO seed, tasks, depots), the same for every strategy."""
+    static.apply(network, 0.0)
+    fixed = read_tasks(cfg.tasks_file, network) if cfg.tasks_file else None
+    out = []
+    for child in np.random.SeedSequence(cfg.seed).spawn(cfg.episodes):
+        rng = np.random.default_rng(child)
+        sumo_seed = int(rng.integers(0, 2**31 - 1))
+        tasks = fixed or sample_tasks(network, cfg.tasks, rng, cfg.service_s)
+        depots = cfg.depots or sample_points(network, cfg.fleet, rng, exclude={t.edge for t in tasks})
+        out.append((sumo_seed, tuple(tasks), tuple(depots)))
+    return out
+
+
+def _xy(network: SumoNetwork, points: list[tuple[str, float]]) -> np.ndarray:
+    """Approximate coordinates of (edge, pos) points along their edge's chord."""
+    topo = network.topology
+    arcs = np.array([topo.arc_index(e) for e, _ in points])
+    frac = np.array([p for _, p in points]) / topo.arc_length[arcs]
+    a, b = topo.xy[topo.arc_src[arcs]], topo.xy[topo.arc_dst[arcs]]
+    return a + (b - a) * frac[:, None]
+
+
+def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
+    """Run every strategy for every episode; see the module docstring."""
+    wall = time.perf_counter()
+    unknown = set(cfg.strategies) - set(SUMO_STRATEGIES)
+    if unknown:
+        raise InputError(f"--strategies: unknown {sorted(unknown)[0]!r}; valid: {', '.join(SUMO_STRATEGIES)}")
+    if cfg.fleet < 1 or cfg.episodes < 1 or (cfg.tasks < 1 and cfg.tasks_file is None):
+        raise InputError("--fleet, --tasks and --episodes must be at least 1")
+    if cfg.depots and len(cfg.depots) != cfg.fleet:
+        raise InputError(f"depots: {len(cfg.depots)} given for a fleet of {cfg.fleet}")
+    if cfg.gui and not os.environ.get("DISPLAY"):
+        raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
+    network = load_network(cfg.scenario, vclass=cfg.vclass)
+    runtime, static = resolve_closures(cfg, network)
+    plans = plan_episodes(cfg, network, static)
+
+    work = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-"))
+    try:
+        policy_file, train_s = cfg.policy, 0.0
+        if "pgmarl" in cfg.strategies and policy_file is None:
+            policy_file = work / "policy.npz"
+            train_s = train_policy(cfg, network, policy_file, progress)
+        elif policy_file is not None:
+            from pgmarl_sumo.policy_file import load_policy
+
+            load_policy(policy_file)
+        jobs = [
+            Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks, depots=depots,
+                closures=tuple(runtime), static_closures=tuple(static), horizon_s=cfg.horizon_s,
+                policy_file=str(policy_file) if policy_file else None, vclass=cfg.vclass,
+                decision_window_s=cfg.decision_window_s, out_dir=str(work / f"{s}-{e}"), gui=cfg.gui,
+                taxi_dispatch=cfg.taxi_dispatch)
+            for e, (seed, tasks, depots) in enumerate(plans) for s in cfg.strategies
+        ]
+        results = run_jobs(jobs, 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1), progress)
+        report = collect(cfg, network, jobs, results, runtime, static, policy_file)
+        if policy_file is not None and policy_file.parent == work:
+            kept = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-policy-")) / "policy.npz"
+            shutil.copy(policy_file, kept)
+            report.policy_file = kept
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    timing = report.manifest["timing"]
+    timing["train_s"] = train_s
+    timing["wall_s"] = time.perf_counter() - wall
+    return report
+
+
+def run_jobs(jobs: list[Job], workers: int, progress: bool) -> list[dict]:
+    """Run jobs in spawned worker processes (one simulation per process)."""
+    ctx = mp.get_context("spawn")
+    results = []
+    with ctx.Pool(processes=max(1, min(workers, len(jobs))), maxtasksperchild=1) as pool:
+        it = pool.imap_unordered(run_job, jobs)
+        for r in tqdm(it, total=len(jobs), desc="episodes", disable=not progress, leave=False):
+            results.append(r)
+    order = {(j.strategy, j.episode): i for i, j in enumerate(jobs)}
+    return sorted(results, key=lambda r: order[(r["strategy"], r["episode"])])
+
+
+def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list[dict],
+            runtime: ClosureSchedule, static: ClosureSchedule, policy_file: Path | None) -> SumoReport:
+    """Turn the workers' results into the report's DataFrames."""
+    rows, tasks, trajs, errors = [], [], [], []
+    for job, r in zip(jobs, results, strict=True):
+        keys = {"strategy": job.strategy, "episode": job.episode}
+        row = {c: r.get(c, math.nan) for c in EPISODE_COLUMNS}
+        row.update(keys, seed=job.seed, scenario=cfg.scenario.name, n_vehicles=cfg.fleet,
+                   n_tasks=len(job.tasks), error=r["error"])
+        row["compute_s"] = r.get("controller_s", r.get("compute_s", math.nan))
+        rows.append(row)
+        if r["error"]:
+            errors.append(f"{job.strategy} episode {job.episode}: {r['error']}")
+            continue
+        tasks.append(r["tasks"].assign(**keys))
+        trajs.append(r["trajectories"].assign(**keys))
+    episodes = pd.DataFrame(rows, columns=list(EPISODE_COLUMNS))
+    plans = {j.episode: j for j in jobs}
+    depots = pd.DataFrame([
+        {"episode": e, "label": f"depot {i}", "edge": edge, "x": x, "y": y}
+        for e, j in plans.items()
+        for i, ((edge, _), (x, y)) in enumerate(zip(j.depots, _xy(network, list(j.depots)), strict=True))
+    ])
+    task_points = pd.DataFrame([
+        {"episode": e, "label": t.task_id, "edge": t.edge, "x": x, "y": y}
+        for e, j in plans.items()
+        for t, (x, y) in zip(j.tasks, _xy(network, [(t.edge, t.pos) for t in j.tasks]), strict=True)
+    ])
+    closures = pd.DataFrame(runtime.records(), columns=["target", "begin_s", "end_s", "source"])
+    static_closed = sorted({c.target for c in static.active(0.0)})
+    ok = episodes[episodes.error == ""]
+    manifest = {
+        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+        "episodes": [{"episode": j.episode, "sumo_seed": j.seed} for j in plans.values()],
+        "versions": versions(),
+        "static_closed_edges": static_closed,
+        "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.controller_s.sum())},
+        "errors": errors,
+    }
+    first = plans[0]
+    return SumoReport(
+        config=cfg, episodes=episodes,
+        tasks=pd.concat(tasks, ignore_index=True) if tasks else pd.DataFrame(),
+        trajectories=pd.concat(trajs, ignore_index=True) if trajs else pd.DataFrame(),
+        closures=closures, manifest=manifest, edges=edge_segments(network.net_file),
+        depots=depots[depots.episode == first.episode], task_points=task_points[task_points.episode == 0],
+        policy_file=policy_file, errors=errors,
+    )
+
+
+def default_closures(scenario: Path) -> tuple[Closure, ...]:
+    """The example runtime schedule ``closures.csv`` next to a bundled scenario (none if absent)."""
+    path = scenario.parent / "closures.csv"
+    return tuple(load_closures(path)) if path.exists() else ()
+

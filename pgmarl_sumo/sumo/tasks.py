@@ -1,0 +1,108 @@
+"""Inspection tasks and depots on a SUMO network: seeded sampling or a CSV file.
+
+A task is a point on an edge (``edge``, ``pos`` metres from its start) that a
+fleet vehicle must stop at for ``service_s`` seconds. Task CSV header:
+``task_id,edge,pos,service_s``. Sampled tasks and depots lie on distinct
+fleet-usable edges of the largest strongly connected part of the network
+(closures at t = 0 applied), at 20–80 % of the edge length.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.sumo.adapter import SumoNetwork
+
+TASK_FIELDS: tuple[str, ...] = ("task_id", "edge", "pos", "service_s")
+#: Tasks closer than this to either end of their edge are moved inwards (m).
+EDGE_MARGIN_M = 5.0
+
+
+@dataclass(frozen=True)
+class Task:
+    """One inspection point."""
+
+    task_id: str
+    edge: str
+    pos: float
+    service_s: float
+
+
+def _usable_arcs(network: SumoNetwork) -> np.ndarray:
+    """Open arcs of the largest strongly connected component (line graph of turns)."""
+    topo = network.topology
+    open_ = ~topo.closed
+    succ = network.successors.multiply(open_[None, :]).multiply(open_[:, None]).tocsr()
+    _, label = connected_components(succ, directed=True, connection="strong")
+    label = np.where(open_, label, -1)
+    biggest = np.bincount(label[label >= 0]).argmax()
+    return np.flatnonzero(label == biggest)
+
+
+def sample_points(
+    network: SumoNetwork, count: int, rng: np.random.Generator, exclude: set[str] = frozenset()
+) -> list[tuple[str, float]]:
+    """``count`` (edge, pos) points on distinct usable edges, none in ``exclude``."""
+    topo = network.topology
+    arcs = [a for a in _usable_arcs(network) if topo.arc_ids[a] not in exclude
+            and topo.arc_length[a] > 2 * EDGE_MARGIN_M]
+    if len(arcs) < count:
+        raise InputError(f"network {network.net_file}: only {len(arcs)} usable edges for {count} points")
+    pick = rng.choice(np.array(arcs), size=count, replace=False)
+    frac = rng.uniform(0.2, 0.8, size=count)
+    return [(topo.arc_ids[a], round(float(f * topo.arc_length[a]), 2))
+            for a, f in zip(pick, frac, strict=True)]
+
+
+def sample_tasks(
+    network: SumoNetwork, count: int, rng: np.random.Generator, service_s: float = 30.0,
+    exclude: set[str] = frozenset(),
+) -> list[Task]:
+    """``count`` seeded tasks (ids ``t0``, ``t1``, …)."""
+    return [Task(f"t{i}", e, p, service_s)
+            for i, (e, p) in enumerate(sample_points(network, count, rng, exclude))]
+
+
+def read_tasks(path: str | Path, network: SumoNetwork) -> list[Task]:
+    """Read a tasks CSV; errors name the file, row and field."""
+    path = Path(path)
+    try:
+        with path.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            missing = set(TASK_FIELDS) - set(reader.fieldnames or [])
+            if missing:
+                raise InputError(f"{path}: header: missing column {sorted(missing)[0]!r}")
+            rows = list(reader)
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"{path}: unreadable CSV ({exc})") from None
+    if not rows:
+        raise InputError(f"{path}: no tasks")
+    topo, tasks, seen = network.topology, [], set()
+    for i, row in enumerate(rows, start=2):
+        where = f"{path}: line {i}"
+        tid, edge = (row["task_id"] or "").strip(), (row["edge"] or "").strip()
+        if not tid or tid in seen:
+            raise InputError(f"{where}: task_id: {'duplicate' if tid else 'empty'} {tid!r}")
+        seen.add(tid)
+        if edge not in network.lanes:
+            raise InputError(f"{where}: edge: {edge!r} is not an edge the fleet can use")
+        try:
+            pos, service = float(row["pos"]), float(row["service_s"])
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: pos/service_s: not a number") from None
+        length = topo.arc_length[topo.arc_index(edge)]
+        if not 0 <= pos <= length:
+            raise InputError(f"{where}: pos: {pos:g} is outside edge {edge!r} (length {length:.1f} m)")
+        if service < 0:
+            raise InputError(f"{where}: service_s: must be non-negative")
+        pos = float(np.clip(pos, min(EDGE_MARGIN_M, length / 2), max(length - EDGE_MARGIN_M, length / 2)))
+        tasks.append(Task(tid, edge, pos, service))
+    return tasks

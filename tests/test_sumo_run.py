@@ -1,0 +1,103 @@
+"""The SUMO runner end to end (short horizons on the bundled districts)."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from pgmarl_sumo.closures import Closure
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.sumo.episode import run_job
+from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, RunConfig, run_scenario
+from sumo_nets import scenario_path
+
+pytestmark = pytest.mark.slow
+
+OUT_FILES = ["episodes.csv", "episodes.parquet", "tasks.csv", "trajectories.parquet", "closures.csv",
+             "manifest.json", "summary.md", "boxes.png", "map.png", "policy.npz"]
+
+
+@pytest.fixture(scope="module")
+def district_run(tmp_path_factory):
+    cfg = RunConfig(scenario=scenario_path(), fleet=2, tasks=3, horizon_s=600, train_episodes=300,
+                    closures=(Closure("E4F4", 20, 400), Closure("D5D6_0", 20, 400)), workers=2)
+    report = run_scenario(cfg, progress=False)
+    return report, report.save(tmp_path_factory.mktemp("sumo") / "out")
+
+
+def test_every_file_with_the_required_columns(district_run):
+    report, out = district_run
+    for name in OUT_FILES:
+        assert (out / name).stat().st_size > 0, name
+    ep = pd.read_parquet(out / "episodes.parquet")
+    assert list(ep.columns) == list(EPISODE_COLUMNS)
+    assert set(ep.strategy) == {"pgmarl", "hungarian-bfs", "hungarian-bfs-replan", "greedy", "sumo-taxi"}
+    assert (ep.error == "").all(), ep.error.tolist()
+    tasks = pd.read_csv(out / "tasks.csv")
+    assert {"task_id", "edge", "pos", "vehicle", "done_at_s", "status"} <= set(tasks.columns)
+    assert set(tasks.status) <= {"done", "unreachable", "timeout"}
+    traj = pd.read_parquet(out / "trajectories.parquet")
+    assert {"time_s", "vehicle", "edge", "pos", "x", "y", "speed", "strategy", "episode"} <= set(traj.columns)
+    closures = pd.read_csv(out / "closures.csv")
+    assert closures.target.tolist() == ["E4F4", "D5D6_0"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["versions"]["eclipse-sumo"] == "1.28.0"
+    assert {"sumo_s", "controller_s", "wall_s", "train_s"} <= set(manifest["timing"])
+
+
+def test_reachable_tasks_are_done_by_the_planners(district_run):
+    report, _ = district_run
+    ep = report.episodes.set_index("strategy")
+    for s in ("hungarian-bfs-replan", "sumo-taxi"):
+        assert ep.loc[s, "success"] and ep.loc[s, "tasks_done"] == 3, s
+    done = report.tasks[report.tasks.status == "done"]
+    assert (done.done_at_s > 0).all() and (done.done_at_s <= 600).all()
+    assert ep.loc["hungarian-bfs-replan", "collisions"] == 0
+
+
+@pytest.fixture(scope="module")
+def cut_route_run():
+    """One vehicle whose BFS route (A0B0 … F3F4 … J9J8) is cut at t = 5 s until the end."""
+    tasks = pd.DataFrame({"task_id": ["far"], "edge": ["J9J8"], "pos": [50.0], "service_s": [10.0]})
+    return tasks
+
+
+def test_closure_on_the_route_costs_the_blind_baseline_and_not_the_replanners(cut_route_run, tmp_path):
+    path = tmp_path / "tasks.csv"
+    cut_route_run.to_csv(path, index=False)
+    cfg = RunConfig(scenario=scenario_path(), fleet=1, tasks_file=path, depots=(("A0B0", 10.0),),
+                    strategies=("hungarian-bfs", "hungarian-bfs-replan", "pgmarl"),
+                    closures=(Closure("F3F4", 5, 10_000),), horizon_s=900, train_episodes=600, workers=2)
+    ep = run_scenario(cfg, progress=False).episodes.set_index("strategy")
+    assert (ep.error == "").all(), ep.error.tolist()
+    replan = ep.loc["hungarian-bfs-replan"]
+    assert replan.success and replan.reroutes >= 1
+    assert ep.loc["pgmarl", "success"]
+    blind = ep.loc["hungarian-bfs"]
+    assert (not blind.success) or blind.makespan_s > replan.makespan_s + 30
+    assert ep.loc["pgmarl", "makespan_s"] < blind.makespan_s
+
+
+def test_irregular_district_with_gui_options_lights_and_one_way_streets_runs():
+    cfg = RunConfig(scenario=scenario_path("irregular"), fleet=2, tasks=3, horizon_s=1200,
+                    strategies=("hungarian-bfs-replan", "greedy"), workers=2)
+    report = run_scenario(cfg, progress=False)
+    assert (report.episodes.error == "").all(), report.errors
+    assert report.episodes.set_index("strategy").loc["hungarian-bfs-replan", "success"]
+
+
+def test_a_failing_episode_is_reported_not_raised(tmp_path):
+    from pgmarl_sumo.sumo.episode import Job
+
+    bad = Job(strategy="hungarian-bfs", episode=0, seed=1, sumocfg=str(tmp_path / "missing.sumocfg"),
+              tasks=(), depots=(), closures=(), static_closures=(), horizon_s=10, out_dir=str(tmp_path))
+    result = run_job(bad)
+    assert "missing.sumocfg" in result["error"]
+
+
+def test_gui_without_display_says_so(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(InputError, match="no display"):
+        run_scenario(RunConfig(scenario=scenario_path(), gui=True), progress=False)
