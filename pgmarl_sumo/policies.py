@@ -14,10 +14,15 @@ target stay. Build one by name with :func:`make_strategy`.
   one among equals, drawn step by step), blind to teammates.
 - ``pgmarl``: the learned Q-tables, greedy in their own observation (ties at
   random), Hungarian targets as for ``hungarian-bfs``.
+- ``hungarian-pp``: Hungarian targets, prioritized space-time planning
+  (:mod:`pgmarl_sumo.planned`).
+- ``<name>+shield``: any of the above behind the PIBT safety shield
+  (:mod:`pgmarl_sumo.shield`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -92,12 +97,31 @@ class QPolicy(Strategy):
         return np.where(env.targets >= 0, acts, STAY)
 
 
-BASELINES: dict[str, type[Strategy]] = {"greedy": Greedy, "hungarian-bfs": HungarianBFS}
+def _hungarian_pp() -> Strategy:
+    from pgmarl_sumo.planned import HungarianPP  # planned imports this module
+
+    return HungarianPP()
+
+
+BASELINES: dict[str, Callable[[], Strategy]] = {
+    "greedy": Greedy, "hungarian-bfs": HungarianBFS, "hungarian-pp": _hungarian_pp,
+}
+#: the paper's three strategies (the ``paper`` command's default)
 STRATEGY_NAMES: tuple[str, ...] = ("greedy", "hungarian-bfs", "pgmarl")
+SHIELD_SUFFIX = "+shield"
+#: every name :func:`make_strategy` knows
+ALL_STRATEGIES: tuple[str, ...] = (
+    STRATEGY_NAMES + ("hungarian-pp",)
+    + tuple(f"{n}{SHIELD_SUFFIX}" for n in STRATEGY_NAMES + ("hungarian-pp",))
+)
 
 
 def make_strategy(name: str, policy: QPolicy | None = None) -> Strategy:
-    """The strategy called ``name``; ``pgmarl`` needs the trained ``policy``."""
+    """The strategy called ``name`` (one of :data:`ALL_STRATEGIES`); ``pgmarl`` needs ``policy``."""
+    if name.endswith(SHIELD_SUFFIX):
+        from pgmarl_sumo.shield import Shielded  # shield imports this module
+
+        return Shielded(make_strategy(name.removesuffix(SHIELD_SUFFIX), policy))
     if name == "pgmarl":
         if policy is None:
             raise ValueError("the pgmarl strategy needs a trained policy")
@@ -105,4 +129,4 @@ def make_strategy(name: str, policy: QPolicy | None = None) -> Strategy:
     try:
         return BASELINES[name]()
     except KeyError:
-        raise KeyError(f"unknown strategy {name!r}; valid: {', '.join(STRATEGY_NAMES)}") from None
+        raise KeyError(f"unknown strategy {name!r}; valid: {', '.join(ALL_STRATEGIES)}") from None

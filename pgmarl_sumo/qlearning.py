@@ -1,8 +1,9 @@
 """Independent tabular Q-learning, exactly as the paper (Section 2.3).
 
 Each agent keeps its own ``(144, 5)`` Q-table over the observation of
-:mod:`pgmarl_sumo.observation`; ε decays linearly from 0.9 to 0.05 over the
-training episodes; α = 0.1, γ = 0.95. The update is
+:mod:`pgmarl_sumo.observation` (or, with ``shared_table``, all agents learn
+one); ε decays linearly from 0.9 to 0.05 over the training episodes; α = 0.1
+(constant, or decayed linearly to ``alpha_end``), γ = 0.95. The update is
 ``Q(s,a) ← Q(s,a) + α·(r + γ·max Q(s′,·) − Q(s,a))``. Reaching one's own
 target ends that agent's sub-task: the bootstrap is cut there (and when every
 task is done), never on truncation at the step cap. Agents without a target
@@ -34,7 +35,9 @@ class QConfig:
     episodes: int = 2500
     """Training episodes."""
     alpha: float = 0.1
-    """Learning rate α."""
+    """Learning rate α (at the first episode)."""
+    alpha_end: float | None = None
+    """α at the last episode, decayed linearly like ε; ``None`` keeps α constant (paper)."""
     gamma: float = 0.95
     """Discount γ."""
     eps_start: float = 0.9
@@ -47,6 +50,9 @@ class QConfig:
     """Direction signal: the paper's ``target-sign`` or ``next-hop-sign``."""
     sensing: Sensing = "static"
     """O_local: the paper's ``static`` or ``static+teammates``."""
+    shared_table: bool = False
+    """One Q-table updated by every agent (parameter sharing; the agents are identical)
+    instead of the paper's one table per agent."""
 
     def __post_init__(self) -> None:
         if self.state_kind not in STATE_KINDS:
@@ -60,6 +66,13 @@ class QConfig:
         """Linear ε schedule over ``episodes``."""
         frac = episode / max(1, self.episodes - 1)
         return self.eps_start + (self.eps_end - self.eps_start) * frac
+
+    def learning_rate(self, episode: int) -> float:
+        """α of ``episode``: constant, or linear from ``alpha`` to ``alpha_end``."""
+        if self.alpha_end is None:
+            return self.alpha
+        frac = episode / max(1, self.episodes - 1)
+        return self.alpha + (self.alpha_end - self.alpha) * frac
 
 
 def greedy_actions(q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -79,10 +92,14 @@ def q_update(
     alpha: float,
     gamma: float,
 ) -> None:
-    """One tabular Q-learning update per listed agent (in place on ``q[agent]``)."""
+    """One tabular Q-learning update per listed agent (in place on ``q[agent]``).
+
+    ``agents`` are table indices; when several agents share a table and hit the
+    same entry, each adds its own increment computed from the old value.
+    """
     boot = np.where(terminal, 0.0, q[agents, next_states].max(axis=1))
     old = q[agents, states, actions]
-    q[agents, states, actions] = old + alpha * (rewards + gamma * boot - old)
+    np.add.at(q, (agents, states, actions), alpha * (rewards + gamma * boot - old))
 
 
 def observe(env: FleetEnv, cfg: QConfig) -> np.ndarray:
@@ -103,13 +120,16 @@ def train(
 ) -> tuple[np.ndarray, pd.DataFrame]:
     """Train one Q-table per agent; returns ``(q, train_log)``.
 
-    ``q`` has shape ``(n_agents, 144, 5)``; ``train_log`` one row per episode:
-    episode, epsilon, total_steps, collisions, makespan, return, success.
+    ``q`` has shape ``(n_agents, 144, 5)`` (``(1, 144, 5)`` with a shared table);
+    ``train_log`` one row per episode: episode, epsilon, total_steps, collisions,
+    makespan, return, success.
     """
-    q = np.zeros((n_agents, N_STATES, N_ACTIONS))
+    tables = np.zeros(n_agents, dtype=np.int64) if cfg.shared_table else np.arange(n_agents)
+    q = np.zeros((1 if cfg.shared_table else n_agents, N_STATES, N_ACTIONS))
     log = np.zeros((cfg.episodes, 6))
     for ep in tqdm(range(cfg.episodes), desc="training", disable=not progress, leave=False):
         eps = cfg.epsilon(ep)
+        alpha = cfg.learning_rate(ep)
         topology, agents, tasks = sampler(rng)
         env = FleetEnv(topology, max_steps=cfg.max_steps)
         env.reset(agents, tasks)
@@ -117,7 +137,7 @@ def train(
         ret = 0.0
         while not env.finished and not env.truncated:
             active = env.targets >= 0
-            acts = greedy_actions(q[np.arange(n_agents), states], rng)
+            acts = greedy_actions(q[tables, states], rng)
             explore = rng.random(n_agents) < eps
             acts = np.where(explore, rng.integers(0, N_ACTIONS, n_agents), acts)
             acts = np.where(active, acts, STAY)
@@ -126,8 +146,8 @@ def train(
             next_states = observe(env, cfg)
             learners = np.flatnonzero(active)
             terminal = out.reached_target[learners] | env.finished
-            q_update(q, learners, states[learners], acts[learners], r[learners],
-                     next_states[learners], terminal, cfg.alpha, cfg.gamma)
+            q_update(q, tables[learners], states[learners], acts[learners], r[learners],
+                     next_states[learners], terminal, alpha, cfg.gamma)
             states = next_states
             ret += float(r.sum())
         makespan = env.makespan if env.finished else env.t

@@ -1,0 +1,500 @@
+"""Ablation and generalisation studies of PG-MARL: what makes the learned policy earn its place.
+
+Design: one factor at a time from the paper's setup (``paper``), plus
+combinations of the best settings. Factors (:class:`Variant` fields): the
+direction signal of the state, O_local sensing, reward shaping, one Q-table
+per agent or one shared, a constant or decaying learning rate, when targets
+are reassigned at execution, how execution breaks ties, loops and stays, and
+the safety shield (:mod:`pgmarl_sumo.shield`). Variants that differ only in
+execution share the Q-tables trained for their training key
+(:meth:`Variant.training_key`), so execution factors are compared on the very
+same tables.
+
+Every variant is decentralised at execution: an agent acts on its own
+observation (state signs and O_local), its own memory of recent nodes (the
+loop-breaker), and what a platform broadcasts (the potential field, its
+assigned target); the shield exchanges intentions with neighbours only.
+
+Protocol: for each training seed ``s`` the Q-tables are trained with a
+generator derived from ``s``, and ``tests`` held-out scenarios are drawn from
+another; every variant and reference strategy (:data:`REFERENCES`) runs on
+the same scenarios with the same tie-breaking stream per scenario. Statistics
+across seeds use :func:`analysis.stats.seed_level` (per-seed means first).
+
+Generalisation (:func:`run_generalisation`): Q-tables trained on a fresh
+random 10×10 map per episode (3 walls, 3 agents, 6 tasks), evaluated on the
+paper map and on held-out random maps of 10×10, 20×20 and 40×40
+(:func:`scaled_setting`: walls, agents and wall length grow with the side,
+tasks are twice the agents, step cap 20 × side), so wall density and fleet
+density per row stay about constant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from pgmarl_sumo.episode import run_episode
+from pgmarl_sumo.fleet import FleetEnv, Reassign
+from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, random_map, sample_scenario
+from pgmarl_sumo.observation import Sensing, StateKind
+from pgmarl_sumo.outputs import atomic_dir
+from pgmarl_sumo.policies import Strategy, make_strategy
+from pgmarl_sumo.qlearning import QConfig, greedy_actions, observe, train
+from pgmarl_sumo.rewards import RewardConfig, Shaping
+from pgmarl_sumo.shield import Shielded
+from pgmarl_sumo.topology import STAY
+
+TieBreak = Literal["random", "first"]
+METRICS = ("success", "total_steps", "collisions", "agent_collisions", "makespan")
+#: centralised or baseline strategies run on the same scenarios as every variant
+REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "greedy")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One PG-MARL configuration; defaults are the paper's."""
+
+    state_kind: StateKind = "target-sign"
+    """Direction signal: sign to the target (paper) or sign of the BFS next hop."""
+    sensing: Sensing = "static"
+    """O_local: static obstacles only (paper) or teammates in adjacent nodes too."""
+    shaping: Shaping = "paper"
+    """Shaping form used in training: paper, ng or none."""
+    shared_table: bool = False
+    """Train one Q-table shared by all agents (parameter sharing) instead of one per agent."""
+    alpha_end: float | None = None
+    """Final learning rate of a linear α decay from 0.1 (``None``: constant α, paper)."""
+    reassign: Reassign = "on-completion"
+    """When targets are recomputed at execution (training always on completion)."""
+    tie_break: TieBreak = "random"
+    """Ties of the greedy Q action: uniformly random (paper) or the first action."""
+    loop_breaker: int = 0
+    """Window W: skip actions leading to a node visited in the last W steps (0: off)."""
+    no_stay: bool = False
+    """An agent with a target never picks Stay: the greedy choice is over the four moves
+    (waiting is then the shield's decision, or a blocked move without it)."""
+    shield: bool = False
+    """Execute behind the PIBT safety shield."""
+
+    def training_key(self) -> tuple:
+        """The settings that need their own training run."""
+        return (self.state_kind, self.sensing, self.shaping, self.shared_table, self.alpha_end)
+
+
+_NH = Variant(state_kind="next-hop-sign")
+_NH_TM = replace(_NH, sensing="static+teammates")
+_NH_SH = replace(_NH, shared_table=True)
+_BEST = replace(_NH, alpha_end=0.01)
+#: registry of named variants: one factor at a time from ``paper``, then combinations
+VARIANTS: dict[str, Variant] = {
+    "paper": Variant(),
+    "state=next-hop": _NH,
+    "sensing=teammates": Variant(sensing="static+teammates"),
+    "shaping=ng": Variant(shaping="ng"),
+    "shaping=none": Variant(shaping="none"),
+    "shared-table": Variant(shared_table=True),
+    "alpha-decay": Variant(alpha_end=0.01),
+    "reassign=every-step": Variant(reassign="every-step"),
+    "tie=first": Variant(tie_break="first"),
+    "loop-breaker": Variant(loop_breaker=4),
+    "no-stay": Variant(no_stay=True),
+    "shield": Variant(shield=True),
+    "next-hop+teammates": _NH_TM,
+    "next-hop+shield": replace(_NH, shield=True),
+    "next-hop+loop+shield": replace(_NH, loop_breaker=4, shield=True),
+    "next-hop+shared": _NH_SH,
+    "next-hop+shared+shield": replace(_NH_SH, shield=True),
+    "next-hop+decay": _BEST,
+    "next-hop+decay+loop": replace(_BEST, loop_breaker=4),
+    "next-hop+decay+shield": replace(_BEST, shield=True),
+    "next-hop+teammates+decay": replace(_BEST, sensing="static+teammates"),
+    "next-hop+teammates+decay+loop": replace(_BEST, sensing="static+teammates", loop_breaker=4),
+    "next-hop+teammates+decay+shield": replace(_BEST, sensing="static+teammates", shield=True),
+    "next-hop+shared+decay+shield": replace(_BEST, shared_table=True, shield=True),
+}
+#: the default ablation (training runs per seed: one per distinct training key, 9 here)
+ABLATION_VARIANTS: tuple[str, ...] = (
+    "paper", "state=next-hop", "sensing=teammates", "shaping=ng", "shaping=none",
+    "shared-table", "alpha-decay", "reassign=every-step", "tie=first", "loop-breaker",
+    "no-stay", "shield", "next-hop+teammates", "next-hop+shield", "next-hop+decay",
+    "next-hop+decay+loop", "next-hop+decay+shield",
+)
+#: the default generalisation study
+GENERALISATION_VARIANTS: tuple[str, ...] = (
+    "paper", "next-hop+decay", "next-hop+decay+shield",
+)
+
+
+def variant(name: str) -> Variant:
+    """The variant called ``name``; ``KeyError`` lists the valid names."""
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise KeyError(f"unknown variant {name!r}; valid: {', '.join(VARIANTS)}") from None
+
+
+@dataclass
+class LearnedPolicy(Strategy):
+    """Q-table execution with the variant's tie-breaking, loop-breaker and reassignment."""
+
+    q: np.ndarray
+    cfg: QConfig
+    tie_break: TieBreak = "random"
+    loop_breaker: int = 0
+    reassign: str = "on-completion"
+    no_stay: bool = False
+    name = "pgmarl"
+
+    def __post_init__(self) -> None:
+        self._env: FleetEnv | None = None
+
+    def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
+        k = env.pos.size
+        qrows = self.q[np.arange(k) % len(self.q), observe(env, self.cfg)]
+        if self.no_stay:
+            qrows = qrows.copy()
+            qrows[:, STAY] = -np.inf
+        if self.tie_break == "random":
+            acts = greedy_actions(qrows, rng)
+        else:
+            acts = np.argmax(qrows, axis=1)
+        if self.loop_breaker:
+            acts = self._break_loops(env, qrows, acts)
+        return np.where(env.targets >= 0, acts, STAY)
+
+    def _break_loops(self, env: FleetEnv, qrows: np.ndarray, acts: np.ndarray) -> np.ndarray:
+        """Best-Q action whose node (blocked moves: the own node) was not visited recently."""
+        if env is not self._env:
+            self._env = env
+            self._recent = np.full((self.loop_breaker, env.pos.size), -1, dtype=np.int64)
+        dest = env.topology.move_table()[env.pos]
+        dest = np.where(dest >= 0, dest, env.pos[:, None])
+        fresh = ~(dest[None, :, :] == self._recent[:, :, None]).any(axis=0)
+        ranked = np.where(fresh, qrows, -np.inf)
+        pick = np.argmax(ranked, axis=1)
+        out = np.where(fresh.any(axis=1), pick, acts)
+        self._recent = np.vstack([self._recent[1:], env.pos[None, :]])
+        return out
+
+
+def make_variant_strategy(v: Variant, q: np.ndarray, cfg: QConfig) -> Strategy:
+    """The executable strategy of variant ``v`` over trained ``q``."""
+    base = LearnedPolicy(q, cfg, v.tie_break, v.loop_breaker, v.reassign, v.no_stay)
+    return Shielded(base) if v.shield else base
+
+
+@dataclass(frozen=True)
+class Setting:
+    """Where scenarios come from: the paper map (``side`` 0) or fresh random maps."""
+
+    name: str
+    """Label in the outputs."""
+    side: int = 0
+    """Side of a random square map; 0 uses the paper map."""
+    n_walls: int = 3
+    """Random walls per map."""
+    n_agents: int = 3
+    """Fleet size."""
+    n_tasks: int = 6
+    """Tasks per scenario."""
+    max_steps: int = 200
+    """Step cap."""
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        """One scenario (with a fresh map for random settings)."""
+        if self.side:
+            rows = random_map((self.side, self.side), self.n_walls, rng)
+        else:
+            rows = PAPER_MAP
+        return sample_scenario(GridMap(rows), self.n_agents, self.n_tasks, rng)
+
+
+PAPER_SETTING = Setting("paper-map")
+
+
+def scaled_setting(side: int) -> Setting:
+    """Random ``side``×``side`` maps scaled from the paper's 10×10 (3 walls, 3 agents, 6 tasks)."""
+    f = side / 10
+    return Setting(f"random-{side}x{side}", side=side, n_walls=round(3 * f),
+                   n_agents=round(3 * f), n_tasks=round(6 * f), max_steps=20 * side)
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """One ablation or generalisation study."""
+
+    variants: tuple[str, ...] = ABLATION_VARIANTS
+    """PG-MARL variants (names in :data:`VARIANTS`)."""
+    references: tuple[str, ...] = REFERENCES
+    """Reference strategies run on the same scenarios."""
+    seeds: int = 3
+    """Training seeds (0, 1, …)."""
+    episodes: int = 2500
+    """Training episodes per seed."""
+    tests: int = 50
+    """Held-out test scenarios per seed and setting."""
+    train_setting: Setting = PAPER_SETTING
+    """Where training scenarios come from."""
+    test_settings: tuple[Setting, ...] = (PAPER_SETTING,)
+    """Where test scenarios come from."""
+    q: QConfig = field(default_factory=QConfig)
+    """Q-learning settings (state and sensing are overridden per variant)."""
+
+    def __post_init__(self) -> None:
+        for name in self.variants:
+            variant(name)
+        for name in self.references:
+            make_strategy(name)
+
+
+def _train(cfg: StudyConfig, key: tuple, seed: np.random.SeedSequence):
+    state_kind, sensing, shaping, shared, alpha_end = key
+    qcfg = replace(cfg.q, episodes=cfg.episodes, state_kind=state_kind, sensing=sensing,
+                   shared_table=shared, alpha_end=alpha_end,
+                   max_steps=cfg.train_setting.max_steps)
+    rewards = RewardConfig(shaping=shaping, gamma=qcfg.gamma)
+    paper_grid = GridMap(PAPER_MAP)
+
+    def sampler(rng: np.random.Generator):
+        s = cfg.train_setting.sample(rng)
+        g = GridMap(s.map) if cfg.train_setting.side else paper_grid
+        return g.topology, g.nodes(s.agents), g.nodes(s.tasks)
+
+    start = time.perf_counter()
+    q, log = train(sampler, cfg.train_setting.n_agents, qcfg, rewards,
+                   np.random.default_rng(seed), progress=False)
+    return q, qcfg, time.perf_counter() - start, log
+
+
+def _evaluate(strategy: Strategy, scenarios: list[Scenario], setting: Setting,
+              eval_seeds: list[np.random.SeedSequence]) -> list[dict]:
+    rows = []
+    for i, s in enumerate(scenarios):
+        g = GridMap(s.map)
+        rec = run_episode(strategy, g.topology, g.nodes(s.agents), g.nodes(s.tasks),
+                          np.random.default_rng(eval_seeds[i]), setting.max_steps)
+        rows.append({"iteration": i, **rec.metrics(),
+                     "vetoes": getattr(strategy, "vetoes", 0),
+                     "yields": getattr(strategy, "yields", 0)})
+    return rows
+
+
+@dataclass
+class StudyReport:
+    """Per-episode records of a study (``ablation.csv``) and its training runs."""
+
+    config: StudyConfig
+    records: pd.DataFrame
+    training: pd.DataFrame
+    title: str
+
+    def table(self) -> pd.DataFrame:
+        """Per setting and variant: success, total steps, collisions across seeds, and ratios."""
+        from analysis.stats import ratio_to, seed_level
+
+        out = []
+        for setting, df in self.records.groupby("setting", sort=False):
+            stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
+            wide = pd.DataFrame({"variant": df["variant"].drop_duplicates().to_list()})
+            for metric in ("success", "total_steps", "collisions"):
+                m = stats[stats["metric"] == metric].set_index("variant")
+                wide[f"{metric}_mean"] = wide["variant"].map(m["mean"])
+                wide[f"{metric}_ci_low"] = wide["variant"].map(m["ci_low"])
+                wide[f"{metric}_ci_high"] = wide["variant"].map(m["ci_high"])
+            for base in ("hungarian-bfs", "hungarian-pp"):
+                if base in set(df["variant"]):
+                    r = ratio_to(df, "variant", "total_steps", base, pair_on=["seed", "iteration"])
+                    wide[f"steps_vs_{base}"] = wide["variant"].map(r.set_index("variant")["ratio"])
+            if "hungarian-bfs" in set(df["variant"]):
+                r = ratio_to(df, "variant", "total_steps", "hungarian-bfs",
+                             pair_on=["seed", "iteration"], stat="median")
+                wide["median_steps_vs_hungarian-bfs"] = wide["variant"].map(
+                    r.set_index("variant")["ratio"])
+            wide.insert(0, "setting", setting)
+            wide["n_seeds"] = wide["variant"].map(m["n"])
+            out.append(wide)
+        return pd.concat(out, ignore_index=True)
+
+    def shield_cost(self) -> pd.DataFrame:
+        """Each strategy run with and without the shield: paired total-steps ratio and both
+        collision and success means (all episodes and seeds pooled)."""
+        from analysis.stats import ratio_to
+
+        names = list(self.records["variant"].drop_duplicates())
+        pairs = [(n, n.removesuffix("+shield")) for n in names
+                 if n.endswith("+shield") and n.removesuffix("+shield") in names]
+        for n in names:
+            if n in VARIANTS and VARIANTS[n].shield:
+                plain = [m for m in names
+                         if m in VARIANTS and VARIANTS[m] == replace(VARIANTS[n], shield=False)]
+                pairs += [(n, m) for m in plain if (n, m) not in pairs]
+        rows = []
+        for setting, df in self.records.groupby("setting", sort=False):
+            for shielded, plain in pairs:
+                sub = df[df["variant"].isin([shielded, plain])]
+                r = ratio_to(sub, "variant", "total_steps", plain, pair_on=["seed", "iteration"])
+                mean = sub.groupby("variant")[["success", "collisions"]].mean()
+                rows.append({"setting": setting, "shielded": shielded, "without": plain,
+                             "steps ratio": float(r.set_index("variant").at[shielded, "ratio"]),
+                             "success with": mean.at[shielded, "success"],
+                             "success without": mean.at[plain, "success"],
+                             "collisions with": mean.at[shielded, "collisions"],
+                             "collisions without": mean.at[plain, "collisions"]})
+        return pd.DataFrame(rows)
+
+    def summary(self) -> str:
+        """``summary.md``: the design, the variant table and the shield's cost."""
+        from analysis.markdown import table as md_table
+
+        cfg = self.config
+        tab = self.table()
+        shown = pd.DataFrame({
+            "setting": tab["setting"],
+            "variant": tab["variant"],
+            "success [95% CI]": [_ci(r, "success", ".1%") for r in tab.itertuples()],
+            "total steps [95% CI]": [_ci(r, "total_steps", ".1f") for r in tab.itertuples()],
+            "collisions [95% CI]": [_ci(r, "collisions", ".2f") for r in tab.itertuples()],
+        })
+        for col in [c for c in tab.columns if "steps_vs_" in c]:
+            shown[col.replace("median_steps_vs_", "median steps ÷ ").replace(
+                "steps_vs_", "steps ÷ ")] = tab[col]
+        shown["seeds"] = tab["n_seeds"]
+        per_v = self.records.groupby(["setting", "variant"], sort=False)[
+            ["vetoes", "yields"]].mean().reset_index()
+        lines = [
+            f"# {self.title}", "",
+            f"{cfg.seeds} training seeds × {cfg.tests} held-out test scenarios per setting "
+            f"(the same scenarios for every variant), {cfg.episodes} training episodes on "
+            f"`{cfg.train_setting.name}`. Means across seeds of per-seed means, 95% Student-t "
+            "CI across seeds (`analysis.stats.seed_level`). `steps ÷ X`: mean total steps "
+            "over the mean of X on the same (seed, scenario) pairs (failed episodes count "
+            "their steps up to the cap); `median steps ÷ X` the same with medians. "
+            "Collisions are blocked moves (static + agent).", "",
+            "Variants (one factor at a time from `paper`, then combinations):", "",
+            *[f"- `{n}`: {_describe(variant(n))}" for n in cfg.variants], "",
+            md_table(shown, floatfmt=".3f"), "",
+            "## Cost of the shield (same strategy with and without)", "",
+            md_table(self.shield_cost(), floatfmt=".3f"), "",
+            "## Shield activity (per episode)", "",
+            md_table(per_v, floatfmt=".2f"), "",
+            "## Training", "",
+            md_table(self.training, floatfmt=".2f"), "",
+        ]
+        return "\n".join(lines)
+
+    def figures(self) -> dict:
+        """Bar charts (mean, CI across seeds) of success, total steps and collisions per setting."""
+        from analysis.figures import ablation_bars
+        from analysis.stats import seed_level
+
+        figs = {}
+        for setting, df in self.records.groupby("setting", sort=False):
+            stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
+            for metric in ("success", "total_steps", "collisions"):
+                figs[f"ablation_{setting}_{metric}"] = ablation_bars(
+                    stats, metric, title=f"{setting}: {metric.replace('_', ' ')}")
+        return figs
+
+    def save(self, out: str | Path) -> Path:
+        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures."""
+        import json
+
+        out = Path(out)
+        with atomic_dir(out) as tmp:
+            self.records.to_csv(tmp / "ablation.csv", index=False)
+            self.training.to_csv(tmp / "training.csv", index=False)
+            self.table().to_csv(tmp / "table.csv", index=False)
+            (tmp / "config.json").write_text(json.dumps(asdict(self.config), indent=1))
+            for stem, fig in self.figures().items():
+                fig.savefig(tmp / f"{stem}.png", dpi=110, bbox_inches="tight")
+            (tmp / "summary.md").write_text(self.summary())
+        return out
+
+
+def _ci(row, metric: str, fmt: str) -> str:
+    mean, low, high = (getattr(row, f"{metric}_{s}") for s in ("mean", "ci_low", "ci_high"))
+    return f"{mean:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
+
+
+def _describe(v: Variant) -> str:
+    base = Variant()
+    diff = {k: val for k, val in asdict(v).items() if asdict(base)[k] != val}
+    return ", ".join(f"{k}={val}" for k, val in diff.items()) or "the paper's setup"
+
+
+def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation") -> StudyReport:
+    """Train every needed Q-table per seed and evaluate variants and references."""
+    rows, training = [], []
+    for seed in range(cfg.seeds):
+        seq_train, seq_tests, seq_eval = np.random.SeedSequence(seed).spawn(3)
+        tables = {}
+        for name in cfg.variants:
+            key = variant(name).training_key()
+            if key not in tables:
+                q, qcfg, secs, log = _train(cfg, key, seq_train)
+                tables[key] = (q, qcfg)
+                tail = log.tail(100)
+                training.append({"state": key[0], "sensing": key[1], "shaping": key[2],
+                                 "shared_table": key[3], "alpha_end": key[4], "seed": seed, "train_s": secs,
+                                 "last100_success": tail["success"].mean(),
+                                 "last100_steps": tail["total_steps"].mean()})
+        for setting, seq_set in zip(cfg.test_settings, seq_tests.spawn(len(cfg.test_settings)),
+                                    strict=True):
+            rng = np.random.default_rng(seq_set)
+            scenarios = [setting.sample(rng) for _ in range(cfg.tests)]
+            eval_seeds = seq_eval.spawn(cfg.tests)
+            named = [(n, make_variant_strategy(variant(n), *tables[variant(n).training_key()]))
+                     for n in cfg.variants]
+            named += [(n, make_strategy(n)) for n in cfg.references]
+            for name, strategy in named:
+                for r in _evaluate(strategy, scenarios, setting, eval_seeds):
+                    rows.append({"setting": setting.name, "variant": name, "seed": seed, **r})
+    return StudyReport(cfg, pd.DataFrame(rows), pd.DataFrame(training), title)
+
+
+def generalisation_config(seeds: int = 3, episodes: int = 2500, tests: int = 50,
+                          variants: tuple[str, ...] = GENERALISATION_VARIANTS) -> StudyConfig:
+    """Train on random 10×10 maps; test on the paper map and random 10×10, 20×20, 40×40."""
+    return StudyConfig(variants=variants, seeds=seeds, episodes=episodes, tests=tests,
+                       train_setting=scaled_setting(10),
+                       test_settings=(PAPER_SETTING, *(scaled_setting(s) for s in (10, 20, 40))))
+
+
+def _ablate(args: argparse.Namespace) -> None:
+    names = tuple(args.variants.split(",")) if args.variants else None
+    start = time.perf_counter()
+    try:
+        if args.generalisation:
+            cfg = generalisation_config(args.seeds, args.episodes, args.tests,
+                                        names or GENERALISATION_VARIANTS)
+            report = run_study(cfg, "PG-MARL generalisation")
+        else:
+            cfg = StudyConfig(variants=names or ABLATION_VARIANTS, seeds=args.seeds,
+                              episodes=args.episodes, tests=args.tests)
+            report = run_study(cfg)
+    except KeyError as exc:
+        from pgmarl_sumo.errors import InputError
+
+        raise InputError(f"--variants: {exc.args[0]}") from None
+    out = report.save(args.out)
+    print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
+
+
+def register_cli(subparsers) -> None:
+    """Add the ``ablate`` subcommand to the ``pgmarl-sumo`` parser."""
+    p = subparsers.add_parser("ablate", help="PG-MARL ablation (or --generalisation) study")
+    p.add_argument("--seeds", type=int, default=3, help="training seeds (3)")
+    p.add_argument("--episodes", type=int, default=2500, help="training episodes per seed (2500)")
+    p.add_argument("--tests", type=int, default=50, help="test scenarios per seed and setting (50)")
+    p.add_argument("--variants", help=f"comma-separated, from: {', '.join(VARIANTS)}")
+    p.add_argument("--generalisation", action="store_true",
+                   help="train on random 10x10 maps, test on 10x10/20x20/40x40 and the paper map")
+    p.add_argument("--out", type=Path, default=Path("runs/ablation"), help="output folder")
+    p.set_defaults(func=_ablate)

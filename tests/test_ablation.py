@@ -1,0 +1,119 @@
+"""A tiny ablation run writes every file; variants and settings behave as documented."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pgmarl_sumo.ablation import (
+    VARIANTS,
+    LearnedPolicy,
+    StudyConfig,
+    make_variant_strategy,
+    run_study,
+    scaled_setting,
+    variant,
+)
+from pgmarl_sumo.cli import main
+from pgmarl_sumo.fleet import FleetEnv
+from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
+from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.shield import Shielded
+from pgmarl_sumo.topology import STAY
+
+CSV_COLUMNS = {"setting", "variant", "seed", "iteration", "total_steps", "static_collisions",
+               "agent_collisions", "collisions", "makespan", "success", "exec_s", "vetoes",
+               "yields"}
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    cfg = StudyConfig(variants=("paper", "next-hop+decay+shield"), seeds=2, episodes=40,
+                      tests=3, references=("hungarian-bfs", "hungarian-pp"))
+    report = run_study(cfg)
+    return report, report.save(tmp_path_factory.mktemp("abl") / "out")
+
+
+def test_tiny_study_writes_every_file_with_the_required_columns(tiny_study):
+    report, out = tiny_study
+    for name in ("ablation.csv", "training.csv", "table.csv", "summary.md", "config.json",
+                 "ablation_paper-map_total_steps.png"):
+        assert (out / name).exists(), name
+    records = pd.read_csv(out / "ablation.csv")
+    assert CSV_COLUMNS <= set(records.columns)
+    assert len(records) == 2 * 3 * 4  # seeds × tests × (variants + references)
+    table = pd.read_csv(out / "table.csv")
+    assert set(table["variant"]) == {"paper", "next-hop+decay+shield", "hungarian-bfs",
+                                     "hungarian-pp"}
+    base = table.set_index("variant")
+    assert base.at["hungarian-bfs", "steps_vs_hungarian-bfs"] == pytest.approx(1.0)
+    assert base.at["hungarian-pp", "steps_vs_hungarian-pp"] == pytest.approx(1.0)
+    assert (base["n_seeds"] == 2).all()
+    summary = (out / "summary.md").read_text()
+    assert "next-hop+decay+shield" in summary and "steps ÷ hungarian-bfs" in summary
+    # the shielded variant and the planner never collide
+    safe = records[records["variant"].isin(["next-hop+decay+shield", "hungarian-pp"])]
+    assert (safe["collisions"] == 0).all()
+
+
+def test_every_variant_sees_the_same_scenarios(tiny_study):
+    report, _ = tiny_study
+    training = report.training
+    assert len(training) == 2 * 2  # one training run per seed and distinct training key
+    # same scenarios: deterministic references give identical results within a seed
+    rec = report.records
+    pp = rec[rec["variant"] == "hungarian-pp"].groupby("seed")["total_steps"].apply(list)
+    again = run_study(StudyConfig(variants=("paper",), seeds=2, episodes=5, tests=3,
+                                  references=("hungarian-pp",))).records
+    pp2 = again[again["variant"] == "hungarian-pp"].groupby("seed")["total_steps"].apply(list)
+    assert pp.to_dict() == pp2.to_dict()
+
+
+def test_unknown_variant_is_a_one_line_cli_error(tmp_path, capsys):
+    code = main(["ablate", "--variants", "paper,bogus", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "bogus" in err and "valid:" in err and len(err.strip().splitlines()) == 1
+    with pytest.raises(KeyError, match="paper"):
+        variant("bogus")
+
+
+def test_cli_ablate_runs(tmp_path):
+    out = tmp_path / "cli"
+    assert main(["ablate", "--seeds", "1", "--episodes", "10", "--tests", "2",
+                 "--variants", "tie=first", "--out", str(out)]) == 0
+    assert (out / "ablation.csv").exists() and (out / "summary.md").exists()
+
+
+def test_scaled_settings_grow_with_the_side():
+    s = scaled_setting(40)
+    assert (s.n_walls, s.n_agents, s.n_tasks, s.max_steps) == (12, 12, 24, 800)
+    scenario = s.sample(np.random.default_rng(0))
+    assert len(scenario.map) == 40 and scenario.agents.shape == (12, 2)
+    assert scaled_setting(10).max_steps == 200
+
+
+def _env():
+    grid = GridMap(PAPER_MAP)
+    s = sample_scenario(grid, 3, 6, np.random.default_rng(1))
+    env = FleetEnv(grid.topology)
+    env.reset(grid.nodes(s.agents), grid.nodes(s.tasks))
+    return env
+
+
+def test_no_stay_and_loop_breaker_change_only_the_action_choice():
+    env = _env()
+    q = np.zeros((3, 144, 5))
+    q[:, :, STAY] = 1.0  # a table that always wants to stay
+    rng = np.random.default_rng(0)
+    assert (LearnedPolicy(q, QConfig()).act(env, rng) == STAY).all()
+    assert (LearnedPolicy(q, QConfig(), no_stay=True).act(env, rng) != STAY).all()
+    looping = LearnedPolicy(q, QConfig(), loop_breaker=2)
+    first = looping.act(env, rng)
+    assert (first == STAY).all()  # nothing visited yet
+    assert (looping.act(env, rng) != STAY).all()  # staying again would revisit
+
+
+def test_variant_strategy_is_shielded_when_asked():
+    q = np.zeros((3, 144, 5))
+    assert isinstance(make_variant_strategy(VARIANTS["shield"], q, QConfig()), Shielded)
+    plain = make_variant_strategy(VARIANTS["reassign=every-step"], q, QConfig())
+    assert plain.make_env(_env().topology, 50).reassign == "every-step"
