@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--close", action="append", default=[], metavar="EDGE@BEGIN:END",
                    help="close an edge or lane during [BEGIN, END) s (repeatable)")
     p.add_argument("--policy", type=Path, help="a trained policy file (default: train one first)")
-    p.add_argument("--episodes", type=int, default=1, help="episodes per strategy (1)")
+    p.add_argument("--episodes", type=int, default=5, help="episodes per strategy (5)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--horizon", type=float, default=1800.0, help="simulated seconds (1800)")
     p.add_argument("--service", type=float, default=30.0, help="inspection time of drawn tasks, s (30)")

@@ -19,7 +19,10 @@ edge, run at the start and whenever a service ends):
   takes the task edge. ``pgmarl`` picks the move with the highest Q-value for
   its PG-MARL observation (targets broadcast by the platform's Hungarian
   dispatch; live closures in O_local; with teammate sensing a fleet vehicle on
-  or heading into the adjacent edge sets the bit). ``greedy`` heads for the
+  or heading into the adjacent edge sets the bit). When the policy's best
+  action is ``stay`` or a move that is closed or not connected — neither can
+  be driven at a junction — the vehicle follows the broadcast potential
+  instead (the feasible move whose end is nearest its target). ``greedy`` heads for the
   Manhattan-nearest open task and takes the move that brings it closest.
 
 An edge-by-edge vehicle with no open compass move takes the connected open
@@ -289,10 +292,14 @@ class QController(EdgeController):
         state = encode(ep.topology, np.array([u]), self.task_node[[k]], field,
                        self.policy.cfg.state_kind, "static")[0]
         state |= self.teammate_bits(v, u)
-        q = self.policy.q[v % len(self.policy.q), state, :4]
-        q = np.where(arcs >= 0, q, -np.inf)
+        q = self.policy.q[v % len(self.policy.q), state]
         best = np.flatnonzero(q == q.max())
-        return int(self.rng.choice(best))
+        wish = int(self.rng.choice(best))
+        if wish < 4 and arcs[wish] >= 0:
+            return wish
+        # "stay" or a blocked move cannot be driven at a junction: follow the broadcast potential
+        d = np.where(arcs >= 0, field[0, ep.topology.arc_dst[np.maximum(arcs, 0)]], np.inf)
+        return int(np.argmin(d))
 
 
 CONTROLLERS = {c.name: c for c in (RouteController, ReplanController, GreedyController, QController)}

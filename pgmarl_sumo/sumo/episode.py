@@ -289,12 +289,17 @@ class FleetEpisode(SumoSession):
             return False
         return True
 
+    def stop_lane(self, edge: str) -> int:
+        """Index of the first fleet lane of ``edge`` that no closure holds now."""
+        closed = {c.target for c in self.runtime.active(self.time)}
+        lanes = [lane for lane in self.network.lanes[edge] if lane not in closed] or self.network.lanes[edge]
+        return int(lanes[0].rsplit("_", 1)[1])
+
     def commit(self, v: int, k: int) -> bool:
         """Set the service stop of task k for vehicle v (its route must reach the edge)."""
         task = self.job.tasks[k]
-        lane = self.network.lanes[task.edge][0]
         try:
-            self.sim.vehicle.setStop(self.vehicles[v], task.edge, task.pos, int(lane.rsplit("_", 1)[1]),
+            self.sim.vehicle.setStop(self.vehicles[v], task.edge, task.pos, self.stop_lane(task.edge),
                                      task.service_s)
         except self.sim.TraCIException:
             return False
@@ -323,7 +328,7 @@ class FleetEpisode(SumoSession):
             return
         edge = self.topology.arc_ids[self.arc[v]]
         length = self.topology.arc_length[self.arc[v]]
-        lane = int(self.network.lanes[edge][0].rsplit("_", 1)[1])
+        lane = self.stop_lane(edge)
         try:
             self.sim.vehicle.setRoute(vid, [edge])
             self.sim.vehicle.setStop(vid, edge, max(length - 1.0, 0.1), lane, PARK_S, flags=1)
