@@ -19,23 +19,30 @@ edge, run at the start and whenever a service ends):
   takes the task edge. ``pgmarl`` picks the move with the highest Q-value for
   its PG-MARL observation (targets broadcast by the platform's Hungarian
   dispatch; live closures in O_local; with teammate sensing a fleet vehicle on
-  or heading into the adjacent edge sets the bit). When the policy's best
-  action is ``stay`` or a move that is closed or not connected — neither can
-  be driven at a junction — the vehicle follows the broadcast potential
-  instead (the feasible move whose end is nearest its target). ``greedy`` heads for the
+  or heading into the adjacent edge sets the bit). The broadcast potential is
+  the route cost from each edge to the task edge on the turn graph, so the
+  ``next-hop-sign`` points along the best *drivable* move (turn restrictions
+  and closures included). When the policy's best action is ``stay`` or a move
+  that is closed or not connected — neither can be driven at a junction — or
+  one that re-enters an edge of its last four decisions (a loop), the vehicle
+  takes that best drivable move instead. ``greedy`` heads for the
   Manhattan-nearest open task and takes the move that brings it closest.
 
-An edge-by-edge vehicle with no open compass move takes the connected open
-edge nearest its target, and with none it waits at the end of its edge.
+An edge-by-edge vehicle takes the connected open edge nearest its target
+along the turn graph when that edge has no compass direction (irregular
+junctions with more than four exits) or no compass move is open; with no
+connected open edge at all it parks. ``greedy`` keeps to compass moves.
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 
 from allocation.assignment import hungarian
 from pgmarl_sumo.observation import encode
-from pgmarl_sumo.potentials import Potentials
+from pgmarl_sumo.topology import DIRECTION_VECTORS
 
 
 class Controller:
@@ -58,7 +65,7 @@ class Controller:
     def candidates(self) -> np.ndarray:
         """Vehicles that may get a (new) target: on the road and not committed."""
         ep = self.ep
-        return np.flatnonzero((ep.arc >= 0) & ~ep.committed)
+        return np.flatnonzero((ep.arc >= 0) & ~ep.committed & ~ep.lost)
 
     def dispatch(self) -> None:
         """Assign open tasks to candidate vehicles, then start or park each."""
@@ -162,6 +169,8 @@ class EdgeController(Controller):
     def on_enter(self, vehicles: list[int]) -> None:
         ep = self.ep
         for v in vehicles:
+            if ep.lost[v]:
+                continue
             if ep.target[v] < 0 and not self.retarget(v):
                 ep.park(v)
             elif not (ep.committed[v] and ep.arc[v] == ep.task_arc[ep.target[v]]):
@@ -197,15 +206,20 @@ class EdgeController(Controller):
             ep.set_route(v, [a, t_arc])
             if ep.commit(v, k):
                 return
-        if (arcs >= 0).any():
+        nxt = self.fallback(v, a)
+        if (arcs >= 0).any() and (nxt in arcs or self.compass_only):
             nxt = int(arcs[self.choose(v, u, arcs)])
-        else:
-            nxt = self.fallback(v, a)
         if nxt >= 0:
             ep.set_route(v, [a, nxt])
+        else:
+            ep.release(v)
+            ep.park(v)
+
+    #: choose among compass moves even when the best drivable edge has no compass direction
+    compass_only = False
 
     def fallback(self, v: int, a: int) -> int:
-        """The connected open edge whose end is nearest the target, else any connected edge."""
+        """The connected open edge nearest the target along the turn graph, else any connected edge."""
         ep = self.ep
         nxt = ep.network.next_arcs(a)
         if nxt.size == 0:
@@ -213,8 +227,8 @@ class EdgeController(Controller):
         open_ = nxt[~ep.topology.closed[nxt]]
         if open_.size == 0:
             return int(nxt[0])
-        d, _ = self.router.hops(open_)
-        return int(open_[np.argmin(d[:, ep.task_arc[ep.target[v]]])])
+        to_task = self.router.costs_to(int(ep.task_arc[ep.target[v]]))
+        return int(open_[np.argmin(to_task[open_])])
 
     def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
         raise NotImplementedError
@@ -224,6 +238,7 @@ class GreedyController(EdgeController):
     """``greedy``: Manhattan-nearest open task, the move that gets closest to it."""
 
     name = "greedy"
+    compass_only = True
 
     def nearest(self, v: int) -> int:
         ep = self.ep
@@ -271,7 +286,7 @@ class QController(EdgeController):
         from pgmarl_sumo.policy_file import load_policy
 
         self.policy, _ = load_policy(episode.job.policy_file)
-        self.potentials = Potentials(episode.topology, self.task_node, weight="length")
+        self.recent: dict[int, deque] = {}
 
     def teammate_bits(self, v: int, u: int) -> int:
         ep = self.ep
@@ -288,19 +303,33 @@ class QController(EdgeController):
     def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
         ep = self.ep
         k = ep.target[v]
-        field = self.potentials.field[[k]]
-        state = encode(ep.topology, np.array([u]), self.task_node[[k]], field,
-                       self.policy.cfg.state_kind, "static")[0]
+        # the broadcast potential on the turn graph: cost of each feasible move to the task edge
+        to_task = self.router.costs_to(int(ep.task_arc[k]))
+        step = ep.topology.arc_length if self.router.weight == "length" else np.ones(ep.topology.n_arcs)
+        safe = np.maximum(arcs, 0)
+        cost = np.where(arcs >= 0, step[safe] + to_task[safe], np.inf)
+        hop = int(np.argmin(cost))
+        kind = self.policy.cfg.state_kind
+        if kind == "next-hop-sign":
+            sx, sy = DIRECTION_VECTORS[hop] if np.isfinite(cost[hop]) else (0, 0)
+            state = ((sx + 1) * 3 + (sy + 1)) * 16 + int(ep.topology.blocked_bits()[u])
+        else:
+            state = encode(ep.topology, np.array([u]), self.task_node[[k]],
+                           np.zeros((1, ep.topology.n_nodes)), kind, "static")[0]
         state |= self.teammate_bits(v, u)
         q = self.policy.q[v % len(self.policy.q), state]
         best = np.flatnonzero(q == q.max())
         wish = int(self.rng.choice(best))
-        if wish < 4 and arcs[wish] >= 0:
-            return wish
-        # "stay" or a blocked move cannot be driven at a junction: follow the broadcast potential
-        d = np.where(arcs >= 0, field[0, ep.topology.arc_dst[np.maximum(arcs, 0)]], np.inf)
-        return int(np.argmin(d))
+        recent = self.recent.setdefault(v, deque(maxlen=LOOP_MEMORY))
+        # "stay" or a blocked move cannot be driven at a junction, and re-entering an edge of the
+        # last few decisions is a loop: then follow the broadcast potential
+        pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in recent else hop
+        recent.append(int(arcs[pick]))
+        return pick
 
+
+#: edges a pgmarl vehicle remembers for the loop breaker
+LOOP_MEMORY = 4
 
 CONTROLLERS = {c.name: c for c in (RouteController, ReplanController, GreedyController, QController)}
 

@@ -150,7 +150,7 @@ class SumoSession:
         self.tc = tc
         sim.simulation.subscribe([tc.VAR_DEPARTED_VEHICLES_IDS, tc.VAR_STOP_ENDING_VEHICLES_IDS,
                                   tc.VAR_TELEPORT_STARTING_VEHICLES_IDS,
-                                  tc.VAR_EMERGENCYSTOPPING_VEHICLES_IDS])
+                                  tc.VAR_EMERGENCYSTOPPING_VEHICLES_IDS, tc.VAR_ARRIVED_VEHICLES_IDS])
         self.apply_closures(0.0, initial=True)
 
     def command(self, binary: str) -> list[str]:
@@ -273,6 +273,7 @@ class FleetEpisode(SumoSession):
         self.parked = np.zeros(n, dtype=bool)
         self.on_road = np.zeros(n, dtype=bool)
         self.on_internal = np.zeros(n, dtype=bool)
+        self.lost = np.zeros(n, dtype=bool)
         self.command_errors = 0
         self.decisions = 0
         self.conflicts = 0
@@ -322,20 +323,34 @@ class FleetEpisode(SumoSession):
         self.target[v] = -1
 
     def park(self, v: int) -> None:
-        """Park vehicle v on its current edge (or the next) until it gets a task."""
-        vid = self.vehicles[v]
-        if self.parked[v] or self.arc[v] < 0:
+        """Park vehicle v at the end of its current edge, or of the next one, until it gets a task."""
+        if self.parked[v] or self.lost[v]:
             return
-        edge = self.topology.arc_ids[self.arc[v]]
-        length = self.topology.arc_length[self.arc[v]]
-        lane = self.stop_lane(edge)
-        try:
-            self.sim.vehicle.setRoute(vid, [edge])
-            self.sim.vehicle.setStop(vid, edge, max(length - 1.0, 0.1), lane, PARK_S, flags=1)
+        sim, vid = self.sim, self.vehicles[v]
+        route = list(sim.vehicle.getRoute(vid))
+        here = sim.vehicle.getRouteIndex(vid)
+        if here + 1 == len(route):
+            nxt = self.network.next_arcs(self.topology.arc_index(route[here]))
+            open_ = [a for a in nxt if not self.topology.closed[a]] or list(nxt)
+            if open_:
+                route.append(self.topology.arc_ids[open_[0]])
+                self.set_route(v, [self.topology.arc_index(e) for e in route[here:]])
+        for edge in route[here:here + 2]:
+            length = self.topology.arc_length[self.topology.arc_index(edge)]
+            try:
+                sim.vehicle.setStop(vid, edge, max(length - 1.0, 0.1), self.stop_lane(edge), PARK_S, flags=1)
+            except sim.TraCIException:
+                continue
             self.parked[v] = True
-        except self.sim.TraCIException:
-            self.command_errors += 1
-            self.parked[v] = False
+            return
+        self.command_errors += 1
+
+    def lose(self, v: int) -> None:
+        """Vehicle v left the simulation (route ended or removed): free its task, count it."""
+        self.release(v)
+        self.lost[v] = True
+        self.on_road[v] = False
+        self.arc[v] = -1
 
     def unpark(self, v: int) -> None:
         if self.parked[v]:
@@ -401,6 +416,9 @@ class FleetEpisode(SumoSession):
                     if vid in index:
                         self.subscribe(vid)
                         self.on_road[index[vid]] = True
+                for vid in res[tc.VAR_ARRIVED_VEHICLES_IDS]:
+                    if vid in index:
+                        self.lose(index[vid])
                 subs = {v: r for v, r in self.sim.vehicle.getAllSubscriptionResults().items() if v in index}
                 entered = []
                 for vid, r in subs.items():
@@ -432,7 +450,7 @@ class FleetEpisode(SumoSession):
         for v in finished:
             self.finish_service(v, t)
         if not self.dispatched:
-            if not self.on_road.all():
+            if not (self.on_road | self.lost).all():
                 return
             self.dispatched = True
             self.controller.dispatch()
@@ -497,6 +515,7 @@ class FleetEpisode(SumoSession):
             "near_misses": self.ssm_conflicts(), "teleports": self.teleports,
             "fleet_teleports": self.fleet_teleports, "emergency_stops": self.emergency,
             "closures_applied": self.closures_applied, "reroutes": self.reroutes,
-            "command_errors": self.command_errors, "sumo_s": self.sumo_s, "controller_s": self.controller_s,
+            "command_errors": self.command_errors, "fleet_lost": int(self.lost.sum()),
+            "sumo_s": self.sumo_s, "controller_s": self.controller_s,
             "tasks": tasks, "trajectories": self.trajectories(),
         }

@@ -28,6 +28,7 @@ class TurnRouter:
         self.weight = weight
         self._version = -1
         self._graph: csr_matrix | None = None
+        self._to: dict[int, np.ndarray] = {}
 
     def graph(self) -> csr_matrix:
         """``G[a, b]`` = cost of entering open arc b through a connection from arc a."""
@@ -38,6 +39,7 @@ class TurnRouter:
             self._graph = (self.network.successors @ open_).tocsr()
             self._graph.eliminate_zeros()
             self._version = topo.version
+            self._to = {}
         return self._graph
 
     def hops(self, sources: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -46,6 +48,15 @@ class TurnRouter:
         d, p = shortest_path(self.graph(), directed=True, unweighted=self.weight == "hops", indices=sources,
                              return_predecessors=True)
         return np.atleast_2d(d), np.atleast_2d(p)
+
+    def costs_to(self, target: int) -> np.ndarray:
+        """``(arcs,)`` cost from being on each arc to being on ``target`` (0 on it; cached)."""
+        graph = self.graph()
+        if target not in self._to:
+            d = shortest_path(graph.T.tocsr(), directed=True, unweighted=self.weight == "hops",
+                              indices=[target])
+            self._to[target] = d[0]
+        return self._to[target]
 
     def route(self, source: int, target: int, *, leave_first: bool = False) -> list[int] | None:
         """Arcs from ``source`` to ``target`` inclusive, or None if unreachable.
