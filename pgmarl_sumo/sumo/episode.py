@@ -439,6 +439,7 @@ class FleetEpisode(SumoSession):
                 if t >= next_sample:
                     self.sample(t, subs)
                     next_sample = t + job.sample_s
+            self.close()  # SUMO writes the SSM file on close
             return self.result(distance)
         finally:
             self.close()

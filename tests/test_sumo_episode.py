@@ -1,0 +1,22 @@
+"""Pieces of the SUMO worker that need no simulation."""
+
+from pgmarl_sumo.sumo.episode import Job, count_ssm_conflicts, sumo_command
+
+
+def test_ssm_conflicts_are_counted_from_the_ssm_file(tmp_path):
+    path = tmp_path / "ssm.xml"
+    path.write_text('<SSMLog><conflict ego="insp0" foe="a"/><conflict ego="insp1" foe="b"/></SSMLog>')
+    assert count_ssm_conflicts(path) == 2
+    assert count_ssm_conflicts(tmp_path / "absent.xml") == 0
+
+
+def test_command_asks_sumo_for_collisions_ssm_and_the_seed(tmp_path):
+    job = Job(strategy="greedy", episode=0, seed=42, sumocfg="x.sumocfg", tasks=(),
+              depots=(("e", 1.0), ("f", 2.0)), closures=(), static_closures=(), horizon_s=100,
+              out_dir=str(tmp_path))
+    cmd = sumo_command(job, "sumo")
+    opts = dict(zip(cmd[1::2], cmd[2::2], strict=False))
+    assert opts["--seed"] == "42" and opts["-c"] == "x.sumocfg"
+    assert opts["--collision.action"] == "warn" and opts["--collision.check-junctions"] == "true"
+    assert opts["--device.ssm.explicit"] == "insp0,insp1"
+    assert opts["--device.ssm.file"] == str(tmp_path.resolve() / "ssm.xml")
