@@ -53,3 +53,35 @@ def test_paper_command_writes_the_folder(tmp_path):
     out = tmp_path / "run"
     assert main(["paper", "--episodes", "20", "--tests", "2", "--out", str(out), "--quiet"]) == 0
     assert (out / "eval.csv").exists() and (out / "summary.md").exists()
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--close", "NOPE@1:2"], "--close: unknown edge or lane 'NOPE'"),
+    (["--close", "E4F4@9:3"], "must exceed begin_s"),
+    (["--strategies", "pgmarl,teleport"], "--strategies: unknown 'teleport'"),
+    (["--fleet", "0"], "at least 1"),
+    (["nowhere.sumocfg"], "nowhere.sumocfg: scenario file not found"),
+])
+def test_run_rejects_bad_input_before_simulating(tmp_path, capsys, args, needle):
+    out = tmp_path / "out"
+    assert main(["run", *args, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_run_rejects_a_tasks_file_naming_an_unknown_edge(tmp_path, capsys):
+    tasks = tmp_path / "tasks.csv"
+    tasks.write_text("task_id,edge,pos,service_s\nt0,A0B0,10,5\nt1,ZZ,3,5\n")
+    assert main(["run", "--tasks-file", str(tasks), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert f"{tasks}: line 3: edge: 'ZZ'" in capsys.readouterr().err
+
+
+def test_train_writes_a_loadable_policy(tmp_path):
+    from pgmarl_sumo.policy_file import load_policy
+
+    path = tmp_path / "p.npz"
+    assert main(["train", "--grid", "--episodes", "30", "--out", str(path), "--quiet"]) == 0
+    policy, meta = load_policy(path)
+    assert policy.q.shape == (3, 144, 5) and meta["trained_on"] == "grid"
+    assert policy.cfg.state_kind == "next-hop-sign"
