@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -101,3 +105,18 @@ def test_gui_without_display_says_so(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     with pytest.raises(InputError, match="no display"):
         run_scenario(RunConfig(scenario=scenario_path(), gui=True), progress=False)
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="needs xvfb-run (Debian package xvfb)")
+def test_gui_run_under_a_virtual_display_matches_the_libsumo_run(tmp_path):
+    args = ["run", "--episodes", "1", "--strategies", "hungarian-bfs-replan", "--horizon", "300", "--quiet"]
+    exe = str(Path(sys.executable).with_name("pgmarl-sumo"))
+    gui = subprocess.run(["xvfb-run", "-a", exe, *args, "--gui", "--out", str(tmp_path / "gui")],
+                         capture_output=True, text=True, timeout=300)
+    assert gui.returncode == 0, gui.stderr[-2000:]
+    plain = subprocess.run([exe, *args, "--out", str(tmp_path / "plain")], capture_output=True, text=True,
+                           timeout=300)
+    assert plain.returncode == 0, plain.stderr[-2000:]
+    a = pd.read_csv(tmp_path / "gui" / "episodes.csv")
+    b = pd.read_csv(tmp_path / "plain" / "episodes.csv")
+    assert a.makespan_s.tolist() == b.makespan_s.tolist() and a.success.all()
