@@ -114,21 +114,22 @@ VARIANTS: dict[str, Variant] = {
     "next-hop+decay": _BEST,
     "next-hop+decay+loop": replace(_BEST, loop_breaker=4),
     "next-hop+decay+shield": replace(_BEST, shield=True),
+    "next-hop+decay+loop+shield": replace(_BEST, loop_breaker=4, shield=True),
     "next-hop+teammates+decay": replace(_BEST, sensing="static+teammates"),
     "next-hop+teammates+decay+loop": replace(_BEST, sensing="static+teammates", loop_breaker=4),
     "next-hop+teammates+decay+shield": replace(_BEST, sensing="static+teammates", shield=True),
     "next-hop+shared+decay+shield": replace(_BEST, shared_table=True, shield=True),
 }
-#: the default ablation (training runs per seed: one per distinct training key, 9 here)
+#: the default ablation (one training run per seed and distinct training key: 10 here)
 ABLATION_VARIANTS: tuple[str, ...] = (
     "paper", "state=next-hop", "sensing=teammates", "shaping=ng", "shaping=none",
     "shared-table", "alpha-decay", "reassign=every-step", "tie=first", "loop-breaker",
     "no-stay", "shield", "next-hop+teammates", "next-hop+shield", "next-hop+decay",
-    "next-hop+decay+loop", "next-hop+decay+shield",
+    "next-hop+decay+shield", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
 )
-#: the default generalisation study
+#: the default generalisation study: the paper's setup and the best variant, ± shield
 GENERALISATION_VARIANTS: tuple[str, ...] = (
-    "paper", "next-hop+decay", "next-hop+decay+shield",
+    "paper", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
 )
 
 
@@ -398,8 +399,10 @@ class StudyReport:
         for setting, df in self.records.groupby("setting", sort=False):
             stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
             for metric in ("success", "total_steps", "collisions"):
-                figs[f"ablation_{setting}_{metric}"] = ablation_bars(
-                    stats, metric, title=f"{setting}: {metric.replace('_', ' ')}")
+                fig = ablation_bars(stats, metric, title=f"{setting}: {metric.replace('_', ' ')}")
+                for label in fig.axes[0].get_xticklabels():
+                    label.set(rotation=40, ha="right")
+                figs[f"ablation_{setting}_{metric}"] = fig
         return figs
 
     def save(self, out: str | Path) -> Path:

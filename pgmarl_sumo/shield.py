@@ -152,6 +152,8 @@ class Shielded(Strategy):
         self.allocator = base.allocator
         self.metric = base.metric
         self.reassign = base.reassign
+        self.vetoes = 0
+        self.yields = 0
         self._env: FleetEnv | None = None
 
     def make_env(self, topology, max_steps: int) -> FleetEnv:
