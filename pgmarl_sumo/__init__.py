@@ -18,15 +18,18 @@ from pgmarl_sumo.grid import (
 )
 from pgmarl_sumo.moves import resolve
 from pgmarl_sumo.observation import encode
-from pgmarl_sumo.policies import STRATEGY_NAMES, QPolicy, Strategy, make_strategy
+from pgmarl_sumo.planned import HungarianPP
+from pgmarl_sumo.policies import ALL_STRATEGIES, STRATEGY_NAMES, QPolicy, Strategy, make_strategy
 from pgmarl_sumo.policy_file import load_policy, save_policy
 from pgmarl_sumo.potentials import Potentials
 from pgmarl_sumo.qlearning import QConfig, train
 from pgmarl_sumo.rewards import RewardConfig, reward_terms
+from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.topology import ACTIONS, Topology
 
 __all__ = [
-    "ACTIONS", "PAPER_MAP", "STRATEGY_NAMES", "EpisodeRecord", "FleetEnv", "GridMap",
+    "ACTIONS", "ALL_STRATEGIES", "PAPER_MAP", "STRATEGY_NAMES", "EpisodeRecord", "FleetEnv", "GridMap",
+    "HungarianPP", "Shielded",
     "InputError", "PaperConfig", "PaperReport", "Potentials", "QConfig", "QPolicy",
     "RewardConfig", "Scenario", "ScenarioError", "StepOutcome", "Strategy", "Topology",
     "encode", "load_policy", "load_scenarios", "make_strategy", "random_map", "resolve",

@@ -22,7 +22,8 @@ def _paper(args: argparse.Namespace) -> None:
     from pgmarl_sumo.rewards import RewardConfig
 
     scenarios = load_scenarios(args.scenarios) if args.scenarios else None
-    q = QConfig(episodes=args.episodes, state_kind=args.state, sensing=args.sensing)
+    q = QConfig(episodes=args.episodes, state_kind=args.state, sensing=args.sensing,
+                alpha_end=args.alpha_end)
     cfg = PaperConfig(tests=args.tests, seed=args.seed, q=q,
                       rewards=RewardConfig(shaping=args.shaping, gamma=q.gamma))
     report = run_paper(cfg, scenarios, progress=not args.quiet)
@@ -72,7 +73,8 @@ def _train(args: argparse.Namespace) -> None:
     from pgmarl_sumo.qlearning import QConfig, train
     from pgmarl_sumo.rewards import RewardConfig
 
-    q_cfg = QConfig(episodes=args.episodes, state_kind=args.state, sensing=args.sensing)
+    q_cfg = QConfig(episodes=args.episodes, state_kind=args.state, sensing=args.sensing,
+                    alpha_end=args.alpha_end)
     rewards = RewardConfig(shaping=args.shaping, gamma=q_cfg.gamma)
     rng = np.random.default_rng(args.seed)
     if args.grid or args.scenario is None and args.grid is None:
@@ -120,6 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shaping", choices=("paper", "ng", "none"), default="paper")
     p.add_argument("--state", choices=("target-sign", "next-hop-sign"), default="target-sign")
     p.add_argument("--sensing", choices=("static", "static+teammates"), default="static")
+    p.add_argument("--alpha-end", type=float, default=None,
+                   help="decay the learning rate linearly from 0.1 to this (default: constant, as the paper)")
     p.add_argument("--out", type=Path, default=Path("runs/paper"), help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_paper)
@@ -156,9 +160,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fleet", type=int, default=3)
     p.add_argument("--tasks", type=int, default=6)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--shaping", choices=("paper", "ng", "none"), default="ng")
+    p.add_argument("--shaping", choices=("paper", "ng", "none"), default="paper")
     p.add_argument("--state", choices=("target-sign", "next-hop-sign"), default="next-hop-sign")
     p.add_argument("--sensing", choices=("static", "static+teammates"), default="static+teammates")
+    p.add_argument("--alpha-end", type=float, default=0.01,
+                   help="final learning rate; α decays linearly from 0.1 (0.01)")
     p.add_argument("--out", type=Path, default=Path("policy.npz"))
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_train)

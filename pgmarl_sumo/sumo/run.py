@@ -78,8 +78,10 @@ class RunConfig:
     """Observation of the trained policy (see ``pgmarl-sumo paper --state``)."""
     sensing: str = "static+teammates"
     """O_local of the trained policy."""
-    shaping: str = "ng"
+    shaping: str = "paper"
     """Shaping form of the trained policy."""
+    alpha_end: float | None = 0.01
+    """Final learning rate of the trained policy (α decays linearly from 0.1; None: constant)."""
     workers: int = 0
     """Worker processes (0: one per core)."""
     decision_window_s: float = 10.0
@@ -214,7 +216,8 @@ def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress:
         pick = rng.choice(pool, size=cfg.fleet + n_tasks, replace=False)
         return topo, pick[: cfg.fleet], pick[cfg.fleet :]
 
-    q_cfg = QConfig(episodes=cfg.train_episodes, state_kind=cfg.state_kind, sensing=cfg.sensing)
+    q_cfg = QConfig(episodes=cfg.train_episodes, state_kind=cfg.state_kind, sensing=cfg.sensing,
+                    alpha_end=cfg.alpha_end)
     rewards = RewardConfig(shaping=cfg.shaping, gamma=q_cfg.gamma)
     start = time.perf_counter()
     seq = np.random.SeedSequence([cfg.seed, 1])
