@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import csv
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.errors import InputError, read_xml
 from pgmarl_sumo.sumo.adapter import SumoNetwork, config_files
 from pgmarl_sumo.topology import Topology
 
@@ -82,12 +81,7 @@ def _number(value: object, default: float, where: str, field: str) -> float:
 def read_rerouters(path: str | Path) -> list[Closure]:
     """Closures of every rerouter interval in a SUMO additional file (others: none)."""
     path = Path(path)
-    try:
-        root = ET.parse(path).getroot()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except (ET.ParseError, OSError) as exc:
-        raise InputError(f"{path}: malformed XML ({exc})") from None
+    root = read_xml(path)
     out = []
     for rerouter in root.iter("rerouter"):
         where = f"{path}: rerouter {rerouter.get('id', '?')!r}"

@@ -34,7 +34,6 @@ with :func:`sumolib.net.readNet` and keeps what the fleet can drive:
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from xml.sax import SAXException
@@ -44,7 +43,7 @@ import sumolib
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 
-from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.errors import InputError, read_xml
 from pgmarl_sumo.topology import Topology
 
 #: vClass of the inspection fleet: arcs need a lane allowing it.
@@ -97,12 +96,7 @@ def config_files(cfg: str | Path, option: str) -> list[Path]:
     folder; the ``<gui_only>`` section is ignored. Missing option: ``[]``.
     """
     cfg = Path(cfg)
-    try:
-        root = ET.parse(cfg).getroot()
-    except FileNotFoundError:
-        raise InputError(f"{cfg}: file not found") from None
-    except (ET.ParseError, OSError) as exc:
-        raise InputError(f"{cfg}: malformed XML ({exc})") from None
+    root = read_xml(cfg)
     values = [
         el.get("value", "")
         for section in root
