@@ -55,10 +55,11 @@ def reward_terms(cfg: RewardConfig, out: StepOutcome) -> dict[str, np.ndarray]:
     """Per-agent reward terms of one step: task, collision, step, shaping."""
     active = out.active
     finite = np.isfinite(out.dist_before) & np.isfinite(out.dist_after)
+    before, after = np.where(finite, out.dist_before, 0.0), np.where(finite, out.dist_after, 0.0)
     if cfg.shaping == "paper":
-        shaping = cfg.eta * (out.dist_before - out.dist_after)
+        shaping = cfg.eta * (before - after)
     elif cfg.shaping == "ng":
-        shaping = cfg.eta * (out.dist_before - cfg.gamma * out.dist_after)
+        shaping = cfg.eta * (before - cfg.gamma * after)
     else:
         shaping = np.zeros(active.size)
     return {

@@ -150,7 +150,8 @@ class SumoSession:
         self.tc = tc
         sim.simulation.subscribe([tc.VAR_DEPARTED_VEHICLES_IDS, tc.VAR_STOP_ENDING_VEHICLES_IDS,
                                   tc.VAR_TELEPORT_STARTING_VEHICLES_IDS,
-                                  tc.VAR_EMERGENCYSTOPPING_VEHICLES_IDS, tc.VAR_ARRIVED_VEHICLES_IDS])
+                                  tc.VAR_EMERGENCYSTOPPING_VEHICLES_IDS, tc.VAR_ARRIVED_VEHICLES_IDS,
+                                  tc.VAR_TELEPORT_ENDING_VEHICLES_IDS])
         self.apply_closures(0.0, initial=True)
 
     def command(self, binary: str) -> list[str]:
@@ -274,6 +275,7 @@ class FleetEpisode(SumoSession):
         self.on_road = np.zeros(n, dtype=bool)
         self.on_internal = np.zeros(n, dtype=bool)
         self.lost = np.zeros(n, dtype=bool)
+        self.missed_stops = 0
         self.command_errors = 0
         self.decisions = 0
         self.conflicts = 0
@@ -345,6 +347,14 @@ class FleetEpisode(SumoSession):
             return
         self.command_errors += 1
 
+    def missed_stop(self, v: int) -> bool:
+        """After a teleport: if vehicle v jumped past its service stop, release its task."""
+        if not self.committed[v] or self.sim.vehicle.getStops(self.vehicles[v]):
+            return False
+        self.release(v)
+        self.missed_stops += 1
+        return True
+
     def lose(self, v: int) -> None:
         """Vehicle v left the simulation (route ended or removed): free its task, count it."""
         self.release(v)
@@ -353,11 +363,16 @@ class FleetEpisode(SumoSession):
         self.arc[v] = -1
 
     def unpark(self, v: int) -> None:
+        """End vehicle v's parking: resume it, or drop the parking stop it has not reached yet."""
         if self.parked[v]:
+            vid = self.vehicles[v]
             try:
-                self.sim.vehicle.resume(self.vehicles[v])
+                if self.sim.vehicle.isStopped(vid):
+                    self.sim.vehicle.resume(vid)
+                else:
+                    self.sim.vehicle.replaceStop(vid, 0, "")
             except self.sim.TraCIException:
-                pass
+                self.command_errors += 1
             self.parked[v] = False
 
     def make_controller(self):
@@ -435,6 +450,9 @@ class FleetEpisode(SumoSession):
                                 entered.append(v)
                                 self.record_entry(v, arc, t)
                 finished = [index[v] for v in res[tc.VAR_STOP_ENDING_VEHICLES_IDS] if v in index]
+                for vid in res[tc.VAR_TELEPORT_ENDING_VEHICLES_IDS]:
+                    if vid in index and self.missed_stop(index[vid]):
+                        finished.append(index[vid])
                 self.timed(self.control, t, entered, finished)
                 if t >= next_sample:
                     self.sample(t, subs)
@@ -517,6 +535,7 @@ class FleetEpisode(SumoSession):
             "fleet_teleports": self.fleet_teleports, "emergency_stops": self.emergency,
             "closures_applied": self.closures_applied, "reroutes": self.reroutes,
             "command_errors": self.command_errors, "fleet_lost": int(self.lost.sum()),
+            "missed_stops": self.missed_stops,
             "sumo_s": self.sumo_s, "controller_s": self.controller_s,
             "tasks": tasks, "trajectories": self.trajectories(),
         }

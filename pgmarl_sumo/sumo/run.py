@@ -39,7 +39,7 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
     "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
     "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
-    "fleet_lost",
+    "fleet_lost", "missed_stops",
     "compute_s", "sumo_s", "controller_s", "error",
 )
 
