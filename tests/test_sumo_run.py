@@ -120,3 +120,15 @@ def test_gui_run_under_a_virtual_display_matches_the_libsumo_run(tmp_path):
     a = pd.read_csv(tmp_path / "gui" / "episodes.csv")
     b = pd.read_csv(tmp_path / "plain" / "episodes.csv")
     assert a.makespan_s.tolist() == b.makespan_s.tolist() and a.success.all()
+
+
+def test_a_task_cut_off_waits_for_the_reopening_while_the_vehicle_serves_another(tmp_path):
+    tasks = tmp_path / "tasks.csv"
+    tasks.write_text("task_id,edge,pos,service_s\ncut,E4F4,50,5\nother,A9A8,50,5\n")
+    cfg = RunConfig(scenario=scenario_path(), fleet=1, tasks_file=tasks, depots=(("D4E4", 5.0),),
+                    strategies=("hungarian-bfs-replan",), closures=(Closure("E4F4", 3, 200),),
+                    horizon_s=900, workers=1)
+    report = run_scenario(cfg, progress=False)
+    assert report.episodes.success.all(), report.errors
+    done = report.tasks.set_index("task_id").done_at_s
+    assert done["cut"] >= 200 > done["other"]

@@ -420,11 +420,11 @@ class FleetEpisode(SumoSession):
             next_sample = 0.0
             while True:
                 t = self.time
-                if t >= job.horizon_s or (t > 0 and self.settled(t)):
-                    break
                 if any(abs(t - c) < 1e-6 for c in self.change_times) and self.apply_closures(t) \
                         and self.dispatched:
                     self.timed(self.controller.on_closure)
+                if t >= job.horizon_s or (t > 0 and self.settled(t)):
+                    break
                 res = self.step()
                 t = self.time
                 for vid in res[tc.VAR_DEPARTED_VEHICLES_IDS]:
