@@ -25,7 +25,10 @@ edge, run at the start and whenever a service ends):
   and closures included). When the policy's best action is ``stay`` or a move
   that is closed or not connected — neither can be driven at a junction — or
   one that re-enters an edge of its last four decisions (a loop), the vehicle
-  takes that best drivable move instead. ``greedy`` heads for the
+  takes that best drivable move instead. Yielding (the SUMO counterpart of the
+  grid's shield): a move onto an edge another fleet vehicle is on or has chosen
+  next — intentions the fleet broadcasts — gives way to the best drivable move
+  onto a free edge, where one exists. ``greedy`` heads for the
   Manhattan-nearest open task and takes the move that brings it closest.
 
 An edge-by-edge vehicle takes the connected open edge nearest its target
@@ -288,16 +291,19 @@ class QController(EdgeController):
         self.policy, _ = load_policy(episode.job.policy_file)
         self.recent: dict[int, deque] = {}
 
-    def teammate_bits(self, v: int, u: int) -> int:
+    def claimed(self, v: int) -> set[int]:
+        """Edges other fleet vehicles are on or have chosen next (their broadcast intentions)."""
         ep = self.ep
-        if self.policy.cfg.sensing != "static+teammates":
-            return 0
         others = [w for w in range(len(ep.vehicles)) if w != v and ep.arc[w] >= 0]
         busy = {int(ep.arc[w]) for w in others}
         for w in others:
-            route = ep.sim.vehicle.getRoute(ep.vehicles[w])
-            busy.update(ep.topology.arc_index(e) for e in route[-1:])
-        arcs = ep.topology.dir_arc[u]
+            busy.update(ep.topology.arc_index(e) for e in ep.sim.vehicle.getRoute(ep.vehicles[w])[-1:])
+        return busy
+
+    def teammate_bits(self, u: int, busy: set[int]) -> int:
+        if self.policy.cfg.sensing != "static+teammates":
+            return 0
+        arcs = self.ep.topology.dir_arc[u]
         return sum(1 << d for d in range(4) if arcs[d] >= 0 and int(arcs[d]) in busy)
 
     def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
@@ -316,7 +322,8 @@ class QController(EdgeController):
         else:
             state = encode(ep.topology, np.array([u]), self.task_node[[k]],
                            np.zeros((1, ep.topology.n_nodes)), kind, "static")[0]
-        state |= self.teammate_bits(v, u)
+        busy = self.claimed(v)
+        state |= self.teammate_bits(u, busy)
         q = self.policy.q[v % len(self.policy.q), state]
         best = np.flatnonzero(q == q.max())
         wish = int(self.rng.choice(best))
@@ -324,6 +331,10 @@ class QController(EdgeController):
         # "stay" or a blocked move cannot be driven at a junction, and re-entering an edge of the
         # last few decisions is a loop: then follow the broadcast potential
         pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in recent else hop
+        # yielding: an edge a teammate is on or heading into is left to it while another move exists
+        free = np.array([a >= 0 and int(a) not in busy for a in arcs])
+        if int(arcs[pick]) in busy and free.any():
+            pick = int(np.argmin(np.where(free, cost, np.inf)))
         recent.append(int(arcs[pick]))
         return pick
 

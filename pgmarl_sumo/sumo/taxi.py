@@ -1,7 +1,8 @@
 """``sumo-taxi``: SUMO's own ``device.taxi`` dispatch serving the tasks (an external peer).
 
 Each task becomes a one-person ride from the task edge (at its position) to
-the first connected open edge after it, requested at t = 0; the fleet are
+the first connected open edge after it, requested at t = 0 (or when its edge
+reopens, as SUMO refuses a reservation on a closed edge); the fleet are
 taxis (``--device.taxi.explicit``) with capacity 1, the inspection time as
 pick-up duration (one value for the fleet: the longest ``service_s``) and no
 drop-off time. A task is done when its rider has boarded and the pick-up
@@ -28,6 +29,7 @@ class TaxiEpisode(FleetEpisode):
     def command(self, binary: str) -> list[str]:
         fleet = ",".join(self.vehicles)
         return [*super().command(binary), "--device.taxi.explicit", fleet,
+                "--device.taxi.vclasses", self.job.vclass,
                 "--device.taxi.dispatch-algorithm", self.job.taxi_dispatch,
                 "--device.taxi.dispatch-period", str(DISPATCH_PERIOD_S),
                 "--device.taxi.idle-algorithm", "stop"]
@@ -40,19 +42,27 @@ class TaxiEpisode(FleetEpisode):
 
     def setup_fleet(self) -> None:
         super().setup_fleet()
-        sim = self.sim
         self.persons = [f"task_{t.task_id}" for t in self.job.tasks]
         self.boarded = np.full(len(self.persons), np.nan)
-        for k, (pid, task) in enumerate(zip(self.persons, self.job.tasks, strict=True)):
-            arc = int(self.task_arc[k])
+        self.requested = np.zeros(len(self.persons), dtype=bool)
+        self.request_open_tasks()
+
+    def request_open_tasks(self) -> None:
+        """Book a ride for every task whose edge is open (SUMO refuses closed origins)."""
+        sim = self.sim
+        for k in np.flatnonzero(~self.requested & ~self.topology.closed[self.task_arc]):
+            pid, task, arc = self.persons[k], self.job.tasks[k], int(self.task_arc[k])
             after = [a for a in self.network.next_arcs(arc) if not self.topology.closed[a]]
+            sim.person.add(pid, task.edge, task.pos, depart=self.time)
             dest = self.topology.arc_ids[after[0] if after else arc]
-            sim.person.add(pid, task.edge, task.pos, depart=0)
             sim.person.appendDrivingStage(pid, dest, lines="taxi")
             sim.person.subscribe(pid, [self.tc.VAR_VEHICLE])
+            self.requested[k] = True
 
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
-        """Watch the riders: boarding marks the service; SUMO does the dispatch."""
+        """Book rides as task edges open; boarding marks the service; SUMO does the dispatch."""
+        if not self.requested.all():
+            self.request_open_tasks()
         subs = self.sim.person.getAllSubscriptionResults()
         index = {vid: i for i, vid in enumerate(self.vehicles)}
         for k, pid in enumerate(self.persons):
