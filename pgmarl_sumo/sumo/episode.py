@@ -185,11 +185,11 @@ class SumoSession:
 
     # --- closures -------------------------------------------------------------------
     def _lanes_of(self, target: str) -> list[str]:
-        sim = self.sim
-        if target in self.network.lane_arc or "_" in target and target.rsplit("_", 1)[1].isdigit() \
-                and target not in self.network.lanes:
+        """The lanes a closure target names: every lane of an edge, or the lane itself."""
+        try:
+            return [f"{target}_{i}" for i in range(self.sim.edge.getLaneNumber(target))]
+        except self.sim.TraCIException:
             return [target]
-        return [f"{target}_{i}" for i in range(sim.edge.getLaneNumber(target))]
 
     def apply_closures(self, t: float, initial: bool = False) -> bool:
         """Make SUMO's permissions and the Topology mask match the runtime schedule at t.
