@@ -186,11 +186,10 @@ class EdgeController(Controller):
         """Give an idle vehicle a target; the base rule gives none between dispatches."""
         return False
 
-    def moves(self, v: int) -> tuple[int, np.ndarray]:
-        """(junction ahead, ``(4,)`` arc of each feasible compass move or -1)."""
+    def moves(self, a: int) -> tuple[int, np.ndarray]:
+        """(junction at arc a's end, ``(4,)`` arc of each feasible compass move from a, or -1)."""
         ep = self.ep
         topo = ep.topology
-        a = ep.arc[v]
         u = int(topo.arc_dst[a])
         arcs = topo.dir_arc[u].copy()
         ok = (arcs >= 0) & ep.network.turn_ok[a]
@@ -198,33 +197,46 @@ class EdgeController(Controller):
         return u, np.where(ok, arcs, -1)
 
     def decide(self, v: int) -> None:
+        """Choose the edge after the current one (and after that while the chosen edge is short,
+        so a vehicle never drives off the end of its route between two decisions)."""
         ep = self.ep
-        k = ep.target[v]
-        a = ep.arc[v]
-        u, arcs = self.moves(v)
-        ep.decisions += 1
-        t_arc = int(ep.task_arc[k])
+        t_arc = int(ep.task_arc[ep.target[v]])
+        route = [int(ep.arc[v])]
+        while True:
+            nxt = self.step(v, route[-1])
+            ep.decisions += 1
+            if nxt < 0:
+                break
+            route.append(nxt)
+            if nxt == t_arc or ep.topology.arc_length[nxt] >= LOOKAHEAD_M or len(route) > 4:
+                break
+        if len(route) == 1:
+            ep.release(v)
+            ep.park(v)
+        elif ep.set_route(v, route) and route[-1] == t_arc and not ep.commit(v, ep.target[v]):
+            ep.set_route(v, route[:-1] + [self.fallback(v, route[-2], avoid=t_arc)])
+
+    def step(self, v: int, a: int) -> int:
+        """The arc vehicle v takes after arc a: the task edge at its junction, else the policy's move."""
+        ep = self.ep
+        u, arcs = self.moves(a)
+        t_arc = int(ep.task_arc[ep.target[v]])
         if ep.topology.arc_src[t_arc] == u and not ep.topology.closed[t_arc] \
                 and t_arc in ep.network.next_arcs(a):
-            ep.set_route(v, [a, t_arc])
-            if ep.commit(v, k):
-                return
+            return t_arc
         nxt = self.fallback(v, a)
         if (arcs >= 0).any() and (nxt in arcs or self.compass_only):
             nxt = int(arcs[self.choose(v, u, arcs)])
-        if nxt >= 0:
-            ep.set_route(v, [a, nxt])
-        else:
-            ep.release(v)
-            ep.park(v)
+        return nxt
 
     #: choose among compass moves even when the best drivable edge has no compass direction
     compass_only = False
 
-    def fallback(self, v: int, a: int) -> int:
+    def fallback(self, v: int, a: int, avoid: int = -1) -> int:
         """The connected open edge nearest the target along the turn graph, else any connected edge."""
         ep = self.ep
         nxt = ep.network.next_arcs(a)
+        nxt = nxt[nxt != avoid] if nxt.size > 1 else nxt
         if nxt.size == 0:
             return -1
         open_ = nxt[~ep.topology.closed[nxt]]
@@ -341,6 +353,8 @@ class QController(EdgeController):
 
 #: edges a pgmarl vehicle remembers for the loop breaker
 LOOP_MEMORY = 4
+#: an edge-by-edge vehicle plans past chosen edges shorter than this (m)
+LOOKAHEAD_M = 30.0
 
 CONTROLLERS = {c.name: c for c in (RouteController, ReplanController, GreedyController, QController)}
 
