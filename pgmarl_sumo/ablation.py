@@ -4,16 +4,18 @@ Design: one factor at a time from the paper's setup (``paper``), plus
 combinations of the best settings. Factors (:class:`Variant` fields): the
 direction signal of the state, O_local sensing, reward shaping, one Q-table
 per agent or one shared, a constant or decaying learning rate, when targets
-are reassigned at execution, how execution breaks ties, loops and stays, and
-the safety shield (:mod:`pgmarl_sumo.shield`). Variants that differ only in
+are reassigned at execution, how execution breaks ties, loops and stays, a
+message-free back-off for stand-offs, and the safety shield
+(:mod:`pgmarl_sumo.shield`). Variants that differ only in
 execution share the Q-tables trained for their training key
 (:meth:`Variant.training_key`), so execution factors are compared on the very
 same tables.
 
 Every variant is decentralised at execution: an agent acts on its own
-observation (state signs and O_local), its own memory of recent nodes (the
-loop-breaker), and what a platform broadcasts (the potential field, its
-assigned target); the shield exchanges intentions with neighbours only.
+observation (state signs and O_local), its own memory (recent nodes for the
+loop-breaker; its last move and best distance for the back-off), and what a
+platform broadcasts (the potential field, its assigned target); the shield
+exchanges intentions with neighbours only.
 
 Protocol: for each training seed ``s`` the Q-tables are trained with a
 generator derived from ``s``, and ``tests`` held-out scenarios are drawn from
@@ -80,6 +82,11 @@ class Variant:
     no_stay: bool = False
     """An agent with a target never picks Stay: the greedy choice is over the four moves
     (waiting is then the shield's decision, or a blocked move without it)."""
+    back_off: bool = False
+    """Never move into a teammate the proximity sensor reports; an agent whose last move was
+    blocked waits or takes another free move (uniformly at random), and one whose distance to
+    its target has not improved for two steps takes a random free move with probability 1/2
+    (breaks stand-offs and dances without messages)."""
     shield: bool = False
     """Execute behind the PIBT safety shield."""
 
@@ -118,6 +125,7 @@ VARIANTS: dict[str, Variant] = {
     "next-hop+teammates+decay": replace(_BEST, sensing="static+teammates"),
     "next-hop+teammates+decay+loop": replace(_BEST, sensing="static+teammates", loop_breaker=4),
     "next-hop+teammates+decay+shield": replace(_BEST, sensing="static+teammates", shield=True),
+    "next-hop+teammates+decay+back-off": replace(_BEST, sensing="static+teammates", back_off=True),
     "next-hop+shared+decay+shield": replace(_BEST, shared_table=True, shield=True),
 }
 #: the default ablation (one training run per seed and distinct training key: 10 here)
@@ -126,10 +134,12 @@ ABLATION_VARIANTS: tuple[str, ...] = (
     "shared-table", "alpha-decay", "reassign=every-step", "tie=first", "loop-breaker",
     "no-stay", "shield", "next-hop+teammates", "next-hop+shield", "next-hop+decay",
     "next-hop+decay+shield", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
+    "next-hop+teammates+decay+back-off",
 )
 #: the default generalisation study: the paper's setup and the best variant, ± shield
 GENERALISATION_VARIANTS: tuple[str, ...] = (
     "paper", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
+    "next-hop+teammates+decay+back-off",
 )
 
 
@@ -151,6 +161,7 @@ class LearnedPolicy(Strategy):
     loop_breaker: int = 0
     reassign: str = "on-completion"
     no_stay: bool = False
+    back_off: bool = False
     name = "pgmarl"
 
     def __post_init__(self) -> None:
@@ -168,7 +179,43 @@ class LearnedPolicy(Strategy):
             acts = np.argmax(qrows, axis=1)
         if self.loop_breaker:
             acts = self._break_loops(env, qrows, acts)
+        if self.back_off:
+            acts = self._back_off(env, qrows, acts, rng)
         return np.where(env.targets >= 0, acts, STAY)
+
+    def _back_off(self, env: FleetEnv, qrows: np.ndarray, acts: np.ndarray,
+                  rng: np.random.Generator) -> np.ndarray:
+        """Mask moves into sensed teammates; after a blocked move or two steps without progress,
+        a random free move half the time."""
+        k = env.pos.size
+        dist = env.target_fields()[np.arange(k), env.pos]
+        if env is not getattr(self, "_bo_env", None):
+            self._bo_env, self._best, self._still = env, np.full(k, np.inf), np.zeros(k, dtype=int)
+            self._target = env.targets.copy()
+            self._last_pos, self._last_act = env.pos.copy(), np.full(k, STAY)
+        blocked = (self._last_act != STAY) & (env.pos == self._last_pos)
+        renewed = env.targets != self._target
+        self._target = env.targets.copy()
+        self._best[renewed] = np.inf
+        better = dist < self._best
+        self._still = np.where(better, 0, self._still + 1)
+        self._best = np.minimum(self._best, dist)
+        dest = env.topology.move_table()[env.pos]
+        occupied = np.zeros(env.topology.n_nodes, dtype=bool)
+        occupied[env.pos] = True
+        free = (dest >= 0) & ~occupied[np.maximum(dest, 0)]
+        free[:, STAY] = False
+        best = np.argmax(np.where(free, qrows, -np.inf), axis=1)
+        out = np.where(free[np.arange(acts.size), acts] | (acts == STAY), acts,
+                       np.where(free.any(axis=1), best, STAY))
+        stuck = (self._still >= 2) & free.any(axis=1) & (rng.random(acts.size) < 0.5)
+        out = np.where(stuck, np.argmax(free * rng.random(free.shape), axis=1), out)
+        other = free.copy()
+        other[np.arange(k), self._last_act] = False
+        other[:, STAY] = True
+        out = np.where(blocked, np.argmax(other * rng.random(other.shape), axis=1), out)
+        self._last_pos, self._last_act = env.pos.copy(), out
+        return out
 
     def _break_loops(self, env: FleetEnv, qrows: np.ndarray, acts: np.ndarray) -> np.ndarray:
         """Best-Q action whose node (blocked moves: the own node) was not visited recently."""
@@ -187,7 +234,7 @@ class LearnedPolicy(Strategy):
 
 def make_variant_strategy(v: Variant, q: np.ndarray, cfg: QConfig) -> Strategy:
     """The executable strategy of variant ``v`` over trained ``q``."""
-    base = LearnedPolicy(q, cfg, v.tie_break, v.loop_breaker, v.reassign, v.no_stay)
+    base = LearnedPolicy(q, cfg, v.tie_break, v.loop_breaker, v.reassign, v.no_stay, v.back_off)
     return Shielded(base) if v.shield else base
 
 

@@ -117,3 +117,36 @@ def test_variant_strategy_is_shielded_when_asked():
     assert isinstance(make_variant_strategy(VARIANTS["shield"], q, QConfig()), Shielded)
     plain = make_variant_strategy(VARIANTS["reassign=every-step"], q, QConfig())
     assert plain.make_env(_env().topology, 50).reassign == "every-step"
+
+
+def _follow_the_sign() -> np.ndarray:
+    """A Q-table that always moves in the direction its state's sign names."""
+    from pgmarl_sumo.topology import DIRECTION_VECTORS
+
+    q = np.zeros((1, 144, 5))
+    for s in range(144):
+        sx, sy = divmod(s // 16, 3)
+        hits = np.flatnonzero((DIRECTION_VECTORS == (sx - 1, sy - 1)).all(axis=1))
+        q[0, s, hits[0] if hits.size else STAY] = 1.0
+    return q
+
+
+def _head_on(policy, seed: int) -> FleetEnv:
+    """Two agents sent through a corridor with one bay in opposite directions (targets fixed)."""
+    grid = GridMap(("......", "##.###"))
+    env = FleetEnv(grid.topology)
+    env.reset(grid.nodes([(0, 1), (0, 4)]), grid.nodes([(0, 5), (0, 0)]))
+    env.targets = np.array([0, 1])
+    rng = np.random.default_rng(seed)
+    while not env.finished and not env.truncated:
+        env.step(policy.act(env, rng))
+    return env
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_back_off_resolves_a_head_on_stand_off_without_messages(seed):
+    cfg = QConfig(state_kind="next-hop-sign", sensing="static+teammates")
+    stuck = _head_on(LearnedPolicy(_follow_the_sign(), cfg), seed)
+    assert not stuck.finished and stuck.agent_collisions > 100
+    done = _head_on(LearnedPolicy(_follow_the_sign(), cfg, back_off=True), seed)
+    assert done.finished and done.agent_collisions == 0 and done.static_collisions == 0
