@@ -222,7 +222,7 @@ class EdgeController(Controller):
         u, arcs = self.moves(a)
         t_arc = int(ep.task_arc[ep.target[v]])
         if ep.topology.arc_src[t_arc] == u and not ep.topology.closed[t_arc] \
-                and t_arc in ep.network.next_arcs(a):
+                and t_arc in ep.network.next_arcs(a) and not self.yields(v, t_arc):
             return t_arc
         nxt = self.fallback(v, a)
         if (arcs >= 0).any() and (nxt in arcs or self.compass_only):
@@ -231,6 +231,10 @@ class EdgeController(Controller):
 
     #: choose among compass moves even when the best drivable edge has no compass direction
     compass_only = False
+
+    def yields(self, v: int, arc: int) -> bool:
+        """Whether vehicle v leaves ``arc`` to a teammate (edge-by-edge base: never)."""
+        return False
 
     def fallback(self, v: int, a: int, avoid: int = -1) -> int:
         """The connected open edge nearest the target along the turn graph, else any connected edge."""
@@ -311,6 +315,10 @@ class QController(EdgeController):
         for w in others:
             busy.update(ep.topology.arc_index(e) for e in ep.sim.vehicle.getRoute(ep.vehicles[w])[-1:])
         return busy
+
+    def yields(self, v: int, arc: int) -> bool:
+        """A teammate on ``arc`` or heading into it has it first (its task edge included)."""
+        return arc in self.claimed(v)
 
     def teammate_bits(self, u: int, busy: set[int]) -> int:
         if self.policy.cfg.sensing != "static+teammates":
