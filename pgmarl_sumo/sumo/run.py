@@ -107,7 +107,8 @@ class SumoReport:
     edges: pd.DataFrame
     depots: pd.DataFrame
     task_points: pd.DataFrame
-    policy_file: Path | None = None
+    policy: bytes | None = None
+    """The policy file pgmarl used, as written (saved as ``policy.npz``)."""
     errors: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
@@ -168,8 +169,8 @@ class SumoReport:
             self.trajectories.to_parquet(tmp / "trajectories.parquet", index=False)
             self.closures.to_csv(tmp / "closures.csv", index=False)
             (tmp / "manifest.json").write_text(json.dumps(self.manifest, indent=1, default=str))
-            if self.policy_file is not None:
-                shutil.copy(self.policy_file, tmp / "policy.npz")
+            if self.policy is not None:
+                (tmp / "policy.npz").write_bytes(self.policy)
             for stem, fig in self.figures().items():
                 fig.savefig(tmp / f"{stem}.png", dpi=120, bbox_inches="tight")
             (tmp / "summary.md").write_text(self.summary())
@@ -281,7 +282,7 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
         elif policy_file is not None:
             from pgmarl_sumo.policy_file import load_policy
 
-            load_policy(policy_file)
+            load_policy(policy_file)  # refuse a bad file before any worker starts
         jobs = [
             Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks, depots=depots,
                 closures=tuple(runtime), static_closures=tuple(static), horizon_s=cfg.horizon_s,
@@ -291,11 +292,9 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
             for e, (seed, tasks, depots) in enumerate(plans) for s in cfg.strategies
         ]
         results = run_jobs(jobs, 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1), progress)
-        report = collect(cfg, network, jobs, results, runtime, static, policy_file)
-        if policy_file is not None and policy_file.parent == work:
-            kept = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-policy-")) / "policy.npz"
-            shutil.copy(policy_file, kept)
-            report.policy_file = kept
+        report = collect(cfg, network, jobs, results, runtime, static)
+        if policy_file is not None:
+            report.policy = Path(policy_file).read_bytes()
     finally:
         shutil.rmtree(work, ignore_errors=True)
     timing = report.manifest["timing"]
@@ -317,7 +316,7 @@ def run_jobs(jobs: list[Job], workers: int, progress: bool) -> list[dict]:
 
 
 def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list[dict],
-            runtime: ClosureSchedule, static: ClosureSchedule, policy_file: Path | None) -> SumoReport:
+            runtime: ClosureSchedule, static: ClosureSchedule) -> SumoReport:
     """Turn the workers' results into the report's DataFrames."""
     rows, tasks, trajs, errors = [], [], [], []
     for job, r in zip(jobs, results, strict=True):
@@ -362,7 +361,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         trajectories=pd.concat(trajs, ignore_index=True) if trajs else pd.DataFrame(),
         closures=closures, manifest=manifest, edges=edge_segments(network.net_file),
         depots=depots[depots.episode == first.episode], task_points=task_points[task_points.episode == 0],
-        policy_file=policy_file, errors=errors,
+        errors=errors,
     )
 
 
