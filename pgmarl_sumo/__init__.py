@@ -3,6 +3,7 @@
 The public API; see the README for a tour.
 """
 
+from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures
 from pgmarl_sumo.episode import EpisodeRecord, run_episode
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.experiment import PaperConfig, PaperReport, run_paper
@@ -25,11 +26,14 @@ from pgmarl_sumo.potentials import Potentials
 from pgmarl_sumo.qlearning import QConfig, train
 from pgmarl_sumo.rewards import RewardConfig, reward_terms
 from pgmarl_sumo.shield import Shielded
+from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
+from pgmarl_sumo.sumo.run import RunConfig, SumoReport, run_scenario
 from pgmarl_sumo.topology import ACTIONS, Topology
 
 __all__ = [
     "ACTIONS", "ALL_STRATEGIES", "PAPER_MAP", "STRATEGY_NAMES", "EpisodeRecord", "FleetEnv", "GridMap",
-    "HungarianPP", "Shielded",
+    "HungarianPP", "Shielded", "Closure", "ClosureSchedule", "load_closures", "SumoNetwork",
+    "load_network", "RunConfig", "SumoReport", "run_scenario",
     "InputError", "PaperConfig", "PaperReport", "Potentials", "QConfig", "QPolicy",
     "RewardConfig", "Scenario", "ScenarioError", "StepOutcome", "Strategy", "Topology",
     "encode", "load_policy", "load_scenarios", "make_strategy", "random_map", "resolve",
