@@ -536,6 +536,6 @@ class FleetEpisode(SumoSession):
             "closures_applied": self.closures_applied, "reroutes": self.reroutes,
             "command_errors": self.command_errors, "fleet_lost": int(self.lost.sum()),
             "missed_stops": self.missed_stops,
-            "sumo_s": self.sumo_s, "controller_s": self.controller_s,
+            "sumo_s": self.sumo_s, "compute_s": self.controller_s,
             "tasks": tasks, "trajectories": self.trajectories(),
         }

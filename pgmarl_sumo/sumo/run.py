@@ -40,7 +40,7 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
     "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
     "fleet_lost", "missed_stops",
-    "compute_s", "sumo_s", "controller_s", "error",
+    "compute_s", "sumo_s", "error",
 )
 
 
@@ -324,7 +324,6 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         row = {c: r.get(c, math.nan) for c in EPISODE_COLUMNS}
         row.update(keys, seed=job.seed, scenario=cfg.scenario.name, n_vehicles=cfg.fleet,
                    n_tasks=len(job.tasks), error=r["error"])
-        row["compute_s"] = r.get("controller_s", r.get("compute_s", math.nan))
         rows.append(row)
         if r["error"]:
             errors.append(f"{job.strategy} episode {job.episode}: {r['error']}")
@@ -351,7 +350,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         "episodes": [{"episode": j.episode, "sumo_seed": j.seed} for j in plans.values()],
         "versions": versions(),
         "static_closed_edges": static_closed,
-        "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.controller_s.sum())},
+        "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())},
         "errors": errors,
     }
     first = plans[0]
