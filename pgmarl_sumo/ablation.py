@@ -87,6 +87,10 @@ class Variant:
     blocked waits or takes another free move (uniformly at random), and one whose distance to
     its target has not improved for two steps takes a random free move with probability 1/2
     (breaks stand-offs and dances without messages)."""
+    wary: bool = False
+    """With the back-off: also avoid a free cell another agent is next to (a range-2
+    proximity reading, wider than the paper's O_local), taking the best safe move or
+    waiting instead; the no-progress rule may still enter it."""
     shield: bool = False
     """Execute behind the PIBT safety shield."""
 
@@ -126,6 +130,8 @@ VARIANTS: dict[str, Variant] = {
     "next-hop+teammates+decay+loop": replace(_BEST, sensing="static+teammates", loop_breaker=4),
     "next-hop+teammates+decay+shield": replace(_BEST, sensing="static+teammates", shield=True),
     "next-hop+teammates+decay+back-off": replace(_BEST, sensing="static+teammates", back_off=True),
+    "next-hop+teammates+decay+wary-back-off": replace(_BEST, sensing="static+teammates", back_off=True,
+                                                      wary=True),
     "next-hop+shared+decay+shield": replace(_BEST, shared_table=True, shield=True),
 }
 #: the default ablation (one training run per seed and distinct training key: 10 here)
@@ -134,12 +140,12 @@ ABLATION_VARIANTS: tuple[str, ...] = (
     "shared-table", "alpha-decay", "reassign=every-step", "tie=first", "loop-breaker",
     "no-stay", "shield", "next-hop+teammates", "next-hop+shield", "next-hop+decay",
     "next-hop+decay+shield", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
-    "next-hop+teammates+decay+back-off",
+    "next-hop+teammates+decay+back-off", "next-hop+teammates+decay+wary-back-off",
 )
 #: the default generalisation study: the paper's setup and the best variant, ± shield
 GENERALISATION_VARIANTS: tuple[str, ...] = (
     "paper", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
-    "next-hop+teammates+decay+back-off",
+    "next-hop+teammates+decay+back-off", "next-hop+teammates+decay+wary-back-off",
 )
 
 
@@ -162,6 +168,7 @@ class LearnedPolicy(Strategy):
     reassign: str = "on-completion"
     no_stay: bool = False
     back_off: bool = False
+    wary: bool = False
     name = "pgmarl"
 
     def __post_init__(self) -> None:
@@ -205,9 +212,14 @@ class LearnedPolicy(Strategy):
         occupied[env.pos] = True
         free = (dest >= 0) & ~occupied[np.maximum(dest, 0)]
         free[:, STAY] = False
-        best = np.argmax(np.where(free, qrows, -np.inf), axis=1)
-        out = np.where(free[np.arange(acts.size), acts] | (acts == STAY), acts,
-                       np.where(free.any(axis=1), best, STAY))
+        safe = free
+        if self.wary:
+            reach = dest[:, :STAY][dest[:, :STAY] >= 0]
+            contested = np.bincount(reach, minlength=env.topology.n_nodes) >= 2
+            safe = free & ~contested[np.maximum(dest, 0)]
+        best = np.argmax(np.where(safe, qrows, -np.inf), axis=1)
+        out = np.where(safe[np.arange(acts.size), acts] | (acts == STAY), acts,
+                       np.where(safe.any(axis=1), best, STAY))
         stuck = (self._still >= 2) & free.any(axis=1) & (rng.random(acts.size) < 0.5)
         out = np.where(stuck, np.argmax(free * rng.random(free.shape), axis=1), out)
         other = free.copy()
@@ -234,7 +246,7 @@ class LearnedPolicy(Strategy):
 
 def make_variant_strategy(v: Variant, q: np.ndarray, cfg: QConfig) -> Strategy:
     """The executable strategy of variant ``v`` over trained ``q``."""
-    base = LearnedPolicy(q, cfg, v.tie_break, v.loop_breaker, v.reassign, v.no_stay, v.back_off)
+    base = LearnedPolicy(q, cfg, v.tie_break, v.loop_breaker, v.reassign, v.no_stay, v.back_off, v.wary)
     return Shielded(base) if v.shield else base
 
 

@@ -150,3 +150,25 @@ def test_back_off_resolves_a_head_on_stand_off_without_messages(seed):
     assert not stuck.finished and stuck.agent_collisions > 100
     done = _head_on(LearnedPolicy(_follow_the_sign(), cfg, back_off=True), seed)
     assert done.finished and done.agent_collisions == 0 and done.static_collisions == 0
+
+
+def test_wary_back_off_holds_back_from_a_cell_another_agent_can_enter():
+    from pgmarl_sumo.episode import run_episode
+
+    grid = GridMap(("...", "...", "..."))
+    agents, tasks = grid.nodes([(1, 0), (0, 1)]), grid.nodes([(1, 2), (2, 1)])
+    cfg = QConfig(state_kind="next-hop-sign", sensing="static+teammates")
+    q = _follow_the_sign()
+    env = FleetEnv(grid.topology)
+    env.reset(agents, tasks)  # both next hops are the centre cell
+    rng = np.random.default_rng(0)
+    bold = env.step(LearnedPolicy(q, cfg, back_off=True).act(env, rng))
+    assert bold.agent_blocked.all(), "both step into the centre and block each other"
+    env.reset(agents, tasks)
+    wary = env.step(LearnedPolicy(q, cfg, back_off=True, wary=True).act(env, rng))
+    centre = grid.nodes([(1, 1)])[0]
+    assert not wary.agent_blocked.any() and centre not in env.pos, "neither takes the contested centre"
+    for seed in range(4):
+        rec = run_episode(LearnedPolicy(q, cfg, back_off=True, wary=True), grid.topology, agents, tasks,
+                          np.random.default_rng(seed))
+        assert rec.success
