@@ -12,8 +12,9 @@ execution share the Q-tables trained for their training key
 same tables.
 
 Every variant is decentralised at execution: an agent acts on its own
-observation (state signs and O_local), its own memory (recent nodes for the
-loop-breaker; its last move and best distance for the back-off), and what a
+observation (state signs and O_local; the wary back-off adds a range-2
+proximity reading), its own memory (recent nodes for the loop-breaker; its
+last move and best distance for the back-off), and what a
 platform broadcasts (the potential field, its assigned target); the shield
 exchanges intentions with neighbours only.
 
