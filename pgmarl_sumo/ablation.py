@@ -133,6 +133,8 @@ VARIANTS: dict[str, Variant] = {
     "next-hop+teammates+decay+back-off": replace(_BEST, sensing="static+teammates", back_off=True),
     "next-hop+teammates+decay+wary-back-off": replace(_BEST, sensing="static+teammates", back_off=True,
                                                       wary=True),
+    "next-hop+teammates+decay+wary-back-off+shield": replace(_BEST, sensing="static+teammates",
+                                                             back_off=True, wary=True, shield=True),
     "next-hop+shared+decay+shield": replace(_BEST, shared_table=True, shield=True),
 }
 #: the default ablation (one training run per seed and distinct training key: 10 here)
@@ -142,11 +144,13 @@ ABLATION_VARIANTS: tuple[str, ...] = (
     "no-stay", "shield", "next-hop+teammates", "next-hop+shield", "next-hop+decay",
     "next-hop+decay+shield", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
     "next-hop+teammates+decay+back-off", "next-hop+teammates+decay+wary-back-off",
+    "next-hop+teammates+decay+wary-back-off+shield",
 )
 #: the default generalisation study: the paper's setup and the best variant, ± shield
 GENERALISATION_VARIANTS: tuple[str, ...] = (
     "paper", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
     "next-hop+teammates+decay+back-off", "next-hop+teammates+decay+wary-back-off",
+    "next-hop+teammates+decay+wary-back-off+shield",
 )
 
 
