@@ -100,6 +100,10 @@ class Topology:
         except KeyError:
             raise KeyError(f"unknown edge {arc_id!r}") from None
 
+    def find_arc(self, arc_id: str) -> int:
+        """Index of the arc named ``arc_id``, or -1 if there is none (e.g. an internal edge)."""
+        return self._arc_index.get(arc_id, -1)
+
     def node_index(self, node_id: str) -> int:
         """Index of the node named ``node_id``; ``KeyError`` names it if unknown."""
         try:

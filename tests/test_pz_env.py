@@ -23,5 +23,15 @@ def test_reward_terms_and_termination():
 def test_same_seed_same_observations():
     a, b = GridFleetParallelEnv(), GridFleetParallelEnv()
     assert a.reset(seed=5)[0] == b.reset(seed=5)[0]
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        if not a.agents:
+            break
+        acts = {ag: int(rng.integers(0, 5)) for ag in a.agents}
+        assert a.step(acts)[:4] == b.step(acts)[:4]
+    a.reset(seed=5)
+    c = GridFleetParallelEnv()
+    c.reset(seed=6)
+    assert a.fleet.pos.tolist() != c.fleet.pos.tolist(), "another seed must draw another scenario"
     grid = GridMap(PAPER_MAP)
     assert grid.topology.n_nodes == sum(r.count(".") for r in PAPER_MAP)

@@ -179,18 +179,18 @@ def load_network(
         dir_arc=dir_arc,
         sign_tol=float(sign_tol_fraction * np.median(length)),
     )
-    arc_of = {a: i for i, a in enumerate(arc_ids)}
     pairs = np.array(
-        [(i, arc_of[t.getID()]) for i, (e, _) in enumerate(usable)
-         for t in e.getAllowedOutgoing(vclass) if t.getID() in arc_of],
+        [(i, topology.find_arc(t.getID())) for i, (e, _) in enumerate(usable)
+         for t in e.getAllowedOutgoing(vclass)],
         dtype=np.int64,
     ).reshape(-1, 2)
+    pairs = pairs[pairs[:, 1] >= 0]
     m = len(arc_ids)
     successors = csr_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])),
                             shape=(m, m))
     successors.sum_duplicates()
     lanes = {e.getID(): tuple(lane.getID() for lane in ls) for e, ls in usable}
-    lane_arc = {lane: (arc_of[a], k) for a, ls in lanes.items() for k, lane in enumerate(ls)}
+    lane_arc = {lane: (topology.arc_index(a), k) for a, ls in lanes.items() for k, lane in enumerate(ls)}
     return SumoNetwork(
         topology=topology,
         net_file=net_file,

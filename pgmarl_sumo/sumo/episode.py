@@ -263,6 +263,7 @@ class FleetEpisode(SumoSession):
         super().__init__(job)
         n, m = len(job.depots), len(job.tasks)
         self.vehicles = [f"insp{i}" for i in range(n)]
+        self.index = {vid: i for i, vid in enumerate(self.vehicles)}
         self.task_arc = np.array([self.topology.arc_index(t.edge) for t in job.tasks], dtype=np.int64)
         self.task_state = np.zeros(m, dtype=np.int64)  # 0 open, 1 committed, 2 done
         self.task_vehicle = np.full(m, -1, dtype=np.int64)
@@ -414,7 +415,7 @@ class FleetEpisode(SumoSession):
         self.start()
         try:
             self.setup_fleet()
-            index = {vid: i for i, vid in enumerate(self.vehicles)}
+            index = self.index
             tc = self.tc
             distance = np.zeros(len(self.vehicles))
             next_sample = 0.0
@@ -443,7 +444,7 @@ class FleetEpisode(SumoSession):
                     distance[v] = r[tc.VAR_DISTANCE]
                     self.on_internal[v] = road.startswith(":")
                     if road and not road.startswith(":"):
-                        arc = self.topology._arc_index.get(road, -1)
+                        arc = self.topology.find_arc(road)
                         if arc != self.arc[v]:
                             self.arc[v] = arc
                             if arc >= 0:
@@ -493,13 +494,13 @@ class FleetEpisode(SumoSession):
         self.target[v] = -1
 
     def unreachable_tasks(self) -> np.ndarray:
-        """Open tasks no fleet vehicle on the road can reach now."""
+        """Open tasks no fleet vehicle on the road can reach now (cost fields cached per closure set)."""
         left = np.flatnonzero(self.task_state == 0)
-        on = np.flatnonzero(self.arc >= 0)
+        on = self.arc[self.arc >= 0]
         if left.size == 0 or on.size == 0:
             return np.zeros(0, dtype=np.int64)
-        d, _ = self.router.hops(self.arc[on])
-        return left[~np.isfinite(d[:, self.task_arc[left]]).any(axis=0)]
+        reach = [np.isfinite(self.router.costs_to(int(self.task_arc[k]))[on]).any() for k in left]
+        return left[~np.array(reach)]
 
     def settled(self, t: float) -> bool:
         if (self.task_state == 2).all():

@@ -134,11 +134,9 @@ class SumoReport:
         ]
         if len(ok) and {"pgmarl", "hungarian-bfs-replan"} <= set(ok.strategy):
             r = ratio_to(ok, "strategy", "makespan_s", "hungarian-bfs-replan", pair_on="episode")
-            row = r[r.strategy == "pgmarl"] if "strategy" in r else r.loc[["pgmarl"]]
-            if len(row):
-                lines.append(f"PG-MARL makespan / hungarian-bfs-replan makespan (paired on episode): "
-                             f"{float(row.ratio.iloc[0]):.3f}.")
-                lines.append("")
+            ratio = float(r.set_index("strategy").loc["pgmarl", "ratio"])
+            lines += [f"PG-MARL makespan / hungarian-bfs-replan makespan (paired on episode): "
+                      f"{ratio:.3f}.", ""]
         if self.errors:
             lines += ["## Failed episodes", ""] + [f"- {e}" for e in self.errors] + [""]
         timing = self.manifest["timing"]

@@ -64,12 +64,11 @@ class TaxiEpisode(FleetEpisode):
         if not self.requested.all():
             self.request_open_tasks()
         subs = self.sim.person.getAllSubscriptionResults()
-        index = {vid: i for i, vid in enumerate(self.vehicles)}
         for k, pid in enumerate(self.persons):
             veh = subs.get(pid, {}).get(self.tc.VAR_VEHICLE, "")
             if veh and np.isnan(self.boarded[k]):
                 self.boarded[k] = t
-                self.task_vehicle[k] = index.get(veh, -1)
+                self.task_vehicle[k] = self.index.get(veh, -1)
                 self.task_state[k] = 1
             if self.task_state[k] == 1 and t >= self.boarded[k] + self.service:
                 self.task_state[k] = 2
