@@ -57,16 +57,29 @@ def descent_moves(
     return np.where(np.isfinite(d_next[np.arange(k), pick]), pick, 4)
 
 
-def local_bits(topology: Topology, nodes: np.ndarray, sensing: Sensing) -> np.ndarray:
-    """O_local per agent; with teammate sensing, a fleet vehicle next door sets the bit."""
+def local_bits(
+    topology: Topology, nodes: np.ndarray, sensing: Sensing, teammate_arcs: np.ndarray | None = None
+) -> np.ndarray:
+    """O_local per agent; with teammate sensing, a teammate on the arc of a direction sets its bit.
+
+    ``teammate_arcs`` is an ``(arcs,)`` mask of arcs a teammate holds; by
+    default (the grid) the arcs into a node another agent stands on.
+    """
     bits = topology.blocked_bits()[nodes]
     if sensing == "static+teammates":
-        occupied = np.zeros(topology.n_nodes, dtype=bool)
-        occupied[nodes] = True
-        moves = topology.move_table()[nodes, :4]
-        mate = (moves >= 0) & occupied[np.where(moves >= 0, moves, 0)]
+        if teammate_arcs is None:
+            occupied = np.zeros(topology.n_nodes, dtype=bool)
+            occupied[nodes] = True
+            teammate_arcs = occupied[topology.arc_dst]
+        arcs = topology.dir_arc[nodes]
+        mate = (arcs >= 0) & teammate_arcs[np.maximum(arcs, 0)]
         bits = bits | (mate * (1 << np.arange(4))).sum(axis=1)
     return bits
+
+
+def state_index(signs: np.ndarray, bits: np.ndarray) -> np.ndarray:
+    """The state index of direction signs ``(k, 2)`` and O_local ``bits`` ``(k,)``."""
+    return ((signs[:, 0] + 1) * 3 + (signs[:, 1] + 1)) * 16 + bits
 
 
 def encode(
@@ -76,20 +89,25 @@ def encode(
     dist: np.ndarray,
     state_kind: StateKind = "target-sign",
     sensing: Sensing = "static",
+    *,
+    moves: np.ndarray | None = None,
+    teammate_arcs: np.ndarray | None = None,
 ) -> np.ndarray:
     """State index per agent.
 
     Args:
         nodes: ``(k,)`` agent nodes; targets: ``(k,)`` target node or -1.
         dist: ``(k, n)`` each agent's distance field (used by ``next-hop-sign``).
+        moves: ``(k,)`` next-hop move (0–3, 4 for none) where the caller found it on
+            another graph (SUMO's turn graph); default: the descent of ``dist``.
+        teammate_arcs: see :func:`local_bits`.
     """
     if state_kind == "target-sign":
         s = signs(topology, nodes, targets)
     elif state_kind == "next-hop-sign":
-        move = descent_moves(topology, nodes, dist)
+        move = descent_moves(topology, nodes, dist) if moves is None else moves
         s = np.vstack([DIRECTION_VECTORS, [[0, 0]]])[move]
         s[targets < 0] = 0
     else:
         raise ValueError(f"unknown state kind {state_kind!r}; valid: {', '.join(STATE_KINDS)}")
-    bits = local_bits(topology, nodes, sensing)
-    return ((s[:, 0] + 1) * 3 + (s[:, 1] + 1)) * 16 + bits
+    return state_index(s, local_bits(topology, nodes, sensing, teammate_arcs))

@@ -1,6 +1,7 @@
 """Pieces of the SUMO worker that need no simulation."""
 
-from pgmarl_sumo.sumo.episode import Job, count_ssm_conflicts, sumo_command
+from pgmarl_sumo.sumo.job import Job, sumo_command
+from pgmarl_sumo.sumo.recorder import count_ssm_conflicts
 
 
 def test_ssm_conflicts_are_counted_from_the_ssm_file(tmp_path):
@@ -14,8 +15,8 @@ def test_command_asks_sumo_for_collisions_ssm_and_the_seed(tmp_path):
     job = Job(strategy="greedy", episode=0, seed=42, sumocfg="x.sumocfg", tasks=(),
               depots=(("e", 1.0), ("f", 2.0)), closures=(), static_closures=(), horizon_s=100,
               out_dir=str(tmp_path))
-    cmd = sumo_command(job, "sumo")
-    opts = dict(zip(cmd[1::2], cmd[2::2], strict=False))
+    cmd = sumo_command(job)
+    opts = dict(zip(cmd[0::2], cmd[1::2], strict=False))
     assert opts["--seed"] == "42" and opts["-c"] == "x.sumocfg"
     assert opts["--collision.action"] == "warn" and opts["--collision.check-junctions"] == "true"
     assert opts["--device.ssm.explicit"] == "insp0,insp1"

@@ -13,8 +13,8 @@ import pytest
 
 from pgmarl_sumo.closures import Closure
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.sumo.episode import run_job
 from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, RunConfig, run_scenario
+from pgmarl_sumo.sumo.worker import run_job
 from sumo_nets import scenario_path
 
 pytestmark = pytest.mark.slow
@@ -93,7 +93,7 @@ def test_irregular_district_with_gui_options_lights_and_one_way_streets_runs():
 
 
 def test_a_failing_episode_is_reported_not_raised(tmp_path):
-    from pgmarl_sumo.sumo.episode import Job
+    from pgmarl_sumo.sumo.job import Job
 
     bad = Job(strategy="hungarian-bfs", episode=0, seed=1, sumocfg=str(tmp_path / "missing.sumocfg"),
               tasks=(), depots=(), closures=(), static_closures=(), horizon_s=10, out_dir=str(tmp_path))

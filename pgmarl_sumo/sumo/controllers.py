@@ -1,9 +1,14 @@
-"""How each strategy drives the fleet in SUMO.
+"""How our strategies drive the fleet in SUMO: pure deciders over the fleet state.
 
-Two families share the dispatch rule (Hungarian assignment over shortest
-route lengths on the turn graph (:mod:`pgmarl_sumo.sumo.routes`) from each
-free vehicle's edge to each open task
-edge, run at the start and whenever a service ends):
+A controller reads the :class:`~pgmarl_sumo.sumo.state.FleetState`, the
+network and the router and yields :mod:`~pgmarl_sumo.sumo.decisions`; the
+episode loop applies each one before the controller goes on, so a later
+choice sees the earlier ones. Controllers never touch the simulator.
+
+Targets come from the platform's dispatch (:meth:`Controller.assign`):
+Hungarian assignment of free vehicles to open tasks over route lengths on the
+turn graph, at the start and whenever a service ends (``greedy`` picks its
+own nearest task instead). Then:
 
 - **route strategies** fix a whole shortest route at dispatch and set the service
   stop at once. ``hungarian-bfs`` (the paper's baseline) is then blind to later
@@ -17,19 +22,20 @@ edge, run at the start and whenever a service ends):
   edge (a vehicle cannot stand still at a junction, so ``stay`` is never
   chosen while a move exists). At the task edge's from-junction the vehicle
   takes the task edge. ``pgmarl`` picks the move with the highest Q-value for
-  its PG-MARL observation (targets broadcast by the platform's Hungarian
-  dispatch; live closures in O_local; with teammate sensing a fleet vehicle on
-  or heading into the adjacent edge sets the bit). The broadcast potential is
-  the route cost from each edge to the task edge on the turn graph, so the
-  ``next-hop-sign`` points along the best *drivable* move (turn restrictions
-  and closures included). When the policy's best action is ``stay`` or a move
-  that is closed or not connected — neither can be driven at a junction — or
-  one that re-enters an edge of its last four decisions (a loop), the vehicle
-  takes that best drivable move instead. Yielding (the SUMO counterpart of the
-  grid's shield): a move onto an edge another fleet vehicle is on or has chosen
-  next — intentions the fleet broadcasts — gives way to the best drivable move
-  onto a free edge, where one exists. ``greedy`` heads for the
-  Manhattan-nearest open task and takes the move that brings it closest.
+  its PG-MARL observation (:func:`pgmarl_sumo.observation.encode`: targets
+  broadcast by the platform; live closures in O_local; with teammate sensing a
+  fleet vehicle on or heading into the adjacent edge sets the bit). The
+  broadcast potential is the route cost from each edge to the task edge on
+  the turn graph, so the ``next-hop-sign`` points along the best *drivable*
+  move (turn restrictions and closures included). When the policy's best
+  action is ``stay`` or a move that is closed or not connected — neither can
+  be driven at a junction — or one that re-enters an edge of its last four
+  decisions (a loop), the vehicle takes that best drivable move instead.
+  Yielding (the SUMO counterpart of the grid's shield): a move onto an edge
+  another fleet vehicle is on or has chosen next — intentions the fleet
+  broadcasts — gives way to the best drivable move onto a free edge, where
+  one exists. ``greedy`` heads for the Manhattan-nearest open task and takes
+  the move that brings it closest.
 
 An edge-by-edge vehicle takes the connected open edge nearest its target
 along the turn graph when that edge has no compass direction (irregular
@@ -40,216 +46,185 @@ connected open edge at all it parks. ``greedy`` keeps to compass moves.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterator
 
 import numpy as np
 
 from allocation.assignment import hungarian
 from pgmarl_sumo.observation import encode
-from pgmarl_sumo.topology import DIRECTION_VECTORS
+from pgmarl_sumo.policies import QPolicy
+from pgmarl_sumo.sumo.adapter import SumoNetwork
+from pgmarl_sumo.sumo.decisions import Decision, Hop, Park, Route
+from pgmarl_sumo.sumo.routes import TurnRouter
+from pgmarl_sumo.sumo.state import FleetState
+
+#: edges a pgmarl vehicle remembers for the loop breaker
+LOOP_MEMORY = 4
+#: an edge-by-edge vehicle plans past chosen edges shorter than this (m)
+LOOKAHEAD_M = 30.0
 
 
 class Controller:
     """Shared dispatch; subclasses decide how a dispatched vehicle drives."""
 
     name = ""
+    #: whether the platform re-plans and dispatches when a closure changes
+    sees_closures = True
 
-    def __init__(self, episode) -> None:
-        self.ep = episode
-        self.router = episode.router
+    def __init__(self, network: SumoNetwork, router: TurnRouter) -> None:
+        self.network = network
+        self.topology = network.topology
+        self.router = router
 
-    # --- dispatch -------------------------------------------------------------------
-    def route_arc(self, v: int) -> int:
-        """The arc vehicle v's route is on now (also while it crosses a junction)."""
-        ep = self.ep
-        vid = ep.vehicles[v]
-        edge = ep.sim.vehicle.getRoute(vid)[ep.sim.vehicle.getRouteIndex(vid)]
-        return ep.topology.arc_index(edge)
-
-    def candidates(self) -> np.ndarray:
-        """Vehicles that may get a (new) target: on the road and not committed."""
-        ep = self.ep
-        return np.flatnonzero((ep.arc >= 0) & ~ep.committed & ~ep.lost)
-
-    def dispatch(self) -> None:
-        """Assign open tasks to candidate vehicles, then start or park each."""
-        ep = self.ep
-        free = self.candidates()
-        if free.size == 0:
-            return
-        tasks = np.flatnonzero(ep.task_state == 0)
-        arcs = np.array([self.route_arc(v) for v in free])
-        ep.arc[free] = arcs
-        d, _ = self.router.hops(arcs)
-        pick = hungarian(d[:, ep.task_arc[tasks]]) if tasks.size else np.full(free.size, -1)
+    def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
+        """(vehicle, task or -1) for each free vehicle: Hungarian over route lengths."""
+        tasks = state.open_tasks()
+        d, _ = self.router.hops(state.arc[free])
+        pick = hungarian(d[:, state.task_arc[tasks]]) if tasks.size else np.full(free.size, -1)
         for v, p in zip(free, pick, strict=True):
-            new = tasks[p] if p >= 0 else -1
-            if new < 0:
-                ep.target[v] = -1
-                ep.park(v)
-            elif new != ep.target[v] or not self.driving(v):
-                ep.target[v] = new
-                ep.unpark(v)
-                self.start(v)
+            yield int(v), int(tasks[p]) if p >= 0 else -1
 
-    def driving(self, v: int) -> bool:
+    def driving(self, state: FleetState, v: int) -> bool:
         """Whether vehicle v already follows a plan for its target."""
-        return not self.ep.parked[v]
+        return not state.parked[v]
 
-    def start(self, v: int) -> None:
+    def start(self, state: FleetState, v: int) -> Iterator[Decision]:
+        """Decisions for a vehicle that was just given a new target."""
         raise NotImplementedError
 
-    def on_closure(self) -> None:
-        """A closure changed; the default is to notice nothing."""
+    def on_closure(self, state: FleetState) -> Iterator[Decision]:
+        """A closure changed (the loop dispatches afterwards); the default notices nothing."""
+        return iter(())
 
-    def on_enter(self, vehicles: list[int]) -> None:
+    def on_enter(self, state: FleetState, vehicles: list[int]) -> Iterator[Decision]:
         """Vehicles entered a new edge; route strategies do nothing."""
+        return iter(())
 
 
 class RouteController(Controller):
     """``hungarian-bfs``: a BFS route and the service stop fixed at dispatch."""
 
     name = "hungarian-bfs"
-    replan = False
+    sees_closures = False
 
-    def start(self, v: int) -> None:
-        ep = self.ep
-        k = ep.target[v]
-        source, target = self.route_arc(v), int(ep.task_arc[k])
-        ep.decisions += 1
+    def plan(self, state: FleetState, v: int, replace: bool = False) -> Route:
+        """The shortest route to v's target; a loop round the block if the task point is behind."""
+        source, target = int(state.arc[v]), int(state.task_arc[state.target[v]])
+        options = []
         for leave_first in (False, True):
             route = self.router.route(source, target, leave_first=leave_first)
             if route is None:
                 break
-            ep.set_route(v, route)
-            if ep.commit(v, k):
-                return
-        ep.target[v] = -1
-        ep.park(v)
+            options.append(tuple(route))
+        return Route(v, tuple(options), replace=replace)
 
-    def on_closure(self) -> None:
-        if not self.replan:
-            return
-        ep = self.ep
-        closed = ep.topology.closed
-        for v in np.flatnonzero(ep.committed):
-            vid = ep.vehicles[v]
-            route = ep.sim.vehicle.getRoute(vid)
-            ahead = [ep.topology.arc_index(e) for e in route[ep.sim.vehicle.getRouteIndex(vid) + 1:]]
-            if closed[ahead].any():
-                k = ep.target[v]
-                ep.release(v)
-                ep.target[v] = k
-                ep.reroutes += 1
-                self.start(v)
-        self.dispatch()
+    def start(self, state: FleetState, v: int) -> Iterator[Decision]:
+        yield self.plan(state, v)
+
+    def on_closure(self, state: FleetState) -> Iterator[Decision]:
+        closed = self.topology.closed
+        for v in np.flatnonzero(state.committed):
+            if closed[list(state.route_ahead(v))].any():
+                yield self.plan(state, v, replace=True)
 
 
 class ReplanController(RouteController):
     """``hungarian-bfs-replan``: re-plan routes cut by a closure change."""
 
     name = "hungarian-bfs-replan"
-    replan = True
+    sees_closures = True
 
 
 class EdgeController(Controller):
     """Edge-by-edge driving: subclasses choose the compass move."""
 
-    def __init__(self, episode) -> None:
-        super().__init__(episode)
-        topo = episode.topology
-        self.task_node = topo.arc_src[episode.task_arc]
-        self.rng = np.random.default_rng(episode.job.seed)
-
-    def start(self, v: int) -> None:
-        """Decide now, unless the vehicle is crossing a junction (it decides on entry)."""
-        if not self.ep.on_internal[v]:
-            self.ep.arc[v] = self.route_arc(v)
-            self.decide(v)
-
-    def driving(self, v: int) -> bool:
-        return False
-
-    def on_enter(self, vehicles: list[int]) -> None:
-        ep = self.ep
-        for v in vehicles:
-            if ep.lost[v]:
-                continue
-            if ep.target[v] < 0 and not self.retarget(v):
-                ep.park(v)
-            elif not (ep.committed[v] and ep.arc[v] == ep.task_arc[ep.target[v]]):
-                self.decide(v)
-
-    def on_closure(self) -> None:
-        self.dispatch()
-
-    def retarget(self, v: int) -> bool:
-        """Give an idle vehicle a target; the base rule gives none between dispatches."""
-        return False
-
-    def moves(self, a: int) -> tuple[int, np.ndarray]:
-        """(junction at arc a's end, ``(4,)`` arc of each feasible compass move from a, or -1)."""
-        ep = self.ep
-        topo = ep.topology
-        u = int(topo.arc_dst[a])
-        arcs = topo.dir_arc[u].copy()
-        ok = (arcs >= 0) & ep.network.turn_ok[a]
-        ok[ok] = ~topo.closed[arcs[ok]]
-        return u, np.where(ok, arcs, -1)
-
-    def decide(self, v: int) -> None:
-        """Choose the edge after the current one (and after that while the chosen edge is short,
-        so a vehicle never drives off the end of its route between two decisions)."""
-        ep = self.ep
-        t_arc = int(ep.task_arc[ep.target[v]])
-        route = [int(ep.arc[v])]
-        while True:
-            nxt = self.step(v, route[-1])
-            ep.decisions += 1
-            if nxt < 0:
-                break
-            route.append(nxt)
-            if nxt == t_arc or ep.topology.arc_length[nxt] >= LOOKAHEAD_M or len(route) > 4:
-                break
-        if len(route) == 1:
-            ep.release(v)
-            ep.park(v)
-        elif ep.set_route(v, route) and route[-1] == t_arc and not ep.commit(v, ep.target[v]):
-            ep.set_route(v, route[:-1] + [self.fallback(v, route[-2], avoid=t_arc)])
-
-    def step(self, v: int, a: int) -> int:
-        """The arc vehicle v takes after arc a: the task edge at its junction, else the policy's move."""
-        ep = self.ep
-        u, arcs = self.moves(a)
-        t_arc = int(ep.task_arc[ep.target[v]])
-        if ep.topology.arc_src[t_arc] == u and not ep.topology.closed[t_arc] \
-                and t_arc in ep.network.next_arcs(a) and not self.yields(v, t_arc):
-            return t_arc
-        nxt = self.fallback(v, a)
-        if (arcs >= 0).any() and (nxt in arcs or self.compass_only):
-            nxt = int(arcs[self.choose(v, u, arcs)])
-        return nxt
-
     #: choose among compass moves even when the best drivable edge has no compass direction
     compass_only = False
 
-    def yields(self, v: int, arc: int) -> bool:
+    def __init__(self, network: SumoNetwork, router: TurnRouter) -> None:
+        super().__init__(network, router)
+        self.task_node: np.ndarray | None = None
+
+    def driving(self, state: FleetState, v: int) -> bool:
+        return False
+
+    def start(self, state: FleetState, v: int) -> Iterator[Decision]:
+        """Decide now, unless the vehicle is crossing a junction (it decides on entry)."""
+        if not state.on_internal[v]:
+            yield from self.decide(state, v)
+
+    def on_enter(self, state: FleetState, vehicles: list[int]) -> Iterator[Decision]:
+        for v in vehicles:
+            if state.lost[v]:
+                continue
+            if state.target[v] < 0:
+                yield from self.idle(state, v)
+            elif not (state.committed[v] and state.arc[v] == state.task_arc[state.target[v]]):
+                yield from self.decide(state, v)
+
+    def idle(self, state: FleetState, v: int) -> Iterator[Decision]:
+        """A vehicle without a target entered an edge: it parks until the next dispatch."""
+        yield Park(v)
+
+    def moves(self, a: int) -> tuple[int, np.ndarray]:
+        """(junction at arc a's end, ``(4,)`` arc of each feasible compass move from a, or -1)."""
+        topo = self.topology
+        u = int(topo.arc_dst[a])
+        arcs = topo.dir_arc[u].copy()
+        ok = (arcs >= 0) & self.network.turn_ok[a]
+        ok[ok] = ~topo.closed[arcs[ok]]
+        return u, np.where(ok, arcs, -1)
+
+    def decide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        """Choose the edge after the current one (and after that while the chosen edge is short,
+        so a vehicle never drives off the end of its route between two decisions)."""
+        t_arc = int(state.task_arc[state.target[v]])
+        route, choices = [int(state.arc[v])], 0
+        while True:
+            nxt = self.step(state, v, route[-1])
+            choices += 1
+            if nxt < 0:
+                break
+            route.append(nxt)
+            if nxt == t_arc or self.topology.arc_length[nxt] >= LOOKAHEAD_M or len(route) > 4:
+                break
+        if len(route) == 1:
+            yield Park(v, choices=choices)
+            return
+        detour = (*route[:-1], self.fallback(state, v, route[-2], avoid=t_arc)) if route[-1] == t_arc else ()
+        yield Hop(v, tuple(route), detour, choices=choices)
+
+    def step(self, state: FleetState, v: int, a: int) -> int:
+        """The arc vehicle v takes after arc a: the task edge at its junction, else the policy's move."""
+        topo = self.topology
+        u, arcs = self.moves(a)
+        t_arc = int(state.task_arc[state.target[v]])
+        if topo.arc_src[t_arc] == u and not topo.closed[t_arc] \
+                and t_arc in self.network.next_arcs(a) and not self.yields(state, v, t_arc):
+            return t_arc
+        nxt = self.fallback(state, v, a)
+        if (arcs >= 0).any() and (nxt in arcs or self.compass_only):
+            nxt = int(arcs[self.choose(state, v, u, arcs)])
+        return nxt
+
+    def yields(self, state: FleetState, v: int, arc: int) -> bool:
         """Whether vehicle v leaves ``arc`` to a teammate (edge-by-edge base: never)."""
         return False
 
-    def fallback(self, v: int, a: int, avoid: int = -1) -> int:
+    def fallback(self, state: FleetState, v: int, a: int, avoid: int = -1) -> int:
         """The connected open edge nearest the target along the turn graph, else any connected edge."""
-        ep = self.ep
-        nxt = ep.network.next_arcs(a)
+        nxt = self.network.next_arcs(a)
         nxt = nxt[nxt != avoid] if nxt.size > 1 else nxt
         if nxt.size == 0:
             return -1
-        open_ = nxt[~ep.topology.closed[nxt]]
+        open_ = nxt[~self.topology.closed[nxt]]
         if open_.size == 0:
             return int(nxt[0])
-        to_task = self.router.costs_to(int(ep.task_arc[ep.target[v]]))
+        to_task = self.router.costs_to(int(state.task_arc[state.target[v]]))
         return int(open_[np.argmin(to_task[open_])])
 
-    def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
+    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
+        """Index (0–3) of the compass move vehicle v takes among the feasible ``arcs`` at junction u."""
         raise NotImplementedError
 
 
@@ -259,37 +234,36 @@ class GreedyController(EdgeController):
     name = "greedy"
     compass_only = True
 
-    def nearest(self, v: int) -> int:
-        ep = self.ep
-        tasks = np.flatnonzero(ep.task_state == 0)
+    def nearest(self, state: FleetState, v: int) -> int:
+        tasks = state.open_tasks()
         if tasks.size == 0:
             return -1
-        xy = ep.topology.xy
-        here = xy[ep.topology.arc_dst[ep.arc[v]]]
-        return int(tasks[np.argmin(np.abs(xy[self.task_node[tasks]] - here).sum(axis=1))])
+        topo = self.topology
+        here = topo.xy[topo.arc_dst[state.arc[v]]]
+        task_xy = topo.xy[topo.arc_src[state.task_arc[tasks]]]
+        return int(tasks[np.argmin(np.abs(task_xy - here).sum(axis=1))])
 
-    def dispatch(self) -> None:
-        ep = self.ep
-        for v in self.candidates():
-            if not self.retarget(v):
-                ep.park(v)
-            else:
-                ep.unpark(v)
-                self.start(v)
+    def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
+        """Each free vehicle its nearest open task, chosen after the previous vehicle started."""
+        for v in free:
+            yield int(v), self.nearest(state, int(v))
 
-    def retarget(self, v: int) -> bool:
-        self.ep.target[v] = self.nearest(v)
-        return self.ep.target[v] >= 0
+    def idle(self, state: FleetState, v: int) -> Iterator[Decision]:
+        state.target[v] = self.nearest(state, v)
+        if state.target[v] < 0:
+            yield Park(v)
+        else:
+            yield from self.decide(state, v)
 
-    def decide(self, v: int) -> None:
-        if not self.ep.committed[v]:
-            self.retarget(v)
-        if self.ep.target[v] >= 0:
-            super().decide(v)
+    def decide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        if not state.committed[v]:
+            state.target[v] = self.nearest(state, v)
+        if state.target[v] >= 0:
+            yield from super().decide(state, v)
 
-    def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
-        topo = self.ep.topology
-        goal = topo.xy[self.task_node[self.ep.target[v]]]
+    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
+        topo = self.topology
+        goal = topo.xy[topo.arc_src[state.task_arc[state.target[v]]]]
         ends = topo.xy[topo.arc_dst[np.maximum(arcs, 0)]]
         dist = np.where(arcs >= 0, np.abs(ends - goal).sum(axis=1), np.inf)
         return int(np.argmin(dist))
@@ -300,51 +274,39 @@ class QController(EdgeController):
 
     name = "pgmarl"
 
-    def __init__(self, episode) -> None:
-        super().__init__(episode)
-        from pgmarl_sumo.policy_file import load_policy
-
-        self.policy, _ = load_policy(episode.job.policy_file)
+    def __init__(self, network: SumoNetwork, router: TurnRouter, policy: QPolicy,
+                 rng: np.random.Generator) -> None:
+        super().__init__(network, router)
+        self.policy = policy
+        self.rng = rng
         self.recent: dict[int, deque] = {}
 
-    def claimed(self, v: int) -> set[int]:
-        """Edges other fleet vehicles are on or have chosen next (their broadcast intentions)."""
-        ep = self.ep
-        others = [w for w in range(len(ep.vehicles)) if w != v and ep.arc[w] >= 0]
-        busy = {int(ep.arc[w]) for w in others}
-        for w in others:
-            busy.update(ep.topology.arc_index(e) for e in ep.sim.vehicle.getRoute(ep.vehicles[w])[-1:])
+    def claimed(self, state: FleetState, v: int) -> np.ndarray:
+        """``(arcs,)`` edges other fleet vehicles are on or have chosen next (broadcast intentions)."""
+        others = state.others(v)
+        busy = np.zeros(self.topology.n_arcs, dtype=bool)
+        busy[state.arc[others]] = True
+        busy[state.route_end[others]] = True
         return busy
 
-    def yields(self, v: int, arc: int) -> bool:
+    def yields(self, state: FleetState, v: int, arc: int) -> bool:
         """A teammate on ``arc`` or heading into it has it first (its task edge included)."""
-        return arc in self.claimed(v)
+        return bool(self.claimed(state, v)[arc])
 
-    def teammate_bits(self, u: int, busy: set[int]) -> int:
-        if self.policy.cfg.sensing != "static+teammates":
-            return 0
-        arcs = self.ep.topology.dir_arc[u]
-        return sum(1 << d for d in range(4) if arcs[d] >= 0 and int(arcs[d]) in busy)
-
-    def choose(self, v: int, u: int, arcs: np.ndarray) -> int:
-        ep = self.ep
-        k = ep.target[v]
+    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
+        topo, cfg = self.topology, self.policy.cfg
+        k = state.target[v]
         # the broadcast potential on the turn graph: cost of each feasible move to the task edge
-        to_task = self.router.costs_to(int(ep.task_arc[k]))
-        step = ep.topology.arc_length if self.router.weight == "length" else np.ones(ep.topology.n_arcs)
+        to_task = self.router.costs_to(int(state.task_arc[k]))
+        step = topo.arc_length if self.router.weight == "length" else np.ones(topo.n_arcs)
         safe = np.maximum(arcs, 0)
         cost = np.where(arcs >= 0, step[safe] + to_task[safe], np.inf)
         hop = int(np.argmin(cost))
-        kind = self.policy.cfg.state_kind
-        if kind == "next-hop-sign":
-            sx, sy = DIRECTION_VECTORS[hop] if np.isfinite(cost[hop]) else (0, 0)
-            state = ((sx + 1) * 3 + (sy + 1)) * 16 + int(ep.topology.blocked_bits()[u])
-        else:
-            state = encode(ep.topology, np.array([u]), self.task_node[[k]],
-                           np.zeros((1, ep.topology.n_nodes)), kind, "static")[0]
-        busy = self.claimed(v)
-        state |= self.teammate_bits(u, busy)
-        q = self.policy.q[v % len(self.policy.q), state]
+        busy = self.claimed(state, v)
+        task_node = topo.arc_src[state.task_arc[[k]]]
+        s = encode(topo, np.array([u]), task_node, np.zeros((1, topo.n_nodes)), cfg.state_kind, cfg.sensing,
+                   moves=np.array([hop if np.isfinite(cost[hop]) else 4]), teammate_arcs=busy)
+        q = self.policy.q[v % len(self.policy.q), s[0]]
         best = np.flatnonzero(q == q.max())
         wish = int(self.rng.choice(best))
         recent = self.recent.setdefault(v, deque(maxlen=LOOP_MEMORY))
@@ -352,25 +314,27 @@ class QController(EdgeController):
         # last few decisions is a loop: then follow the broadcast potential
         pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in recent else hop
         # yielding: an edge a teammate is on or heading into is left to it while another move exists
-        free = np.array([a >= 0 and int(a) not in busy for a in arcs])
-        if int(arcs[pick]) in busy and free.any():
+        free = (arcs >= 0) & ~busy[safe]
+        if busy[arcs[pick]] and free.any():
             pick = int(np.argmin(np.where(free, cost, np.inf)))
         recent.append(int(arcs[pick]))
         return pick
 
 
-#: edges a pgmarl vehicle remembers for the loop breaker
-LOOP_MEMORY = 4
-#: an edge-by-edge vehicle plans past chosen edges shorter than this (m)
-LOOKAHEAD_M = 30.0
-
-CONTROLLERS = {c.name: c for c in (RouteController, ReplanController, GreedyController, QController)}
+CONTROLLERS: dict[str, type[Controller]] = {
+    c.name: c for c in (RouteController, ReplanController, GreedyController, QController)}
 
 
-def make_controller(name: str, episode) -> Controller:
+def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QPolicy | None,
+                    rng: np.random.Generator) -> Controller:
     """The controller of strategy ``name``; ``KeyError`` lists the valid names."""
+    if name == QController.name:
+        if policy is None:
+            raise ValueError("the pgmarl strategy needs a policy")
+        return QController(network, router, policy, rng)
     try:
-        return CONTROLLERS[name](episode)
+        return CONTROLLERS[name](network, router)
     except KeyError:
-        valid = ", ".join([*CONTROLLERS, "sumo-taxi"])
-        raise KeyError(f"unknown SUMO strategy {name!r}; valid: {valid}") from None
+        raise KeyError(f"unknown SUMO strategy {name!r}; valid: {', '.join(CONTROLLERS)}") from None
+
+

@@ -31,8 +31,9 @@ from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures, sumocf
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
-from pgmarl_sumo.sumo.episode import Job, run_job
+from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
+from pgmarl_sumo.sumo.worker import run_job
 
 SUMO_STRATEGIES: tuple[str, ...] = ("pgmarl", "hungarian-bfs", "hungarian-bfs-replan", "greedy", "sumo-taxi")
 EPISODE_COLUMNS: tuple[str, ...] = (

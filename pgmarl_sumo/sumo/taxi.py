@@ -13,35 +13,32 @@ from __future__ import annotations
 
 import numpy as np
 
-from pgmarl_sumo.sumo.episode import FleetEpisode
+from pgmarl_sumo.sumo.episode import Episode
+from pgmarl_sumo.sumo.state import TaskStatus
 
 DISPATCH_PERIOD_S = 5
 
 
-class TaxiEpisode(FleetEpisode):
+class TaxiEpisode(Episode):
     """The fleet as SUMO taxis; tasks as ride requests."""
 
     person_capacity = 1
 
-    def make_controller(self) -> None:
-        return None
-
-    def command(self, binary: str) -> list[str]:
-        fleet = ",".join(self.vehicles)
-        return [*super().command(binary), "--device.taxi.explicit", fleet,
+    def sumo_args(self) -> list[str]:
+        return [*super().sumo_args(), "--device.taxi.explicit", ",".join(self.state.vehicles),
                 "--device.taxi.vclasses", self.job.vclass,
                 "--device.taxi.dispatch-algorithm", self.job.taxi_dispatch,
                 "--device.taxi.dispatch-period", str(DISPATCH_PERIOD_S),
                 "--device.taxi.idle-algorithm", "stop"]
 
-    def create_type(self) -> None:
-        super().create_type()
-        self.service = max(t.service_s for t in self.job.tasks)
-        self.sim.vehicletype.setParameter(self.fleet_type, "device.taxi.pickUpDuration", str(self.service))
-        self.sim.vehicletype.setParameter(self.fleet_type, "device.taxi.dropOffDuration", "0")
+    @property
+    def service_s(self) -> float:
+        return max(t.service_s for t in self.job.tasks)
 
-    def setup_fleet(self) -> None:
-        super().setup_fleet()
+    def type_params(self) -> dict[str, str]:
+        return {"device.taxi.pickUpDuration": str(self.service_s), "device.taxi.dropOffDuration": "0"}
+
+    def setup(self) -> None:
         self.persons = [f"task_{t.task_id}" for t in self.job.tasks]
         self.boarded = np.full(len(self.persons), np.nan)
         self.requested = np.zeros(len(self.persons), dtype=bool)
@@ -49,28 +46,26 @@ class TaxiEpisode(FleetEpisode):
 
     def request_open_tasks(self) -> None:
         """Book a ride for every task whose edge is open (SUMO refuses closed origins)."""
-        sim = self.sim
-        for k in np.flatnonzero(~self.requested & ~self.topology.closed[self.task_arc]):
-            pid, task, arc = self.persons[k], self.job.tasks[k], int(self.task_arc[k])
-            after = [a for a in self.network.next_arcs(arc) if not self.topology.closed[a]]
-            sim.person.add(pid, task.edge, task.pos, depart=self.time)
-            dest = self.topology.arc_ids[after[0] if after else arc]
-            sim.person.appendDrivingStage(pid, dest, lines="taxi")
-            sim.person.subscribe(pid, [self.tc.VAR_VEHICLE])
+        st, topo = self.state, self.topology
+        for k in np.flatnonzero(~self.requested & ~topo.closed[st.task_arc]):
+            task, arc = self.job.tasks[k], int(st.task_arc[k])
+            after = [a for a in self.network.next_arcs(arc) if not topo.closed[a]]
+            self.sim.add_ride(self.persons[k], task.edge, task.pos, topo.arc_ids[after[0] if after else arc])
             self.requested[k] = True
 
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
         """Book rides as task edges open; boarding marks the service; SUMO does the dispatch."""
+        st = self.state
         if not self.requested.all():
             self.request_open_tasks()
-        subs = self.sim.person.getAllSubscriptionResults()
+        riders = self.sim.riders()
         for k, pid in enumerate(self.persons):
-            veh = subs.get(pid, {}).get(self.tc.VAR_VEHICLE, "")
+            veh = riders.get(pid, "")
             if veh and np.isnan(self.boarded[k]):
                 self.boarded[k] = t
-                self.task_vehicle[k] = self.index.get(veh, -1)
-                self.task_state[k] = 1
-            if self.task_state[k] == 1 and t >= self.boarded[k] + self.service:
-                self.task_state[k] = 2
-                self.done_at[k] = self.boarded[k] + self.service
-        self.decisions = int(np.isfinite(self.boarded).sum())
+                st.task_vehicle[k] = st.index.get(veh, -1)
+                st.status[k] = TaskStatus.ASSIGNED
+            if st.status[k] == TaskStatus.ASSIGNED and t >= self.boarded[k] + self.service_s:
+                st.status[k] = TaskStatus.DONE
+                st.done_at[k] = self.boarded[k] + self.service_s
+        self.recorder.decisions = int(np.isfinite(self.boarded).sum())

@@ -1,0 +1,59 @@
+"""One (strategy, episode) of a SUMO run as plain data, and the SUMO command line it runs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pgmarl_sumo.closures import Closure
+from pgmarl_sumo.sumo.state import FLEET_PREFIX
+from pgmarl_sumo.sumo.tasks import Task
+
+
+@dataclass(frozen=True)
+class Job:
+    """Everything one worker needs; plain data so it crosses a spawn boundary."""
+
+    strategy: str
+    episode: int
+    seed: int
+    sumocfg: str
+    tasks: tuple[Task, ...]
+    depots: tuple[tuple[str, float], ...]
+    closures: tuple[Closure, ...]
+    static_closures: tuple[Closure, ...]
+    horizon_s: float
+    policy_file: str | None = None
+    vclass: str = "delivery"
+    decision_window_s: float = 10.0
+    sample_s: float = 1.0
+    out_dir: str = "."
+    gui: bool = False
+    taxi_dispatch: str = "greedy"
+    extra_args: tuple[str, ...] = field(default=())
+
+    @property
+    def fleet(self) -> tuple[str, ...]:
+        """The fleet's vehicle ids."""
+        return tuple(f"{FLEET_PREFIX}{i}" for i in range(len(self.depots)))
+
+    @property
+    def ssm_file(self) -> Path:
+        return Path(self.out_dir).resolve() / "ssm.xml"
+
+
+def sumo_command(job: Job) -> list[str]:
+    """SUMO's options for a job: the scenario plus safety outputs and the seed."""
+    return [
+        "-c", job.sumocfg, "--seed", str(job.seed),
+        "--collision.action", "warn", "--collision.check-junctions", "true",
+        "--device.ssm.explicit", ",".join(job.fleet), "--device.ssm.file", str(job.ssm_file),
+        "--device.ssm.measures", "TTC DRAC PET", "--device.ssm.thresholds", "3.0 3.0 2.0",
+        "--device.ssm.range", "50", "--device.ssm.extratime", "5", "--device.ssm.trajectories", "false",
+        "--device.ssm.geo", "false", "--device.ssm.write-positions", "false",
+        "--device.ssm.write-lane-positions", "false", "--duration-log.statistics", "false",
+        "--no-warnings", "true", "--no-step-log", "true",
+        "--duration-log.disable", "true", "--ignore-route-errors", "true",
+        "--end", str(job.horizon_s + 1),
+        *job.extra_args,
+    ]

@@ -1,0 +1,80 @@
+"""Closures while SUMO runs: lane permissions, the Topology mask and background rerouting.
+
+A runtime closure sets the lanes it names (every lane of an edge, or one
+lane) to ``disallow all`` and restores their own permissions when it ends.
+The scenario's static closures (its rerouter files) are enforced by SUMO
+itself and only enter the Topology mask. Each change that alters the mask
+reroutes the background vehicles whose remaining route enters a closed edge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pgmarl_sumo.closures import ClosureSchedule
+from pgmarl_sumo.sumo.adapter import SumoNetwork
+from pgmarl_sumo.sumo.sim import Simulator
+from pgmarl_sumo.sumo.state import FLEET_PREFIX
+
+
+class LiveClosures:
+    """Keeps SUMO's permissions and the network's closure mask in step with the schedules."""
+
+    def __init__(self, sim: Simulator, network: SumoNetwork, runtime: ClosureSchedule,
+                 static: ClosureSchedule) -> None:
+        self.sim = sim
+        self.network = network
+        self.runtime = runtime
+        self.schedule = runtime + static
+        self.change_times = sorted(float(t) for t in runtime.change_times() if t > 0)
+        self.applied = 0
+        """Runtime closures that started."""
+        self.reroutes = 0
+        """Background vehicles rerouted around a closure change."""
+        self._saved: dict[str, list[tuple[str, tuple[list[str], list[str]]]]] = {}
+
+    def targets(self, t: float) -> set[str]:
+        """Edges and lanes the runtime schedule closes at t."""
+        return {c.target for c in self.runtime.active(t)}
+
+    def _lanes_of(self, target: str) -> list[str]:
+        """The lanes a closure target names: every lane of an edge, or the lane itself."""
+        n = self.sim.lane_count(target)
+        return [f"{target}_{i}" for i in range(n)] if n else [target]
+
+    def apply(self, t: float, initial: bool = False) -> bool:
+        """Make SUMO's permissions and the Topology mask match the schedules at t.
+
+        Returns whether the mask changed (then background vehicles were rerouted,
+        except at the initial application).
+        """
+        want = self.targets(t)
+        for target in sorted(want - set(self._saved)):
+            saved = self._saved[target] = []
+            for lane in self._lanes_of(target):
+                saved.append((lane, self.sim.lane_permissions(lane)))
+                self.sim.set_lane_disallowed(lane, ["all"])
+            self.applied += 1
+        for target in sorted(set(self._saved) - want):
+            for lane, (allowed, disallowed) in self._saved.pop(target):
+                if allowed:
+                    self.sim.set_lane_allowed(lane, allowed)
+                else:
+                    self.sim.set_lane_disallowed(lane, disallowed)
+        changed = self.schedule.apply(self.network, t).size > 0
+        if changed and not initial:
+            topo = self.network.topology
+            closed = {topo.arc_ids[a] for a in np.flatnonzero(topo.closed)} | want
+            self.reroutes += self.sim.reroute_vehicles_through(closed, skip_prefix=FLEET_PREFIX)
+        return changed
+
+    def due(self, t: float) -> bool:
+        """Whether a runtime change is scheduled at t."""
+        return any(abs(t - c) < 1e-6 for c in self.change_times)
+
+    def next_change(self, t: float) -> float:
+        """Time of the next runtime change after t (inf if none)."""
+        later = [c for c in self.change_times if c > t]
+        return later[0] if later else math.inf

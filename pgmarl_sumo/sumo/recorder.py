@@ -1,0 +1,95 @@
+"""Turns one SUMO episode's events into its record: counters, trajectories, the task table.
+
+Counters: collisions (SUMO collisions involving a fleet vehicle), teleports
+and emergency stops network-wide, fleet teleports, fleet conflicts (two
+fleet vehicles entering the same edge within ``window_s``), routing
+decisions, commands SUMO refused, services a teleport jumped over.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pgmarl_sumo.sumo.sim import StepEvents, VehicleReading
+from pgmarl_sumo.sumo.state import FLEET_PREFIX, FleetState, TaskStatus
+
+TRAJECTORY_COLUMNS = ("time_s", "vehicle", "edge", "pos", "x", "y", "speed")
+
+
+def count_ssm_conflicts(path: Path) -> int:
+    """Number of ``<conflict>`` records in an SSM output file (0 if absent)."""
+    if not path.exists():
+        return 0
+    try:
+        return sum(1 for el in ET.parse(path).getroot().iter("conflict"))
+    except ET.ParseError:
+        return 0
+
+
+class Recorder:
+    """Counts what happens to the fleet and samples its trajectories."""
+
+    def __init__(self, window_s: float, sample_s: float) -> None:
+        self.window_s = window_s
+        self.sample_s = sample_s
+        self.collisions = self.teleports = self.fleet_teleports = self.emergency_stops = 0
+        self.conflicts = self.decisions = self.command_errors = self.missed_stops = 0
+        self.controller_s = 0.0
+        self._last_entry: dict[int, tuple[float, int]] = {}
+        self._rows: list[tuple] = []
+        self._next_sample = 0.0
+
+    def on_step(self, events: StepEvents) -> None:
+        self.teleports += len(events.teleports_started)
+        self.fleet_teleports += sum(v.startswith(FLEET_PREFIX) for v in events.teleports_started)
+        self.emergency_stops += events.emergency_stops
+        self.collisions += sum(a.startswith(FLEET_PREFIX) or b.startswith(FLEET_PREFIX)
+                               for a, b in events.collisions)
+
+    def on_entry(self, v: int, arc: int, t: float) -> None:
+        """Vehicle v entered ``arc`` at t; a teammate entering it shortly before is a conflict."""
+        last = self._last_entry.get(arc)
+        if last is not None and last[1] != v and t - last[0] <= self.window_s:
+            self.conflicts += 1
+        self._last_entry[arc] = (t, v)
+
+    def sample(self, t: float, readings: dict[str, VehicleReading]) -> None:
+        """One trajectory row per fleet vehicle, every ``sample_s`` seconds."""
+        if t < self._next_sample:
+            return
+        self._rows += [(t, v, r.road, r.lane_pos, r.x, r.y, r.speed) for v, r in readings.items()]
+        self._next_sample = t + self.sample_s
+
+    def trajectories(self) -> pd.DataFrame:
+        return pd.DataFrame(self._rows, columns=list(TRAJECTORY_COLUMNS))
+
+    def result(self, state: FleetState, unreachable: set[int], horizon_s: float, odometers: np.ndarray,
+               ssm_file: Path) -> dict:
+        """The episode's record: the ``episodes.csv`` metrics plus its tasks and trajectories."""
+        done = state.status == TaskStatus.DONE
+        status = ["done" if d else "unreachable" if k in unreachable else "timeout"
+                  for k, d in enumerate(done)]
+        tasks = pd.DataFrame({
+            "task_id": [t.task_id for t in state.tasks], "edge": [t.edge for t in state.tasks],
+            "pos": [t.pos for t in state.tasks],
+            "vehicle": [state.vehicles[v] if v >= 0 else "" for v in state.task_vehicle],
+            "done_at_s": state.done_at, "status": status,
+        })
+        success = "timeout" not in status
+        # as on the grid: a failed episode's makespan is the horizon
+        makespan = (float(np.nanmax(state.done_at)) if done.any() else 0.0) if success else horizon_s
+        return {
+            "n_vehicles": state.n, "n_tasks": len(state.tasks),
+            "tasks_done": int(done.sum()), "tasks_unreachable": status.count("unreachable"),
+            "success": success, "makespan_s": makespan, "distance_m": float(odometers.sum()),
+            "decisions": self.decisions, "collisions": self.collisions, "conflicts": self.conflicts,
+            "near_misses": count_ssm_conflicts(ssm_file), "teleports": self.teleports,
+            "fleet_teleports": self.fleet_teleports, "emergency_stops": self.emergency_stops,
+            "command_errors": self.command_errors, "fleet_lost": int(state.lost.sum()),
+            "missed_stops": self.missed_stops, "compute_s": self.controller_s,
+            "tasks": tasks, "trajectories": self.trajectories(),
+        }

@@ -1,0 +1,156 @@
+"""The fleet and its tasks during one SUMO episode, as typed arrays.
+
+Vehicle ``v`` is ``vehicles[v]``; task ``k`` is ``tasks[k]``. Invariants:
+
+- a task is ``OPEN`` (nobody serves it), ``ASSIGNED`` (a vehicle's service stop
+  is set on it: ``task_vehicle[k]`` is that vehicle, ``target[v] == k`` and
+  ``committed[v]``) or ``DONE`` (``done_at[k]`` is set); a task never leaves
+  ``DONE``;
+- a vehicle may target an ``OPEN`` task without being committed to it (the
+  edge-by-edge strategies commit only when the service stop is set);
+- ``lost`` vehicles have left the simulation: no target, not on the road.
+
+Only the methods below change task states, so the invariants hold by
+construction; a test checks them after random operation sequences.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from pgmarl_sumo.sumo.tasks import Task
+from pgmarl_sumo.topology import Topology
+
+
+class TaskStatus(IntEnum):
+    OPEN = 0
+    ASSIGNED = 1
+    DONE = 2
+
+
+@dataclass
+class FleetState:
+    """Where the fleet is and what it is doing."""
+
+    vehicles: tuple[str, ...]
+    tasks: tuple[Task, ...]
+    task_arc: np.ndarray
+    """``(m,)`` arc of each task's edge."""
+    status: np.ndarray = field(init=False)
+    task_vehicle: np.ndarray = field(init=False)
+    done_at: np.ndarray = field(init=False)
+    target: np.ndarray = field(init=False)
+    """``(n,)`` task each vehicle heads for, or -1."""
+    committed: np.ndarray = field(init=False)
+    """``(n,)`` whether the vehicle's service stop on its target is set."""
+    arc: np.ndarray = field(init=False)
+    """``(n,)`` the last non-internal arc the vehicle was on (-1 before it departs)."""
+    lane_pos: np.ndarray = field(init=False)
+    parked: np.ndarray = field(init=False)
+    on_road: np.ndarray = field(init=False)
+    on_internal: np.ndarray = field(init=False)
+    lost: np.ndarray = field(init=False)
+    route_end: np.ndarray = field(init=False)
+    """``(n,)`` last arc of each vehicle's SUMO route (where it is heading; -1 before it has one)."""
+
+    def __post_init__(self) -> None:
+        n, m = len(self.vehicles), len(self.tasks)
+        self.index = {vid: i for i, vid in enumerate(self.vehicles)}
+        self.task_arc = np.asarray(self.task_arc, dtype=np.int64)
+        self.status = np.full(m, TaskStatus.OPEN, dtype=np.int64)
+        self.task_vehicle = np.full(m, -1, dtype=np.int64)
+        self.done_at = np.full(m, np.nan)
+        self.target = np.full(n, -1, dtype=np.int64)
+        self.committed = np.zeros(n, dtype=bool)
+        self.arc = np.full(n, -1, dtype=np.int64)
+        self.lane_pos = np.zeros(n)
+        self.parked = np.zeros(n, dtype=bool)
+        self.on_road = np.zeros(n, dtype=bool)
+        self.on_internal = np.zeros(n, dtype=bool)
+        self.lost = np.zeros(n, dtype=bool)
+        self.route_end = np.full(n, -1, dtype=np.int64)
+        self.routes: list[tuple[int, ...]] = [()] * n
+        self.route_pos = np.zeros(n, dtype=np.int64)
+
+    @classmethod
+    def create(cls, n_vehicles: int, tasks: tuple[Task, ...], topology: Topology) -> FleetState:
+        """Vehicles ``insp0…`` and the tasks located on ``topology``'s arcs."""
+        return cls(tuple(f"{FLEET_PREFIX}{i}" for i in range(n_vehicles)), tasks,
+                   np.array([topology.arc_index(t.edge) for t in tasks], dtype=np.int64))
+
+    @property
+    def n(self) -> int:
+        return len(self.vehicles)
+
+    def open_tasks(self) -> np.ndarray:
+        return np.flatnonzero(self.status == TaskStatus.OPEN)
+
+    def candidates(self) -> np.ndarray:
+        """Vehicles that may get a (new) target: on the road and not committed."""
+        return np.flatnonzero((self.arc >= 0) & ~self.committed & ~self.lost)
+
+    def others(self, v: int) -> np.ndarray:
+        """Vehicles other than v that are on the road."""
+        mask = self.arc >= 0
+        mask[v] = False
+        return np.flatnonzero(mask)
+
+    def route_ahead(self, v: int) -> tuple[int, ...]:
+        """Arcs of v's route after the one it is on."""
+        return self.routes[v][self.route_pos[v] + 1:]
+
+    # --- transitions ------------------------------------------------------------------------
+    def set_route(self, v: int, arcs: tuple[int, ...]) -> None:
+        """SUMO accepted ``arcs`` (starting with the one v is on) as v's route."""
+        self.routes[v] = tuple(arcs)
+        self.route_pos[v] = 0
+        self.route_end[v] = arcs[-1]
+
+    def enter(self, v: int, arc: int) -> None:
+        """Vehicle v is on ``arc`` now: its route position moves to the next occurrence of it
+        (as SUMO's own route index does; a teleport may skip arcs)."""
+        self.arc[v] = arc
+        ahead = self.routes[v][self.route_pos[v]:]
+        if arc in ahead:
+            self.route_pos[v] += ahead.index(arc)
+
+    def commit(self, v: int) -> None:
+        """Vehicle v's service stop on its target is set."""
+        k = self.target[v]
+        self.committed[v] = True
+        self.status[k] = TaskStatus.ASSIGNED
+        self.task_vehicle[k] = v
+
+    def release(self, v: int) -> None:
+        """Vehicle v drops its target; a task it was committed to is open again."""
+        k = self.target[v]
+        if k >= 0 and self.committed[v]:
+            self.status[k] = TaskStatus.OPEN
+            self.task_vehicle[k] = -1
+        self.committed[v] = False
+        self.target[v] = -1
+
+    def finish(self, v: int, t: float) -> bool:
+        """Vehicle v's stop ended at t: its task is done if the stop was its service."""
+        k = self.target[v]
+        if k < 0 or not self.committed[v] or self.arc[v] != self.task_arc[k]:
+            return False
+        self.status[k] = TaskStatus.DONE
+        self.done_at[k] = t
+        self.committed[v] = False
+        self.target[v] = -1
+        return True
+
+    def lose(self, v: int) -> None:
+        """Vehicle v left the simulation."""
+        self.release(v)
+        self.lost[v] = True
+        self.on_road[v] = False
+        self.arc[v] = -1
+
+
+#: fleet vehicle ids are this prefix and an index
+FLEET_PREFIX = "insp"

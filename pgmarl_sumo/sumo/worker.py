@@ -1,0 +1,27 @@
+"""The worker's entry point: run one job in this process, never raise."""
+
+from __future__ import annotations
+
+import time
+import traceback
+from pathlib import Path
+
+from pgmarl_sumo.sumo.episode import ControlledEpisode
+from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.taxi import TaxiEpisode
+
+#: strategies SUMO drives itself, by the episode class that runs them
+EXTERNAL = {"sumo-taxi": TaxiEpisode}
+
+
+def run_job(job: Job) -> dict:
+    """Run one job (libsumo: one simulation per process); a failure comes back as ``{"error": ...}``."""
+    start = time.perf_counter()
+    keys = {"strategy": job.strategy, "episode": job.episode, "seed": job.seed}
+    try:
+        Path(job.out_dir).mkdir(parents=True, exist_ok=True)
+        result = EXTERNAL.get(job.strategy, ControlledEpisode)(job).run()
+    except Exception as exc:  # one failed episode must not lose the others
+        return {**keys, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(),
+                "compute_s": time.perf_counter() - start}
+    return {**keys, **result, "error": ""}

@@ -1,0 +1,138 @@
+"""Controllers, dispatch and the episode loop on a lattice network through the fake simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fake_sim import FakeSim, lattice_network
+
+from pgmarl_sumo.closures import Closure
+from pgmarl_sumo.policies import QPolicy
+from pgmarl_sumo.policy_file import save_policy
+from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.rewards import RewardConfig
+from pgmarl_sumo.sumo.episode import ControlledEpisode
+from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.state import FleetState, TaskStatus
+from pgmarl_sumo.sumo.tasks import Task
+
+OPEN_4X4 = ["....", "....", "....", "...."]
+
+
+def arc(net, src, dst):
+    """Edge id of the lattice arc between cells ``src`` and ``dst`` (row, col)."""
+    return f"{src[0]},{src[1]}>{dst[0]},{dst[1]}"
+
+
+def hop_policy(path, state_kind="next-hop-sign"):
+    """A table that always takes the move the next-hop sign points at (no learning)."""
+    from pgmarl_sumo.observation import N_STATES
+
+    q = np.zeros((1, N_STATES, 5))
+    for s in range(N_STATES):
+        sx, sy = s // 16 // 3 - 1, s // 16 % 3 - 1
+        move = {(0, 1): 0, (0, -1): 1, (-1, 0): 2, (1, 0): 3}.get((sx, sy))
+        if move is not None:
+            q[0, s, move] = 1.0
+    cfg = QConfig(state_kind=state_kind, sensing="static+teammates")
+    save_policy(path, QPolicy(q, cfg), RewardConfig(), "test")
+    return str(path)
+
+
+def run(strategy, tasks, depots, rows=OPEN_4X4, closures=(), policy=None, horizon=900.0, tmp_path=None):
+    net = lattice_network(rows)
+    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=tuple(tasks), depots=tuple(depots),
+              closures=tuple(closures), static_closures=(), horizon_s=horizon, policy_file=policy,
+              out_dir=str(tmp_path))
+    sim = FakeSim(net)
+    ep = ControlledEpisode(job, sim=sim, network=net)
+    return ep.run(), sim, ep
+
+
+TASKS = [Task("a", "0,0>0,1", 50.0, 10.0), Task("b", "3,2>3,3", 50.0, 10.0), Task("c", "1,3>2,3", 50.0, 10.0)]
+DEPOTS = [("2,0>2,1", 20.0), ("0,3>1,3", 20.0)]
+
+
+@pytest.mark.parametrize("strategy", ["hungarian-bfs", "hungarian-bfs-replan", "greedy", "pgmarl"])
+def test_every_strategy_serves_every_task(strategy, tmp_path):
+    policy = hop_policy(tmp_path / "p.npz") if strategy == "pgmarl" else None
+    result, sim, _ = run(strategy, TASKS, DEPOTS, policy=policy, tmp_path=tmp_path)
+    assert result["tasks_done"] == 3 and result["success"]
+    assert result["makespan_s"] < 900
+    assert (result["tasks"].status == "done").all()
+    # each task was served by the vehicle recorded for it
+    assert set(result["tasks"].vehicle) <= {"insp0", "insp1"}
+
+
+def test_hungarian_dispatch_sends_each_vehicle_to_its_cheaper_task(tmp_path):
+    tasks = [Task("near0", "2,1>2,2", 50.0, 5.0), Task("near1", "1,3>2,3", 60.0, 5.0)]
+    result, _, _ = run("hungarian-bfs", tasks, DEPOTS, tmp_path=tmp_path)
+    served = dict(zip(result["tasks"].task_id, result["tasks"].vehicle, strict=True))
+    assert served == {"near0": "insp0", "near1": "insp1"}
+
+
+def test_a_task_point_behind_the_vehicle_is_reached_by_a_loop(tmp_path):
+    tasks = [Task("behind", "2,0>2,1", 10.0, 5.0)]
+    result, sim, _ = run("hungarian-bfs", tasks, DEPOTS[:1], tmp_path=tmp_path)
+    assert result["tasks_done"] == 1
+    assert result["distance_m"] > 150  # it left the edge and came back (here by a U-turn)
+
+
+def test_the_blind_planner_waits_at_a_closure_and_the_replanner_drives_round_it(tmp_path):
+    tasks = [Task("far", "0,3>1,3", 50.0, 5.0)]
+    depots = [("3,0>2,0", 10.0)]
+    net = lattice_network(OPEN_4X4)
+    # the blind route goes north along column 0, then east along row 0: close row 0 once the vehicle left
+    cut = [Closure(arc(net, (0, 1), (0, 2)), 5.0)]
+    blind, _, _ = run("hungarian-bfs", tasks, depots, closures=cut, horizon=400, tmp_path=tmp_path)
+    replan, sim, ep = run("hungarian-bfs-replan", tasks, depots, closures=cut, horizon=400, tmp_path=tmp_path)
+    assert replan["tasks_done"] == 1 and replan["reroutes"] >= 1
+    assert blind["tasks_done"] == 0
+    assert all(edge != cut[0].target for _, _, edge in sim.entries)
+
+
+def test_an_idle_vehicle_parks_and_is_dispatched_when_a_task_frees_up(tmp_path):
+    tasks = [Task("only", "1,1>1,2", 50.0, 30.0)]
+    result, sim, ep = run("hungarian-bfs-replan", tasks, DEPOTS, tmp_path=tmp_path)
+    assert result["tasks_done"] == 1
+    assert ep.state.parked.sum() == 2  # both end parked: one never had a task, one after its service
+
+
+def test_a_task_no_vehicle_can_reach_is_unreachable_and_ends_the_episode(tmp_path):
+    rows = ["..#.", "..#.", "..#.", "..#."]  # column 3 cut off from columns 0-1
+    tasks = [Task("cut", "0,3>1,3", 50.0, 5.0), Task("ok", "0,0>0,1", 50.0, 5.0)]
+    result, sim, _ = run("hungarian-bfs-replan", tasks, [("2,0>2,1", 20.0)], rows=rows, tmp_path=tmp_path)
+    assert list(result["tasks"].status) == ["unreachable", "done"]
+    assert result["success"] and sim.time < 300
+
+
+def test_pgmarl_yields_an_edge_a_teammate_is_heading_into(tmp_path):
+    policy = hop_policy(tmp_path / "p.npz")
+    tasks = [Task("a", "0,2>0,3", 50.0, 5.0), Task("b", "0,3>1,3", 50.0, 5.0)]
+    result, sim, _ = run("pgmarl", tasks, [("0,0>0,1", 10.0), ("1,0>1,1", 10.0)], policy=policy,
+                         tmp_path=tmp_path)
+    assert result["tasks_done"] == 2 and result["conflicts"] == 0
+
+
+def test_fleet_state_invariants_hold_under_random_operations():
+    rng = np.random.default_rng(0)
+    tasks = tuple(Task(f"t{k}", "e", 1.0, 1.0) for k in range(5))
+    st = FleetState(("v0", "v1", "v2"), tasks, np.arange(5))
+    st.arc[:] = rng.integers(0, 5, 3)
+    for step in range(500):
+        v = int(rng.integers(3))
+        op = rng.integers(4)
+        if op == 0 and st.target[v] < 0 and st.open_tasks().size:
+            st.target[v] = int(rng.choice(st.open_tasks()))
+            st.commit(v)
+        elif op == 1:
+            st.release(v)
+        elif op == 2 and st.target[v] >= 0:
+            st.arc[v] = st.task_arc[st.target[v]]
+            st.finish(v, float(step))
+        elif op == 3:
+            st.arc[v] = int(rng.integers(5))
+        assigned = np.flatnonzero(st.status == TaskStatus.ASSIGNED)
+        assert all(st.target[st.task_vehicle[k]] == k and st.committed[st.task_vehicle[k]] for k in assigned)
+        assert (np.isnan(st.done_at) == (st.status != TaskStatus.DONE)).all()
+        assert (st.task_vehicle[st.status == TaskStatus.OPEN] == -1).all()
