@@ -48,10 +48,11 @@ from pgmarl_sumo.fleet import FleetEnv, Reassign
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, random_map, sample_scenario
 from pgmarl_sumo.observation import Sensing, StateKind
 from pgmarl_sumo.outputs import atomic_dir
-from pgmarl_sumo.policies import Strategy, make_strategy
+from pgmarl_sumo.policies import make_strategy
 from pgmarl_sumo.qlearning import QConfig, greedy_actions, observe, train
 from pgmarl_sumo.rewards import RewardConfig, Shaping
 from pgmarl_sumo.shield import Shielded
+from pgmarl_sumo.strategy import Strategy
 from pgmarl_sumo.topology import STAY
 
 TieBreak = Literal["random", "first"]

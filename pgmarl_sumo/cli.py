@@ -13,6 +13,7 @@ import numpy as np
 
 from pgmarl_sumo.ablation import register_cli as register_ablate
 from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.registry import describe, strategy_names
 
 
 def _paper(args: argparse.Namespace) -> None:
@@ -134,7 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fleet", type=int, default=3, help="inspection vehicles (3)")
     p.add_argument("--tasks", type=int, default=6, help="tasks drawn per episode (6)")
     p.add_argument("--tasks-file", type=Path, help="tasks CSV: task_id,edge,pos,service_s")
-    p.add_argument("--strategies", default="pgmarl,hungarian-bfs,hungarian-bfs-replan,greedy,sumo-taxi")
+    p.add_argument("--strategies", default=",".join(strategy_names("sumo")),
+                   help=f"comma-separated, from: {describe('sumo')}")
     p.add_argument("--closures", type=Path,
                    help="closure schedule: CSV (target,begin_s,end_s) or rerouter XML")
     p.add_argument("--close", action="append", default=[], metavar="EDGE@BEGIN:END",

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pgmarl_sumo.policies import Strategy
+from pgmarl_sumo.strategy import Strategy
 from pgmarl_sumo.topology import STAY, Topology
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from allocation.prioritized import plan_prioritized
 from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.policies import Strategy
+from pgmarl_sumo.strategy import Strategy
 from pgmarl_sumo.topology import STAY
 
 

@@ -1,9 +1,6 @@
-"""Strategies behind one interface: observations in, actions out.
+"""The grid strategies and their factory :func:`make_strategy` (names: :mod:`pgmarl_sumo.registry`).
 
-A strategy names the allocation it needs (``allocator``, ``metric``,
-``reassign``, used to build its :class:`~pgmarl_sumo.fleet.FleetEnv`) and maps
-the environment to one action per agent in :meth:`act`. Agents without a
-target stay. Build one by name with :func:`make_strategy`.
+Each is a :class:`~pgmarl_sumo.strategy.Strategy`. Agents without a target stay.
 
 - ``greedy``: each agent independently heads for its Manhattan-nearest task
   (re-chosen every step) and takes the move that reduces that distance: the
@@ -30,25 +27,12 @@ import numpy as np
 
 from pgmarl_sumo.fleet import FleetEnv
 from pgmarl_sumo.observation import descent_moves
+from pgmarl_sumo.planned import HungarianPP
 from pgmarl_sumo.qlearning import QConfig, greedy_actions, observe
+from pgmarl_sumo.registry import SHIELD_SUFFIX, strategy_names
+from pgmarl_sumo.shield import Shielded
+from pgmarl_sumo.strategy import Strategy
 from pgmarl_sumo.topology import DOWN, LEFT, RIGHT, STAY, UP
-
-
-class Strategy:
-    """Base: allocation settings plus :meth:`act`."""
-
-    name: ClassVar[str]
-    allocator: ClassVar[str] = "hungarian"
-    metric: ClassVar[str] = "bfs"
-    reassign: ClassVar[str] = "on-completion"
-
-    def make_env(self, topology, max_steps: int) -> FleetEnv:
-        """A FleetEnv with this strategy's allocation."""
-        return FleetEnv(topology, allocator=self.allocator, metric=self.metric,
-                        reassign=self.reassign, max_steps=max_steps)
-
-    def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
-        raise NotImplementedError
 
 
 class Greedy(Strategy):
@@ -97,30 +81,19 @@ class QPolicy(Strategy):
         return np.where(env.targets >= 0, acts, STAY)
 
 
-def _hungarian_pp() -> Strategy:
-    from pgmarl_sumo.planned import HungarianPP  # planned imports this module
-
-    return HungarianPP()
-
-
 BASELINES: dict[str, Callable[[], Strategy]] = {
-    "greedy": Greedy, "hungarian-bfs": HungarianBFS, "hungarian-pp": _hungarian_pp,
+    "greedy": Greedy, "hungarian-bfs": HungarianBFS, "hungarian-pp": HungarianPP,
 }
 #: the paper's three strategies (the ``paper`` command's default)
 STRATEGY_NAMES: tuple[str, ...] = ("greedy", "hungarian-bfs", "pgmarl")
-SHIELD_SUFFIX = "+shield"
 #: every name :func:`make_strategy` knows
 ALL_STRATEGIES: tuple[str, ...] = (
-    STRATEGY_NAMES + ("hungarian-pp",)
-    + tuple(f"{n}{SHIELD_SUFFIX}" for n in STRATEGY_NAMES + ("hungarian-pp",))
-)
+    strategy_names("grid") + tuple(f"{n}{SHIELD_SUFFIX}" for n in strategy_names("grid")))
 
 
 def make_strategy(name: str, policy: QPolicy | None = None) -> Strategy:
     """The strategy called ``name`` (one of :data:`ALL_STRATEGIES`); ``pgmarl`` needs ``policy``."""
     if name.endswith(SHIELD_SUFFIX):
-        from pgmarl_sumo.shield import Shielded  # shield imports this module
-
         return Shielded(make_strategy(name.removesuffix(SHIELD_SUFFIX), policy))
     if name == "pgmarl":
         if policy is None:

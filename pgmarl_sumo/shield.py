@@ -51,7 +51,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.policies import Strategy
+from pgmarl_sumo.strategy import Strategy
 from pgmarl_sumo.topology import DIRECTION_VECTORS, N_ACTIONS, STAY
 
 #: compass vector of each action (stay is (0, 0)), to tell side-steps from retreats

@@ -7,8 +7,9 @@ from allocation.routing import distances_to
 from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, random_map, sample_scenario
 from pgmarl_sumo.moves import resolve
-from pgmarl_sumo.policies import HungarianBFS, Strategy, make_strategy
+from pgmarl_sumo.policies import HungarianBFS, make_strategy
 from pgmarl_sumo.shield import Shielded, shield_step
+from pgmarl_sumo.strategy import Strategy
 from pgmarl_sumo.topology import STAY
 
 

@@ -30,12 +30,13 @@ from tqdm.auto import tqdm
 from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures, sumocfg_closures
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.outputs import atomic_dir
+from pgmarl_sumo.registry import strategy_names
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo.worker import run_job
 
-SUMO_STRATEGIES: tuple[str, ...] = ("pgmarl", "hungarian-bfs", "hungarian-bfs-replan", "greedy", "sumo-taxi")
+SUMO_STRATEGIES: tuple[str, ...] = strategy_names("sumo")
 EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
     "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",

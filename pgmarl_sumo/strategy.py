@@ -1,0 +1,31 @@
+"""The grid strategy interface: the environment in, one action per agent out.
+
+A strategy names the allocation it needs (``allocator``, ``metric``,
+``reassign``, used to build its :class:`~pgmarl_sumo.fleet.FleetEnv`) and maps
+the environment to one action per agent in :meth:`Strategy.act`.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from pgmarl_sumo.fleet import FleetEnv
+
+
+class Strategy:
+    """Base: allocation settings plus :meth:`act`."""
+
+    name: ClassVar[str]
+    allocator: ClassVar[str] = "hungarian"
+    metric: ClassVar[str] = "bfs"
+    reassign: ClassVar[str] = "on-completion"
+
+    def make_env(self, topology, max_steps: int) -> FleetEnv:
+        """A FleetEnv with this strategy's allocation."""
+        return FleetEnv(topology, allocator=self.allocator, metric=self.metric,
+                        reassign=self.reassign, max_steps=max_steps)
+
+    def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
+        raise NotImplementedError
