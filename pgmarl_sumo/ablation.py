@@ -48,7 +48,7 @@ from pgmarl_sumo.fleet import FleetEnv, Reassign
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, random_map, sample_scenario
 from pgmarl_sumo.observation import Sensing, StateKind
 from pgmarl_sumo.outputs import atomic_dir
-from pgmarl_sumo.policies import make_strategy
+from pgmarl_sumo.policies import QPolicy, make_strategy
 from pgmarl_sumo.qlearning import QConfig, greedy_actions, observe, train
 from pgmarl_sumo.rewards import RewardConfig, Shaping
 from pgmarl_sumo.shield import Shielded
@@ -164,11 +164,9 @@ def variant(name: str) -> Variant:
 
 
 @dataclass
-class LearnedPolicy(Strategy):
+class LearnedPolicy(QPolicy):
     """Q-table execution with the variant's tie-breaking, loop-breaker and reassignment."""
 
-    q: np.ndarray
-    cfg: QConfig
     tie_break: TieBreak = "random"
     loop_breaker: int = 0
     reassign: str = "on-completion"
@@ -181,8 +179,7 @@ class LearnedPolicy(Strategy):
         self._env: FleetEnv | None = None
 
     def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
-        k = env.pos.size
-        qrows = self.q[np.arange(k) % len(self.q), observe(env, self.cfg)]
+        qrows = self.rows(np.arange(env.pos.size), observe(env, self.cfg))
         if self.no_stay:
             qrows = qrows.copy()
             qrows[:, STAY] = -np.inf

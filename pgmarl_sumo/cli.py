@@ -58,7 +58,7 @@ def _run(args: argparse.Namespace) -> None:
         scenario=scenario, fleet=args.fleet, tasks=args.tasks, tasks_file=args.tasks_file,
         strategies=strategies, closures=closures, policy=args.policy, episodes=args.episodes,
         seed=args.seed, horizon_s=args.horizon, service_s=args.service, train_episodes=args.train_episodes,
-        workers=args.workers, gui=args.gui, taxi_dispatch=args.taxi_dispatch,
+        workers=args.workers, gui=args.gui, taxi_dispatch=args.taxi_dispatch, commit=args.commit,
     )
     report = run_scenario(cfg, progress=not args.quiet)
     out = report.save(args.out)
@@ -148,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--service", type=float, default=30.0, help="inspection time of drawn tasks, s (30)")
     p.add_argument("--train-episodes", type=int, default=2500, help="training episodes without --policy")
     p.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core)")
+    p.add_argument("--commit", choices=("late", "dispatch"), default="late",
+                   help="when a vehicle keeps its task, for every strategy: late (until its service stop is "
+                   "set it may be re-assigned) or dispatch (once assigned) (late)")
     p.add_argument("--taxi-dispatch", default="greedy",
                    choices=("greedy", "greedyClosest", "greedyShared", "routeExtension"))
     p.add_argument("--gui", action="store_true", help="watch it in sumo-gui (needs a display)")

@@ -68,16 +68,18 @@ class HungarianBFS(Strategy):
 
 @dataclass
 class QPolicy(Strategy):
-    """Execution of learned Q-tables; agent i uses table ``i mod len(q)``."""
+    """Execution of learned Q-tables, on the grid and in SUMO; agent i uses table ``i mod len(q)``."""
 
     q: np.ndarray
     cfg: QConfig = field(default_factory=QConfig)
     name: ClassVar[str] = "pgmarl"
 
+    def rows(self, agents: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """``(k, 5)`` Q-values of each agent's table at its state."""
+        return self.q[np.asarray(agents) % len(self.q), states]
+
     def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
-        states = observe(env, self.cfg)
-        tables = np.arange(env.pos.size) % len(self.q)
-        acts = greedy_actions(self.q[tables, states], rng)
+        acts = greedy_actions(self.rows(np.arange(env.pos.size), observe(env, self.cfg)), rng)
         return np.where(env.targets >= 0, acts, STAY)
 
 

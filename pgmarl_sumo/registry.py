@@ -26,6 +26,8 @@ class StrategyInfo:
 
 STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("pgmarl", ("grid", "sumo"), "the learned Q-tables on the PG-MARL observation", learned=True),
+    StrategyInfo("nexthop", ("sumo",), "the pgmarl executor with the Q choice replaced by the shortest-path "
+                 "next hop (the no-learning control)"),
     StrategyInfo("hungarian-bfs", ("grid", "sumo"), "Hungarian assignment + shortest routes (the paper's "
                  "Auction+BFS); in SUMO blind to later closures"),
     StrategyInfo("hungarian-bfs-replan", ("sumo",), "hungarian-bfs re-planning routes a closure cuts"),

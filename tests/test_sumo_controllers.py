@@ -136,3 +136,74 @@ def test_fleet_state_invariants_hold_under_random_operations():
         assert all(st.target[st.task_vehicle[k]] == k and st.committed[st.task_vehicle[k]] for k in assigned)
         assert (np.isnan(st.done_at) == (st.status != TaskStatus.DONE)).all()
         assert (st.task_vehicle[st.status == TaskStatus.OPEN] == -1).all()
+
+
+def test_a_policy_that_circles_is_broken_out_of_its_loop_whatever_its_length(tmp_path):
+    from pgmarl_sumo.sumo.controllers import QController
+
+    cycle = [(0, 0), (0, 1), (0, 2), (1, 2), (1, 1), (1, 0)]  # six edges round two blocks
+
+    class Circling(QController):
+        def wish(self, state_index, v, u, hop):
+            r, c = map(int, self.topology.node_ids[u].split(","))
+            if (r, c) not in cycle:
+                return hop
+            nr, nc = cycle[(cycle.index((r, c)) + 1) % len(cycle)]
+            return {(-1, 0): 0, (1, 0): 1, (0, -1): 2, (0, 1): 3}[(nr - r, nc - c)]
+
+    net = lattice_network(OPEN_4X4)
+    job = Job(strategy="pgmarl", episode=0, seed=1, sumocfg="fake", tasks=(Task("t", "3,2>3,3", 50.0, 5.0),),
+              depots=(("0,0>0,1", 10.0),), closures=(), static_closures=(), horizon_s=900,
+              policy_file=hop_policy(tmp_path / "p.npz"), out_dir=str(tmp_path))
+    sim = FakeSim(net)
+    ep = ControlledEpisode(job, sim=sim, network=net)
+    ep.controller = Circling(net, ep.router, ep.controller.policy, np.random.default_rng(0))
+    result = ep.run()
+    assert result["tasks_done"] == 1
+    assert len(sim.entries) <= len(cycle) + 6  # one lap at most, then the potential to the task
+
+
+def test_nobody_yields_to_a_parked_teammate(tmp_path):
+    from pgmarl_sumo.sumo.controllers import make_controller
+    from pgmarl_sumo.sumo.routes import TurnRouter
+
+    net = lattice_network(OPEN_4X4)
+    topo = net.topology
+    task_arc = topo.arc_index("1,1>1,2")
+    before = topo.arc_index("1,0>1,1")
+    st = FleetState(("insp0", "insp1"), (Task("t", "1,1>1,2", 50.0, 5.0),), np.array([task_arc]))
+    st.arc[:] = [before, topo.arc_index("0,1>1,1")]
+    st.target[0] = 0
+    st.parked[1] = True
+    st.route_end[1] = task_arc  # parking appended the task edge to the teammate's route
+    for name in ("pgmarl", "nexthop"):
+        ctl = make_controller(name, net, TurnRouter(net), QPolicy(np.zeros((1, 144, 5)),
+                              QConfig(state_kind="next-hop-sign", sensing="static+teammates")),
+                              np.random.default_rng(0))
+        assert ctl.step(st, 0, before) == task_arc
+        st.parked[1] = False
+        assert ctl.step(st, 0, before) != task_arc  # a moving teammate heading there is given way
+        st.parked[1] = True
+
+
+@pytest.mark.parametrize("strategy", ["hungarian-bfs-replan", "greedy", "pgmarl", "nexthop"])
+@pytest.mark.parametrize("commit", ["late", "dispatch"])
+def test_under_dispatch_commitment_nobody_is_reassigned(strategy, commit, tmp_path):
+    policy = hop_policy(tmp_path / "p.npz") if strategy == "pgmarl" else None
+    net = lattice_network(OPEN_4X4)
+    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=tuple(TASKS), depots=tuple(DEPOTS),
+              closures=(), static_closures=(), horizon_s=900, policy_file=policy, out_dir=str(tmp_path),
+              commit=commit)
+    ep = ControlledEpisode(job, sim=FakeSim(net), network=net)
+    first: dict[int, int] = {}
+    assign = ep.assign
+
+    def watch(v, k):
+        if commit == "dispatch" and ep.state.target[v] >= 0:
+            raise AssertionError(f"vehicle {v} re-assigned from {ep.state.target[v]} to {k}")
+        first.setdefault(v, k)
+        assign(v, k)
+
+    ep.assign = watch
+    result = ep.run()
+    assert result["tasks_done"] == 3

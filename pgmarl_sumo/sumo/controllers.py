@@ -7,8 +7,11 @@ choice sees the earlier ones. Controllers never touch the simulator.
 
 Targets come from the platform's dispatch (:meth:`Controller.assign`):
 Hungarian assignment of free vehicles to open tasks over route lengths on the
-turn graph, at the start and whenever a service ends (``greedy`` picks its
-own nearest task instead). Then:
+turn graph, at the start and whenever a service ends or a task is released
+(``greedy`` picks its own nearest task instead). The run's commitment rule is
+the same for every strategy: with ``dispatch`` a vehicle keeps its task once
+assigned; with ``late`` it may be re-assigned until its service stop is set,
+which happens on the edge before the task edge. Then:
 
 - **route strategies** fix a whole shortest route at dispatch and set the service
   stop at once. ``hungarian-bfs`` (the paper's baseline) is then blind to later
@@ -29,13 +32,17 @@ own nearest task instead). Then:
   the turn graph, so the ``next-hop-sign`` points along the best *drivable*
   move (turn restrictions and closures included). When the policy's best
   action is ``stay`` or a move that is closed or not connected — neither can
-  be driven at a junction — or one that re-enters an edge of its last four
-  decisions (a loop), the vehicle takes that best drivable move instead.
-  Yielding (the SUMO counterpart of the grid's shield): a move onto an edge
-  another fleet vehicle is on or has chosen next — intentions the fleet
-  broadcasts — gives way to the best drivable move onto a free edge, where
-  one exists. ``greedy`` heads for the Manhattan-nearest open task and takes
-  the move that brings it closest.
+  be driven at a junction — or one that re-enters an edge it already drove
+  towards this target (a loop of any length), the vehicle takes that best
+  drivable move instead. Yielding (the SUMO counterpart of the grid's
+  shield): a move onto an edge another moving fleet vehicle is on or has
+  chosen next — intentions the fleet broadcasts; a parked vehicle claims
+  nothing — gives way to the best drivable move onto a free edge that closes
+  no loop, where one exists. ``nexthop`` is the same executor with the
+  Q-table's choice replaced by the best drivable move: the no-learning
+  control, so what the table adds is the difference between the two.
+  ``greedy`` heads for the Manhattan-nearest open task and takes the move that
+  brings it closest.
 
 An edge-by-edge vehicle takes the connected open edge nearest its target
 along the turn graph when that edge has no compass direction (irregular
@@ -45,21 +52,24 @@ connected open edge at all it parks. ``greedy`` keeps to compass moves.
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Iterator
+from typing import Literal
 
 import numpy as np
 
 from allocation.assignment import hungarian
-from pgmarl_sumo.observation import encode
+from pgmarl_sumo.observation import N_STATES, encode
 from pgmarl_sumo.policies import QPolicy
+from pgmarl_sumo.qlearning import QConfig, greedy_actions
 from pgmarl_sumo.sumo.adapter import SumoNetwork
-from pgmarl_sumo.sumo.decisions import Decision, Hop, Park, Route
+from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.state import FleetState
+from pgmarl_sumo.topology import N_ACTIONS
 
-#: edges a pgmarl vehicle remembers for the loop breaker
-LOOP_MEMORY = 4
+#: when a vehicle keeps its task: from dispatch, or from the moment its service stop is set
+Commit = Literal["late", "dispatch"]
+COMMIT_RULES: tuple[str, ...] = ("late", "dispatch")
 #: an edge-by-edge vehicle plans past chosen edges shorter than this (m)
 LOOKAHEAD_M = 30.0
 
@@ -71,10 +81,11 @@ class Controller:
     #: whether the platform re-plans and dispatches when a closure changes
     sees_closures = True
 
-    def __init__(self, network: SumoNetwork, router: TurnRouter) -> None:
+    def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
         self.network = network
         self.topology = network.topology
         self.router = router
+        self.commit = commit
 
     def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
         """(vehicle, task or -1) for each free vehicle: Hungarian over route lengths."""
@@ -107,8 +118,9 @@ class RouteController(Controller):
     name = "hungarian-bfs"
     sees_closures = False
 
-    def plan(self, state: FleetState, v: int, replace: bool = False) -> Route:
-        """The shortest route to v's target; a loop round the block if the task point is behind."""
+    def plan(self, state: FleetState, v: int, replace: bool = False, serve: bool = False) -> Route:
+        """The shortest route to v's target (a loop round the block if the task point is behind);
+        the service stop is set now under dispatch commitment, or when the task edge is next."""
         source, target = int(state.arc[v]), int(state.task_arc[state.target[v]])
         options = []
         for leave_first in (False, True):
@@ -116,14 +128,21 @@ class RouteController(Controller):
             if route is None:
                 break
             options.append(tuple(route))
-        return Route(v, tuple(options), replace=replace)
+        serve = serve or self.commit == "dispatch" or (bool(options) and len(options[0]) <= 2)
+        return Route(v, tuple(options), serve=serve, replace=replace)
 
     def start(self, state: FleetState, v: int) -> Iterator[Decision]:
         yield self.plan(state, v)
 
+    def on_enter(self, state: FleetState, vehicles: list[int]) -> Iterator[Decision]:
+        """Late commitment: set the service stop once the task edge is next."""
+        for v in vehicles:
+            if state.target[v] >= 0 and not state.stop_set[v] and len(state.route_ahead(v)) <= 1:
+                yield self.plan(state, v, serve=True)
+
     def on_closure(self, state: FleetState) -> Iterator[Decision]:
         closed = self.topology.closed
-        for v in np.flatnonzero(state.committed):
+        for v in np.flatnonzero((state.target >= 0) & ~state.parked):
             if closed[list(state.route_ahead(v))].any():
                 yield self.plan(state, v, replace=True)
 
@@ -141,10 +160,6 @@ class EdgeController(Controller):
     #: choose among compass moves even when the best drivable edge has no compass direction
     compass_only = False
 
-    def __init__(self, network: SumoNetwork, router: TurnRouter) -> None:
-        super().__init__(network, router)
-        self.task_node: np.ndarray | None = None
-
     def driving(self, state: FleetState, v: int) -> bool:
         return False
 
@@ -159,7 +174,7 @@ class EdgeController(Controller):
                 continue
             if state.target[v] < 0:
                 yield from self.idle(state, v)
-            elif not (state.committed[v] and state.arc[v] == state.task_arc[state.target[v]]):
+            elif not (state.stop_set[v] and state.arc[v] == state.task_arc[state.target[v]]):
                 yield from self.decide(state, v)
 
     def idle(self, state: FleetState, v: int) -> Iterator[Decision]:
@@ -249,15 +264,16 @@ class GreedyController(EdgeController):
             yield int(v), self.nearest(state, int(v))
 
     def idle(self, state: FleetState, v: int) -> Iterator[Decision]:
-        state.target[v] = self.nearest(state, v)
-        if state.target[v] < 0:
+        k = self.nearest(state, v)
+        if k < 0:
             yield Park(v)
         else:
+            yield Assign(v, k)
             yield from self.decide(state, v)
 
     def decide(self, state: FleetState, v: int) -> Iterator[Decision]:
         if not state.committed[v]:
-            state.target[v] = self.nearest(state, v)
+            yield Assign(v, self.nearest(state, v))
         if state.target[v] >= 0:
             yield from super().decide(state, v)
 
@@ -275,15 +291,17 @@ class QController(EdgeController):
     name = "pgmarl"
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, policy: QPolicy,
-                 rng: np.random.Generator) -> None:
-        super().__init__(network, router)
+                 rng: np.random.Generator, commit: Commit = "late") -> None:
+        super().__init__(network, router, commit)
         self.policy = policy
         self.rng = rng
-        self.recent: dict[int, deque] = {}
+        self.visited: dict[int, tuple[int, set[int]]] = {}
 
     def claimed(self, state: FleetState, v: int) -> np.ndarray:
-        """``(arcs,)`` edges other fleet vehicles are on or have chosen next (broadcast intentions)."""
+        """``(arcs,)`` edges other moving fleet vehicles are on or have chosen next (broadcast
+        intentions); a parked vehicle stands off the road and claims nothing."""
         others = state.others(v)
+        others = others[~state.parked[others]]
         busy = np.zeros(self.topology.n_arcs, dtype=bool)
         busy[state.arc[others]] = True
         busy[state.route_end[others]] = True
@@ -306,34 +324,55 @@ class QController(EdgeController):
         task_node = topo.arc_src[state.task_arc[[k]]]
         s = encode(topo, np.array([u]), task_node, np.zeros((1, topo.n_nodes)), cfg.state_kind, cfg.sensing,
                    moves=np.array([hop if np.isfinite(cost[hop]) else 4]), teammate_arcs=busy)
-        q = self.policy.q[v % len(self.policy.q), s[0]]
-        best = np.flatnonzero(q == q.max())
-        wish = int(self.rng.choice(best))
-        recent = self.recent.setdefault(v, deque(maxlen=LOOP_MEMORY))
-        # "stay" or a blocked move cannot be driven at a junction, and re-entering an edge of the
-        # last few decisions is a loop: then follow the broadcast potential
-        pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in recent else hop
+        wish = self.wish(s, v, u, hop)
+        if self.visited.get(v, (-1,))[0] != k:
+            self.visited[v] = (k, set())
+        seen = self.visited[v][1]
+        # "stay" or a blocked move cannot be driven at a junction, and re-entering an edge already
+        # driven towards this target is a loop (of any length): then follow the broadcast potential
+        pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in seen else hop
         # yielding: an edge a teammate is on or heading into is left to it while another move exists
-        free = (arcs >= 0) & ~busy[safe]
+        # that does not close a loop
+        free = (arcs >= 0) & ~busy[safe] & ~np.isin(arcs, list(seen))
         if busy[arcs[pick]] and free.any():
             pick = int(np.argmin(np.where(free, cost, np.inf)))
-        recent.append(int(arcs[pick]))
+        seen.add(int(arcs[pick]))
         return pick
+
+    def wish(self, state_index: np.ndarray, v: int, u: int, hop: int) -> int:
+        """The move vehicle v's policy prefers at junction u: the Q-table's best in this state (ties at
+        random)."""
+        return int(greedy_actions(self.policy.rows([v], state_index), self.rng)[0])
+
+
+class NextHopController(QController):
+    """``nexthop``: the pgmarl executor with the Q choice replaced by the shortest-path hop (no learning)."""
+
+    name = "nexthop"
+
+    def wish(self, state_index: np.ndarray, v: int, u: int, hop: int) -> int:
+        return hop
 
 
 CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c for c in (RouteController, ReplanController, GreedyController, QController)}
+    c.name: c for c in (RouteController, ReplanController, GreedyController, QController, NextHopController)}
 
 
 def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QPolicy | None,
-                    rng: np.random.Generator) -> Controller:
-    """The controller of strategy ``name``; ``KeyError`` lists the valid names."""
-    if name == QController.name:
-        if policy is None:
+                    rng: np.random.Generator, commit: Commit = "late") -> Controller:
+    """The controller of strategy ``name``; ``KeyError`` lists the valid names.
+
+    ``nexthop`` runs the pgmarl executor: it needs ``policy`` only for the
+    observation settings, and without one uses next-hop-sign with teammates.
+    """
+    if name in (QController.name, NextHopController.name):
+        if policy is None and name == QController.name:
             raise ValueError("the pgmarl strategy needs a policy")
-        return QController(network, router, policy, rng)
+        policy = policy or QPolicy(np.zeros((1, N_STATES, N_ACTIONS)),
+                                   QConfig(state_kind="next-hop-sign", sensing="static+teammates"))
+        return CONTROLLERS[name](network, router, policy, rng, commit)
     try:
-        return CONTROLLERS[name](network, router)
+        return CONTROLLERS[name](network, router, commit)
     except KeyError:
         raise KeyError(f"unknown SUMO strategy {name!r}; valid: {', '.join(CONTROLLERS)}") from None
 

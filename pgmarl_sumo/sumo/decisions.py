@@ -11,16 +11,28 @@ from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
-class Route:
-    """Drive one of ``options`` (tried in order) to the target's edge and serve it there.
+class Assign:
+    """Give vehicle ``vehicle`` task ``task`` as its target (a controller that picks its own tasks)."""
 
-    The first option whose service stop SUMO accepts wins; if none does, the
-    vehicle drops its target and parks. With ``replace`` the vehicle's current
-    service stop is cancelled first (a re-plan, counted as a reroute).
+    vehicle: int
+    task: int
+    choices: int = 0
+
+
+@dataclass(frozen=True)
+class Route:
+    """Drive one of ``options`` (tried in order) to the target's edge, and with ``serve`` set the
+    service stop there.
+
+    The first option SUMO accepts (route and, with ``serve``, the stop) wins;
+    if none does, the vehicle drops its target and parks. With ``replace`` the
+    vehicle's current service stop is cancelled first (a re-plan, counted as a
+    reroute).
     """
 
     vehicle: int
     options: tuple[tuple[int, ...], ...]
+    serve: bool = True
     replace: bool = False
     choices: int = 1
 
@@ -47,4 +59,4 @@ class Park:
     choices: int = 0
 
 
-Decision = Route | Hop | Park
+Decision = Assign | Route | Hop | Park

@@ -25,7 +25,7 @@ from pgmarl_sumo.closures import ClosureSchedule
 from pgmarl_sumo.policy_file import load_policy
 from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
 from pgmarl_sumo.sumo.controllers import make_controller
-from pgmarl_sumo.sumo.decisions import Decision, Hop, Park, Route
+from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.job import Job, sumo_command
 from pgmarl_sumo.sumo.live_closures import LiveClosures
 from pgmarl_sumo.sumo.recorder import Recorder
@@ -77,6 +77,10 @@ class Episode:
         """After vehicle v's teleport: whether it jumped past its service stop (then it is released)."""
         return False
 
+    def lose(self, v: int) -> None:
+        """Vehicle v left the simulation."""
+        self.state.lose(v)
+
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict:
         job, sim, st = self.job, self.sim, self.state
@@ -115,7 +119,7 @@ class Episode:
                 st.on_road[index[vid]] = True
         for vid in events.arrived:
             if vid in index:
-                st.lose(index[vid])
+                self.lose(index[vid])
         readings = self.sim.readings()
         entered = []
         for vid, r in readings.items():
@@ -166,8 +170,10 @@ class ControlledEpisode(Episode):
         super().__init__(job, sim, network)
         policy = load_policy(job.policy_file)[0] if job.policy_file else None
         self.controller = make_controller(job.strategy, self.network, self.router, policy,
-                                          np.random.default_rng(job.seed))
+                                          np.random.default_rng(job.seed), job.commit)
         self.dispatched = False
+        self.released = False
+        """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""
 
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
         """Finish services, dispatch (first once the whole fleet is on the road), steer."""
@@ -179,7 +185,7 @@ class ControlledEpisode(Episode):
                 return
             self.dispatched = True
             self.dispatch()
-        elif finished:
+        elif finished or self.released:
             self.dispatch()
         if entered:
             self.apply(self.controller.on_enter(st, entered))
@@ -192,6 +198,7 @@ class ControlledEpisode(Episode):
     def dispatch(self) -> None:
         """Give free vehicles targets; start each newly targeted vehicle, park those without."""
         st = self.state
+        self.released = False
         free = st.candidates()
         if free.size == 0:
             return
@@ -200,9 +207,15 @@ class ControlledEpisode(Episode):
                 st.target[v] = -1
                 self.park(v)
             elif k != st.target[v] or not self.controller.driving(st, v):
-                st.target[v] = k
+                self.assign(v, k)
                 self.unpark(v)
                 self.apply(self.controller.start(st, v))
+
+    def assign(self, v: int, k: int) -> None:
+        """Vehicle v heads for task k; under dispatch commitment it keeps it from now on."""
+        self.state.target[v] = k
+        if k >= 0 and self.job.commit == "dispatch":
+            self.state.commit(v)
 
     # --- applying decisions -----------------------------------------------------------------
     def apply(self, decisions) -> None:
@@ -212,18 +225,20 @@ class ControlledEpisode(Episode):
 
     def apply_one(self, d: Decision) -> None:
         st, v = self.state, d.vehicle
-        if isinstance(d, Park):
+        if isinstance(d, Assign):
+            if d.task != st.target[v]:
+                self.assign(v, d.task)
+        elif isinstance(d, Park):
             self.release(v)
             self.park(v)
         elif isinstance(d, Route):
             if d.replace:
                 k = st.target[v]
                 self.release(v)
-                st.target[v] = k
+                self.assign(v, k)
                 self.closures.reroutes += 1
             for route in d.options:
-                self.set_route(v, route)
-                if self.serve(v):
+                if (self.set_route(v, route) or d.serve) and (not d.serve or self.serve(v)):
                     return
             st.target[v] = -1
             self.park(v)
@@ -251,12 +266,12 @@ class ControlledEpisode(Episode):
         if not self.sim.set_stop(self.state.vehicles[v], task.edge, task.pos, self.stop_lane(task.edge),
                                  task.service_s):
             return False
-        self.state.commit(v)
+        self.state.set_stop(v)
         return True
 
     def release(self, v: int) -> None:
         """Drop vehicle v's target (and its service stop if one was set)."""
-        if self.state.target[v] >= 0 and self.state.committed[v]:
+        if self.state.stop_set[v]:
             self.sim.cancel_next_stop(self.state.vehicles[v])
         self.state.release(v)
 
@@ -294,8 +309,12 @@ class ControlledEpisode(Episode):
 
     def missed_stop(self, v: int) -> bool:
         st = self.state
-        if not st.committed[v] or self.sim.has_stops(st.vehicles[v]):
+        if not st.stop_set[v] or self.sim.has_stops(st.vehicles[v]):
             return False
         self.release(v)
         self.recorder.missed_stops += 1
         return True
+
+    def lose(self, v: int) -> None:
+        self.released |= bool(self.state.committed[v])
+        super().lose(v)

@@ -30,6 +30,7 @@ class Job:
     out_dir: str = "."
     gui: bool = False
     taxi_dispatch: str = "greedy"
+    commit: str = "late"
     extra_args: tuple[str, ...] = field(default=())
 
     @property

@@ -32,6 +32,7 @@ from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.registry import strategy_names
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
+from pgmarl_sumo.sumo.controllers import COMMIT_RULES
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo.worker import run_job
@@ -94,6 +95,9 @@ class RunConfig:
     """``device.taxi.dispatch-algorithm`` of the ``sumo-taxi`` strategy."""
     vclass: str = FLEET_VCLASS
     """vClass of the fleet."""
+    commit: str = "late"
+    """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
+    until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
 
 
 @dataclass
@@ -263,6 +267,8 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
     unknown = set(cfg.strategies) - set(SUMO_STRATEGIES)
     if unknown:
         raise InputError(f"--strategies: unknown {sorted(unknown)[0]!r}; valid: {', '.join(SUMO_STRATEGIES)}")
+    if cfg.commit not in COMMIT_RULES:
+        raise InputError(f"--commit: unknown rule {cfg.commit!r}; valid: {', '.join(COMMIT_RULES)}")
     if cfg.fleet < 1 or cfg.episodes < 1 or (cfg.tasks < 1 and cfg.tasks_file is None):
         raise InputError("--fleet, --tasks and --episodes must be at least 1")
     if cfg.depots and len(cfg.depots) != cfg.fleet:
@@ -288,7 +294,7 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
                 closures=tuple(runtime), static_closures=tuple(static), horizon_s=cfg.horizon_s,
                 policy_file=str(policy_file) if policy_file else None, vclass=cfg.vclass,
                 decision_window_s=cfg.decision_window_s, out_dir=str(work / f"{s}-{e}"), gui=cfg.gui,
-                taxi_dispatch=cfg.taxi_dispatch)
+                taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit)
             for e, (seed, tasks, depots) in enumerate(plans) for s in cfg.strategies
         ]
         results = run_jobs(jobs, 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1), progress)

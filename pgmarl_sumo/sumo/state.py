@@ -2,12 +2,13 @@
 
 Vehicle ``v`` is ``vehicles[v]``; task ``k`` is ``tasks[k]``. Invariants:
 
-- a task is ``OPEN`` (nobody serves it), ``ASSIGNED`` (a vehicle's service stop
-  is set on it: ``task_vehicle[k]`` is that vehicle, ``target[v] == k`` and
+- a task is ``OPEN`` (no vehicle holds it), ``ASSIGNED`` (vehicle
+  ``task_vehicle[k]`` is committed to it: ``target[v] == k`` and
   ``committed[v]``) or ``DONE`` (``done_at[k]`` is set); a task never leaves
   ``DONE``;
-- a vehicle may target an ``OPEN`` task without being committed to it (the
-  edge-by-edge strategies commit only when the service stop is set);
+- a vehicle may target an ``OPEN`` task without being committed to it; the
+  commitment rule of the run says when it commits: at dispatch, or when its
+  service stop is set (``stop_set[v]``, which implies ``committed[v]``);
 - ``lost`` vehicles have left the simulation: no target, not on the road.
 
 Only the methods below change task states, so the invariants hold by
@@ -45,6 +46,8 @@ class FleetState:
     target: np.ndarray = field(init=False)
     """``(n,)`` task each vehicle heads for, or -1."""
     committed: np.ndarray = field(init=False)
+    """``(n,)`` whether the vehicle keeps its target (no re-dispatch)."""
+    stop_set: np.ndarray = field(init=False)
     """``(n,)`` whether the vehicle's service stop on its target is set."""
     arc: np.ndarray = field(init=False)
     """``(n,)`` the last non-internal arc the vehicle was on (-1 before it departs)."""
@@ -65,6 +68,7 @@ class FleetState:
         self.done_at = np.full(m, np.nan)
         self.target = np.full(n, -1, dtype=np.int64)
         self.committed = np.zeros(n, dtype=bool)
+        self.stop_set = np.zeros(n, dtype=bool)
         self.arc = np.full(n, -1, dtype=np.int64)
         self.lane_pos = np.zeros(n)
         self.parked = np.zeros(n, dtype=bool)
@@ -118,11 +122,16 @@ class FleetState:
             self.route_pos[v] += ahead.index(arc)
 
     def commit(self, v: int) -> None:
-        """Vehicle v's service stop on its target is set."""
+        """Vehicle v keeps its target from now on."""
         k = self.target[v]
         self.committed[v] = True
         self.status[k] = TaskStatus.ASSIGNED
         self.task_vehicle[k] = v
+
+    def set_stop(self, v: int) -> None:
+        """Vehicle v's service stop on its target is set (it commits, if it had not)."""
+        self.commit(v)
+        self.stop_set[v] = True
 
     def release(self, v: int) -> None:
         """Vehicle v drops its target; a task it was committed to is open again."""
@@ -130,17 +139,17 @@ class FleetState:
         if k >= 0 and self.committed[v]:
             self.status[k] = TaskStatus.OPEN
             self.task_vehicle[k] = -1
-        self.committed[v] = False
+        self.committed[v] = self.stop_set[v] = False
         self.target[v] = -1
 
     def finish(self, v: int, t: float) -> bool:
         """Vehicle v's stop ended at t: its task is done if the stop was its service."""
         k = self.target[v]
-        if k < 0 or not self.committed[v] or self.arc[v] != self.task_arc[k]:
+        if k < 0 or not self.stop_set[v] or self.arc[v] != self.task_arc[k]:
             return False
         self.status[k] = TaskStatus.DONE
         self.done_at[k] = t
-        self.committed[v] = False
+        self.committed[v] = self.stop_set[v] = False
         self.target[v] = -1
         return True
 
