@@ -13,6 +13,7 @@ import pytest
 
 from pgmarl_sumo.closures import Closure
 from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.registry import strategy_names
 from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, RunConfig, run_scenario
 from pgmarl_sumo.sumo.worker import run_job
 from sumo_nets import scenario_path
@@ -37,7 +38,7 @@ def test_every_file_with_the_required_columns(district_run):
         assert (out / name).stat().st_size > 0, name
     ep = pd.read_parquet(out / "episodes.parquet")
     assert list(ep.columns) == list(EPISODE_COLUMNS)
-    assert set(ep.strategy) == {"pgmarl", "hungarian-bfs", "hungarian-bfs-replan", "greedy", "sumo-taxi"}
+    assert set(ep.strategy) == set(strategy_names("sumo"))
     assert (ep.error == "").all(), ep.error.tolist()
     tasks = pd.read_csv(out / "tasks.csv")
     assert {"task_id", "edge", "pos", "vehicle", "done_at_s", "status"} <= set(tasks.columns)

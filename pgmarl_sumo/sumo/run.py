@@ -120,7 +120,6 @@ class SumoReport:
     def summary(self) -> str:
         """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
         from analysis.markdown import strategy_table
-        from analysis.stats import ratio_to
 
         cfg = self.config
         ok = self.episodes[self.episodes.error.fillna("") == ""]
@@ -138,11 +137,9 @@ class SumoReport:
                                            "near_misses", "teleports"]),
             "",
         ]
-        if len(ok) and {"pgmarl", "hungarian-bfs-replan"} <= set(ok.strategy):
-            r = ratio_to(ok, "strategy", "makespan_s", "hungarian-bfs-replan", pair_on="episode")
-            ratio = float(r.set_index("strategy").loc["pgmarl", "ratio"])
-            lines += [f"PG-MARL makespan / hungarian-bfs-replan makespan (paired on episode): "
-                      f"{ratio:.3f}.", ""]
+        for reference in ("hungarian-bfs-replan", "nexthop"):
+            if len(ok) and reference in set(ok.strategy):
+                lines += [self.paired(ok, reference), ""]
         if self.errors:
             lines += ["## Failed episodes", ""] + [f"- {e}" for e in self.errors] + [""]
         timing = self.manifest["timing"]
@@ -150,6 +147,21 @@ class SumoReport:
                      f"controllers {timing['controller_s']:.2f} s (summed over workers), training "
                      f"{timing['train_s']:.1f} s.")
         return "\n".join(lines) + "\n"
+
+    def paired(self, ok: pd.DataFrame, reference: str) -> str:
+        """Every strategy against ``reference`` on the same episodes (see :mod:`analysis.paired`)."""
+        from analysis.paired import paired_comparison, paired_markdown
+
+        table = paired_comparison(ok, "makespan_s", reference, seed=self.config.seed)
+        per_episode = ok.groupby("strategy").agg(**{"fleet lost / episode": ("fleet_lost", "mean"),
+                                                    "controller s / episode": ("compute_s", "mean")})
+        return "\n".join([
+            f"### Paired against `{reference}` (commitment rule: {self.config.commit})", "",
+            "Makespan ratios per episode on the episodes both strategies finished (failed episodes are "
+            "censored; n paired says how many); success over all episodes with Wilson intervals; a tie is "
+            "within 1%.", "",
+            paired_markdown(table, reference, per_episode.loc[table.index]),
+        ])
 
     def figures(self) -> dict:
         from analysis import figures
