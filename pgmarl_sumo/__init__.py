@@ -3,7 +3,7 @@
 The public API; see the README for a tour.
 """
 
-from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures
+from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.episode import EpisodeRecord, run_episode
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.experiment import PaperConfig, PaperReport, run_paper
@@ -27,6 +27,7 @@ from pgmarl_sumo.qlearning import QConfig, train
 from pgmarl_sumo.rewards import RewardConfig, reward_terms
 from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
+from pgmarl_sumo.sumo.closures import load_closures
 from pgmarl_sumo.sumo.run import RunConfig, SumoReport, run_scenario
 from pgmarl_sumo.topology import ACTIONS, Topology
 

@@ -44,7 +44,8 @@ def _scenario(arg: str | None) -> Path:
 
 
 def _run(args: argparse.Namespace) -> None:
-    from pgmarl_sumo.closures import load_closures, parse_close_option
+    from pgmarl_sumo.closures import parse_close_option
+    from pgmarl_sumo.sumo.closures import load_closures
     from pgmarl_sumo.sumo.run import RunConfig, default_closures, run_scenario
 
     scenario = _scenario(args.scenario)
@@ -86,8 +87,8 @@ def _train(args: argparse.Namespace) -> None:
 
         where = "grid"
     else:
-        from pgmarl_sumo.closures import sumocfg_closures
         from pgmarl_sumo.sumo.adapter import load_network
+        from pgmarl_sumo.sumo.closures import sumocfg_closures
 
         scenario = _scenario(args.scenario)
         network = load_network(scenario)

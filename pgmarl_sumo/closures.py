@@ -1,22 +1,34 @@
-"""Scheduled road closures: readers, validation and the closure mask at time t.
+"""Scheduled road closures: the schedule, its readers and the closure mask at time t.
 
 A :class:`Closure` closes one *target* — an edge id (a SUMO edge, or a grid
 arc ``"r,c>r,c"``) or a SUMO lane id (``edge_0``) — during ``[begin_s,
-end_s)``. Sources:
+end_s)`` seconds. It may be *partial*: ``allow`` lists the vehicle classes
+still allowed through (all others are closed out), ``disallow`` the classes
+closed out (all others pass); at most one of the two, as in SUMO's rerouters.
+A partial closure closes the target for the fleet only when it closes out
+the fleet's vClass. Sources:
 
-- SUMO rerouter additional files (:func:`read_rerouters`): every
-  ``<closingReroute id=EDGE>`` / ``<closingLaneReroute id=LANE>`` inside
-  ``<rerouter><interval begin=.. end=..>`` (begin defaults to 0, end to ∞);
 - CSV schedules (:func:`read_csv`) with header ``target,begin_s,end_s``
   (an empty ``end_s`` is ∞);
 - Python objects (:meth:`ClosureSchedule.from_objects`) and the CLI's
-  ``--close EDGE@BEGIN:END`` (:func:`parse_close_option`).
+  ``--close EDGE@BEGIN:END`` (:func:`parse_close_option`);
+- SUMO rerouter files and a ``.sumocfg``'s additional files
+  (:mod:`pgmarl_sumo.sumo.closures`).
 
 On a network an edge counts as closed while a closure names it, or while
 every fleet-usable lane of it is closed by lane closures. Closures of edges or
 lanes the fleet cannot use are valid and change nothing.
 :meth:`ClosureSchedule.apply` makes the topology's mask *equal* the schedule's
 at t, so :class:`~pgmarl_sumo.potentials.Potentials` follows it.
+
+**Time.** Times are seconds and may be fractional (30.5). A runner that steps
+a clock applies the schedule at the first step at or after each change time
+(:meth:`ClosureSchedule.change_times`): it compares with ``>=``, never ``==``,
+and :meth:`ClosureSchedule.active` at that step is what holds then.
+
+This module is simulator-independent: a network that has lanes (a SUMO
+network) describes them through a ``lane_map()`` method returning a
+:class:`LaneMap`; a bare :class:`~pgmarl_sumo.topology.Topology` has none.
 """
 
 from __future__ import annotations
@@ -26,15 +38,22 @@ import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from pgmarl_sumo.errors import InputError, read_xml
-from pgmarl_sumo.sumo.adapter import SumoNetwork, config_files
+from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.topology import Topology
 
 CSV_FIELDS: tuple[str, ...] = ("target", "begin_s", "end_s")
 _EDGE, _LANE, _IGNORED = 0, 1, 2
+
+
+def _classes(value: Iterable[str] | str | None) -> frozenset[str] | None:
+    """A frozenset of vehicle classes from an iterable or a space-separated string."""
+    if value is None:
+        return None
+    return frozenset(value.split() if isinstance(value, str) else value)
 
 
 @dataclass(frozen=True)
@@ -42,13 +61,17 @@ class Closure:
     """Close ``target`` (edge or lane id) during ``[begin_s, end_s)`` seconds.
 
     ``source`` names where it came from (a file, ``--close``, ``python``) and
-    is quoted in error messages.
+    is quoted in error messages. ``allow`` / ``disallow`` (vehicle classes, a
+    set or a space-separated string; at most one) make it partial; neither
+    closes the target for every vehicle.
     """
 
     target: str
     begin_s: float = 0.0
     end_s: float = math.inf
     source: str = "python"
+    allow: frozenset[str] | None = None
+    disallow: frozenset[str] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.target, str) or not self.target:
@@ -62,10 +85,30 @@ class Closure:
                 f"{self.source}: closure of {self.target!r}: end_s ({self.end_s:g}) "
                 f"must exceed begin_s ({self.begin_s:g})"
             )
+        if self.allow is not None and self.disallow is not None:
+            raise InputError(f"{self.source}: closure of {self.target!r}: give allow or disallow, not both")
+        object.__setattr__(self, "allow", _classes(self.allow))
+        object.__setattr__(self, "disallow", _classes(self.disallow))
 
     def active(self, t: float) -> bool:
         """Whether the closure holds at time ``t``."""
         return self.begin_s <= t < self.end_s
+
+    def closes(self, vclass: str | None) -> bool:
+        """Whether it closes the target to ``vclass`` (None: to every vehicle).
+
+        >>> Closure("E", allow="authority emergency").closes("delivery")
+        True
+        >>> Closure("E", disallow="passenger").closes("delivery")
+        False
+        """
+        if vclass is None:
+            return True
+        if self.allow is not None:
+            return not ({vclass, "all"} & self.allow)
+        if self.disallow is not None:
+            return bool({vclass, "all"} & self.disallow)
+        return True
 
 
 def _number(value: object, default: float, where: str, field: str) -> float:
@@ -76,25 +119,6 @@ def _number(value: object, default: float, where: str, field: str) -> float:
         return float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise InputError(f"{where}: {field}: not a number: {value!r}") from None
-
-
-def read_rerouters(path: str | Path) -> list[Closure]:
-    """Closures of every rerouter interval in a SUMO additional file (others: none)."""
-    path = Path(path)
-    root = read_xml(path)
-    out = []
-    for rerouter in root.iter("rerouter"):
-        where = f"{path}: rerouter {rerouter.get('id', '?')!r}"
-        for interval in rerouter.iter("interval"):
-            begin = _number(interval.get("begin"), 0.0, where, "interval begin")
-            end = _number(interval.get("end"), math.inf, where, "interval end")
-            for el in interval:
-                if el.tag in ("closingReroute", "closingLaneReroute"):
-                    target = el.get("id")
-                    if not target:
-                        raise InputError(f"{where}: {el.tag} without id")
-                    out.append(Closure(target, begin, end, str(path)))
-    return out
 
 
 def read_csv(path: str | Path) -> list[Closure]:
@@ -123,27 +147,13 @@ def read_csv(path: str | Path) -> list[Closure]:
     return out
 
 
-def load_closures(path: str | Path) -> ClosureSchedule:
-    """A schedule from a ``.csv`` schedule or a ``.xml`` rerouter file."""
-    path = Path(path)
-    if path.suffix == ".csv":
-        return ClosureSchedule(tuple(read_csv(path)))
-    if path.suffix == ".xml":
-        return ClosureSchedule(tuple(read_rerouters(path)))
-    raise InputError(f"{path}: closures must be a .csv schedule or a .xml rerouter file")
-
-
-def sumocfg_closures(cfg: str | Path) -> ClosureSchedule:
-    """The rerouter closures of a ``.sumocfg``'s additional files."""
-    files = config_files(cfg, "additional-files")
-    return ClosureSchedule(tuple(c for f in files for c in read_rerouters(f)))
-
-
 def parse_close_option(text: str) -> Closure:
     """A closure from ``TARGET@BEGIN:END`` (``--close``); END may be empty for ∞.
 
+    Ids may hold ``-`` and ``#`` (OpenStreetMap ids such as ``-219816216#0``).
+
     >>> parse_close_option("E4F4@300:900")
-    Closure(target='E4F4', begin_s=300.0, end_s=900.0, source='--close')
+    Closure(target='E4F4', begin_s=300.0, end_s=900.0, source='--close', allow=None, disallow=None)
     """
     target, at, times = text.strip().rpartition("@")
     begin, colon, end = times.partition(":")
@@ -152,6 +162,45 @@ def parse_close_option(text: str) -> Closure:
     where = f"--close {text!r}"
     return Closure(target, _number(begin, 0.0, where, "BEGIN"),
                    _number(end, math.inf, where, "END"), "--close")
+
+
+@dataclass(frozen=True)
+class LaneMap:
+    """How a network's lane ids map onto its topology's arcs (for lane closures).
+
+    Attributes:
+        n_lanes: ``(m,)`` fleet-usable lanes per arc.
+        lane_arc: per fleet-usable lane id, ``(arc index, position among the arc's usable lanes)``.
+        ignored: edge and lane ids of the network the fleet cannot use.
+        vclass: the fleet's vehicle class, against which partial closures are judged.
+        label: what a valid id is, for error messages (``"edge or lane of x.net.xml"``).
+    """
+
+    n_lanes: np.ndarray
+    lane_arc: Mapping[str, tuple[int, int]]
+    ignored: frozenset[str]
+    vclass: str | None
+    label: str
+
+
+class LanedNetwork(Protocol):
+    """A network with lanes: its topology and how its lanes map onto it."""
+
+    @property
+    def topology(self) -> Topology: ...
+
+    def lane_map(self) -> LaneMap: ...
+
+
+Network = LanedNetwork | Topology
+
+
+def _bind(network: Network) -> tuple[Topology, LaneMap]:
+    """The topology and lane map of ``network`` (a bare topology has no lanes)."""
+    if isinstance(network, Topology):
+        return network, LaneMap(np.zeros(network.n_arcs, dtype=np.int64), {}, frozenset(), None,
+                                "arc of the topology")
+    return network.topology, network.lane_map()
 
 
 @dataclass(frozen=True)
@@ -222,35 +271,38 @@ class ClosureSchedule:
         return cls(tuple(out))
 
     def change_times(self) -> np.ndarray:
-        """Sorted distinct finite times at which the closure set changes."""
+        """Sorted distinct finite times (s, fractional allowed) at which the closure set changes."""
         times = [t for c in self.closures for t in (c.begin_s, c.end_s) if math.isfinite(t)]
         return np.unique(np.array(times, dtype=np.float64))
 
     def active(self, t: float) -> tuple[Closure, ...]:
-        """The closures holding at time ``t``."""
+        """The closures holding at time ``t`` (``begin_s <= t < end_s``)."""
         return tuple(c for c in self.closures if c.active(t))
 
     def records(self) -> list[dict[str, object]]:
-        """One dict per closure (target, begin_s, end_s, source), e.g. for a DataFrame."""
-        return [{"target": c.target, "begin_s": c.begin_s, "end_s": c.end_s, "source": c.source}
+        """One dict per closure (target, begin_s, end_s, source, allow, disallow), e.g. for a
+        DataFrame; allow/disallow are space-separated classes, empty when not given."""
+        return [{"target": c.target, "begin_s": c.begin_s, "end_s": c.end_s, "source": c.source,
+                 "allow": " ".join(sorted(c.allow or ())), "disallow": " ".join(sorted(c.disallow or ()))}
                 for c in self.closures]
 
-    def resolve(self, network: SumoNetwork | Topology) -> ResolvedSchedule:
-        """Bind to ``network``; an id it does not know raises :class:`InputError`."""
-        topo = network.topology if isinstance(network, SumoNetwork) else network
-        m, k = topo.n_arcs, len(self.closures)
-        n_lanes = np.zeros(m, dtype=np.int64)
-        if isinstance(network, SumoNetwork):
-            for a, lanes in network.lanes.items():
-                n_lanes[topo.arc_index(a)] = len(lanes)
+    def resolve(self, network: Network) -> ResolvedSchedule:
+        """Bind to ``network``; an id it does not know raises :class:`InputError`.
+
+        A closure that does not close out the network's fleet vClass is ignored.
+        """
+        topo, lanes = _bind(network)
+        k = len(self.closures)
         kind = np.full(k, _IGNORED, dtype=np.int64)
         arc = np.full(k, -1, dtype=np.int64)
         slot = np.zeros(k, dtype=np.int64)
         for i, c in enumerate(self.closures):
-            kind[i], arc[i], slot[i] = _target(network, topo, c)
+            found = _target(topo, lanes, c)
+            if c.closes(lanes.vclass):
+                kind[i], arc[i], slot[i] = found
         return ResolvedSchedule(
-            n_arcs=m,
-            n_lanes=n_lanes,
+            n_arcs=topo.n_arcs,
+            n_lanes=lanes.n_lanes,
             begin=np.array([c.begin_s for c in self.closures], dtype=np.float64),
             end=np.array([c.end_s for c in self.closures], dtype=np.float64),
             kind=kind,
@@ -258,32 +310,29 @@ class ClosureSchedule:
             slot=slot,
         )
 
-    def validate(self, network: SumoNetwork | Topology) -> ClosureSchedule:
+    def validate(self, network: Network) -> ClosureSchedule:
         """Raise :class:`InputError` naming the source and id of an unknown target; else self."""
         self.resolve(network)
         return self
 
-    def closed_mask(self, network: SumoNetwork | Topology, t: float) -> np.ndarray:
+    def closed_mask(self, network: Network, t: float) -> np.ndarray:
         """``(m,)`` arcs closed at time ``t``."""
         return self.resolve(network).closed_mask(t)
 
-    def apply(self, network: SumoNetwork | Topology, t: float) -> np.ndarray:
+    def apply(self, network: Network, t: float) -> np.ndarray:
         """Set the topology's closure mask to the schedule's at ``t``; returns changed arcs."""
-        topo = network.topology if isinstance(network, SumoNetwork) else network
+        topo = network if isinstance(network, Topology) else network.topology
         return topo.set_closed(self.closed_mask(network, t))
 
 
-def _target(network: SumoNetwork | Topology, topo: Topology, c: Closure) -> tuple[int, int, int]:
+def _target(topo: Topology, lanes: LaneMap, c: Closure) -> tuple[int, int, int]:
+    """(kind, arc, slot) of a closure's target; :class:`InputError` if unknown."""
     try:
         return _EDGE, topo.arc_index(c.target), 0
     except KeyError:
         pass
-    if isinstance(network, SumoNetwork):
-        if c.target in network.lane_arc:
-            return (_LANE, *network.lane_arc[c.target])
-        if c.target in network.ignored_ids:
-            return _IGNORED, -1, 0
-        known = f"edge or lane of {network.net_file}"
-    else:
-        known = "arc of the topology"
-    raise InputError(f"{c.source}: unknown edge or lane {c.target!r} (not an {known})")
+    if c.target in lanes.lane_arc:
+        return (_LANE, *lanes.lane_arc[c.target])
+    if c.target in lanes.ignored:
+        return _IGNORED, -1, 0
+    raise InputError(f"{c.source}: unknown edge or lane {c.target!r} (not an {lanes.label})")

@@ -11,7 +11,6 @@ import pytest
 import sumolib
 
 import sumo_nets
-from pgmarl_sumo.closures import sumocfg_closures
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.observation import encode, signs
 from pgmarl_sumo.potentials import Potentials
@@ -22,6 +21,7 @@ from pgmarl_sumo.sumo.adapter import (
     config_files,
     load_network,
 )
+from pgmarl_sumo.sumo.closures import sumocfg_closures
 from pgmarl_sumo.topology import DOWN, LEFT, RIGHT, UP
 
 

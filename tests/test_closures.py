@@ -2,25 +2,20 @@
 
 from __future__ import annotations
 
+import ast
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import sumo_nets
-from pgmarl_sumo.closures import (
-    Closure,
-    ClosureSchedule,
-    load_closures,
-    parse_close_option,
-    read_csv,
-    read_rerouters,
-    sumocfg_closures,
-)
+from pgmarl_sumo.closures import Closure, ClosureSchedule, parse_close_option, read_csv
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.grid import PAPER_MAP, GridMap
 from pgmarl_sumo.potentials import Potentials
 from pgmarl_sumo.sumo.adapter import load_network
+from pgmarl_sumo.sumo.closures import load_closures, read_rerouters, sumocfg_closures
 
 REROUTERS = """<additional>
   <rerouter id="a" edges="A0A1">
@@ -98,7 +93,7 @@ def test_bad_closure_files(tmp_path):
         load_closures(tmp_path / "bad.xml")
     (tmp_path / "t.xml").write_text('<additional><rerouter id="r"><interval begin="x">'
                                     '<closingReroute id="E"/></interval></rerouter></additional>')
-    with pytest.raises(InputError, match="t.xml: rerouter 'r': interval begin: not a number"):
+    with pytest.raises(InputError, match="t.xml: rerouter 'r': interval begin: not a time"):
         load_closures(tmp_path / "t.xml")
 
 
@@ -138,7 +133,7 @@ def test_from_objects_accepts_closures_tuples_and_mappings():
     with pytest.raises(InputError, match=r"python\[1\]: begin_s: not a number"):
         ClosureSchedule.from_objects([("A", 1, 2), ("B", "x", 4)])
     assert schedule.records()[1] == {"target": "B", "begin_s": 3.0, "end_s": 4.0,
-                                     "source": "python[1]"}
+                                     "source": "python[1]", "allow": "", "disallow": ""}
 
 
 def test_lane_closures_close_an_edge_only_when_all_fleet_lanes_are_closed(district10, tmp_path):
@@ -217,3 +212,109 @@ def test_bundled_example_schedules_are_valid():
         net = load_network(sumo_nets.scenario_path(name))
         assert len(schedule.validate(net)) > 0
         assert schedule.closed_mask(net, schedule.change_times()[0]).any()
+
+
+def _write(path, text):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(("begin", "end", "expected"), [
+    ("0:00:30", "0:15:00", (30, 900)),
+    ("1:02:03:04", "", (93784, math.inf)),
+    ("30.5", "90.25", (30.5, 90.25)),
+    ("7:00:00", "7:30:00.5", (25200, 27000.5)),
+])
+def test_rerouter_times_in_sumo_formats(tmp_path, begin, end, expected):
+    path = _write(tmp_path / "rr.xml", f'<additional><rerouter id="r" edges="A0A1">'
+                  f'<interval begin="{begin}" end="{end}"><closingReroute id="E4F4"/></interval>'
+                  f'</rerouter></additional>')
+    (c,) = read_rerouters(path)
+    assert (c.begin_s, c.end_s) == expected
+
+
+def test_rerouter_definitions_in_a_separate_file(tmp_path):
+    # SUMO's "definitions in a separate file" style: the root element's name is arbitrary,
+    # the file is relative to the additional file, inline intervals still count.
+    _write(tmp_path / "defs" / "close.def.xml",
+           '<definitions><interval begin="10" end="0:01:00"><closingReroute id="E4F4"/>'
+           '</interval><interval begin="100"><closingLaneReroute id="D5D6_0"/></interval></definitions>')
+    path = _write(tmp_path / "add" / "rr.add.xml",
+                  '<additional><rerouter id="r" edges="A0A1" file="../defs/close.def.xml"/>'
+                  '<rerouter id="s" edges="B0B1" file="../defs/close.def.xml">'
+                  '<interval begin="5" end="6"><closingReroute id="F4E4"/></interval></rerouter>'
+                  '</additional>')
+    got = [(c.target, c.begin_s, c.end_s) for c in read_rerouters(path)]
+    assert got == [("E4F4", 10, 60), ("D5D6_0", 100, math.inf),
+                   ("F4E4", 5, 6), ("E4F4", 10, 60), ("D5D6_0", 100, math.inf)]
+    _write(path, '<additional><rerouter id="r" edges="A0A1" file="gone.xml"/></additional>')
+    with pytest.raises(InputError, match=r"rr.add.xml: rerouter 'r': file: .*gone.xml not found"):
+        read_rerouters(path)
+
+
+def test_partial_closures_close_only_for_the_classes_they_close_out(tmp_path, district10):
+    assert district10.vclass == "delivery"
+    path = _write(tmp_path / "rr.xml", """<additional><rerouter id="r" edges="A0A1">
+      <interval begin="0" end="100">
+        <closingReroute id="E4F4" allow="authority emergency"/>
+        <closingReroute id="F4E4" allow="delivery"/>
+        <closingReroute id="A0A1" disallow="delivery passenger"/>
+        <closingReroute id="A1A0" disallow="passenger"/>
+        <closingReroute id="B0B1" disallow="all"/>
+        <closingLaneReroute id="D5D6_0" allow="bus"/>
+        <closingLaneReroute id="D5D6_1" allow="bus"/>
+        <closingLaneReroute id="D6D5_0" disallow="bus"/>
+        <closingLaneReroute id="D6D5_1" disallow="bus"/>
+      </interval></rerouter></additional>""")
+    schedule = load_closures(path)
+    assert schedule.closures[0].allow == frozenset({"authority", "emergency"})
+    assert schedule.closures[2].disallow == frozenset({"delivery", "passenger"})
+    assert schedule.records()[0]["allow"] == "authority emergency"
+    assert _ids(district10, schedule.closed_mask(district10, 50)) == ["A0A1", "B0B1", "D5D6", "E4F4"]
+    assert not schedule.closed_mask(district10, 100).any()
+    # On a bare topology there is no vClass: every closure closes.
+    assert ClosureSchedule.from_objects([Closure("0,0>0,1", allow="delivery")]).closed_mask(
+        GridMap(PAPER_MAP).topology, 0).sum() == 1
+
+
+@pytest.mark.parametrize(("attrs", "match"), [
+    ('allow="delivery" disallow="bus"', "give allow or disallow, not both"),
+    ('allow="hovercraft"', "closingReroute 'E4F4': allow: unknown vehicle class 'hovercraft'"),
+    ('disallow="bus lorry"', "disallow: unknown vehicle class 'lorry'"),
+])
+def test_partial_closure_errors_name_file_and_attribute(tmp_path, attrs, match):
+    path = _write(tmp_path / "rr.xml", f'<additional><rerouter id="r" edges="A0A1"><interval begin="0">'
+                  f'<closingReroute id="E4F4" {attrs}/></interval></rerouter></additional>')
+    with pytest.raises(InputError, match=match) as err:
+        read_rerouters(path)
+    assert str(path) in str(err.value)
+
+
+def test_fractional_closure_times_fire_at_the_first_step_at_or_after_them(district10):
+    schedule = ClosureSchedule.from_objects([("E4F4", 30.5, 90.25)])
+    assert schedule.change_times().tolist() == [30.5, 90.25]
+    for step in (1.0, 0.5, 0.1):
+        clock = np.round(np.arange(0, 120, step), 6)
+        closed = np.array([schedule.closed_mask(district10, t).any() for t in clock])
+        first_on, first_off = clock[closed][0], clock[~closed & (clock > 30.5)][0]
+        assert first_on == clock[clock >= 30.5][0]
+        assert first_off == clock[clock >= 90.25][0]
+        assert len(schedule.active(first_on)) == 1 and not schedule.active(first_off)
+
+
+def test_osm_style_ids_work_in_close_option_and_schedules():
+    c = parse_close_option("-219816216#0@30.5:900")
+    assert (c.target, c.begin_s, c.end_s) == ("-219816216#0", 30.5, 900)
+    assert parse_close_option("-219816216#0_1@0:").target == "-219816216#0_1"
+
+
+def test_core_closures_import_nothing_from_the_sumo_side():
+    import pgmarl_sumo.closures as core
+
+    tree = ast.parse(Path(core.__file__).read_text())
+    names = {n.name for node in ast.walk(tree) if isinstance(node, ast.Import) for n in node.names}
+    names |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
+    assert "pgmarl_sumo.topology" in names
+    assert not {n for n in names if n.startswith(("pgmarl_sumo.sumo", "sumolib", "libsumo", "traci"))}
+    assert "SumoNetwork" not in Path(core.__file__).read_text()

@@ -43,6 +43,7 @@ import sumolib
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 
+from pgmarl_sumo.closures import LaneMap
 from pgmarl_sumo.errors import InputError, read_xml
 from pgmarl_sumo.topology import Topology
 
@@ -87,6 +88,14 @@ class SumoNetwork:
         """Arc indices connected from ``arc`` for the fleet (closures not applied)."""
         s = self.successors
         return s.indices[s.indptr[arc] : s.indptr[arc + 1]]
+
+    def lane_map(self) -> LaneMap:
+        """How the fleet-usable lanes map onto the arcs (for lane and partial closures)."""
+        n_lanes = np.zeros(self.topology.n_arcs, dtype=np.int64)
+        for a, lanes in self.lanes.items():
+            n_lanes[self.topology.arc_index(a)] = len(lanes)
+        return LaneMap(n_lanes, self.lane_arc, self.ignored_ids, self.vclass,
+                       f"edge or lane of {self.net_file}")
 
 
 def config_files(cfg: str | Path, option: str) -> list[Path]:

@@ -27,10 +27,11 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures, sumocfg_closures
+from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
+from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.episode import Job, run_job
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 
