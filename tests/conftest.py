@@ -18,3 +18,11 @@ def short_paper_run(short_paper_cfg, tmp_path_factory):
     report = run_paper(short_paper_cfg, progress=False)
     out = report.save(tmp_path_factory.mktemp("paper") / "out")
     return report, out
+
+
+@pytest.fixture(scope="session")
+def scenario_corpus(tmp_path_factory):
+    """SUMO scenarios generated with SUMO's tools on first use (see ``scenario_factory``)."""
+    from scenario_factory import Corpus
+
+    return Corpus(tmp_path_factory.mktemp("corpus"))

@@ -33,6 +33,7 @@ from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
 from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.episode import Job, run_job
+from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 
 SUMO_STRATEGIES: tuple[str, ...] = ("pgmarl", "hungarian-bfs", "hungarian-bfs-replan", "greedy", "sumo-taxi")
@@ -269,6 +270,7 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
     if cfg.gui and not os.environ.get("DISPLAY"):
         raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
     network = load_network(cfg.scenario, vclass=cfg.vclass)
+    check_scenario(cfg.scenario)  # SUMO must load it before any training or worker starts
     runtime, static = resolve_closures(cfg, network)
     plans = plan_episodes(cfg, network, static)
 

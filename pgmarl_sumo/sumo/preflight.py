@@ -1,0 +1,152 @@
+"""Pre-flight: load a scenario in SUMO once, before any training or worker.
+
+:func:`check_scenario` runs the ``sumo`` binary of the installed eclipse-sumo
+twice, with the options the runner will add (``extra_args``):
+
+1. ``sumo -c SCENARIO EXTRA… --save-configuration FULL`` — SUMO parses the
+   cfg and the options (an option it does not know, a bad value, a missing
+   file named by an option) and writes the resolved configuration, from
+   which the scenario's times are read (:class:`ScenarioInfo`);
+2. ``sumo -c FULL --end BEGIN+2 steps --route-steps 0`` — SUMO loads the
+   network, the additional files and *every* route file in full (so a
+   truncated route file fails here, not an hour into an episode) and runs
+   two steps. Route errors are ignored as the runner ignores them
+   (``--ignore-route-errors``).
+
+SUMO's first error becomes one line, ``SCENARIO: SUMO: <message>``, raised
+as :class:`~pgmarl_sumo.errors.InputError` (exit 2 at the CLI, before any
+output folder exists). The binary was chosen over libsumo in a spawned
+process because it is faster (no interpreter start, no import) and leaves
+the parent process clean.
+
+A ``.net.xml`` given as SCENARIO is refused: a scenario is a ``.sumocfg``
+naming the network and, for background traffic, route files; the message
+says how to write one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import sumo
+import sumolib
+from sumolib.miscutils import parseTime
+
+from pgmarl_sumo.errors import InputError
+
+#: SUMO's defaults for the options :class:`ScenarioInfo` reports (``sumo --help``).
+SUMO_DEFAULTS: dict[str, str] = {"begin": "0", "end": "-1", "step-length": "1", "time-to-teleport": "300"}
+#: Seconds the pre-flight may take before it counts as a failure.
+TIMEOUT_S = 120.0
+#: Options of the load run: quiet, every route read at once, route errors ignored as the runner does.
+LOAD_ARGS: tuple[str, ...] = ("--route-steps", "0", "--ignore-route-errors", "true", "--no-step-log", "true",
+                              "--duration-log.disable", "true", "--no-warnings", "true")
+
+
+@dataclass(frozen=True)
+class ScenarioInfo:
+    """What SUMO reads from a scenario: its times, in seconds.
+
+    Attributes:
+        begin_s: simulation start (``begin``).
+        step_length_s: seconds per simulation step (``step-length``).
+        end_s: the scenario's own end (``end``; ∞ when not set).
+        time_to_teleport_s: ``time-to-teleport`` (≤ 0: teleporting disabled).
+    """
+
+    begin_s: float
+    step_length_s: float
+    end_s: float
+    time_to_teleport_s: float
+
+    @property
+    def teleporting(self) -> bool:
+        """Whether SUMO teleports vehicles stuck longer than ``time_to_teleport_s``."""
+        return self.time_to_teleport_s > 0
+
+
+def sumo_binary() -> Path:
+    """The ``sumo`` binary of the installed eclipse-sumo wheel."""
+    return Path(sumo.SUMO_HOME) / "bin" / "sumo"
+
+
+def sumo_error(output: str) -> str:
+    """SUMO's first ``Error:`` and the lines that locate it, as one line.
+
+    >>> sumo_error("Warning: x\\nError: input ended\\n In file 'r.xml'\\n At line 6.\\n\\nQuitting.")
+    "input ended; In file 'r.xml'; At line 6."
+    """
+    lines = output.splitlines()
+    start = next((i for i, line in enumerate(lines) if line.startswith("Error:")), None)
+    if start is None:
+        tail = [line.strip() for line in lines if line.strip()]
+        return tail[-1] if tail else "SUMO failed without a message"
+    parts = [lines[start].removeprefix("Error:").strip()]
+    for line in lines[start + 1 :]:
+        if not line.startswith((" ", "\t")) or not line.strip():
+            break
+        parts.append(line.strip())
+    return "; ".join(p for p in parts if p)
+
+
+def _root_tag(path: Path) -> str:
+    """The name of an XML file's root element (read without parsing the rest)."""
+    try:
+        for _, el in ET.iterparse(path, events=("start",)):
+            return el.tag
+    except FileNotFoundError:
+        raise InputError(f"{path}: scenario file not found") from None
+    except (ET.ParseError, OSError) as exc:
+        raise InputError(f"{path}: malformed XML ({exc})") from None
+    raise InputError(f"{path}: empty file")
+
+
+def _sumo(scenario: Path, args: Sequence[str]) -> None:
+    """Run SUMO; its error becomes an :class:`InputError` naming the scenario."""
+    env = {**os.environ, "SUMO_HOME": os.environ.get("SUMO_HOME", sumo.SUMO_HOME)}
+    try:
+        done = subprocess.run([str(sumo_binary()), *args], capture_output=True, text=True,
+                              timeout=TIMEOUT_S, env=env, check=False)
+    except subprocess.TimeoutExpired:
+        raise InputError(f"{scenario}: SUMO: loading took more than {TIMEOUT_S:g} s") from None
+    if done.returncode != 0:
+        raise InputError(f"{scenario}: SUMO: {sumo_error(done.stderr + done.stdout)}")
+
+
+def _info(full: Path) -> ScenarioInfo:
+    """The :class:`ScenarioInfo` of a configuration SUMO wrote."""
+    values = {**SUMO_DEFAULTS, **{o.name: o.value for o in sumolib.options.readOptions(str(full))}}
+    begin, step = (float(parseTime(values[k])) for k in ("begin", "step-length"))
+    end, teleport = (float(parseTime(values[k])) for k in ("end", "time-to-teleport"))
+    return ScenarioInfo(begin_s=begin, step_length_s=step, end_s=end if end >= 0 else math.inf,
+                        time_to_teleport_s=teleport)
+
+
+def check_scenario(scenario: str | Path, extra_args: Sequence[str] = ()) -> ScenarioInfo:
+    """Load ``scenario`` in SUMO with ``extra_args`` and two steps; see the module docstring."""
+    scenario = Path(scenario)
+    tag = _root_tag(scenario)
+    if tag == "net":
+        raise InputError(
+            f"{scenario}: a network, not a scenario: give a .sumocfg naming it (net-file) and any "
+            f"route files, e.g. one written by: sumo -n {scenario.name} -r ROUTES.rou.xml "
+            "--save-configuration scenario.sumocfg")
+    if tag not in ("configuration", "sumoConfiguration"):
+        raise InputError(f"{scenario}: not a SUMO configuration (root element <{tag}>, "
+                         "expected <configuration>)")
+    with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-preflight-") as tmp:
+        full = Path(tmp) / "full.sumocfg"
+        _sumo(scenario, ["-c", str(scenario.resolve()), *extra_args, "--save-configuration", str(full)])
+        info = _info(full)
+        end = info.begin_s + 2 * info.step_length_s
+        if info.end_s > info.begin_s:
+            end = min(end, info.end_s)
+        _sumo(scenario, ["-c", str(full), "--end", f"{end:.3f}", *LOAD_ARGS])
+    return info
