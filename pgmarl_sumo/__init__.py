@@ -11,7 +11,8 @@ from typing import TYPE_CHECKING
 
 #: public name → module that defines it
 _EXPORTS: dict[str, str] = {
-    **dict.fromkeys(("Closure", "ClosureSchedule", "load_closures"), "pgmarl_sumo.closures"),
+    **dict.fromkeys(("Closure", "ClosureSchedule"), "pgmarl_sumo.closures"),
+    "load_closures": "pgmarl_sumo.sumo.closures",
     **dict.fromkeys(("EpisodeRecord", "run_episode"), "pgmarl_sumo.episode"),
     "InputError": "pgmarl_sumo.errors",
     **dict.fromkeys(("PaperConfig", "PaperReport", "run_paper"), "pgmarl_sumo.experiment"),
@@ -49,7 +50,7 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs only
-    from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures  # noqa: F401
+    from pgmarl_sumo.closures import Closure, ClosureSchedule  # noqa: F401
     from pgmarl_sumo.episode import EpisodeRecord, run_episode  # noqa: F401
     from pgmarl_sumo.errors import InputError  # noqa: F401
     from pgmarl_sumo.experiment import PaperConfig, PaperReport, run_paper  # noqa: F401
@@ -75,5 +76,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs only
     from pgmarl_sumo.shield import Shielded  # noqa: F401
     from pgmarl_sumo.strategy import Strategy  # noqa: F401
     from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network  # noqa: F401
+    from pgmarl_sumo.sumo.closures import load_closures  # noqa: F401
     from pgmarl_sumo.sumo.run import RunConfig, SumoReport, run_scenario  # noqa: F401
     from pgmarl_sumo.topology import ACTIONS, Topology  # noqa: F401

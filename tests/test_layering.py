@@ -46,8 +46,7 @@ def test_no_module_imports_in_a_cycle():
 @pytest.mark.parametrize(("layer", "forbidden"), [
     ("allocation", ("pgmarl_sumo", "analysis")),
     ("analysis", ("pgmarl_sumo.sumo",)),
-    pytest.param("pgmarl_sumo.", ("pgmarl_sumo.sumo",), marks=pytest.mark.xfail(
-        strict=True, reason="pgmarl_sumo.closures still resolves closures against the SUMO adapter")),
+    ("pgmarl_sumo.", ("pgmarl_sumo.sumo",)),
 ])
 def test_layers_point_one_way(layer, forbidden):
     graph = import_graph()

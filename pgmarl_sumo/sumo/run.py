@@ -27,13 +27,15 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures, sumocfg_closures
+from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.registry import strategy_names
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
+from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.controllers import COMMIT_RULES
 from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo.worker import run_job
 
@@ -288,6 +290,7 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
     if cfg.gui and not os.environ.get("DISPLAY"):
         raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
     network = load_network(cfg.scenario, vclass=cfg.vclass)
+    check_scenario(cfg.scenario)  # SUMO must load it before any training or worker starts
     runtime, static = resolve_closures(cfg, network)
     plans = plan_episodes(cfg, network, static)
 
