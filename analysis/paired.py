@@ -78,18 +78,19 @@ def paired_markdown(table: pd.DataFrame, reference: str, extra: pd.DataFrame | N
     head = (f"| strategy | success [95% CI] (n) | makespan ÷ {reference}, geometric mean [95% CI] (n paired) "
             "| median ratio | win / tie / loss |")
     extra_cols = list(extra.columns) if extra is not None else []
-    lines = [head[:-1] + "".join(f" {c} |" for c in extra_cols),
+    lines = [head + "".join(f" {c} |" for c in extra_cols),
              "| --- " * (5 + len(extra_cols)) + "|"]
     for name, r in table.iterrows():
-        success = f"{r.success:.0%} [{r.success_low:.0%}, {r.success_high:.0%}] ({r.n_episodes})"
-        if r.n_paired >= 2:
-            ratio = f"{r.ratio_gmean:.3f} [{r.ratio_low:.3f}, {r.ratio_high:.3f}] ({r.n_paired})"
-        elif r.n_paired == 1:
+        n, n_paired = int(r.n_episodes), int(r.n_paired)
+        success = f"{r.success:.0%} [{r.success_low:.0%}, {r.success_high:.0%}] ({n})"
+        if n_paired >= 2:
+            ratio = f"{r.ratio_gmean:.3f} [{r.ratio_low:.3f}, {r.ratio_high:.3f}] ({n_paired})"
+        elif n_paired == 1:
             ratio = f"{r.ratio_gmean:.3f}, n/a (n = 1)"
         else:
             ratio = "n/a (n = 0)"
-        median = f"{r.ratio_median:.3f}" if r.n_paired else "n/a"
-        cells = [str(name), success, ratio, median, f"{r.wins} / {r.ties} / {r.losses}"]
+        median = f"{r.ratio_median:.3f}" if n_paired else "n/a"
+        cells = [str(name), success, ratio, median, f"{int(r.wins)} / {int(r.ties)} / {int(r.losses)}"]
         cells += [f"{extra.loc[name, c]:.3g}" for c in extra_cols]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

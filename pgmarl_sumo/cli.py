@@ -6,6 +6,7 @@ Bad input ends with one line on stderr naming the input and exit code 2.
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
@@ -60,6 +61,7 @@ def _run(args: argparse.Namespace) -> None:
         strategies=strategies, closures=closures, policy=args.policy, episodes=args.episodes,
         seed=args.seed, horizon_s=args.horizon, service_s=args.service, train_episodes=args.train_episodes,
         workers=args.workers, gui=args.gui, taxi_dispatch=args.taxi_dispatch, commit=args.commit,
+        begin_s=args.begin, sumo_args=tuple(shlex.split(args.sumo_args)), stall_s=args.stall,
     )
     report = run_scenario(cfg, progress=not args.quiet)
     out = report.save(args.out)
@@ -149,6 +151,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--service", type=float, default=30.0, help="inspection time of drawn tasks, s (30)")
     p.add_argument("--train-episodes", type=int, default=2500, help="training episodes without --policy")
     p.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core)")
+    p.add_argument("--begin", type=float, help="SUMO time to start at (default: the scenario's begin)")
+    p.add_argument("--sumo-args", default="", metavar='"OPTIONS"',
+                   help='extra SUMO options, passed through, e.g. --sumo-args "--time-to-teleport -1"')
+    p.add_argument("--stall", type=float, default=300.0,
+                   help="a fleet vehicle standing still this long (s) on its way gives its task back (300)")
     p.add_argument("--commit", choices=("late", "dispatch"), default="late",
                    help="when a vehicle keeps its task, for every strategy: late (until its service stop is "
                    "set it may be re-assigned) or dispatch (once assigned) (late)")

@@ -19,12 +19,6 @@ pytestmark = pytest.mark.slow
 STRATEGIES = ("hungarian-bfs-replan", "hungarian-bfs")
 #: An entry observed this soon after a closure starts was committed before it (one sample, 1 s).
 ENTRY_GRACE_S = 1.0
-XFAIL = {
-    "begin-25200": "the runner ends SUMO at horizon + 1 s, before the scenario's begin: SUMO refuses "
-                   "('The end time should be after the begin time') and every episode fails",
-    "fractional-closure": "closure change times are compared for equality with the clock, so a "
-                          "closure at 30.5 s is never applied with 1 s steps",
-}
 
 
 def entries(trajectories: pd.DataFrame) -> pd.DataFrame:
@@ -40,10 +34,7 @@ def test_entries_finds_the_first_sample_on_each_edge():
     assert entries(t)[["vehicle", "time_s", "edge"]].values.tolist() == [["a", 2, "y"], ["a", 3, "x"]]
 
 
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(strict=False, reason=XFAIL[n])) if n in XFAIL else n
-    for n in SPECS
-])
+@pytest.mark.parametrize("name", list(SPECS))
 def test_scenario_runs_end_to_end_and_obeys_its_closure(scenario_corpus, name, tmp_path):
     scenario = scenario_corpus.get(name)
     cfg = RunConfig(scenario=scenario.cfg, fleet=2, tasks=3, strategies=STRATEGIES,

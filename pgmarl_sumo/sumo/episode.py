@@ -9,8 +9,10 @@ unreachable and no closure change is pending, or at the horizon (tasks left:
 
 :class:`ControlledEpisode` drives with one of our controllers
 (:mod:`pgmarl_sumo.sumo.controllers`) and applies their decisions through the
-simulator: a service is a stop of ``service_s`` on the task edge at ``pos``;
-a vehicle without a task parks on its edge until it gets one. The
+simulator: a service is a stop of ``service_s`` on the task edge at ``pos``,
+off the lane (a parking stop) so it blocks nobody; a vehicle without a task
+parks on its edge until it gets one; a vehicle that stands still on its way
+for ``stall_s`` gives its task back (:meth:`ControlledEpisode.watch_stall`). The
 ``sumo-taxi`` peer is :class:`pgmarl_sumo.sumo.taxi.TaxiEpisode`.
 """
 
@@ -36,6 +38,8 @@ from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 FLEET_TYPE = "inspector"
 #: a parking stop lasts "forever" (until the vehicle is dispatched)
 PARK_S = 1e7
+#: below this speed (m/s) a vehicle counts as standing still
+STILL_MPS = 0.1
 
 
 class Episode:
@@ -81,12 +85,15 @@ class Episode:
         """Vehicle v left the simulation."""
         self.state.lose(v)
 
+    def watch_stall(self, v: int, t: float, speed: float) -> None:
+        """Track how long vehicle v has stood still on its way to a task."""
+
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict:
         job, sim, st = self.job, self.sim, self.state
         with sim:
             sim.start(self.sumo_args())
-            self.closures.apply(0.0, initial=True)
+            self.closures.apply(sim.time, initial=True)
             sim.add_fleet_type(FLEET_TYPE, job.vclass, self.type_params())
             for vid, (edge, pos) in zip(st.vehicles, job.depots, strict=True):
                 sim.add_vehicle(vid, edge, pos, FLEET_TYPE, self.person_capacity)
@@ -97,7 +104,7 @@ class Episode:
                 t = sim.time
                 if self.closures.due(t) and self.closures.apply(t):
                     self.timed(self.on_closure)
-                if t >= job.horizon_s or (t > 0 and self.settled(t)):
+                if t >= job.end_s or (t > job.begin_s and self.settled()):
                     break
                 events = sim.step()
                 t = sim.time
@@ -105,8 +112,8 @@ class Episode:
                 entered, finished = self.observe(events, t, odometers)
                 self.timed(self.control, t, entered, finished)
             sim.close()  # SUMO writes the SSM file on close
-        result = self.recorder.result(st, set(self.unreachable_tasks().tolist()), job.horizon_s, odometers,
-                                      job.ssm_file)
+        result = self.recorder.result(st, set(self.unreachable_tasks().tolist()), job.begin_s, job.horizon_s,
+                                      odometers, job.ssm_file)
         return {**result, "closures_applied": self.closures.applied, "reroutes": self.closures.reroutes,
                 "sumo_s": sim.sumo_s}
 
@@ -134,9 +141,11 @@ class Episode:
                     if arc >= 0:
                         entered.append(v)
                         self.recorder.on_entry(v, arc, t)
+            self.watch_stall(v, t, r.speed)
         finished = [index[v] for v in events.stops_ended if v in index]
         finished += [index[v] for v in events.teleports_ended if v in index and self.missed_stop(index[v])]
-        self.recorder.sample(t, readings)
+        self.recorder.sample(t, readings, [vid for v, vid in enumerate(st.vehicles)
+                                           if not st.on_road[v] and not st.lost[v]])
         return entered, finished
 
     def timed(self, fn, *args) -> None:
@@ -153,11 +162,11 @@ class Episode:
         reach = [np.isfinite(self.router.costs_to(int(st.task_arc[k]))[on]).any() for k in left]
         return left[~np.array(reach)]
 
-    def settled(self, t: float) -> bool:
+    def settled(self) -> bool:
         st = self.state
         if (st.status == TaskStatus.DONE).all():
             return True
-        if (st.status == TaskStatus.ASSIGNED).any() or math.isfinite(self.closures.next_change(t)):
+        if (st.status == TaskStatus.ASSIGNED).any() or math.isfinite(self.closures.next_change()):
             return False
         left = st.open_tasks()
         return left.size > 0 and left.size == self.unreachable_tasks().size
@@ -264,7 +273,7 @@ class ControlledEpisode(Episode):
         """Set the service stop of v's target (its route must reach the task point)."""
         task = self.job.tasks[self.state.target[v]]
         if not self.sim.set_stop(self.state.vehicles[v], task.edge, task.pos, self.stop_lane(task.edge),
-                                 task.service_s):
+                                 task.service_s, park=True):
             return False
         self.state.set_stop(v)
         return True
@@ -306,6 +315,25 @@ class ControlledEpisode(Episode):
             if not ok:
                 self.recorder.command_errors += 1
             st.parked[v] = False
+
+    def watch_stall(self, v: int, t: float, speed: float) -> None:
+        """A vehicle on its way that has stood still for ``stall_s`` (a jam, a blocked lane with
+        teleporting off) gives its task back, parks, and is not dispatched again until it moves."""
+        st = self.state
+        k = st.target[v]
+        on_way = k >= 0 and not st.parked[v] and not (st.stop_set[v] and st.arc[v] == st.task_arc[k])
+        if speed > STILL_MPS or not on_way:
+            st.still_since[v] = np.nan
+            st.stalled[v] &= speed <= STILL_MPS
+        elif np.isnan(st.still_since[v]):
+            st.still_since[v] = t
+        elif t - st.still_since[v] >= self.job.stall_s:
+            self.recorder.stalls += 1
+            self.released |= bool(st.committed[v])
+            self.release(v)
+            self.park(v)
+            st.stalled[v] = True
+            st.still_since[v] = np.nan
 
     def missed_stop(self, v: int) -> bool:
         st = self.state

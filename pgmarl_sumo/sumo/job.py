@@ -23,6 +23,9 @@ class Job:
     closures: tuple[Closure, ...]
     static_closures: tuple[Closure, ...]
     horizon_s: float
+    """Simulated seconds after ``begin_s`` before remaining tasks time out."""
+    begin_s: float = 0.0
+    """SUMO time the episode starts at (the scenario's ``begin``, or ``--begin``)."""
     policy_file: str | None = None
     vclass: str = "delivery"
     decision_window_s: float = 10.0
@@ -31,12 +34,21 @@ class Job:
     gui: bool = False
     taxi_dispatch: str = "greedy"
     commit: str = "late"
+    stall_s: float = 300.0
+    """A vehicle on its way standing still this long gives its task back."""
     extra_args: tuple[str, ...] = field(default=())
+    additional_files: tuple[str, ...] = ()
+    """Replaces the scenario's additional files when given (its own plus the closure rerouters)."""
 
     @property
     def fleet(self) -> tuple[str, ...]:
         """The fleet's vehicle ids."""
         return tuple(f"{FLEET_PREFIX}{i}" for i in range(len(self.depots)))
+
+    @property
+    def end_s(self) -> float:
+        """SUMO time of the horizon."""
+        return self.begin_s + self.horizon_s
 
     @property
     def ssm_file(self) -> Path:
@@ -55,6 +67,7 @@ def sumo_command(job: Job) -> list[str]:
         "--device.ssm.write-lane-positions", "false", "--duration-log.statistics", "false",
         "--no-warnings", "true", "--no-step-log", "true",
         "--duration-log.disable", "true", "--ignore-route-errors", "true",
-        "--end", str(job.horizon_s + 1),
+        "--begin", f"{job.begin_s:g}", "--end", f"{job.begin_s + job.horizon_s + 1:g}",
+        *(("--additional-files", ",".join(job.additional_files)) if job.additional_files else ()),
         *job.extra_args,
     ]

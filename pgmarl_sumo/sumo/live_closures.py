@@ -28,7 +28,9 @@ class LiveClosures:
         self.network = network
         self.runtime = runtime
         self.schedule = runtime + static
-        self.change_times = sorted(float(t) for t in runtime.change_times() if t > 0)
+        self.change_times = sorted(float(t) for t in runtime.change_times())
+        self._next = 0
+        """Index of the first change time not applied yet."""
         self.applied = 0
         """Runtime closures that started."""
         self.reroutes = 0
@@ -50,6 +52,8 @@ class LiveClosures:
         Returns whether the mask changed (then background vehicles were rerouted,
         except at the initial application).
         """
+        while self._next < len(self.change_times) and self.change_times[self._next] <= t:
+            self._next += 1
         want = self.targets(t)
         for target in sorted(want - set(self._saved)):
             saved = self._saved[target] = []
@@ -71,10 +75,10 @@ class LiveClosures:
         return changed
 
     def due(self, t: float) -> bool:
-        """Whether a runtime change is scheduled at t."""
-        return any(abs(t - c) < 1e-6 for c in self.change_times)
+        """Whether a runtime change not applied yet is scheduled at or before t (events fire at the
+        first step at or after their time, whatever the step length)."""
+        return self._next < len(self.change_times) and self.change_times[self._next] <= t
 
-    def next_change(self, t: float) -> float:
-        """Time of the next runtime change after t (inf if none)."""
-        later = [c for c in self.change_times if c > t]
-        return later[0] if later else math.inf
+    def next_change(self) -> float:
+        """Time of the next runtime change not applied yet (inf if none)."""
+        return self.change_times[self._next] if self._next < len(self.change_times) else math.inf

@@ -3,7 +3,8 @@
 Counters: collisions (SUMO collisions involving a fleet vehicle), teleports
 and emergency stops network-wide, fleet teleports, fleet conflicts (two
 fleet vehicles entering the same edge within ``window_s``), routing
-decisions, commands SUMO refused, services a teleport jumped over.
+decisions, commands SUMO refused, services a teleport jumped over, stalls
+(a vehicle on its way that stood still too long and gave its task back).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pandas as pd
 from pgmarl_sumo.sumo.sim import StepEvents, VehicleReading
 from pgmarl_sumo.sumo.state import FLEET_PREFIX, FleetState, TaskStatus
 
-TRAJECTORY_COLUMNS = ("time_s", "vehicle", "edge", "pos", "x", "y", "speed")
+TRAJECTORY_COLUMNS = ("time_s", "vehicle", "state", "edge", "pos", "x", "y", "speed")
 
 
 def count_ssm_conflicts(path: Path) -> int:
@@ -37,7 +38,7 @@ class Recorder:
         self.window_s = window_s
         self.sample_s = sample_s
         self.collisions = self.teleports = self.fleet_teleports = self.emergency_stops = 0
-        self.conflicts = self.decisions = self.command_errors = self.missed_stops = 0
+        self.conflicts = self.decisions = self.command_errors = self.missed_stops = self.stalls = 0
         self.controller_s = 0.0
         self._last_entry: dict[int, tuple[float, int]] = {}
         self._rows: list[tuple] = []
@@ -57,19 +58,31 @@ class Recorder:
             self.conflicts += 1
         self._last_entry[arc] = (t, v)
 
-    def sample(self, t: float, readings: dict[str, VehicleReading]) -> None:
-        """One trajectory row per fleet vehicle, every ``sample_s`` seconds."""
+    def sample(self, t: float, readings: dict[str, VehicleReading], pending: list[str]) -> None:
+        """One trajectory row per fleet vehicle, every ``sample_s`` seconds: ``state`` is ``driving``,
+        ``stopped``, ``teleporting`` or ``pending`` (not inserted yet); the last two have no position
+        (NaN, never SUMO's invalid-value sentinel)."""
         if t < self._next_sample:
             return
-        self._rows += [(t, v, r.road, r.lane_pos, r.x, r.y, r.speed) for v, r in readings.items()]
+        nan = np.nan
+        for v, r in readings.items():
+            if r.valid:
+                state = "driving" if r.speed > 0 else "stopped"
+                self._rows.append((t, v, state, r.road, r.lane_pos, r.x, r.y, r.speed))
+            else:
+                self._rows.append((t, v, "teleporting", "", nan, nan, nan, nan))
+        self._rows += [(t, v, "pending", "", nan, nan, nan, nan) for v in pending]
         self._next_sample = t + self.sample_s
 
     def trajectories(self) -> pd.DataFrame:
         return pd.DataFrame(self._rows, columns=list(TRAJECTORY_COLUMNS))
 
-    def result(self, state: FleetState, unreachable: set[int], horizon_s: float, odometers: np.ndarray,
-               ssm_file: Path) -> dict:
-        """The episode's record: the ``episodes.csv`` metrics plus its tasks and trajectories."""
+    def result(self, state: FleetState, unreachable: set[int], begin_s: float, horizon_s: float,
+               odometers: np.ndarray, ssm_file: Path) -> dict:
+        """The episode's record: the ``episodes.csv`` metrics plus its tasks and trajectories.
+
+        ``done_at_s`` is SUMO time; the makespan counts from ``begin_s``.
+        """
         done = state.status == TaskStatus.DONE
         status = ["done" if d else "unreachable" if k in unreachable else "timeout"
                   for k, d in enumerate(done)]
@@ -81,7 +94,8 @@ class Recorder:
         })
         success = "timeout" not in status
         # as on the grid: a failed episode's makespan is the horizon
-        makespan = (float(np.nanmax(state.done_at)) if done.any() else 0.0) if success else horizon_s
+        last = float(np.nanmax(state.done_at)) - begin_s if done.any() else 0.0
+        makespan = last if success else horizon_s
         return {
             "n_vehicles": state.n, "n_tasks": len(state.tasks),
             "tasks_done": int(done.sum()), "tasks_unreachable": status.count("unreachable"),
@@ -90,6 +104,6 @@ class Recorder:
             "near_misses": count_ssm_conflicts(ssm_file), "teleports": self.teleports,
             "fleet_teleports": self.fleet_teleports, "emergency_stops": self.emergency_stops,
             "command_errors": self.command_errors, "fleet_lost": int(state.lost.sum()),
-            "missed_stops": self.missed_stops, "compute_s": self.controller_s,
+            "missed_stops": self.missed_stops, "stalls": self.stalls, "compute_s": self.controller_s,
             "tasks": tasks, "trajectories": self.trajectories(),
         }

@@ -31,11 +31,12 @@ from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.registry import strategy_names
-from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
+from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
 from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.controllers import COMMIT_RULES
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.preflight import check_scenario
+from pgmarl_sumo.sumo.rerouters import write_closure_rerouters
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo.worker import run_job
 
@@ -44,7 +45,7 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
     "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
     "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
-    "fleet_lost", "missed_stops",
+    "fleet_lost", "missed_stops", "stalls",
     "compute_s", "sumo_s", "error",
 )
 
@@ -74,7 +75,11 @@ class RunConfig:
     seed: int = 0
     """Master seed: tasks, depots, SUMO ``--seed`` and tie-breaking derive from it."""
     horizon_s: float = 1800.0
-    """Simulated seconds before remaining tasks time out."""
+    """Simulated seconds after the scenario's begin before remaining tasks time out."""
+    begin_s: float | None = None
+    """SUMO time to start at instead of the scenario's ``begin``."""
+    sumo_args: tuple[str, ...] = ()
+    """Extra SUMO options, passed through (the pre-flight checks them)."""
     service_s: float = 30.0
     """Inspection time at a sampled task (s)."""
     train_episodes: int = 2500
@@ -98,6 +103,8 @@ class RunConfig:
     vclass: str = FLEET_VCLASS
     """vClass of the fleet."""
     commit: str = "late"
+    stall_s: float = 300.0
+    """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
     """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
     until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
 
@@ -290,12 +297,18 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
     if cfg.gui and not os.environ.get("DISPLAY"):
         raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
     network = load_network(cfg.scenario, vclass=cfg.vclass)
-    check_scenario(cfg.scenario)  # SUMO must load it before any training or worker starts
+    # SUMO must load it before any training or worker starts
+    info = check_scenario(cfg.scenario, (*cfg.sumo_args, *(("--begin", f"{cfg.begin_s:g}")
+                                                          if cfg.begin_s is not None else ())))
     runtime, static = resolve_closures(cfg, network)
     plans = plan_episodes(cfg, network, static)
 
     work = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-"))
     try:
+        rerouters = write_closure_rerouters(network.net_file, list(runtime), set(network.lanes),
+                                            work / "closure_rerouters.xml")
+        additional = () if rerouters is None else (
+            *(str(p.resolve()) for p in config_files(cfg.scenario, "additional-files")), str(rerouters))
         policy_file, train_s = cfg.policy, 0.0
         if "pgmarl" in cfg.strategies and policy_file is None:
             policy_file = work / "policy.npz"
@@ -307,9 +320,10 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
         jobs = [
             Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks, depots=depots,
                 closures=tuple(runtime), static_closures=tuple(static), horizon_s=cfg.horizon_s,
+                begin_s=info.begin_s, extra_args=cfg.sumo_args, additional_files=additional,
                 policy_file=str(policy_file) if policy_file else None, vclass=cfg.vclass,
                 decision_window_s=cfg.decision_window_s, out_dir=str(work / f"{s}-{e}"), gui=cfg.gui,
-                taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit)
+                taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s)
             for e, (seed, tasks, depots) in enumerate(plans) for s in cfg.strategies
         ]
         results = run_jobs(jobs, 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1), progress)

@@ -76,6 +76,9 @@ class FleetState:
         self.on_internal = np.zeros(n, dtype=bool)
         self.lost = np.zeros(n, dtype=bool)
         self.route_end = np.full(n, -1, dtype=np.int64)
+        self.stalled = np.zeros(n, dtype=bool)
+        """Gave its task back after standing still on its way; not dispatched until it moves."""
+        self.still_since = np.full(n, np.nan)
         self.routes: list[tuple[int, ...]] = [()] * n
         self.route_pos = np.zeros(n, dtype=np.int64)
 
@@ -93,8 +96,8 @@ class FleetState:
         return np.flatnonzero(self.status == TaskStatus.OPEN)
 
     def candidates(self) -> np.ndarray:
-        """Vehicles that may get a (new) target: on the road and not committed."""
-        return np.flatnonzero((self.arc >= 0) & ~self.committed & ~self.lost)
+        """Vehicles that may get a (new) target: on the road, not committed, not stalled."""
+        return np.flatnonzero((self.arc >= 0) & ~self.committed & ~self.lost & ~self.stalled)
 
     def others(self, v: int) -> np.ndarray:
         """Vehicles other than v that are on the road."""
