@@ -47,6 +47,7 @@ class _Vehicle:
     odometer: float = 0.0
     stops: list[list] = field(default_factory=list)  # [edge, pos, remaining, park]
     stopped: bool = False
+    speed: float = 0.0
 
 
 class FakeSim:
@@ -103,6 +104,7 @@ class FakeSim:
                     veh.stopped = False
                     ended.append(vid)
                 continue
+            before = veh.odometer
             left = self.speed * self.step_length
             while left > 0:
                 edge = veh.route[veh.index]
@@ -128,6 +130,7 @@ class FakeSim:
                 left -= room
                 veh.index, veh.pos = veh.index + 1, 0.0
                 self.entries.append((self.time, vid, nxt))
+            veh.speed = (veh.odometer - before) / self.step_length
         for vid in arrived:
             del self.vehicles[vid]
             self.subscribed.discard(vid)
@@ -143,7 +146,7 @@ class FakeSim:
             a = self.topo.arc_index(veh.route[veh.index])
             p, q = self.topo.xy[self.topo.arc_src[a]], self.topo.xy[self.topo.arc_dst[a]]
             x, y = p + (q - p) * veh.pos / self._length(veh.route[veh.index])
-            out[vid] = VehicleReading(veh.route[veh.index], veh.pos, 0.0 if veh.stopped else self.speed,
+            out[vid] = VehicleReading(veh.route[veh.index], veh.pos, 0.0 if veh.stopped else veh.speed,
                                       float(x), float(y), veh.odometer)
         return out
 

@@ -39,11 +39,12 @@ def hop_policy(path, state_kind="next-hop-sign"):
     return str(path)
 
 
-def run(strategy, tasks, depots, rows=OPEN_4X4, closures=(), policy=None, horizon=900.0, tmp_path=None):
+def run(strategy, tasks, depots, rows=OPEN_4X4, closures=(), policy=None, horizon=900.0, tmp_path=None,
+        **job_options):
     net = lattice_network(rows)
     job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=tuple(tasks), depots=tuple(depots),
               closures=tuple(closures), static_closures=(), horizon_s=horizon, policy_file=policy,
-              out_dir=str(tmp_path))
+              out_dir=str(tmp_path), **job_options)
     sim = FakeSim(net)
     ep = ControlledEpisode(job, sim=sim, network=net)
     return ep.run(), sim, ep
@@ -89,6 +90,20 @@ def test_the_blind_planner_waits_at_a_closure_and_the_replanner_drives_round_it(
     assert replan["tasks_done"] == 1 and replan["reroutes"] >= 1
     assert blind["tasks_done"] == 0
     assert all(edge != cut[0].target for _, _, edge in sim.entries)
+
+
+def test_a_vehicle_stuck_at_a_closure_gives_its_task_back_to_a_teammate(tmp_path):
+    tasks = [Task("far", "0,3>1,3", 50.0, 5.0)]
+    depots = [("3,0>2,0", 10.0), ("3,1>3,0", 40.0)]
+    net = lattice_network(OPEN_4X4)
+    cut = [Closure(arc(net, (0, 1), (0, 2)), 5.0)]
+    stuck, _, _ = run("hungarian-bfs", tasks, depots[:1], closures=cut, horizon=600, tmp_path=tmp_path,
+                      stall_s=60.0)
+    assert stuck["tasks_done"] == 0 and stuck["stalls"] == 1  # alone: reported, nobody else to take it
+    result, _, _ = run("hungarian-bfs", tasks, depots, closures=cut, horizon=600, tmp_path=tmp_path,
+                       stall_s=60.0, commit="dispatch")
+    assert result["stalls"] >= 1 and result["tasks_done"] == 1
+    assert result["tasks"].vehicle.tolist() == ["insp1"]
 
 
 def test_an_idle_vehicle_parks_and_is_dispatched_when_a_task_frees_up(tmp_path):

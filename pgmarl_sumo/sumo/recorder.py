@@ -18,7 +18,7 @@ import pandas as pd
 from pgmarl_sumo.sumo.sim import StepEvents, VehicleReading
 from pgmarl_sumo.sumo.state import FLEET_PREFIX, FleetState, TaskStatus
 
-TRAJECTORY_COLUMNS = ("time_s", "vehicle", "state", "edge", "pos", "x", "y", "speed")
+TRAJECTORY_COLUMNS = ("time_s", "vehicle", "state", "edge", "pos", "x", "y", "speed", "odometer_m")
 
 
 def count_ssm_conflicts(path: Path) -> int:
@@ -68,10 +68,10 @@ class Recorder:
         for v, r in readings.items():
             if r.valid:
                 state = "driving" if r.speed > 0 else "stopped"
-                self._rows.append((t, v, state, r.road, r.lane_pos, r.x, r.y, r.speed))
+                self._rows.append((t, v, state, r.road, r.lane_pos, r.x, r.y, r.speed, r.odometer))
             else:
-                self._rows.append((t, v, "teleporting", "", nan, nan, nan, nan))
-        self._rows += [(t, v, "pending", "", nan, nan, nan, nan) for v in pending]
+                self._rows.append((t, v, "teleporting", "", nan, nan, nan, nan, r.odometer))
+        self._rows += [(t, v, "pending", "", nan, nan, nan, nan, 0.0) for v in pending]
         self._next_sample = t + self.sample_s
 
     def trajectories(self) -> pd.DataFrame:

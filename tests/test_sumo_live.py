@@ -1,0 +1,83 @@
+"""Runtime closures against real SUMO traffic, and the fleet's own records (slow)."""
+
+from __future__ import annotations
+
+import dataclasses
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pgmarl_sumo.sumo.adapter import config_files, load_network
+from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.rerouters import write_closure_rerouters
+from pgmarl_sumo.sumo.tasks import sample_points, sample_tasks
+from pgmarl_sumo.sumo.worker import run_job
+
+pytestmark = pytest.mark.slow
+
+
+def heading_into_closure(vehroutes, closure) -> list[str]:
+    """Vehicles departing during the closure whose driven route entered the edge before the closed one
+    while it was closed, still routed through it."""
+    bad = []
+    for veh in ET.parse(vehroutes).getroot().iter("vehicle"):
+        depart = float(veh.get("depart"))
+        route = veh.find("route")
+        edges = route.get("edges").split()
+        exits = [float(x) for x in route.get("exitTimes", "").split()]
+        if depart <= closure.begin_s or closure.target not in edges[1:]:
+            continue
+        i = edges.index(closure.target)
+        entered_before = depart if i == 1 else exits[i - 2]
+        if closure.begin_s <= entered_before < closure.end_s:
+            bad.append(veh.get("id"))
+    return bad
+
+
+@pytest.fixture(scope="module")
+def grid_job(scenario_corpus, tmp_path_factory):
+    sc = scenario_corpus.get("gui-only")
+    net = load_network(sc.cfg)
+    rng = np.random.default_rng(0)
+    tasks = sample_tasks(net, 3, rng)
+    depots = sample_points(net, 2, rng, exclude={t.edge for t in tasks})
+    work = tmp_path_factory.mktemp("live")
+    rerouters = write_closure_rerouters(net.net_file, [sc.closure], set(net.lanes), work / "rr.xml")
+    additional = (*(str(p.resolve()) for p in config_files(sc.cfg, "additional-files")), str(rerouters))
+    job = Job(strategy="hungarian-bfs-replan", episode=0, seed=3, sumocfg=str(sc.cfg), tasks=tuple(tasks),
+              depots=tuple(depots), closures=(sc.closure,), static_closures=(), horizon_s=500.0,
+              out_dir=str(work / "job"), additional_files=additional)
+    return job, sc.closure, work
+
+
+def test_traffic_departing_during_a_closure_is_routed_round_it(grid_job):
+    job, closure, work = grid_job
+    counts = {}
+    for name, additional in (("rerouters", job.additional_files), ("none", ())):
+        out = work / f"vehroutes-{name}.xml"
+        args = ("--vehroute-output", str(out), "--vehroute-output.exit-times", "true",
+                "--vehroute-output.last-route", "true", "--vehroute-output.write-unfinished", "true")
+        result = run_job(dataclasses.replace(job, additional_files=additional, extra_args=args,
+                                             out_dir=str(work / name)))
+        assert result["error"] == "", result.get("traceback")
+        counts[name] = len(heading_into_closure(out, closure))
+    print(f"departing during the closure, routed through it: {counts}")
+    assert counts["rerouters"] == 0
+    assert counts["none"] > 0  # without them the check has something to find
+
+
+def test_trajectories_are_clean_and_add_up_to_the_distance(grid_job):
+    job, _, _ = grid_job
+    result = run_job(job)
+    t = result["trajectories"]
+    assert set(t.state) <= {"driving", "stopped", "teleporting", "pending"}
+    assert not ((t.x == -1073741824.0) | (t.y == -1073741824.0)).any()
+    steps = t.sort_values(["vehicle", "time_s"]).groupby("vehicle")[["x", "y"]].diff().dropna()
+    travelled = float(np.hypot(steps.x, steps.y).sum())
+    # the path through the samples also has the lateral moves into and out of parking
+    assert travelled == pytest.approx(result["distance_m"], rel=0.02)
+    last = t.sort_values("time_s").groupby("vehicle").odometer_m.last()
+    assert last.sum() == pytest.approx(result["distance_m"], rel=0.01)
+    assert pd.api.types.is_float_dtype(t.x)
