@@ -48,6 +48,7 @@ def _scenario(arg: str | None) -> Path:
 def _run(args: argparse.Namespace) -> None:
     from pgmarl_sumo.closures import parse_close_option
     from pgmarl_sumo.sumo.closures import load_closures
+    from pgmarl_sumo.sumo.fleet_def import split_depots
     from pgmarl_sumo.sumo.run import RunConfig, default_closures, run_scenario
 
     scenario = _scenario(args.scenario)
@@ -62,6 +63,8 @@ def _run(args: argparse.Namespace) -> None:
         seed=args.seed, horizon_s=args.horizon, service_s=args.service, train_episodes=args.train_episodes,
         workers=args.workers, gui=args.gui, taxi_dispatch=args.taxi_dispatch, commit=args.commit,
         begin_s=args.begin, sumo_args=tuple(shlex.split(args.sumo_args)), stall_s=args.stall,
+        vclass=args.vclass, vtype_file=args.vtype_file,
+        depots=split_depots(args.depots) if args.depots else (),
     )
     report = run_scenario(cfg, progress=not args.quiet)
     out = report.save(args.out)
@@ -151,6 +154,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--service", type=float, default=30.0, help="inspection time of drawn tasks, s (30)")
     p.add_argument("--train-episodes", type=int, default=2500, help="training episodes without --policy")
     p.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core)")
+    p.add_argument("--vclass", default="delivery", help="the fleet's SUMO vehicle class (delivery)")
+    p.add_argument("--vtype-file", type=Path, help="SUMO additional file with the fleet's one <vType> "
+                   "(its vClass replaces --vclass)")
+    p.add_argument("--depots", metavar="EDGE[:POS],...", help="fixed start points, one per vehicle "
+                   "(default: drawn per episode); ids may begin with '-': write --depots=-123#0,...")
     p.add_argument("--begin", type=float, help="SUMO time to start at (default: the scenario's begin)")
     p.add_argument("--sumo-args", default="", metavar='"OPTIONS"',
                    help='extra SUMO options, passed through, e.g. --sumo-args "--time-to-teleport -1"')

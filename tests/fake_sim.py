@@ -161,7 +161,7 @@ class FakeSim:
         return 1 if edge in self.net.lanes else 0
 
     # commands
-    def add_fleet_type(self, type_id: str, vclass: str, params: dict[str, str]) -> None:
+    def add_fleet_type(self, type_id: str, vclass: str, params: dict[str, str], exists: bool = False) -> None:
         pass
 
     def add_vehicle(self, vehicle: str, edge: str, pos: float, type_id: str, person_capacity: int) -> None:

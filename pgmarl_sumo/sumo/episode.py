@@ -94,9 +94,10 @@ class Episode:
         with sim:
             sim.start(self.sumo_args())
             self.closures.apply(sim.time, initial=True)
-            sim.add_fleet_type(FLEET_TYPE, job.vclass, self.type_params())
+            fleet_type = job.vtype or FLEET_TYPE
+            sim.add_fleet_type(fleet_type, job.vclass, self.type_params(), exists=job.vtype is not None)
             for vid, (edge, pos) in zip(st.vehicles, job.depots, strict=True):
-                sim.add_vehicle(vid, edge, pos, FLEET_TYPE, self.person_capacity)
+                sim.add_vehicle(vid, edge, pos, fleet_type, self.person_capacity)
                 st.set_route(st.index[vid], (self.topology.arc_index(edge),))
             self.setup()
             odometers = np.zeros(st.n)

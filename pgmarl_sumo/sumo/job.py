@@ -28,6 +28,8 @@ class Job:
     """SUMO time the episode starts at (the scenario's ``begin``, or ``--begin``)."""
     policy_file: str | None = None
     vclass: str = "delivery"
+    vtype: str | None = None
+    """The fleet's vType id when a vType file defines it (default: SUMO's default car of ``vclass``)."""
     decision_window_s: float = 10.0
     sample_s: float = 1.0
     out_dir: str = "."

@@ -34,6 +34,7 @@ from pgmarl_sumo.registry import strategy_names
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
 from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.controllers import COMMIT_RULES
+from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import write_closure_rerouters
@@ -66,8 +67,8 @@ class RunConfig:
     """Strategies to run, each on the same tasks, depots and closures."""
     closures: tuple[Closure, ...] = ()
     """Temporary closures injected at run time."""
-    depots: tuple[tuple[str, float], ...] = ()
-    """Fixed (edge, pos) start points, one per vehicle (default: drawn per episode)."""
+    depots: tuple[tuple[str, float | None], ...] = ()
+    """Fixed (edge, pos) start points, one per vehicle (pos None: mid-edge; default: drawn per episode)."""
     policy: Path | None = None
     """A trained policy file; without one a policy is trained on the scenario first."""
     episodes: int = 1
@@ -101,7 +102,9 @@ class RunConfig:
     taxi_dispatch: str = "greedy"
     """``device.taxi.dispatch-algorithm`` of the ``sumo-taxi`` strategy."""
     vclass: str = FLEET_VCLASS
-    """vClass of the fleet."""
+    """vClass of the fleet (a ``vtype_file``'s own vClass replaces it)."""
+    vtype_file: Path | None = None
+    """A SUMO additional file defining the fleet's one vType (default: SUMO's default car)."""
     commit: str = "late"
     stall_s: float = 300.0
     """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
@@ -259,7 +262,8 @@ def resolve_closures(cfg: RunConfig, network: SumoNetwork) -> tuple[ClosureSched
     return runtime, static
 
 
-def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule):
+def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
+                  depots: tuple[tuple[str, float], ...] = ()):
     """Per episode: (SUMO seed, tasks, depots), the same for every strategy."""
     static.apply(network, 0.0)
     fixed = read_tasks(cfg.tasks_file, network) if cfg.tasks_file else None
@@ -268,8 +272,8 @@ def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule)
         rng = np.random.default_rng(child)
         sumo_seed = int(rng.integers(0, 2**31 - 1))
         tasks = fixed or sample_tasks(network, cfg.tasks, rng, cfg.service_s)
-        depots = cfg.depots or sample_points(network, cfg.fleet, rng, exclude={t.edge for t in tasks})
-        out.append((sumo_seed, tuple(tasks), tuple(depots)))
+        starts = depots or sample_points(network, cfg.fleet, rng, exclude={t.edge for t in tasks})
+        out.append((sumo_seed, tuple(tasks), tuple(starts)))
     return out
 
 
@@ -296,19 +300,24 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
         raise InputError(f"depots: {len(cfg.depots)} given for a fleet of {cfg.fleet}")
     if cfg.gui and not os.environ.get("DISPLAY"):
         raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
-    network = load_network(cfg.scenario, vclass=cfg.vclass)
-    # SUMO must load it before any training or worker starts
-    info = check_scenario(cfg.scenario, (*cfg.sumo_args, *(("--begin", f"{cfg.begin_s:g}")
-                                                          if cfg.begin_s is not None else ())))
+    vtype, vclass = read_vtype(cfg.vtype_file) if cfg.vtype_file else (None, cfg.vclass)
+    network = load_network(cfg.scenario, vclass=vclass)
+    own_additional = tuple(str(p.resolve()) for p in config_files(cfg.scenario, "additional-files"))
+    fleet_files = (str(Path(cfg.vtype_file).resolve()),) if cfg.vtype_file else ()
+    begin = ("--begin", f"{cfg.begin_s:g}") if cfg.begin_s is not None else ()
+    # SUMO must load it (with the fleet's vType) before any training or worker starts
+    info = check_scenario(cfg.scenario, (*cfg.sumo_args, *begin, *(
+        ("--additional-files", ",".join(own_additional + fleet_files)) if fleet_files else ())))
+    depots = check_depots(cfg.depots, network)
     runtime, static = resolve_closures(cfg, network)
-    plans = plan_episodes(cfg, network, static)
+    plans = plan_episodes(cfg, network, static, depots)
 
     work = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-"))
     try:
         rerouters = write_closure_rerouters(network.net_file, list(runtime), set(network.lanes),
                                             work / "closure_rerouters.xml")
-        additional = () if rerouters is None else (
-            *(str(p.resolve()) for p in config_files(cfg.scenario, "additional-files")), str(rerouters))
+        extra_files = fleet_files + ((str(rerouters),) if rerouters else ())
+        additional = own_additional + extra_files if extra_files else ()
         policy_file, train_s = cfg.policy, 0.0
         if "pgmarl" in cfg.strategies and policy_file is None:
             policy_file = work / "policy.npz"
@@ -321,7 +330,7 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
             Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks, depots=depots,
                 closures=tuple(runtime), static_closures=tuple(static), horizon_s=cfg.horizon_s,
                 begin_s=info.begin_s, extra_args=cfg.sumo_args, additional_files=additional,
-                policy_file=str(policy_file) if policy_file else None, vclass=cfg.vclass,
+                policy_file=str(policy_file) if policy_file else None, vclass=vclass, vtype=vtype,
                 decision_window_s=cfg.decision_window_s, out_dir=str(work / f"{s}-{e}"), gui=cfg.gui,
                 taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s)
             for e, (seed, tasks, depots) in enumerate(plans) for s in cfg.strategies

@@ -155,12 +155,14 @@ class Simulator:
             return False
         return True
 
-    def add_fleet_type(self, type_id: str, vclass: str, params: dict[str, str]) -> None:
-        """A vType for the fleet: SUMO's default car with ``vclass``, painted yellow."""
+    def add_fleet_type(self, type_id: str, vclass: str, params: dict[str, str], exists: bool = False) -> None:
+        """The fleet's vType: SUMO's default car with ``vclass``, painted yellow (or, with ``exists``,
+        a vType the scenario's files define), with ``params`` set."""
         vt = self._sim.vehicletype
-        vt.copy("DEFAULT_VEHTYPE", type_id)
-        vt.setVehicleClass(type_id, vclass)
-        vt.setColor(type_id, (255, 200, 0, 255))
+        if not exists:
+            vt.copy("DEFAULT_VEHTYPE", type_id)
+            vt.setVehicleClass(type_id, vclass)
+            vt.setColor(type_id, (255, 200, 0, 255))
         for key, value in params.items():
             vt.setParameter(type_id, key, value)
 
