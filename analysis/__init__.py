@@ -16,11 +16,14 @@ from .figures import (
     training_steps,
 )
 from .labels import metric_label, strategy_colors, strategy_label
-from .markdown import strategy_table, table
+from .markdown import interval, strategy_table, table
 from .stats import (
     as_bool,
+    bootstrap_ci,
     describe,
+    iqm,
     is_failed,
+    metric_domain,
     ratio_to,
     seed_level,
     success_rate,
@@ -30,12 +33,16 @@ from .stats import (
 __all__ = [
     "ablation_bars",
     "as_bool",
+    "bootstrap_ci",
     "check_claims",
     "collisions_box",
     "compute_time",
     "describe",
     "episode_boxes",
+    "interval",
+    "iqm",
     "is_failed",
+    "metric_domain",
     "metric_label",
     "network_map",
     "paper_claims",

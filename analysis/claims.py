@@ -38,6 +38,7 @@ import numpy as np
 import pandas as pd
 
 from .labels import strategy_label
+from .markdown import interval
 from .stats import as_bool, is_failed, ratio_to, training_curve
 
 __all__ = ["check_claims", "paper_claims"]
@@ -113,7 +114,7 @@ def _median_ratio(run: _Run) -> Verdict:
         return missing
     pg = np.median(run.values(PGMARL, "total_steps"))
     hb = np.median(run.values(HBFS, "total_steps"))
-    ratio = pg / hb
+    ratio = pg / hb if hb else np.nan
     pair_on = [c for c in ("seed", "iteration") if c in run.eval.columns] or None
     paired = ratio_to(run.eval, "strategy", "total_steps", HBFS, pair_on=pair_on).set_index(
         "strategy"
@@ -122,7 +123,9 @@ def _median_ratio(run: _Run) -> Verdict:
         f"median total steps PG-MARL {_num(pg)} vs Auction+BFS {_num(hb)}: ratio {ratio:.3f} "
         f"(slightly = 1 to {run.steps_tolerance:g}); ratio of means"
         f"{' paired on ' + ' and '.join(pair_on) if pair_on else ''} "
-        f"{paired.at[PGMARL, 'ratio']:.3f}"
+        + interval(paired.at[PGMARL, "ratio"], paired.at[PGMARL, "ci_low"],
+                   paired.at[PGMARL, "ci_high"], paired.at[PGMARL, "n"], ".3f")
+        + f" (95% bootstrap CI, n = {paired.at[PGMARL, 'n']})"
     )
     if ratio < 1:
         evidence += "; PG-MARL's median is below Auction+BFS's"

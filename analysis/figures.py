@@ -239,22 +239,26 @@ def ablation_bars(
     metric: str,
     variant_col: str = "variant",
     title: str | None = None,
+    stat: str = "mean",
 ) -> Figure:
-    """Mean of ``metric`` per variant with its confidence interval as error bars.
+    """``stat`` ("mean", or "iqm" for a :func:`~analysis.stats.seed_level` table) of
+    ``metric`` per variant with its confidence interval as error bars.
 
     ``table`` is a :func:`~analysis.stats.describe` or
     :func:`~analysis.stats.seed_level` result grouped by ``variant_col``; rows
     are filtered to ``metric`` and must then be one per variant. Each bar is
-    labelled with its n (seeds, for ``seed_level``).
+    labelled with its n (seeds, for ``seed_level``); a bar without an interval
+    (n = 1) has no error bar.
     """
     rows = table[table["metric"] == metric] if "metric" in table.columns else table
     if rows[variant_col].duplicated().any():
         raise ValueError(f"expected one row per {variant_col!r} for metric {metric!r}")
     if rows.empty:
         raise ValueError(f"no rows for metric {metric!r}")
-    mean = rows["mean"].to_numpy(dtype=float)
-    errors = np.vstack([mean - rows["ci_low"].to_numpy(dtype=float),
-                        rows["ci_high"].to_numpy(dtype=float) - mean])
+    prefix = "" if stat == "mean" else f"{stat}_"
+    mean = rows[stat].to_numpy(dtype=float)
+    errors = np.nan_to_num(np.vstack([mean - rows[f"{prefix}ci_low"].to_numpy(dtype=float),
+                                      rows[f"{prefix}ci_high"].to_numpy(dtype=float) - mean]))
     fig = Figure(figsize=(max(5.0, 1.1 * len(rows) + 2), 4.5), layout="constrained")
     ax = fig.add_subplot()
     x = np.arange(len(rows))
@@ -264,7 +268,8 @@ def ablation_bars(
                  fontsize="small")
     ax.set_xticks(x, [str(v) for v in rows[variant_col]])
     ax.set_xlabel(variant_col.replace("_", " ").capitalize())
-    ax.set_ylabel(f"{metric_label(metric)} (mean, CI error bars)")
+    name = "mean" if stat == "mean" else "interquartile mean"
+    ax.set_ylabel(f"{metric_label(metric)} ({name}, 95% CI error bars)")
     ax.set_title(title or f"Ablation: {metric_label(metric)}")
     ax.grid(axis="y", alpha=0.3)
     return fig

@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 
 from .labels import strategy_label
-from .stats import describe, is_failed, success_rate
+from .stats import N_RESAMPLES, describe, is_failed, success_rate
 
-__all__ = ["strategy_table", "table"]
+__all__ = ["interval", "strategy_table", "table"]
 
 
 def _cell(value: object, floatfmt: str) -> str:
@@ -44,9 +44,13 @@ def table(df: pd.DataFrame, floatfmt: str = ".2f") -> str:
     return "\n".join([header, align, *rows])
 
 
-def _interval(value: float, low: float, high: float, fmt: str) -> str:
-    if np.isnan(value):
+def interval(value: float, low: float, high: float, n: int, fmt: str) -> str:
+    """``value [low, high]``; ``value [n/a (n = 1)]`` where a single value leaves no
+    interval, and ``n/a`` without a value."""
+    if n == 0 or np.isnan(value):
         return "n/a"
+    if np.isnan(low) or np.isnan(high):
+        return f"{value:{fmt}} [n/a (n = {int(n)})]"
     return f"{value:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
 
 
@@ -66,9 +70,9 @@ def strategy_table(
     confidence: float = 0.95,
     floatfmt: str = ".1f",
 ) -> str:
-    """Per strategy: n, each metric's mean [CI] and median (IQR), success rate [Wilson CI]
-    and milliseconds per decision, as a markdown table (success reads ``n/a``
-    without a ``success`` column).
+    """Per strategy: n, each metric's mean [bootstrap CI] and median (IQR), success rate
+    [Wilson CI] and milliseconds per decision, as a markdown table (success reads
+    ``n/a`` without a ``success`` column).
 
     Works on the grid's ``eval`` records (time from ``exec_s``) and on SUMO
     ``episodes`` (time from ``compute_s``); the time column reads ``n/a`` when
@@ -85,7 +89,7 @@ def strategy_table(
         rows = [stats.loc[(s, metric)] for s in names]
         label = metric.replace("_", " ")
         out[f"{label} mean [{pct} CI]"] = [
-            _interval(r["mean"], r["ci_low"], r["ci_high"], floatfmt) for r in rows
+            interval(r["mean"], r["ci_low"], r["ci_high"], r["n"], floatfmt) for r in rows
         ]
         out[f"{label} median (IQR)"] = [
             f"{_cell(r['median'], floatfmt)} ({_cell(r['iqr'], floatfmt)})" for r in rows
@@ -93,7 +97,8 @@ def strategy_table(
     if "success" in df.columns:
         rates = success_rate(df, by, confidence=confidence).set_index(by)
         out[f"success [{pct} CI]"] = [
-            _interval(rates.at[s, "rate"], rates.at[s, "ci_low"], rates.at[s, "ci_high"], ".0%")
+            interval(rates.at[s, "rate"], rates.at[s, "ci_low"], rates.at[s, "ci_high"],
+                     rates.at[s, "n"], ".0%")
             for s in names
         ]
     else:
@@ -101,6 +106,8 @@ def strategy_table(
     ms = _ms_per_decision(ok, by)
     out["ms / decision"] = [ms.get(s, np.nan) for s in names]
     text = table(out, floatfmt=".3g")
+    text += (f"\n\nn: episodes per strategy. Intervals: {pct} percentile bootstrap of the mean "
+             f"({N_RESAMPLES} resamples, seeded), Wilson score for success.")
     n_failed = int(is_failed(df).sum())
     if n_failed:
         text += f"\n\n{n_failed} run(s) ended with an error and are excluded from the table."

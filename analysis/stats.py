@@ -1,8 +1,16 @@
-"""Descriptive statistics over record DataFrames.
+"""Descriptive statistics over record DataFrames, with intervals that respect each metric's range.
 
 Every function takes a DataFrame and returns a new one; nothing is modified in
 place. Groups keep the order in which they first appear in the input, so a
 report lists strategies in the order they were run.
+
+Intervals: proportions get Wilson score intervals
+(:func:`scipy.stats.binomtest`); means, interquartile means and ratios get
+percentile bootstrap intervals (:func:`scipy.stats.bootstrap`, seeded, paired
+where the data are paired). Every interval is clipped to its metric's domain
+(:func:`metric_domain`: proportions in [0, 1], counts, distances and times
+≥ 0), and is NaN where fewer than two values exist — a single value has no
+spread to estimate.
 
 Rows whose ``error`` column holds a non-empty string are *failed runs* (the
 episode crashed rather than merely missing tasks): they are left out of every
@@ -11,20 +19,90 @@ statistic and counted in an ``n_failed`` column instead.
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 
 import numpy as np
 import pandas as pd
 from scipy import stats
 
 __all__ = [
-    "as_bool", "describe", "is_failed", "ratio_to", "seed_level", "success_rate", "training_curve",
+    "as_bool", "bootstrap_ci", "describe", "is_failed", "iqm", "metric_domain", "ratio_to",
+    "seed_level", "success_rate", "training_curve",
 ]
 
 DESCRIBE_COLUMNS = [
     "metric", "n", "n_failed", "mean", "std", "median", "q1", "q3", "iqr", "min", "max",
     "ci_low", "ci_high",
 ]
+SEED_COLUMNS = ["iqm", "iqm_ci_low", "iqm_ci_high"]
+
+N_RESAMPLES = 9999
+"""Bootstrap resamples per interval."""
+
+PROPORTIONS = frozenset({"success", "rate", "last100_success"})
+"""Metrics that are proportions (domain [0, 1])."""
+UNBOUNDED = frozenset({"return", "reward"})
+"""Metrics that may be negative."""
+
+
+def metric_domain(metric: str, values: np.ndarray | None = None) -> tuple[float, float]:
+    """The range a metric's values (and so its intervals) can take.
+
+    Proportions (:data:`PROPORTIONS`, names ending ``_rate`` or ``_share``) lie in
+    [0, 1]; returns and rewards are unbounded; every other metric of the records
+    is a count, distance or time, ≥ 0 — unless ``values`` holds a negative
+    number, in which case it is read as unbounded.
+    """
+    if metric in PROPORTIONS or metric.endswith(("_rate", "_share")):
+        return 0.0, 1.0
+    if metric in UNBOUNDED or (values is not None and np.any(np.asarray(values) < 0)):
+        return -np.inf, np.inf
+    return 0.0, np.inf
+
+
+def _clip(low: float, high: float, domain: tuple[float, float]) -> tuple[float, float]:
+    return float(np.clip(low, *domain)), float(np.clip(high, *domain))
+
+
+def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Interquartile mean: the mean of the middle 50% of values (25% trimmed at each end)."""
+    return stats.trim_mean(x, 0.25, axis=axis)
+
+
+def bootstrap_ci(
+    samples: Sequence[np.ndarray],
+    statistic: Callable[..., np.ndarray],
+    domain: tuple[float, float] = (-np.inf, np.inf),
+    *,
+    confidence: float = 0.95,
+    paired: bool = False,
+    rng: np.random.Generator | None = None,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of a vectorised ``statistic(*samples, axis=-1)``,
+    clipped to ``domain``.
+
+    ``paired`` resamples the samples' positions together (they must be equally
+    long). NaN when any sample has fewer than two values; a sample without
+    spread gives the statistic itself at both ends. ``rng`` defaults to a
+    generator seeded with 0, so a report's intervals are reproducible.
+    """
+    samples = [np.asarray(s, dtype=float) for s in samples]
+    if min(s.size for s in samples) < 2:
+        return np.nan, np.nan
+    if all(np.ptp(s) == 0 for s in samples):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            value = float(statistic(*samples, axis=-1))
+        return _clip(value, value, domain) if np.isfinite(value) else (np.nan, np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        res = stats.bootstrap(
+            samples, statistic, n_resamples=N_RESAMPLES, confidence_level=confidence,
+            method="percentile", paired=paired, vectorized=True,
+            rng=np.random.default_rng(0) if rng is None else rng,
+        )
+    low, high = res.confidence_interval
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return np.nan, np.nan
+    return _clip(low, high, domain)
 
 
 def _by_list(by: str | Sequence[str]) -> list[str]:
@@ -56,23 +134,17 @@ def as_bool(values: pd.Series) -> pd.Series:
     return text.isin(["true", "1"])
 
 
-def _t_interval(x: np.ndarray, confidence: float) -> tuple[float, float]:
-    """Student-t interval of the mean; collapses to the mean for n = 1 or zero spread."""
-    mean = float(np.mean(x))
-    if x.size < 2:
-        return mean, mean
-    sem = float(np.std(x, ddof=1)) / np.sqrt(x.size)
-    if sem == 0.0:
-        return mean, mean
-    half = float(stats.t.ppf(0.5 + confidence / 2, df=x.size - 1)) * sem
-    return mean - half, mean + half
+def _mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(x, axis=axis)
 
 
-def _summary(x: np.ndarray, confidence: float) -> dict[str, float]:
+def _summary(
+    x: np.ndarray, domain: tuple[float, float], confidence: float, rng: np.random.Generator | None
+) -> dict[str, float]:
     if x.size == 0:
         return {k: np.nan for k in DESCRIBE_COLUMNS[3:]}
     q1, median, q3 = np.percentile(x, [25, 50, 75])
-    ci_low, ci_high = _t_interval(x, confidence)
+    ci_low, ci_high = bootstrap_ci([x], _mean, domain, confidence=confidence, rng=rng)
     return {
         "mean": float(np.mean(x)),
         "std": float(np.std(x, ddof=1)) if x.size > 1 else np.nan,
@@ -99,20 +171,27 @@ def _select(df: pd.DataFrame, by: list[str], key: tuple) -> pd.DataFrame:
     return df[mask]
 
 
+def _values(df: pd.DataFrame, metric: str) -> np.ndarray:
+    return pd.to_numeric(df[metric], errors="raise").dropna().to_numpy(dtype=float)
+
+
 def describe(
     df: pd.DataFrame,
     by: str | Sequence[str],
     metrics: Sequence[str],
     confidence: float = 0.95,
+    *,
+    rng: np.random.Generator | None = None,
 ) -> pd.DataFrame:
     """One row per group and metric: n, n_failed, mean, std, median, q1, q3, iqr, min, max,
     ci_low, ci_high.
 
-    The interval is the Student-t confidence interval of the mean (sample std,
-    ``ddof=1``); a single observation or zero variance gives ``ci_low = ci_high =
-    mean`` and a single observation a NaN ``std``. Quartiles use linear
-    interpolation, as matplotlib's box plots do. NaN values of a metric are
-    dropped; failed runs (see :func:`is_failed`) are excluded and counted.
+    The interval is the percentile bootstrap interval of the mean
+    (:func:`bootstrap_ci`, clipped to :func:`metric_domain`); NaN for a single
+    observation, the mean itself when every value is equal. ``std`` is the sample
+    std (``ddof=1``, NaN for one value). Quartiles use linear interpolation, as
+    matplotlib's box plots do. NaN values of a metric are dropped; failed runs
+    (see :func:`is_failed`) are excluded and counted.
     """
     by = _by_list(by)
     failed = is_failed(df)
@@ -122,24 +201,14 @@ def describe(
         ok = group[~failed.loc[group.index]]
         n_failed = int(failed.loc[group.index].sum())
         for metric in metrics:
-            x = pd.to_numeric(ok[metric], errors="raise").dropna().to_numpy(dtype=float)
+            x = _values(ok, metric)
+            domain = metric_domain(metric, _values(df, metric))
             rows.append(
                 dict(zip(by, key, strict=True))
                 | {"metric": metric, "n": int(x.size), "n_failed": n_failed}
-                | _summary(x, confidence)
+                | _summary(x, domain, confidence, rng)
             )
     return pd.DataFrame(rows, columns=by + DESCRIBE_COLUMNS)
-
-
-def _wilson(successes: int, n: int, confidence: float) -> tuple[float, float]:
-    if n == 0:
-        return np.nan, np.nan
-    z = float(stats.norm.ppf(0.5 + confidence / 2))
-    p = successes / n
-    denom = 1 + z**2 / n
-    centre = (p + z**2 / (2 * n)) / denom
-    half = z / denom * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2))
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def success_rate(
@@ -161,7 +230,11 @@ def success_rate(
         group_failed = failed.loc[group.index]
         ok = as_bool(group.loc[~group_failed, success])
         n, k = int(ok.size), int(ok.sum())
-        low, high = _wilson(k, n, confidence)
+        if n:
+            ci = stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+            low, high = _clip(ci.low, ci.high, (0.0, 1.0))
+        else:
+            low = high = np.nan
         rows.append(
             dict(zip(by, key, strict=True))
             | {
@@ -177,6 +250,15 @@ def success_rate(
     return pd.DataFrame(rows, columns=by + columns)
 
 
+def _ratio_of(stat: str) -> Callable[..., np.ndarray]:
+    fn = getattr(np, stat)
+
+    def ratio(x: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+        return fn(x, axis=axis) / fn(b, axis=axis)
+
+    return ratio
+
+
 def ratio_to(
     df: pd.DataFrame,
     by: str,
@@ -184,17 +266,22 @@ def ratio_to(
     baseline: Hashable,
     pair_on: str | Sequence[str] | None = None,
     stat: str = "mean",
+    confidence: float = 0.95,
+    *,
+    rng: np.random.Generator | None = None,
 ) -> pd.DataFrame:
     """Per group of ``by``: the ratio of the metric's ``stat`` ("mean" or "median") to the
-    baseline group's.
+    baseline group's, with a bootstrap interval.
 
     With ``pair_on`` (e.g. ``"iteration"`` or ``["seed", "iteration"]``) each
     group is compared only on the keys it shares with the baseline (rows sharing a
-    key are averaged first), so both sides cover the same scenarios.
-    Without it all rows of both groups are used. Columns: ``by``, n and
-    n_baseline (observations on each side; equal, the number of pairs, when
-    paired), value, baseline_value, ratio. Failed runs are excluded. Raises ``KeyError``
-    when the baseline group is absent.
+    key are averaged first), so both sides cover the same scenarios, and the
+    bootstrap resamples the pairs. Without it all rows of both groups are used
+    and resampled independently. Columns: ``by``, n and n_baseline
+    (observations on each side; equal, the number of pairs, when paired), value,
+    baseline_value, ratio, ci_low, ci_high (≥ 0 for a non-negative metric; NaN
+    with fewer than two values a side or a zero baseline). Failed runs are
+    excluded. Raises ``KeyError`` when the baseline group is absent.
     """
     if stat not in ("mean", "median"):
         raise ValueError(f"stat must be 'mean' or 'median', not {stat!r}")
@@ -203,6 +290,8 @@ def ratio_to(
     base = ok[ok[by] == baseline]
     if base.empty:
         raise KeyError(f"baseline {baseline!r} not found in column {by!r}")
+    lo, _ = metric_domain(metric, ok[metric].to_numpy(float))
+    domain = (0.0, np.inf) if lo >= 0 else (-np.inf, np.inf)
     keys = _by_list(pair_on) if pair_on is not None else []
     if keys:
         base = base.groupby(keys, sort=False)[metric].mean().rename("_base").reset_index()
@@ -217,6 +306,11 @@ def ratio_to(
             x, b = group[metric].to_numpy(float), base[metric].to_numpy(float)
         value = float(getattr(np, stat)(x)) if x.size else np.nan
         base_value = float(getattr(np, stat)(b)) if b.size else np.nan
+        low, high = (
+            bootstrap_ci([x, b], _ratio_of(stat), domain, confidence=confidence,
+                         paired=bool(keys), rng=rng)
+            if base_value else (np.nan, np.nan)
+        )
         rows.append(
             {
                 by: name,
@@ -225,9 +319,47 @@ def ratio_to(
                 "value": value,
                 "baseline_value": base_value,
                 "ratio": value / base_value if base_value else np.nan,
+                "ci_low": low,
+                "ci_high": high,
             }
         )
-    return pd.DataFrame(rows, columns=[by, "n", "n_baseline", "value", "baseline_value", "ratio"])
+    columns = [by, "n", "n_baseline", "value", "baseline_value", "ratio", "ci_low", "ci_high"]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def _seed_iqm(
+    per_seed: list[np.ndarray], domain: tuple[float, float], confidence: float,
+    rng: np.random.Generator | None,
+) -> tuple[float, float, float]:
+    """IQM over all values of all seeds, and its bootstrap interval resampling whole seeds."""
+    if not per_seed:
+        return np.nan, np.nan, np.nan
+    values = np.concatenate(per_seed)
+    value = float(iqm(values))
+    if len(per_seed) < 2:
+        return value, np.nan, np.nan
+    if np.ptp(values) == 0:
+        return value, *_clip(value, value, domain)
+    if len({s.size for s in per_seed}) == 1:
+        matrix = np.vstack(per_seed)
+
+        def statistic(idx: np.ndarray, axis: int = -1) -> np.ndarray:
+            picked = matrix[idx]
+            return iqm(picked.reshape(*picked.shape[:-2], -1))
+    else:
+
+        def statistic(idx: np.ndarray, axis: int = -1) -> np.ndarray:
+            flat = idx.reshape(-1, idx.shape[-1])
+            out = [iqm(np.concatenate([per_seed[i] for i in row])) for row in flat]
+            return np.asarray(out).reshape(idx.shape[:-1])
+
+    with np.errstate(invalid="ignore"):
+        res = stats.bootstrap(
+            (np.arange(len(per_seed)),), statistic, n_resamples=N_RESAMPLES,
+            confidence_level=confidence, method="percentile", vectorized=True,
+            rng=np.random.default_rng(0) if rng is None else rng,
+        )
+    return value, *_clip(*res.confidence_interval, domain)
 
 
 def seed_level(
@@ -236,28 +368,39 @@ def seed_level(
     metrics: Sequence[str],
     seed_col: str = "seed",
     confidence: float = 0.95,
+    *,
+    rng: np.random.Generator | None = None,
 ) -> pd.DataFrame:
-    """Two-level statistics: each metric is first averaged per seed, then described across
-    seeds.
+    """Statistics across training seeds, where episodes of one seed are not independent.
 
-    Use it for ablations over several training seeds, where episodes of one
-    seed are not independent. The result has :func:`describe`'s columns; ``n``
-    is the number of seeds, ``n_failed`` the failed runs before averaging.
+    :func:`describe`'s columns over the per-seed means (``n`` is the number of
+    seeds, ``n_failed`` the failed runs before averaging), plus the
+    interquartile mean of all episodes (``iqm``) with a bootstrap interval that
+    resamples whole seeds (``iqm_ci_low``, ``iqm_ci_high``; NaN for one seed) —
+    the aggregate rliable recommends for few runs.
     """
     by = _by_list(by)
     failed = is_failed(df)
+    ok = df[~failed]
     per_seed = (
-        df[~failed]
-        .groupby(by + [seed_col], sort=False, dropna=False)[list(metrics)]
+        ok.groupby(by + [seed_col], sort=False, dropna=False)[list(metrics)]
         .mean()
         .reset_index()
     )
-    out = describe(per_seed, by, metrics, confidence)
+    out = describe(per_seed, by, metrics, confidence, rng=rng)
     out["n_failed"] = [
         int(failed.loc[_select(df, by, key).index].sum())
         for key in out[by].itertuples(index=False, name=None)
     ]
-    return out
+    extra = []
+    for row in out[by + ["metric"]].itertuples(index=False, name=None):
+        *key, metric = row
+        group = _select(ok, by, tuple(key))
+        seeds = [_values(g, metric) for _, g in group.groupby(seed_col, sort=False)]
+        seeds = [s for s in seeds if s.size]
+        domain = metric_domain(metric, _values(df, metric))
+        extra.append(_seed_iqm(seeds, domain, confidence, rng))
+    return pd.concat([out, pd.DataFrame(extra, columns=SEED_COLUMNS, index=out.index)], axis=1)
 
 
 def training_curve(

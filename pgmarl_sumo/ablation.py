@@ -373,6 +373,8 @@ class StudyReport:
                 wide[f"{metric}_mean"] = wide["variant"].map(m["mean"])
                 wide[f"{metric}_ci_low"] = wide["variant"].map(m["ci_low"])
                 wide[f"{metric}_ci_high"] = wide["variant"].map(m["ci_high"])
+                for col in ("iqm", "iqm_ci_low", "iqm_ci_high"):
+                    wide[f"{metric}_{col}"] = wide["variant"].map(m[col])
             for base in ("hungarian-bfs", "hungarian-pp"):
                 if base in set(df["variant"]):
                     r = ratio_to(df, "variant", "total_steps", base, pair_on=["seed", "iteration"])
@@ -423,9 +425,9 @@ class StudyReport:
         shown = pd.DataFrame({
             "setting": tab["setting"],
             "variant": tab["variant"],
-            "success [95% CI]": [_ci(r, "success", ".1%") for r in tab.itertuples()],
-            "total steps [95% CI]": [_ci(r, "total_steps", ".1f") for r in tab.itertuples()],
-            "collisions [95% CI]": [_ci(r, "collisions", ".2f") for r in tab.itertuples()],
+            "success IQM [95% CI]": [_ci(r, "success", ".1%") for r in tab.itertuples()],
+            "total steps IQM [95% CI]": [_ci(r, "total_steps", ".1f") for r in tab.itertuples()],
+            "collisions IQM [95% CI]": [_ci(r, "collisions", ".2f") for r in tab.itertuples()],
         })
         for col in [c for c in tab.columns if "steps_vs_" in c]:
             shown[col.replace("median_steps_vs_", "median steps ÷ ").replace(
@@ -437,8 +439,9 @@ class StudyReport:
             f"# {self.title}", "",
             f"{cfg.seeds} training seeds × {cfg.tests} held-out test scenarios per setting "
             f"(the same scenarios for every variant), {cfg.episodes} training episodes on "
-            f"`{cfg.train_setting.name}`. Means across seeds of per-seed means, 95% Student-t "
-            "CI across seeds (`analysis.stats.seed_level`). `steps ÷ X`: mean total steps "
+            f"`{cfg.train_setting.name}`. IQM: interquartile mean over every (seed, scenario) "
+            "episode, with a 95% percentile bootstrap CI resampling whole seeds "
+            "(`analysis.stats.seed_level`; n/a with one seed). `steps ÷ X`: mean total steps "
             "over the mean of X on the same (seed, scenario) pairs (failed episodes count "
             "their steps up to the cap); `median steps ÷ X` the same with medians. "
             "Collisions are blocked moves (static + agent).", "",
@@ -455,7 +458,7 @@ class StudyReport:
         return "\n".join(lines)
 
     def figures(self) -> dict:
-        """Bar charts (mean, CI across seeds) of success, total steps and collisions per setting."""
+        """Bar charts (IQM, CI across seeds) of success, total steps and collisions per setting."""
         from analysis.figures import ablation_bars
         from analysis.stats import seed_level
 
@@ -463,7 +466,8 @@ class StudyReport:
         for setting, df in self.records.groupby("setting", sort=False):
             stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
             for metric in ("success", "total_steps", "collisions"):
-                fig = ablation_bars(stats, metric, title=f"{setting}: {metric.replace('_', ' ')}")
+                fig = ablation_bars(stats, metric, title=f"{setting}: {metric.replace('_', ' ')}",
+                                    stat="iqm")
                 for label in fig.axes[0].get_xticklabels():
                     label.set(rotation=40, ha="right")
                 figs[f"ablation_{setting}_{metric}"] = fig
@@ -486,8 +490,10 @@ class StudyReport:
 
 
 def _ci(row, metric: str, fmt: str) -> str:
-    mean, low, high = (getattr(row, f"{metric}_{s}") for s in ("mean", "ci_low", "ci_high"))
-    return f"{mean:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
+    from analysis.markdown import interval
+
+    value, low, high = (getattr(row, f"{metric}_{s}") for s in ("iqm", "iqm_ci_low", "iqm_ci_high"))
+    return interval(value, low, high, row.n_seeds, fmt)
 
 
 def _describe(v: Variant) -> str:

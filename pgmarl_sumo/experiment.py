@@ -76,7 +76,8 @@ class PaperReport:
             f"step cap {cfg.max_steps}, {cfg.q.episodes} training episodes, seed {cfg.seed}; "
             f"state `{cfg.q.state_kind}`, sensing `{cfg.q.sensing}`, shaping `{cfg.rewards.shaping}`.",
             "Collisions are blocked moves (static: barrier/boundary; agent: vertex or swap "
-            "conflict, `block_both`). Idle agents wait. CIs are 95% Student-t intervals of the mean.",
+            "conflict, `block_both`). Idle agents wait. CIs are 95% percentile bootstrap intervals of "
+            "the mean and Wilson intervals of the success rate.",
             "",
             strategy_table(self.eval, ["total_steps", "collisions", "makespan"]),
             "",

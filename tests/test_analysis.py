@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -18,6 +21,7 @@ from analysis import (
     compute_time,
     describe,
     episode_boxes,
+    metric_domain,
     network_map,
     paper_claims,
     ratio_to,
@@ -120,21 +124,30 @@ def violating() -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
 # ---------------------------------------------------------------- stats
 
 
-def test_describe_matches_hand_computed_t_interval() -> None:
+def _percentile_bootstrap(x: np.ndarray, statistic=np.mean) -> tuple[float, float]:
+    res = sps.bootstrap((x,), statistic, n_resamples=9999, method="percentile",
+                        rng=np.random.default_rng(0))
+    return res.confidence_interval
+
+
+def test_describe_uses_a_seeded_bootstrap_interval() -> None:
     x = np.array([3.0, 5.0, 4.0, 8.0, 10.0])
     df = pd.DataFrame({"g": ["b"] * 5 + ["a"], "v": [*x, 7.0]})
     out = describe(df, "g", ["v"])
     assert list(out["g"]) == ["b", "a"]  # order of appearance
     row = out.iloc[0]
-    low, high = sps.t.interval(0.95, df=4, loc=x.mean(), scale=x.std(ddof=1) / np.sqrt(5))
     assert row["n"] == 5 and row["mean"] == pytest.approx(6.0)
     assert row["std"] == pytest.approx(x.std(ddof=1))
-    assert (row["ci_low"], row["ci_high"]) == pytest.approx((low, high))
+    assert (row["ci_low"], row["ci_high"]) == pytest.approx(_percentile_bootstrap(x))
+    assert x.min() < row["ci_low"] < row["mean"] < row["ci_high"] < x.max()
     assert (row["q1"], row["median"], row["q3"], row["iqr"]) == pytest.approx((4, 5, 8, 4))
     assert (row["min"], row["max"]) == (3.0, 10.0)
     single = out.iloc[1]
-    assert single["n"] == 1 and single["ci_low"] == single["ci_high"] == 7.0
+    assert single["n"] == 1 and np.isnan(single["ci_low"]) and np.isnan(single["ci_high"])
     assert np.isnan(single["std"])
+    wide = pd.DataFrame({"g": "c", "v": np.random.default_rng(5).normal(50, 10, 40)})
+    lows = {describe(wide, "g", ["v"], rng=np.random.default_rng(s)).at[0, "ci_low"] for s in (1, 2)}
+    assert len(lows) == 2  # the generator passed is the one used
 
 
 def test_describe_zero_variance_and_failed_rows() -> None:
@@ -149,12 +162,23 @@ def test_describe_zero_variance_and_failed_rows() -> None:
     assert describe(df, "s", ["v"]).equals(describe(df, "s", ["v"]))  # deterministic
 
 
-def test_wilson_interval_for_9_of_10() -> None:
-    df = pd.DataFrame({"s": ["a"] * 10, "success": [True] * 9 + [False]})
-    row = success_rate(df, "s").iloc[0]
-    assert (row["n"], row["successes"], row["rate"]) == (10, 9, 0.9)
-    assert row["ci_low"] == pytest.approx(0.5958, abs=1e-4)
-    assert row["ci_high"] == pytest.approx(0.9821, abs=1e-4)
+def test_intervals_stay_in_the_metric_domain() -> None:
+    df = pd.DataFrame({"s": "x", "collisions": [0.0, 0.0, 9.0], "success": [0.0, 0.0, 1.0]})
+    out = describe(df, "s", ["collisions", "success"]).set_index("metric")
+    assert out.at["collisions", "ci_low"] >= 0 and out.at["success", "ci_high"] <= 1
+    assert metric_domain("success") == (0.0, 1.0) and metric_domain("distance_m") == (0, np.inf)
+    assert metric_domain("return") == (-np.inf, np.inf)
+    assert metric_domain("delta", np.array([-1.0, 2.0]))[0] == -np.inf
+
+
+def test_wilson_interval_matches_scipy() -> None:
+    df = pd.DataFrame({"s": ["a"] * 10 + ["b"], "success": [True] * 9 + [False, True]})
+    rows = success_rate(df, "s").set_index("s")
+    assert (rows.at["a", "n"], rows.at["a", "successes"], rows.at["a", "rate"]) == (10, 9, 0.9)
+    assert rows.at["a", "ci_low"] == pytest.approx(0.5958, abs=1e-4)
+    assert rows.at["a", "ci_high"] == pytest.approx(0.9821, abs=1e-4)
+    ci = sps.binomtest(1, 1).proportion_ci(method="wilson")
+    assert (rows.at["b", "ci_low"], rows.at["b", "ci_high"]) == pytest.approx((ci.low, 1.0))
 
 
 def test_as_bool_reads_csv_text() -> None:
@@ -182,6 +206,21 @@ def test_ratio_to_paired_and_unpaired() -> None:
         ratio_to(df, "strategy", "steps", "missing")
 
 
+def test_ratio_interval_is_paired_and_non_negative() -> None:
+    rng = np.random.default_rng(3)
+    base = rng.uniform(10, 100, 30)
+    df = pd.DataFrame({
+        "strategy": ["a"] * 30 + ["base"] * 30,
+        "iteration": np.tile(np.arange(30), 2),
+        "steps": np.concatenate([1.1 * base, base]),  # exactly 1.1× on every pair
+    })
+    paired = ratio_to(df, "strategy", "steps", "base", pair_on="iteration").set_index("strategy")
+    assert paired.at["a", "ratio"] == pytest.approx(1.1)
+    assert (paired.at["a", "ci_low"], paired.at["a", "ci_high"]) == pytest.approx((1.1, 1.1))
+    unpaired = ratio_to(df, "strategy", "steps", "base").set_index("strategy")
+    assert 0 <= unpaired.at["a", "ci_low"] < 1.1 < unpaired.at["a", "ci_high"]
+
+
 def test_seed_level_intervals_across_seed_means() -> None:
     df = pd.DataFrame({
         "variant": "v1",
@@ -190,9 +229,24 @@ def test_seed_level_intervals_across_seed_means() -> None:
     })
     row = seed_level(df, "variant", ["steps"]).iloc[0]
     means = np.array([2.0, 5.0, 9.0])
-    low, high = sps.t.interval(0.95, df=2, loc=means.mean(), scale=means.std(ddof=1) / np.sqrt(3))
     assert row["n"] == 3 and row["mean"] == pytest.approx(means.mean())
-    assert (row["ci_low"], row["ci_high"]) == pytest.approx((low, high))
+    assert (row["ci_low"], row["ci_high"]) == pytest.approx(_percentile_bootstrap(means))
+    assert row["iqm"] == pytest.approx(5.25)  # mean of 3, 4, 6, 8
+    assert 1.0 <= row["iqm_ci_low"] < row["iqm"] < row["iqm_ci_high"] <= 10.0
+
+
+def test_seed_level_bootstrap_resamples_whole_seeds() -> None:
+    # Within-seed spread is large, between-seed spread is nil: resampling seeds
+    # (not episodes) must give a zero-width interval.
+    df = pd.DataFrame({"variant": "v", "seed": np.repeat([0, 1, 2], 4),
+                       "steps": np.tile([0.0, 10.0, 20.0, 30.0], 3)})
+    row = seed_level(df, "variant", ["steps"]).iloc[0]
+    assert row["iqm"] == pytest.approx(15.0)
+    assert row["iqm_ci_low"] == pytest.approx(15.0) and row["iqm_ci_high"] == pytest.approx(15.0)
+    one = seed_level(df[df["seed"] == 0], "variant", ["steps"]).iloc[0]
+    assert one["n"] == 1 and np.isnan(one["iqm_ci_low"])
+    ragged = seed_level(df.iloc[:-1], "variant", ["steps"]).iloc[0]
+    assert 0.0 <= ragged["iqm_ci_low"] <= ragged["iqm"] <= ragged["iqm_ci_high"] <= 30.0
 
 
 def test_training_curve_is_a_trailing_mean_per_seed() -> None:
@@ -225,8 +279,8 @@ def test_strategy_table_formats_each_strategy(agreeing) -> None:
     lines = text.splitlines()
     assert lines[0].startswith("| Strategy | n | total steps mean [95% CI] | total steps median")
     pg = next(line for line in lines if line.startswith("| PG-MARL "))
-    x = 28 + np.arange(N) % 2
-    low, high = sps.t.interval(0.95, df=N - 1, loc=x.mean(), scale=x.std(ddof=1) / np.sqrt(N))
+    x = (28 + np.arange(N) % 2).astype(float)
+    low, high = _percentile_bootstrap(x)
     assert f"| {x.mean():.1f} [{low:.1f}, {high:.1f}] | 28.5 (1.0) | 100% [84%, 100%] |" in pg
     assert pg.endswith("| 0.0333 |")  # 20 × 1 ms over 20 × 30 decisions
     assert "1 run(s) ended with an error" in text
@@ -235,6 +289,8 @@ def test_strategy_table_formats_each_strategy(agreeing) -> None:
                              "decisions": [100, 100]})
     row = strategy_table(episodes, ["makespan_s"]).splitlines()[2]
     assert row.endswith("| 50% [9%, 91%] | 10 |")
+    single = strategy_table(episodes.iloc[:1], ["makespan_s"]).splitlines()[2]
+    assert "| 10.0 [n/a (n = 1)] |" in single
 
 
 # ---------------------------------------------------------------- claims
@@ -349,6 +405,10 @@ def test_ablation_bars(tmp_path) -> None:
     fig = ablation_bars(summary, "total_steps")
     (ax,) = fig.axes
     assert len(ax.patches) == 3
+    iqm_fig = ablation_bars(summary, "total_steps", stat="iqm")
+    heights = [p.get_height() for p in iqm_fig.axes[0].patches]
+    assert heights == pytest.approx(list(summary.loc[summary["metric"] == "total_steps", "iqm"]))
+    assert "interquartile" in iqm_fig.axes[0].get_ylabel()
     assert [t.get_text() for t in ax.get_xticklabels()] == ["paper", "ng-shaping", "no-shaping"]
     _saves(fig, tmp_path, "ablation")
 
@@ -356,3 +416,96 @@ def test_ablation_bars(tmp_path) -> None:
 def test_public_names_are_exported() -> None:
     for name in analysis.__all__:
         assert callable(getattr(analysis, name))
+
+
+# ---------------------------------------------------------------- report builders
+
+INTERVAL = re.compile(
+    r"(-?\d+(?:\.\d+)?)(%?) \[(-?\d+(?:\.\d+)?)%?, (-?\d+(?:\.\d+)?)%?\]"
+)
+
+
+def _column(kind: str, rng: np.random.Generator, size: int, high: float) -> np.ndarray:
+    if kind == "equal":
+        return np.full(size, high / 2)
+    if kind == "zero":
+        return np.zeros(size)
+    return np.where(rng.random(size) < 0.7, 0.0, rng.uniform(0, high, size)).round()
+
+
+def _sumo_report(n: int, kind: str):
+    from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, RunConfig, SumoReport
+
+    rng = np.random.default_rng(n)
+    rows = []
+    for strategy in ("pgmarl", "hungarian-bfs-replan", "greedy"):
+        for ep in range(n):
+            row = dict.fromkeys(EPISODE_COLUMNS, 0)
+            row |= {"strategy": strategy, "episode": ep, "n_tasks": 6, "decisions": 10,
+                    "error": "libsumo crashed" if kind == "failed" else ""}
+            for col, high in (("makespan_s", 900), ("distance_m", 5000), ("conflicts", 6),
+                              ("collisions", 3), ("near_misses", 8), ("teleports", 4)):
+                row[col] = float(_column(kind, rng, 1, high)[0])
+            row["success"] = bool(kind == "varied" and rng.random() < 0.5)
+            rows.append(row)
+    timing = {"wall_s": 1.0, "sumo_s": 0.5, "controller_s": 0.1, "train_s": 0.0}
+    empty = pd.DataFrame()
+    return SumoReport(RunConfig(scenario=Path("district10.sumocfg"), episodes=n),
+                      pd.DataFrame(rows), empty, empty, pd.DataFrame(columns=["target"]),
+                      {"timing": timing}, empty, empty, empty)
+
+
+def _paper_report(n: int, kind: str):
+    from pgmarl_sumo.experiment import PaperConfig, PaperReport
+
+    rng = np.random.default_rng(n)
+    frames = []
+    for strategy in ("greedy", "hungarian-bfs", "pgmarl"):
+        frames.append(pd.DataFrame({
+            "strategy": strategy, "iteration": np.arange(n),
+            "total_steps": _column(kind, rng, n, 200) + (kind == "varied"),
+            "collisions": _column(kind, rng, n, 10), "makespan": _column(kind, rng, n, 70),
+            "success": kind == "varied", "exec_s": 0.01, "decisions": 30,
+        }))
+    log = make_train_log(np.linspace(100, 30, 20), np.linspace(9, 0, 20))
+    timing = make_timing({"greedy": 0.01, "hungarian-bfs": 0.05, "pgmarl": 0.2})
+    return PaperReport(PaperConfig(tests=n), None, log, pd.concat(frames, ignore_index=True),
+                       timing, pd.DataFrame(), [None] * n)
+
+
+def _study_report(n: int, kind: str):
+    from pgmarl_sumo.ablation import StudyConfig, StudyReport
+
+    rng = np.random.default_rng(n)
+    rows = []
+    for variant in ("paper", "hungarian-bfs"):
+        for seed in range(n):
+            size = 3
+            rows.append(pd.DataFrame({
+                "setting": "paper-map", "variant": variant, "seed": seed,
+                "iteration": np.arange(size),
+                "success": (rng.random(size) < 0.5) if kind == "varied" else kind == "equal",
+                "total_steps": _column(kind, rng, size, 200) + 1,
+                "collisions": _column(kind, rng, size, 10), "vetoes": 0, "yields": 0,
+            }))
+    cfg = StudyConfig(variants=("paper",), references=("hungarian-bfs",), seeds=n, tests=3)
+    return StudyReport(cfg, pd.concat(rows, ignore_index=True), pd.DataFrame({"seed": [0]}),
+                       "Ablation")
+
+
+@pytest.mark.parametrize("build", [_sumo_report, _paper_report, _study_report])
+@pytest.mark.parametrize("kind", ["varied", "equal", "zero", "failed"])
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_report_intervals_stay_in_their_domain(build, kind: str, n: int) -> None:
+    text = build(n, kind).summary()
+    found = INTERVAL.findall(text)
+    for value, pct, low, high in found:
+        value, low, high = float(value), float(low), float(high)
+        assert 0 <= low <= value <= high, (value, low, high)
+        if pct:
+            assert high <= 100
+    if n == 1 and kind != "failed":
+        assert "[n/a (n = 1)]" in text
+    if n >= 2 and kind == "varied":
+        assert found
+    assert "−" not in text and " [-" not in text

@@ -113,7 +113,7 @@ class SumoReport:
 
     def summary(self) -> str:
         """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
-        from analysis.markdown import strategy_table
+        from analysis.markdown import interval, strategy_table
         from analysis.stats import ratio_to
 
         cfg = self.config
@@ -134,9 +134,10 @@ class SumoReport:
         ]
         if len(ok) and {"pgmarl", "hungarian-bfs-replan"} <= set(ok.strategy):
             r = ratio_to(ok, "strategy", "makespan_s", "hungarian-bfs-replan", pair_on="episode")
-            ratio = float(r.set_index("strategy").loc["pgmarl", "ratio"])
-            lines += [f"PG-MARL makespan / hungarian-bfs-replan makespan (paired on episode): "
-                      f"{ratio:.3f}.", ""]
+            pg = r.set_index("strategy").loc["pgmarl"]
+            lines += [f"PG-MARL makespan / hungarian-bfs-replan makespan (paired on episode, "
+                      f"n = {int(pg.n)} pairs, 95% bootstrap CI): "
+                      f"{interval(pg.ratio, pg.ci_low, pg.ci_high, pg.n, '.3f')}.", ""]
         if self.errors:
             lines += ["## Failed episodes", ""] + [f"- {e}" for e in self.errors] + [""]
         timing = self.manifest["timing"]
