@@ -9,6 +9,7 @@ every plot.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -23,10 +24,13 @@ from .stats import is_failed, training_curve
 
 __all__ = [
     "ablation_bars",
+    "closure_frame",
+    "closure_timeline",
     "collisions_box",
     "compute_time",
     "episode_boxes",
     "network_map",
+    "routes_map",
     "steps_box",
     "training_collisions",
     "training_steps",
@@ -189,48 +193,222 @@ def compute_time(timing: pd.DataFrame) -> Figure:
     return fig
 
 
-def network_map(
-    edges: pd.DataFrame,
-    closed: Iterable[str],
-    depots: pd.DataFrame,
-    tasks: pd.DataFrame,
-    title: str = "Road network",
-) -> Figure:
-    """Road network with closed edges thick red, depots as squares and tasks as stars.
+CLOSURE_COLUMNS = ["target", "begin_s", "end_s", "source"]
 
-    ``edges`` has one row per straight segment (edge, x0, y0, x1, y1; several
-    rows per edge allowed); ``depots`` and ``tasks`` have x, y and optionally a
-    ``label`` written next to each marker. Axes keep equal aspect.
+
+def closure_frame(closed: Iterable[str] | pd.DataFrame) -> pd.DataFrame:
+    """Closures as a DataFrame (target, begin_s, end_s, source); bare ids are closed for
+    the whole run."""
+    if isinstance(closed, pd.DataFrame):
+        out = closed.copy()
+    else:
+        out = pd.DataFrame({"target": list(closed)})
+    defaults = {"begin_s": 0.0, "end_s": np.inf, "source": ""}
+    for col, value in defaults.items():
+        out[col] = out[col].fillna(value) if col in out.columns else value
+    out["target"] = out["target"].astype(str)
+    out["begin_s"] = out["begin_s"].astype(float)
+    out["end_s"] = out["end_s"].astype(float)
+    return out[CLOSURE_COLUMNS].reset_index(drop=True)
+
+
+def closure_edges(closures: pd.DataFrame, edge_ids: Iterable[str]) -> pd.DataFrame:
+    """The closures with the edge each concerns and whether it is a lane closure.
+
+    A target naming an edge closes it; ``EDGE_i`` of a known edge closes lane i; other
+    targets are dropped. Adds columns ``edge``, ``lane`` (bool) and ``timed`` (the
+    closure starts after 0 s or ends before ∞).
     """
-    closed = set(closed)
-    is_closed = edges["edge"].isin(closed).to_numpy()
+    known = set(edge_ids)
+    out = closure_frame(closures)
+    parts = out["target"].str.rpartition("_").reindex(columns=[0, 2], fill_value="")
+    head, tail = parts[0].astype(str), parts[2].astype(str)
+    lane = ~out["target"].isin(known) & head.isin(known) & tail.str.isdigit()
+    out["edge"] = np.where(lane, head, out["target"])
+    out["lane"] = lane.to_numpy()
+    out["timed"] = ((out["begin_s"] > 0) | np.isfinite(out["end_s"])).to_numpy()
+    return out[out["edge"].isin(known)].reset_index(drop=True)
+
+
+# Closure styles: (colour, line width) by lane/edge; timed closures are dashed.
+_EDGE_CLOSED = ("red", 3.5)
+_LANE_CLOSED = ("darkorange", 2.5)
+
+
+def _draw_network(ax: Axes, edges: pd.DataFrame, closures: pd.DataFrame) -> list[Line2D]:
+    """Grey roads with closures on top; returns the legend handles of what was drawn."""
     segments = edges[["x0", "y0", "x1", "y1"]].to_numpy(dtype=float).reshape(-1, 2, 2)
-    fig = Figure(figsize=(7, 7), layout="constrained")
-    ax = fig.add_subplot()
-    ax.add_collection(LineCollection(segments[~is_closed], colors="0.55", linewidths=1.0))
-    ax.add_collection(LineCollection(segments[is_closed], colors="red", linewidths=3.5, zorder=3))
-    markers = ((depots, "s", "tab:blue", 70), (tasks, "*", "tab:orange", 160))
-    for points, marker, color, size in markers:
-        ax.scatter(points["x"], points["y"], marker=marker, s=size, c=color, edgecolors="black",
-                   zorder=4)
-        if "label" in points.columns:
-            for x, y, text in points[["x", "y", "label"]].itertuples(index=False):
-                ax.annotate(str(text), (x, y), xytext=(4, 4), textcoords="offset points",
-                            fontsize="small", zorder=5)
-    n_closed = int(edges.loc[is_closed, "edge"].nunique())
-    ax.legend(handles=[
-        Line2D([], [], color="0.55", lw=1.0, label="open road"),
-        Line2D([], [], color="red", lw=3.5, label=f"closed road ({n_closed} edges)"),
-        Line2D([], [], ls="", marker="s", ms=8, mfc="tab:blue", mec="black",
-               label=f"depot ({len(depots)})"),
-        Line2D([], [], ls="", marker="*", ms=12, mfc="tab:orange", mec="black",
-               label=f"inspection task ({len(tasks)})"),
-    ], loc="best", fontsize="small")
+    ax.add_collection(LineCollection(segments, colors="0.6", linewidths=1.0, zorder=1))
+    found = closure_edges(closures, edges["edge"])
+    handles = [Line2D([], [], color="0.6", lw=1.0, label="road")]
+    for (lane, timed), group in found.groupby(["lane", "timed"], sort=True):
+        color, width = _LANE_CLOSED if lane else _EDGE_CLOSED
+        mask = edges["edge"].isin(set(group["edge"])).to_numpy()
+        style = "--" if timed else "-"
+        ax.add_collection(LineCollection(segments[mask], colors=color, linewidths=width,
+                                         linestyles=style, zorder=3))
+        what = "lane" if lane else "edge"
+        when = "timed (see the closure timeline)" if timed else "whole run"
+        handles.append(Line2D([], [], color=color, lw=width, ls=style,
+                              label=f"closed {what}, {when} ({len(group)})"))
+    return handles
+
+
+def _place_labels(ax: Axes, points: pd.DataFrame, fontsize: float = 7.0) -> None:
+    """Write each point's ``label`` beside it, at the first of eight offsets whose box
+    overlaps no label already placed (the least-overlapping one otherwise)."""
+    if "label" not in points.columns:
+        return
+    points = points[points["label"].notna()]
+    if points.empty:
+        return
+    fig = ax.figure
+    ax.autoscale_view()
+    ax.apply_aspect()
+    px = fontsize * fig.dpi / 72
+    offsets = [(4, 4), (4, -4), (-4, 4), (-4, -4), (0, 9), (0, -9), (9, 0), (-9, 0)]
+    placed: list[tuple[float, float, float, float]] = []
+
+    def overlap(box: tuple[float, float, float, float]) -> float:
+        x0, y0, x1, y1 = box
+        return sum(max(0.0, min(x1, b[2]) - max(x0, b[0])) * max(0.0, min(y1, b[3]) - max(y0, b[1]))
+                   for b in placed)
+
+    for x, y, text in points[["x", "y", "label"]].itertuples(index=False):
+        text = str(text)
+        dx, dy = ax.transData.transform((x, y))
+        w, h = 0.6 * px * len(text), px
+        best = None
+        for ox, oy in offsets:
+            sx, sy = ox * fig.dpi / 72, oy * fig.dpi / 72
+            x0 = dx + sx if ox >= 0 else dx + sx - w
+            y0 = dy + sy if oy >= 0 else dy + sy - h
+            box = (x0, y0, x0 + w, y0 + h)
+            score = overlap(box)
+            if best is None or score < best[0]:
+                best = (score, (ox, oy), box)
+            if score == 0:
+                break
+        _, (ox, oy), box = best
+        placed.append(box)
+        ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points", fontsize=fontsize,
+                    ha="left" if ox >= 0 else "right", va="bottom" if oy >= 0 else "top",
+                    zorder=6, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none",
+                                    "alpha": 0.7})
+
+
+def _finish_map(ax: Axes, title: str) -> None:
     ax.autoscale_view()
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title)
+
+
+def _draw_points(ax: Axes, depots: pd.DataFrame, tasks: pd.DataFrame) -> list[Line2D]:
+    markers = ((depots, "s", "tab:blue", 70, "depot"), (tasks, "*", "tab:orange", 160,
+                                                          "inspection task"))
+    handles = []
+    for points, marker, color, size, name in markers:
+        if points is None or points.empty:
+            continue
+        ax.scatter(points["x"], points["y"], marker=marker, s=size, c=color, edgecolors="black",
+                   zorder=4)
+        handles.append(Line2D([], [], ls="", marker=marker, ms=8 if marker == "s" else 12,
+                              mfc=color, mec="black", label=f"{name} ({len(points)})"))
+    return handles
+
+
+def network_map(
+    edges: pd.DataFrame,
+    closed: Iterable[str] | pd.DataFrame,
+    depots: pd.DataFrame,
+    tasks: pd.DataFrame,
+    title: str = "Road network",
+) -> Figure:
+    """Road network with closures, depots as squares and tasks as stars.
+
+    ``edges`` has one row per straight segment (edge, x0, y0, x1, y1; several
+    rows per edge allowed). ``closed`` is either edge/lane ids closed for the
+    whole run or a closures DataFrame (target, begin_s, end_s, source): closed
+    edges are drawn red, closed lanes (``EDGE_i``) orange, timed closures
+    dashed. ``depots`` and ``tasks`` have x, y and optionally a ``label``,
+    written next to each marker where it overlaps no other label. Axes keep
+    equal aspect.
+    """
+    fig = Figure(figsize=(7, 8), layout="constrained")
+    ax = fig.add_subplot()
+    handles = _draw_network(ax, edges, closure_frame(closed))
+    handles += _draw_points(ax, depots, tasks)
+    _place_labels(ax, pd.concat([depots, tasks], ignore_index=True))
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize="small")
+    _finish_map(ax, title)
+    return fig
+
+
+def routes_map(
+    edges: pd.DataFrame,
+    trajectories: pd.DataFrame,
+    closed: Iterable[str] | pd.DataFrame = (),
+    depots: pd.DataFrame | None = None,
+    tasks: pd.DataFrame | None = None,
+    title: str = "Routes",
+) -> Figure:
+    """The path each fleet vehicle drove (``trajectories``: time_s, vehicle, x, y of one
+    strategy and episode) over the network, one colour per vehicle, start as a
+    circle and end as a cross; closures, depots and tasks as in :func:`network_map`."""
+    fig = Figure(figsize=(7, 8), layout="constrained")
+    ax = fig.add_subplot()
+    handles = _draw_network(ax, edges, closure_frame(closed))
+    for i, (vehicle, path) in enumerate(trajectories.sort_values("time_s").groupby(
+            "vehicle", sort=True)):
+        color = f"C{i % 10}"
+        ax.plot(path["x"], path["y"], color=color, lw=2.0, alpha=0.85, zorder=2)
+        ax.plot(path["x"].iloc[0], path["y"].iloc[0], "o", color=color, mec="black", zorder=5)
+        ax.plot(path["x"].iloc[-1], path["y"].iloc[-1], "X", color=color, mec="black", ms=8,
+                zorder=5)
+        handles.append(Line2D([], [], color=color, lw=2.0,
+                              label=f"{vehicle} ({path['time_s'].iloc[-1]:.0f} s)"))
+    handles += _draw_points(ax, depots, tasks)
+    if tasks is not None:
+        _place_labels(ax, tasks)
+    fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize="small")
+    _finish_map(ax, title)
+    return fig
+
+
+def closure_timeline(
+    closures: pd.DataFrame, horizon_s: float | None = None, title: str = "Closures over time"
+) -> Figure:
+    """One bar per closure target from begin_s to end_s (open-ended ones to the horizon,
+    marked ▶), coloured by ``source``; a dotted line marks the horizon."""
+    found = closure_frame(closures)
+    fig = Figure(figsize=(8, max(2.2, 0.4 * len(found) + 1.4)), layout="constrained")
+    ax = fig.add_subplot()
+    finite = found["end_s"][np.isfinite(found["end_s"])]
+    right = horizon_s or float(max(finite.max() if len(finite) else 0.0,
+                                   found["begin_s"].max() if len(found) else 0.0, 1.0))
+    sources = list(found["source"].drop_duplicates())
+    colors = {src: f"C{i % 10}" for i, src in enumerate(sources)}
+    for i, row in enumerate(found.itertuples(index=False)):
+        end = min(row.end_s, right) if np.isfinite(row.end_s) else right
+        ax.barh(i, max(end - row.begin_s, 0.0), left=row.begin_s, height=0.6,
+                color=colors[row.source], edgecolor="black")
+        if not np.isfinite(row.end_s) or row.end_s > right:
+            ax.plot(right, i, ">", color="black", ms=6)
+    if horizon_s:
+        ax.axvline(horizon_s, color="black", ls=":", lw=1)
+    ax.set_yticks(range(len(found)), list(found["target"]))
+    ax.invert_yaxis()
+    ax.set_xlim(0, right * 1.03)
+    ax.set_xlabel("Simulated time (s)")
+    ax.set_ylabel("Closed edge or lane")
+    ax.set_title(title if len(found) else f"{title}: none")
+    if sources:
+        ax.legend(handles=[Patch(facecolor=colors[s], edgecolor="black",
+                                 label=Path(s).name or "unnamed") for s in sources],
+                  loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", title="source")
+    ax.grid(axis="x", alpha=0.3)
     return fig
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PathCollection, PolyCollection
 from matplotlib.figure import Figure
 from scipy import stats as sps
@@ -17,6 +18,7 @@ from analysis import (
     ablation_bars,
     as_bool,
     check_claims,
+    closure_timeline,
     collisions_box,
     compute_time,
     describe,
@@ -25,6 +27,7 @@ from analysis import (
     network_map,
     paper_claims,
     ratio_to,
+    routes_map,
     seed_level,
     steps_box,
     strategy_table,
@@ -387,11 +390,67 @@ def test_network_map(tmp_path) -> None:
     fig = network_map(edges, ["e1", "unknown"], depots, tasks, "District")
     (ax,) = fig.axes
     lines = [c for c in ax.collections if isinstance(c, LineCollection)]
-    assert [len(c.get_segments()) for c in lines] == [2, 2]  # open, closed (both e1 pieces)
+    assert [len(c.get_segments()) for c in lines] == [4, 2]  # every road, closed (both e1 pieces)
     assert sum(isinstance(c, PathCollection) for c in ax.collections) == 2
     assert ax.get_aspect() == 1.0 and ax.get_title() == "District"
     assert [t.get_text() for t in ax.texts] == ["depot"]
     _saves(fig, tmp_path, "map")
+
+
+def _legend_texts(fig: Figure) -> list[str]:
+    return [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+
+
+def test_network_map_draws_lane_and_timed_closures(tmp_path) -> None:
+    edges = pd.DataFrame({"edge": ["a", "b", "c_x"], "x0": [0, 0, 0], "y0": [0, 10, 20],
+                          "x1": [10, 10, 10], "y1": [0, 10, 20]})
+    closures = pd.DataFrame({"target": ["a", "b_1", "c_x", "zz_0"], "begin_s": [0.0, 300, 0, 0],
+                             "end_s": [np.inf, 900, 600, np.inf], "source": "closures.csv"})
+    fig = network_map(edges, closures, pd.DataFrame(columns=["x", "y"]),
+                      pd.DataFrame(columns=["x", "y"]))
+    texts = _legend_texts(fig)
+    assert "closed edge, whole run (1)" in texts
+    assert "closed edge, timed (see the closure timeline) (1)" in texts  # c_x: an edge id with _
+    assert "closed lane, timed (see the closure timeline) (1)" in texts  # b_1; zz_0 unknown
+    dashed = [c for c in fig.axes[0].collections
+              if isinstance(c, LineCollection) and c.get_linestyle()[0][1] is not None]
+    assert len(dashed) == 2
+    _saves(fig, tmp_path, "lanes")
+
+
+def test_map_labels_do_not_overlap() -> None:
+    points = pd.DataFrame({"x": [0.0, 0.5, 1.0, 100.0], "y": [0.0, 0.5, 0.0, 100.0],
+                           "label": ["depot 0", "depot 1", "t0", "t1"]})
+    edges = pd.DataFrame({"edge": ["e"], "x0": [0.0], "y0": [0.0], "x1": [100.0], "y1": [100.0]})
+    fig = network_map(edges, [], points.iloc[:2], points.iloc[2:])
+    fig.canvas = FigureCanvasAgg(fig)
+    fig.draw(fig.canvas.get_renderer())
+    boxes = [t.get_window_extent() for t in fig.axes[0].texts]
+    assert len(boxes) == 4
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            assert not a.overlaps(b), (a, b)
+
+
+def test_routes_map_and_closure_timeline(tmp_path) -> None:
+    edges = pd.DataFrame({"edge": ["a", "b"], "x0": [0, 10], "y0": [0, 0], "x1": [10, 10],
+                          "y1": [0, 10]})
+    traj = pd.DataFrame({"time_s": [1.0, 2.0, 3.0, 1.0, 2.0], "vehicle": ["v0"] * 3 + ["v1"] * 2,
+                         "x": [0.0, 5, 10, 10, 10], "y": [0.0, 0, 0, 0, 5]})
+    fig = routes_map(edges, traj, ["a"], title="Routes of greedy")
+    assert len(fig.axes[0].lines) == 6  # per vehicle: path, start, end
+    assert {"v0 (3 s)", "v1 (2 s)"} <= set(_legend_texts(fig))
+    _saves(fig, tmp_path, "routes")
+    closures = pd.DataFrame({"target": ["a", "b_0"], "begin_s": [0.0, 300.0],
+                             "end_s": [np.inf, 900.0], "source": ["--close", "x.xml"]})
+    fig = closure_timeline(closures, horizon_s=600)
+    (ax,) = fig.axes
+    bars = ax.patches
+    assert [(b.get_x(), b.get_width()) for b in bars] == [(0.0, 600.0), (300.0, 300.0)]
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b_0"]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["--close", "x.xml"]
+    _saves(fig, tmp_path, "timeline")
+    assert closure_timeline(closures.iloc[:0]).axes[0].get_title().endswith("none")
 
 
 def test_ablation_bars(tmp_path) -> None:

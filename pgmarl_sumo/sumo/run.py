@@ -146,16 +146,33 @@ class SumoReport:
                      f"{timing['train_s']:.1f} s.")
         return "\n".join(lines) + "\n"
 
+    def all_closures(self) -> pd.DataFrame:
+        """Runtime closures and the scenario's own rerouter closures (target, begin_s, end_s, source)."""
+        bundled = pd.DataFrame(sumocfg_closures(self.config.scenario).records(),
+                               columns=["target", "begin_s", "end_s", "source"])
+        frames = [f for f in (self.closures, bundled) if len(f)]
+        return (pd.concat(frames, ignore_index=True).drop_duplicates(ignore_index=True) if frames
+                else bundled)
+
     def figures(self) -> dict:
         from analysis import figures
 
-        closed = set(self.closures.target) if len(self.closures) else set()
-        closed |= set(self.manifest.get("static_closed_edges", []))
+        closures = self.all_closures()
+        stem = self.config.scenario.stem
         ok = self.episodes[self.episodes.error == ""]
+        first = self.trajectories[self.trajectories.episode == 0] if len(self.trajectories) else None
+        routes = {
+            f"routes_{s}": figures.routes_map(self.edges, part, closures, self.depots, self.task_points,
+                                              title=f"{stem}: routes of {s}, episode 0")
+            for s, part in (first.groupby("strategy", sort=False) if first is not None else ())
+        }
         return {
             **({"boxes": figures.episode_boxes(ok)} if len(ok) else {}),
-            "map": figures.network_map(self.edges, closed, self.depots, self.task_points,
-                                       title=f"{self.config.scenario.stem}: closures, depots, tasks"),
+            "map": figures.network_map(self.edges, closures, self.depots, self.task_points,
+                                       title=f"{stem}: closures, depots, tasks"),
+            "closures": figures.closure_timeline(closures, self.config.horizon_s,
+                                                 title=f"{stem}: closures over time"),
+            **routes,
         }
 
     def save(self, out: str | Path) -> Path:
