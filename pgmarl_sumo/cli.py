@@ -13,6 +13,7 @@ import numpy as np
 
 from pgmarl_sumo.ablation import register_cli as register_ablate
 from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.replay_cli import register_cli as register_replay
 
 
 def _paper(args: argparse.Namespace) -> None:
@@ -169,6 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_train)
     register_ablate(sub)
+    register_replay(sub)
     return parser
 
 

@@ -1,0 +1,125 @@
+"""The animated replay: frames drawn from the records, and the ``replay`` subcommand's errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from analysis.replay import point_on_edges, write_replay
+from pgmarl_sumo.cli import main
+from sumo_nets import scenario_path
+
+EDGES = pd.DataFrame({"edge": ["a", "a", "b"], "x0": [0.0, 10, 10], "y0": [0.0, 0, 0],
+                      "x1": [10.0, 10, 10], "y1": [0.0, 10, -10]})
+
+
+def _records(times=(0.0, 1.0, 2.0, 3.0)) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    rows = [{"time_s": t, "vehicle": "v0", "edge": "a", "x": 3.0 * t, "y": 0.0,
+             "strategy": "greedy", "episode": 0} for t in times]
+    rows.append({"time_s": 0.0, "vehicle": "v0", "edge": "a", "x": 0.0, "y": 0.0,
+                 "strategy": "other", "episode": 0})
+    traj = pd.DataFrame(rows)
+    tasks = pd.DataFrame({"task_id": ["t0", "t1"], "edge": ["a", "b"], "pos": [5.0, 4.0],
+                          "vehicle": ["v0", "v0"], "done_at_s": [1.5, np.nan],
+                          "status": ["done", "timeout"], "strategy": "greedy", "episode": 0})
+    closures = pd.DataFrame({"target": ["b_0"], "begin_s": [2.0], "end_s": [np.inf],
+                             "source": ["--close"]})
+    return traj, tasks, closures
+
+
+def test_point_on_edges_walks_the_edge_shape() -> None:
+    points = pd.DataFrame({"edge": ["a", "a", "b", "zz"], "pos": [5.0, 15.0, 99.0, 1.0]})
+    xy = point_on_edges(EDGES, points)
+    assert xy[:3].tolist() == [[5.0, 0.0], [10.0, 5.0], [10.0, -10.0]]  # clipped at the end
+    assert np.isnan(xy[3]).all()
+
+
+def test_replay_gif_has_a_frame_per_time_and_shows_progress(tmp_path) -> None:
+    traj, tasks, closures = _records()
+    path = write_replay(EDGES, closures, traj, tasks, tmp_path / "r.gif", strategy="greedy",
+                        episode=0, fps=4, dpi=40)
+    with Image.open(path) as gif:
+        assert gif.n_frames == 4
+        frames = []
+        for i in range(gif.n_frames):
+            gif.seek(i)
+            frames.append(np.asarray(gif.convert("RGB"), dtype=int))
+    assert all(np.abs(a - b).sum() > 0 for a, b in zip(frames, frames[1:], strict=False))
+    few = write_replay(EDGES, closures, traj, tasks, tmp_path / "few.gif", strategy="greedy",
+                       episode=0, max_frames=2, dpi=40)
+    with Image.open(few) as gif:
+        assert gif.n_frames == 2
+
+
+def test_replay_rejects_what_it_cannot_draw(tmp_path) -> None:
+    traj, tasks, closures = _records()
+    with pytest.raises(ValueError, match="no trajectory rows"):
+        write_replay(EDGES, closures, traj, tasks, tmp_path / "r.gif", strategy="greedy",
+                     episode=3)
+    with pytest.raises(ValueError, match=r"\.gif"):
+        write_replay(EDGES, closures, traj, tasks, tmp_path / "r.avi", strategy="greedy",
+                     episode=0)
+
+
+def _folder(tmp_path: Path) -> Path:
+    """A run folder on district10 whose vehicle drives along one real edge."""
+    from pgmarl_sumo.sumo.adapter import net_file_of
+    from pgmarl_sumo.sumo.run import edge_segments
+
+    scenario = scenario_path("district10")
+    edge = edge_segments(net_file_of(scenario)).iloc[0]
+    out = tmp_path / "run"
+    out.mkdir()
+    t = np.arange(3.0)
+    pd.DataFrame({"time_s": t, "vehicle": "insp0", "edge": edge.edge,
+                  "x": edge.x0 + (edge.x1 - edge.x0) * t / 2, "y": edge.y0 + (edge.y1 - edge.y0) * t / 2,
+                  "strategy": "greedy", "episode": 0}).to_parquet(out / "trajectories.parquet")
+    pd.DataFrame({"strategy": ["greedy", "greedy"], "episode": [0, 1],
+                  "error": ["", "libsumo crashed"]}).to_csv(out / "episodes.csv", index=False)
+    pd.DataFrame({"task_id": ["t0"], "edge": [edge.edge], "pos": [1.0], "vehicle": ["insp0"],
+                  "done_at_s": [1.0], "status": ["done"], "strategy": "greedy",
+                  "episode": 0}).to_csv(out / "tasks.csv", index=False)
+    pd.DataFrame(columns=["target", "begin_s", "end_s", "source"]).to_csv(
+        out / "closures.csv", index=False)
+    (out / "manifest.json").write_text(json.dumps({"config": {"scenario": str(scenario)}}))
+    return out
+
+
+def test_replay_subcommand_writes_the_gif(tmp_path, capsys) -> None:
+    out = _folder(tmp_path)
+    assert main(["replay", str(out), "--strategy", "greedy", "--episode", "0", "--fps", "5"]) == 0
+    with Image.open(out / "replay_greedy_0.gif") as gif:
+        assert gif.n_frames == 3
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--strategy", "pgmarl"], "'pgmarl' is not in"),
+    (["--strategy", "greedy", "--episode", "4"], "has episodes 0, 1, not 4"),
+    (["--strategy", "greedy", "--episode", "1"], "failed (libsumo crashed)"),
+    (["--strategy", "greedy", "--out", "x.mp4"], "ffmpeg"),
+])
+def test_replay_subcommand_errors_are_one_line(tmp_path, capsys, args, message) -> None:
+    from matplotlib.animation import FFMpegWriter
+
+    if "x.mp4" in args and FFMpegWriter.isAvailable():
+        pytest.skip("ffmpeg is installed, so MP4 can be written")
+    out = _folder(tmp_path)
+    args = [str(tmp_path / a) if a == "x.mp4" else a for a in args]
+    assert main(["replay", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_replay_subcommand_rejects_a_folder_that_is_not_a_run(tmp_path, capsys) -> None:
+    assert main(["replay", str(tmp_path / "missing"), "--strategy", "greedy"]) == 2
+    assert "no such output folder" in capsys.readouterr().err
+    out = _folder(tmp_path)
+    (out / "tasks.csv").unlink()
+    assert main(["replay", str(out), "--strategy", "greedy"]) == 2
+    assert "missing tasks.csv" in capsys.readouterr().err
