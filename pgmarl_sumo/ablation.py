@@ -474,8 +474,10 @@ class StudyReport:
         return figs
 
     def save(self, out: str | Path) -> Path:
-        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures."""
+        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures, report.html."""
         import json
+
+        from analysis.html import write_report
 
         out = Path(out)
         with atomic_dir(out) as tmp:
@@ -486,6 +488,7 @@ class StudyReport:
             for stem, fig in self.figures().items():
                 fig.savefig(tmp / f"{stem}.png", dpi=110, bbox_inches="tight")
             (tmp / "summary.md").write_text(self.summary())
+            write_report(tmp)
         return out
 
 

@@ -101,7 +101,9 @@ class PaperReport:
         }
 
     def save(self, out: str | Path) -> Path:
-        """Write the output folder atomically; returns its path."""
+        """Write the output folder atomically (``report.html`` last); returns its path."""
+        from analysis.html import write_report
+
         out = Path(out)
         with atomic_dir(out) as tmp:
             self.train_log.to_csv(tmp / "train_log.csv", index=False)
@@ -114,6 +116,7 @@ class PaperReport:
             for stem, fig in self.figures().items():
                 fig.savefig(tmp / f"{stem}.png", dpi=120, bbox_inches="tight")
             (tmp / "summary.md").write_text(self.summary())
+            write_report(tmp)
         return out
 
 

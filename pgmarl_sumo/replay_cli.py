@@ -4,7 +4,8 @@ Reads a ``run`` output folder (``episodes.csv``, ``tasks.csv``,
 ``trajectories.parquet``, ``closures.csv``, ``manifest.json`` and the
 scenario's network named there) and writes a GIF (or MP4 with ffmpeg) with
 :func:`analysis.replay.write_replay`. The scenario's own rerouter closures are
-shown beside the run-time ones.
+shown beside the run-time ones. A GIF written into the folder is added to its
+``report.html``.
 """
 
 from __future__ import annotations
@@ -71,6 +72,10 @@ def _replay(args: argparse.Namespace) -> None:
                             target, strategy=args.strategy, episode=args.episode, fps=args.fps)
     except ValueError as exc:
         raise InputError(str(exc)) from None
+    if path.resolve().parent == args.out.resolve() and (args.out / "report.html").is_file():
+        from analysis.html import write_report
+
+        write_report(args.out)  # the page embeds the folder's replays
     print(f"wrote {path}")
 
 

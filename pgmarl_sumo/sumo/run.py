@@ -176,7 +176,9 @@ class SumoReport:
         }
 
     def save(self, out: str | Path) -> Path:
-        """Write the output folder atomically; returns its path."""
+        """Write the output folder atomically (``report.html`` last); returns its path."""
+        from analysis.html import write_report
+
         out = Path(out)
         with atomic_dir(out) as tmp:
             self.episodes.to_csv(tmp / "episodes.csv", index=False)
@@ -190,6 +192,7 @@ class SumoReport:
             for stem, fig in self.figures().items():
                 fig.savefig(tmp / f"{stem}.png", dpi=120, bbox_inches="tight")
             (tmp / "summary.md").write_text(self.summary())
+            write_report(tmp)
         return out
 
 
