@@ -25,6 +25,8 @@ RECORDS = ("episodes.csv", "eval.csv", "table.csv", "ablation.csv", "closures.cs
 MAX_ROWS = 300
 """Rows shown of a record file; the page says how many were left out."""
 CONFIGS = ("manifest.json", "config.json")
+FIGURE_ORDER = ("map", "routes_", "closures", "boxes")
+"""Figures whose names start so come first, in this order; the others follow by name."""
 
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2rem auto; max-width: 75rem; padding: 0 1rem;
@@ -116,7 +118,9 @@ def write_report(folder: str | Path) -> Path:
     replays = sorted(folder.glob("*.gif"))
     if replays:
         parts += ["<h2>Replay</h2>", *(_image(p) for p in replays)]
-    figures = sorted(folder.glob("*.png"))
+    figures = sorted(folder.glob("*.png"), key=lambda p: (
+        next((i for i, pre in enumerate(FIGURE_ORDER) if p.stem.startswith(pre)),
+             len(FIGURE_ORDER)), p.stem))
     if figures:
         parts += ["<h2>Figures</h2>", *(_image(p) for p in figures)]
     tables = [t for t in (_records(folder / n) for n in RECORDS if (folder / n).is_file()) if t]

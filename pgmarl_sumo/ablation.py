@@ -409,6 +409,7 @@ class StudyReport:
                 r = ratio_to(sub, "variant", "total_steps", plain, pair_on=["seed", "iteration"])
                 mean = sub.groupby("variant")[["success", "collisions"]].mean()
                 rows.append({"setting": setting, "shielded": shielded, "without": plain,
+                             "n pairs": int(r.set_index("variant").at[shielded, "n"]),
                              "steps ratio": float(r.set_index("variant").at[shielded, "ratio"]),
                              "success with": mean.at[shielded, "success"],
                              "success without": mean.at[plain, "success"],
