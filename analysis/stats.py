@@ -377,7 +377,9 @@ def seed_level(
     seeds, ``n_failed`` the failed runs before averaging), plus the
     interquartile mean of all episodes (``iqm``) with a bootstrap interval that
     resamples whole seeds (``iqm_ci_low``, ``iqm_ci_high``; NaN for one seed) —
-    the aggregate rliable recommends for few runs.
+    the aggregate rliable recommends for few runs of a continuous score. For a
+    0/1 metric such as success, report ``mean``: trimming a binary sample's
+    quartiles distorts the rate.
     """
     by = _by_list(by)
     failed = is_failed(df)

@@ -426,7 +426,7 @@ class StudyReport:
         shown = pd.DataFrame({
             "setting": tab["setting"],
             "variant": tab["variant"],
-            "success IQM [95% CI]": [_ci(r, "success", ".1%") for r in tab.itertuples()],
+            "success [95% CI]": [_ci(r, "success", ".1%", "mean") for r in tab.itertuples()],
             "total steps IQM [95% CI]": [_ci(r, "total_steps", ".1f") for r in tab.itertuples()],
             "collisions IQM [95% CI]": [_ci(r, "collisions", ".2f") for r in tab.itertuples()],
         })
@@ -440,9 +440,10 @@ class StudyReport:
             f"# {self.title}", "",
             f"{cfg.seeds} training seeds × {cfg.tests} held-out test scenarios per setting "
             f"(the same scenarios for every variant), {cfg.episodes} training episodes on "
-            f"`{cfg.train_setting.name}`. IQM: interquartile mean over every (seed, scenario) "
-            "episode, with a 95% percentile bootstrap CI resampling whole seeds "
-            "(`analysis.stats.seed_level`; n/a with one seed). `steps ÷ X`: mean total steps "
+            f"`{cfg.train_setting.name}`. Success: mean of the per-seed success rates; IQM: "
+            "interquartile mean over every (seed, scenario) episode; both with a 95% percentile "
+            "bootstrap CI resampling whole seeds (`analysis.stats.seed_level`; n/a with one "
+            "seed). `steps ÷ X`: mean total steps "
             "over the mean of X on the same (seed, scenario) pairs (failed episodes count "
             "their steps up to the cap); `median steps ÷ X` the same with medians. "
             "Collisions are blocked moves (static + agent).", "",
@@ -459,7 +460,7 @@ class StudyReport:
         return "\n".join(lines)
 
     def figures(self) -> dict:
-        """Bar charts (IQM, CI across seeds) of success, total steps and collisions per setting."""
+        """Bar charts (CI across seeds) of success (mean), total steps and collisions (IQM) per setting."""
         from analysis.figures import ablation_bars
         from analysis.stats import seed_level
 
@@ -468,7 +469,7 @@ class StudyReport:
             stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
             for metric in ("success", "total_steps", "collisions"):
                 fig = ablation_bars(stats, metric, title=f"{setting}: {metric.replace('_', ' ')}",
-                                    stat="iqm")
+                                    stat="mean" if metric == "success" else "iqm")
                 for label in fig.axes[0].get_xticklabels():
                     label.set(rotation=40, ha="right")
                 figs[f"ablation_{setting}_{metric}"] = fig
@@ -493,10 +494,11 @@ class StudyReport:
         return out
 
 
-def _ci(row, metric: str, fmt: str) -> str:
+def _ci(row, metric: str, fmt: str, stat: str = "iqm") -> str:
     from analysis.markdown import interval
 
-    value, low, high = (getattr(row, f"{metric}_{s}") for s in ("iqm", "iqm_ci_low", "iqm_ci_high"))
+    cols = ("mean", "ci_low", "ci_high") if stat == "mean" else ("iqm", "iqm_ci_low", "iqm_ci_high")
+    value, low, high = (getattr(row, f"{metric}_{s}") for s in cols)
     return interval(value, low, high, row.n_seeds, fmt)
 
 
