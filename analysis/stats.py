@@ -340,18 +340,13 @@ def _seed_iqm(
         return value, np.nan, np.nan
     if np.ptp(values) == 0:
         return value, *_clip(value, value, domain)
-    if len({s.size for s in per_seed}) == 1:
-        matrix = np.vstack(per_seed)
 
-        def statistic(idx: np.ndarray, axis: int = -1) -> np.ndarray:
-            picked = matrix[idx]
-            return iqm(picked.reshape(*picked.shape[:-2], -1))
-    else:
-
-        def statistic(idx: np.ndarray, axis: int = -1) -> np.ndarray:
-            flat = idx.reshape(-1, idx.shape[-1])
-            out = [iqm(np.concatenate([per_seed[i] for i in row])) for row in flat]
-            return np.asarray(out).reshape(idx.shape[:-1])
+    def statistic(idx: np.ndarray, axis: int = -1) -> np.ndarray:
+        # The IQM depends only on which seeds were drawn (a multiset): compute it once each.
+        flat = np.sort(idx.reshape(-1, idx.shape[-1]), axis=1)
+        drawn, inverse = np.unique(flat, axis=0, return_inverse=True)
+        per_draw = np.array([iqm(np.concatenate([per_seed[i] for i in row])) for row in drawn])
+        return per_draw[inverse.ravel()].reshape(idx.shape[:-1])
 
     with np.errstate(invalid="ignore"):
         res = stats.bootstrap(
