@@ -33,6 +33,7 @@ body { font-family: system-ui, sans-serif; margin: 2rem auto; max-width: 75rem; 
        color: #222; line-height: 1.45; }
 table { border-collapse: collapse; margin: 0.8rem 0; font-size: 0.85rem; }
 th, td { border: 1px solid #ccc; padding: 0.2rem 0.5rem; }
+td { white-space: nowrap; }
 th { background: #f0f0f0; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
 figure { margin: 1rem 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9rem; color: #555; }
