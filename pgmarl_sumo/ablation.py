@@ -371,6 +371,8 @@ class StudyReport:
                 wide[f"{metric}_mean"] = wide["variant"].map(m["mean"])
                 wide[f"{metric}_ci_low"] = wide["variant"].map(m["ci_low"])
                 wide[f"{metric}_ci_high"] = wide["variant"].map(m["ci_high"])
+                for col in ("iqm", "iqm_ci_low", "iqm_ci_high"):
+                    wide[f"{metric}_{col}"] = wide["variant"].map(m[col])
             for base in ("hungarian-bfs", "hungarian-pp"):
                 if base in set(df["variant"]):
                     r = ratio_to(df, "variant", "total_steps", base, pair_on=["seed", "iteration"])
@@ -405,6 +407,7 @@ class StudyReport:
                 r = ratio_to(sub, "variant", "total_steps", plain, pair_on=["seed", "iteration"])
                 mean = sub.groupby("variant")[["success", "collisions"]].mean()
                 rows.append({"setting": setting, "shielded": shielded, "without": plain,
+                             "n pairs": int(r.set_index("variant").at[shielded, "n"]),
                              "steps ratio": float(r.set_index("variant").at[shielded, "ratio"]),
                              "success with": mean.at[shielded, "success"],
                              "success without": mean.at[plain, "success"],
@@ -421,9 +424,9 @@ class StudyReport:
         shown = pd.DataFrame({
             "setting": tab["setting"],
             "variant": tab["variant"],
-            "success [95% CI]": [_ci(r, "success", ".1%") for r in tab.itertuples()],
-            "total steps [95% CI]": [_ci(r, "total_steps", ".1f") for r in tab.itertuples()],
-            "collisions [95% CI]": [_ci(r, "collisions", ".2f") for r in tab.itertuples()],
+            "success [95% CI]": [_ci(r, "success", ".1%", "mean") for r in tab.itertuples()],
+            "total steps IQM [95% CI]": [_ci(r, "total_steps", ".1f") for r in tab.itertuples()],
+            "collisions IQM [95% CI]": [_ci(r, "collisions", ".2f") for r in tab.itertuples()],
         })
         for col in [c for c in tab.columns if "steps_vs_" in c]:
             shown[col.replace("median_steps_vs_", "median steps ÷ ").replace(
@@ -435,8 +438,10 @@ class StudyReport:
             f"# {self.title}", "",
             f"{cfg.seeds} training seeds × {cfg.tests} held-out test scenarios per setting "
             f"(the same scenarios for every variant), {cfg.episodes} training episodes on "
-            f"`{cfg.train_setting.name}`. Means across seeds of per-seed means, 95% Student-t "
-            "CI across seeds (`analysis.stats.seed_level`). `steps ÷ X`: mean total steps "
+            f"`{cfg.train_setting.name}`. Success: mean of the per-seed success rates; IQM: "
+            "interquartile mean over every (seed, scenario) episode; both with a 95% percentile "
+            "bootstrap CI resampling whole seeds (`analysis.stats.seed_level`; n/a with one "
+            "seed). `steps ÷ X`: mean total steps "
             "over the mean of X on the same (seed, scenario) pairs (failed episodes count "
             "their steps up to the cap); `median steps ÷ X` the same with medians. "
             "Collisions are blocked moves (static + agent).", "",
@@ -453,7 +458,7 @@ class StudyReport:
         return "\n".join(lines)
 
     def figures(self) -> dict:
-        """Bar charts (mean, CI across seeds) of success, total steps and collisions per setting."""
+        """Bar charts (CI across seeds) of success (mean), total steps and collisions (IQM) per setting."""
         from analysis.figures import ablation_bars
         from analysis.stats import seed_level
 
@@ -461,15 +466,18 @@ class StudyReport:
         for setting, df in self.records.groupby("setting", sort=False):
             stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
             for metric in ("success", "total_steps", "collisions"):
-                fig = ablation_bars(stats, metric, title=f"{setting}: {metric.replace('_', ' ')}")
+                fig = ablation_bars(stats, metric, title=f"{setting}: {metric.replace('_', ' ')}",
+                                    stat="mean" if metric == "success" else "iqm")
                 for label in fig.axes[0].get_xticklabels():
                     label.set(rotation=40, ha="right")
                 figs[f"ablation_{setting}_{metric}"] = fig
         return figs
 
     def save(self, out: str | Path) -> Path:
-        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures."""
+        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures, report.html."""
         import json
+
+        from analysis.html import write_report
 
         out = Path(out)
         with atomic_dir(out) as tmp:
@@ -480,12 +488,16 @@ class StudyReport:
             for stem, fig in self.figures().items():
                 fig.savefig(tmp / f"{stem}.png", dpi=110, bbox_inches="tight")
             (tmp / "summary.md").write_text(self.summary())
+            write_report(tmp)
         return out
 
 
-def _ci(row, metric: str, fmt: str) -> str:
-    mean, low, high = (getattr(row, f"{metric}_{s}") for s in ("mean", "ci_low", "ci_high"))
-    return f"{mean:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
+def _ci(row, metric: str, fmt: str, stat: str = "iqm") -> str:
+    from analysis.markdown import interval
+
+    cols = ("mean", "ci_low", "ci_high") if stat == "mean" else ("iqm", "iqm_ci_low", "iqm_ci_high")
+    value, low, high = (getattr(row, f"{metric}_{s}") for s in cols)
+    return interval(value, low, high, row.n_seeds, fmt)
 
 
 def _describe(v: Variant) -> str:

@@ -76,7 +76,8 @@ class PaperReport:
             f"step cap {cfg.max_steps}, {cfg.q.episodes} training episodes, seed {cfg.seed}; "
             f"state `{cfg.q.state_kind}`, sensing `{cfg.q.sensing}`, shaping `{cfg.rewards.shaping}`.",
             "Collisions are blocked moves (static: barrier/boundary; agent: vertex or swap "
-            "conflict, `block_both`). Idle agents wait. CIs are 95% Student-t intervals of the mean.",
+            "conflict, `block_both`). Idle agents wait. CIs are 95% percentile bootstrap intervals of "
+            "the mean and Wilson intervals of the success rate.",
             "",
             strategy_table(self.eval, ["total_steps", "collisions", "makespan"]),
             "",
@@ -100,7 +101,9 @@ class PaperReport:
         }
 
     def save(self, out: str | Path) -> Path:
-        """Write the output folder atomically; returns its path."""
+        """Write the output folder atomically (``report.html`` last); returns its path."""
+        from analysis.html import write_report
+
         out = Path(out)
         with atomic_dir(out) as tmp:
             self.train_log.to_csv(tmp / "train_log.csv", index=False)
@@ -113,6 +116,7 @@ class PaperReport:
             for stem, fig in self.figures().items():
                 fig.savefig(tmp / f"{stem}.png", dpi=120, bbox_inches="tight")
             (tmp / "summary.md").write_text(self.summary())
+            write_report(tmp)
         return out
 
 
