@@ -50,7 +50,8 @@ def test_no_module_imports_in_a_cycle():
 ])
 def test_layers_point_one_way(layer, forbidden):
     graph = import_graph()
-    edge_modules = {"pgmarl_sumo.cli", "pgmarl_sumo.replay_cli"} | {n for n in graph if n.startswith("pgmarl_sumo.sumo")}
+    cli = {"pgmarl_sumo.cli", "pgmarl_sumo.replay_cli"}
+    edge_modules = cli | {n for n in graph if n.startswith("pgmarl_sumo.sumo")}
     bad = [(a, b) for a, b in graph.edges if a.startswith(layer) and a not in edge_modules
            and b.startswith(forbidden)]
     assert bad == []
