@@ -14,6 +14,7 @@ import pytest
 from pgmarl_sumo.closures import Closure
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.registry import strategy_names
+from pgmarl_sumo.sumo.outputs import FILES as SUMO_FILES
 from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, RunConfig, run_scenario
 from pgmarl_sumo.sumo.worker import run_job
 from sumo_nets import scenario_path
@@ -36,6 +37,11 @@ def test_every_file_with_the_required_columns(district_run):
     report, out = district_run
     for name in OUT_FILES:
         assert (out / name).stat().st_size > 0, name
+    for job in ("pgmarl-0", "sumo-taxi-0"):
+        for name in SUMO_FILES:
+            assert (out / "sumo" / job / name).stat().st_size > 0, (job, name)
+    trips = pd.read_parquet(out / "sumo" / "pgmarl-0" / "tripinfo.parquet")
+    assert trips.tripinfo_id.str.startswith("insp").sum() == report.config.fleet
     ep = pd.read_parquet(out / "episodes.parquet")
     assert list(ep.columns) == list(EPISODE_COLUMNS)
     assert set(ep.strategy) == set(strategy_names("sumo"))

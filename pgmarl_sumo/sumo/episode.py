@@ -114,7 +114,7 @@ class Episode:
                 self.timed(self.control, t, entered, finished)
             sim.close()  # SUMO writes the SSM file on close
         result = self.recorder.result(st, set(self.unreachable_tasks().tolist()), job.begin_s, job.horizon_s,
-                                      odometers, job.ssm_file)
+                                      odometers, job.sumo_dir)
         return {**result, "closures_applied": self.closures.applied, "reroutes": self.closures.reroutes,
                 "sumo_s": sim.sumo_s}
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pgmarl_sumo.closures import Closure
+from pgmarl_sumo.sumo.outputs import output_args
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
 from pgmarl_sumo.sumo.tasks import Task
 
@@ -53,20 +54,17 @@ class Job:
         return self.begin_s + self.horizon_s
 
     @property
-    def ssm_file(self) -> Path:
-        return Path(self.out_dir).resolve() / "ssm.xml"
+    def sumo_dir(self) -> Path:
+        """Where SUMO writes this job's own outputs (:mod:`pgmarl_sumo.sumo.outputs`)."""
+        return Path(self.out_dir).resolve()
 
 
 def sumo_command(job: Job) -> list[str]:
-    """SUMO's options for a job: the scenario plus safety outputs and the seed."""
+    """SUMO's options for a job: the scenario, the seed, safety checks and SUMO's own outputs."""
     return [
         "-c", job.sumocfg, "--seed", str(job.seed),
         "--collision.action", "warn", "--collision.check-junctions", "true",
-        "--device.ssm.explicit", ",".join(job.fleet), "--device.ssm.file", str(job.ssm_file),
-        "--device.ssm.measures", "TTC DRAC PET", "--device.ssm.thresholds", "3.0 3.0 2.0",
-        "--device.ssm.range", "50", "--device.ssm.extratime", "5", "--device.ssm.trajectories", "false",
-        "--device.ssm.geo", "false", "--device.ssm.write-positions", "false",
-        "--device.ssm.write-lane-positions", "false", "--duration-log.statistics", "false",
+        *output_args(job.sumo_dir, job.fleet), "--duration-log.statistics", "false",
         "--no-warnings", "true", "--no-step-log", "true",
         "--duration-log.disable", "true", "--ignore-route-errors", "true",
         "--begin", f"{job.begin_s:g}", "--end", f"{job.begin_s + job.horizon_s + 1:g}",

@@ -9,26 +9,16 @@ decisions, commands SUMO refused, services a teleport jumped over, stalls
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from pgmarl_sumo.sumo.outputs import background_time_loss, count_ssm_conflicts
 from pgmarl_sumo.sumo.sim import StepEvents, VehicleReading
 from pgmarl_sumo.sumo.state import FLEET_PREFIX, FleetState, TaskStatus
 
 TRAJECTORY_COLUMNS = ("time_s", "vehicle", "state", "edge", "pos", "x", "y", "speed", "odometer_m")
-
-
-def count_ssm_conflicts(path: Path) -> int:
-    """Number of ``<conflict>`` records in an SSM output file (0 if absent)."""
-    if not path.exists():
-        return 0
-    try:
-        return sum(1 for el in ET.parse(path).getroot().iter("conflict"))
-    except ET.ParseError:
-        return 0
 
 
 class Recorder:
@@ -78,7 +68,7 @@ class Recorder:
         return pd.DataFrame(self._rows, columns=list(TRAJECTORY_COLUMNS))
 
     def result(self, state: FleetState, unreachable: set[int], begin_s: float, horizon_s: float,
-               odometers: np.ndarray, ssm_file: Path) -> dict:
+               odometers: np.ndarray, sumo_dir: Path) -> dict:
         """The episode's record: the ``episodes.csv`` metrics plus its tasks and trajectories.
 
         ``done_at_s`` is SUMO time; the makespan counts from ``begin_s``.
@@ -101,8 +91,11 @@ class Recorder:
             "tasks_done": int(done.sum()), "tasks_unreachable": status.count("unreachable"),
             "success": success, "makespan_s": makespan, "distance_m": float(odometers.sum()),
             "decisions": self.decisions, "collisions": self.collisions, "conflicts": self.conflicts,
-            "near_misses": count_ssm_conflicts(ssm_file), "teleports": self.teleports,
-            "fleet_teleports": self.fleet_teleports, "emergency_stops": self.emergency_stops,
+            "near_misses": count_ssm_conflicts(sumo_dir / "ssm.xml"),
+            "teleports": self.teleports, "fleet_teleports": self.fleet_teleports,
+            "background_teleports": self.teleports - self.fleet_teleports,
+            "background_time_loss_s": background_time_loss(sumo_dir / "tripinfo.parquet", FLEET_PREFIX),
+            "emergency_stops": self.emergency_stops,
             "command_errors": self.command_errors, "fleet_lost": int(state.lost.sum()),
             "missed_stops": self.missed_stops, "stalls": self.stalls, "compute_s": self.controller_s,
             "tasks": tasks, "trajectories": self.trajectories(),

@@ -36,6 +36,7 @@ from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.controllers import COMMIT_RULES
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.outputs import FILES as SUMO_FILES
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import write_closure_rerouters
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
@@ -46,7 +47,7 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
     "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
     "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
-    "fleet_lost", "missed_stops", "stalls",
+    "fleet_lost", "missed_stops", "stalls", "background_teleports", "background_time_loss_s",
     "compute_s", "sumo_s", "error",
 )
 
@@ -128,6 +129,8 @@ class SumoReport:
     policy: bytes | None = None
     """The policy file pgmarl used, as written (saved as ``policy.npz``)."""
     errors: list[str] = field(default_factory=list)
+    sumo_outputs: dict[str, bytes] = field(default_factory=dict)
+    """SUMO's own output files per job (``STRATEGY-EPISODE/NAME``), saved under ``sumo/``."""
 
     def summary(self) -> str:
         """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
@@ -218,6 +221,9 @@ class SumoReport:
             (tmp / "manifest.json").write_text(json.dumps(self.manifest, indent=1, default=str))
             if self.policy is not None:
                 (tmp / "policy.npz").write_bytes(self.policy)
+            for name, data in self.sumo_outputs.items():
+                (tmp / "sumo" / name).parent.mkdir(parents=True, exist_ok=True)
+                (tmp / "sumo" / name).write_bytes(data)
             for stem, fig in self.figures().items():
                 fig.savefig(tmp / f"{stem}.png", dpi=120, bbox_inches="tight")
             (tmp / "summary.md").write_text(self.summary())
@@ -394,6 +400,8 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
             continue
         tasks.append(r["tasks"].assign(**keys))
         trajs.append(r["trajectories"].assign(**keys))
+    sumo_outputs = {f"{j.strategy}-{j.episode}/{name}": (j.sumo_dir / name).read_bytes()
+                    for j in jobs for name in SUMO_FILES if (j.sumo_dir / name).exists()}
     episodes = pd.DataFrame(rows, columns=list(EPISODE_COLUMNS))
     plans = {j.episode: j for j in jobs}
     depots = pd.DataFrame([
@@ -424,7 +432,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         trajectories=pd.concat(trajs, ignore_index=True) if trajs else pd.DataFrame(),
         closures=closures, manifest=manifest, edges=edge_segments(network.net_file),
         depots=depots[depots.episode == first.episode], task_points=task_points[task_points.episode == 0],
-        errors=errors,
+        errors=errors, sumo_outputs=sumo_outputs,
     )
 
 

@@ -1,0 +1,52 @@
+"""SUMO's own outputs of one job, kept beside the runner's records.
+
+Each job's SUMO writes, into the job's folder: ``tripinfo.parquet`` (every
+vehicle, fleet and background, unfinished trips included), ``fcd.parquet``
+(the fleet's floating-car data, every step), ``ssm.xml`` (the fleet's SSM
+conflicts: TTC < 3 s, DRAC > 3 m/s², PET < 2 s) and ``statistics.xml``
+(SUMO's run statistics). The helpers here read what the episode record
+reports from them.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pandas as pd
+
+FILES: tuple[str, ...] = ("tripinfo.parquet", "fcd.parquet", "ssm.xml", "statistics.xml")
+
+
+def output_args(out_dir: Path, fleet: tuple[str, ...]) -> list[str]:
+    """SUMO options writing :data:`FILES` into ``out_dir``."""
+    fleet_ids = ",".join(fleet)
+    return [
+        "--tripinfo-output", str(out_dir / "tripinfo.parquet"), "--tripinfo-output.write-unfinished", "true",
+        "--fcd-output", str(out_dir / "fcd.parquet"), "--device.fcd.explicit", fleet_ids,
+        "--statistic-output", str(out_dir / "statistics.xml"),
+        "--device.ssm.explicit", fleet_ids, "--device.ssm.file", str(out_dir / "ssm.xml"),
+        "--device.ssm.measures", "TTC DRAC PET", "--device.ssm.thresholds", "3.0 3.0 2.0",
+        "--device.ssm.range", "50", "--device.ssm.extratime", "5", "--device.ssm.trajectories", "false",
+        "--device.ssm.geo", "false", "--device.ssm.write-positions", "false",
+        "--device.ssm.write-lane-positions", "false",
+    ]
+
+
+def count_ssm_conflicts(path: Path) -> int:
+    """Number of ``<conflict>`` records in an SSM output file (0 if absent)."""
+    if not path.exists():
+        return 0
+    try:
+        return sum(1 for el in ET.parse(path).getroot().iter("conflict"))
+    except ET.ParseError:
+        return 0
+
+
+def background_time_loss(path: Path, fleet_prefix: str) -> float:
+    """Summed ``timeLoss`` (s) of the non-fleet vehicles in a tripinfo file (0 if absent)."""
+    if not path.exists():
+        return 0.0
+    trips = pd.read_parquet(path, columns=["tripinfo_id", "tripinfo_timeLoss"])
+    background = ~trips.tripinfo_id.astype(str).str.startswith(fleet_prefix)
+    return float(pd.to_numeric(trips.tripinfo_timeLoss[background], errors="coerce").sum())
