@@ -47,12 +47,13 @@ from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.fleet import FleetEnv, Reassign
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, random_map, sample_scenario
 from pgmarl_sumo.observation import Sensing, StateKind
-from pgmarl_sumo.outputs import atomic_dir
-from pgmarl_sumo.policies import Strategy, make_strategy
+from pgmarl_sumo.outputs import atomic_dir, manifest_of
+from pgmarl_sumo.policies import ALL_STRATEGIES, Strategy, make_strategy
 from pgmarl_sumo.qlearning import QConfig, greedy_actions, observe, train
 from pgmarl_sumo.rewards import RewardConfig, Shaping
 from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.topology import STAY
+from pgmarl_sumo.validation import COUNT, SEED, Range, check_fields, check_names
 
 TieBreak = Literal["random", "first"]
 METRICS = ("success", "total_steps", "collisions", "agent_collisions", "makespan")
@@ -300,7 +301,9 @@ class StudyConfig:
     references: tuple[str, ...] = REFERENCES
     """Reference strategies run on the same scenarios."""
     seeds: int = 3
-    """Training seeds (0, 1, …)."""
+    """Training seeds (``seed``, ``seed`` + 1, …)."""
+    seed: int = 0
+    """First training seed."""
     episodes: int = 2500
     """Training episodes per seed."""
     tests: int = 50
@@ -313,10 +316,10 @@ class StudyConfig:
     """Q-learning settings (state and sensing are overridden per variant)."""
 
     def __post_init__(self) -> None:
-        for name in self.variants:
-            variant(name)
-        for name in self.references:
-            make_strategy(name)
+        check_fields(self, seeds=Range(1, 1000), seed=SEED, episodes=COUNT, tests=COUNT)
+        check_names(self, "variants", VARIANTS)
+        if self.references:
+            check_names(self, "references", ALL_STRATEGIES)
 
 
 def _train(cfg: StudyConfig, key: tuple, seed: np.random.SeedSequence):
@@ -469,12 +472,12 @@ class StudyReport:
                 figs[f"ablation_{setting}_{metric}"] = fig
         return figs
 
-    def save(self, out: str | Path) -> Path:
-        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures."""
+    def save(self, out: str | Path, *, overwrite: bool = True) -> Path:
+        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures (atomically)."""
         import json
 
         out = Path(out)
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, manifest_of("ablate", title=self.title), overwrite=overwrite) as tmp:
             self.records.to_csv(tmp / "ablation.csv", index=False)
             self.training.to_csv(tmp / "training.csv", index=False)
             self.table().to_csv(tmp / "table.csv", index=False)
@@ -496,10 +499,12 @@ def _describe(v: Variant) -> str:
     return ", ".join(f"{k}={val}" for k, val in diff.items()) or "the paper's setup"
 
 
-def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation") -> StudyReport:
+def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation", *, progress: bool = False) -> StudyReport:
     """Train every needed Q-table per seed and evaluate variants and references."""
+    from tqdm.auto import tqdm
+
     rows, training = [], []
-    for seed in range(cfg.seeds):
+    for seed in tqdm(range(cfg.seed, cfg.seed + cfg.seeds), desc="seeds", disable=not progress, leave=False):
         seq_train, seq_tests, seq_eval = np.random.SeedSequence(seed).spawn(3)
         tables = {}
         for name in cfg.variants:
@@ -534,34 +539,41 @@ def generalisation_config(seeds: int = 3, episodes: int = 2500, tests: int = 50,
                        test_settings=(PAPER_SETTING, *(scaled_setting(s) for s in (10, 20, 40))))
 
 
-def _ablate(args: argparse.Namespace) -> None:
-    names = tuple(args.variants.split(",")) if args.variants else None
-    start = time.perf_counter()
-    try:
-        if args.generalisation:
-            cfg = generalisation_config(args.seeds, args.episodes, args.tests,
-                                        names or GENERALISATION_VARIANTS)
-            report = run_study(cfg, "PG-MARL generalisation")
-        else:
-            cfg = StudyConfig(variants=names or ABLATION_VARIANTS, seeds=args.seeds,
-                              episodes=args.episodes, tests=args.tests)
-            report = run_study(cfg)
-    except KeyError as exc:
-        from pgmarl_sumo.errors import InputError
+STUDY = ["seeds", "seed", "episodes", "tests"]
 
-        raise InputError(f"--variants: {exc.args[0]}") from None
-    out = report.save(args.out)
+
+def _ablate(args: argparse.Namespace) -> None:
+    from pgmarl_sumo.options import values
+    from pgmarl_sumo.outputs import check_output
+
+    out = check_output(args.out, overwrite=args.overwrite)
+    kw = values(StudyConfig, args, STUDY)
+    names = args.variants or None
+    start = time.perf_counter()
+    if args.generalisation:
+        cfg = replace(generalisation_config(kw["seeds"], kw["episodes"], kw["tests"],
+                                            names or GENERALISATION_VARIANTS), seed=kw["seed"])
+        report = run_study(cfg, "PG-MARL generalisation", progress=not args.quiet)
+    else:
+        cfg = StudyConfig(variants=names or ABLATION_VARIANTS, **kw)
+        report = run_study(cfg, progress=not args.quiet)
+    report.save(out, overwrite=args.overwrite)
     print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
 
 
 def register_cli(subparsers) -> None:
     """Add the ``ablate`` subcommand to the ``pgmarl-sumo`` parser."""
+    from pgmarl_sumo.options import add_options
+
     p = subparsers.add_parser("ablate", help="PG-MARL ablation (or --generalisation) study")
-    p.add_argument("--seeds", type=int, default=3, help="training seeds (3)")
-    p.add_argument("--episodes", type=int, default=2500, help="training episodes per seed (2500)")
-    p.add_argument("--tests", type=int, default=50, help="test scenarios per seed and setting (50)")
-    p.add_argument("--variants", help=f"comma-separated, from: {', '.join(VARIANTS)}")
+    flags = add_options(p, StudyConfig, STUDY)
+    p.add_argument("--variants", type=lambda t: tuple(s.strip() for s in t.split(",") if s.strip()),
+                   metavar="A,B,...", help=f"comma-separated, from: {', '.join(VARIANTS)} (default: "
+                   "the ablation's, or the generalisation study's)")
     p.add_argument("--generalisation", action="store_true",
                    help="train on random 10x10 maps, test on 10x10/20x20/40x40 and the paper map")
-    p.add_argument("--out", type=Path, default=Path("runs/ablation"), help="output folder")
-    p.set_defaults(func=_ablate)
+    p.add_argument("--out", default="runs/ablation", help="output folder (default: runs/ablation)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output folder this tool wrote (others are never replaced)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_ablate, _flags={**flags, ("StudyConfig", "variants"): "--variants"})

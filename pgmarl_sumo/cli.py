@@ -1,34 +1,73 @@
 """``pgmarl-sumo``: a thin command line over the Python API.
 
-Bad input ends with one line on stderr naming the input and exit code 2.
+Options come from the config dataclasses (:mod:`pgmarl_sumo.options`), so
+defaults and help have one home. Bad input ends with one line on stderr
+naming the input (the option, for a config field) and exit code 2, before any
+compute and with no output written; the output location is checked first
+(:mod:`pgmarl_sumo.outputs`). Ctrl-C exits 130 and SIGTERM 143, stopping the
+workers; the finished jobs of ``run`` stay in ``OUT.partial/`` for ``--resume``.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
+from importlib import metadata
 from pathlib import Path
-
-import numpy as np
 
 from pgmarl_sumo.ablation import register_cli as register_ablate
 from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.options import add_options, values
+from pgmarl_sumo.outputs import check_output
+
+#: Options of the Q-learning and reward configs shared by ``paper``, ``run`` and ``train``.
+LEARNING = [("q.state_kind", "--state"), "q.sensing", "q.alpha", "q.alpha_end", "q.gamma", "q.eps_start",
+            "q.eps_end", "q.shared_table", "rewards.shaping", "rewards.eta",
+            ("rewards.task", "--reward-task"), ("rewards.collision", "--reward-collision"),
+            ("rewards.step", "--reward-step")]
+PAPER = ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_steps", "strategies",
+         ("q.episodes", "--episodes"), *LEARNING]
+RUN = ["fleet", "tasks", "tasks_file", "strategies", "policy", "episodes", "seed", ("horizon_s", "--horizon"),
+       ("service_s", "--service"), ("q.episodes", "--train-episodes"), ("q.max_steps", "--train-max-steps"),
+       *LEARNING, "workers", "taxi_dispatch", "gui"]
+TRAIN = ["fleet", "tasks", "seed", ("q.episodes", "--episodes"), ("q.max_steps", "--max-steps"), *LEARNING]
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that workers are stopped and temporary files removed."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _synced(args: argparse.Namespace, *, steps: str | None = None) -> argparse.Namespace:
+    """γ has one option: the rewards' ng shaping uses the Q-learning γ; ``steps`` names the step cap."""
+    args.rewards__gamma = args.q__gamma
+    if steps:
+        args.q__max_steps = getattr(args, steps)
+    return args
 
 
 def _paper(args: argparse.Namespace) -> None:
     from pgmarl_sumo.experiment import PaperConfig, run_paper
     from pgmarl_sumo.grid import load_scenarios
-    from pgmarl_sumo.qlearning import QConfig
-    from pgmarl_sumo.rewards import RewardConfig
 
+    out = check_output(args.out, overwrite=args.overwrite)
+    cfg = PaperConfig(**values(PaperConfig, _synced(args, steps="max_steps"),
+                               [*PAPER, "q.max_steps", "rewards.gamma"]))
     scenarios = load_scenarios(args.scenarios) if args.scenarios else None
-    q = QConfig(episodes=args.episodes, state_kind=args.state, sensing=args.sensing,
-                alpha_end=args.alpha_end)
-    cfg = PaperConfig(tests=args.tests, seed=args.seed, q=q,
-                      rewards=RewardConfig(shaping=args.shaping, gamma=q.gamma))
     report = run_paper(cfg, scenarios, progress=not args.quiet)
-    out = report.save(args.out)
-    print(f"wrote {out}")
+    print(f"wrote {report.save(out, overwrite=args.overwrite)}")
 
 
 def _scenario(arg: str | None) -> Path:
@@ -43,147 +82,196 @@ def _scenario(arg: str | None) -> Path:
     return path
 
 
-def _run(args: argparse.Namespace) -> None:
-    from pgmarl_sumo.closures import load_closures, parse_close_option
-    from pgmarl_sumo.sumo.run import RunConfig, default_closures, run_scenario
+def partial_dir(out: Path) -> Path:
+    """The work folder of ``run --out OUT``: ``OUT.partial`` next to it."""
+    return out.parent / f"{out.name}.partial"
 
+
+def _run(args: argparse.Namespace) -> int:
+    from pgmarl_sumo.closures import load_closures, parse_close_option
+    from pgmarl_sumo.executor import remove_work
+    from pgmarl_sumo.sumo.run import RunConfig, default_closures, run_scenario
+    from pgmarl_sumo.validation import check_file_size
+    from sumo_nets import BUNDLED
+
+    out = check_output(args.out, overwrite=args.overwrite)
+    if args.retries < 0:
+        raise InputError(f"--retries: must be at least 0, got {args.retries}")
     scenario = _scenario(args.scenario)
+    for path, what in ((args.closures, "closures file"), (args.tasks_file, "tasks file")):
+        if path is not None:
+            check_file_size(path, what)
     closures = tuple(load_closures(args.closures)) if args.closures else ()
     closures += tuple(parse_close_option(c) for c in args.close)
-    if args.scenario is None and not args.closures and not args.close:
+    if (args.scenario is None or args.scenario in BUNDLED) and not args.closures and not args.close:
         closures = default_closures(scenario)
-    strategies = tuple(s.strip() for s in args.strategies.split(",") if s.strip())
-    cfg = RunConfig(
-        scenario=scenario, fleet=args.fleet, tasks=args.tasks, tasks_file=args.tasks_file,
-        strategies=strategies, closures=closures, policy=args.policy, episodes=args.episodes,
-        seed=args.seed, horizon_s=args.horizon, service_s=args.service, train_episodes=args.train_episodes,
-        workers=args.workers, gui=args.gui, taxi_dispatch=args.taxi_dispatch,
-    )
-    report = run_scenario(cfg, progress=not args.quiet)
-    out = report.save(args.out)
+    cfg = RunConfig(scenario=scenario, closures=closures, **values(RunConfig, _synced(args),
+                                                                   [*RUN, "rewards.gamma"]))
+    work = partial_dir(out)
+    report = run_scenario(cfg, progress=not args.quiet, work=work, resume=args.resume, retries=args.retries)
+    report.save(out, overwrite=args.overwrite)
+    remove_work(work)
     for line in report.errors:
         print(f"pgmarl-sumo: episode failed: {line}", file=sys.stderr)
     print(f"wrote {out}")
+    if len(report.errors) == len(report.episodes):
+        print("pgmarl-sumo: every episode failed", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _train(args: argparse.Namespace) -> None:
-    from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
+    import numpy as np
+
+    from pgmarl_sumo.experiment import PaperConfig
+    from pgmarl_sumo.grid import GridMap, sample_scenario
     from pgmarl_sumo.policies import QPolicy
     from pgmarl_sumo.policy_file import save_policy
-    from pgmarl_sumo.qlearning import QConfig, train
-    from pgmarl_sumo.rewards import RewardConfig
+    from pgmarl_sumo.qlearning import train
+    from pgmarl_sumo.sumo.run import RunConfig, train_policy
 
-    q_cfg = QConfig(episodes=args.episodes, state_kind=args.state, sensing=args.sensing,
-                    alpha_end=args.alpha_end)
-    rewards = RewardConfig(shaping=args.shaping, gamma=q_cfg.gamma)
-    rng = np.random.default_rng(args.seed)
+    out = check_output(args.out, overwrite=args.overwrite, kind="file")
+    kw = values(RunConfig, _synced(args), [*TRAIN, "rewards.gamma"])
     if args.grid or args.scenario is None and args.grid is None:
-        grid = GridMap(PAPER_MAP)
+        cfg = PaperConfig(n_agents=kw["fleet"], n_tasks=kw["tasks"], seed=kw["seed"], q=kw["q"],
+                          rewards=kw["rewards"], max_steps=kw["q"].max_steps)
+        grid = GridMap(cfg.map)
 
         def sampler(r):
-            s = sample_scenario(grid, args.fleet, args.tasks, r)
+            s = sample_scenario(grid, cfg.n_agents, cfg.n_tasks, r)
             return grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks)
 
-        where = "grid"
+        sampler(np.random.default_rng(0))  # refuse a fleet the map cannot hold before training
+        q, log = train(sampler, cfg.n_agents, cfg.q, cfg.rewards, np.random.default_rng(cfg.seed),
+                       progress=not args.quiet)
+        save_policy(out, QPolicy(q, cfg.q), cfg.rewards, "grid")
+        last = log.tail(100)
+        tail = f" (last 100 training episodes: success {last.success.mean():.0%}, " \
+               f"mean collisions {last.collisions.mean():.1f})"
     else:
         from pgmarl_sumo.closures import sumocfg_closures
         from pgmarl_sumo.sumo.adapter import load_network
 
-        scenario = _scenario(args.scenario)
-        network = load_network(scenario)
-        sumocfg_closures(scenario).validate(network).apply(network, 0.0)
-        topo = network.topology
-        pool = topo.largest_component()
+        cfg = RunConfig(scenario=_scenario(args.scenario), **kw)
+        network = load_network(cfg.scenario, vclass=cfg.vclass)
+        sumocfg_closures(cfg.scenario).validate(network).apply(network, 0.0)
+        train_policy(cfg, network, out, progress=not args.quiet)
+        tail = ""
+    print(f"wrote {out}{tail}")
 
-        def sampler(r):
-            pick = r.choice(pool, size=args.fleet + args.tasks, replace=False)
-            return topo, pick[: args.fleet], pick[args.fleet :]
 
-        where = str(scenario)
-    q, log = train(sampler, args.fleet, q_cfg, rewards, rng, progress=not args.quiet)
-    save_policy(args.out, QPolicy(q, q_cfg), rewards, where)
-    last = log.tail(100)
-    print(f"wrote {args.out} (last 100 training episodes: success {last.success.mean():.0%}, "
-          f"mean collisions {last.collisions.mean():.1f})")
+def _out(p: argparse.ArgumentParser, default: str, what: str = "output folder") -> None:
+    p.add_argument("--out", default=default, help=f"{what} (default: {default})")
+    p.add_argument("--overwrite", action="store_true",
+                   help=f"replace an existing {what} this tool wrote (others are never replaced)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(
+    from pgmarl_sumo.experiment import PaperConfig
+    from pgmarl_sumo.policies import ALL_STRATEGIES
+    from pgmarl_sumo.sumo.run import SUMO_STRATEGIES, RunConfig
+
+    parser = Parser(
         prog="pgmarl-sumo", description="Inspection-fleet scheduling: PG-MARL versus planners, on the "
         "paper's grid and in SUMO districts with runtime closures.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("paper", help="the paper's grid experiment (Figures 2-6)")
-    p.add_argument("--episodes", type=int, default=2500, help="training episodes (2500)")
-    p.add_argument("--tests", type=int, default=50, help="sampled test scenarios (50)")
-    p.add_argument("--seed", type=int, default=0, help="master seed (0)")
+    add_options(p, PaperConfig, PAPER, listing={"strategies": ALL_STRATEGIES})
     p.add_argument("--scenarios", type=Path, help="evaluate on the scenarios of this JSON file")
-    p.add_argument("--shaping", choices=("paper", "ng", "none"), default="paper")
-    p.add_argument("--state", choices=("target-sign", "next-hop-sign"), default="target-sign")
-    p.add_argument("--sensing", choices=("static", "static+teammates"), default="static")
-    p.add_argument("--alpha-end", type=float, default=None,
-                   help="decay the learning rate linearly from 0.1 to this (default: constant, as the paper)")
-    p.add_argument("--out", type=Path, default=Path("runs/paper"), help="output folder")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _out(p, "runs/paper")
     p.set_defaults(func=_paper)
 
-    p = sub.add_parser("run", help="the inspection fleet in a SUMO scenario")
-    p.add_argument("scenario", nargs="?", help="a .sumocfg, or a bundled name (default: district10 "
-                   "with its example closure schedule)")
-    p.add_argument("--fleet", type=int, default=3, help="inspection vehicles (3)")
-    p.add_argument("--tasks", type=int, default=6, help="tasks drawn per episode (6)")
-    p.add_argument("--tasks-file", type=Path, help="tasks CSV: task_id,edge,pos,service_s")
-    p.add_argument("--strategies", default="pgmarl,hungarian-bfs,hungarian-bfs-replan,greedy,sumo-taxi")
+    p = sub.add_parser("run", help="the inspection fleet in a SUMO scenario",
+                       epilog="A bundled scenario (or none: district10) runs with its example closure "
+                       "schedule sumo_nets/NAME/closures.csv unless --closures or --close is given; a "
+                       ".sumocfg path runs with its own rerouters only. An edge id starting with '-' is "
+                       "given as --close=-EDGE@BEGIN:END (or --close -EDGE@BEGIN:END).")
+    p.add_argument("scenario", nargs="?", help="a .sumocfg, or a bundled name (default: district10)")
+    add_options(p, RunConfig, RUN, listing={"strategies": SUMO_STRATEGIES})
     p.add_argument("--closures", type=Path,
                    help="closure schedule: CSV (target,begin_s,end_s) or rerouter XML")
     p.add_argument("--close", action="append", default=[], metavar="EDGE@BEGIN:END",
-                   help="close an edge or lane during [BEGIN, END) s (repeatable)")
-    p.add_argument("--policy", type=Path, help="a trained policy file (default: train one first)")
-    p.add_argument("--episodes", type=int, default=5, help="episodes per strategy (5)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--horizon", type=float, default=1800.0, help="simulated seconds (1800)")
-    p.add_argument("--service", type=float, default=30.0, help="inspection time of drawn tasks, s (30)")
-    p.add_argument("--train-episodes", type=int, default=2500, help="training episodes without --policy")
-    p.add_argument("--workers", type=int, default=0, help="worker processes (0: one per core)")
-    p.add_argument("--taxi-dispatch", default="greedy",
-                   choices=("greedy", "greedyClosest", "greedyShared", "routeExtension"))
-    p.add_argument("--gui", action="store_true", help="watch it in sumo-gui (needs a display)")
-    p.add_argument("--out", type=Path, default=Path("runs/sumo"), help="output folder")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+                   help="close an edge or lane during [BEGIN, END) s (repeatable; END empty: to the end)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from OUT.partial/, computing only missing episodes")
+    p.add_argument("--retries", type=int, default=0,
+                   help="run an episode whose worker process died again, up to N times (default: 0)")
+    _out(p, "runs/sumo")
     p.set_defaults(func=_run)
 
-    p = sub.add_parser("train", help="train a PG-MARL policy file")
+    p = sub.add_parser("train", help="train a PG-MARL policy file (defaults: run's training)")
     p.add_argument("scenario", nargs="?", help="a .sumocfg or bundled name; without it, the paper's grid")
     p.add_argument("--grid", action="store_true", default=None, help="train on the paper's grid")
-    p.add_argument("--episodes", type=int, default=2500)
-    p.add_argument("--fleet", type=int, default=3)
-    p.add_argument("--tasks", type=int, default=6)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--shaping", choices=("paper", "ng", "none"), default="paper")
-    p.add_argument("--state", choices=("target-sign", "next-hop-sign"), default="next-hop-sign")
-    p.add_argument("--sensing", choices=("static", "static+teammates"), default="static+teammates")
-    p.add_argument("--alpha-end", type=float, default=0.01,
-                   help="final learning rate; α decays linearly from 0.1 (0.01)")
-    p.add_argument("--out", type=Path, default=Path("policy.npz"))
-    p.add_argument("--quiet", action="store_true")
+    flags = add_options(p, RunConfig, TRAIN)
+    p.set_defaults(_flags={**flags, **{("PaperConfig", f): flags[("RunConfig", g)] for f, g in
+                                       (("n_agents", "fleet"), ("n_tasks", "tasks"), ("seed", "seed"))}})
+    _out(p, "policy.npz", "policy file")
     p.set_defaults(func=_train)
     register_ablate(sub)
     return parser
 
 
+def _version() -> str:
+    try:
+        return metadata.version("pgmarl-sumo")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _join_dash_values(argv: list[str]) -> list[str]:
+    """``--close -EDGE@…`` as ``--close=-EDGE@…`` (argparse reads a leading '-' as an option)."""
+    out: list[str] = []
+    it = iter(argv)
+    for a in it:
+        if a == "--close":
+            value = next(it, None)
+            if value is not None and value.startswith("-") and "@" in value:
+                out.append(f"--close={value}")
+                continue
+            out += [a] if value is None else [a, value]
+        else:
+            out.append(a)
+    return out
+
+
+def _message(exc: InputError, args: argparse.Namespace) -> str:
+    from pgmarl_sumo.validation import ConfigError
+
+    if isinstance(exc, ConfigError):
+        flag = getattr(args, "_flags", {}).get((exc.owner, exc.field))
+        if flag:
+            return f"{flag}: {exc.problem}"
+    return str(exc)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
+    argv = _join_dash_values(sys.argv[1:] if argv is None else list(argv))
     args = build_parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
-        args.func(args)
+        return args.func(args) or 0
     except InputError as exc:
-        print(f"pgmarl-sumo: error: {exc}", file=sys.stderr)
+        print(f"pgmarl-sumo: error: {_message(exc, args)}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a disk that fills up or goes read-only while writing
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"pgmarl-sumo: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except Terminated:
+        print("pgmarl-sumo: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("pgmarl-sumo: interrupted", file=sys.stderr)
         return 130
-    return 0
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -18,13 +18,15 @@ import numpy as np
 import pandas as pd
 
 from pgmarl_sumo.episode import EpisodeRecord, run_episode
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, sample_scenario, scenarios_json
-from pgmarl_sumo.outputs import atomic_dir
-from pgmarl_sumo.policies import STRATEGY_NAMES, QPolicy, make_strategy
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, sample_scenario, scenarios_json, validate_map
+from pgmarl_sumo.outputs import atomic_dir, manifest_of
+from pgmarl_sumo.policies import ALL_STRATEGIES, STRATEGY_NAMES, QPolicy, make_strategy
 from pgmarl_sumo.policy_file import save_policy
 from pgmarl_sumo.qlearning import QConfig, train
 from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.topology import ACTIONS
+from pgmarl_sumo.validation import COUNT, SEED, Range, check_fields, check_names, fail
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,18 @@ class PaperConfig:
     """Q-learning settings."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights and shaping form."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, n_agents=Range(1, 1000), n_tasks=Range(1, 1000), tests=COUNT, max_steps=COUNT,
+                     seed=SEED)
+        object.__setattr__(self, "map", tuple(self.map))
+        try:
+            validate_map(self.map)
+        except InputError as exc:
+            fail(self, "map", str(exc).removeprefix("map: "))
+        check_names(self, "strategies", ALL_STRATEGIES)
+        if self.rewards.gamma != self.q.gamma:
+            fail(self, "rewards", f"gamma {self.rewards.gamma:g} differs from q.gamma {self.q.gamma:g}")
 
 
 @dataclass
@@ -99,10 +113,10 @@ class PaperReport:
             "fig6_collisions": figures.collisions_box(self.eval),
         }
 
-    def save(self, out: str | Path) -> Path:
-        """Write the output folder atomically; returns its path."""
+    def save(self, out: str | Path, *, overwrite: bool = True) -> Path:
+        """Write the output folder atomically (the contract of :mod:`pgmarl_sumo.outputs`); returns it."""
         out = Path(out)
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, manifest_of("paper", config=asdict(self.config)), overwrite=overwrite) as tmp:
             self.train_log.to_csv(tmp / "train_log.csv", index=False)
             self.eval.to_csv(tmp / "eval.csv", index=False)
             self.timing.to_csv(tmp / "timing.csv", index=False)

@@ -18,6 +18,7 @@ import numpy as np
 from allocation.routing import distances_to
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.topology import DIRECTION_VECTORS, Topology
+from pgmarl_sumo.validation import MAX_MAP_SIDE, check_file_size, json_depth
 
 #: The default district: 10×10 with three continuous walls (the paper's Figure 1 style).
 PAPER_MAP: tuple[str, ...] = (
@@ -175,14 +176,39 @@ def random_map(
     return tuple("".join("#" if b else "." for b in row) for row in cells)
 
 
+def _reject_constant(name: str) -> None:
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+def _cells(value: object, name: str) -> np.ndarray:
+    """``[[row, col], …]`` of plain JSON integers (no floats, no booleans) as an ``(n, 2)`` array."""
+    ok = isinstance(value, list) and all(
+        isinstance(p, list) and len(p) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < MAX_MAP_SIDE for v in p)
+        for p in value)
+    if not ok:
+        raise ScenarioError(f"{name}: must be a list of [row, col] pairs of integers 0 to {MAX_MAP_SIDE - 1}")
+    return np.array(value, dtype=np.int64).reshape(-1, 2)
+
+
 def load_scenarios(path: str | Path) -> list[Scenario]:
-    """Read and validate a scenario JSON file; errors name the scenario index and field."""
+    """Read and validate a scenario JSON file; errors name the scenario index and field.
+
+    Files over :data:`~pgmarl_sumo.validation.MAX_INPUT_BYTES`, JSON nested
+    deeper than :data:`~pgmarl_sumo.validation.MAX_JSON_DEPTH`, ``NaN`` or
+    ``Infinity``, maps with a side over :data:`~pgmarl_sumo.validation.MAX_MAP_SIDE`
+    and cells that are not plain integers are refused.
+    """
     path = Path(path)
+    check_file_size(path, "scenario file")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_bytes(), parse_constant=_reject_constant)
+        json_depth(data)
     except FileNotFoundError:
         raise ScenarioError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid JSON (nested too deeply)") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ScenarioError(f"{path}: not valid JSON ({exc})") from None
     items = data.get("scenarios") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:
@@ -199,12 +225,9 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
             if extra:
                 raise ScenarioError(f"{sorted(extra)[0]}: unknown field")
             validate_map(item["map"])
-            arrays = {}
-            for name in ("agents", "tasks"):
-                try:
-                    arrays[name] = np.array(item[name], dtype=np.int64).reshape(-1, 2)
-                except (TypeError, ValueError):
-                    raise ScenarioError(f"{name}: must be a list of [row, col] integer pairs") from None
+            if max(len(item["map"]), len(item["map"][0])) > MAX_MAP_SIDE:
+                raise ScenarioError(f"map: sides over {MAX_MAP_SIDE} are not supported")
+            arrays = {name: _cells(item[name], name) for name in ("agents", "tasks")}
             scenario = Scenario(tuple(item["map"]), arrays["agents"], arrays["tasks"])
             check_scenario(scenario, GridMap(scenario.map))
         except ScenarioError as exc:

@@ -20,9 +20,10 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.observation import N_STATES, SENSINGS, STATE_KINDS, Sensing, StateKind, encode
+from pgmarl_sumo.observation import N_STATES, Sensing, StateKind, encode
 from pgmarl_sumo.rewards import RewardConfig, reward_terms, total_reward
 from pgmarl_sumo.topology import N_ACTIONS, STAY, Topology
+from pgmarl_sumo.validation import COUNT, UNIT, Range, check_fields
 
 #: ``sampler(rng) -> (topology, agent_nodes, task_nodes)``: one training scenario.
 Sampler = Callable[[np.random.Generator], tuple[Topology, np.ndarray, np.ndarray]]
@@ -55,12 +56,8 @@ class QConfig:
     instead of the paper's one table per agent."""
 
     def __post_init__(self) -> None:
-        if self.state_kind not in STATE_KINDS:
-            raise ValueError(f"unknown state kind {self.state_kind!r}; valid: {', '.join(STATE_KINDS)}")
-        if self.sensing not in SENSINGS:
-            raise ValueError(f"unknown sensing {self.sensing!r}; valid: {', '.join(SENSINGS)}")
-        if self.episodes < 1:
-            raise ValueError("episodes must be at least 1")
+        check_fields(self, episodes=COUNT, alpha=Range(0.0, 1.0, open_lo=True), alpha_end=UNIT,
+                     gamma=UNIT, eps_start=UNIT, eps_end=UNIT, max_steps=COUNT)
 
     def epsilon(self, episode: int) -> float:
         """Linear ε schedule over ``episodes``."""

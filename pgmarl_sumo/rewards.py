@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 
 from pgmarl_sumo.fleet import StepOutcome
+from pgmarl_sumo.validation import UNIT, check_fields
 
 Shaping = Literal["paper", "ng", "none"]
 SHAPINGS: tuple[str, ...] = ("paper", "ng", "none")
@@ -47,8 +48,7 @@ class RewardConfig:
     """Discount used by the ng form (the Q-learning γ)."""
 
     def __post_init__(self) -> None:
-        if self.shaping not in SHAPINGS:
-            raise ValueError(f"unknown shaping {self.shaping!r}; valid: {', '.join(SHAPINGS)}")
+        check_fields(self, gamma=UNIT)
 
 
 def reward_terms(cfg: RewardConfig, out: StepOutcome) -> dict[str, np.ndarray]:

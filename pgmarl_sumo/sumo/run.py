@@ -11,37 +11,54 @@ DataFrames and writes the output folder atomically.
 
 from __future__ import annotations
 
-import json
+import hashlib
 import math
-import multiprocessing as mp
 import os
 import platform
-import shutil
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import metadata
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
 
 from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures, sumocfg_closures
 from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.executor import job_key, open_work, remove_work, run_jobs, scratch_dir
 from pgmarl_sumo.outputs import atomic_dir
+from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, load_network
 from pgmarl_sumo.sumo.episode import Job, run_job
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
+from pgmarl_sumo.validation import (
+    NON_NEGATIVE_TIME,
+    POSITIVE_TIME,
+    SEED,
+    Range,
+    check_fields,
+    check_names,
+    coerce,
+    fail,
+)
 
 SUMO_STRATEGIES: tuple[str, ...] = ("pgmarl", "hungarian-bfs", "hungarian-bfs-replan", "greedy", "sumo-taxi")
 EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
     "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
     "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
-    "fleet_lost", "missed_stops",
-    "compute_s", "sumo_s", "error",
+    "fleet_lost", "missed_stops", "error",
 )
+#: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
+TIMING_COLUMNS: tuple[str, ...] = ("strategy", "episode", "compute_s", "sumo_s")
+
+
+#: How ``run`` and ``train`` learn a SUMO policy: the ablation's best variant (next-hop-sign,
+#: teammate sensing, α decaying from 0.1 to 0.01).
+SUMO_TRAINING = QConfig(state_kind="next-hop-sign", sensing="static+teammates", alpha_end=0.01)
 
 
 @dataclass(frozen=True)
@@ -64,7 +81,7 @@ class RunConfig:
     """Fixed (edge, pos) start points, one per vehicle (default: drawn per episode)."""
     policy: Path | None = None
     """A trained policy file; without one a policy is trained on the scenario first."""
-    episodes: int = 1
+    episodes: int = 5
     """Episodes per strategy."""
     seed: int = 0
     """Master seed: tasks, depots, SUMO ``--seed`` and tie-breaking derive from it."""
@@ -72,26 +89,37 @@ class RunConfig:
     """Simulated seconds before remaining tasks time out."""
     service_s: float = 30.0
     """Inspection time at a sampled task (s)."""
-    train_episodes: int = 2500
-    """Training episodes when no policy is given."""
-    state_kind: str = "next-hop-sign"
-    """Observation of the trained policy (see ``pgmarl-sumo paper --state``)."""
-    sensing: str = "static+teammates"
-    """O_local of the trained policy."""
-    shaping: str = "paper"
-    """Shaping form of the trained policy."""
-    alpha_end: float | None = 0.01
-    """Final learning rate of the trained policy (α decays linearly from 0.1; None: constant)."""
+    q: QConfig = field(default_factory=lambda: SUMO_TRAINING)
+    """Q-learning of the policy trained when none is given."""
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    """Rewards of the policy trained when none is given."""
     workers: int = 0
     """Worker processes (0: one per core)."""
     decision_window_s: float = 10.0
     """Two fleet vehicles entering one edge within this window is a conflict."""
     gui: bool = False
     """Open sumo-gui through traci (needs a display; runs one job at a time)."""
-    taxi_dispatch: str = "greedy"
+    taxi_dispatch: Literal["greedy", "greedyClosest", "greedyShared", "routeExtension"] = "greedy"
     """``device.taxi.dispatch-algorithm`` of the ``sumo-taxi`` strategy."""
     vclass: str = FLEET_VCLASS
     """vClass of the fleet."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),
+                     seed=SEED, horizon_s=POSITIVE_TIME, service_s=NON_NEGATIVE_TIME,
+                     workers=Range(0, 1024), decision_window_s=POSITIVE_TIME)
+        check_names(self, "strategies", SUMO_STRATEGIES)
+        if not all(isinstance(c, Closure) for c in self.closures):
+            fail(self, "closures", "must be Closure objects")
+        try:
+            depots = tuple((str(e), coerce(p, float, NON_NEGATIVE_TIME)) for e, p in self.depots)
+        except (TypeError, ValueError):
+            fail(self, "depots", "must be (edge, pos) pairs with pos a finite number ≥ 0")
+        object.__setattr__(self, "depots", depots)
+        if depots and len(depots) != self.fleet:
+            fail(self, "depots", f"{len(depots)} given for a fleet of {self.fleet}")
+        if self.rewards.gamma != self.q.gamma:
+            fail(self, "rewards", f"gamma {self.rewards.gamma:g} differs from q.gamma {self.q.gamma:g}")
 
 
 @dataclass
@@ -110,6 +138,8 @@ class SumoReport:
     policy: bytes | None = None
     """The policy file pgmarl used, as written (saved as ``policy.npz``)."""
     errors: list[str] = field(default_factory=list)
+    timing: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(TIMING_COLUMNS)))
+    """Per (strategy, episode): controller and SUMO seconds (``timing.csv``)."""
 
     def summary(self) -> str:
         """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
@@ -118,6 +148,7 @@ class SumoReport:
 
         cfg = self.config
         ok = self.episodes[self.episodes.error.fillna("") == ""]
+        timed = self.episodes.merge(self.timing, on=["strategy", "episode"], how="left")
         lines = [
             f"# Inspection fleet in SUMO: {cfg.scenario.name}",
             "",
@@ -128,7 +159,7 @@ class SumoReport:
             "near misses: SSM conflicts of fleet vehicles; conflicts: two fleet vehicles entering "
             f"the same edge within {cfg.decision_window_s:g} s.",
             "",
-            strategy_table(self.episodes, ["makespan_s", "distance_m", "conflicts", "collisions",
+            strategy_table(timed, ["makespan_s", "distance_m", "conflicts", "collisions",
                                            "near_misses", "teleports"]),
             "",
         ]
@@ -157,16 +188,16 @@ class SumoReport:
                                        title=f"{self.config.scenario.stem}: closures, depots, tasks"),
         }
 
-    def save(self, out: str | Path) -> Path:
-        """Write the output folder atomically; returns its path."""
+    def save(self, out: str | Path, *, overwrite: bool = True) -> Path:
+        """Write the output folder atomically (the contract of :mod:`pgmarl_sumo.outputs`); returns it."""
         out = Path(out)
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, self.manifest, overwrite=overwrite) as tmp:
             self.episodes.to_csv(tmp / "episodes.csv", index=False)
+            self.timing.to_csv(tmp / "timing.csv", index=False)
             self.episodes.to_parquet(tmp / "episodes.parquet", index=False)
             self.tasks.to_csv(tmp / "tasks.csv", index=False)
             self.trajectories.to_parquet(tmp / "trajectories.parquet", index=False)
             self.closures.to_csv(tmp / "closures.csv", index=False)
-            (tmp / "manifest.json").write_text(json.dumps(self.manifest, indent=1, default=str))
             if self.policy is not None:
                 (tmp / "policy.npz").write_bytes(self.policy)
             for stem, fig in self.figures().items():
@@ -202,8 +233,7 @@ def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress:
     """Train PG-MARL on the scenario's Topology (closures at t = 0); returns seconds."""
     from pgmarl_sumo.policies import QPolicy
     from pgmarl_sumo.policy_file import save_policy
-    from pgmarl_sumo.qlearning import QConfig, train
-    from pgmarl_sumo.rewards import RewardConfig
+    from pgmarl_sumo.qlearning import train
 
     topo = network.topology
     pool = topo.largest_component()
@@ -215,13 +245,10 @@ def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress:
         pick = rng.choice(pool, size=cfg.fleet + n_tasks, replace=False)
         return topo, pick[: cfg.fleet], pick[cfg.fleet :]
 
-    q_cfg = QConfig(episodes=cfg.train_episodes, state_kind=cfg.state_kind, sensing=cfg.sensing,
-                    alpha_end=cfg.alpha_end)
-    rewards = RewardConfig(shaping=cfg.shaping, gamma=q_cfg.gamma)
     start = time.perf_counter()
     seq = np.random.SeedSequence([cfg.seed, 1])
-    q, _ = train(sampler, cfg.fleet, q_cfg, rewards, np.random.default_rng(seq), progress=progress)
-    save_policy(out_file, QPolicy(q, q_cfg), rewards, str(cfg.scenario))
+    q, _ = train(sampler, cfg.fleet, cfg.q, cfg.rewards, np.random.default_rng(seq), progress=progress)
+    save_policy(out_file, QPolicy(q, cfg.q), cfg.rewards, str(cfg.scenario))
     return time.perf_counter() - start
 
 
@@ -255,80 +282,80 @@ def _xy(network: SumoNetwork, points: list[tuple[str, float]]) -> np.ndarray:
     return a + (b - a) * frac[:, None]
 
 
-def run_scenario(cfg: RunConfig, *, progress: bool = True) -> SumoReport:
-    """Run every strategy for every episode; see the module docstring."""
+def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | None = None,
+                 resume: bool = False, retries: int = 0) -> SumoReport:
+    """Run every strategy for every episode; see the module docstring.
+
+    Jobs run through :func:`pgmarl_sumo.executor.run_jobs`: each finished one
+    is kept in ``work`` (a temporary folder, removed at the end, when None), so
+    with ``resume`` an interrupted run recomputes only the missing jobs (and
+    reuses a policy it trained); a worker that dies is retried ``retries``
+    times, then reported as a failed episode.
+    """
     wall = time.perf_counter()
-    unknown = set(cfg.strategies) - set(SUMO_STRATEGIES)
-    if unknown:
-        raise InputError(f"--strategies: unknown {sorted(unknown)[0]!r}; valid: {', '.join(SUMO_STRATEGIES)}")
-    if cfg.fleet < 1 or cfg.episodes < 1 or (cfg.tasks < 1 and cfg.tasks_file is None):
-        raise InputError("--fleet, --tasks and --episodes must be at least 1")
-    if cfg.depots and len(cfg.depots) != cfg.fleet:
-        raise InputError(f"depots: {len(cfg.depots)} given for a fleet of {cfg.fleet}")
     if cfg.gui and not os.environ.get("DISPLAY"):
         raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
     network = load_network(cfg.scenario, vclass=cfg.vclass)
     runtime, static = resolve_closures(cfg, network)
     plans = plan_episodes(cfg, network, static)
 
-    work = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-"))
+    own = work is None
+    work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-sumo-")) if own else Path(work), resume=resume)
     try:
         policy_file, train_s = cfg.policy, 0.0
         if "pgmarl" in cfg.strategies and policy_file is None:
             policy_file = work / "policy.npz"
-            train_s = train_policy(cfg, network, policy_file, progress)
-        elif policy_file is not None:
+            if not (resume and policy_file.exists()):
+                train_s = train_policy(cfg, network, policy_file, progress)
+        if policy_file is not None:
             from pgmarl_sumo.policy_file import load_policy
 
             load_policy(policy_file)  # refuse a bad file before any worker starts
-        jobs = [
-            Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks, depots=depots,
-                closures=tuple(runtime), static_closures=tuple(static), horizon_s=cfg.horizon_s,
-                policy_file=str(policy_file) if policy_file else None, vclass=cfg.vclass,
-                decision_window_s=cfg.decision_window_s, out_dir=str(work / f"{s}-{e}"), gui=cfg.gui,
-                taxi_dispatch=cfg.taxi_dispatch)
-            for e, (seed, tasks, depots) in enumerate(plans) for s in cfg.strategies
-        ]
-        results = run_jobs(jobs, 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1), progress)
+        policy_sha = hashlib.sha256(Path(policy_file).read_bytes()).hexdigest() if policy_file else None
+        jobs, keys = [], []
+        for e, (seed, tasks, depots) in enumerate(plans):
+            for s in cfg.strategies:
+                job = Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
+                          depots=depots, closures=tuple(runtime), static_closures=tuple(static),
+                          horizon_s=cfg.horizon_s, vclass=cfg.vclass, decision_window_s=cfg.decision_window_s,
+                          out_dir="", gui=cfg.gui, taxi_dispatch=cfg.taxi_dispatch)
+                key = job_key(f"{s}-{e}", job, policy_sha)
+                jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
+                                    policy_file=str(Path(policy_file).resolve()) if policy_file else None))
+                keys.append(key)
+        workers = 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1)
+        results = run_jobs(run_job, jobs, keys, work, workers=workers, retries=retries, progress=progress,
+                           desc="episodes")
         report = collect(cfg, network, jobs, results, runtime, static)
         if policy_file is not None:
             report.policy = Path(policy_file).read_bytes()
     finally:
-        shutil.rmtree(work, ignore_errors=True)
+        if own:
+            remove_work(work)
     timing = report.manifest["timing"]
     timing["train_s"] = train_s
     timing["wall_s"] = time.perf_counter() - wall
     return report
 
 
-def run_jobs(jobs: list[Job], workers: int, progress: bool) -> list[dict]:
-    """Run jobs in spawned worker processes (one simulation per process)."""
-    ctx = mp.get_context("spawn")
-    results = []
-    with ctx.Pool(processes=max(1, min(workers, len(jobs))), maxtasksperchild=1) as pool:
-        it = pool.imap_unordered(run_job, jobs)
-        for r in tqdm(it, total=len(jobs), desc="episodes", disable=not progress, leave=False):
-            results.append(r)
-    order = {(j.strategy, j.episode): i for i, j in enumerate(jobs)}
-    return sorted(results, key=lambda r: order[(r["strategy"], r["episode"])])
-
-
 def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list[dict],
             runtime: ClosureSchedule, static: ClosureSchedule) -> SumoReport:
     """Turn the workers' results into the report's DataFrames."""
-    rows, tasks, trajs, errors = [], [], [], []
+    rows, tasks, trajs, errors, times = [], [], [], [], []
     for job, r in zip(jobs, results, strict=True):
         keys = {"strategy": job.strategy, "episode": job.episode}
         row = {c: r.get(c, math.nan) for c in EPISODE_COLUMNS}
         row.update(keys, seed=job.seed, scenario=cfg.scenario.name, n_vehicles=cfg.fleet,
                    n_tasks=len(job.tasks), error=r["error"])
         rows.append(row)
+        times.append({**keys, "compute_s": r.get("compute_s", math.nan), "sumo_s": r.get("sumo_s", math.nan)})
         if r["error"]:
             errors.append(f"{job.strategy} episode {job.episode}: {r['error']}")
             continue
         tasks.append(r["tasks"].assign(**keys))
         trajs.append(r["trajectories"].assign(**keys))
     episodes = pd.DataFrame(rows, columns=list(EPISODE_COLUMNS))
+    timing = pd.DataFrame(times, columns=list(TIMING_COLUMNS))
     plans = {j.episode: j for j in jobs}
     depots = pd.DataFrame([
         {"episode": e, "label": f"depot {i}", "edge": edge, "x": x, "y": y}
@@ -342,7 +369,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
     ])
     closures = pd.DataFrame(runtime.records(), columns=["target", "begin_s", "end_s", "source"])
     static_closed = sorted({c.target for c in static.active(0.0)})
-    ok = episodes[episodes.error == ""]
+    ok = timing[episodes.error == ""]
     manifest = {
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
         "episodes": [{"episode": j.episode, "sumo_seed": j.seed} for j in plans.values()],
@@ -358,7 +385,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         trajectories=pd.concat(trajs, ignore_index=True) if trajs else pd.DataFrame(),
         closures=closures, manifest=manifest, edges=edge_segments(network.net_file),
         depots=depots[depots.episode == first.episode], task_points=task_points[task_points.episode == 0],
-        errors=errors,
+        errors=errors, timing=timing,
     )
 
 

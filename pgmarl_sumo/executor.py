@@ -1,0 +1,248 @@
+"""Run jobs in worker processes: deaths detected, results persisted per job, resumable.
+
+A job is plain picklable data with a stable key (see :func:`job_key`); the job
+function is a module-level ``fn(job) -> dict`` returning JSON scalars and
+pandas DataFrames. :func:`run_jobs` runs every job in a fresh interpreter
+(``python -c``: one libsumo simulation per process, and the caller's
+``__main__`` is never re-imported, so a script without a main guard is safe),
+at most ``workers`` at a time, and persists each result as it completes in
+the work folder: ``results/KEY.json`` (scalars) and ``results/KEY.NAME.parquet``
+(frames), never pickle. With ``resume`` the jobs whose result is there are
+not run again.
+
+Faults: a worker that dies (a signal, a non-zero exit, a crash of the
+simulator) is noticed when its process ends, its job is retried up to
+``retries`` times and then reported as ``{"error": "worker killed by SIGKILL
+…"}``; the other jobs go on. Workers ignore SIGINT, and exit when their
+parent does (their stdin pipe closes); on any exception in the parent
+(Ctrl-C, SIGTERM turned into an exception by the CLI) running workers are
+stopped and their scratch folders removed, while the finished results stay.
+Each job gets an empty scratch folder, :func:`scratch_dir`, removed when it ends.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import json
+import multiprocessing as mp
+import os
+import pickle
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import pandas as pd
+from tqdm.auto import tqdm
+
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.outputs import TOOL, normal_mode, write_bytes_atomic
+
+_KEY = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+=-]{0,150}")
+_MARKER = "work.json"
+_CHILD = "from pgmarl_sumo.executor import _child; _child()"
+#: Seconds a stopped worker gets between SIGTERM and SIGKILL.
+STOP_GRACE_S = 3.0
+
+
+def job_key(label: str, job: object, *extra: object) -> str:
+    """``LABEL-DIGEST``: a stable key from the job's fields (``extra`` too, e.g. an input file's hash)."""
+    data = dataclasses.asdict(job) if dataclasses.is_dataclass(job) else job  # type: ignore[arg-type]
+    text = json.dumps([data, *extra], sort_keys=True, default=str)
+    return f"{label}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
+
+
+def scratch_dir(work: Path, key: str) -> Path:
+    """The scratch folder a job may write in (created by the worker, removed when the job ends)."""
+    return Path(work).resolve() / "scratch" / key
+
+
+def open_work(work: Path, *, resume: bool) -> Path:
+    """Create (or, with ``resume``, reopen) the work folder; refuse to mix runs silently."""
+    work = Path(work)
+    results = work / "results"
+    if work.exists() and not resume and results.exists() and any(results.iterdir()):
+        raise InputError(f"{work}: holds results of an interrupted run; --resume continues it "
+                         "(or remove the folder)")
+    if work.exists() and not (work / _MARKER).exists() and any(work.iterdir()):
+        raise InputError(f"{work}: exists and was not made by {TOOL}; refusing to use it")
+    for sub in (work, results):
+        if not sub.exists():
+            sub.mkdir(parents=True)
+            normal_mode(sub, folder=True)
+    (work / _MARKER).write_text(json.dumps({"tool": TOOL, "kind": "work folder"}))
+    return work
+
+
+def remove_work(work: Path) -> None:
+    """Delete a work folder this module made (and nothing else)."""
+    if (Path(work) / _MARKER).exists():
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def save_result(folder: Path, key: str, result: dict) -> None:
+    """Persist one result: frames as Parquet first, then the JSON of scalars (its presence marks done)."""
+    scalars, frames = {}, []
+    for name, value in result.items():
+        if isinstance(value, pd.DataFrame):
+            write_bytes_atomic(folder / f"{key}.{name}.parquet",
+                               writer=lambda tmp, v=value: v.to_parquet(tmp, index=False))
+            frames.append(name)
+        else:
+            scalars[name] = value
+    text = json.dumps({"key": key, "frames": frames, "scalars": scalars},
+                      default=lambda o: o.item() if hasattr(o, "item") else str(o))
+    write_bytes_atomic(folder / f"{key}.json", text.encode())
+
+
+def load_result(folder: Path, key: str) -> dict | None:
+    """A persisted result, or None if the job has none (or a damaged one)."""
+    try:
+        data = json.loads((folder / f"{key}.json").read_text())
+        out = dict(data["scalars"])
+        for name in data["frames"]:
+            out[name] = pd.read_parquet(folder / f"{key}.{name}.parquet")
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return out
+
+
+def _refuse_while_bootstrapping() -> None:
+    if getattr(mp.current_process(), "_inheriting", False):
+        sys.exit(f"{TOOL}: called while a spawned process re-imports its parent's main module; "
+                 "put the calling code under `if __name__ == \"__main__\":`")
+
+
+class _Running:
+    def __init__(self, key: str, index: int, attempt: int, proc: subprocess.Popen, log: Path):
+        self.key, self.index, self.attempt, self.proc, self.log = key, index, attempt, proc, log
+
+
+def _death(rc: int, log: Path) -> str:
+    if rc < 0:
+        what = f"killed by {signal.Signals(-rc).name}" if -rc in signal.valid_signals() else f"signal {-rc}"
+    else:
+        what = f"exited with code {rc}" if rc else "exited without a result"
+    try:
+        lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        lines = []
+    return f"worker {what}" + (f" ({lines[-1].strip()[:200]})" if lines else "")
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for p in procs:
+        try:
+            p.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
+             workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs") -> list[dict]:
+    """Run ``fn`` on every job not yet done in ``work`` (see the module docstring).
+
+    Returns one result per job, in the order of ``jobs``; ``work`` must come
+    from :func:`open_work`.
+    """
+    _refuse_while_bootstrapping()
+    if len(keys) != len(jobs) or len(set(keys)) != len(keys):
+        raise ValueError("keys must be unique, one per job")
+    bad = [k for k in keys if not _KEY.fullmatch(k)]
+    if bad:
+        raise ValueError(f"job key {bad[0]!r} is not a safe file name")
+    work = Path(work).resolve()
+    results_dir, logs = work / "results", work / "logs"
+    logs.mkdir(exist_ok=True)
+    target = (fn.__module__, fn.__qualname__)
+    out: list[dict | None] = [load_result(results_dir, k) for k in keys]
+    pending = deque((i, 0) for i, r in enumerate(out) if r is None)
+    running: list[_Running] = []
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
+               leave=False)
+    try:
+        while pending or running:
+            while pending and len(running) < max(1, workers):
+                i, attempt = pending.popleft()
+                running.append(_start(target, jobs[i], keys[i], work, logs, i, attempt))
+            time.sleep(0.02)
+            for r in [r for r in running if r.proc.poll() is not None]:
+                running.remove(r)
+                r.proc.stdin.close()
+                shutil.rmtree(scratch_dir(work, r.key), ignore_errors=True)
+                result = load_result(results_dir, r.key) if r.proc.returncode == 0 else None
+                if result is None and r.attempt < retries:
+                    pending.append((r.index, r.attempt + 1))
+                    continue
+                if result is None:
+                    result = {"error": _death(r.proc.returncode, r.log) + (
+                        f" after {r.attempt + 1} attempts" if r.attempt else "")}
+                else:
+                    r.log.unlink(missing_ok=True)
+                out[r.index] = result
+                bar.update()
+    finally:
+        _stop([r.proc for r in running])
+        for r in running:
+            shutil.rmtree(scratch_dir(work, r.key), ignore_errors=True)
+        for r in running:
+            r.proc.stdin.close()
+        bar.close()
+    return out  # type: ignore[return-value]
+
+
+def _start(target: tuple[str, str], job: object, key: str, work: Path, logs: Path, index: int,
+           attempt: int) -> _Running:
+    log = logs / f"{key}.log"
+    with log.open("wb") as fh:
+        proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE, stdout=fh,
+                                stderr=subprocess.STDOUT)
+    head = json.dumps(sys.path).encode()
+    payload = pickle.dumps({"target": target, "job": job, "key": key, "work": str(work)})
+    try:
+        proc.stdin.write(b"".join(len(b).to_bytes(8, "big") + b for b in (head, payload)))
+        proc.stdin.flush()
+    except BrokenPipeError:
+        pass  # the worker died at start; noticed by poll()
+    return _Running(key, index, attempt, proc, log)
+
+
+def _watch_parent(stdin) -> None:
+    """Exit as soon as the parent's end of our stdin closes (the parent died or stopped us)."""
+    stdin.read()
+    os._exit(1)
+
+
+def _child() -> None:
+    """Worker entry point: read one job from stdin, run it, persist its result."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    stdin = sys.stdin.buffer
+    sys.path[:] = json.loads(stdin.read(int.from_bytes(stdin.read(8), "big")))
+    msg = pickle.loads(stdin.read(int.from_bytes(stdin.read(8), "big")))
+    threading.Thread(target=_watch_parent, args=(stdin,), daemon=True).start()
+    module, qualname = msg["target"]
+    fn = importlib.import_module(module)
+    for part in qualname.split("."):
+        fn = getattr(fn, part)
+    try:
+        result = fn(msg["job"])
+    except Exception as exc:
+        traceback.print_exc()
+        result = {"error": f"{type(exc).__name__}: {exc}"}
+    save_result(Path(msg["work"]) / "results", msg["key"], result)
+    sys.stdout.flush()
+    os._exit(0)
