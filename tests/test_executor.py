@@ -1,0 +1,195 @@
+"""The job executor: results persisted per job, dead workers reported or retried, resume, signals.
+
+Every worker is a fresh interpreter (about a second to start), so most of these are marked slow.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.executor import load_result, open_work, run_jobs
+
+HERE = Path(__file__).parent
+
+
+def toy_job(job: tuple[str, float, str]) -> dict:
+    """``(name, sleep_s, log)``: logs its name and pid, may sleep or kill itself, returns a frame."""
+    name, sleep_s, log = job
+    with open(log, "a") as fh:
+        fh.write(f"{name} {os.getpid()}\n")
+    if name.startswith("die") and not (name.endswith("once") and Path(log + name).exists()):
+        Path(log + name).touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    time.sleep(sleep_s)
+    return {"name": name, "value": len(name), "frame": pd.DataFrame({"i": range(len(name))})}
+
+
+def runs(log: Path) -> list[str]:
+    return [line.split()[0] for line in log.read_text().splitlines()] if log.exists() else []
+
+
+@pytest.mark.slow
+def test_results_come_back_in_order_and_are_persisted_without_pickle(tmp_path):
+    log = tmp_path / "log"
+    jobs = [(n, 0.0, str(log)) for n in ("a", "bb", "ccc")]
+    work = open_work(tmp_path / "w", resume=False)
+    out = run_jobs(toy_job, jobs, ["a", "bb", "ccc"], work, workers=2)
+    assert [r["name"] for r in out] == ["a", "bb", "ccc"]
+    assert [len(r["frame"]) for r in out] == [1, 2, 3]
+    assert sorted(p.suffix for p in (work / "results").iterdir()) == [".json"] * 3 + [".parquet"] * 3
+    assert load_result(work / "results", "bb")["value"] == 2
+
+
+def test_a_killed_worker_is_reported_and_the_others_are_kept(tmp_path):
+    log = tmp_path / "log"
+    jobs = [(n, 0.0, str(log)) for n in ("a", "die", "b")]
+    out = run_jobs(toy_job, jobs, ["a", "die", "b"], open_work(tmp_path / "w", resume=False), workers=2)
+    assert out[1] == {"error": "worker killed by SIGKILL"}
+    assert out[0]["name"] == "a" and out[2]["name"] == "b"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("retries", "name", "ok", "attempts"), [
+    (1, "die-once", True, 2), (0, "die-once", False, 1), (2, "die", False, 3),
+])
+def test_retries(tmp_path, retries, name, ok, attempts):
+    log = tmp_path / "log"
+    out = run_jobs(toy_job, [(name, 0.0, str(log))], [name], open_work(tmp_path / "w", resume=False),
+                   retries=retries)
+    assert ("error" not in out[0]) is ok
+    assert runs(log) == [name] * attempts
+
+
+@pytest.mark.slow
+def test_resume_runs_only_the_missing_jobs(tmp_path):
+    log = tmp_path / "log"
+    names = ["a", "b", "c", "d"]
+    jobs = [(n, 0.0, str(log)) for n in names]
+    run_jobs(toy_job, jobs, names, open_work(tmp_path / "w", resume=False), workers=2)
+    assert sorted(runs(log)) == names
+    with pytest.raises(InputError, match="--resume"):
+        open_work(tmp_path / "w", resume=False)
+    (tmp_path / "w" / "results" / "c.json").unlink()
+    out = run_jobs(toy_job, jobs, names, open_work(tmp_path / "w", resume=True), workers=2)
+    assert sorted(runs(log)) == sorted(names + ["c"])
+    assert [r["name"] for r in out] == names
+
+
+SCRIPT = """
+import sys
+sys.path.insert(0, {here!r})
+from pgmarl_sumo.cli import Terminated, _on_sigterm
+from pgmarl_sumo.executor import open_work, run_jobs
+from test_executor import toy_job
+import signal
+signal.signal(signal.SIGTERM, _on_sigterm)
+names = ["a", "b", "slow1", "slow2"]
+jobs = [(n, {sleep} if n.startswith("slow") else 0.0, {log!r}) for n in names]
+try:
+    run_jobs(toy_job, jobs, names, open_work({work!r}, resume=True), workers=4)
+except Terminated:
+    sys.exit(143)
+"""
+
+
+def _script(tmp_path: Path, sleep: float) -> list[str]:
+    code = SCRIPT.format(here=str(HERE), sleep=sleep, log=str(tmp_path / "log"), work=str(tmp_path / "w"))
+    return [sys.executable, "-c", code]
+
+
+def _wait_for(cond, timeout: float = 60.0) -> None:
+    end = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.05)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as fh:  # a zombie is not running
+        return fh.read().split()[2] != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_stopping_the_parent_stops_the_workers_and_resume_recomputes_only_the_rest(tmp_path, sig):
+    log = tmp_path / "log"
+    parent = subprocess.Popen(_script(tmp_path, 60), stderr=subprocess.PIPE)
+    results = tmp_path / "w" / "results"
+    _wait_for(lambda: results.exists() and len(list(results.glob("*.json"))) == 2
+              and len(runs(log)) == 4)
+    workers = [int(line.split()[1]) for line in log.read_text().splitlines() if line.startswith("slow")]
+    parent.send_signal(sig)
+    assert parent.wait(30) == (143 if sig == signal.SIGTERM else -signal.SIGKILL)
+    assert b"Traceback" not in parent.stderr.read()
+    _wait_for(lambda: not any(_alive(p) for p in workers), timeout=10)
+    assert sorted(p.name for p in results.glob("*.json")) == ["a.json", "b.json"]
+    assert not list((tmp_path / "w").glob("scratch/*"))
+    done = subprocess.run(_script(tmp_path, 0), capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr.decode()[-2000:]
+    assert sorted(runs(log)) == ["a", "b", "slow1", "slow1", "slow2", "slow2"]
+
+
+@pytest.mark.slow
+def test_a_script_without_main_guard_runs_once(tmp_path):
+    log = tmp_path / "log"
+    script = tmp_path / "unguarded.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(HERE)!r})
+        from pathlib import Path
+        from pgmarl_sumo.executor import open_work, run_jobs
+        from test_executor import toy_job
+        out = run_jobs(toy_job, [("a", 0.0, {str(log)!r}), ("b", 0.0, {str(log)!r})], ["a", "b"],
+                       open_work(Path({str(tmp_path / "w")!r}), resume=False), workers=2)
+        print(len(out))
+    """))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "2", done.stderr
+    assert sorted(runs(log)) == ["a", "b"]
+
+
+@pytest.mark.slow
+def test_a_spawned_child_re_importing_an_unguarded_caller_stops_with_one_line(tmp_path):
+    script = tmp_path / "unguarded_spawn.py"
+    script.write_text(textwrap.dedent(f"""
+        import multiprocessing as mp
+        import sys
+        sys.path.insert(0, {str(HERE)!r})
+        from pathlib import Path
+        from pgmarl_sumo.executor import open_work, run_jobs
+        from test_executor import toy_job
+        run_jobs(toy_job, [("a", 0.0, {str(tmp_path / "log")!r})], ["a"],
+                 open_work(Path({str(tmp_path / "w")!r}), resume=True))
+        p = mp.get_context("spawn").Process(target=print)
+        p.start()
+        p.join()
+        print("child exit code", p.exitcode)
+    """))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert "child exit code 1" in done.stdout
+    assert done.stderr.strip().splitlines() == [
+        'pgmarl-sumo: called while a spawned process re-imports its parent\'s main module; put the '
+        'calling code under `if __name__ == "__main__":`']
+
+
+def test_work_folder_of_someone_else_is_refused(tmp_path):
+    (tmp_path / "w").mkdir()
+    (tmp_path / "w" / "thesis.tex").write_text("x")
+    with pytest.raises(InputError, match="not made by pgmarl-sumo"):
+        open_work(tmp_path / "w", resume=True)
+    assert json.loads((open_work(tmp_path / "new", resume=False) / "work.json").read_text())["tool"]

@@ -1,0 +1,148 @@
+"""The output contract: refuse before compute, replace only what this tool wrote, normal permissions."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import subprocess
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pgmarl_sumo.cli import main
+from pgmarl_sumo.outputs import OutputError, atomic_dir, check_output, manifest_of
+
+
+def ours(path: Path) -> Path:
+    path.mkdir(parents=True)
+    (path / "manifest.json").write_text(json.dumps({"tool": "pgmarl-sumo"}))
+    (path / "eval.csv").write_text("x\n")
+    return path
+
+
+def foreign(path: Path) -> Path:
+    path.mkdir(parents=True)
+    (path / "notes.txt").write_text("keep me\n")
+    return path
+
+
+@pytest.mark.parametrize(("make", "overwrite", "needle"), [
+    (foreign, False, "exists and is not empty"),
+    (foreign, True, "not written by pgmarl-sumo"),
+    (ours, False, "exists and is not empty"),
+    (lambda p: (p.write_text("x"), p)[1], False, "not a folder"),
+    (lambda p: (p.write_text("x"), p)[1], True, "not a folder"),
+    (lambda p: ((p.parent / "file").write_text("x"), p.parent / "file" / "out")[1], False, "is not a folder"),
+])
+def test_refused_folders(tmp_path, make, overwrite, needle):
+    out = make(tmp_path / "out")
+    with pytest.raises(OutputError, match=needle):
+        check_output(out, overwrite=overwrite)
+
+
+def test_accepted_folders(tmp_path):
+    assert check_output(tmp_path / "new" / "deeper") == tmp_path / "new" / "deeper"
+    (tmp_path / "empty").mkdir()
+    check_output(tmp_path / "empty")
+    check_output(ours(tmp_path / "mine"), overwrite=True)
+
+
+@pytest.mark.parametrize("out", ["", ".", "..", "CWD", "CWD/.."])
+def test_the_working_directory_and_its_ancestors_are_never_outputs(tmp_path, monkeypatch, out):
+    work = ours(tmp_path / "a" / "b")
+    monkeypatch.chdir(work)
+    with pytest.raises(OutputError, match="empty path|working directory"):
+        check_output(out.replace("CWD", str(work)), overwrite=True)
+
+
+def test_file_outputs(tmp_path):
+    policy = tmp_path / "p.npz"
+    np.savez(policy, q=np.zeros(1), meta=np.array("{}"))
+    with pytest.raises(OutputError, match="exists"):
+        check_output(policy, kind="file")
+    check_output(policy, kind="file", overwrite=True)
+    other = tmp_path / "notes.txt"
+    other.write_text("keep")
+    with pytest.raises(OutputError, match="not a policy file"):
+        check_output(other, kind="file", overwrite=True)
+    with pytest.raises(OutputError, match="is a folder"):
+        check_output(tmp_path, kind="file", overwrite=True)
+
+
+@pytest.mark.parametrize("command", [
+    ["paper", "--episodes", "5", "--tests", "1"],
+    ["train", "--grid", "--episodes", "5"],
+    ["ablate", "--seeds", "1", "--episodes", "5", "--tests", "1", "--variants", "paper"],
+    ["run", "--episodes", "1", "--strategies", "greedy"],
+])
+def test_every_command_refuses_a_foreign_folder_before_compute(tmp_path, capsys, command):
+    out = foreign(tmp_path / "out")
+    assert main([*command, "--out", str(out), "--overwrite", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "not written by pgmarl-sumo" in err or "is a folder" in err
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
+
+
+def test_overwrite_replaces_a_folder_of_ours_and_every_command_writes_the_manifest(tmp_path):
+    out = tmp_path / "paper"
+    args = ["paper", "--episodes", "5", "--tests", "1", "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["tool"] == "pgmarl-sumo" and manifest["command"] == "paper"
+    assert main(args) == 2
+    assert main([*args, "--overwrite"]) == 0
+    out = tmp_path / "ablate"
+    assert main(["ablate", "--seeds", "1", "--episodes", "5", "--tests", "1", "--variants", "paper",
+                 "--out", str(out), "--quiet"]) == 0
+    assert json.loads((out / "manifest.json").read_text())["command"] == "ablate"
+
+
+def test_files_and_folders_get_the_umask_permissions(tmp_path):
+    old = os.umask(0o022)
+    try:
+        with atomic_dir(tmp_path / "out", manifest_of("test")) as tmp:
+            (tmp / "a.csv").write_text("x")
+        assert stat.S_IMODE((tmp_path / "out").stat().st_mode) == 0o755
+        assert stat.S_IMODE((tmp_path / "out" / "manifest.json").stat().st_mode) == 0o644
+        assert main(["train", "--grid", "--episodes", "5", "--out", str(tmp_path / "p.npz"), "--quiet"]) == 0
+        assert stat.S_IMODE((tmp_path / "p.npz").stat().st_mode) == 0o644
+    finally:
+        os.umask(old)
+
+
+@contextmanager
+def tmpfs(path: Path, options: str):
+    path.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True)
+    if done.returncode:
+        pytest.skip(f"cannot mount a tmpfs here ({done.stderr.decode().strip() or 'mount failed'})")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", str(path)], check=True)
+
+
+def test_a_full_disk_is_refused_before_compute(tmp_path, capsys):
+    with tmpfs(tmp_path / "small", "size=1m") as small:
+        assert main(["paper", "--episodes", "5", "--tests", "1", "--out", str(small / "out"), "--quiet"]) == 2
+        assert "MiB free" in capsys.readouterr().err
+        assert list(small.iterdir()) == []
+
+
+def test_a_disk_that_fills_while_writing_leaves_nothing_behind(tmp_path):
+    with tmpfs(tmp_path / "small", "size=1m") as small:
+        (small / "out").mkdir()
+        with pytest.raises(OSError), atomic_dir(small / "out", manifest_of("test")) as tmp:
+            (tmp / "big.bin").write_bytes(b"\0" * 2**21)
+        assert [p.name for p in small.iterdir()] == ["out"] and list((small / "out").iterdir()) == []
+
+
+def test_a_read_only_location_is_refused_before_compute(tmp_path, capsys):
+    with tmpfs(tmp_path / "ro", "ro,size=1m") as ro:
+        assert main(["train", "--grid", "--episodes", "5", "--out", str(ro / "p.npz"), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert "cannot write" in err and "Read-only" in err
