@@ -251,7 +251,10 @@ def _message(exc: InputError, args: argparse.Namespace) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     argv = _join_dash_values(sys.argv[1:] if argv is None else list(argv))
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error already printed in one line
+        return exc.code if isinstance(exc.code, int) else 2
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:

@@ -1,10 +1,14 @@
 """Bad input: one line naming the scenario and field, exit 2, no output folder."""
 
 import json
+import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pgmarl_sumo.cli import main
+from pgmarl_sumo.errors import InputError
 
 GOOD = {"map": ["....", ".#..", "...."], "agents": [[0, 0]], "tasks": [[2, 3]]}
 
@@ -85,3 +89,183 @@ def test_train_writes_a_loadable_policy(tmp_path):
     policy, meta = load_policy(path)
     assert policy.q.shape == (3, 144, 5) and meta["trained_on"] == "grid"
     assert policy.cfg.state_kind == "next-hop-sign"
+
+
+def _bad_policy(tmp_path, kind: str):
+    path = tmp_path / f"{kind}.npz"
+    meta = json.dumps({"format_version": 1, "q": {}, "rewards": {}})
+    if kind == "nan":
+        np.savez(path, q=np.full((1, 144, 5), np.nan), meta=np.array(meta))
+    elif kind == "no-agents":
+        np.savez(path, q=np.zeros((0, 144, 5)), meta=np.array(meta))
+    elif kind == "meta-list":
+        np.savez(path, q=np.zeros((1, 144, 5)), meta=np.array("[1, 2]"))
+    else:
+        np.savez(path, q=np.zeros((3, 144, 5)), meta=np.array(meta))
+        path.write_bytes(path.read_bytes()[:2000])
+    return path
+
+
+def _scenario_file(tmp_path, text: str):
+    path = tmp_path / "s.json"
+    path.write_text(text)
+    return path
+
+
+# Each of these once ended in a traceback, or ran on garbage; now: one line, exit 2, nothing written.
+REFUSED = [
+    (["run", "--seed", "-1"], "--seed: must be at least 0"),
+    (["train", "--seed", "-1"], "--seed: must be at least 0"),
+    (["paper", "--seed", "-1"], "--seed: must be at least 0"),
+    (["run", "--strategies", ","], "--strategies: name at least one"),
+    (["run", "--strategies", "greedy,greedy"], "--strategies: names 'greedy' twice"),
+    (["run", "--train-episodes", "0"], "--train-episodes: must be at least 1"),
+    (["train", "--episodes", "0"], "--episodes: must be at least 1"),
+    (["train", "--tasks", "0"], "--tasks: must be at least 1"),
+    (["train", "--fleet", "200"], "cannot hold 200 agents"),
+    (["paper", "--tests", "0"], "--tests: must be at least 1"),
+    (["ablate", "--seeds", "0"], "--seeds: must be at least 1"),
+    (["ablate", "--tests", "0"], "--tests: must be at least 1"),
+    (["ablate", "--episodes", "0"], "--episodes: must be at least 1"),
+    (["ablate", "--variants", "nope"], "--variants: unknown 'nope'"),
+    (["run", "--service", "-10"], "--service: must be at least 0"),
+    (["run", "--service", "nan"], "--service: must be a finite number"),
+    (["run", "--horizon", "-5"], "--horizon: must be greater than 0"),
+    (["run", "--horizon", "nan"], "--horizon: must be a finite number"),
+    (["run", "--horizon", "inf"], "--horizon: must be a finite number"),
+    (["paper", "--alpha-end", "nan"], "--alpha-end: must be a finite number"),
+    (["train", "--alpha-end", "2"], "--alpha-end: must be at most 1"),
+    (["paper", "--gamma", "1.5"], "--gamma: must be at most 1"),
+    (["paper", "--eta", "inf"], "--eta: must be a finite number"),
+    (["run", "--fleet", "1.5"], "invalid int value: '1.5'"),
+    (["run", "--workers", "-1"], "--workers: must be at least 0"),
+    (["run", "--retries", "-1"], "--retries: must be at least 0"),
+    (["paper", "--strategies", "greedy,teleport"], "--strategies: unknown 'teleport'"),
+    (["run", "--close", "-219816216#0@30:900"], "--close: unknown edge or lane '-219816216#0'"),
+    (["run", "--close=-219816216#0@30:900"], "--close: unknown edge or lane '-219816216#0'"),
+]
+
+
+@pytest.mark.parametrize(("args", "needle"), REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
+def test_refused_in_one_line_before_compute(tmp_path, capsys, args, needle):
+    out = tmp_path / ("p.npz" if args[0] == "train" else "out")
+    assert main([*args, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(("kind", "needle"), [
+    ("nan", "NaN or infinite"), ("no-agents", "with 1 to"), ("meta-list", "meta: must be a JSON object"),
+    ("truncated", "not a pgmarl-sumo policy file"),
+])
+def test_bad_policy_files_are_refused_before_any_episode(tmp_path, capsys, kind, needle):
+    policy = _bad_policy(tmp_path, kind)
+    out = tmp_path / "out"
+    assert main(["run", "--policy", str(policy), "--strategies", "pgmarl", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, 0.5]], "tasks": [[0, 3]]}]}', "agents: must be"),
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, true]], "tasks": [[0, 3]]}]}', "agents: must be"),
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, 1e400]], "tasks": [[0, 3]]}]}', "agents: must be"),
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, Infinity]], "tasks": [[0, 3]]}]}', "not valid JSON"),
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, NaN]], "tasks": [[0, 3]]}]}', "not valid JSON"),
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, ' + "9" * 5000 + ']], "tasks": [[0, 3]]}]}',
+     "not valid JSON"),
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, ' + "9" * 40 + ']], "tasks": [[0, 3]]}]}',
+     "agents: must be"),
+    ("[" * 100_000 + "]" * 100_000, "not valid JSON"),
+    ('{"scenarios": ' + "[" * 30 + "]" * 30 + "}", "nested deeper"),
+    (json.dumps({"scenarios": [{"map": ["." * 300], "agents": [[0, 0]], "tasks": [[0, 1]]}]}), "sides over"),
+])
+def test_hostile_scenario_json(tmp_path, capsys, text, needle):
+    path = _scenario_file(tmp_path, text)
+    assert main(["paper", "--scenarios", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_tasks_file_with_nan_service_is_refused(tmp_path, capsys):
+    tasks = tmp_path / "tasks.csv"
+    tasks.write_text("task_id,edge,pos,service_s\nt0,A0B0,10,nan\n")
+    assert main(["run", "--tasks-file", str(tasks), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert f"{tasks}: line 2: service_s: must be a finite number" in capsys.readouterr().err
+
+
+def test_every_option_default_is_the_config_default():
+    from pgmarl_sumo.cli import PAPER, RUN, TRAIN, build_parser
+    from pgmarl_sumo.experiment import PaperConfig
+    from pgmarl_sumo.options import values
+    from pgmarl_sumo.sumo.run import RunConfig
+
+    parser = build_parser()
+    run = values(RunConfig, parser.parse_args(["run"]), RUN)
+    assert RunConfig(scenario="x", **run) == RunConfig(scenario="x")
+    assert values(PaperConfig, parser.parse_args(["paper"]), PAPER) == {
+        k: v for k, v in vars(PaperConfig()).items() if k in run or k in
+        {"tests", "n_agents", "n_tasks", "max_steps", "seed", "strategies", "q", "rewards"}}
+    train = values(RunConfig, parser.parse_args(["train"]), TRAIN)
+    assert train["q"] == RunConfig(scenario="x").q and train["fleet"] == 3
+
+
+def test_learning_options_reach_the_config(tmp_path):
+    from pgmarl_sumo.cli import PAPER, _synced, build_parser
+    from pgmarl_sumo.experiment import PaperConfig
+    from pgmarl_sumo.options import values
+
+    args = build_parser().parse_args(["paper", "--eta", "0.5", "--gamma", "0.9", "--max-steps", "50",
+                                      "--reward-collision", "-3", "--alpha", "0.2"])
+    cfg = PaperConfig(**values(PaperConfig, _synced(args, steps="max_steps"),
+                               [*PAPER, "q.max_steps", "rewards.gamma"]))
+    assert (cfg.rewards.eta, cfg.rewards.gamma, cfg.q.gamma, cfg.rewards.collision) == (0.5, 0.9, 0.9, -3)
+    assert (cfg.max_steps, cfg.q.max_steps, cfg.q.alpha) == (50, 50, 0.2)
+
+
+def test_help_shows_defaults_strategy_names_and_version(capsys, monkeypatch):
+    from pgmarl_sumo.cli import build_parser
+
+    monkeypatch.setenv("COLUMNS", "400")
+    help_text = build_parser()._subparsers._group_actions[0].choices["run"].format_help()
+    names = "Names: pgmarl, hungarian-bfs, hungarian-bfs-replan, greedy, sumo-taxi"
+    assert names in help_text
+    assert "(default: 5)" in help_text and "--eta" in help_text and "--close=" in help_text
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("pgmarl-sumo ")
+    ablate = build_parser()._subparsers._group_actions[0].choices["ablate"].format_help()
+    assert "--seed" in ablate and "--quiet" in ablate
+
+
+@pytest.mark.parametrize("scenario", [[], ["district10"]])
+def test_run_and_run_district10_use_the_same_default_closures(tmp_path, monkeypatch, scenario):
+    import pgmarl_sumo.sumo.run as run_module
+    from sumo_nets import scenario_path
+
+    seen = {}
+
+    def fake(cfg, **kw):
+        seen["closures"] = cfg.closures
+        raise InputError("stop")
+
+    monkeypatch.setattr(run_module, "run_scenario", fake)
+    assert main(["run", *scenario, "--quiet", "--out", str(tmp_path / "out")]) == 2
+    assert [c.target for c in seen["closures"]] == [
+        c.target for c in run_module.default_closures(scenario_path())]
+    assert seen["closures"]
+
+
+def test_configs_validate_in_python_too():
+    from pgmarl_sumo.qlearning import QConfig
+    from pgmarl_sumo.sumo.run import RunConfig
+
+    cfg = RunConfig(scenario="x.sumocfg", strategies="greedy")
+    assert cfg.scenario == Path("x.sumocfg") and cfg.strategies == ("greedy",)
+    for bad in ({"fleet": 2.5}, {"fleet": True}, {"seed": -1}, {"horizon_s": math.inf}):
+        with pytest.raises(InputError):
+            RunConfig(scenario="x", **bad)
+    with pytest.raises(ValueError, match="alpha_end"):
+        QConfig(alpha_end=math.nan)

@@ -10,6 +10,7 @@ fleet-usable edges of the largest strongly connected part of the network
 from __future__ import annotations
 
 import csv
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,6 +42,8 @@ def _usable_arcs(network: SumoNetwork) -> np.ndarray:
     succ = network.successors.multiply(open_[None, :]).multiply(open_[:, None]).tocsr()
     _, label = connected_components(succ, directed=True, connection="strong")
     label = np.where(open_, label, -1)
+    if not (label >= 0).any():
+        raise InputError(f"network {network.net_file}: every fleet-usable edge is closed at t = 0")
     biggest = np.bincount(label[label >= 0]).argmax()
     return np.flatnonzero(label == biggest)
 
@@ -101,8 +104,8 @@ def read_tasks(path: str | Path, network: SumoNetwork) -> list[Task]:
         length = topo.arc_length[topo.arc_index(edge)]
         if not 0 <= pos <= length:
             raise InputError(f"{where}: pos: {pos:g} is outside edge {edge!r} (length {length:.1f} m)")
-        if service < 0:
-            raise InputError(f"{where}: service_s: must be non-negative")
+        if not 0 <= service < math.inf:
+            raise InputError(f"{where}: service_s: must be a finite number ≥ 0, not {service:g}")
         pos = float(np.clip(pos, min(EDGE_MARGIN_M, length / 2), max(length - EDGE_MARGIN_M, length / 2)))
         tasks.append(Task(tid, edge, pos, service))
     return tasks
