@@ -116,6 +116,11 @@ def load_result(folder: Path, key: str) -> dict | None:
     return out
 
 
+def finished(work: Path, keys: Sequence[str]) -> list[str]:
+    """The keys whose result is already in the work folder (what a resumed run will not recompute)."""
+    return [k for k in keys if (Path(work) / "results" / f"{k}.json").exists()]
+
+
 def _refuse_while_bootstrapping() -> None:
     if getattr(mp.current_process(), "_inheriting", False):
         sys.exit(f"{TOOL}: called while a spawned process re-imports its parent's main module; "

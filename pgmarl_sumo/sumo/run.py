@@ -27,7 +27,7 @@ import pandas as pd
 
 from pgmarl_sumo.closures import Closure, ClosureSchedule, load_closures, sumocfg_closures
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import job_key, open_work, remove_work, run_jobs, scratch_dir
+from pgmarl_sumo.executor import finished, job_key, open_work, remove_work, run_jobs, scratch_dir
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.rewards import RewardConfig
@@ -323,6 +323,7 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | No
                 jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                     policy_file=str(Path(policy_file).resolve()) if policy_file else None))
                 keys.append(key)
+        resumed = len(finished(work, keys))
         workers = 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1)
         results = run_jobs(run_job, jobs, keys, work, workers=workers, retries=retries, progress=progress,
                            desc="episodes")
@@ -332,6 +333,7 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | No
     finally:
         if own:
             remove_work(work)
+    report.manifest["jobs"] = {"total": len(jobs), "resumed": resumed, "run": len(jobs) - resumed}
     timing = report.manifest["timing"]
     timing["train_s"] = train_s
     timing["wall_s"] = time.perf_counter() - wall

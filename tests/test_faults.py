@@ -1,0 +1,113 @@
+"""Faults in real SUMO runs: a killed worker, SIGTERM then --resume, byte-identical reruns, scripts."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+pytestmark = pytest.mark.slow
+
+EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
+ARGS = ["run", "--strategies", "hungarian-bfs-replan,greedy", "--episodes", "2", "--horizon", "300",
+        "--workers", "1", "--quiet"]
+RESULTS = ["episodes.csv", "episodes.parquet", "tasks.csv", "trajectories.parquet", "closures.csv"]
+README = Path(__file__).parents[1] / "README.md"
+
+
+def _wait_for(cond, timeout: float = 240.0) -> None:
+    end = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.1)
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "out"
+    done = subprocess.run([EXE, *ARGS, "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return out
+
+
+def test_same_seed_gives_byte_identical_result_files_and_timings_apart(reference, tmp_path):
+    out = tmp_path / "again"
+    done = subprocess.run([EXE, *ARGS, "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    for name in RESULTS:
+        assert (out / name).read_bytes() == (reference / name).read_bytes(), name
+    assert "compute_s" not in pd.read_csv(out / "episodes.csv").columns
+    assert list(pd.read_csv(out / "timing.csv").columns) == ["strategy", "episode", "compute_s", "sumo_s"]
+
+
+def test_sigterm_keeps_finished_episodes_and_resume_recomputes_only_the_rest(reference, tmp_path):
+    out = tmp_path / "out"
+    results = tmp_path / "out.partial" / "results"
+    run = subprocess.Popen([EXE, *ARGS, "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: results.exists() and len(list(results.glob("*.json"))) >= 1)
+    workers = _children(run.pid)
+    run.send_signal(signal.SIGTERM)
+    assert run.wait(60) == 143
+    err = run.stderr.read()
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "pgmarl-sumo: terminated"
+    assert not out.exists() and not list((tmp_path / "out.partial").glob("scratch/*"))
+    assert not any(Path(f"/proc/{p}").exists() and "Z" not in Path(f"/proc/{p}/stat").read_text().split()[2]
+                   for p in workers)
+    kept = len(list(results.glob("*.json")))
+    assert 1 <= kept < 4
+    assert subprocess.run([EXE, *ARGS, "--out", str(out)], capture_output=True, timeout=60).returncode == 2
+    done = subprocess.run([EXE, *ARGS, "--out", str(out), "--resume"], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    jobs = json.loads((out / "manifest.json").read_text())["jobs"]
+    assert jobs == {"total": 4, "resumed": kept, "run": 4 - kept}
+    assert not (tmp_path / "out.partial").exists()
+    for name in RESULTS:
+        assert (out / name).read_bytes() == (reference / name).read_bytes(), name
+
+
+def test_a_killed_worker_fails_its_episode_and_the_run_goes_on(tmp_path):
+    out = tmp_path / "out"
+    run = subprocess.Popen([EXE, *ARGS, "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: _children(run.pid))
+    os.kill(_children(run.pid)[0], signal.SIGKILL)
+    assert run.wait(600) == 0
+    ep = pd.read_csv(out / "episodes.csv", keep_default_na=False)
+    failed = ep[ep.error != ""]
+    assert len(failed) == 1 and failed.error.iloc[0] == "worker killed by SIGKILL", ep.error.tolist()
+    assert (ep.error == "").sum() == 3
+    assert "episode failed" in run.stderr.read()
+
+
+def _readme_example() -> str:
+    text = README.read_text()
+    return re.search(r"From Python, closures are objects:\n\n```python\n(.*?)```", text, re.S).group(1)
+
+
+def test_the_readme_example_runs_as_a_script_without_main_guard(tmp_path):
+    (tmp_path / "example.py").write_text(_readme_example())
+    done = subprocess.run([sys.executable, "example.py"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert len(pd.read_csv(tmp_path / "runs" / "mine" / "episodes.csv")) == 4
+
+
+def test_the_readme_example_runs_as_a_notebook_cell(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    exec(compile(_readme_example(), "<cell>", "exec"), {"__name__": "__main__"})  # what a kernel does
+    assert len(pd.read_csv(tmp_path / "runs" / "mine" / "episodes.csv")) == 4
