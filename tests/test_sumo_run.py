@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -14,19 +15,20 @@ import pytest
 from pgmarl_sumo.closures import Closure
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.sumo.episode import run_job
-from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, RunConfig, run_scenario
+from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, SUMO_TRAINING, RunConfig, run_scenario
 from sumo_nets import scenario_path
 
 pytestmark = pytest.mark.slow
 
-OUT_FILES = ["episodes.csv", "episodes.parquet", "tasks.csv", "trajectories.parquet", "closures.csv",
-             "manifest.json", "summary.md", "boxes.png", "map.png", "policy.npz"]
+OUT_FILES = ["episodes.csv", "episodes.parquet", "timing.csv", "tasks.csv", "trajectories.parquet",
+             "closures.csv", "manifest.json", "summary.md", "boxes.png", "map.png", "policy.npz"]
 
 
 @pytest.fixture(scope="module")
 def district_run(tmp_path_factory):
-    cfg = RunConfig(scenario=scenario_path(), fleet=2, tasks=3, horizon_s=600, train_episodes=300,
-                    closures=(Closure("E4F4", 20, 400), Closure("D5D6_0", 20, 400)), workers=2)
+    cfg = RunConfig(scenario=scenario_path(), fleet=2, tasks=3, horizon_s=600, episodes=1,
+                    q=replace(SUMO_TRAINING, episodes=300), workers=2,
+                    closures=(Closure("E4F4", 20, 400), Closure("D5D6_0", 20, 400)))
     report = run_scenario(cfg, progress=False)
     return report, report.save(tmp_path_factory.mktemp("sumo") / "out")
 
@@ -73,7 +75,8 @@ def test_closure_on_the_route_costs_the_blind_baseline_and_not_the_replanners(cu
     cut_route_run.to_csv(path, index=False)
     cfg = RunConfig(scenario=scenario_path(), fleet=1, tasks_file=path, depots=(("A0B0", 10.0),),
                     strategies=("hungarian-bfs", "hungarian-bfs-replan", "pgmarl"),
-                    closures=(Closure("F3F4", 5, 10_000),), horizon_s=900, train_episodes=600, workers=2)
+                    closures=(Closure("F3F4", 5, 10_000),), horizon_s=900, episodes=1,
+                    q=replace(SUMO_TRAINING, episodes=600), workers=2)
     ep = run_scenario(cfg, progress=False).episodes.set_index("strategy")
     assert (ep.error == "").all(), ep.error.tolist()
     replan = ep.loc["hungarian-bfs-replan"]
@@ -85,7 +88,7 @@ def test_closure_on_the_route_costs_the_blind_baseline_and_not_the_replanners(cu
 
 
 def test_irregular_district_with_gui_options_lights_and_one_way_streets_runs():
-    cfg = RunConfig(scenario=scenario_path("irregular"), fleet=2, tasks=3, horizon_s=1200,
+    cfg = RunConfig(scenario=scenario_path("irregular"), fleet=2, tasks=3, horizon_s=1200, episodes=1,
                     strategies=("hungarian-bfs-replan", "greedy"), workers=2)
     report = run_scenario(cfg, progress=False)
     assert (report.episodes.error == "").all(), report.errors
@@ -125,7 +128,7 @@ def test_gui_run_under_a_virtual_display_matches_the_libsumo_run(tmp_path):
 def test_a_task_cut_off_waits_for_the_reopening_while_the_vehicle_serves_another(tmp_path):
     tasks = tmp_path / "tasks.csv"
     tasks.write_text("task_id,edge,pos,service_s\ncut,E4F4,50,5\nother,A9A8,50,5\n")
-    cfg = RunConfig(scenario=scenario_path(), fleet=1, tasks_file=tasks, depots=(("D4E4", 5.0),),
+    cfg = RunConfig(scenario=scenario_path(), fleet=1, tasks_file=tasks, depots=(("D4E4", 5.0),), episodes=1,
                     strategies=("hungarian-bfs-replan",), closures=(Closure("E4F4", 3, 200),),
                     horizon_s=900, workers=1)
     report = run_scenario(cfg, progress=False)
