@@ -91,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
     from pgmarl_sumo.closures import load_closures, parse_close_option
     from pgmarl_sumo.executor import remove_work
     from pgmarl_sumo.sumo.run import RunConfig, default_closures, run_scenario
-    from pgmarl_sumo.validation import check_file_size
+    from pgmarl_sumo.validation import MAX_TABLE_BYTES, check_file_size
     from sumo_nets import BUNDLED
 
     out = check_output(args.out, overwrite=args.overwrite)
@@ -100,7 +100,7 @@ def _run(args: argparse.Namespace) -> int:
     scenario = _scenario(args.scenario)
     for path, what in ((args.closures, "closures file"), (args.tasks_file, "tasks file")):
         if path is not None:
-            check_file_size(path, what)
+            check_file_size(path, what, MAX_TABLE_BYTES)
     closures = tuple(load_closures(args.closures)) if args.closures else ()
     closures += tuple(parse_close_option(c) for c in args.close)
     if (args.scenario is None or args.scenario in BUNDLED) and not args.closures and not args.close:

@@ -24,8 +24,10 @@ from pgmarl_sumo.errors import InputError
 
 #: Largest side of a grid map (rows or columns).
 MAX_MAP_SIDE = 256
-#: Largest input file read into memory (scenario JSON, closures, tasks CSV), bytes.
+#: Largest scenario JSON file, bytes.
 MAX_INPUT_BYTES = 16 * 2**20
+#: Largest closure schedule or tasks file, bytes (about 100,000 rows).
+MAX_TABLE_BYTES = 2 * 2**20
 #: Largest JSON nesting accepted in a scenario file.
 MAX_JSON_DEPTH = 16
 

@@ -269,3 +269,11 @@ def test_configs_validate_in_python_too():
             RunConfig(scenario="x", **bad)
     with pytest.raises(ValueError, match="alpha_end"):
         QConfig(alpha_end=math.nan)
+
+
+@pytest.mark.parametrize("option", ["--closures", "--tasks-file"])
+def test_oversized_closure_and_tasks_files_are_refused(tmp_path, capsys, option):
+    path = tmp_path / "big.csv"
+    path.write_text("target,begin_s,end_s\n" + "E4F4,1,2\n" * 300_000)
+    assert main(["run", option, str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert "MiB limit" in capsys.readouterr().err
