@@ -277,3 +277,22 @@ def test_oversized_closure_and_tasks_files_are_refused(tmp_path, capsys, option)
     path.write_text("target,begin_s,end_s\n" + "E4F4,1,2\n" * 300_000)
     assert main(["run", option, str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     assert "MiB limit" in capsys.readouterr().err
+
+
+def test_a_scenario_whose_rerouters_close_every_edge_is_refused(tmp_path, capsys):
+    import sumolib
+
+    from sumo_nets import scenario_path
+
+    src = scenario_path().parent
+    edges = [e.getID() for e in sumolib.net.readNet(str(src / "district10.net.xml")).getEdges()]
+    closing = "".join(f'<closingReroute id="{e}"/>' for e in edges)
+    (tmp_path / "all.xml").write_text(
+        f'<additional><rerouter id="all" edges="{edges[0]}"><interval begin="0" end="86400">{closing}'
+        '</interval></rerouter></additional>')
+    cfg = tmp_path / "closed.sumocfg"
+    cfg.write_text(f'<configuration><input><net-file value="{src / "district10.net.xml"}"/>'
+                   f'<additional-files value="all.xml"/></input></configuration>')
+    assert main(["run", str(cfg), "--strategies", "greedy", "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "every fleet-usable edge is closed" in err and len(err.strip().splitlines()) == 1
