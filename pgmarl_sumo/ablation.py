@@ -499,36 +499,72 @@ def _describe(v: Variant) -> str:
     return ", ".join(f"{k}={val}" for k, val in diff.items()) or "the paper's setup"
 
 
-def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation", *, progress: bool = False) -> StudyReport:
-    """Train every needed Q-table per seed and evaluate variants and references."""
+@dataclass(frozen=True)
+class SeedJob:
+    """One training seed of a study: plain data, so a worker process can run it."""
+
+    cfg: StudyConfig
+    seed: int
+
+
+def study_seed(job: SeedJob) -> dict:
+    """Train the Q-tables of one seed and evaluate every variant and reference on its scenarios;
+    returns the ``records`` and ``training`` frames of that seed."""
+    cfg, seed = job.cfg, job.seed
+    rows, training = [], []
+    seq_train, seq_tests, seq_eval = np.random.SeedSequence(seed).spawn(3)
+    tables = {}
+    for name in cfg.variants:
+        key = variant(name).training_key()
+        if key not in tables:
+            q, qcfg, secs, log = _train(cfg, key, seq_train)
+            tables[key] = (q, qcfg)
+            tail = log.tail(100)
+            training.append({"state": key[0], "sensing": key[1], "shaping": key[2],
+                             "shared_table": key[3], "alpha_end": key[4], "seed": seed, "train_s": secs,
+                             "last100_success": tail["success"].mean(),
+                             "last100_steps": tail["total_steps"].mean()})
+    for setting, seq_set in zip(cfg.test_settings, seq_tests.spawn(len(cfg.test_settings)), strict=True):
+        rng = np.random.default_rng(seq_set)
+        scenarios = [setting.sample(rng) for _ in range(cfg.tests)]
+        eval_seeds = seq_eval.spawn(cfg.tests)
+        named = [(n, make_variant_strategy(variant(n), *tables[variant(n).training_key()]))
+                 for n in cfg.variants]
+        named += [(n, make_strategy(n)) for n in cfg.references]
+        for name, strategy in named:
+            for r in _evaluate(strategy, scenarios, setting, eval_seeds):
+                rows.append({"setting": setting.name, "variant": name, "seed": seed, **r})
+    return {"records": pd.DataFrame(rows), "training": pd.DataFrame(training)}
+
+
+def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation", *, progress: bool = False,
+              workers: int = 1) -> StudyReport:
+    """Train every needed Q-table per seed and evaluate variants and references.
+
+    With ``workers`` > 1 the seeds run in parallel worker processes
+    (:mod:`pgmarl_sumo.executor`); the records are the same either way.
+    """
     from tqdm.auto import tqdm
 
-    rows, training = [], []
-    for seed in tqdm(range(cfg.seed, cfg.seed + cfg.seeds), desc="seeds", disable=not progress, leave=False):
-        seq_train, seq_tests, seq_eval = np.random.SeedSequence(seed).spawn(3)
-        tables = {}
-        for name in cfg.variants:
-            key = variant(name).training_key()
-            if key not in tables:
-                q, qcfg, secs, log = _train(cfg, key, seq_train)
-                tables[key] = (q, qcfg)
-                tail = log.tail(100)
-                training.append({"state": key[0], "sensing": key[1], "shaping": key[2],
-                                 "shared_table": key[3], "alpha_end": key[4], "seed": seed, "train_s": secs,
-                                 "last100_success": tail["success"].mean(),
-                                 "last100_steps": tail["total_steps"].mean()})
-        for setting, seq_set in zip(cfg.test_settings, seq_tests.spawn(len(cfg.test_settings)),
-                                    strict=True):
-            rng = np.random.default_rng(seq_set)
-            scenarios = [setting.sample(rng) for _ in range(cfg.tests)]
-            eval_seeds = seq_eval.spawn(cfg.tests)
-            named = [(n, make_variant_strategy(variant(n), *tables[variant(n).training_key()]))
-                     for n in cfg.variants]
-            named += [(n, make_strategy(n)) for n in cfg.references]
-            for name, strategy in named:
-                for r in _evaluate(strategy, scenarios, setting, eval_seeds):
-                    rows.append({"setting": setting.name, "variant": name, "seed": seed, **r})
-    return StudyReport(cfg, pd.DataFrame(rows), pd.DataFrame(training), title)
+    jobs = [SeedJob(cfg, s) for s in range(cfg.seed, cfg.seed + cfg.seeds)]
+    if workers <= 1:
+        results = [study_seed(j) for j in tqdm(jobs, desc="seeds", disable=not progress, leave=False)]
+    else:
+        import tempfile
+
+        from pgmarl_sumo.executor import JobFailed, open_work, remove_work, run_jobs
+
+        work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-ablate-")), resume=False)
+        try:
+            results = run_jobs(study_seed, jobs, [f"seed-{j.seed}" for j in jobs], work, workers=workers,
+                               progress=progress, desc="seeds")
+        finally:
+            remove_work(work)
+        for job, r in zip(jobs, results, strict=True):
+            if "error" in r:
+                raise JobFailed(f"seed {job.seed}: {r['error']}")
+    return StudyReport(cfg, pd.concat([r["records"] for r in results], ignore_index=True),
+                       pd.concat([r["training"] for r in results], ignore_index=True), title)
 
 
 def generalisation_config(seeds: int = 3, episodes: int = 2500, tests: int = 50,
@@ -543,20 +579,23 @@ STUDY = ["seeds", "seed", "episodes", "tests"]
 
 
 def _ablate(args: argparse.Namespace) -> None:
+    from pgmarl_sumo.errors import InputError
     from pgmarl_sumo.options import values
     from pgmarl_sumo.outputs import check_output
 
     out = check_output(args.out, overwrite=args.overwrite)
+    if args.workers < 1:
+        raise InputError(f"--workers: must be at least 1, got {args.workers}")
     kw = values(StudyConfig, args, STUDY)
     names = args.variants or None
     start = time.perf_counter()
     if args.generalisation:
         cfg = replace(generalisation_config(kw["seeds"], kw["episodes"], kw["tests"],
                                             names or GENERALISATION_VARIANTS), seed=kw["seed"])
-        report = run_study(cfg, "PG-MARL generalisation", progress=not args.quiet)
+        report = run_study(cfg, "PG-MARL generalisation", progress=not args.quiet, workers=args.workers)
     else:
         cfg = StudyConfig(variants=names or ABLATION_VARIANTS, **kw)
-        report = run_study(cfg, progress=not args.quiet)
+        report = run_study(cfg, progress=not args.quiet, workers=args.workers)
     report.save(out, overwrite=args.overwrite)
     print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
 
@@ -576,4 +615,6 @@ def register_cli(subparsers) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing output folder this tool wrote (others are never replaced)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--workers", type=int, default=1,
+                   help="seeds run in parallel worker processes (default: 1, in this process)")
     p.set_defaults(func=_ablate, _flags={**flags, ("StudyConfig", "variants"): "--variants"})

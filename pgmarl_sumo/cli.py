@@ -19,6 +19,7 @@ from pathlib import Path
 
 from pgmarl_sumo.ablation import register_cli as register_ablate
 from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.executor import JobFailed
 from pgmarl_sumo.options import add_options, values
 from pgmarl_sumo.outputs import check_output
 
@@ -262,6 +263,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"pgmarl-sumo: error: {_message(exc, args)}", file=sys.stderr)
         return 2
+    except JobFailed as exc:
+        print(f"pgmarl-sumo: error: {exc}", file=sys.stderr)
+        return 1
     except OSError as exc:  # a disk that fills up or goes read-only while writing
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"pgmarl-sumo: error: {where}{exc.strerror or exc}", file=sys.stderr)

@@ -54,6 +54,10 @@ _CHILD = "from pgmarl_sumo.executor import _child; _child()"
 STOP_GRACE_S = 3.0
 
 
+class JobFailed(RuntimeError):
+    """A job whose result a caller cannot do without failed (its error says why)."""
+
+
 def job_key(label: str, job: object, *extra: object) -> str:
     """``LABEL-DIGEST``: a stable key from the job's fields (``extra`` too, e.g. an input file's hash)."""
     data = dataclasses.asdict(job) if dataclasses.is_dataclass(job) else job  # type: ignore[arg-type]

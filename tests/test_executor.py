@@ -193,3 +193,17 @@ def test_work_folder_of_someone_else_is_refused(tmp_path):
     with pytest.raises(InputError, match="not made by pgmarl-sumo"):
         open_work(tmp_path / "w", resume=True)
     assert json.loads((open_work(tmp_path / "new", resume=False) / "work.json").read_text())["tool"]
+
+
+@pytest.mark.slow
+def test_ablation_seeds_in_worker_processes_give_the_same_records():
+    from pgmarl_sumo.ablation import StudyConfig, run_study
+
+    cfg = StudyConfig(variants=("paper", "shield"), references=("greedy",), seeds=2, seed=4, episodes=30,
+                      tests=2)
+    here, there = run_study(cfg), run_study(cfg, workers=2)
+    wall = ["exec_s", "train_s"]
+    for a, b in ((here.records, there.records), (here.training, there.training)):
+        pd.testing.assert_frame_equal(a.drop(columns=wall, errors="ignore"),
+                                      b.drop(columns=wall, errors="ignore"))
+    assert sorted(set(here.records.seed)) == [4, 5]
