@@ -26,7 +26,7 @@ from pgmarl_sumo.policy_file import save_policy
 from pgmarl_sumo.qlearning import QConfig, train
 from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.topology import ACTIONS
-from pgmarl_sumo.validation import COUNT, SEED, Range, check_fields, check_names, fail
+from pgmarl_sumo.validation import COUNT, MAX_MAP_SIDE, SEED, Range, check_fields, check_names, fail
 
 
 @dataclass(frozen=True)
@@ -60,6 +60,8 @@ class PaperConfig:
             validate_map(self.map)
         except InputError as exc:
             fail(self, "map", str(exc).removeprefix("map: "))
+        if max(len(self.map), len(self.map[0])) > MAX_MAP_SIDE:
+            fail(self, "map", f"sides over {MAX_MAP_SIDE} are not supported")
         check_names(self, "strategies", ALL_STRATEGIES)
         if self.rewards.gamma != self.q.gamma:
             fail(self, "rewards", f"gamma {self.rewards.gamma:g} differs from q.gamma {self.q.gamma:g}")

@@ -269,6 +269,10 @@ def test_configs_validate_in_python_too():
             RunConfig(scenario="x", **bad)
     with pytest.raises(ValueError, match="alpha_end"):
         QConfig(alpha_end=math.nan)
+    from pgmarl_sumo.experiment import PaperConfig
+
+    with pytest.raises(InputError, match="PaperConfig.map: sides over 256"):
+        PaperConfig(map=("." * 1500,) * 2)
 
 
 @pytest.mark.parametrize("option", ["--closures", "--tasks-file"])

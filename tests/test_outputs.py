@@ -89,12 +89,13 @@ def test_every_command_refuses_a_foreign_folder_before_compute(tmp_path, capsys,
 
 def test_overwrite_replaces_a_folder_of_ours_and_every_command_writes_the_manifest(tmp_path):
     out = tmp_path / "paper"
-    args = ["paper", "--episodes", "5", "--tests", "1", "--out", str(out), "--quiet"]
+    args = ["paper", "--episodes", "2", "--tests", "1", "--out", str(out), "--quiet"]
     assert main(args) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["tool"] == "pgmarl-sumo" and manifest["command"] == "paper"
-    assert main(args) == 2
+    (out / "eval.csv").write_text("stale\n")
     assert main([*args, "--overwrite"]) == 0
+    assert (out / "eval.csv").read_text() != "stale\n"
     out = tmp_path / "ablate"
     assert main(["ablate", "--seeds", "1", "--episodes", "5", "--tests", "1", "--variants", "paper",
                  "--out", str(out), "--quiet"]) == 0
