@@ -304,7 +304,8 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | No
     try:
         policy_file, train_s = cfg.policy, 0.0
         if "pgmarl" in cfg.strategies and policy_file is None:
-            policy_file = work / "policy.npz"
+            trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
+            policy_file = work / f"{job_key('policy', trained_by)}.npz"
             if not (resume and policy_file.exists()):
                 train_s = train_policy(cfg, network, policy_file, progress)
         if policy_file is not None:
