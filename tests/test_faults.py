@@ -55,16 +55,20 @@ def test_same_seed_gives_byte_identical_result_files_and_timings_apart(reference
     assert list(pd.read_csv(out / "timing.csv").columns) == ["strategy", "episode", "compute_s", "sumo_s"]
 
 
-def test_sigterm_keeps_finished_episodes_and_resume_recomputes_only_the_rest(reference, tmp_path):
+@pytest.mark.parametrize(("sig", "code", "last"), [(signal.SIGTERM, 143, "pgmarl-sumo: terminated"),
+                                                   (signal.SIGINT, 130, "pgmarl-sumo: interrupted")])
+def test_a_stopped_run_keeps_finished_episodes_and_resume_recomputes_only_the_rest(
+        reference, tmp_path, sig, code, last):
     out = tmp_path / "out"
     results = tmp_path / "out.partial" / "results"
-    run = subprocess.Popen([EXE, *ARGS, "--out", str(out)], stderr=subprocess.PIPE, text=True)
+    run = subprocess.Popen([EXE, *ARGS, "--out", str(out)], stderr=subprocess.PIPE, text=True,
+                           start_new_session=True)
     _wait_for(lambda: results.exists() and len(list(results.glob("*.json"))) >= 1)
     workers = _children(run.pid)
-    run.send_signal(signal.SIGTERM)
-    assert run.wait(60) == 143
+    os.killpg(run.pid, sig)  # the whole group, as a terminal's Ctrl-C does
+    assert run.wait(60) == code
     err = run.stderr.read()
-    assert "Traceback" not in err and err.strip().splitlines()[-1] == "pgmarl-sumo: terminated"
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == last
     assert not out.exists() and not list((tmp_path / "out.partial").glob("scratch/*"))
     assert not any(Path(f"/proc/{p}").exists() and "Z" not in Path(f"/proc/{p}/stat").read_text().split()[2]
                    for p in workers)
