@@ -68,10 +68,12 @@ NON_NEGATIVE_TIME = Range(0.0, 10**9)
 
 @cache
 def type_hints(cls: type) -> dict[str, object]:
+    """The resolved field annotations of ``cls`` (cached)."""
     return typing.get_type_hints(cls)
 
 
 def optional_of(tp: object) -> tuple[bool, object]:
+    """``(True, X)`` for ``X | None``, else ``(False, tp)``."""
     if typing.get_origin(tp) in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if len(args) == 1 and len(typing.get_args(tp)) == 2:

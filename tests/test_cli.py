@@ -300,3 +300,20 @@ def test_a_scenario_whose_rerouters_close_every_edge_is_refused(tmp_path, capsys
     assert main(["run", str(cfg), "--strategies", "greedy", "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "every fleet-usable edge is closed" in err and len(err.strip().splitlines()) == 1
+
+
+def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):
+    import pandas as pd
+
+    import pgmarl_sumo.sumo.run as run_module
+
+    class Failed:
+        episodes = pd.DataFrame({"error": ["x", "y"]})
+        errors = ["greedy episode 0: x", "greedy episode 1: y"]
+
+        def save(self, out, overwrite):
+            Path(out).mkdir()
+
+    monkeypatch.setattr(run_module, "run_scenario", lambda cfg, **kw: Failed())
+    assert main(["run", "--strategies", "greedy", "--out", str(tmp_path / "out"), "--quiet"]) == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "pgmarl-sumo: every episode failed"
