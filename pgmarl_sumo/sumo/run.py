@@ -3,10 +3,12 @@
 :func:`run_scenario` loads the scenario's network, draws tasks and depots per
 episode from the seed (or reads a tasks CSV), trains a PG-MARL policy on the
 scenario's Topology when none is given, then runs every (strategy, episode)
-in its own spawned worker process — libsumo holds one simulation per process
-— in parallel on the machine's cores. A failed episode is reported with its
-error; the others are kept. The returned :class:`SumoReport` holds the
-DataFrames and writes the output folder atomically.
+as a job of :mod:`pgmarl_sumo.executor` — its own worker process, since
+libsumo holds one simulation per process — in parallel on the machine's
+cores. A failed episode (an error, or a worker that died) is reported with
+its error; the others are kept. The returned :class:`SumoReport` holds the
+DataFrames and writes the output folder atomically; wall-clock figures go to
+``timing.csv`` so the result files are byte-identical for the same seed.
 """
 
 from __future__ import annotations
