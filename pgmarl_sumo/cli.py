@@ -29,7 +29,7 @@ LEARNING = [("q.state_kind", "--state"), "q.sensing", "q.alpha", "q.alpha_end", 
             ("rewards.task", "--reward-task"), ("rewards.collision", "--reward-collision"),
             ("rewards.step", "--reward-step")]
 PAPER = ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_steps", "strategies",
-         ("q.episodes", "--episodes"), *LEARNING]
+         "variant", ("q.episodes", "--episodes"), *LEARNING]
 RUN = ["fleet", "tasks", "tasks_file", "strategies", "policy", "episodes", "seed", ("horizon_s", "--horizon"),
        ("service_s", "--service"), ("q.episodes", "--train-episodes"), ("q.max_steps", "--train-max-steps"),
        *LEARNING, "workers", "taxi_dispatch", "gui"]
@@ -181,7 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("paper", help="the paper's grid experiment (Figures 2-6)")
-    add_options(p, PaperConfig, PAPER, listing={"strategies": ALL_STRATEGIES})
+    from pgmarl_sumo.ablation import VARIANTS
+
+    add_options(p, PaperConfig, PAPER, listing={"strategies": ALL_STRATEGIES, "variant": tuple(VARIANTS)})
     p.add_argument("--scenarios", type=Path, help="evaluate on the scenarios of this JSON file")
     _out(p, "runs/paper")
     p.set_defaults(func=_paper)

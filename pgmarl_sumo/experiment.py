@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +21,18 @@ from pgmarl_sumo.episode import EpisodeRecord, run_episode
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, sample_scenario, scenarios_json, validate_map
 from pgmarl_sumo.outputs import atomic_dir, manifest_of
-from pgmarl_sumo.policies import ALL_STRATEGIES, STRATEGY_NAMES, QPolicy, make_strategy
+from pgmarl_sumo.policies import (
+    ALL_STRATEGIES,
+    SHIELD_SUFFIX,
+    STRATEGY_NAMES,
+    QPolicy,
+    Strategy,
+    make_strategy,
+)
 from pgmarl_sumo.policy_file import save_policy
 from pgmarl_sumo.qlearning import QConfig, train
 from pgmarl_sumo.rewards import RewardConfig
+from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.topology import ACTIONS
 from pgmarl_sumo.validation import COUNT, MAX_MAP_SIDE, SEED, Range, check_fields, check_names, fail
 
@@ -51,6 +59,10 @@ class PaperConfig:
     """Q-learning settings."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights and shaping form."""
+    variant: str | None = None
+    """An ablation variant (``pgmarl-sumo ablate``) run as pgmarl: its state, sensing, shaping, table
+    sharing and α decay replace those of q and rewards, and its execution rules (tie-breaking, loop
+    breaker, back-off, shield) apply."""
 
     def __post_init__(self) -> None:
         check_fields(self, n_agents=Range(1, 1000), n_tasks=Range(1, 1000), tests=COUNT, max_steps=COUNT,
@@ -65,6 +77,15 @@ class PaperConfig:
         check_names(self, "strategies", ALL_STRATEGIES)
         if self.rewards.gamma != self.q.gamma:
             fail(self, "rewards", f"gamma {self.rewards.gamma:g} differs from q.gamma {self.q.gamma:g}")
+        if self.variant is not None:
+            from pgmarl_sumo.ablation import VARIANTS
+
+            if self.variant not in VARIANTS:
+                fail(self, "variant", f"unknown {self.variant!r}; valid: {', '.join(VARIANTS)}")
+            v = VARIANTS[self.variant]
+            object.__setattr__(self, "q", replace(self.q, state_kind=v.state_kind, sensing=v.sensing,
+                                                  shared_table=v.shared_table, alpha_end=v.alpha_end))
+            object.__setattr__(self, "rewards", replace(self.rewards, shaping=v.shaping))
 
 
 @dataclass
@@ -90,7 +111,8 @@ class PaperReport:
             "",
             f"{len(self.scenarios)} test scenarios, {cfg.n_agents} agents, {cfg.n_tasks} tasks, "
             f"step cap {cfg.max_steps}, {cfg.q.episodes} training episodes, seed {cfg.seed}; "
-            f"state `{cfg.q.state_kind}`, sensing `{cfg.q.sensing}`, shaping `{cfg.rewards.shaping}`.",
+            f"state `{cfg.q.state_kind}`, sensing `{cfg.q.sensing}`, shaping `{cfg.rewards.shaping}`"
+            + (f"; pgmarl is the ablation variant `{cfg.variant}`." if cfg.variant else "."),
             "Collisions are blocked moves (static: barrier/boundary; agent: vertex or swap "
             "conflict, `block_both`). Idle agents wait. CIs are 95% Student-t intervals of the mean.",
             "",
@@ -178,6 +200,11 @@ def run_paper(
                          np.random.default_rng(seq_train), progress=progress)
     train_s = time.perf_counter() - start
     policy = QPolicy(q, cfg.q)
+    learned: Strategy = policy
+    if cfg.variant is not None:
+        from pgmarl_sumo.ablation import VARIANTS, make_variant_strategy
+
+        learned = make_variant_strategy(VARIANTS[cfg.variant], q, cfg.q)
 
     if scenarios is None:
         rng = np.random.default_rng(seq_tests)
@@ -188,6 +215,9 @@ def run_paper(
     rows, trajs = [], []
     for name in cfg.strategies:
         strategy = make_strategy(name, policy)
+        if name.removesuffix(SHIELD_SUFFIX) == "pgmarl" and cfg.variant is not None:
+            shielded = name != "pgmarl" and not isinstance(learned, Shielded)
+            strategy = Shielded(learned) if shielded else learned
         for i, s in enumerate(scenarios):
             g = grids[s.map]
             tasks = g.nodes(s.tasks)

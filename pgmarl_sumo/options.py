@@ -94,14 +94,14 @@ def add_options(parser: argparse.ArgumentParser, cls: type, specs: Sequence[Spec
             del kw["metavar"]
         elif typing.get_origin(base) is tuple:
             kw["type"], kw["metavar"] = _names, "A,B,..."
-            if listing and path in listing:
-                doc += f" Names: {', '.join(listing[path])}."
         elif base is float:
             kw["type"] = _optional_float if optional else float
         elif base is int:
             kw["type"] = int
         elif base is Path:
             kw["type"] = Path
+        if listing and path in listing:
+            doc += f" Names: {', '.join(listing[path])}."
         if "action" not in kw:
             doc += f" (default: {_show(default)})".replace("%", "%%")
         parser.add_argument(flag, help=doc.strip(), **kw)

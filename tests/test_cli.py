@@ -5,6 +5,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pgmarl_sumo.cli import main
@@ -303,8 +304,6 @@ def test_a_scenario_whose_rerouters_close_every_edge_is_refused(tmp_path, capsys
 
 
 def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):
-    import pandas as pd
-
     import pgmarl_sumo.sumo.run as run_module
 
     class Failed:
@@ -317,3 +316,21 @@ def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(run_module, "run_scenario", lambda cfg, **kw: Failed())
     assert main(["run", "--strategies", "greedy", "--out", str(tmp_path / "out"), "--quiet"]) == 1
     assert capsys.readouterr().err.strip().splitlines()[-1] == "pgmarl-sumo: every episode failed"
+
+
+def test_paper_variant_trains_and_runs_the_ablation_variant():
+    from pgmarl_sumo.experiment import PaperConfig, run_paper
+    from pgmarl_sumo.qlearning import QConfig
+
+    def pgmarl_rows(variant):
+        cfg = PaperConfig(tests=4, seed=2, q=QConfig(episodes=60), variant=variant,
+                          strategies=("pgmarl", "pgmarl+shield"))
+        ev = run_paper(cfg, progress=False).eval.drop(columns=["exec_s"])
+        return cfg, ev[ev.strategy == "pgmarl"].drop(columns="strategy").reset_index(drop=True), \
+            ev[ev.strategy == "pgmarl+shield"].drop(columns="strategy").reset_index(drop=True)
+
+    cfg, plain, shielded = pgmarl_rows("next-hop+decay+shield")
+    assert (cfg.q.state_kind, cfg.q.alpha_end) == ("next-hop-sign", 0.01)
+    pd.testing.assert_frame_equal(plain, shielded)  # the variant's own shield, not applied twice
+    _, plain, shielded = pgmarl_rows(None)
+    assert not plain.equals(shielded)
