@@ -147,3 +147,15 @@ def test_a_read_only_location_is_refused_before_compute(tmp_path, capsys):
         assert main(["train", "--grid", "--episodes", "5", "--out", str(ro / "p.npz"), "--quiet"]) == 2
         err = capsys.readouterr().err
         assert "cannot write" in err and "Read-only" in err
+
+
+@pytest.mark.parametrize("command", [["paper", "--episodes", "2", "--tests", "1"], ["run"],
+                                     ["train", "--grid"], ["ablate", "--seeds", "1", "--tests", "1"]])
+@pytest.mark.parametrize("out", ["", ".", "CWD"])
+def test_no_command_writes_into_the_working_directory(tmp_path, monkeypatch, capsys, command, out):
+    monkeypatch.chdir(tmp_path)
+    assert main([*command, "--out", out.replace("CWD", str(tmp_path)), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert ("empty path" if out == "" else "working directory") in err
+    assert len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
