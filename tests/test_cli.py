@@ -207,9 +207,7 @@ def test_every_option_default_is_the_config_default():
     parser = build_parser()
     run = values(RunConfig, parser.parse_args(["run"]), RUN)
     assert RunConfig(scenario="x", **run) == RunConfig(scenario="x")
-    assert values(PaperConfig, parser.parse_args(["paper"]), PAPER) == {
-        k: v for k, v in vars(PaperConfig()).items() if k in run or k in
-        {"tests", "n_agents", "n_tasks", "max_steps", "seed", "strategies", "q", "rewards"}}
+    assert PaperConfig(**values(PaperConfig, parser.parse_args(["paper"]), PAPER)) == PaperConfig()
     train = values(RunConfig, parser.parse_args(["train"]), TRAIN)
     assert train["q"] == RunConfig(scenario="x").q and train["fleet"] == 3
 
