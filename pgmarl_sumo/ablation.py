@@ -47,13 +47,14 @@ from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.fleet import FleetEnv, Reassign
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, random_map, sample_scenario
 from pgmarl_sumo.observation import Sensing, StateKind
-from pgmarl_sumo.outputs import atomic_dir
-from pgmarl_sumo.policies import QPolicy, make_strategy
+from pgmarl_sumo.outputs import atomic_dir, manifest_of
+from pgmarl_sumo.policies import ALL_STRATEGIES, QPolicy, make_strategy
 from pgmarl_sumo.qlearning import QConfig, greedy_actions, observe, train
 from pgmarl_sumo.rewards import RewardConfig, Shaping
 from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.strategy import Strategy
 from pgmarl_sumo.topology import STAY
+from pgmarl_sumo.validation import COUNT, SEED, Range, check_fields, check_names
 
 TieBreak = Literal["random", "first"]
 METRICS = ("success", "total_steps", "collisions", "agent_collisions", "makespan")
@@ -298,7 +299,9 @@ class StudyConfig:
     references: tuple[str, ...] = REFERENCES
     """Reference strategies run on the same scenarios."""
     seeds: int = 3
-    """Training seeds (0, 1, …)."""
+    """Training seeds (``seed``, ``seed`` + 1, …)."""
+    seed: int = 0
+    """First training seed."""
     episodes: int = 2500
     """Training episodes per seed."""
     tests: int = 50
@@ -311,10 +314,10 @@ class StudyConfig:
     """Q-learning settings (state and sensing are overridden per variant)."""
 
     def __post_init__(self) -> None:
-        for name in self.variants:
-            variant(name)
-        for name in self.references:
-            make_strategy(name)
+        check_fields(self, seeds=Range(1, 1000), seed=SEED, episodes=COUNT, tests=COUNT)
+        check_names(self, "variants", VARIANTS)
+        if self.references:
+            check_names(self, "references", ALL_STRATEGIES)
 
 
 def _train(cfg: StudyConfig, key: tuple, seed: np.random.SeedSequence):
@@ -473,14 +476,15 @@ class StudyReport:
                 figs[f"ablation_{setting}_{metric}"] = fig
         return figs
 
-    def save(self, out: str | Path) -> Path:
-        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures, report.html."""
+    def save(self, out: str | Path, *, overwrite: bool = True) -> Path:
+        """Write ``ablation.csv``, ``training.csv``, ``table.csv``, ``summary.md``, figures and report.html
+        (atomically)."""
         import json
 
         from analysis.html import write_report
 
         out = Path(out)
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, manifest_of("ablate", title=self.title), overwrite=overwrite) as tmp:
             self.records.to_csv(tmp / "ablation.csv", index=False)
             self.training.to_csv(tmp / "training.csv", index=False)
             self.table().to_csv(tmp / "table.csv", index=False)
@@ -506,34 +510,72 @@ def _describe(v: Variant) -> str:
     return ", ".join(f"{k}={val}" for k, val in diff.items()) or "the paper's setup"
 
 
-def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation") -> StudyReport:
-    """Train every needed Q-table per seed and evaluate variants and references."""
+@dataclass(frozen=True)
+class SeedJob:
+    """One training seed of a study: plain data, so a worker process can run it."""
+
+    cfg: StudyConfig
+    seed: int
+
+
+def study_seed(job: SeedJob) -> dict:
+    """Train the Q-tables of one seed and evaluate every variant and reference on its scenarios;
+    returns the ``records`` and ``training`` frames of that seed."""
+    cfg, seed = job.cfg, job.seed
     rows, training = [], []
-    for seed in range(cfg.seeds):
-        seq_train, seq_tests, seq_eval = np.random.SeedSequence(seed).spawn(3)
-        tables = {}
-        for name in cfg.variants:
-            key = variant(name).training_key()
-            if key not in tables:
-                q, qcfg, secs, log = _train(cfg, key, seq_train)
-                tables[key] = (q, qcfg)
-                tail = log.tail(100)
-                training.append({"state": key[0], "sensing": key[1], "shaping": key[2],
-                                 "shared_table": key[3], "alpha_end": key[4], "seed": seed, "train_s": secs,
-                                 "last100_success": tail["success"].mean(),
-                                 "last100_steps": tail["total_steps"].mean()})
-        for setting, seq_set in zip(cfg.test_settings, seq_tests.spawn(len(cfg.test_settings)),
-                                    strict=True):
-            rng = np.random.default_rng(seq_set)
-            scenarios = [setting.sample(rng) for _ in range(cfg.tests)]
-            eval_seeds = seq_eval.spawn(cfg.tests)
-            named = [(n, make_variant_strategy(variant(n), *tables[variant(n).training_key()]))
-                     for n in cfg.variants]
-            named += [(n, make_strategy(n)) for n in cfg.references]
-            for name, strategy in named:
-                for r in _evaluate(strategy, scenarios, setting, eval_seeds):
-                    rows.append({"setting": setting.name, "variant": name, "seed": seed, **r})
-    return StudyReport(cfg, pd.DataFrame(rows), pd.DataFrame(training), title)
+    seq_train, seq_tests, seq_eval = np.random.SeedSequence(seed).spawn(3)
+    tables = {}
+    for name in cfg.variants:
+        key = variant(name).training_key()
+        if key not in tables:
+            q, qcfg, secs, log = _train(cfg, key, seq_train)
+            tables[key] = (q, qcfg)
+            tail = log.tail(100)
+            training.append({"state": key[0], "sensing": key[1], "shaping": key[2],
+                             "shared_table": key[3], "alpha_end": key[4], "seed": seed, "train_s": secs,
+                             "last100_success": tail["success"].mean(),
+                             "last100_steps": tail["total_steps"].mean()})
+    for setting, seq_set in zip(cfg.test_settings, seq_tests.spawn(len(cfg.test_settings)), strict=True):
+        rng = np.random.default_rng(seq_set)
+        scenarios = [setting.sample(rng) for _ in range(cfg.tests)]
+        eval_seeds = seq_eval.spawn(cfg.tests)
+        named = [(n, make_variant_strategy(variant(n), *tables[variant(n).training_key()]))
+                 for n in cfg.variants]
+        named += [(n, make_strategy(n)) for n in cfg.references]
+        for name, strategy in named:
+            for r in _evaluate(strategy, scenarios, setting, eval_seeds):
+                rows.append({"setting": setting.name, "variant": name, "seed": seed, **r})
+    return {"records": pd.DataFrame(rows), "training": pd.DataFrame(training)}
+
+
+def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation", *, progress: bool = False,
+              workers: int = 1) -> StudyReport:
+    """Train every needed Q-table per seed and evaluate variants and references.
+
+    With ``workers`` > 1 the seeds run in parallel worker processes
+    (:mod:`pgmarl_sumo.executor`); the records are the same either way.
+    """
+    from tqdm.auto import tqdm
+
+    jobs = [SeedJob(cfg, s) for s in range(cfg.seed, cfg.seed + cfg.seeds)]
+    if workers <= 1:
+        results = [study_seed(j) for j in tqdm(jobs, desc="seeds", disable=not progress, leave=False)]
+    else:
+        import tempfile
+
+        from pgmarl_sumo.executor import JobFailed, open_work, remove_work, run_jobs
+
+        work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-ablate-")), resume=False)
+        try:
+            results = run_jobs(study_seed, jobs, [f"seed-{j.seed}" for j in jobs], work, workers=workers,
+                               progress=progress, desc="seeds")
+        finally:
+            remove_work(work)
+        for job, r in zip(jobs, results, strict=True):
+            if "error" in r:
+                raise JobFailed(f"seed {job.seed}: {r['error']}")
+    return StudyReport(cfg, pd.concat([r["records"] for r in results], ignore_index=True),
+                       pd.concat([r["training"] for r in results], ignore_index=True), title)
 
 
 def generalisation_config(seeds: int = 3, episodes: int = 2500, tests: int = 50,
@@ -544,34 +586,46 @@ def generalisation_config(seeds: int = 3, episodes: int = 2500, tests: int = 50,
                        test_settings=(PAPER_SETTING, *(scaled_setting(s) for s in (10, 20, 40))))
 
 
-def _ablate(args: argparse.Namespace) -> None:
-    names = tuple(args.variants.split(",")) if args.variants else None
-    start = time.perf_counter()
-    try:
-        if args.generalisation:
-            cfg = generalisation_config(args.seeds, args.episodes, args.tests,
-                                        names or GENERALISATION_VARIANTS)
-            report = run_study(cfg, "PG-MARL generalisation")
-        else:
-            cfg = StudyConfig(variants=names or ABLATION_VARIANTS, seeds=args.seeds,
-                              episodes=args.episodes, tests=args.tests)
-            report = run_study(cfg)
-    except KeyError as exc:
-        from pgmarl_sumo.errors import InputError
+STUDY = ["seeds", "seed", "episodes", "tests"]
 
-        raise InputError(f"--variants: {exc.args[0]}") from None
-    out = report.save(args.out)
+
+def _ablate(args: argparse.Namespace) -> None:
+    from pgmarl_sumo.errors import InputError
+    from pgmarl_sumo.options import values
+    from pgmarl_sumo.outputs import check_output
+
+    out = check_output(args.out, overwrite=args.overwrite)
+    if args.workers < 1:
+        raise InputError(f"--workers: must be at least 1, got {args.workers}")
+    kw = values(StudyConfig, args, STUDY)
+    names = args.variants or None
+    start = time.perf_counter()
+    if args.generalisation:
+        cfg = replace(generalisation_config(kw["seeds"], kw["episodes"], kw["tests"],
+                                            names or GENERALISATION_VARIANTS), seed=kw["seed"])
+        report = run_study(cfg, "PG-MARL generalisation", progress=not args.quiet, workers=args.workers)
+    else:
+        cfg = StudyConfig(variants=names or ABLATION_VARIANTS, **kw)
+        report = run_study(cfg, progress=not args.quiet, workers=args.workers)
+    report.save(out, overwrite=args.overwrite)
     print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
 
 
 def register_cli(subparsers) -> None:
     """Add the ``ablate`` subcommand to the ``pgmarl-sumo`` parser."""
+    from pgmarl_sumo.options import add_options
+
     p = subparsers.add_parser("ablate", help="PG-MARL ablation (or --generalisation) study")
-    p.add_argument("--seeds", type=int, default=3, help="training seeds (3)")
-    p.add_argument("--episodes", type=int, default=2500, help="training episodes per seed (2500)")
-    p.add_argument("--tests", type=int, default=50, help="test scenarios per seed and setting (50)")
-    p.add_argument("--variants", help=f"comma-separated, from: {', '.join(VARIANTS)}")
+    flags = add_options(p, StudyConfig, STUDY)
+    p.add_argument("--variants", type=lambda t: tuple(s.strip() for s in t.split(",") if s.strip()),
+                   metavar="A,B,...", help=f"comma-separated, from: {', '.join(VARIANTS)} (default: "
+                   "the ablation's, or the generalisation study's)")
     p.add_argument("--generalisation", action="store_true",
                    help="train on random 10x10 maps, test on 10x10/20x20/40x40 and the paper map")
-    p.add_argument("--out", type=Path, default=Path("runs/ablation"), help="output folder")
-    p.set_defaults(func=_ablate)
+    p.add_argument("--out", default="runs/ablation", help="output folder (default: runs/ablation)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing output folder this tool wrote (others are never replaced)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--workers", type=int, default=1,
+                   help="seeds run in parallel worker processes (default: 1, in this process)")
+    p.set_defaults(func=_ablate, _flags={**flags, ("StudyConfig", "variants"): "--variants"})

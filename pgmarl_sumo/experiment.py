@@ -11,20 +11,30 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from pgmarl_sumo.episode import EpisodeRecord, run_episode
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, sample_scenario, scenarios_json
-from pgmarl_sumo.outputs import atomic_dir
-from pgmarl_sumo.policies import STRATEGY_NAMES, QPolicy, make_strategy
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, sample_scenario, scenarios_json, validate_map
+from pgmarl_sumo.outputs import atomic_dir, manifest_of
+from pgmarl_sumo.policies import (
+    ALL_STRATEGIES,
+    SHIELD_SUFFIX,
+    STRATEGY_NAMES,
+    QPolicy,
+    Strategy,
+    make_strategy,
+)
 from pgmarl_sumo.policy_file import save_policy
 from pgmarl_sumo.qlearning import QConfig, train
 from pgmarl_sumo.rewards import RewardConfig
+from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.topology import ACTIONS
+from pgmarl_sumo.validation import COUNT, MAX_MAP_SIDE, SEED, Range, check_fields, check_names, fail
 
 
 @dataclass(frozen=True)
@@ -49,6 +59,33 @@ class PaperConfig:
     """Q-learning settings."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights and shaping form."""
+    variant: str | None = None
+    """An ablation variant (``pgmarl-sumo ablate``) run as pgmarl: its state, sensing, shaping, table
+    sharing and α decay replace those of q and rewards, and its execution rules (tie-breaking, loop
+    breaker, back-off, shield) apply."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, n_agents=Range(1, 1000), n_tasks=Range(1, 1000), tests=COUNT, max_steps=COUNT,
+                     seed=SEED)
+        object.__setattr__(self, "map", tuple(self.map))
+        try:
+            validate_map(self.map)
+        except InputError as exc:
+            fail(self, "map", str(exc).removeprefix("map: "))
+        if max(len(self.map), len(self.map[0])) > MAX_MAP_SIDE:
+            fail(self, "map", f"sides over {MAX_MAP_SIDE} are not supported")
+        check_names(self, "strategies", ALL_STRATEGIES)
+        if self.rewards.gamma != self.q.gamma:
+            fail(self, "rewards", f"gamma {self.rewards.gamma:g} differs from q.gamma {self.q.gamma:g}")
+        if self.variant is not None:
+            from pgmarl_sumo.ablation import VARIANTS
+
+            if self.variant not in VARIANTS:
+                fail(self, "variant", f"unknown {self.variant!r}; valid: {', '.join(VARIANTS)}")
+            v = VARIANTS[self.variant]
+            object.__setattr__(self, "q", replace(self.q, state_kind=v.state_kind, sensing=v.sensing,
+                                                  shared_table=v.shared_table, alpha_end=v.alpha_end))
+            object.__setattr__(self, "rewards", replace(self.rewards, shaping=v.shaping))
 
 
 @dataclass
@@ -74,7 +111,8 @@ class PaperReport:
             "",
             f"{len(self.scenarios)} test scenarios, {cfg.n_agents} agents, {cfg.n_tasks} tasks, "
             f"step cap {cfg.max_steps}, {cfg.q.episodes} training episodes, seed {cfg.seed}; "
-            f"state `{cfg.q.state_kind}`, sensing `{cfg.q.sensing}`, shaping `{cfg.rewards.shaping}`.",
+            f"state `{cfg.q.state_kind}`, sensing `{cfg.q.sensing}`, shaping `{cfg.rewards.shaping}`"
+            + (f"; pgmarl is the ablation variant `{cfg.variant}`." if cfg.variant else "."),
             "Collisions are blocked moves (static: barrier/boundary; agent: vertex or swap "
             "conflict, `block_both`). Idle agents wait. CIs are 95% percentile bootstrap intervals of "
             "the mean and Wilson intervals of the success rate.",
@@ -100,12 +138,13 @@ class PaperReport:
             "fig6_collisions": figures.collisions_box(self.eval),
         }
 
-    def save(self, out: str | Path) -> Path:
-        """Write the output folder atomically (``report.html`` last); returns its path."""
+    def save(self, out: str | Path, *, overwrite: bool = True) -> Path:
+        """Write the output folder atomically (the contract of :mod:`pgmarl_sumo.outputs`; ``report.html``
+        last); returns it."""
         from analysis.html import write_report
 
         out = Path(out)
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, manifest_of("paper", config=asdict(self.config)), overwrite=overwrite) as tmp:
             self.train_log.to_csv(tmp / "train_log.csv", index=False)
             self.eval.to_csv(tmp / "eval.csv", index=False)
             self.timing.to_csv(tmp / "timing.csv", index=False)
@@ -166,6 +205,11 @@ def run_paper(
                          np.random.default_rng(seq_train), progress=progress)
     train_s = time.perf_counter() - start
     policy = QPolicy(q, cfg.q)
+    learned: Strategy = policy
+    if cfg.variant is not None:
+        from pgmarl_sumo.ablation import VARIANTS, make_variant_strategy
+
+        learned = make_variant_strategy(VARIANTS[cfg.variant], q, cfg.q)
 
     if scenarios is None:
         rng = np.random.default_rng(seq_tests)
@@ -176,6 +220,9 @@ def run_paper(
     rows, trajs = [], []
     for name in cfg.strategies:
         strategy = make_strategy(name, policy)
+        if name.removesuffix(SHIELD_SUFFIX) == "pgmarl" and cfg.variant is not None:
+            shielded = name != "pgmarl" and not isinstance(learned, Shielded)
+            strategy = Shielded(learned) if shielded else learned
         for i, s in enumerate(scenarios):
             g = grids[s.map]
             tasks = g.nodes(s.tasks)

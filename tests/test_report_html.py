@@ -80,7 +80,7 @@ def test_report_is_self_contained(paper_folder, tmp_path) -> None:
     text = moved.read_text()
     assert text.count("data:image/png;base64,") == len(list(out.glob("*.png")))
     assert 'src="http' not in text and "<link" not in text
-    assert "Configuration (<code>config.json</code>)" in text
+    assert "Configuration (<code>manifest.json</code>)" in text
     (out / "report.html").unlink()
     assert write_report(out).read_text() == text  # rebuilt from the folder's files alone
 

@@ -16,6 +16,8 @@ from pathlib import Path
 import pandas as pd
 
 FILES: tuple[str, ...] = ("tripinfo.parquet", "fcd.parquet", "ssm.xml", "statistics.xml")
+#: result keys of SUMO's files (see :func:`read_outputs`)
+PREFIX = "sumo:"
 
 
 def output_args(out_dir: Path, fleet: tuple[str, ...]) -> list[str]:
@@ -31,6 +33,28 @@ def output_args(out_dir: Path, fleet: tuple[str, ...]) -> list[str]:
         "--device.ssm.geo", "false", "--device.ssm.write-positions", "false",
         "--device.ssm.write-lane-positions", "false",
     ]
+
+
+def read_outputs(out_dir: Path) -> dict[str, pd.DataFrame | str]:
+    """The files of :data:`FILES` that SUMO wrote, as ``{"sumo:NAME": frame or text}`` (result entries
+    a job can return: Parquet files as DataFrames, XML as text)."""
+    out = {}
+    for name in FILES:
+        path = out_dir / name
+        if path.exists():
+            out[f"{PREFIX}{name}"] = pd.read_parquet(path) if name.endswith(".parquet") else path.read_text()
+    return out
+
+
+def write_outputs(entries: dict[str, pd.DataFrame | str], folder: Path) -> None:
+    """Write :func:`read_outputs` entries back as files into ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for key, value in entries.items():
+        path = folder / key.removeprefix(PREFIX)
+        if isinstance(value, pd.DataFrame):
+            value.to_parquet(path, index=False)
+        else:
+            path.write_text(value)
 
 
 def count_ssm_conflicts(path: Path) -> int:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from pgmarl_sumo.sumo.episode import ControlledEpisode
 from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.outputs import read_outputs
 from pgmarl_sumo.sumo.taxi import TaxiEpisode
 
 #: strategies SUMO drives itself, by the episode class that runs them
@@ -21,6 +22,7 @@ def run_job(job: Job) -> dict:
     try:
         Path(job.out_dir).mkdir(parents=True, exist_ok=True)
         result = EXTERNAL.get(job.strategy, ControlledEpisode)(job).run()
+        result.update(read_outputs(job.sumo_dir))
     except Exception as exc:  # one failed episode must not lose the others
         return {**keys, "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(),
                 "compute_s": time.perf_counter() - start}
