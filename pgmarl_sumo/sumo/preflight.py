@@ -120,13 +120,18 @@ def _sumo(scenario: Path, args: Sequence[str]) -> None:
         raise InputError(f"{scenario}: SUMO: {sumo_error(done.stderr + done.stdout)}")
 
 
-def _info(full: Path) -> ScenarioInfo:
-    """The :class:`ScenarioInfo` of a configuration SUMO wrote."""
+def _info(scenario: Path, full: Path) -> ScenarioInfo:
+    """The :class:`ScenarioInfo` of the configuration SUMO wrote for ``scenario``."""
     values = {**SUMO_DEFAULTS, **{o.name: o.value for o in sumolib.options.readOptions(str(full))}}
-    begin, step = (float(parseTime(values[k])) for k in ("begin", "step-length"))
-    end, teleport = (float(parseTime(values[k])) for k in ("end", "time-to-teleport"))
-    return ScenarioInfo(begin_s=begin, step_length_s=step, end_s=end if end >= 0 else math.inf,
-                        time_to_teleport_s=teleport)
+    times = {}
+    for name in SUMO_DEFAULTS:
+        try:
+            times[name] = float(parseTime(values[name]))
+        except ValueError:
+            raise InputError(f"{scenario}: {name}: not a time: {values[name]!r}") from None
+    end = times["end"]
+    return ScenarioInfo(begin_s=times["begin"], step_length_s=times["step-length"],
+                        end_s=end if end >= 0 else math.inf, time_to_teleport_s=times["time-to-teleport"])
 
 
 def check_scenario(scenario: str | Path, extra_args: Sequence[str] = ()) -> ScenarioInfo:
@@ -144,7 +149,7 @@ def check_scenario(scenario: str | Path, extra_args: Sequence[str] = ()) -> Scen
     with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-preflight-") as tmp:
         full = Path(tmp) / "full.sumocfg"
         _sumo(scenario, ["-c", str(scenario.resolve()), *extra_args, "--save-configuration", str(full)])
-        info = _info(full)
+        info = _info(scenario, full)
         end = info.begin_s + 2 * info.step_length_s
         if info.end_s > info.begin_s:
             end = min(end, info.end_s)
