@@ -99,6 +99,19 @@ def build_net(spec: Spec, net: Path) -> None:
         _tool([str(SUMO_HOME / "bin" / "netgenerate"), *spec.net, "-o", str(net)])
 
 
+def plain_net(net: Path, nodes: dict[str, tuple[float, float]],
+              edges: list[tuple[str, str, str, str]]) -> Path:
+    """A network from plain nodes ``{id: (x, y)}`` and edges ``(id, from, to, allow)`` (netconvert)."""
+    nod, edg = net.with_suffix(".nod.xml"), net.with_suffix(".edg.xml")
+    nod.write_text("<nodes>" + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in nodes.items())
+                   + "</nodes>")
+    edg.write_text("<edges>" + "".join(
+        f'<edge id="{e}" from="{a}" to="{b}" numLanes="1"' + (f' allow="{allow}"' if allow else "") + "/>"
+        for e, a, b, allow in edges) + "</edges>")
+    _tool([str(SUMO_HOME / "bin" / "netconvert"), "-n", str(nod), "-e", str(edg), "-o", str(net)])
+    return net
+
+
 def build_routes(net: Path, routes: Path, begin_s: float) -> None:
     """Random background trips routed by duarouter (seeded)."""
     _tool([sys.executable, str(SUMO_HOME / "tools" / "randomTrips.py"), "-n", str(net),

@@ -9,8 +9,10 @@ import networkx as nx
 import numpy as np
 import pytest
 import sumolib
+from scenario_factory import SPECS, build_net, plain_net
 
 import sumo_nets
+from pgmarl_sumo.closures import ClosureSchedule, parse_close_option
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.observation import encode, signs
 from pgmarl_sumo.potentials import Potentials
@@ -22,6 +24,7 @@ from pgmarl_sumo.sumo.adapter import (
     load_network,
 )
 from pgmarl_sumo.sumo.closures import sumocfg_closures
+from pgmarl_sumo.sumo.tasks import read_tasks, sample_points
 from pgmarl_sumo.topology import DOWN, LEFT, RIGHT, UP
 
 
@@ -252,3 +255,54 @@ def test_large_random_network_loads_in_seconds(tmp_path):
     assert elapsed < 10
     assigned = net.topology.dir_arc[net.topology.dir_arc >= 0]
     assert assigned.size == np.unique(assigned).size
+
+
+LINE = {n: (100.0 * i, 0.0) for i, n in enumerate("ABCDE")}
+
+
+def test_few_usable_edges_are_explained_edge_count_vclass_and_strong_part(tmp_path):
+    # A one-way street: every edge is its own strongly connected part.
+    net = load_network(plain_net(tmp_path / "oneway.net.xml", LINE,
+                                 [(f"{a}{b}", a, b, "") for a, b in zip("ABCD", "BCDE", strict=True)]))
+    with pytest.raises(InputError) as err:
+        sample_points(net, 3, np.random.default_rng(0))
+    message = str(err.value)
+    assert "only 1 usable edges for 3 points" in message
+    assert ("of its 4 edges, 4 allow vClass 'delivery', 1 of those lie in the largest strongly "
+            "connected part") in message
+    assert "no other road vClass may use more edges" in message and "\n" not in message
+
+
+def test_a_vclass_with_more_edges_is_suggested(tmp_path):
+    two_way = [(f"{a}{b}", a, b, allow) for a, b in zip("ABCD", "BCDE", strict=True)
+               for allow in ("passenger",)]
+    two_way += [(f"{b}{a}", b, a, "passenger") for a, b in zip("ABCD", "BCDE", strict=True)]
+    path = plain_net(tmp_path / "cars.net.xml", LINE, two_way)
+    with pytest.raises(InputError, match=r"cars.net.xml: none of its 8 edges allows vClass 'delivery'; "
+                                         r"vClass 'passenger' may use 8: choose the fleet's class with "
+                                         r"--vclass passenger"):
+        load_network(path)
+    mixed = [(e, a, b, "" if e in ("AB", "BA") else allow) for e, a, b, allow in two_way]
+    net = load_network(plain_net(tmp_path / "mixed.net.xml", LINE, mixed))
+    with pytest.raises(InputError, match=r"of its 8 edges, 2 allow vClass 'delivery', 1 of those .*"
+                                         r"vClass 'passenger' may use 8: .*--vclass passenger"):
+        sample_points(net, 3, np.random.default_rng(0))
+    assert len(sample_points(load_network(path, vclass="passenger"), 3, np.random.default_rng(0))) == 3
+
+
+def test_openstreetmap_ids_work_for_tasks_closures_and_depots(tmp_path):
+    path = tmp_path / "osm.net.xml"
+    build_net(SPECS["osm"], path)
+    net = load_network(path)
+    edge, back = "-219816216#0", "--219816216#0"
+    assert {edge, back, "-219816216#1", "-4712#0"} <= set(net.lanes)
+    assert "--4712#0" not in net.lanes  # the one-way way has no reverse edge
+    tasks = tmp_path / "tasks.csv"
+    tasks.write_text(f"task_id,edge,pos,service_s\nt0,{edge},10,30\nt1,{back},20.5,0\n")
+    assert [(t.edge, t.task_id) for t in read_tasks(tasks, net)] == [(edge, "t0"), (back, "t1")]
+    schedule = ClosureSchedule((parse_close_option(f"{edge}@30.5:900"),
+                                parse_close_option(f"{net.lanes[back][0]}@0:")))
+    closed = schedule.validate(net).closed_mask(net, 31)
+    assert sorted(net.topology.arc_ids[a] for a in np.flatnonzero(closed)) == sorted([edge, back])
+    points = sample_points(net, 2, np.random.default_rng(1), exclude={edge})
+    assert all(e in net.lanes and e != edge for e, _ in points)

@@ -162,8 +162,12 @@ def load_network(
         else:
             ignored.add(e.getID())
             ignored.update(lane.getID() for lane in e.getLanes())
+    n_edges = len(net.getEdges(withInternal=False))
+    if not n_edges:
+        raise InputError(f"{net_file}: no edges (is it a SUMO network?)")
     if not usable:
-        raise InputError(f"{net_file}: no edges usable by vClass {vclass!r}")
+        raise InputError(f"{net_file}: none of its {n_edges} edges allows vClass {vclass!r}; "
+                         f"{vclass_advice(net, vclass)}")
 
     nodes = net.getNodes()
     node_pos = {n.getID(): i for i, n in enumerate(nodes)}
@@ -210,6 +214,22 @@ def load_network(
         turn_ok=_turn_table(topology, successors),
         ignored_ids=frozenset(ignored),
     )
+
+
+def vclass_census(net: sumolib.net.Net) -> dict[str, int]:
+    """Per road vehicle class, the non-internal edges with a lane allowing it."""
+    edges = net.getEdges(withInternal=False)
+    return {c: sum(any(lane.allows(c) for lane in e.getLanes()) for e in edges)
+            for c in sorted(sumolib.net.lane.SUMO_ROAD_MOTOR_CLASSES)}
+
+
+def vclass_advice(net: sumolib.net.Net, vclass: str) -> str:
+    """A hint naming the road vClass that may use the most edges, when it beats ``vclass``."""
+    census = vclass_census(net)
+    best = max(census, key=lambda c: (census[c], c == "passenger"))
+    if census[best] > census.get(vclass, 0):
+        return f"vClass {best!r} may use {census[best]}: choose the fleet's class with --vclass {best}"
+    return "no other road vClass may use more edges (see the lanes' allow/disallow in the network)"
 
 
 def assign_directions(

@@ -14,10 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import sumolib
 from scipy.sparse.csgraph import connected_components
 
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.sumo.adapter import SumoNetwork
+from pgmarl_sumo.sumo.adapter import SumoNetwork, vclass_advice
 
 TASK_FIELDS: tuple[str, ...] = ("task_id", "edge", "pos", "service_s")
 #: Tasks closer than this to either end of their edge are moved inwards (m).
@@ -45,15 +46,26 @@ def _usable_arcs(network: SumoNetwork) -> np.ndarray:
     return np.flatnonzero(label == biggest)
 
 
+def _census(network: SumoNetwork, n_strong: int) -> str:
+    """Why few edges are usable: the counts at each filter, and a vClass hint."""
+    net = sumolib.net.readNet(str(network.net_file), withFoes=False)
+    return (f"of its {len(net.getEdges(withInternal=False))} edges, {network.topology.n_arcs} allow "
+            f"vClass {network.vclass!r}, {n_strong} of those lie in the largest strongly connected part "
+            f"(turns allowed for {network.vclass!r}, closures at the start applied), and points need "
+            f"edges longer than {2 * EDGE_MARGIN_M:g} m not taken by tasks or other depots; "
+            f"{vclass_advice(net, network.vclass)}")
+
+
 def sample_points(
     network: SumoNetwork, count: int, rng: np.random.Generator, exclude: set[str] = frozenset()
 ) -> list[tuple[str, float]]:
     """``count`` (edge, pos) points on distinct usable edges, none in ``exclude``."""
     topo = network.topology
-    arcs = [a for a in _usable_arcs(network) if topo.arc_ids[a] not in exclude
-            and topo.arc_length[a] > 2 * EDGE_MARGIN_M]
+    strong = _usable_arcs(network)
+    arcs = [a for a in strong if topo.arc_ids[a] not in exclude and topo.arc_length[a] > 2 * EDGE_MARGIN_M]
     if len(arcs) < count:
-        raise InputError(f"network {network.net_file}: only {len(arcs)} usable edges for {count} points")
+        raise InputError(f"{network.net_file}: only {len(arcs)} usable edges for {count} points "
+                         f"({_census(network, strong.size)})")
     pick = rng.choice(np.array(arcs), size=count, replace=False)
     frac = rng.uniform(0.2, 0.8, size=count)
     return [(topo.arc_ids[a], round(float(f * topo.arc_length[a]), 2))
