@@ -56,7 +56,7 @@ def test_scenario_runs_end_to_end_and_obeys_its_closure(scenario_corpus, name, t
         episodes[["strategy", "tasks_done", "tasks_unreachable", "n_tasks"]].to_dict("records")
     assert (episodes.closures_applied >= 1).all()
 
-    (closure,) = pd.read_csv(out / "closures.csv").itertuples()
+    (closure,) = pd.read_csv(out / "closures.csv", dtype={"target": str}).itertuples()
     assert closure.target == scenario.closure.target
     entered = entries(pd.read_parquet(out / "trajectories.parquet"))
     during = entered[(entered.edge == closure.target) & (entered.time_s > closure.begin_s + ENTRY_GRACE_S)
