@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 from scenario_factory import SPECS
 
+from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.run import RunConfig, run_scenario
 
 pytestmark = pytest.mark.slow
@@ -25,6 +26,15 @@ XFAIL = {
     "fractional-closure": "closure change times are compared for equality with the clock, so a "
                           "closure at 30.5 s is never applied with 1 s steps",
 }
+
+
+@pytest.mark.parametrize("name", list(SPECS))
+def test_preflight_reads_each_scenarios_times(scenario_corpus, name):
+    spec, scenario = SPECS[name], scenario_corpus.get(name)
+    info = check_scenario(scenario.cfg)
+    assert info.begin_s == spec.begin_s
+    assert info.step_length_s == float(spec.options.get("step-length", 1))
+    assert info.teleporting == (name != "no-teleport")
 
 
 def entries(trajectories: pd.DataFrame) -> pd.DataFrame:

@@ -44,7 +44,7 @@ from pgmarl_sumo.errors import InputError
 #: SUMO's defaults for the options :class:`ScenarioInfo` reports (``sumo --help``).
 SUMO_DEFAULTS: dict[str, str] = {"begin": "0", "end": "-1", "step-length": "1", "time-to-teleport": "300"}
 #: Seconds the pre-flight may take before it counts as a failure.
-TIMEOUT_S = 120.0
+TIMEOUT_S = 600.0
 #: Options of the load run: quiet, every route read at once, route errors ignored as the runner does.
 LOAD_ARGS: tuple[str, ...] = ("--route-steps", "0", "--ignore-route-errors", "true", "--no-step-log", "true",
                               "--duration-log.disable", "true", "--no-warnings", "true")
