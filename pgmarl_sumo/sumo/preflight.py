@@ -16,8 +16,9 @@ twice, with the options the runner will add (``extra_args``):
 SUMO's first error becomes one line, ``SCENARIO: SUMO: <message>``, raised
 as :class:`~pgmarl_sumo.errors.InputError` (exit 2 at the CLI, before any
 output folder exists). The binary was chosen over libsumo in a spawned
-process because it is faster (no interpreter start, no import) and leaves
-the parent process clean.
+process (libsumo holds one simulation per process; the parent must stay
+clean) because it is about 4× faster: no interpreter start, no import
+(``benchmarks/bench_preflight.py``: 0.42 s against 1.64 s on district10).
 
 A ``.net.xml`` given as SCENARIO is refused: a scenario is a ``.sumocfg``
 naming the network and, for background traffic, route files; the message
