@@ -15,7 +15,9 @@ every ``<closingReroute id=EDGE>`` / ``<closingLaneReroute id=LANE>`` inside a
   ``authority`` in SUMO; here, as for edges, it closes the lane to the fleet.
 
 Other rerouter actions (``destProbReroute``, ``routeProbReroute``,
-``parkingAreaReroute``) are not closures and are skipped.
+``parkingAreaReroute``) are not closures and are skipped. The rerouter's own
+``vTypes``, ``probability``, ``timeThreshold`` and ``off`` are not modelled:
+its closures close their targets to the fleet as if it were always on.
 """
 
 from __future__ import annotations
