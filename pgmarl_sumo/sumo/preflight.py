@@ -16,8 +16,9 @@ twice, with the options the runner will add (``extra_args``):
 SUMO's first error becomes one line, ``SCENARIO: SUMO: <message>``, raised
 as :class:`~pgmarl_sumo.errors.InputError` (exit 2 at the CLI, before any
 output folder exists). The binary was chosen over libsumo in a spawned
-process because it is faster (no interpreter start, no import) and leaves
-the parent process clean.
+process (libsumo holds one simulation per process; the parent must stay
+clean) because it is about 4× faster: no interpreter start, no import
+(``benchmarks/bench_preflight.py``: 0.42 s against 1.64 s on district10).
 
 A ``.net.xml`` given as SCENARIO is refused: a scenario is a ``.sumocfg``
 naming the network and, for background traffic, route files; the message
@@ -44,7 +45,7 @@ from pgmarl_sumo.errors import InputError
 #: SUMO's defaults for the options :class:`ScenarioInfo` reports (``sumo --help``).
 SUMO_DEFAULTS: dict[str, str] = {"begin": "0", "end": "-1", "step-length": "1", "time-to-teleport": "300"}
 #: Seconds the pre-flight may take before it counts as a failure.
-TIMEOUT_S = 120.0
+TIMEOUT_S = 600.0
 #: Options of the load run: quiet, every route read at once, route errors ignored as the runner does.
 LOAD_ARGS: tuple[str, ...] = ("--route-steps", "0", "--ignore-route-errors", "true", "--no-step-log", "true",
                               "--duration-log.disable", "true", "--no-warnings", "true")
@@ -120,13 +121,18 @@ def _sumo(scenario: Path, args: Sequence[str]) -> None:
         raise InputError(f"{scenario}: SUMO: {sumo_error(done.stderr + done.stdout)}")
 
 
-def _info(full: Path) -> ScenarioInfo:
-    """The :class:`ScenarioInfo` of a configuration SUMO wrote."""
+def _info(scenario: Path, full: Path) -> ScenarioInfo:
+    """The :class:`ScenarioInfo` of the configuration SUMO wrote for ``scenario``."""
     values = {**SUMO_DEFAULTS, **{o.name: o.value for o in sumolib.options.readOptions(str(full))}}
-    begin, step = (float(parseTime(values[k])) for k in ("begin", "step-length"))
-    end, teleport = (float(parseTime(values[k])) for k in ("end", "time-to-teleport"))
-    return ScenarioInfo(begin_s=begin, step_length_s=step, end_s=end if end >= 0 else math.inf,
-                        time_to_teleport_s=teleport)
+    times = {}
+    for name in SUMO_DEFAULTS:
+        try:
+            times[name] = float(parseTime(values[name]))
+        except ValueError:
+            raise InputError(f"{scenario}: {name}: not a time: {values[name]!r}") from None
+    end = times["end"]
+    return ScenarioInfo(begin_s=times["begin"], step_length_s=times["step-length"],
+                        end_s=end if end >= 0 else math.inf, time_to_teleport_s=times["time-to-teleport"])
 
 
 def check_scenario(scenario: str | Path, extra_args: Sequence[str] = ()) -> ScenarioInfo:
@@ -144,7 +150,7 @@ def check_scenario(scenario: str | Path, extra_args: Sequence[str] = ()) -> Scen
     with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-preflight-") as tmp:
         full = Path(tmp) / "full.sumocfg"
         _sumo(scenario, ["-c", str(scenario.resolve()), *extra_args, "--save-configuration", str(full)])
-        info = _info(full)
+        info = _info(scenario, full)
         end = info.begin_s + 2 * info.step_length_s
         if info.end_s > info.begin_s:
             end = min(end, info.end_s)
