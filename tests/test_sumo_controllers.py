@@ -79,29 +79,30 @@ def test_a_task_point_behind_the_vehicle_is_reached_by_a_loop(tmp_path):
     assert result["distance_m"] > 150  # it left the edge and came back (here by a U-turn)
 
 
+#: one shortest way from the depot to the task: north, then east along row 0 (walls in the middle)
+RING = ["....", ".##.", "...."]
+RING_TASK = Task("far", "0,2>0,3", 50.0, 5.0)
+RING_CUT = Closure("0,1>0,2", 5.0)
+
+
 def test_the_blind_planner_waits_at_a_closure_and_the_replanner_drives_round_it(tmp_path):
-    tasks = [Task("far", "0,3>1,3", 50.0, 5.0)]
-    depots = [("3,0>2,0", 10.0)]
-    net = lattice_network(OPEN_4X4)
-    # the blind route goes north along column 0, then east along row 0: close row 0 once the vehicle left
-    cut = [Closure(arc(net, (0, 1), (0, 2)), 5.0)]
-    blind, _, _ = run("hungarian-bfs", tasks, depots, closures=cut, horizon=400, tmp_path=tmp_path)
-    replan, sim, ep = run("hungarian-bfs-replan", tasks, depots, closures=cut, horizon=400, tmp_path=tmp_path)
+    depots = [("2,0>1,0", 10.0)]
+    blind, _, _ = run("hungarian-bfs", [RING_TASK], depots, rows=RING, closures=[RING_CUT], horizon=400,
+                      tmp_path=tmp_path)
+    replan, sim, ep = run("hungarian-bfs-replan", [RING_TASK], depots, rows=RING, closures=[RING_CUT],
+                          horizon=400, tmp_path=tmp_path)
     assert replan["tasks_done"] == 1 and replan["reroutes"] >= 1
     assert blind["tasks_done"] == 0
-    assert all(edge != cut[0].target for _, _, edge in sim.entries)
+    assert all(edge != RING_CUT.target for _, _, edge in sim.entries)
 
 
 def test_a_vehicle_stuck_at_a_closure_gives_its_task_back_to_a_teammate(tmp_path):
-    tasks = [Task("far", "0,3>1,3", 50.0, 5.0)]
-    depots = [("3,0>2,0", 10.0), ("3,1>3,0", 40.0)]
-    net = lattice_network(OPEN_4X4)
-    cut = [Closure(arc(net, (0, 1), (0, 2)), 5.0)]
-    stuck, _, _ = run("hungarian-bfs", tasks, depots[:1], closures=cut, horizon=600, tmp_path=tmp_path,
-                      stall_s=60.0)
+    depots = [("2,0>1,0", 10.0), ("2,1>2,2", 40.0)]
+    stuck, _, _ = run("hungarian-bfs", [RING_TASK], depots[:1], rows=RING, closures=[RING_CUT], horizon=600,
+                      tmp_path=tmp_path, stall_s=60.0)
     assert stuck["tasks_done"] == 0 and stuck["stalls"] == 1  # alone: reported, nobody else to take it
-    result, _, _ = run("hungarian-bfs", tasks, depots, closures=cut, horizon=600, tmp_path=tmp_path,
-                       stall_s=60.0, commit="dispatch")
+    result, _, _ = run("hungarian-bfs", [RING_TASK], depots, rows=RING, closures=[RING_CUT], horizon=600,
+                       tmp_path=tmp_path, stall_s=60.0, commit="dispatch")
     assert result["stalls"] >= 1 and result["tasks_done"] == 1
     assert result["tasks"].vehicle.tolist() == ["insp1"]
 

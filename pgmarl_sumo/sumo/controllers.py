@@ -90,8 +90,8 @@ class Controller:
     def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
         """(vehicle, task or -1) for each free vehicle: Hungarian over route lengths."""
         tasks = state.open_tasks()
-        d, _ = self.router.hops(state.arc[free])
-        pick = hungarian(d[:, state.task_arc[tasks]]) if tasks.size else np.full(free.size, -1)
+        cost = self.router.cost_matrix(state.arc[free], state.task_arc[tasks])
+        pick = hungarian(cost) if tasks.size else np.full(free.size, -1)
         for v, p in zip(free, pick, strict=True):
             yield int(v), int(tasks[p]) if p >= 0 else -1
 
@@ -159,9 +159,6 @@ class EdgeController(Controller):
 
     #: choose among compass moves even when the best drivable edge has no compass direction
     compass_only = False
-
-    def driving(self, state: FleetState, v: int) -> bool:
-        return False
 
     def start(self, state: FleetState, v: int) -> Iterator[Decision]:
         """Decide now, unless the vehicle is crossing a junction (it decides on entry)."""
@@ -316,9 +313,8 @@ class QController(EdgeController):
         k = state.target[v]
         # the broadcast potential on the turn graph: cost of each feasible move to the task edge
         to_task = self.router.costs_to(int(state.task_arc[k]))
-        step = topo.arc_length if self.router.weight == "length" else np.ones(topo.n_arcs)
         safe = np.maximum(arcs, 0)
-        cost = np.where(arcs >= 0, step[safe] + to_task[safe], np.inf)
+        cost = np.where(arcs >= 0, self.router.step_cost[safe] + to_task[safe], np.inf)
         hop = int(np.argmin(cost))
         busy = self.claimed(state, v)
         task_node = topo.arc_src[state.task_arc[[k]]]

@@ -1,4 +1,4 @@
-"""BFS routes on a SUMO network's turn graph, following live closures.
+"""Shortest routes on a SUMO network's turn graph, following live closures.
 
 Vehicles move from edge to edge through connections, so routes are searched
 on the *line graph*: nodes are the fleet's arcs (SUMO edges), arcs the
@@ -7,6 +7,12 @@ edge cannot be entered; a vehicle already on it may leave. A step costs the
 length of the edge entered (``weight="length"``, the default: on a road
 network the paper's BFS routing becomes shortest-distance routing) or 1
 (``weight="hops"``, BFS proper).
+
+Everything is answered from one cached field per target, ``costs_to``
+(a single-target Dijkstra on the reversed graph): dispatch cost matrices,
+routes (walked down the field) and the next-hop potential. A closure change
+drops only the fields it can alter: closing an arc that lies on a shortest
+path to the target, or opening one that gives a shorter path.
 """
 
 from __future__ import annotations
@@ -17,46 +23,80 @@ from scipy.sparse.csgraph import shortest_path
 
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 
+_TOL = 1e-9
+
 
 class TurnRouter:
-    """Closure-aware BFS over the turn graph of ``network`` (cached per closure version)."""
+    """Closure-aware shortest paths over the turn graph of ``network``."""
 
     def __init__(self, network: SumoNetwork, weight: str = "length") -> None:
         if weight not in ("length", "hops"):
             raise ValueError(f"weight must be 'length' or 'hops', not {weight!r}")
         self.network = network
         self.weight = weight
+        topo = network.topology
+        self.step_cost = topo.arc_length.copy() if weight == "length" else np.ones(topo.n_arcs)
+        self._preds = network.successors.T.tocsr()
         self._version = -1
+        self._closed = np.zeros(topo.n_arcs, dtype=bool)
         self._graph: csr_matrix | None = None
+        self._reverse: csr_matrix | None = None
         self._to: dict[int, np.ndarray] = {}
+        self.solves = 0
+        """Single-target shortest-path solves so far (a cache miss each)."""
 
     def graph(self) -> csr_matrix:
         """``G[a, b]`` = cost of entering open arc b through a connection from arc a."""
         topo = self.network.topology
         if self._graph is None or self._version != topo.version:
-            cost = topo.arc_length if self.weight == "length" else np.ones(topo.n_arcs)
-            open_ = diags(np.where(topo.closed, 0.0, cost))
+            changed = np.flatnonzero(topo.closed != self._closed)
+            open_ = diags(np.where(topo.closed, 0.0, self.step_cost))
             self._graph = (self.network.successors @ open_).tocsr()
             self._graph.eliminate_zeros()
+            self._reverse = self._graph.T.tocsr()
+            self._to = {t: f for t, f in self._to.items() if not self._alters(f, changed, topo.closed)}
+            self._closed = topo.closed.copy()
             self._version = topo.version
-            self._to = {}
         return self._graph
 
-    def hops(self, sources: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(dist, predecessors)`` from each source arc: shape ``(k, arcs)``."""
-        sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
-        d, p = shortest_path(self.graph(), directed=True, unweighted=self.weight == "hops", indices=sources,
-                             return_predecessors=True)
-        return np.atleast_2d(d), np.atleast_2d(p)
+    def _alters(self, field: np.ndarray, changed: np.ndarray, closed: np.ndarray) -> bool:
+        """Whether flipping the arcs ``changed`` (now ``closed[changed]``) can change ``field``."""
+        for b in changed:
+            preds = self._preds.indices[self._preds.indptr[b]:self._preds.indptr[b + 1]]
+            via_b = self.step_cost[b] + field[b]
+            if not np.isfinite(via_b):
+                continue  # b cannot reach the target: no path to it runs through b
+            tol = _TOL * max(1.0, via_b)
+            if closed[b] and np.any(np.abs(field[preds] - via_b) <= tol):
+                return True  # b was on a shortest path
+            if not closed[b] and np.any(field[preds] > via_b + tol):
+                return True  # b opens a shorter path
+        return False
 
     def costs_to(self, target: int) -> np.ndarray:
         """``(arcs,)`` cost from being on each arc to being on ``target`` (0 on it; cached)."""
-        graph = self.graph()
+        self.graph()
         if target not in self._to:
-            d = shortest_path(graph.T.tocsr(), directed=True, unweighted=self.weight == "hops",
-                              indices=[target])
-            self._to[target] = d[0]
+            self.solves += 1
+            self._to[target] = shortest_path(self._reverse, directed=True, unweighted=self.weight == "hops",
+                                             indices=[target])[0]
         return self._to[target]
+
+    def cost_matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """``(len(sources), len(targets))`` route costs from each source arc to each target arc."""
+        if len(targets) == 0:
+            return np.zeros((len(sources), 0))
+        return np.stack([self.costs_to(int(t))[sources] for t in targets], axis=1)
+
+    def _next(self, a: int, field: np.ndarray) -> tuple[int, float]:
+        """The successor of arc a that is cheapest to the target, and its cost from a."""
+        g = self.graph()
+        nxt = g.indices[g.indptr[a]:g.indptr[a + 1]]
+        if nxt.size == 0:
+            return -1, np.inf
+        cost = g.data[g.indptr[a]:g.indptr[a + 1]] + field[nxt]
+        i = int(np.argmin(cost))
+        return int(nxt[i]), float(cost[i])
 
     def route(self, source: int, target: int, *, leave_first: bool = False) -> list[int] | None:
         """Arcs from ``source`` to ``target`` inclusive, or None if unreachable.
@@ -64,24 +104,15 @@ class TurnRouter:
         With ``leave_first`` the route must leave ``source`` before reaching
         ``target`` even when they are equal (a loop back to a point behind).
         """
+        field = self.costs_to(target)
+        path = [source]
         if leave_first:
-            g = self.graph()
-            nxt = g.indices[g.indptr[source] : g.indptr[source + 1]]
-            if nxt.size == 0:
+            nxt, cost = self._next(source, field)
+            if not np.isfinite(cost):
                 return None
-            d, p = self.hops(nxt)
-            best = int(np.argmin(d[:, target]))
-            if not np.isfinite(d[best, target]):
-                return None
-            return [source, *_walk(p[best], int(nxt[best]), target)]
-        d, p = self.hops(np.array([source]))
-        if not np.isfinite(d[0, target]):
+            path.append(nxt)
+        elif not np.isfinite(field[source]):
             return None
-        return _walk(p[0], source, target)
-
-
-def _walk(pred: np.ndarray, source: int, target: int) -> list[int]:
-    path = [target]
-    while path[-1] != source:
-        path.append(int(pred[path[-1]]))
-    return path[::-1]
+        while path[-1] != target:
+            path.append(self._next(path[-1], field)[0])
+        return path

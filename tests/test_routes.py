@@ -1,0 +1,82 @@
+"""The turn-graph router: fields, routes and what a closure change keeps cached."""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from pgmarl_sumo.sumo.adapter import load_network
+from pgmarl_sumo.sumo.routes import TurnRouter
+from sumo_nets import scenario_path
+
+
+@pytest.fixture(scope="module")
+def irregular():
+    return load_network(scenario_path("irregular"))
+
+
+def line_graph(net) -> nx.DiGraph:
+    topo = net.topology
+    g = nx.DiGraph()
+    g.add_nodes_from(range(topo.n_arcs))
+    s = net.successors.tocoo()
+    for a, b in zip(s.row, s.col, strict=True):
+        if not topo.closed[b]:
+            g.add_edge(int(a), int(b), weight=float(topo.arc_length[b]))
+    return g
+
+
+def test_fields_and_routes_match_networkx_through_closure_changes(irregular):
+    topo = irregular.topology
+    router = TurnRouter(irregular)
+    rng = np.random.default_rng(0)
+    targets = rng.choice(topo.n_arcs, 8, replace=False)
+    kept = 0
+    for _ in range(12):
+        topo.set_closed(rng.random(topo.n_arcs) < 0.05)
+        g = line_graph(irregular)
+        before = router.solves
+        for t in targets:
+            field = router.costs_to(int(t))
+            want = nx.single_source_dijkstra_path_length(g.reverse(), int(t))
+            expect = np.array([want.get(a, np.inf) for a in range(topo.n_arcs)])
+            np.testing.assert_allclose(field, expect, rtol=1e-9)
+            a = int(rng.integers(topo.n_arcs))
+            route = router.route(a, int(t))
+            if np.isfinite(expect[a]):
+                assert route[0] == a and route[-1] == t
+                assert all(g.has_edge(x, y) for x, y in zip(route, route[1:], strict=False))
+                assert sum(topo.arc_length[route[1:]]) == pytest.approx(expect[a])
+            else:
+                assert route is None
+        kept += len(targets) - (router.solves - before)
+    topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))
+    assert kept > 0  # some fields survived a closure change they could not affect
+
+
+def test_a_closure_off_every_shortest_path_keeps_the_field(irregular):
+    topo = irregular.topology
+    topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))
+    router = TurnRouter(irregular)
+    field = router.costs_to(0)
+    used = {b for a in range(topo.n_arcs) if np.isfinite(field[a]) and a != 0
+            for b in [router.route(a, 0)[1]]}
+    spare = next(b for b in range(topo.n_arcs) if b not in used and b != 0)
+    topo.close([spare])
+    router.costs_to(0)
+    assert router.solves == 1
+    topo.close([router.route(int(np.argmax(np.where(np.isfinite(field), field, -1))), 0)[1]])
+    router.costs_to(0)
+    assert router.solves == 2
+    topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))
+
+
+def test_leave_first_loops_back_to_the_same_edge(irregular):
+    topo = irregular.topology
+    topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))
+    router = TurnRouter(irregular)
+    a = int(np.flatnonzero(np.isfinite(router.costs_to(5)))[0])
+    loop = router.route(5, 5, leave_first=True)
+    assert loop[0] == 5 and loop[-1] == 5 and len(loop) > 2
+    assert router.route(a, a) == [a]
