@@ -12,6 +12,7 @@ the route.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,6 +93,13 @@ class FakeSim:
 
     # time and state
     def step(self) -> StepEvents:
+        t0 = time.perf_counter()
+        try:
+            return self._step()
+        finally:
+            self.sumo_s += time.perf_counter() - t0
+
+    def _step(self) -> StepEvents:
         self.time += self.step_length
         departed, self._departing = tuple(self._departing), []
         arrived, ended = [], []

@@ -223,3 +223,10 @@ def test_under_dispatch_commitment_nobody_is_reassigned(strategy, commit, tmp_pa
     ep.assign = watch
     result = ep.run()
     assert result["tasks_done"] == 3
+
+
+def test_the_episode_clock_accounts_for_its_wall_time(tmp_path):
+    result, _, _ = run("hungarian-bfs-replan", TASKS, DEPOTS, tmp_path=tmp_path)
+    parts = result["setup_s"] + result["loop_s"] + result["compute_s"] + result["sumo_s"]
+    assert parts == pytest.approx(result["wall_s"], rel=0.05)
+    assert min(result["loop_s"], result["compute_s"], result["sumo_s"]) > 0

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -58,6 +60,7 @@ class Episode:
         self.closures = LiveClosures(self.sim, self.network, runtime, static)
         self.state = FleetState.create(len(job.depots), job.tasks, self.topology)
         self.recorder = Recorder(job.decision_window_s, job.sample_s)
+        self.clock = {"setup_s": 0.0, "loop_s": 0.0}
 
     # --- hooks ------------------------------------------------------------------------------
     def sumo_args(self) -> list[str]:
@@ -90,33 +93,53 @@ class Episode:
 
     # --- the loop ---------------------------------------------------------------------------
     def run(self) -> dict:
+        """Run the episode; timing: ``setup_s`` (start, fleet, close, records), ``loop_s`` (the loop's
+        own work), ``compute_s`` (controllers) and ``sumo_s`` (``simulationStep``) add up to ``wall_s``."""
         job, sim, st = self.job, self.sim, self.state
+        wall = time.perf_counter()
         with sim:
-            sim.start(self.sumo_args())
-            self.closures.apply(sim.time, initial=True)
-            fleet_type = job.vtype or FLEET_TYPE
-            sim.add_fleet_type(fleet_type, job.vclass, self.type_params(), exists=job.vtype is not None)
-            for vid, (edge, pos) in zip(st.vehicles, job.depots, strict=True):
-                sim.add_vehicle(vid, edge, pos, fleet_type, self.person_capacity)
-                st.set_route(st.index[vid], (self.topology.arc_index(edge),))
-            self.setup()
-            odometers = np.zeros(st.n)
+            with self.span("setup_s"):
+                sim.start(self.sumo_args())
+                self.closures.apply(sim.time, initial=True)
+                fleet_type = job.vtype or FLEET_TYPE
+                sim.add_fleet_type(fleet_type, job.vclass, self.type_params(), exists=job.vtype is not None)
+                for vid, (edge, pos) in zip(st.vehicles, job.depots, strict=True):
+                    sim.add_vehicle(vid, edge, pos, fleet_type, self.person_capacity)
+                    st.set_route(st.index[vid], (self.topology.arc_index(edge),))
+                self.setup()
+                odometers = np.zeros(st.n)
             while True:
-                t = sim.time
-                if self.closures.due(t) and self.closures.apply(t):
+                with self.span("loop_s"):
+                    t = sim.time
+                    changed = self.closures.due(t) and self.closures.apply(t)
+                if changed:
                     self.timed(self.on_closure)
-                if t >= job.end_s or (t > job.begin_s and self.settled()):
+                with self.span("loop_s"):
+                    done = t >= job.end_s or (t > job.begin_s and self.settled())
+                if done:
                     break
                 events = sim.step()
-                t = sim.time
-                self.recorder.on_step(events)
-                entered, finished = self.observe(events, t, odometers)
+                with self.span("loop_s"):
+                    t = sim.time
+                    self.recorder.on_step(events)
+                    entered, finished = self.observe(events, t, odometers)
                 self.timed(self.control, t, entered, finished)
-            sim.close()  # SUMO writes the SSM file on close
-        result = self.recorder.result(st, set(self.unreachable_tasks().tolist()), job.begin_s, job.horizon_s,
-                                      odometers, job.sumo_dir)
+            with self.span("setup_s"):
+                sim.close()  # SUMO writes its output files on close
+        with self.span("setup_s"):
+            result = self.recorder.result(st, set(self.unreachable_tasks().tolist()), job.begin_s,
+                                          job.horizon_s, odometers, job.sumo_dir)
         return {**result, "closures_applied": self.closures.applied, "reroutes": self.closures.reroutes,
-                "sumo_s": sim.sumo_s}
+                "sumo_s": sim.sumo_s, **self.clock, "wall_s": time.perf_counter() - wall}
+
+    @contextmanager
+    def span(self, name: str) -> Iterator[None]:
+        """Add the wall time of the block to ``self.clock[name]``."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.clock[name] += time.perf_counter() - t0
 
     def observe(self, events: StepEvents, t: float, odometers: np.ndarray) -> tuple[list[int], list[int]]:
         """Update the fleet state from a step; returns (vehicles that entered an edge, stops that ended)."""

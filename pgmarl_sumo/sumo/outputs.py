@@ -1,7 +1,8 @@
 """SUMO's own outputs of one job, kept beside the runner's records.
 
-Each job's SUMO writes, into the job's folder: ``tripinfo.parquet`` (every
-vehicle, fleet and background, unfinished trips included), ``fcd.parquet``
+Each job's SUMO writes, into the job's folder: ``tripinfo.xml`` (every
+vehicle, fleet and background, unfinished trips included; XML because
+SUMO 1.28's Parquet writer fails on the taxi peer's person records), ``fcd.parquet``
 (the fleet's floating-car data, every step), ``ssm.xml`` (the fleet's SSM
 conflicts: TTC < 3 s, DRAC > 3 m/s², PET < 2 s) and ``statistics.xml``
 (SUMO's run statistics). The helpers here read what the episode record
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
-FILES: tuple[str, ...] = ("tripinfo.parquet", "fcd.parquet", "ssm.xml", "statistics.xml")
+FILES: tuple[str, ...] = ("tripinfo.xml", "fcd.parquet", "ssm.xml", "statistics.xml")
 #: result keys of SUMO's files (see :func:`read_outputs`)
 PREFIX = "sumo:"
 
@@ -24,7 +25,7 @@ def output_args(out_dir: Path, fleet: tuple[str, ...]) -> list[str]:
     """SUMO options writing :data:`FILES` into ``out_dir``."""
     fleet_ids = ",".join(fleet)
     return [
-        "--tripinfo-output", str(out_dir / "tripinfo.parquet"), "--tripinfo-output.write-unfinished", "true",
+        "--tripinfo-output", str(out_dir / "tripinfo.xml"), "--tripinfo-output.write-unfinished", "true",
         "--fcd-output", str(out_dir / "fcd.parquet"), "--device.fcd.explicit", fleet_ids,
         "--statistic-output", str(out_dir / "statistics.xml"),
         "--device.ssm.explicit", fleet_ids, "--device.ssm.file", str(out_dir / "ssm.xml"),
@@ -71,6 +72,5 @@ def background_time_loss(path: Path, fleet_prefix: str) -> float:
     """Summed ``timeLoss`` (s) of the non-fleet vehicles in a tripinfo file (0 if absent)."""
     if not path.exists():
         return 0.0
-    trips = pd.read_parquet(path, columns=["tripinfo_id", "tripinfo_timeLoss"])
-    background = ~trips.tripinfo_id.astype(str).str.startswith(fleet_prefix)
-    return float(pd.to_numeric(trips.tripinfo_timeLoss[background], errors="coerce").sum())
+    return float(sum(float(el.get("timeLoss", 0)) for el in ET.parse(path).getroot().iter("tripinfo")
+                     if not el.get("id", "").startswith(fleet_prefix)))

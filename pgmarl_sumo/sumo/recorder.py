@@ -94,7 +94,7 @@ class Recorder:
             "near_misses": count_ssm_conflicts(sumo_dir / "ssm.xml"),
             "teleports": self.teleports, "fleet_teleports": self.fleet_teleports,
             "background_teleports": self.teleports - self.fleet_teleports,
-            "background_time_loss_s": background_time_loss(sumo_dir / "tripinfo.parquet", FLEET_PREFIX),
+            "background_time_loss_s": background_time_loss(sumo_dir / "tripinfo.xml", FLEET_PREFIX),
             "emergency_stops": self.emergency_stops,
             "command_errors": self.command_errors, "fleet_lost": int(state.lost.sum()),
             "missed_stops": self.missed_stops, "stalls": self.stalls, "compute_s": self.controller_s,

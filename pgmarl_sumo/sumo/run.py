@@ -63,7 +63,8 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "fleet_lost", "missed_stops", "stalls", "background_teleports", "background_time_loss_s", "error",
 )
 #: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
-TIMING_COLUMNS: tuple[str, ...] = ("strategy", "episode", "compute_s", "sumo_s")
+TIMING_COLUMNS: tuple[str, ...] = (
+    "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s")
 
 
 #: How ``run`` and ``train`` learn a SUMO policy: the ablation's best variant (next-hop-sign,
@@ -426,7 +427,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         row.update(keys, seed=job.seed, scenario=cfg.scenario.name, n_vehicles=cfg.fleet,
                    n_tasks=len(job.tasks), error=r["error"])
         rows.append(row)
-        times.append({**keys, "compute_s": r.get("compute_s", math.nan), "sumo_s": r.get("sumo_s", math.nan)})
+        times.append({**keys, **{c: r.get(c, math.nan) for c in TIMING_COLUMNS[2:]}})
         if r["error"]:
             errors.append(f"{job.strategy} episode {job.episode}: {r['error']}")
             continue
