@@ -31,8 +31,10 @@ def _wait_for(cond, timeout: float = 240.0) -> None:
 
 
 def _children(pid: int) -> list[int]:
+    """The job workers among the children of ``pid`` (not the pre-flight's or a tool's processes)."""
     try:
-        return [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+        kids = [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+        return [k for k in kids if b"_child" in Path(f"/proc/{k}/cmdline").read_bytes()]
     except OSError:
         return []
 

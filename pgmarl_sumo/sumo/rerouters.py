@@ -13,6 +13,7 @@ Lane closures that leave other lanes open need no rerouting and get none.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import tempfile
@@ -47,14 +48,18 @@ def write_closure_rerouters(
     with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-rerouters-") as tmp:
         for i, ((begin, end), edges) in enumerate(sorted(by_interval.items())):
             part = Path(tmp) / f"part{i}.xml"
-            cmd = [sys.executable, str(_tool()), "-n", str(net_file), "-x", ",".join(sorted(set(edges))),
-                   "-b", f"{begin:g}", "-e", f"{end:g}" if end != float("inf") else "1e15",
-                   "-i", f"pgmarl_closure_{i}_", "-o", str(part)]
+            closed = ",".join(sorted(set(edges)))
+            until = f"{end:g}" if end != float("inf") else "1e15"
+            cmd = [sys.executable, str(_tool()), "-n", str(net_file), f"--closed-edges={closed}",
+                   "-b", f"{begin:g}", "-e", until, "-i", f"pgmarl_closure_{i}_", "-o", str(part)]
             done = subprocess.run(cmd, capture_output=True, text=True)
             if done.returncode != 0 or not part.exists():
                 msg = (done.stderr.strip().splitlines() or ["no output"])[-1]
                 raise InputError(f"closures: SUMO's generateRerouters.py failed for {edges}: {msg}")
-            for rerouter in ET.parse(part).getroot().iter("rerouter"):
+            # the tool's header comment repeats the edge ids, and an OpenStreetMap id's "--" is not
+            # allowed in an XML comment: drop the comments before parsing
+            text = re.sub(r"<!--.*?-->", "", part.read_text(), flags=re.S)
+            for rerouter in ET.fromstring(text).iter("rerouter"):
                 if not rerouter.get("edges", "").strip():
                     continue  # no edge upstream of the closure: nothing to inform
                 for closing in rerouter.iter("closingReroute"):
