@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 from dataclasses import replace
 from pathlib import Path
 
@@ -42,8 +43,8 @@ def test_every_file_with_the_required_columns(district_run):
     for job in ("pgmarl-0", "sumo-taxi-0"):
         for name in SUMO_FILES:
             assert (out / "sumo" / job / name).stat().st_size > 0, (job, name)
-    trips = pd.read_xml(out / "sumo" / "pgmarl-0" / "tripinfo.xml", xpath="//tripinfo")
-    assert trips.id.str.startswith("insp").sum() == report.config.fleet
+    trips = ET.parse(out / "sumo" / "pgmarl-0" / "tripinfo.xml").getroot().iter("tripinfo")
+    assert sum(t.get("id").startswith("insp") for t in trips) == report.config.fleet
     ep = pd.read_parquet(out / "episodes.parquet")
     assert list(ep.columns) == list(EPISODE_COLUMNS)
     assert set(ep.strategy) == set(strategy_names("sumo"))

@@ -1,0 +1,128 @@
+"""How the SUMO controllers scale with the fleet on a generated city.
+
+Builds a seeded ``netgenerate --rand`` city (``--junctions``, default 1,500)
+with random background traffic (``randomTrips.py``), then runs one episode
+per fleet/task size and strategy through :func:`pgmarl_sumo.sumo.run.run_scenario`
+and prints, per row: controller seconds ÷ SUMO seconds (both from
+``timing.csv``, measured in the same run), controller CPU per routing
+decision, the loop's own share, tasks done, and the workers' peak RSS. Then
+the growth exponent of controller time in the fleet size (least squares on
+log–log) per strategy, and a workers row: the same jobs with 1 and 2 workers
+(speed-up ÷ workers).
+
+    python benchmarks/bench_scale.py                      # sizes 5/20 20/80 50/200 100/400
+    python benchmarks/bench_scale.py --sizes 5/20,200/1000 --horizon 3600
+
+pgmarl uses a grid-trained policy (``pgmarl-sumo train --grid``), so no
+training on the city is timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import sumo
+
+from pgmarl_sumo.sumo.run import RunConfig, run_scenario
+
+TOOLS = Path(sumo.SUMO_HOME) / "tools"
+BIN = Path(sumo.SUMO_HOME) / "bin"
+
+
+def build_city(folder: Path, junctions: int, seed: int, horizon: float) -> Path:
+    """A random city with background traffic; returns its .sumocfg."""
+    net, trips = folder / "city.net.xml", folder / "city.rou.xml"
+    subprocess.run([str(BIN / "netgenerate"), "--rand", "--rand.iterations", str(junctions),
+                    "--seed", str(seed), "--default.lanenumber", "2", "--tls.guess", "true", "-o", str(net)],
+                   check=True, capture_output=True)
+    subprocess.run([sys.executable, str(TOOLS / "randomTrips.py"), "-n", str(net), "-r", str(trips),
+                    "-e", str(horizon), "-p", "1.5", "--seed", str(seed), "--validate",
+                    "--fringe-factor", "5"], check=True, capture_output=True)
+    cfg = folder / "city.sumocfg"
+    cfg.write_text(f'<configuration><input><net-file value="{net.name}"/>'
+                   f'<route-files value="{trips.name}"/></input></configuration>\n')
+    return cfg
+
+
+def grid_policy(folder: Path) -> Path:
+    out = folder / "grid.npz"
+    subprocess.run([sys.executable, "-m", "pgmarl_sumo", "train", "--grid", "--out", str(out), "--quiet"],
+                   check=True, capture_output=True)
+    return out
+
+
+def one_run(cfg: RunConfig) -> tuple[dict, float]:
+    start = time.perf_counter()
+    report = run_scenario(cfg, progress=False)
+    wall = time.perf_counter() - start
+    t = report.timing.set_index("strategy")
+    e = report.episodes.set_index("strategy")
+    rows = {}
+    for s in cfg.strategies:
+        rows[s] = {"controller_s": float(t.loc[s, "compute_s"]), "sumo_s": float(t.loc[s, "sumo_s"]),
+                   "loop_s": float(t.loc[s, "loop_s"]), "decisions": int(e.loc[s, "decisions"]),
+                   "done": int(e.loc[s, "tasks_done"]), "unreachable": int(e.loc[s, "tasks_unreachable"]),
+                   "error": e.loc[s, "error"]}
+    return rows, wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--junctions", type=int, default=1500)
+    ap.add_argument("--sizes", default="5/20,20/80,50/200,100/400", help="FLEET/TASKS,...")
+    ap.add_argument("--strategies", default="pgmarl,nexthop,hungarian-bfs-replan,sumo-taxi")
+    ap.add_argument("--horizon", type=float, default=1800.0)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--no-workers-row", action="store_true")
+    args = ap.parse_args()
+    strategies = tuple(args.strategies.split(","))
+    sizes = [tuple(map(int, s.split("/"))) for s in args.sizes.split(",")]
+    with tempfile.TemporaryDirectory(prefix="bench-scale-") as tmp:
+        folder = Path(tmp)
+        t0 = time.perf_counter()
+        cfg_file = build_city(folder, args.junctions, args.seed, args.horizon)
+        policy = grid_policy(folder) if "pgmarl" in strategies else None
+        print(f"city: {args.junctions} junctions (built in {time.perf_counter() - t0:.1f} s)")
+        print(f"{'fleet/tasks':>11} {'strategy':<22} {'ctrl/SUMO':>9} {'loop/SUMO':>9} {'ms/decision':>11} "
+              f"{'done':>9} {'wall s':>7}")
+        controller: dict[str, list[tuple[int, float]]] = {s: [] for s in strategies}
+        for fleet, tasks in sizes:
+            cfg = RunConfig(scenario=cfg_file, fleet=fleet, tasks=tasks, strategies=strategies, policy=policy,
+                            episodes=1, seed=args.seed, horizon_s=args.horizon, workers=2)
+            rows, wall = one_run(cfg)
+            for s, r in rows.items():
+                if r["error"]:
+                    print(f"{fleet:>5}/{tasks:<5} {s:<22} failed: {r['error']}")
+                    continue
+                controller[s].append((fleet, r["controller_s"]))
+                per = 1000 * r["controller_s"] / max(r["decisions"], 1)
+                print(f"{fleet:>5}/{tasks:<5} {s:<22} {r['controller_s'] / r['sumo_s']:>9.3f} "
+                      f"{r['loop_s'] / r['sumo_s']:>9.3f} {per:>11.3f} "
+                      f"{r['done']:>4}+{r['unreachable']}u/{tasks:<3} {wall:>7.1f}")
+        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        print(f"peak RSS of a worker: {rss:.0f} MiB")
+        for s, points in controller.items():
+            if len(points) >= 2:
+                x, y = np.log([p[0] for p in points]), np.log([max(p[1], 1e-6) for p in points])
+                print(f"growth exponent of controller time in fleet size, {s}: {np.polyfit(x, y, 1)[0]:.2f}")
+        if not args.no_workers_row:
+            fleet, tasks = sizes[0]
+            walls = []
+            for workers in (1, 2):
+                cfg = RunConfig(scenario=cfg_file, fleet=fleet, tasks=tasks, strategies=strategies,
+                                policy=policy, episodes=2, seed=args.seed, horizon_s=args.horizon,
+                                workers=workers)
+                walls.append(one_run(cfg)[1])
+            print(f"workers: {len(strategies) * 2} jobs of {fleet}/{tasks}: 1 worker {walls[0]:.1f} s, "
+                  f"2 workers {walls[1]:.1f} s, efficiency {walls[0] / walls[1] / 2:.2f}")
+
+
+if __name__ == "__main__":
+    main()
