@@ -57,7 +57,8 @@ from pgmarl_sumo.topology import STAY
 TieBreak = Literal["random", "first"]
 METRICS = ("success", "total_steps", "collisions", "agent_collisions", "makespan")
 #: centralised or baseline strategies run on the same scenarios as every variant
-REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "greedy")
+REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "hungarian-cbs",
+                               "greedy")
 
 
 @dataclass(frozen=True)

@@ -1,40 +1,62 @@
-"""``hungarian-pp``: Hungarian targets, prioritized space-time planning, executed open loop.
+"""Centralised planners over the Hungarian targets, executed open loop: references, not policies.
 
-The plan (:func:`allocation.prioritized.plan_prioritized`) is computed over
-the current Hungarian targets and followed step by step; it is recomputed
-when any target changes (a task was completed), when the plan runs out, and,
-while some agent found no path, at every step (wait and replan). Priority:
-the agent farthest from its target plans first (ties by index); agents
-without a target wait and are obstacles for the others. The plan horizon is
-``horizon_factor × (largest target distance + number of agents)``, at least
-``min_horizon`` steps. Being a centralised planner, this is a reference, not
-a decentralised policy.
+Both strategies take the targets of ``hungarian-bfs`` (Hungarian assignment
+over BFS distances, re-solved on task completion) and plan every agent's
+path jointly in space-time; the plan is followed step by step and recomputed
+when any target changes (a task was completed), when the plan runs out and
+when an agent is not where the plan says. Agents without a target are
+obstacles for the others. The horizon is ``horizon_factor × (largest target
+distance + number of agents)``, at least ``min_horizon`` steps.
+
+- ``hungarian-pp`` (:class:`HungarianPP`): prioritized planning
+  (:func:`allocation.prioritized.plan_prioritized`); the agent farthest from
+  its target plans first (ties by index). Incomplete: an agent that finds no
+  path waits, and while one does the plan is recomputed at every step.
+- ``hungarian-cbs`` (:class:`HungarianCBS`): conflict-based search
+  (:func:`allocation.cbs.conflict_based_search`): minimum sum of costs for the
+  leg, vertex and swap conflicts excluded. An agent that visited its task may
+  move on, and one without a target may be asked to step aside, each at the
+  price of its moves (the cost model of :mod:`allocation.cbs`). The searches
+  of ``weights`` are tried in turn, each within ``max_nodes`` constraint-tree
+  nodes (and ``max_seconds``, if set): by default optimal CBS, then the
+  bounded search with w = 1.5 (each leg ≤ 1.5 × its optimum). Only when every
+  one runs out (or the leg has no plan within the horizon) the leg is planned
+  by prioritized planning. Per episode it counts ``legs`` planned,
+  ``bounded`` legs (solved with w > 1), ``fallbacks`` (legs planned by
+  prioritized planning) and ``plan_s``, the seconds spent planning.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from allocation.prioritized import plan_prioritized
+from allocation.cbs import conflict_based_search
+from allocation.prioritized import Plan, plan_prioritized
 from pgmarl_sumo.fleet import FleetEnv
 from pgmarl_sumo.policies import Strategy
 from pgmarl_sumo.topology import STAY
 
 
 @dataclass
-class HungarianPP(Strategy):
-    """Hungarian assignment + prioritized planning with a reservation table."""
+class _PlannedStrategy(Strategy):
+    """Follow a joint space-time plan over the current targets; replan when it is stale."""
 
     horizon_factor: float = 2.0
     """Horizon as a multiple of (largest target distance + agents)."""
     min_horizon: int = 16
     """Smallest horizon planned."""
-    name = "hungarian-pp"
 
     def __post_init__(self) -> None:
         self._env: FleetEnv | None = None
+
+    def _plan(self, env: FleetEnv, targets: np.ndarray, horizon: int, order: np.ndarray) -> Plan:
+        raise NotImplementedError
+
+    def _start(self, env: FleetEnv) -> None:
+        """A new episode begins (reset per-episode counters)."""
 
     def _replan(self, env: FleetEnv) -> None:
         targets = env.target_nodes()
@@ -43,12 +65,15 @@ class HungarianPP(Strategy):
         horizon = max(self.min_horizon,
                       int(self.horizon_factor * (finite.max() + env.pos.size)))
         order = np.lexsort((np.arange(env.pos.size), -finite))
-        plan = plan_prioritized(env.topology.move_table(), env.pos, targets, horizon, order)
+        plan = self._plan(env, targets, horizon, order)
         self._env, self._t0, self._paths, self._stuck = env, env.t, plan.paths, plan.stuck
         self._targets = targets
 
     def _stale(self, env: FleetEnv) -> bool:
-        if env is not self._env or self._stuck.any():
+        if env is not self._env:
+            self._start(env)
+            return True
+        if self._stuck.any():
             return True
         step = env.t - self._t0
         return (step + 1 >= self._paths.shape[1]
@@ -62,3 +87,62 @@ class HungarianPP(Strategy):
         moves = env.topology.move_table()[env.pos]
         hit = moves == nxt[:, None]
         return np.where(hit.any(axis=1), np.argmax(hit, axis=1), STAY)
+
+
+@dataclass
+class HungarianPP(_PlannedStrategy):
+    """Hungarian assignment + prioritized planning with a reservation table."""
+
+    name = "hungarian-pp"
+
+    def _plan(self, env: FleetEnv, targets: np.ndarray, horizon: int, order: np.ndarray) -> Plan:
+        return plan_prioritized(env.topology.move_table(), env.pos, targets, horizon, order)
+
+
+@dataclass
+class HungarianCBS(_PlannedStrategy):
+    """Hungarian assignment + conflict-based search per leg (prioritized planning as fallback)."""
+
+    weights: tuple[float, ...] = (1.0, 1.5)
+    """Suboptimality bounds tried in turn (1: optimal CBS); each leg costs ≤ w × its optimum."""
+    max_nodes: int = 300
+    """Constraint-tree nodes each search may expand."""
+    max_seconds: float | None = None
+    """Wall-time budget of each search (None: none; a time budget makes runs machine-dependent)."""
+    name = "hungarian-cbs"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.legs = self.bounded = self.fallbacks = 0
+        self.plan_s = 0.0
+        self._fallback_targets: np.ndarray | None = None
+
+    def _start(self, env: FleetEnv) -> None:
+        self.legs = self.bounded = self.fallbacks = 0
+        self.plan_s = 0.0
+        self._fallback_targets = None
+
+    def _plan(self, env: FleetEnv, targets: np.ndarray, horizon: int, order: np.ndarray) -> Plan:
+        start = time.perf_counter()
+        try:
+            moves = env.topology.move_table()
+            if self._fallback_targets is not None and (self._fallback_targets == targets).all():
+                # an agent of the fallback plan is still waiting: replan that leg the cheap way
+                return plan_prioritized(moves, env.pos, targets, horizon, order)
+            self.legs += 1
+            self._fallback_targets = None
+            for w in self.weights:
+                res = conflict_based_search(moves, env.pos, targets, horizon, weight=w,
+                                            max_nodes=self.max_nodes, max_seconds=self.max_seconds)
+                if res.paths is not None:
+                    self.bounded += int(w > 1)
+                    return Plan(res.paths, np.zeros(env.pos.size, dtype=bool))
+                if res.status == "infeasible":
+                    break
+            self.fallbacks += 1
+            plan = plan_prioritized(moves, env.pos, targets, horizon, order)
+            if plan.stuck.any():
+                self._fallback_targets = targets
+            return plan
+        finally:
+            self.plan_s += time.perf_counter() - start

@@ -16,6 +16,8 @@ target stay. Build one by name with :func:`make_strategy`.
   random), Hungarian targets as for ``hungarian-bfs``.
 - ``hungarian-pp``: Hungarian targets, prioritized space-time planning
   (:mod:`pgmarl_sumo.planned`).
+- ``hungarian-cbs``: Hungarian targets, each leg planned jointly by
+  conflict-based search (:mod:`pgmarl_sumo.planned`).
 - ``<name>+shield``: any of the above behind the PIBT safety shield
   (:mod:`pgmarl_sumo.shield`).
 """
@@ -103,16 +105,23 @@ def _hungarian_pp() -> Strategy:
     return HungarianPP()
 
 
+def _hungarian_cbs() -> Strategy:
+    from pgmarl_sumo.planned import HungarianCBS  # planned imports this module
+
+    return HungarianCBS()
+
+
 BASELINES: dict[str, Callable[[], Strategy]] = {
     "greedy": Greedy, "hungarian-bfs": HungarianBFS, "hungarian-pp": _hungarian_pp,
+    "hungarian-cbs": _hungarian_cbs,
 }
 #: the paper's three strategies (the ``paper`` command's default)
 STRATEGY_NAMES: tuple[str, ...] = ("greedy", "hungarian-bfs", "pgmarl")
 SHIELD_SUFFIX = "+shield"
 #: every name :func:`make_strategy` knows
 ALL_STRATEGIES: tuple[str, ...] = (
-    STRATEGY_NAMES + ("hungarian-pp",)
-    + tuple(f"{n}{SHIELD_SUFFIX}" for n in STRATEGY_NAMES + ("hungarian-pp",))
+    STRATEGY_NAMES + ("hungarian-pp", "hungarian-cbs")
+    + tuple(f"{n}{SHIELD_SUFFIX}" for n in STRATEGY_NAMES + ("hungarian-pp", "hungarian-cbs"))
 )
 
 
