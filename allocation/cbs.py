@@ -26,8 +26,8 @@ costs at most ``w`` times its optimum under its constraints; the high level
 stays best-first on cost, so the plan costs at most ``w`` times the optimum
 (BCBS(1, w) in Barer et al. 2014; ECBS's high-level focal list, which picks
 the node of fewest conflicts within the bound, chases conflicts that shift
-one step later at every split in corridors and was dropped). ``max_nodes`` (expanded constraint-tree nodes) and
-``max_seconds`` bound the effort; a search that runs out returns status
+one step later at every split in corridors and was dropped). ``max_nodes``
+(expanded constraint-tree nodes) and ``max_seconds`` bound the effort; a search that runs out returns status
 ``"budget"`` and no paths. The node budget is deterministic; the time budget
 (off by default) is not.
 

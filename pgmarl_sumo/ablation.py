@@ -59,6 +59,11 @@ METRICS = ("success", "total_steps", "collisions", "agent_collisions", "makespan
 #: centralised or baseline strategies run on the same scenarios as every variant
 REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "hungarian-cbs",
                                "greedy")
+#: (metric, reference) ratios of the summary table; hungarian-cbs gives the optimality gap
+GAPS: tuple[tuple[str, str], ...] = (
+    ("total_steps", "hungarian-bfs"), ("total_steps", "hungarian-pp"), ("total_steps", "hungarian-cbs"),
+    ("makespan", "hungarian-bfs"), ("makespan", "hungarian-cbs"),
+)
 
 
 @dataclass(frozen=True)
@@ -348,7 +353,8 @@ def _evaluate(strategy: Strategy, scenarios: list[Scenario], setting: Setting,
                           np.random.default_rng(eval_seeds[i]), setting.max_steps)
         rows.append({"iteration": i, **rec.metrics(),
                      "vetoes": getattr(strategy, "vetoes", 0),
-                     "yields": getattr(strategy, "yields", 0)})
+                     "yields": getattr(strategy, "yields", 0),
+                     **(strategy.stats() if hasattr(strategy, "stats") else {})})
     return rows
 
 
@@ -374,10 +380,11 @@ class StudyReport:
                 wide[f"{metric}_mean"] = wide["variant"].map(m["mean"])
                 wide[f"{metric}_ci_low"] = wide["variant"].map(m["ci_low"])
                 wide[f"{metric}_ci_high"] = wide["variant"].map(m["ci_high"])
-            for base in ("hungarian-bfs", "hungarian-pp"):
+            for metric, base in GAPS:
                 if base in set(df["variant"]):
-                    r = ratio_to(df, "variant", "total_steps", base, pair_on=["seed", "iteration"])
-                    wide[f"steps_vs_{base}"] = wide["variant"].map(r.set_index("variant")["ratio"])
+                    r = ratio_to(df, "variant", metric, base, pair_on=["seed", "iteration"])
+                    wide[f"{metric.removeprefix('total_')}_vs_{base}"] = wide["variant"].map(
+                        r.set_index("variant")["ratio"])
             if "hungarian-bfs" in set(df["variant"]):
                 r = ratio_to(df, "variant", "total_steps", "hungarian-bfs",
                              pair_on=["seed", "iteration"], stat="median")
@@ -428,12 +435,19 @@ class StudyReport:
             "total steps [95% CI]": [_ci(r, "total_steps", ".1f") for r in tab.itertuples()],
             "collisions [95% CI]": [_ci(r, "collisions", ".2f") for r in tab.itertuples()],
         })
-        for col in [c for c in tab.columns if "steps_vs_" in c]:
+        for col in [c for c in tab.columns if "_vs_" in c]:
             shown[col.replace("median_steps_vs_", "median steps ÷ ").replace(
-                "steps_vs_", "steps ÷ ")] = tab[col]
+                "_vs_", " ÷ ")] = tab[col]
         shown["seeds"] = tab["n_seeds"]
         per_v = self.records.groupby(["setting", "variant"], sort=False)[
             ["vetoes", "yields"]].mean().reset_index()
+        planners = "No planner rows."
+        if "plan_s" in self.records.columns:
+            cols = ["legs", "bounded_legs", "partial_legs", "fallback_legs", "plan_s"]
+            per_p = self.records.dropna(subset=["plan_s"]).groupby(
+                ["setting", "variant"], sort=False)[cols].mean().reset_index()
+            per_p["plan_s"] *= 1000
+            planners = md_table(per_p.rename(columns={"plan_s": "plan ms"}), floatfmt=".2f")
         lines = [
             f"# {self.title}", "",
             f"{cfg.seeds} training seeds × {cfg.tests} held-out test scenarios per setting "
@@ -446,6 +460,12 @@ class StudyReport:
             "Variants (one factor at a time from `paper`, then combinations):", "",
             *[f"- `{n}`: {_describe(variant(n))}" for n in cfg.variants], "",
             md_table(shown, floatfmt=".3f"), "",
+            "Optimality gap: `steps ÷ hungarian-cbs` and `makespan ÷ hungarian-cbs` compare each "
+            "row with the same Hungarian assignments planned jointly by conflict-based search "
+            "(minimum sum of costs per leg, collision-free), beside the ratios to `hungarian-bfs`.",
+            "",
+            "## Planners (per episode)", "",
+            planners, "",
             "## Cost of the shield (same strategy with and without)", "",
             md_table(self.shield_cost(), floatfmt=".3f"), "",
             "## Shield activity (per episode)", "",

@@ -45,6 +45,9 @@ class PaperConfig:
     """Master seed: training, scenario sampling and tie-breaking derive from it."""
     strategies: tuple[str, ...] = STRATEGY_NAMES
     """Strategies to evaluate."""
+    reference: str | None = "hungarian-cbs"
+    """Collision-free planner run on the same test scenarios for the optimality gap
+    (``reference.csv``; not in ``eval.csv``, the figures or the claims); None: none."""
     q: QConfig = field(default_factory=QConfig)
     """Q-learning settings."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
@@ -62,11 +65,34 @@ class PaperReport:
     timing: pd.DataFrame
     trajectories: pd.DataFrame
     scenarios: list[Scenario]
+    reference: pd.DataFrame | None = None
+    """``eval.csv``-style records of :attr:`PaperConfig.reference`, with its planning counters."""
+
+    def gap(self) -> pd.DataFrame:
+        """Per strategy (and the reference): mean steps and makespan and their paired ratios to
+        the reference (the optimality gap) and to ``hungarian-bfs``, same test scenarios."""
+        from analysis.stats import ratio_to
+
+        df = pd.concat([self.eval, self.reference], ignore_index=True)
+        names = list(df["strategy"].drop_duplicates())
+        out = pd.DataFrame({"strategy": names})
+        means = df.groupby("strategy", sort=False)[["success", "total_steps", "makespan"]].mean()
+        for col in means.columns:
+            out[col] = out["strategy"].map(means[col])
+        for base in (self.config.reference, "hungarian-bfs"):
+            if base in names:
+                for metric in ("total_steps", "makespan"):
+                    r = ratio_to(df, "strategy", metric, base, pair_on="iteration").set_index("strategy")
+                    out[f"{metric.removeprefix('total_')} ÷ {base}"] = out["strategy"].map(r["ratio"])
+        if "plan_s" in df.columns:
+            out["plan ms / episode"] = out["strategy"].map(1000 * df.groupby("strategy")["plan_s"].mean())
+        return out
 
     def summary(self) -> str:
         """``summary.md``: per-strategy table and the check of the paper's claims."""
         from analysis.claims import paper_claims
         from analysis.markdown import strategy_table
+        from analysis.markdown import table as md_table
 
         cfg = self.config
         lines = [
@@ -80,6 +106,19 @@ class PaperReport:
             "",
             strategy_table(self.eval, ["total_steps", "collisions", "makespan"]),
             "",
+        ]
+        if self.reference is not None:
+            lines += [
+                "## Optimality gap",
+                "",
+                f"Each strategy's mean total steps and makespan over those of `{cfg.reference}` "
+                "(the same Hungarian assignments, each leg planned jointly by conflict-based search: "
+                "minimum sum of costs, no collision) and of `hungarian-bfs` on the same test scenarios.",
+                "",
+                md_table(self.gap(), floatfmt=".3f"),
+                "",
+            ]
+        lines += [
             "## The paper's claims against this run",
             "",
             paper_claims(self.eval, self.train_log, self.timing),
@@ -107,6 +146,8 @@ class PaperReport:
             self.eval.to_csv(tmp / "eval.csv", index=False)
             self.timing.to_csv(tmp / "timing.csv", index=False)
             self.trajectories.to_csv(tmp / "trajectories.csv", index=False)
+            if self.reference is not None:
+                self.reference.to_csv(tmp / "reference.csv", index=False)
             (tmp / "scenarios.json").write_text(scenarios_json(self.scenarios))
             (tmp / "config.json").write_text(json.dumps(asdict(self.config), indent=1))
             save_policy(tmp / "policy.npz", self.policy, self.config.rewards, "grid")
@@ -169,17 +210,25 @@ def run_paper(
     grids = {s.map: GridMap(s.map) for s in scenarios}
     eval_seeds = seq_eval.spawn(len(scenarios))
 
-    rows, trajs = [], []
-    for name in cfg.strategies:
+    def episodes(name: str):
         strategy = make_strategy(name, policy)
         for i, s in enumerate(scenarios):
             g = grids[s.map]
             tasks = g.nodes(s.tasks)
             rec = run_episode(strategy, g.topology, g.nodes(s.agents), tasks,
                               np.random.default_rng(eval_seeds[i]), cfg.max_steps)
-            rows.append({"strategy": name, "iteration": i, **rec.metrics()})
-            trajs.append(trajectory_frame(name, i, rec, g, tasks))
+            stats = strategy.stats() if hasattr(strategy, "stats") else {}
+            yield {"strategy": name, "iteration": i, **rec.metrics(), **stats}, rec, g, tasks
+
+    rows, trajs = [], []
+    for name in cfg.strategies:
+        for row, rec, g, tasks in episodes(name):
+            rows.append(row)
+            trajs.append(trajectory_frame(name, row["iteration"], rec, g, tasks))
     evaluation = pd.DataFrame(rows)
+    reference = None
+    if cfg.reference is not None:
+        reference = pd.DataFrame([row for row, *_ in episodes(cfg.reference)])
     per = evaluation.groupby("strategy", sort=False)[["exec_s", "decisions"]].sum()
     timing = pd.DataFrame(
         [{"strategy": "pgmarl", "phase": "train", "seconds": train_s, "decisions": None}]
@@ -187,4 +236,4 @@ def run_paper(
            for k, v in per.iterrows()]
     )
     return PaperReport(cfg, policy, train_log, evaluation, timing,
-                       pd.concat(trajs, ignore_index=True), list(scenarios))
+                       pd.concat(trajs, ignore_index=True), list(scenarios), reference)

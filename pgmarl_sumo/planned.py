@@ -19,11 +19,15 @@ distance + number of agents)``, at least ``min_horizon`` steps.
   price of its moves (the cost model of :mod:`allocation.cbs`). The searches
   of ``weights`` are tried in turn, each within ``max_nodes`` constraint-tree
   nodes (and ``max_seconds``, if set): by default optimal CBS, then the
-  bounded search with w = 1.5 (each leg ≤ 1.5 × its optimum). Only when every
-  one runs out (or the leg has no plan within the horizon) the leg is planned
-  by prioritized planning. Per episode it counts ``legs`` planned,
-  ``bounded`` legs (solved with w > 1), ``fallbacks`` (legs planned by
-  prioritized planning) and ``plan_s``, the seconds spent planning.
+  bounded search with w = 1.5 (each leg ≤ 1.5 × its optimum). When every one
+  runs out (or the leg has no plan within the horizon, e.g. two agents that
+  must cross in a dead end), the leg is a *partial* one: only the agent
+  nearest to its target heads for it, the others make room (optimal CBS), so
+  a task is still completed; only when that fails too the leg is planned by
+  prioritized planning. :meth:`HungarianCBS.stats` reports, per episode, the
+  ``legs`` planned, ``bounded_legs`` (solved with w > 1), ``partial_legs``,
+  ``fallback_legs`` (prioritized planning) and ``plan_s``, the seconds spent
+  planning.
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ class _PlannedStrategy(Strategy):
     def _plan(self, env: FleetEnv, targets: np.ndarray, horizon: int, order: np.ndarray) -> Plan:
         raise NotImplementedError
 
-    def _start(self, env: FleetEnv) -> None:
+    def _start(self, env: FleetEnv | None) -> None:
         """A new episode begins (reset per-episode counters)."""
 
     def _replan(self, env: FleetEnv) -> None:
@@ -113,14 +117,30 @@ class HungarianCBS(_PlannedStrategy):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.legs = self.bounded = self.fallbacks = 0
+        self._start(None)
+
+    def _start(self, env: FleetEnv | None) -> None:
+        self.legs = self.bounded = self.partial = self.fallbacks = 0
         self.plan_s = 0.0
         self._fallback_targets: np.ndarray | None = None
 
-    def _start(self, env: FleetEnv) -> None:
-        self.legs = self.bounded = self.fallbacks = 0
-        self.plan_s = 0.0
-        self._fallback_targets = None
+    def stats(self) -> dict[str, float]:
+        """This episode's planning counters (columns of the evaluation records)."""
+        return {"legs": self.legs, "bounded_legs": self.bounded, "partial_legs": self.partial,
+                "fallback_legs": self.fallbacks, "plan_s": self.plan_s}
+
+    def _search(self, moves: np.ndarray, env: FleetEnv, goals: np.ndarray, horizon: int,
+                weights: tuple[float, ...]) -> np.ndarray | None:
+        """Paths of the first search of ``weights`` that succeeds, or None."""
+        for w in weights:
+            res = conflict_based_search(moves, env.pos, goals, horizon, weight=w,
+                                        max_nodes=self.max_nodes, max_seconds=self.max_seconds)
+            if res.paths is not None:
+                self.bounded += int(w > 1)
+                return res.paths
+            if res.status == "infeasible":
+                return None
+        return None
 
     def _plan(self, env: FleetEnv, targets: np.ndarray, horizon: int, order: np.ndarray) -> Plan:
         start = time.perf_counter()
@@ -131,14 +151,17 @@ class HungarianCBS(_PlannedStrategy):
                 return plan_prioritized(moves, env.pos, targets, horizon, order)
             self.legs += 1
             self._fallback_targets = None
-            for w in self.weights:
-                res = conflict_based_search(moves, env.pos, targets, horizon, weight=w,
-                                            max_nodes=self.max_nodes, max_seconds=self.max_seconds)
-                if res.paths is not None:
-                    self.bounded += int(w > 1)
-                    return Plan(res.paths, np.zeros(env.pos.size, dtype=bool))
-                if res.status == "infeasible":
-                    break
+            none = np.zeros(env.pos.size, dtype=bool)
+            paths = self._search(moves, env, targets, horizon, self.weights)
+            if paths is not None:
+                return Plan(paths, none)
+            # only the agent nearest to its target heads for it; the others make room
+            self.partial += 1
+            nearest = order[::-1][targets[order[::-1]] >= 0][0]
+            alone = np.where(np.arange(env.pos.size) == nearest, targets, -1)
+            paths = self._search(moves, env, alone, horizon, self.weights[:1])
+            if paths is not None:
+                return Plan(paths, none)
             self.fallbacks += 1
             plan = plan_prioritized(moves, env.pos, targets, horizon, order)
             if plan.stuck.any():

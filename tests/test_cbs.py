@@ -19,7 +19,8 @@ PP_FAILURES = Path(__file__).parent / "data" / "pp_failures.json"
 def brute_force(moves: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> int | None:
     """Optimal sum of costs by Dijkstra over joint states (positions, goals visited); None: no plan."""
     k = starts.size
-    start = (tuple(int(s) for s in starts), tuple(bool(g < 0 or g == s) for s, g in zip(starts, goals)))
+    visited = tuple(bool(g < 0 or g == s) for s, g in zip(starts, goals, strict=True))
+    start = (tuple(int(s) for s in starts), visited)
     dist = {start: 0}
     heap = [(0, start)]
     while heap:
@@ -32,8 +33,8 @@ def brute_force(moves: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> int
             if len(set(nxt)) < k or any(nxt[i] == pos[j] and nxt[j] == pos[i] and pos[i] != pos[j]
                                         for i in range(k) for j in range(i + 1, k)):
                 continue
-            cost = sum(1 if not s else int(n != p) for p, n, s in zip(pos, nxt, seen))
-            state = (nxt, tuple(s or n == g for s, n, g in zip(seen, nxt, goals)))
+            cost = sum(1 if not s else int(n != p) for p, n, s in zip(pos, nxt, seen, strict=True))
+            state = (nxt, tuple(s or n == g for s, n, g in zip(seen, nxt, goals, strict=True)))
             if d + cost < dist.get(state, 1 << 30):
                 dist[state] = d + cost
                 heapq.heappush(heap, (d + cost, state))
@@ -67,7 +68,7 @@ def assert_valid(moves: np.ndarray, starts: np.ndarray, goals: np.ndarray, paths
         assert (moves[paths[:, t]] == paths[:, t + 1, None]).any(axis=1).all(), "not a move"
         res = resolve(paths[:, t], paths[:, t + 1], moves.shape[0])
         assert not res.agent_blocked.any()
-    for p, g in zip(paths, goals):
+    for p, g in zip(paths, goals, strict=True):
         assert g < 0 or (p == g).any()
 
 
@@ -77,7 +78,7 @@ def test_cbs_sum_of_costs_is_the_brute_force_optimum(seed):
     res = conflict_based_search(moves, starts, goals, horizon=30)
     assert res.status == "optimal"
     assert_valid(moves, starts, goals, res.paths)
-    assert res.cost == best == sum(path_cost(p, g) for p, g in zip(res.paths, goals))
+    assert res.cost == best == sum(path_cost(p, g) for p, g in zip(res.paths, goals, strict=True))
     bounded = conflict_based_search(moves, starts, goals, horizon=30, weight=1.5)
     assert bounded.status == "bounded" and best <= bounded.cost <= 1.5 * best
     assert bounded.lower_bound <= best
@@ -129,7 +130,7 @@ def test_hungarian_cbs_solves_the_failures_of_prioritized_planning():
         assert not run_episode(pp, *args, np.random.default_rng(i)).success, f"scenario {i}"
         rec = run_episode(cbs, *args, np.random.default_rng(i))
         assert rec.success and rec.collisions == 0, f"scenario {i}"
-        assert cbs.fallbacks == 0
+        assert cbs.stats()["fallback_legs"] == 0
 
 
 @pytest.mark.parametrize("side", [10, 15])
@@ -143,6 +144,6 @@ def test_hungarian_cbs_completes_random_maps_without_collisions(side):
         rec = run_episode(cbs, *args, np.random.default_rng(i), max_steps=20 * side)
         assert rec.success and rec.collisions == 0
         assert rec.makespan <= rec.positions.shape[0]
-        assert cbs.plan_s > 0
+        assert cbs.stats()["plan_s"] > 0
         ref = run_episode(bfs, *args, np.random.default_rng(i), max_steps=20 * side)
         assert rec.total_steps >= 0.8 * ref.total_steps  # same assignments, joint paths
