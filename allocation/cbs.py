@@ -100,13 +100,13 @@ class _Occupancy:
 
     def __init__(self, paths: np.ndarray, skip: int, n_nodes: int) -> None:
         others = np.delete(paths, skip, axis=0)
-        horizon = paths.shape[1] - 1
-        self.count = np.zeros((horizon + 1, n_nodes), dtype=np.int64)
-        t = np.arange(horizon + 1)
-        for p in others:
-            self.count[t, p] += 1
-        self.moves = {(int(s), int(p[s]), int(p[s + 1])) for p in others for s in range(horizon)
-                      if p[s] != p[s + 1]}
+        steps = paths.shape[1]
+        self.count = np.zeros((steps, n_nodes), dtype=np.int64)
+        np.add.at(self.count, (np.broadcast_to(np.arange(steps), others.shape), others), 1)
+        t = np.broadcast_to(np.arange(steps - 1), (others.shape[0], steps - 1))
+        u, v = others[:, :-1], others[:, 1:]
+        moving = u != v
+        self.moves = set(zip(t[moving].tolist(), u[moving].tolist(), v[moving].tolist(), strict=True))
 
     def conflicts(self, t: int, u: int, v: int) -> int:
         """Conflicts of the step u (time t) → v (time t + 1) with the other agents."""
@@ -258,6 +258,7 @@ def conflict_based_search(
     weight: float = 1.0,
     max_nodes: int = 2000,
     max_seconds: float | None = None,
+    dist: np.ndarray | None = None,
 ) -> MAPFResult:
     """Conflict-free paths of minimum sum of costs (``weight`` 1) or within ``weight`` of it.
 
@@ -269,6 +270,8 @@ def conflict_based_search(
         weight: suboptimality bound w ≥ 1 (ECBS for w > 1).
         max_nodes: constraint-tree nodes expanded before giving up.
         max_seconds: wall-time budget (``None``: none).
+        dist: ``(k, n)`` hop distance from every node to each agent's goal, if known
+            (rows of parked agents are not read); computed otherwise.
     """
     if weight < 1:
         raise ValueError(f"weight must be >= 1, not {weight}")
@@ -276,7 +279,7 @@ def conflict_based_search(
     goals = np.asarray(goals, dtype=np.int64)
     k = starts.size
     deadline = None if max_seconds is None else time.perf_counter() + max_seconds
-    dist = goal_distances(moves, goals)
+    dist = goal_distances(moves, goals) if dist is None else dist
     paths = np.repeat(starts[:, None], horizon + 1, axis=1)
     costs, bounds = [], []
     for i in range(k):

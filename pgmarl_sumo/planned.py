@@ -109,7 +109,7 @@ class HungarianCBS(_PlannedStrategy):
 
     weights: tuple[float, ...] = (1.0, 1.5)
     """Suboptimality bounds tried in turn (1: optimal CBS); each leg costs ≤ w × its optimum."""
-    max_nodes: int = 300
+    max_nodes: int = 100
     """Constraint-tree nodes each search may expand."""
     max_seconds: float | None = None
     """Wall-time budget of each search (None: none; a time budget makes runs machine-dependent)."""
@@ -134,7 +134,8 @@ class HungarianCBS(_PlannedStrategy):
         """Paths of the first search of ``weights`` that succeeds, or None."""
         for w in weights:
             res = conflict_based_search(moves, env.pos, goals, horizon, weight=w,
-                                        max_nodes=self.max_nodes, max_seconds=self.max_seconds)
+                                        max_nodes=self.max_nodes, max_seconds=self.max_seconds,
+                                        dist=env.target_fields())
             if res.paths is not None:
                 self.bounded += int(w > 1)
                 return res.paths

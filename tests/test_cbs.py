@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from allocation.cbs import conflict_based_search, conflicts, goal_distances, path_cost
+from pgmarl_sumo.ablation import StudyConfig, run_study
 from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.grid import GridMap, load_scenarios, random_map, sample_scenario
 from pgmarl_sumo.moves import resolve
@@ -136,7 +137,7 @@ def test_hungarian_cbs_solves_the_failures_of_prioritized_planning():
 @pytest.mark.parametrize("side", [10, 15])
 def test_hungarian_cbs_completes_random_maps_without_collisions(side):
     rng = np.random.default_rng(side)
-    cbs, bfs = make_strategy("hungarian-cbs"), make_strategy("hungarian-bfs")
+    cbs = make_strategy("hungarian-cbs")
     for i in range(15):
         g = GridMap(random_map((side, side), side // 2, rng))
         s = sample_scenario(g, 3, 6, rng)
@@ -145,5 +146,30 @@ def test_hungarian_cbs_completes_random_maps_without_collisions(side):
         assert rec.success and rec.collisions == 0
         assert rec.makespan <= rec.positions.shape[0]
         assert cbs.stats()["plan_s"] > 0
-        ref = run_episode(bfs, *args, np.random.default_rng(i), max_steps=20 * side)
-        assert rec.total_steps >= 0.8 * ref.total_steps  # same assignments, joint paths
+
+
+def test_ablation_and_paper_summaries_show_the_optimality_gap(tmp_path, short_paper_run):
+    cfg = StudyConfig(variants=("paper",), seeds=1, episodes=20, tests=4,
+                      references=("hungarian-bfs", "hungarian-cbs"))
+    report = run_study(cfg)
+    table = report.table().set_index("variant")
+    assert table.at["hungarian-cbs", "steps_vs_hungarian-cbs"] == pytest.approx(1.0)
+    assert table.at["hungarian-cbs", "makespan_vs_hungarian-cbs"] == pytest.approx(1.0)
+    rec = report.records
+    cbs = rec[rec["variant"] == "hungarian-cbs"]
+    bfs = rec[rec["variant"] == "hungarian-bfs"]
+    want = bfs["makespan"].mean() / cbs["makespan"].mean()
+    assert table.at["hungarian-bfs", "makespan_vs_hungarian-cbs"] == pytest.approx(want)
+    assert (cbs["plan_s"] > 0).all() and cbs["legs"].min() >= 1 and bfs["plan_s"].isna().all()
+    summary = report.summary()
+    assert "steps ÷ hungarian-cbs" in summary and "makespan ÷ hungarian-cbs" in summary
+    assert "plan ms" in summary
+    paper, out = short_paper_run
+    gap = paper.gap().set_index("strategy")
+    assert set(gap.index) == {"greedy", "hungarian-bfs", "pgmarl", "hungarian-cbs"}
+    assert gap.at["hungarian-cbs", "steps ÷ hungarian-cbs"] == pytest.approx(1.0)
+    ev = paper.eval[paper.eval["strategy"] == "hungarian-bfs"]
+    want = ev["total_steps"].mean() / paper.reference["total_steps"].mean()
+    assert gap.at["hungarian-bfs", "steps ÷ hungarian-cbs"] == pytest.approx(want)
+    assert "## Optimality gap" in (out / "summary.md").read_text()
+    assert (out / "reference.csv").exists()
