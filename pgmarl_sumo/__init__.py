@@ -19,7 +19,7 @@ from pgmarl_sumo.grid import (
 )
 from pgmarl_sumo.moves import resolve
 from pgmarl_sumo.observation import encode
-from pgmarl_sumo.planned import HungarianPP
+from pgmarl_sumo.planned import HungarianCBS, HungarianPP
 from pgmarl_sumo.policies import ALL_STRATEGIES, STRATEGY_NAMES, QPolicy, Strategy, make_strategy
 from pgmarl_sumo.policy_file import load_policy, save_policy
 from pgmarl_sumo.potentials import Potentials
@@ -32,7 +32,7 @@ from pgmarl_sumo.topology import ACTIONS, Topology
 
 __all__ = [
     "ACTIONS", "ALL_STRATEGIES", "PAPER_MAP", "STRATEGY_NAMES", "EpisodeRecord", "FleetEnv", "GridMap",
-    "HungarianPP", "Shielded", "Closure", "ClosureSchedule", "load_closures", "SumoNetwork",
+    "HungarianCBS", "HungarianPP", "Shielded", "Closure", "ClosureSchedule", "load_closures", "SumoNetwork",
     "load_network", "RunConfig", "SumoReport", "run_scenario",
     "InputError", "PaperConfig", "PaperReport", "Potentials", "QConfig", "QPolicy",
     "RewardConfig", "Scenario", "ScenarioError", "StepOutcome", "Strategy", "Topology",

@@ -1,5 +1,7 @@
 """The PettingZoo grid env: the library's own checkers (warnings are errors), SuperSuit, the extras."""
 
+import warnings
+
 import numpy as np
 import pytest
 import supersuit as ss
@@ -16,7 +18,11 @@ def test_parallel_api():
 
 
 def test_aec_api():
-    api_test(env(render_mode="ansi"), num_cycles=300)
+    # State 0 (target down-left, nothing adjacent) is a valid PG-MARL state, which the checker's
+    # all-zero heuristic cannot know: that one warning is allowed, every other one is an error.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Observation numpy array is all zeros")
+        api_test(env(render_mode="ansi"), num_cycles=300)
 
 
 def test_parallel_seed():
