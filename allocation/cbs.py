@@ -113,7 +113,7 @@ class _Occupancy:
         return int(self.count[t + 1, v]) + ((t, v, u) in self.moves)
 
 
-def space_time_search(
+def _space_time_search(
     moves: np.ndarray,
     start: int,
     goal: int,
@@ -283,7 +283,7 @@ def conflict_based_search(
     paths = np.repeat(starts[:, None], horizon + 1, axis=1)
     costs, bounds = [], []
     for i in range(k):
-        found = space_time_search(moves, int(starts[i]), int(goals[i]), dist[i], horizon,
+        found = _space_time_search(moves, int(starts[i]), int(goals[i]), dist[i], horizon,
                                   occupancy=_Occupancy(paths, i, moves.shape[0]), weight=weight)
         if found is None:
             return MAPFResult(None, -1, np.inf, 0, "infeasible")
@@ -332,7 +332,7 @@ def _replan(node: _Node, agent: int, extra: tuple[str, tuple], moves: np.ndarray
     cons = (_Constraints(old.vertex | {item}, old.edge) if kind == "vertex"
             else _Constraints(old.vertex, old.edge | {item}))
     occ = _Occupancy(node.paths, agent, moves.shape[0])
-    found = space_time_search(moves, int(starts[agent]), int(goals[agent]), dist[agent], horizon,
+    found = _space_time_search(moves, int(starts[agent]), int(goals[agent]), dist[agent], horizon,
                               cons, occ, weight)
     if found is None:
         return None
