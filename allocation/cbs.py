@@ -267,7 +267,7 @@ def conflict_based_search(
         starts: ``(k,)`` distinct start nodes.
         goals: ``(k,)`` node each agent must visit, -1 for none (parked).
         horizon: time steps planned.
-        weight: suboptimality bound w ≥ 1 (ECBS for w > 1).
+        weight: suboptimality bound w ≥ 1 (a focal low level for w > 1).
         max_nodes: constraint-tree nodes expanded before giving up.
         max_seconds: wall-time budget (``None``: none).
         dist: ``(k, n)`` hop distance from every node to each agent's goal, if known
@@ -284,7 +284,7 @@ def conflict_based_search(
     costs, bounds = [], []
     for i in range(k):
         found = _space_time_search(moves, int(starts[i]), int(goals[i]), dist[i], horizon,
-                                  occupancy=_Occupancy(paths, i, moves.shape[0]), weight=weight)
+                                   occupancy=_Occupancy(paths, i, moves.shape[0]), weight=weight)
         if found is None:
             return MAPFResult(None, -1, np.inf, 0, "infeasible")
         paths[i], cost, lb = found
@@ -333,7 +333,7 @@ def _replan(node: _Node, agent: int, extra: tuple[str, tuple], moves: np.ndarray
             else _Constraints(old.vertex, old.edge | {item}))
     occ = _Occupancy(node.paths, agent, moves.shape[0])
     found = _space_time_search(moves, int(starts[agent]), int(goals[agent]), dist[agent], horizon,
-                              cons, occ, weight)
+                               cons, occ, weight)
     if found is None:
         return None
     path, cost, lb = found
