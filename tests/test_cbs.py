@@ -144,8 +144,8 @@ def test_hungarian_cbs_completes_random_maps_without_collisions(side):
         args = (g.topology, g.nodes(s.agents), g.nodes(s.tasks))
         rec = run_episode(cbs, *args, np.random.default_rng(i), max_steps=20 * side)
         assert rec.success and rec.collisions == 0
-        assert rec.makespan <= rec.positions.shape[0]
-        assert cbs.stats()["plan_s"] > 0
+        stats = cbs.stats()
+        assert stats["fallback_legs"] == 0 and stats["legs"] >= 1 and stats["plan_s"] > 0
 
 
 def test_ablation_and_paper_summaries_show_the_optimality_gap(tmp_path, short_paper_run):
