@@ -21,7 +21,7 @@ _EXPORTS: dict[str, str] = {
                      "sample_scenario"), "pgmarl_sumo.grid"),
     "resolve": "pgmarl_sumo.moves",
     "encode": "pgmarl_sumo.observation",
-    "HungarianPP": "pgmarl_sumo.planned",
+    **dict.fromkeys(("HungarianCBS", "HungarianPP"), "pgmarl_sumo.planned"),
     **dict.fromkeys(("QPolicy", "make_strategy"), "pgmarl_sumo.policies"),
     "Strategy": "pgmarl_sumo.strategy",
     **dict.fromkeys(("STRATEGIES", "strategy_names"), "pgmarl_sumo.registry"),
@@ -66,7 +66,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs only
     )
     from pgmarl_sumo.moves import resolve  # noqa: F401
     from pgmarl_sumo.observation import encode  # noqa: F401
-    from pgmarl_sumo.planned import HungarianPP  # noqa: F401
+    from pgmarl_sumo.planned import HungarianCBS, HungarianPP  # noqa: F401
     from pgmarl_sumo.policies import QPolicy, make_strategy  # noqa: F401
     from pgmarl_sumo.policy_file import load_policy, save_policy  # noqa: F401
     from pgmarl_sumo.potentials import Potentials  # noqa: F401

@@ -13,6 +13,8 @@ Each is a :class:`~pgmarl_sumo.strategy.Strategy`. Agents without a target stay.
   random), Hungarian targets as for ``hungarian-bfs``.
 - ``hungarian-pp``: Hungarian targets, prioritized space-time planning
   (:mod:`pgmarl_sumo.planned`).
+- ``hungarian-cbs``: Hungarian targets, each leg planned jointly by
+  conflict-based search (:mod:`pgmarl_sumo.planned`).
 - ``<name>+shield``: any of the above behind the PIBT safety shield
   (:mod:`pgmarl_sumo.shield`).
 """
@@ -27,7 +29,7 @@ import numpy as np
 
 from pgmarl_sumo.fleet import FleetEnv
 from pgmarl_sumo.observation import descent_moves
-from pgmarl_sumo.planned import HungarianPP
+from pgmarl_sumo.planned import HungarianCBS, HungarianPP
 from pgmarl_sumo.qlearning import QConfig, greedy_actions, observe
 from pgmarl_sumo.registry import SHIELD_SUFFIX, strategy_names
 from pgmarl_sumo.shield import Shielded
@@ -85,6 +87,7 @@ class QPolicy(Strategy):
 
 BASELINES: dict[str, Callable[[], Strategy]] = {
     "greedy": Greedy, "hungarian-bfs": HungarianBFS, "hungarian-pp": HungarianPP,
+    "hungarian-cbs": HungarianCBS,
 }
 #: the paper's three strategies (the ``paper`` command's default)
 STRATEGY_NAMES: tuple[str, ...] = ("greedy", "hungarian-bfs", "pgmarl")

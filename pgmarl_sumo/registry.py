@@ -32,6 +32,8 @@ STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
                  "Auction+BFS); in SUMO blind to later closures"),
     StrategyInfo("hungarian-bfs-replan", ("sumo",), "hungarian-bfs re-planning routes a closure cuts"),
     StrategyInfo("hungarian-pp", ("grid",), "Hungarian assignment + prioritized space-time planning"),
+    StrategyInfo("hungarian-cbs", ("grid",), "Hungarian assignment + conflict-based search per leg "
+                 "(collision-free, optimal or bounded)"),
     StrategyInfo("greedy", ("grid", "sumo"), "each vehicle heads for its Manhattan-nearest task"),
     StrategyInfo("sumo-taxi", ("sumo",), "SUMO's own device.taxi dispatch (tasks as ride requests)"),
 )}

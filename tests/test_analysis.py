@@ -578,6 +578,7 @@ def _study_report(n: int, kind: str):
                 "success": (rng.random(size) < 0.5) if kind == "varied" else kind == "equal",
                 "total_steps": _column(kind, rng, size, 200) + 1,
                 "collisions": _column(kind, rng, size, 10), "vetoes": 0, "yields": 0,
+                "makespan": _column(kind, rng, size, 100) + 1,
             }))
     cfg = StudyConfig(variants=("paper",), references=("hungarian-bfs",), seeds=n, tests=3)
     return StudyReport(cfg, pd.concat(rows, ignore_index=True), pd.DataFrame({"seed": [0]}),

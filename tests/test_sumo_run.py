@@ -40,6 +40,9 @@ def test_every_file_with_the_required_columns(district_run):
     report, out = district_run
     for name in OUT_FILES:
         assert (out / name).stat().st_size > 0, name
+    timing = pd.read_csv(out / "timing.csv")
+    parts = timing[["setup_s", "loop_s", "compute_s", "sumo_s"]].sum(axis=1)
+    assert ((parts - timing.wall_s).abs() <= 0.05 * timing.wall_s).all(), timing
     for job in ("pgmarl-0", "sumo-taxi-0"):
         for name in SUMO_FILES:
             assert (out / "sumo" / job / name).stat().st_size > 0, (job, name)
