@@ -216,5 +216,6 @@ class FakeSim:
     def set_lane_disallowed(self, lane: str, classes: list[str]) -> None:
         self.disallowed[lane] = list(classes)
 
-    def reroute_vehicles_through(self, closed: set[str], skip_prefix: str) -> int:
+    def reroute_vehicles_through(self, closed: set[str], skip_prefix: str = "",
+                                 only: set[str] | None = None) -> int:
         return 0

@@ -14,6 +14,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pgmarl_sumo.sumo.run import TIMING_COLUMNS
+
 pytestmark = pytest.mark.slow
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
@@ -54,7 +56,7 @@ def test_same_seed_gives_byte_identical_result_files_and_timings_apart(reference
     for name in RESULTS:
         assert (out / name).read_bytes() == (reference / name).read_bytes(), name
     assert "compute_s" not in pd.read_csv(out / "episodes.csv").columns
-    assert list(pd.read_csv(out / "timing.csv").columns) == ["strategy", "episode", "compute_s", "sumo_s"]
+    assert list(pd.read_csv(out / "timing.csv").columns) == list(TIMING_COLUMNS)
 
 
 @pytest.mark.parametrize(("sig", "code", "last"), [(signal.SIGTERM, 143, "pgmarl-sumo: terminated"),

@@ -11,7 +11,6 @@ import pytest
 
 from pgmarl_sumo.sumo.adapter import config_files, load_network
 from pgmarl_sumo.sumo.job import Job
-from pgmarl_sumo.sumo.rerouters import write_closure_rerouters
 from pgmarl_sumo.sumo.tasks import sample_points, sample_tasks
 from pgmarl_sumo.sumo.worker import run_job
 
@@ -44,32 +43,33 @@ def grid_job(scenario_corpus, tmp_path_factory):
     tasks = sample_tasks(net, 3, rng)
     depots = sample_points(net, 2, rng, exclude={t.edge for t in tasks})
     work = tmp_path_factory.mktemp("live")
-    rerouters = write_closure_rerouters(net.net_file, [sc.closure], set(net.lanes), work / "rr.xml")
-    additional = (*(str(p.resolve()) for p in config_files(sc.cfg, "additional-files")), str(rerouters))
     job = Job(strategy="hungarian-bfs-replan", episode=0, seed=3, sumocfg=str(sc.cfg), tasks=tuple(tasks),
               depots=tuple(depots), closures=(sc.closure,), static_closures=(), horizon_s=500.0,
-              out_dir=str(work / "job"), additional_files=additional)
-    return job, sc.closure, work
+              out_dir=str(work / "job"))
+    return job, sc.closure, work, config_files(sc.cfg, "route-files")
+
+
+def scheduled_through_closure(route_files, closure) -> list[str]:
+    """Background vehicles whose scheduled route (the scenario's route file) runs through the closed edge
+    and that depart while it is closed: those a closure applied only at its start would leave waiting."""
+    return [v.get("id") for f in route_files for v in ET.parse(f).getroot().iter("vehicle")
+            if closure.begin_s < float(v.get("depart")) < closure.end_s
+            and closure.target in v.find("route").get("edges").split()]
 
 
 def test_traffic_departing_during_a_closure_is_routed_round_it(grid_job):
-    job, closure, work = grid_job
-    counts = {}
-    for name, additional in (("rerouters", job.additional_files), ("none", ())):
-        out = work / f"vehroutes-{name}.xml"
-        args = ("--vehroute-output", str(out), "--vehroute-output.exit-times", "true",
-                "--vehroute-output.last-route", "true", "--vehroute-output.write-unfinished", "true")
-        result = run_job(dataclasses.replace(job, additional_files=additional, extra_args=args,
-                                             out_dir=str(work / name)))
-        assert result["error"] == "", result.get("traceback")
-        counts[name] = len(heading_into_closure(out, closure))
-    print(f"departing during the closure, routed through it: {counts}")
-    assert counts["rerouters"] == 0
-    assert counts["none"] > 0  # without them the check has something to find
+    job, closure, work, route_files = grid_job
+    out = work / "vehroutes.xml"
+    args = ("--vehroute-output", str(out), "--vehroute-output.exit-times", "true",
+            "--vehroute-output.last-route", "true", "--vehroute-output.write-unfinished", "true")
+    result = run_job(dataclasses.replace(job, extra_args=args))
+    assert result["error"] == "", result.get("traceback")
+    assert len(scheduled_through_closure(route_files, closure)) > 0  # the check has something to find
+    assert heading_into_closure(out, closure) == []
 
 
 def test_trajectories_are_clean_and_add_up_to_the_distance(grid_job):
-    job, _, _ = grid_job
+    job = grid_job[0]
     result = run_job(job)
     t = result["trajectories"]
     assert set(t.state) <= {"driving", "stopped", "teleporting", "pending"}

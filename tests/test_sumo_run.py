@@ -74,19 +74,27 @@ def test_reachable_tasks_are_done_by_the_planners(district_run):
     assert ep.loc["hungarian-bfs-replan", "collisions"] == 0
 
 
-@pytest.fixture(scope="module")
-def cut_route_run():
-    """One vehicle whose BFS route (A0B0 … F3F4 … J9J8) is cut at t = 5 s until the end."""
-    tasks = pd.DataFrame({"task_id": ["far"], "edge": ["J9J8"], "pos": [50.0], "service_s": [10.0]})
-    return tasks
+def cut_edge() -> str:
+    """An edge halfway along the planner's route from A0B0 to J9J8 (district10's walls applied)."""
+    from pgmarl_sumo.sumo.adapter import load_network
+    from pgmarl_sumo.sumo.closures import sumocfg_closures
+    from pgmarl_sumo.sumo.routes import TurnRouter
+
+    net = load_network(scenario_path())
+    sumocfg_closures(scenario_path()).validate(net).apply(net, 0.0)
+    topo = net.topology
+    route = TurnRouter(net).route(topo.arc_index("A0B0"), topo.arc_index("J9J8"))
+    return topo.arc_ids[route[len(route) // 2]]
 
 
-def test_closure_on_the_route_costs_the_blind_baseline_and_not_the_replanners(cut_route_run, tmp_path):
+def test_closure_on_the_route_costs_the_blind_baseline_and_not_the_replanners(tmp_path):
+    """One vehicle whose planned route is cut at t = 5 s until the end."""
     path = tmp_path / "tasks.csv"
-    cut_route_run.to_csv(path, index=False)
+    pd.DataFrame({"task_id": ["far"], "edge": ["J9J8"], "pos": [50.0], "service_s": [10.0]}).to_csv(
+        path, index=False)
     cfg = RunConfig(scenario=scenario_path(), fleet=1, tasks_file=path, depots=(("A0B0", 10.0),),
                     strategies=("hungarian-bfs", "hungarian-bfs-replan", "pgmarl"),
-                    closures=(Closure("F3F4", 5, 10_000),), horizon_s=900, episodes=1,
+                    closures=(Closure(cut_edge(), 5, 10_000),), horizon_s=900, episodes=1,
                     q=replace(SUMO_TRAINING, episodes=600), workers=2)
     ep = run_scenario(cfg, progress=False).episodes.set_index("strategy")
     assert (ep.error == "").all(), ep.error.tolist()

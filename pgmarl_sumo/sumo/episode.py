@@ -121,6 +121,7 @@ class Episode:
                 events = sim.step()
                 with self.span("loop_s"):
                     t = sim.time
+                    self.closures.on_departed(events.departed)
                     self.recorder.on_step(events)
                     entered, finished = self.observe(events, t, odometers)
                 self.timed(self.control, t, entered, finished)

@@ -4,7 +4,11 @@ A runtime closure sets the lanes it names (every lane of an edge, or one
 lane) to ``disallow all`` and restores their own permissions when it ends.
 The scenario's static closures (its rerouter files) are enforced by SUMO
 itself and only enter the Topology mask. Each change that alters the mask
-reroutes the background vehicles whose remaining route enters a closed edge.
+reroutes the background vehicles whose remaining route enters a closed edge,
+and while a runtime closure holds, every background vehicle that departs
+with a closed edge in its route is rerouted as it departs (without this,
+traffic inserted later waits at the closure and teleports). Fleet vehicles
+are never rerouted by SUMO: their routes are their controller's.
 """
 
 from __future__ import annotations
@@ -69,10 +73,18 @@ class LiveClosures:
                     self.sim.set_lane_disallowed(lane, disallowed)
         changed = self.schedule.apply(self.network, t).size > 0
         if changed and not initial:
-            topo = self.network.topology
-            closed = {topo.arc_ids[a] for a in np.flatnonzero(topo.closed)} | want
-            self.reroutes += self.sim.reroute_vehicles_through(closed, skip_prefix=FLEET_PREFIX)
+            self.reroutes += self.sim.reroute_vehicles_through(self._closed_edges(), skip_prefix=FLEET_PREFIX)
         return changed
+
+    def on_departed(self, vehicles: tuple[str, ...]) -> None:
+        """Reroute background vehicles that just departed with a closed edge in their route."""
+        if self._saved and vehicles:
+            background = {v for v in vehicles if not v.startswith(FLEET_PREFIX)}
+            self.reroutes += self.sim.reroute_vehicles_through(self._closed_edges(), only=background)
+
+    def _closed_edges(self) -> set[str]:
+        topo = self.network.topology
+        return {topo.arc_ids[a] for a in np.flatnonzero(topo.closed)} | set(self._saved)
 
     def due(self, t: float) -> bool:
         """Whether a runtime change not applied yet is scheduled at or before t (events fire at the

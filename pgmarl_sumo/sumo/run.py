@@ -41,7 +41,6 @@ from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.outputs import PREFIX as SUMO_PREFIX
 from pgmarl_sumo.sumo.outputs import write_outputs
 from pgmarl_sumo.sumo.preflight import check_scenario
-from pgmarl_sumo.sumo.rerouters import write_closure_rerouters
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo.worker import run_job
 from pgmarl_sumo.validation import (
@@ -372,10 +371,7 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | No
     own = work is None
     work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-sumo-")) if own else Path(work), resume=resume)
     try:
-        rerouters = write_closure_rerouters(network.net_file, list(runtime), set(network.lanes),
-                                            work / "closure_rerouters.xml")
-        extra_files = fleet_files + ((str(rerouters),) if rerouters else ())
-        additional = own_additional + extra_files if extra_files else ()
+        additional = own_additional + fleet_files if fleet_files else ()
         policy_file, train_s = cfg.policy, 0.0
         if "pgmarl" in cfg.strategies and policy_file is None:
             trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}

@@ -200,12 +200,13 @@ class Simulator:
     def set_lane_disallowed(self, lane: str, classes: list[str]) -> None:
         self._sim.lane.setDisallowed(lane, classes)
 
-    def reroute_vehicles_through(self, closed: set[str], skip_prefix: str) -> int:
-        """Reroute every vehicle (but those named ``skip_prefix…``) whose remaining route enters
-        an edge of ``closed``; returns how many were rerouted."""
+    def reroute_vehicles_through(self, closed: set[str], skip_prefix: str = "",
+                                 only: set[str] | None = None) -> int:
+        """Reroute every vehicle (or those in ``only``; never those named ``skip_prefix…``) whose
+        remaining route enters an edge of ``closed``; returns how many were rerouted."""
         v, done = self._sim.vehicle, 0
-        for vid in v.getIDList():
-            if vid.startswith(skip_prefix):
+        for vid in (v.getIDList() if only is None else sorted(only)):
+            if skip_prefix and vid.startswith(skip_prefix):
                 continue
             if closed.intersection(v.getRoute(vid)[v.getRouteIndex(vid) + 1:]) \
                     and self._try(v.rerouteTraveltime, vid):
