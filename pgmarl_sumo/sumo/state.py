@@ -17,7 +17,7 @@ construction; a test checks them after random operation sequences.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
@@ -34,30 +34,22 @@ class TaskStatus(IntEnum):
 
 @dataclass
 class FleetState:
-    """Where the fleet is and what it is doing."""
+    """Where the fleet is and what it is doing.
+
+    Per task (``(m,)``): ``status``, ``task_vehicle``, ``done_at`` (SUMO time)
+    and ``task_arc``. Per vehicle (``(n,)``): ``target`` (task or -1),
+    ``committed`` (keeps its target: no re-dispatch), ``stop_set`` (its
+    service stop is set), ``arc`` (the last non-internal arc it was on, -1
+    before it departs), ``lane_pos``, ``parked``, ``on_road``, ``on_internal``,
+    ``lost``, ``stalled`` (gave its task back after standing still on its
+    way; not dispatched until it moves), ``still_since``, and its SUMO route
+    as the runner set it: ``routes[v]``, ``route_pos`` (index of the arc it is
+    on) and ``route_end`` (the last arc: where it is heading).
+    """
 
     vehicles: tuple[str, ...]
     tasks: tuple[Task, ...]
     task_arc: np.ndarray
-    """``(m,)`` arc of each task's edge."""
-    status: np.ndarray = field(init=False)
-    task_vehicle: np.ndarray = field(init=False)
-    done_at: np.ndarray = field(init=False)
-    target: np.ndarray = field(init=False)
-    """``(n,)`` task each vehicle heads for, or -1."""
-    committed: np.ndarray = field(init=False)
-    """``(n,)`` whether the vehicle keeps its target (no re-dispatch)."""
-    stop_set: np.ndarray = field(init=False)
-    """``(n,)`` whether the vehicle's service stop on its target is set."""
-    arc: np.ndarray = field(init=False)
-    """``(n,)`` the last non-internal arc the vehicle was on (-1 before it departs)."""
-    lane_pos: np.ndarray = field(init=False)
-    parked: np.ndarray = field(init=False)
-    on_road: np.ndarray = field(init=False)
-    on_internal: np.ndarray = field(init=False)
-    lost: np.ndarray = field(init=False)
-    route_end: np.ndarray = field(init=False)
-    """``(n,)`` last arc of each vehicle's SUMO route (where it is heading; -1 before it has one)."""
 
     def __post_init__(self) -> None:
         n, m = len(self.vehicles), len(self.tasks)
@@ -66,21 +58,13 @@ class FleetState:
         self.status = np.full(m, TaskStatus.OPEN, dtype=np.int64)
         self.task_vehicle = np.full(m, -1, dtype=np.int64)
         self.done_at = np.full(m, np.nan)
-        self.target = np.full(n, -1, dtype=np.int64)
-        self.committed = np.zeros(n, dtype=bool)
-        self.stop_set = np.zeros(n, dtype=bool)
-        self.arc = np.full(n, -1, dtype=np.int64)
+        self.target, self.arc, self.route_end, self.route_pos = (np.full(n, x, dtype=np.int64)
+                                                                 for x in (-1, -1, -1, 0))
+        self.committed, self.stop_set, self.parked, self.on_road, self.on_internal, self.lost, \
+            self.stalled = (np.zeros(n, dtype=bool) for _ in range(7))
         self.lane_pos = np.zeros(n)
-        self.parked = np.zeros(n, dtype=bool)
-        self.on_road = np.zeros(n, dtype=bool)
-        self.on_internal = np.zeros(n, dtype=bool)
-        self.lost = np.zeros(n, dtype=bool)
-        self.route_end = np.full(n, -1, dtype=np.int64)
-        self.stalled = np.zeros(n, dtype=bool)
-        """Gave its task back after standing still on its way; not dispatched until it moves."""
         self.still_since = np.full(n, np.nan)
         self.routes: list[tuple[int, ...]] = [()] * n
-        self.route_pos = np.zeros(n, dtype=np.int64)
 
     @classmethod
     def create(cls, n_vehicles: int, tasks: tuple[Task, ...], topology: Topology) -> FleetState:
