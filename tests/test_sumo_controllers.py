@@ -11,7 +11,7 @@ from pgmarl_sumo.policies import QPolicy
 from pgmarl_sumo.policy_file import save_policy
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.rewards import RewardConfig
-from pgmarl_sumo.sumo.episode import ControlledEpisode
+from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 from pgmarl_sumo.sumo.tasks import Task

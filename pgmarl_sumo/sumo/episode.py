@@ -7,12 +7,9 @@ depots → each step: apply due closures → ``simulationStep`` → read the fle
 unreachable and no closure change is pending, or at the horizon (tasks left:
 ``timeout``, or ``unreachable`` if no fleet vehicle can reach them then).
 
-:class:`ControlledEpisode` drives with one of our controllers
+:class:`~pgmarl_sumo.sumo.controlled.ControlledEpisode` drives with one of our controllers
 (:mod:`pgmarl_sumo.sumo.controllers`) and applies their decisions through the
-simulator: a service is a stop of ``service_s`` on the task edge at ``pos``,
-off the lane (a parking stop) so it blocks nobody; a vehicle without a task
-parks on its edge until it gets one; a vehicle that stands still on its way
-for ``stall_s`` gives its task back (:meth:`ControlledEpisode.watch_stall`). The
+simulator (:mod:`pgmarl_sumo.sumo.controlled`). The
 ``sumo-taxi`` peer is :class:`pgmarl_sumo.sumo.taxi.TaxiEpisode`.
 """
 
@@ -26,10 +23,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from pgmarl_sumo.closures import ClosureSchedule
-from pgmarl_sumo.policy_file import load_policy
 from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
-from pgmarl_sumo.sumo.controllers import make_controller
-from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.job import Job, sumo_command
 from pgmarl_sumo.sumo.live_closures import LiveClosures
 from pgmarl_sumo.sumo.recorder import Recorder
@@ -38,10 +32,6 @@ from pgmarl_sumo.sumo.sim import Simulator, StepEvents
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 
 FLEET_TYPE = "inspector"
-#: a parking stop lasts "forever" (until the vehicle is dispatched)
-PARK_S = 1e7
-#: below this speed (m/s) a vehicle counts as standing still
-STILL_MPS = 0.1
 
 
 class Episode:
@@ -195,179 +185,3 @@ class Episode:
             return False
         left = st.open_tasks()
         return left.size > 0 and left.size == self.unreachable_tasks().size
-
-
-class ControlledEpisode(Episode):
-    """The fleet driven by one of our controllers; their decisions applied through the simulator."""
-
-    def __init__(self, job: Job, sim: Simulator | None = None, network: SumoNetwork | None = None) -> None:
-        super().__init__(job, sim, network)
-        policy = load_policy(job.policy_file)[0] if job.policy_file else None
-        self.controller = make_controller(job.strategy, self.network, self.router, policy,
-                                          np.random.default_rng(job.seed), job.commit)
-        self.dispatched = False
-        self.released = False
-        """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""
-
-    def control(self, t: float, entered: list[int], finished: list[int]) -> None:
-        """Finish services, dispatch (first once the whole fleet is on the road), steer."""
-        st = self.state
-        for v in finished:
-            st.finish(v, t)
-        if not self.dispatched:
-            if not (st.on_road | st.lost).all():
-                return
-            self.dispatched = True
-            self.dispatch()
-        elif finished or self.released:
-            self.dispatch()
-        if entered:
-            self.apply(self.controller.on_enter(st, entered))
-
-    def on_closure(self) -> None:
-        if self.dispatched and self.controller.sees_closures:
-            self.apply(self.controller.on_closure(self.state))
-            self.dispatch()
-
-    def dispatch(self) -> None:
-        """Give free vehicles targets; start each newly targeted vehicle, park those without."""
-        st = self.state
-        self.released = False
-        free = st.candidates()
-        if free.size == 0:
-            return
-        for v, k in self.controller.assign(st, free):
-            if k < 0:
-                st.target[v] = -1
-                self.park(v)
-            elif k != st.target[v] or not self.controller.driving(st, v):
-                self.assign(v, k)
-                self.unpark(v)
-                self.apply(self.controller.start(st, v))
-
-    def assign(self, v: int, k: int) -> None:
-        """Vehicle v heads for task k; under dispatch commitment it keeps it from now on."""
-        self.state.target[v] = k
-        if k >= 0 and self.job.commit == "dispatch":
-            self.state.commit(v)
-
-    # --- applying decisions -----------------------------------------------------------------
-    def apply(self, decisions) -> None:
-        for d in decisions:
-            self.recorder.decisions += d.choices
-            self.apply_one(d)
-
-    def apply_one(self, d: Decision) -> None:
-        st, v = self.state, d.vehicle
-        if isinstance(d, Assign):
-            if d.task != st.target[v]:
-                self.assign(v, d.task)
-        elif isinstance(d, Park):
-            self.release(v)
-            self.park(v)
-        elif isinstance(d, Route):
-            if d.replace:
-                k = st.target[v]
-                self.release(v)
-                self.assign(v, k)
-                self.closures.reroutes += 1
-            for route in d.options:
-                if (self.set_route(v, route) or d.serve) and (not d.serve or self.serve(v)):
-                    return
-            st.target[v] = -1
-            self.park(v)
-        elif isinstance(d, Hop):
-            if self.set_route(v, d.route) and d.route[-1] == st.task_arc[st.target[v]] and not self.serve(v):
-                self.set_route(v, d.detour)
-
-    def set_route(self, v: int, arcs: tuple[int, ...]) -> bool:
-        """Replace vehicle v's route; a refusal (e.g. mid-junction) is counted."""
-        if self.sim.set_route(self.state.vehicles[v], [self.topology.arc_ids[a] for a in arcs]):
-            self.state.set_route(v, arcs)
-            return True
-        self.recorder.command_errors += 1
-        return False
-
-    def stop_lane(self, edge: str) -> int:
-        """Index of the first fleet lane of ``edge`` that no closure holds now."""
-        closed = self.closures.targets(self.sim.time)
-        lanes = [lane for lane in self.network.lanes[edge] if lane not in closed] or self.network.lanes[edge]
-        return int(lanes[0].rsplit("_", 1)[1])
-
-    def serve(self, v: int) -> bool:
-        """Set the service stop of v's target (its route must reach the task point)."""
-        task = self.job.tasks[self.state.target[v]]
-        if not self.sim.set_stop(self.state.vehicles[v], task.edge, task.pos, self.stop_lane(task.edge),
-                                 task.service_s, park=True):
-            return False
-        self.state.set_stop(v)
-        return True
-
-    def release(self, v: int) -> None:
-        """Drop vehicle v's target (and its service stop if one was set)."""
-        if self.state.stop_set[v]:
-            self.sim.cancel_next_stop(self.state.vehicles[v])
-        self.state.release(v)
-
-    def park(self, v: int) -> None:
-        """Park vehicle v at the end of its current edge, or of the next one, until it gets a task."""
-        st = self.state
-        if st.parked[v] or st.lost[v]:
-            return
-        vid, topo = st.vehicles[v], self.topology
-        edges, here = self.sim.route(vid)
-        route = [topo.arc_index(e) for e in edges[here:]]
-        if len(route) == 1:
-            nxt = self.network.next_arcs(route[0])
-            open_ = [a for a in nxt if not topo.closed[a]] or list(nxt)
-            if open_:
-                self.set_route(v, (*route, int(open_[0])))
-                route.append(int(open_[0]))
-        for a in route[:2]:
-            edge = topo.arc_ids[a]
-            if self.sim.set_stop(vid, edge, max(topo.arc_length[a] - 1.0, 0.1), self.stop_lane(edge), PARK_S,
-                                 park=True):
-                st.parked[v] = True
-                return
-        self.recorder.command_errors += 1
-
-    def unpark(self, v: int) -> None:
-        """End vehicle v's parking: resume it, or drop the parking stop it has not reached yet."""
-        st = self.state
-        if st.parked[v]:
-            vid = st.vehicles[v]
-            ok = self.sim.resume(vid) if self.sim.is_stopped(vid) else self.sim.cancel_next_stop(vid)
-            if not ok:
-                self.recorder.command_errors += 1
-            st.parked[v] = False
-
-    def watch_stall(self, v: int, t: float, speed: float) -> None:
-        """A vehicle on its way that has stood still for ``stall_s`` (a jam, a blocked lane with
-        teleporting off) gives its task back, parks, and is not dispatched again until it moves."""
-        st = self.state
-        k = st.target[v]
-        on_way = k >= 0 and not st.parked[v] and not (st.stop_set[v] and st.arc[v] == st.task_arc[k])
-        if speed > STILL_MPS or not on_way:
-            st.still_since[v] = np.nan
-            st.stalled[v] &= speed <= STILL_MPS
-        elif np.isnan(st.still_since[v]):
-            st.still_since[v] = t
-        elif t - st.still_since[v] >= self.job.stall_s:
-            self.recorder.stalls += 1
-            self.released |= bool(st.committed[v])
-            self.release(v)
-            self.park(v)
-            st.stalled[v] = True
-            st.still_since[v] = np.nan
-
-    def missed_stop(self, v: int) -> bool:
-        st = self.state
-        if not st.stop_set[v] or self.sim.has_stops(st.vehicles[v]):
-            return False
-        self.release(v)
-        self.recorder.missed_stops += 1
-        return True
-
-    def lose(self, v: int) -> None:
-        self.released |= bool(self.state.committed[v])
-        super().lose(v)

@@ -6,7 +6,7 @@ import time
 import traceback
 from pathlib import Path
 
-from pgmarl_sumo.sumo.episode import ControlledEpisode
+from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.outputs import read_outputs
 from pgmarl_sumo.sumo.taxi import TaxiEpisode
