@@ -40,6 +40,9 @@ A T junction: nodes 0-1-2 in a row, node 3 below 1. Agent 0 goes from 0 to
 >>> r = conflict_based_search(moves, np.array([0, 1]), np.array([2, -1]), horizon=4)
 >>> r.status, r.cost, r.paths.tolist()
 ('optimal', 3, [[0, 1, 2, 2, 2], [1, 3, 3, 3, 3]])
+
+Size: the high-level constraint tree and the space-time low level are one
+algorithm.
 """
 
 from __future__ import annotations

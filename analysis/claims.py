@@ -27,6 +27,9 @@ How the paper's words are made measurable:
   within ``low_range`` (1.25×) of the final level and at least that factor
   below the first window's level; collisions are below 10 at
   40% and stay below 10 from 60% (episode 1500) on.
+
+Size: one small verdict function per claim of the paper, kept side by side
+with the claim's text.
 """
 
 from __future__ import annotations

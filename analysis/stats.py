@@ -15,6 +15,9 @@ spread to estimate.
 Rows whose ``error`` column holds a non-empty string are *failed runs* (the
 episode crashed rather than merely missing tasks): they are left out of every
 statistic and counted in an ``n_failed`` column instead.
+
+Size: the interval machinery every report uses (domains, bootstrap, Wilson,
+seed-level IQM), kept together so every table computes intervals the same way.
 """
 
 from __future__ import annotations

@@ -30,6 +30,10 @@ paper map and on held-out random maps of 10×10, 20×20 and 40×40
 (:func:`scaled_setting`: walls, agents and wall length grow with the side,
 tasks are twice the agents, step cap 20 × side), so wall density and fleet
 density per row stay about constant.
+
+Size: the variant registry, their execution rules and the study report share
+one vocabulary (the :class:`Variant` fields); splitting them would scatter
+each factor over three modules.
 """
 
 from __future__ import annotations

@@ -6,6 +6,9 @@ naming the input (the option, for a config field) and exit code 2, before any
 compute and with no output written; the output location is checked first
 (:mod:`pgmarl_sumo.outputs`). Ctrl-C exits 130 and SIGTERM 143, stopping the
 workers; the finished jobs of ``run`` stay in ``OUT.partial/`` for ``--resume``.
+
+Size: one small handler per subcommand plus the option tables; each handler
+only builds a config and calls the API.
 """
 
 from __future__ import annotations
@@ -96,6 +99,7 @@ def _run(args: argparse.Namespace) -> int:
     from pgmarl_sumo.executor import remove_work
     from pgmarl_sumo.sumo.closures import load_closures
     from pgmarl_sumo.sumo.fleet_def import split_depots
+    from pgmarl_sumo.sumo.manifest import config_from_manifest
     from pgmarl_sumo.sumo.run import RunConfig, default_closures, run_scenario
     from pgmarl_sumo.validation import MAX_TABLE_BYTES, check_file_size
     from sumo_nets import BUNDLED
@@ -114,6 +118,8 @@ def _run(args: argparse.Namespace) -> int:
     cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=tuple(shlex.split(args.sumo_args)),
                     depots=split_depots(args.depots) if args.depots else (),
                     **values(RunConfig, _synced(args), [*RUN, "rewards.gamma"]))
+    if args.from_manifest:
+        cfg = config_from_manifest(args.from_manifest)
     work = partial_dir(out)
     report = run_scenario(cfg, progress=not args.quiet, work=work, resume=args.resume, retries=args.retries)
     report.save(out, overwrite=args.overwrite)
@@ -206,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="closure schedule: CSV (target,begin_s,end_s) or rerouter XML")
     p.add_argument("--close", action="append", default=[], metavar="EDGE@BEGIN:END",
                    help="close an edge or lane during [BEGIN, END) s (repeatable; END empty: to the end)")
+    p.add_argument("--from-manifest", type=Path, metavar="MANIFEST",
+                   help="repeat the run a manifest.json records (its configuration; other run options "
+                   "are ignored, --out/--overwrite/--quiet/--resume/--retries apply)")
     p.add_argument("--sumo-args", default="", metavar='"OPTIONS"',
                    help='extra SUMO options, passed through and checked by the pre-flight, e.g. '
                    '--sumo-args "--time-to-teleport -1"')

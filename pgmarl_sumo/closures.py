@@ -29,6 +29,10 @@ and :meth:`ClosureSchedule.active` at that step is what holds then.
 This module is simulator-independent: a network that has lanes (a SUMO
 network) describes them through a ``lane_map()`` method returning a
 :class:`LaneMap`; a bare :class:`~pgmarl_sumo.topology.Topology` has none.
+
+Size: one data type with its three text formats (CSV, ``--close``, schedules)
+and their one-line errors; the SUMO-specific readers live in
+:mod:`pgmarl_sumo.sumo.closures`.
 """
 
 from __future__ import annotations

@@ -18,6 +18,9 @@ parent does (their stdin pipe closes); on any exception in the parent
 (Ctrl-C, SIGTERM turned into an exception by the CLI) running workers are
 stopped and their scratch folders removed, while the finished results stay.
 Each job gets an empty scratch folder, :func:`scratch_dir`, removed when it ends.
+
+Size: the worker pool, its fault handling and the per-job result files are one
+protocol (parent and child halves of the same pipe).
 """
 
 from __future__ import annotations

@@ -5,6 +5,8 @@ evaluates every strategy on the same test scenarios (the same tie-breaking
 random stream per iteration for each strategy) and returns a
 :class:`PaperReport` whose :meth:`~PaperReport.save` writes the output folder
 of DESIGN.md.
+
+Size: the configuration, the run and its report of one experiment.
 """
 
 from __future__ import annotations

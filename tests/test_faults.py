@@ -59,6 +59,21 @@ def test_same_seed_gives_byte_identical_result_files_and_timings_apart(reference
     assert list(pd.read_csv(out / "timing.csv").columns) == list(TIMING_COLUMNS)
 
 
+def test_from_manifest_repeats_a_run_byte_for_byte(reference, tmp_path):
+    manifest = json.loads((reference / "manifest.json").read_text())
+    assert manifest["argv"] and manifest["created_utc"] and manifest["inputs"]
+    assert all(len(h) == 64 for h in manifest["inputs"].values())
+    assert {"depots", "tasks", "sumo_seed"} <= set(manifest["episodes"][0])
+    assert any(c["source"].endswith(".xml") for c in manifest["closures"])  # the scenario's own rerouters
+    assert all(cmd[0] == "sumo" and "--seed" in cmd for cmd in manifest["sumo_commands"].values())
+    out = tmp_path / "again"
+    done = subprocess.run([EXE, "run", "--from-manifest", str(reference / "manifest.json"), "--out", str(out),
+                           "--quiet"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    for name in RESULTS:
+        assert (out / name).read_bytes() == (reference / name).read_bytes(), name
+
+
 @pytest.mark.parametrize(("sig", "code", "last"), [(signal.SIGTERM, 143, "pgmarl-sumo: terminated"),
                                                    (signal.SIGINT, 130, "pgmarl-sumo: interrupted")])
 def test_a_stopped_run_keeps_finished_episodes_and_resume_recomputes_only_the_rest(

@@ -127,12 +127,14 @@ def test_shielded_strategies_never_collide_on_the_paper_map(name):
     grid = GridMap(PAPER_MAP)
     rng = np.random.default_rng(7)
     strategy = make_strategy(name)
+    interventions = 0
     for i in range(15):
         s = sample_scenario(grid, 3, 6, rng)
         rec = run_episode(strategy, grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks),
                           np.random.default_rng(i))
         assert rec.collisions == 0
-        assert strategy.vetoes >= 0 and strategy.yields >= 0
+        interventions += strategy.vetoes + strategy.yields
+    assert interventions > 0  # the base strategy did try moves the shield had to stop
     assert strategy.name == name
 
 

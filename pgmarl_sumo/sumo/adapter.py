@@ -30,6 +30,8 @@ with :func:`sumolib.net.readNet` and keeps what the fleet can drive:
   through a connection whose lanes and permissions allow the vClass
   (:meth:`sumolib.net.edge.Edge.getAllowedOutgoing`); :attr:`SumoNetwork.turn_ok`
   says which compass moves at an arc's end are connected from it.
+
+Size: reading the network and the compass matching it needs are one job.
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ cores. A failed episode (an error, or a worker that died) is reported with
 its error; the others are kept. The returned :class:`SumoReport` holds the
 DataFrames and writes the output folder atomically; wall-clock figures go to
 ``timing.csv`` so the result files are byte-identical for the same seed.
+
+Size: the run's configuration, its report and the orchestration that ties the
+two (planning episodes, training, jobs, collection).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, lo
 from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.manifest import reproduction
 from pgmarl_sumo.sumo.outputs import PREFIX as SUMO_PREFIX
 from pgmarl_sumo.sumo.outputs import write_outputs
 from pgmarl_sumo.sumo.preflight import check_scenario
@@ -449,7 +453,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
     ok = timing[episodes.error == ""]
     manifest = {
         "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
-        "episodes": [{"episode": j.episode, "sumo_seed": j.seed} for j in plans.values()],
+        **reproduction(cfg, jobs, runtime, static),
         "versions": versions(),
         "static_closed_edges": static_closed,
         "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())},
