@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
+from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.fleet import FleetEnv
 from pgmarl_sumo.observation import N_STATES, SENSINGS, STATE_KINDS, Sensing, StateKind, encode
 from pgmarl_sumo.rewards import RewardConfig, reward_terms, total_reward
@@ -26,6 +27,36 @@ from pgmarl_sumo.topology import N_ACTIONS, STAY, Topology
 
 #: ``sampler(rng) -> (topology, agent_nodes, task_nodes)``: one training scenario.
 Sampler = Callable[[np.random.Generator], tuple[Topology, np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True, eq=False)
+class PoolSampler:
+    """A :data:`Sampler` drawing agents and tasks on distinct nodes of ``pool``, uniformly.
+
+    One draw is ``rng.choice(pool, n_agents + n_tasks, replace=False)``, agents
+    first: what :func:`pgmarl_sumo.grid.sample_scenario` draws on a grid's
+    largest component. :func:`train` runs a whole training on such a sampler in
+    compiled code.
+    """
+
+    topology: Topology
+    pool: np.ndarray
+    n_agents: int
+    n_tasks: int
+
+    def __post_init__(self) -> None:
+        if self.pool.size < self.n_agents + self.n_tasks:
+            raise InputError(f"{self.pool.size} connected nodes cannot hold {self.n_agents} agents "
+                             f"and {self.n_tasks} tasks")
+
+    @classmethod
+    def largest_component(cls, topology: Topology, n_agents: int, n_tasks: int) -> PoolSampler:
+        """Draws on the largest strongly connected part of ``topology`` (as it is now)."""
+        return cls(topology, topology.largest_component(), n_agents, n_tasks)
+
+    def __call__(self, rng: np.random.Generator) -> tuple[Topology, np.ndarray, np.ndarray]:
+        pick = rng.choice(self.pool, size=self.n_agents + self.n_tasks, replace=False)
+        return self.topology, pick[: self.n_agents], pick[self.n_agents :]
 
 
 @dataclass(frozen=True)
@@ -109,6 +140,67 @@ def observe(env: FleetEnv, cfg: QConfig) -> np.ndarray:
     )
 
 
+EpisodeResult = tuple[int, int, int, float, bool]
+"""``(total_steps, collisions, makespan, return, success)`` of one training episode."""
+
+
+def python_episode(
+    q: np.ndarray,
+    tables: np.ndarray,
+    topology: Topology,
+    agents: np.ndarray,
+    tasks: np.ndarray,
+    rng: np.random.Generator,
+    eps: float,
+    alpha: float,
+    cfg: QConfig,
+    rewards: RewardConfig,
+) -> EpisodeResult:
+    """One training episode through :class:`FleetEnv`, updating ``q`` in place (the reference)."""
+    n_agents = len(agents)
+    env = FleetEnv(topology, max_steps=cfg.max_steps)
+    env.reset(agents, tasks)
+    states = observe(env, cfg)
+    ret = 0.0
+    while not env.finished and not env.truncated:
+        active = env.targets >= 0
+        acts = greedy_actions(q[tables, states], rng)
+        explore = rng.random(n_agents) < eps
+        acts = np.where(explore, rng.integers(0, N_ACTIONS, n_agents), acts)
+        acts = np.where(active, acts, STAY)
+        out = env.step(acts)
+        r = total_reward(reward_terms(rewards, out))
+        next_states = observe(env, cfg)
+        learners = np.flatnonzero(active)
+        terminal = out.reached_target[learners] | env.finished
+        q_update(q, tables[learners], states[learners], acts[learners], r[learners],
+                 next_states[learners], terminal, alpha, cfg.gamma)
+        states = next_states
+        ret += float(r.sum())
+    makespan = env.makespan if env.finished else env.t
+    return (env.total_steps, env.static_collisions + env.agent_collisions, makespan, ret,
+            env.finished)
+
+
+def compiled_episode(
+    q: np.ndarray,
+    tables: np.ndarray,
+    topology: Topology,
+    agents: np.ndarray,
+    tasks: np.ndarray,
+    rng: np.random.Generator,
+    eps: float,
+    alpha: float,
+    cfg: QConfig,
+    rewards: RewardConfig,
+) -> EpisodeResult:
+    """:func:`python_episode` through the compiled kernel (:mod:`pgmarl_sumo.kernel`): same results."""
+    from pgmarl_sumo import kernel
+
+    return kernel.episode(q, tables, topology, agents, tasks, rng, eps, alpha, cfg.gamma,
+                          cfg.max_steps, cfg.state_kind, cfg.sensing, rewards)
+
+
 def train(
     sampler: Sampler,
     n_agents: int,
@@ -122,43 +214,80 @@ def train(
 
     ``q`` has shape ``(n_agents, 144, 5)`` (``(1, 144, 5)`` with a shared table);
     ``train_log`` one row per episode: episode, epsilon, total_steps, collisions,
-    makespan, return, success.
+    makespan, return, success. Episodes run in the compiled kernel
+    (:mod:`pgmarl_sumo.kernel`) where it supports the configuration, a whole
+    training at once with a :class:`PoolSampler`; else through
+    :func:`python_episode`. Both give the same results; :func:`train_python`
+    always takes the reference path.
     """
+    from pgmarl_sumo import kernel
+
+    if not kernel.supports(cfg.state_kind, cfg.sensing, rewards):
+        return _train(sampler, n_agents, cfg, rewards, rng, progress, python_episode)
+    if isinstance(sampler, PoolSampler) and sampler.n_agents == n_agents and kernel.pool_supported(
+            sampler.topology, sampler.pool, n_agents + sampler.n_tasks):
+        return _train_pool(sampler, cfg, rewards, rng, progress)
+    return _train(sampler, n_agents, cfg, rewards, rng, progress, compiled_episode)
+
+
+def train_python(
+    sampler: Sampler,
+    n_agents: int,
+    cfg: QConfig,
+    rewards: RewardConfig,
+    rng: np.random.Generator,
+    *,
+    progress: bool = True,
+) -> tuple[np.ndarray, pd.DataFrame]:
+    """:func:`train` through the pure-Python reference episode only."""
+    return _train(sampler, n_agents, cfg, rewards, rng, progress, python_episode)
+
+
+def _tables(n_agents: int, cfg: QConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(table index per agent, zero Q-tables)``."""
     tables = np.zeros(n_agents, dtype=np.int64) if cfg.shared_table else np.arange(n_agents)
-    q = np.zeros((1 if cfg.shared_table else n_agents, N_STATES, N_ACTIONS))
+    return tables, np.zeros((1 if cfg.shared_table else n_agents, N_STATES, N_ACTIONS))
+
+
+def _train(sampler: Sampler, n_agents: int, cfg: QConfig, rewards: RewardConfig,
+           rng: np.random.Generator, progress: bool,
+           run_episode: Callable[..., EpisodeResult]) -> tuple[np.ndarray, pd.DataFrame]:
+    tables, q = _tables(n_agents, cfg)
     log = np.zeros((cfg.episodes, 6))
     for ep in tqdm(range(cfg.episodes), desc="training", disable=not progress, leave=False):
         eps = cfg.epsilon(ep)
-        alpha = cfg.learning_rate(ep)
         topology, agents, tasks = sampler(rng)
-        env = FleetEnv(topology, max_steps=cfg.max_steps)
-        env.reset(agents, tasks)
-        states = observe(env, cfg)
-        ret = 0.0
-        while not env.finished and not env.truncated:
-            active = env.targets >= 0
-            acts = greedy_actions(q[tables, states], rng)
-            explore = rng.random(n_agents) < eps
-            acts = np.where(explore, rng.integers(0, N_ACTIONS, n_agents), acts)
-            acts = np.where(active, acts, STAY)
-            out = env.step(acts)
-            r = total_reward(reward_terms(rewards, out))
-            next_states = observe(env, cfg)
-            learners = np.flatnonzero(active)
-            terminal = out.reached_target[learners] | env.finished
-            q_update(q, tables[learners], states[learners], acts[learners], r[learners],
-                     next_states[learners], terminal, alpha, cfg.gamma)
-            states = next_states
-            ret += float(r.sum())
-        makespan = env.makespan if env.finished else env.t
-        log[ep] = (eps, env.total_steps, env.static_collisions + env.agent_collisions,
-                   makespan, ret, env.finished)
+        log[ep, 0] = eps
+        log[ep, 1:] = run_episode(q, tables, topology, agents, tasks, rng, eps,
+                                  cfg.learning_rate(ep), cfg, rewards)
+    return q, _log_frame(log)
+
+
+def _train_pool(sampler: PoolSampler, cfg: QConfig, rewards: RewardConfig,
+                rng: np.random.Generator, progress: bool) -> tuple[np.ndarray, pd.DataFrame]:
+    from pgmarl_sumo import kernel
+
+    tables, q = _tables(sampler.n_agents, cfg)
+    log = np.zeros((cfg.episodes, 6))
+    log[:, 0] = [cfg.epsilon(ep) for ep in range(cfg.episodes)]
+    alpha = np.array([cfg.learning_rate(ep) for ep in range(cfg.episodes)])
+    chunk = 250  # episodes per compiled call, between progress updates
+    with tqdm(total=cfg.episodes, desc="training", disable=not progress, leave=False) as bar:
+        for lo in range(0, cfg.episodes, chunk):
+            hi = min(cfg.episodes, lo + chunk)
+            log[lo:hi, 1:] = kernel.train_pool(
+                q, tables, sampler.topology, sampler.pool, sampler.n_tasks, rng, log[lo:hi, 0],
+                alpha[lo:hi], cfg.gamma, cfg.max_steps, cfg.state_kind, cfg.sensing, rewards)
+            bar.update(hi - lo)
+    return q, _log_frame(log)
+
+
+def _log_frame(log: np.ndarray) -> pd.DataFrame:
     train_log = pd.DataFrame(log, columns=["epsilon", "total_steps", "collisions", "makespan",
                                            "return", "success"])
-    train_log.insert(0, "episode", np.arange(cfg.episodes))
-    train_log = train_log.astype({"total_steps": int, "collisions": int, "makespan": int,
-                                  "success": bool})
-    return q, train_log
+    train_log.insert(0, "episode", np.arange(len(log)))
+    return train_log.astype({"total_steps": int, "collisions": int, "makespan": int,
+                             "success": bool})
 
 
 def config_dict(cfg: QConfig, rewards: RewardConfig) -> dict:
