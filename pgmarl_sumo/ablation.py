@@ -49,7 +49,7 @@ from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, random_map, sample_sc
 from pgmarl_sumo.observation import Sensing, StateKind
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.policies import Strategy, make_strategy
-from pgmarl_sumo.qlearning import QConfig, greedy_actions, observe, train
+from pgmarl_sumo.qlearning import PoolSampler, QConfig, greedy_actions, observe, train
 from pgmarl_sumo.rewards import RewardConfig, Shaping
 from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.topology import STAY
@@ -325,12 +325,15 @@ def _train(cfg: StudyConfig, key: tuple, seed: np.random.SeedSequence):
                    shared_table=shared, alpha_end=alpha_end,
                    max_steps=cfg.train_setting.max_steps)
     rewards = RewardConfig(shaping=shaping, gamma=qcfg.gamma)
-    paper_grid = GridMap(PAPER_MAP)
-
-    def sampler(rng: np.random.Generator):
-        s = cfg.train_setting.sample(rng)
-        g = GridMap(s.map) if cfg.train_setting.side else paper_grid
-        return g.topology, g.nodes(s.agents), g.nodes(s.tasks)
+    setting = cfg.train_setting
+    if setting.side:
+        def sampler(rng: np.random.Generator):
+            s = setting.sample(rng)
+            g = GridMap(s.map)
+            return g.topology, g.nodes(s.agents), g.nodes(s.tasks)
+    else:  # Setting.sample's draws on the paper map, as nodes: trained in one compiled call
+        sampler = PoolSampler.largest_component(GridMap(PAPER_MAP).topology, setting.n_agents,
+                                                setting.n_tasks)
 
     start = time.perf_counter()
     q, log = train(sampler, cfg.train_setting.n_agents, qcfg, rewards,

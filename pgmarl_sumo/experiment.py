@@ -22,7 +22,7 @@ from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, sample_scenario, scen
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.policies import STRATEGY_NAMES, QPolicy, make_strategy
 from pgmarl_sumo.policy_file import save_policy
-from pgmarl_sumo.qlearning import QConfig, train
+from pgmarl_sumo.qlearning import PoolSampler, QConfig, train
 from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.topology import ACTIONS
 
@@ -153,10 +153,8 @@ def run_paper(
     seq_train, seq_tests, seq_eval = np.random.SeedSequence(cfg.seed).spawn(3)
     grid = GridMap(cfg.map)
 
-    def sampler(rng: np.random.Generator):
-        s = sample_scenario(grid, cfg.n_agents, cfg.n_tasks, rng)
-        return grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks)
-
+    # the draws of sample_scenario on the map, as nodes
+    sampler = PoolSampler.largest_component(grid.topology, cfg.n_agents, cfg.n_tasks)
     start = time.perf_counter()
     q, train_log = train(sampler, cfg.n_agents, cfg.q, cfg.rewards,
                          np.random.default_rng(seq_train), progress=progress)
