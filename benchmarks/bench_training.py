@@ -1,31 +1,41 @@
-"""Training throughput of PG-MARL and execution cost per decision of the grid strategies.
+"""Training speed of PG-MARL: the compiled kernel against the pure-Python reference, same results.
 
 On the paper grid (:data:`pgmarl_sumo.grid.PAPER_MAP`, 3 agents, 6 tasks, step
-cap 200), all seeded:
+cap 200), the paper's Q-learning settings, all seeded:
 
 1. ``env``: the bare environment loop, random actions (agents without a target
-   stay), ``FleetEnv.step`` only, no learning, on the training scenarios of
-   ``train`` (same sampler, same seed): the baseline;
-2. ``train``: :func:`pgmarl_sumo.qlearning.train` with the paper's settings for
-   ``--episodes`` episodes: env steps/s, episodes/s and the learning overhead
-   (seconds per env step of ``train`` / those of ``env``);
-3. execution: :func:`pgmarl_sumo.episode.run_episode` of ``greedy``,
-   ``hungarian-bfs`` and ``pgmarl`` (the policy from 2) on ``--tests`` sampled
-   scenarios (the same scenarios and tie-breaking seeds for each strategy):
-   seconds per decision and their ratios.
+   stay), ``FleetEnv.step`` only, no learning: the cost of the world alone;
+2. ``python``: :func:`pgmarl_sumo.qlearning.train_python`, the readable
+   reference (``FleetEnv`` and the numpy helpers);
+3. ``compiled per episode``: :func:`~pgmarl_sumo.qlearning.train` with a plain
+   sampler callable (the sampler runs in Python, each episode in the kernel);
+4. ``compiled``: ``train`` with a :class:`~pgmarl_sumo.qlearning.PoolSampler`
+   (the same draws; the whole training in compiled code): what ``paper`` and
+   ``ablate`` run.
 
-Each measurement is the best of ``--repeats`` (interleaved); results must be
-identical across repeats or the script exits 1. Random-action episodes mostly
-run to the cap, learned ones get shorter, so compare per env step, not per
-episode.
+Rows 2-4 must give the same Q-tables and train log, or the script exits 1.
+Compilation is measured apart, in fresh interpreters on an empty numba cache
+(``compile``) and then on the cache that run filled (``cache load``): the time
+of the first 2-episode training after the imports. Then, optionally,
+execution: :func:`pgmarl_sumo.episode.run_episode` of ``greedy``,
+``hungarian-bfs`` and ``pgmarl`` (the trained policy) on ``--tests`` sampled
+scenarios, seconds per decision.
 
-    python benchmarks/bench_training.py [--episodes 500] [--tests 50] [--repeats 3]
+Each training row is the best of its repeats (interleaved); results must be
+identical across repeats. Execution runs once. Times are CPU seconds of this
+process unless ``--clock wall``.
+
+    python benchmarks/bench_training.py [--episodes 2500] [--repeats 5] [--python-repeats 1]
+                                        [--tests 50] [--seed 0] [--clock cpu|wall]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -34,12 +44,24 @@ from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.fleet import FleetEnv
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
 from pgmarl_sumo.policies import QPolicy, make_strategy
-from pgmarl_sumo.qlearning import QConfig, train
+from pgmarl_sumo.qlearning import PoolSampler, QConfig, train, train_python
 from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.topology import N_ACTIONS, STAY
 
 N_AGENTS, N_TASKS, MAX_STEPS = 3, 6, 200
 STRATEGIES = ("greedy", "hungarian-bfs", "pgmarl")
+FIRST_CALL = """
+import time
+import numpy as np
+from pgmarl_sumo.grid import PAPER_MAP, GridMap
+from pgmarl_sumo.qlearning import PoolSampler, QConfig, train
+from pgmarl_sumo.rewards import RewardConfig
+grid = GridMap(PAPER_MAP)
+start = time.perf_counter()
+train(PoolSampler.largest_component(grid.topology, 3, 6), 3, QConfig(episodes=2), RewardConfig(),
+      np.random.default_rng(0), progress=False)
+print(time.perf_counter() - start)
+"""
 
 
 def make_sampler(grid: GridMap):
@@ -50,11 +72,11 @@ def make_sampler(grid: GridMap):
     return sampler
 
 
-def bare_env(sampler, episodes: int, seed: int, clock) -> tuple[float, int, int]:
-    """Random-action FleetEnv loop; returns (seconds, env steps, tasks done)."""
+def bare_env(sampler, episodes: int, seed: int, clock) -> tuple[float, int]:
+    """Random-action FleetEnv loop; returns (seconds, env steps)."""
     rng = np.random.default_rng(seed)
     start = clock()
-    steps = done = 0
+    steps = 0
     for _ in range(episodes):
         topology, agents, tasks = sampler(rng)
         env = FleetEnv(topology, max_steps=MAX_STEPS)
@@ -63,17 +85,23 @@ def bare_env(sampler, episodes: int, seed: int, clock) -> tuple[float, int, int]
             acts = rng.integers(0, N_ACTIONS, N_AGENTS)
             env.step(np.where(env.targets >= 0, acts, STAY))
         steps += env.t
-        done += int((~env.remaining).sum())
-    return clock() - start, steps, done
+    return clock() - start, steps
 
 
-def training(sampler, episodes: int, seed: int, clock):
-    """One ``train`` run; returns (seconds, env steps, q, successes)."""
-    cfg = QConfig(episodes=episodes)
+def training(train_fn, sampler, episodes: int, seed: int, clock):
+    """One training run; returns (seconds, q, train_log)."""
     start = clock()
-    q, log = train(sampler, N_AGENTS, cfg, RewardConfig(), np.random.default_rng(seed), progress=False)
-    sec = clock() - start
-    return sec, int(log.makespan.sum()), q, int(log.success.sum())
+    q, log = train_fn(sampler, N_AGENTS, QConfig(episodes=episodes), RewardConfig(),
+                      np.random.default_rng(seed), progress=False)
+    return clock() - start, q, log
+
+
+def first_call_seconds(cache_dir: str) -> float:
+    """Wall seconds of a first 2-episode compiled training in a fresh interpreter."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, check=True,
+                         capture_output=True, text=True)
+    return float(out.stdout.strip().splitlines()[-1])
 
 
 def execution(policy: QPolicy, scenarios, seeds, grid: GridMap, clock) -> dict[str, tuple]:
@@ -83,10 +111,10 @@ def execution(policy: QPolicy, scenarios, seeds, grid: GridMap, clock) -> dict[s
         strategy = make_strategy(name, policy)
         sec, decisions, makespan, success = 0.0, 0, 0, 0
         for s, seed in zip(scenarios, seeds, strict=True):
-            agents, tasks = grid.nodes(s.agents), grid.nodes(s.tasks)
             rng = np.random.default_rng(seed)
             t0 = clock()
-            rec = run_episode(strategy, grid.topology, agents, tasks, rng, MAX_STEPS)
+            rec = run_episode(strategy, grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks),
+                              rng, MAX_STEPS)
             sec += clock() - t0
             decisions += rec.decisions
             makespan += rec.makespan
@@ -98,81 +126,90 @@ def execution(policy: QPolicy, scenarios, seeds, grid: GridMap, clock) -> dict[s
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--episodes", type=int, default=500, help="training episodes (default 500)")
-    p.add_argument("--tests", type=int, default=50, help="execution scenarios (default 50)")
-    p.add_argument("--repeats", type=int, default=3, help="runs per measurement, best kept (default 3)")
+    p.add_argument("--episodes", type=int, default=2500, help="training episodes (default 2500)")
+    p.add_argument("--repeats", type=int, default=5,
+                   help="runs of the env and compiled rows, best kept (default 5)")
+    p.add_argument("--python-repeats", type=int, default=1,
+                   help="runs of the pure-Python reference (default 1)")
+    p.add_argument("--tests", type=int, default=50,
+                   help="execution scenarios; 0 skips execution (default 50)")
     p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     p.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
                    help="cpu: CPU seconds of this process, robust on a shared machine; wall: elapsed "
                         "(default cpu)")
     args = p.parse_args(argv)
-    if args.episodes < 1 or args.tests < 1 or args.repeats < 1:
-        p.error("--episodes, --tests and --repeats must be positive")
+    if args.episodes < 1 or args.tests < 0 or args.repeats < 1 or args.python_repeats < 1:
+        p.error("--episodes and the repeats must be positive, --tests not negative")
     clock = time.process_time if args.clock == "cpu" else time.perf_counter
 
     grid = GridMap(PAPER_MAP)
     sampler = make_sampler(grid)
+    pool_sampler = PoolSampler.largest_component(grid.topology, N_AGENTS, N_TASKS)
     seq_train, seq_tests, seq_eval = np.random.SeedSequence(args.seed).spawn(3)
-    train_seed = int(seq_train.generate_state(1)[0])
-    test_rng = np.random.default_rng(seq_tests)
-    scenarios = [sample_scenario(grid, N_AGENTS, N_TASKS, test_rng) for _ in range(args.tests)]
-    eval_seeds = seq_eval.spawn(args.tests)
+    seed = int(seq_train.generate_state(1)[0])
 
-    # warm-up (imports, first-call costs); not measured
-    bare_env(sampler, 2, train_seed, clock)
-    training(sampler, 2, train_seed, clock)
+    with tempfile.TemporaryDirectory() as cache:
+        compile_s, load_s = first_call_seconds(cache), first_call_seconds(cache)
+    # warm-up in this process (imports, cache load); not measured
+    bare_env(sampler, 2, seed, clock)
+    training(train, pool_sampler, 2, seed, clock)
+    training(train, sampler, 2, seed, clock)
 
-    best: dict[str, tuple] = {}
-
-    def keep(name: str, out: tuple) -> bool:
-        if name in best and out[1:] != best[name][1:]:
-            print(f"error: {name}: results differ between repeats", file=sys.stderr)
-            return False
-        if name not in best or out[0] < best[name][0]:
-            best[name] = out
-        return True
-
-    q = None
-    for _ in range(args.repeats):
-        ok = keep("env", bare_env(sampler, args.episodes, train_seed, clock))
-        sec, steps, q_run, success = training(sampler, args.episodes, train_seed, clock)
-        if q is not None and not np.array_equal(q, q_run):
-            print("error: train: Q-tables differ between repeats", file=sys.stderr)
-            return 1
-        q = q_run
-        ok &= keep("train", (sec, steps, success))
-        for name, out in execution(QPolicy(q, QConfig(episodes=args.episodes)), scenarios, eval_seeds,
-                                   grid, clock).items():
-            ok &= keep(name, out)
-        if not ok:
-            return 1
+    rows = {"env (random, no learning)": None, "python (reference)": (train_python, sampler),
+            "compiled per episode": (train, sampler), "compiled": (train, pool_sampler)}
+    best: dict[str, tuple[float, int]] = {}
+    ref = None
+    for rep in range(max(args.repeats, args.python_repeats)):
+        for name, run in rows.items():
+            if rep >= (args.python_repeats if name.startswith("python") else args.repeats):
+                continue
+            if run is None:
+                sec, steps = bare_env(sampler, args.episodes, seed, clock)
+            else:
+                sec, q, log = training(*run, args.episodes, seed, clock)
+                steps = int(log.makespan.sum())
+                if ref is None:
+                    ref = (q, log)
+                elif not (np.array_equal(q, ref[0]) and log.equals(ref[1])):
+                    print(f"error: {name}: Q-tables or train log differ from the reference path",
+                          file=sys.stderr)
+                    return 1
+            if name in best and steps != best[name][1]:
+                print(f"error: {name}: results differ between repeats", file=sys.stderr)
+                return 1
+            if name not in best or sec < best[name][0]:
+                best[name] = (sec, steps)
 
     e = args.episodes
-    env_s, env_steps, _ = best["env"]
-    tr_s, tr_steps, tr_success = best["train"]
-    env_per, tr_per = env_s / env_steps, tr_s / tr_steps
+    fast = best["compiled"][0]
     print(f"paper grid 10x10, {N_AGENTS} agents, {N_TASKS} tasks, cap {MAX_STEPS}; {e} episodes, "
-          f"seed {args.seed}; best of {args.repeats}, {args.clock} seconds")
+          f"seed {args.seed}; best of {args.repeats} (python: {args.python_repeats}), "
+          f"{args.clock} seconds")
     print()
-    print(f"{'run':<26} {'seconds':>8} {'env steps':>10} {'steps/s':>9} {'episodes/s':>10} "
-          f"{'us/step':>8} {'x env':>6}")
-    print(f"{'env (random, no learning)':<26} {env_s:8.3f} {env_steps:10d} {env_steps / env_s:9.0f} "
-          f"{e / env_s:10.1f} {env_per * 1e6:8.1f} {1.0:6.2f}")
-    print(f"{'train (Q-learning)':<26} {tr_s:8.3f} {tr_steps:10d} {tr_steps / tr_s:9.0f} "
-          f"{e / tr_s:10.1f} {tr_per * 1e6:8.1f} {tr_per / env_per:6.2f}")
-    print(f"learning overhead per env step: {tr_per / env_per:.2f}x the bare env "
-          f"(training episodes solved: {tr_success}/{e})")
-    print()
-    greedy_per = best["greedy"][0] / best["greedy"][1]
-    print(f"execution on {args.tests} sampled scenarios (run_episode, policy from the run above)")
-    print(f"{'strategy':<15} {'seconds':>8} {'decisions':>9} {'us/decision':>11} {'x greedy':>8} "
-          f"{'makespan':>8} {'solved':>6}")
-    for name in STRATEGIES:
-        sec, dec, makespan, success = best[name]
-        print(f"{name:<15} {sec:8.3f} {dec:9d} {sec / dec * 1e6:11.1f} {sec / dec / greedy_per:8.2f} "
-              f"{makespan:8.1f} {success:3d}/{args.tests}")
-    pg, hb = (best[n][0] / best[n][1] for n in ("pgmarl", "hungarian-bfs"))
-    print(f"pgmarl / hungarian-bfs per decision: {pg / hb:.2f}")
+    print(f"{'run':<26} {'seconds':>8} {'env steps':>10} {'us/step':>8} {'episodes/s':>10} "
+          f"{'x compiled':>10}")
+    for name, (sec, steps) in best.items():
+        print(f"{name:<26} {sec:8.3f} {steps:10d} {sec / steps * 1e6:8.2f} {e / sec:10.0f} "
+              f"{sec / fast:10.1f}")
+    print("Q-tables and train logs of the python, compiled per episode and compiled runs: identical")
+    print(f"compile (fresh interpreter, empty numba cache): {compile_s:.2f} s wall; "
+          f"cache load (same, cache filled): {load_s:.2f} s wall")
+    print(f"python / compiled: {best['python (reference)'][0] / fast:.0f}x")
+
+    if args.tests:
+        test_rng = np.random.default_rng(seq_tests)
+        scenarios = [sample_scenario(grid, N_AGENTS, N_TASKS, test_rng) for _ in range(args.tests)]
+        policy = QPolicy(ref[0], QConfig(episodes=e))
+        out = execution(policy, scenarios, seq_eval.spawn(args.tests), grid, clock)
+        greedy_per = out["greedy"][0] / out["greedy"][1]
+        print()
+        print(f"execution on {args.tests} sampled scenarios (run_episode, the trained policy)")
+        print(f"{'strategy':<15} {'seconds':>8} {'decisions':>9} {'us/decision':>11} "
+              f"{'x greedy':>8} {'makespan':>8} {'solved':>6}")
+        for name in STRATEGIES:
+            sec, dec, makespan, success = out[name]
+            print(f"{name:<15} {sec:8.3f} {dec:9d} {sec / dec * 1e6:11.1f} "
+                  f"{sec / dec / greedy_per:8.2f} {makespan:8.1f} {success:3d}/{args.tests}")
     return 0
 
 
