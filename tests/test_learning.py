@@ -1,12 +1,14 @@
-"""The Q-update and both shaping forms on hand-computed transitions."""
+"""The Q-update and both shaping forms on hand-computed transitions; training that learns."""
 
 import numpy as np
 import pytest
 
+from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.grid import GridMap
+from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
 from pgmarl_sumo.observation import encode
-from pgmarl_sumo.qlearning import QConfig, q_update
+from pgmarl_sumo.policies import QPolicy, make_strategy
+from pgmarl_sumo.qlearning import PoolSampler, QConfig, q_update, train
 from pgmarl_sumo.rewards import RewardConfig, reward_terms, total_reward
 from pgmarl_sumo.topology import LEFT, RIGHT, UP
 
@@ -87,3 +89,96 @@ def test_observation_encodes_signs_and_bits():
     mates = encode(topo, grid.nodes([(0, 1), (0, 2)]), np.array([-1, -1]),
                    np.zeros((2, topo.n_nodes)), sensing="static+teammates")
     assert mates[0] == (1 * 3 + 1) * 16 + (0b0011 | 0b1000)
+
+
+# --- learning: a learner that stops learning fails these -----------------------------------
+
+PAPER = GridMap(PAPER_MAP)
+SHAPING_ONLY = {"task": 0.0, "collision": 0.0, "step": 0.0}
+
+
+def paper_training(episodes: int, seed: int = 11, rewards: RewardConfig | None = None, **q):
+    cfg = QConfig(episodes=episodes, **q)
+    rewards = rewards or RewardConfig()
+    sampler = PoolSampler.largest_component(PAPER.topology, 3, 6)
+    qt, log = train(sampler, 3, cfg, rewards, np.random.default_rng(seed), progress=False)
+    return qt, log, cfg
+
+
+def evaluate(qt: np.ndarray, cfg: QConfig, n: int = 12) -> tuple[int, int, int]:
+    """(successes, summed makespan, summed collisions) of the greedy policy on n scenarios."""
+    rng = np.random.default_rng(99)
+    strategy = make_strategy("pgmarl", QPolicy(qt, cfg))
+    recs = []
+    for i in range(n):
+        s = sample_scenario(PAPER, 3, 6, rng)
+        recs.append(run_episode(strategy, PAPER.topology, PAPER.nodes(s.agents),
+                                PAPER.nodes(s.tasks), np.random.default_rng(i), 200))
+    return (sum(r.success for r in recs), sum(r.makespan for r in recs),
+            sum(r.collisions for r in recs))
+
+
+@pytest.fixture(scope="module")
+def trained():
+    return paper_training(400)
+
+
+def test_short_training_reproduces_its_golden_results(trained):
+    """Pinned at seed 11, 400 paper episodes; a change to what training computes moves them.
+
+    After an intended change, regenerate with this test's own calls and say why in the commit.
+    """
+    qt, log, cfg = trained
+    assert float(qt.sum()) == pytest.approx(58559.76279810391, rel=1e-12)
+    assert np.count_nonzero(qt) == 977
+    assert int(log.success.sum()) == 312
+    assert evaluate(qt, cfg) == (6, 1267, 400)
+
+
+def test_trained_policy_beats_the_untrained_one(trained):
+    qt, log, cfg = trained
+    success, makespan, collisions = evaluate(qt, cfg)
+    u_success, u_makespan, u_collisions = evaluate(np.zeros_like(qt), cfg)
+    assert collisions < u_collisions / 2, "learning avoids walls and teammates"
+    assert makespan < u_makespan and success >= u_success
+    assert log.makespan[-100:].mean() < log.makespan[:100].mean()
+
+
+def test_eta_scales_the_learned_values_exactly():
+    """With shaping as the only reward, doubling η doubles every Q-value (powers of 2 are
+    exact in floating point and keep the greedy ties); η = 0 learns nothing."""
+    for shaping in ("paper", "ng"):
+        q1, _, _ = paper_training(60, rewards=RewardConfig(eta=1.0, shaping=shaping, **SHAPING_ONLY))
+        q2, _, _ = paper_training(60, rewards=RewardConfig(eta=2.0, shaping=shaping, **SHAPING_ONLY))
+        q0, _, _ = paper_training(60, rewards=RewardConfig(eta=0.0, shaping=shaping, **SHAPING_ONLY))
+        assert np.count_nonzero(q1) > 100
+        assert np.array_equal(q2, 2 * q1)
+        assert not q0.any()
+
+
+def test_eta_zero_is_no_shaping_and_other_etas_change_the_tables():
+    q_none, log_none, _ = paper_training(60, rewards=RewardConfig(shaping="none"))
+    q_zero, log_zero, _ = paper_training(60, rewards=RewardConfig(eta=0.0))
+    q_paper, log_paper, _ = paper_training(60)
+    q_big, _, _ = paper_training(60, rewards=RewardConfig(eta=3.0))
+    assert np.array_equal(q_zero, q_none) and log_zero.equals(log_none)
+    assert not np.array_equal(q_paper, q_none) and not np.array_equal(q_big, q_paper)
+
+
+def test_alpha_schedule_reaches_the_tables():
+    """α rising from 0 learns; a constant α of 0 does not; alpha_end equal to α is constant α;
+    a decay to 0.01 learns a different table than the constant paper α."""
+    q_rise, _, _ = paper_training(40, alpha=0.0, alpha_end=0.1)
+    q_flat0, _, _ = paper_training(40, alpha=0.0)
+    assert np.count_nonzero(q_rise) > 100 and not q_flat0.any()
+    q_const, _, _ = paper_training(40)
+    q_same, _, _ = paper_training(40, alpha_end=0.1)
+    q_decay, _, _ = paper_training(40, alpha_end=0.01)
+    assert np.array_equal(q_same, q_const)
+    assert not np.array_equal(q_decay, q_const)
+
+
+def test_alpha_schedule_is_linear():
+    cfg = QConfig(episodes=11, alpha=0.1, alpha_end=0.01)
+    assert [cfg.learning_rate(e) for e in (0, 5, 10)] == pytest.approx([0.1, 0.055, 0.01])
+    assert QConfig(episodes=11).learning_rate(10) == 0.1
