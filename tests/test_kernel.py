@@ -20,6 +20,8 @@ CONFIGS = {
     "shaping-ng": (QConfig(), RewardConfig(shaping="ng")),
     "shaping-none": (QConfig(), RewardConfig(shaping="none")),
     "shared-table": (QConfig(shared_table=True), RewardConfig()),
+    "other-weights": (QConfig(gamma=0.9), RewardConfig(task=150.0, collision=-10.0, step=-0.3,
+                                                      eta=0.7, gamma=0.9)),
 }
 
 
