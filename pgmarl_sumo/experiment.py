@@ -116,10 +116,10 @@ class PaperReport:
         return out
 
 
-def trajectory_frame(
+def trajectory_columns(
     strategy: str, iteration: int, rec: EpisodeRecord, grid: GridMap, task_nodes: np.ndarray
-) -> pd.DataFrame:
-    """``trajectories.csv`` rows of one episode: one per agent for every t = 0…T."""
+) -> dict[str, np.ndarray]:
+    """``trajectories.csv`` columns of one episode: one row per agent for every t = 0…T."""
     steps, n = rec.positions.shape
     cells = grid.cell_of_node[rec.positions.ravel()]
     task_of_node = np.full(grid.topology.n_nodes, -1)
@@ -127,16 +127,16 @@ def trajectory_frame(
     tgt = rec.targets.ravel()
     names = np.array(ACTIONS + ("",), dtype=object)
     acts = np.vstack([rec.actions, np.full((1, n), len(ACTIONS))]).ravel()
-    return pd.DataFrame({
-        "strategy": strategy,
-        "iteration": iteration,
+    return {
+        "strategy": np.full(steps * n, strategy, dtype=object),
+        "iteration": np.full(steps * n, iteration),
         "t": np.repeat(np.arange(steps), n),
         "agent": np.tile(np.arange(n), steps),
         "row": cells[:, 0],
         "col": cells[:, 1],
         "action": names[acts],
         "target": np.where(tgt >= 0, task_of_node[np.maximum(tgt, 0)], -1),
-    })
+    }
 
 
 def run_paper(
@@ -176,7 +176,7 @@ def run_paper(
             rec = run_episode(strategy, g.topology, g.nodes(s.agents), tasks,
                               np.random.default_rng(eval_seeds[i]), cfg.max_steps)
             rows.append({"strategy": name, "iteration": i, **rec.metrics()})
-            trajs.append(trajectory_frame(name, i, rec, g, tasks))
+            trajs.append(trajectory_columns(name, i, rec, g, tasks))
     evaluation = pd.DataFrame(rows)
     per = evaluation.groupby("strategy", sort=False)[["exec_s", "decisions"]].sum()
     timing = pd.DataFrame(
@@ -184,5 +184,5 @@ def run_paper(
         + [{"strategy": k, "phase": "exec", "seconds": v.exec_s, "decisions": int(v.decisions)}
            for k, v in per.iterrows()]
     )
-    return PaperReport(cfg, policy, train_log, evaluation, timing,
-                       pd.concat(trajs, ignore_index=True), list(scenarios))
+    trajectories = pd.DataFrame({k: np.concatenate([t[k] for t in trajs]) for k in trajs[0]})
+    return PaperReport(cfg, policy, train_log, evaluation, timing, trajectories, list(scenarios))
