@@ -3,8 +3,8 @@
 Each mutation replaces one exact snippet of a core module (the pure-Python
 reference in ``qlearning``, ``rewards``, ``moves``, ``observation``, and the
 compiled kernel) in a copy of the project; the fast suite then runs on the copy
-(``pytest -x -m "not slow"``, the kernel and learning tests first). A mutation
-is *killed* when a test fails. The script prints one line per mutation and the
+(``pytest -x -m "not slow"``, stopping at the first failure). A mutation is
+*killed* when a test fails; the line names that test. The script prints one line per mutation and the
 kill rate; it exits 1 if the unmutated copy fails, or a snippet is no longer
 found (the list has gone stale).
 
@@ -69,8 +69,7 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
     ("kernel: ng shaping without gamma", K,
      "shape = eta * (b - r_gamma * after)", "shape = eta * (b - after)"),
 )
-PYTEST = ["-m", "pytest", "-q", "-x", "-m", "not slow", "-p", "no:cacheprovider",
-          "tests/test_kernel.py", "tests/test_learning.py", "tests"]
+PYTEST = ["-m", "pytest", "-q", "-x", "-m", "not slow", "-p", "no:cacheprovider", "tests"]
 
 
 def copy_project(dst: Path) -> None:

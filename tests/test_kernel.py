@@ -143,3 +143,13 @@ def test_distance_table_follows_closures():
     assert kernel.distance_table(topo, nodes)[0].tolist() == [3, 2, 1, 0]
     topo.close([topo.dir_arc[1, 3]])  # 1 -> 2 eastwards
     assert kernel.distance_table(topo, nodes)[0].tolist() == [np.inf, np.inf, 1, 0]
+
+
+def test_large_topologies_take_fields_per_episode(monkeypatch):
+    """Above MAX_TABLE_NODES no table is kept; a PoolSampler then runs episode by episode."""
+    monkeypatch.setattr(kernel, "MAX_TABLE_NODES", 8)
+    pool = PoolSampler.largest_component(PAPER.topology, 3, 6)
+    assert not kernel.pool_supported(PAPER.topology, pool.pool, 9)
+    qcfg = QConfig(episodes=15)
+    fast, ref = run_both(pool, pool, 3, qcfg, RewardConfig())
+    assert_same_training(fast, ref)
