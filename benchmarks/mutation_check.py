@@ -8,7 +8,7 @@ compiled kernel) in a copy of the project; the fast suite then runs on the copy
 kill rate; it exits 1 if the unmutated copy fails, or a snippet is no longer
 found (the list has gone stale).
 
-    python benchmarks/mutation_check.py [--only SUBSTRING] [--list]
+    python benchmarks/mutation_check.py [--only SUBSTRING ...] [--ignore TEST_FILE ...] [--list]
 
 Mutations of the kernel make numba recompile it in the copy (tens of seconds each).
 """
@@ -78,22 +78,25 @@ def copy_project(dst: Path) -> None:
         ".venv", ".git", "*.egg-info", "runs", "out", ".pytest_cache", ".ruff_cache"))
 
 
-def run_tests(tree: Path) -> tuple[bool, str, float]:
+def run_tests(tree: Path, ignore: list[str]) -> tuple[bool, str, float]:
     """(passed, first failing test or '', seconds) of the fast suite in ``tree``."""
     env = dict(os.environ, PYTHONPATH=str(tree))
     start = time.perf_counter()
-    out = subprocess.run([sys.executable, *PYTEST], cwd=tree, env=env, capture_output=True,
-                         text=True)
+    out = subprocess.run([sys.executable, *PYTEST, *(f"--ignore={i}" for i in ignore)], cwd=tree,
+                         env=env, capture_output=True, text=True)
     failed = re.search(r"^(?:FAILED|ERROR) (\S+)", out.stdout, re.M)
     return out.returncode == 0, failed.group(1) if failed else "", time.perf_counter() - start
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--only", default="", help="run the mutations whose name contains this")
+    p.add_argument("--only", action="append", default=[], metavar="SUBSTRING",
+                   help="run the mutations whose name contains this (repeatable; default all)")
     p.add_argument("--list", action="store_true", help="list the mutations and exit")
+    p.add_argument("--ignore", action="append", default=[], metavar="PATH",
+                   help="leave this test file out (repeatable), e.g. to see what the other tests catch")
     args = p.parse_args(argv)
-    chosen = [m for m in MUTATIONS if args.only in m[0]]
+    chosen = [m for m in MUTATIONS if not args.only or any(o in m[0] for o in args.only)]
     if args.list or not chosen:
         for name, path, _, _ in MUTATIONS:
             print(f"{name:<38} {path}")
@@ -107,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         if not where.startswith(str(tree)):
             print(f"error: the copy imports pgmarl_sumo from {where}", file=sys.stderr)
             return 1
-        ok, failed, sec = run_tests(tree)
+        ok, failed, sec = run_tests(tree, args.ignore)
         print(f"{'unmutated':<38} {'passes' if ok else 'FAILS'} ({sec:.0f} s) {failed}")
         if not ok:
             return 1
@@ -125,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
             stat = target.stat()
             target.write_text(source.replace(old, new))
             try:
-                ok, failed, sec = run_tests(tree)
+                ok, failed, sec = run_tests(tree, args.ignore)
             finally:  # the original text, stamp and compiled caches
                 target.write_text(source)
                 os.utime(target, ns=(stat.st_atime_ns, stat.st_mtime_ns))

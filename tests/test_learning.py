@@ -41,6 +41,16 @@ def test_paper_shaping_forward_move():
     assert total_reward(terms)[0] == pytest.approx(-0.5 + 1.5)
 
 
+def test_shaping_term_is_proportional_to_eta():
+    env = FleetEnv(LINE.topology)
+    env.reset(LINE.nodes([(0, 0)]), LINE.nodes([(0, 3)]))
+    out = env.step(np.array([RIGHT]))
+    for shaping, unit in (("paper", 3 - 2), ("ng", 3 - 0.95 * 2)):
+        for eta in (0.0, 0.5, 2.0):
+            terms = reward_terms(RewardConfig(shaping=shaping, eta=eta), out)
+            assert terms["shaping"][0] == pytest.approx(eta * unit)
+
+
 def test_ng_shaping_forward_and_blocked_moves():
     terms, _ = one_step("ng", RIGHT)
     assert terms["shaping"][0] == pytest.approx(1.5 * (3 - 0.95 * 2))
