@@ -128,9 +128,9 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", type=int, default=2500, help="training episodes (default 2500)")
     p.add_argument("--repeats", type=int, default=5,
-                   help="runs of the env and compiled rows, best kept (default 5)")
+                   help="runs of the compiled rows, best kept (default 5)")
     p.add_argument("--python-repeats", type=int, default=1,
-                   help="runs of the pure-Python reference (default 1)")
+                   help="runs of the env and pure-Python rows (default 1)")
     p.add_argument("--tests", type=int, default=50,
                    help="execution scenarios; 0 skips execution (default 50)")
     p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     ref = None
     for rep in range(max(args.repeats, args.python_repeats)):
         for name, run in rows.items():
-            if rep >= (args.python_repeats if name.startswith("python") else args.repeats):
+            if rep >= (args.repeats if name.startswith("compiled") else args.python_repeats):
                 continue
             if run is None:
                 sec, steps = bare_env(sampler, args.episodes, seed, clock)
@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     e = args.episodes
     fast = best["compiled"][0]
     print(f"paper grid 10x10, {N_AGENTS} agents, {N_TASKS} tasks, cap {MAX_STEPS}; {e} episodes, "
-          f"seed {args.seed}; best of {args.repeats} (python: {args.python_repeats}), "
+          f"seed {args.seed}; best of {args.repeats} (env, python: {args.python_repeats}), "
           f"{args.clock} seconds")
     print()
     print(f"{'run':<26} {'seconds':>8} {'env steps':>10} {'us/step':>8} {'episodes/s':>10} "
