@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     e = args.episodes
     fast = best["compiled"][0]
     print(f"paper grid 10x10, {N_AGENTS} agents, {N_TASKS} tasks, cap {MAX_STEPS}; {e} episodes, "
-          f"seed {args.seed}; best of {args.repeats} (env, python: {args.python_repeats}), "
+          f"seed {args.seed}; best of {args.repeats} (env and python rows: {args.python_repeats}), "
           f"{args.clock} seconds")
     print()
     print(f"{'run':<26} {'seconds':>8} {'env steps':>10} {'us/step':>8} {'episodes/s':>10} "
