@@ -153,3 +153,16 @@ def test_large_topologies_take_fields_per_episode(monkeypatch):
     qcfg = QConfig(episodes=15)
     fast, ref = run_both(pool, pool, 3, qcfg, RewardConfig())
     assert_same_training(fast, ref)
+
+
+@pytest.mark.parametrize("state_kind", ["target-sign", "next-hop-sign"])
+def test_compiled_equals_reference_on_a_sumo_network(state_kind):
+    """The irregular district: one-way streets, arcs without a compass direction, sign tolerance."""
+    import sumo_nets
+    from pgmarl_sumo.sumo.adapter import load_network
+
+    topo = load_network(sumo_nets.scenario_path("irregular")).topology
+    pool = PoolSampler.largest_component(topo, 2, 3)
+    qcfg = QConfig(episodes=30, state_kind=state_kind, sensing="static+teammates")
+    fast, ref = run_both(pool, pool, 2, qcfg, RewardConfig())
+    assert_same_training(fast, ref)
