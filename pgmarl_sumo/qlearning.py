@@ -8,6 +8,10 @@ one); ε decays linearly from 0.9 to 0.05 over the training episodes; α = 0.1
 target ends that agent's sub-task: the bootstrap is cut there (and when every
 task is done), never on truncation at the step cap. Agents without a target
 neither act nor learn.
+
+:func:`python_episode` is the readable reference of one training episode;
+:func:`train` runs the same computation in the compiled kernel
+(:mod:`pgmarl_sumo.kernel`), which gives identical tables and logs.
 """
 
 from __future__ import annotations
