@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-K, KP = "pgmarl_sumo/kernel.py", "pgmarl_sumo/kernel_ports.py"
+K = "pgmarl_sumo/kernel.py"
 #: (name, file, snippet, replacement)
 MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
     ("no Q update", "pgmarl_sumo/qlearning.py",
@@ -59,12 +59,12 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
      "val = ties[i, a] if row[a] == top else 0.0", "val = 1.0 if row[a] == top else 0.0"),
     ("kernel: bootstrap through terminal", K,
      "boot = 0.0 if reached[i] or done == n_tasks else", "boot = 0.0 if False else"),
-    ("kernel: assignment tie rule dropped", KP,
+    ("kernel: assignment tie rule dropped", K,
      "if spc[j] < lowest or (spc[j] == lowest and row4col[j] == -1):", "if spc[j] < lowest:"),
     ("kernel: swap conflicts allowed", K,
      "if pos[j] == nxt[i] and nxt[j] == pos[i]:", "if False:"),
     ("kernel: teammates not sensed", K, "b |= 1 << d", "b |= 0"),
-    ("kernel: sampler shuffle skipped", KP,
+    ("kernel: sampler shuffle skipped", K,
      "idx[i], idx[j] = idx[j], idx[i]", "idx[i], idx[j] = idx[i], idx[j]"),
     ("kernel: ng shaping without gamma", K,
      "shape = eta * (b - r_gamma * after)", "shape = eta * (b - after)"),

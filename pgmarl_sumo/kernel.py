@@ -20,10 +20,12 @@ because this module repeats every step exactly:
   :func:`allocation.assignment.hungarian`, with scipy's solver ported
   (tall matrices transposed, as scipy does).
 
-The library ports live in :mod:`pgmarl_sumo.kernel_ports`. This module mirrors
-``FleetEnv.step``, ``moves.resolve``, ``observation.encode``, the reward terms
-and the Q update in one place (hence its length), so that each mirror reads
-next to the others. Distance fields come from one table per topology and
+The ports (numpy's pairwise sum, scipy's assignment solver, numpy's
+``Generator.choice`` without replacement) and the mirrors of ``FleetEnv.step``,
+``moves.resolve``, ``observation.encode``, the reward terms and the Q update
+share this one file, hence its length: numba invalidates its on-disk cache per
+source file, so a compiled function calling into another file would keep a
+stale copy of it after that file changed. Distance fields come from one table per topology and
 closure state (:func:`distance_table`), filled lazily with the BFS rows of
 the nodes that have been targets. Compiled code is cached on disk
 (``cache=True``), so only the first run on a machine pays the compilation.
@@ -37,7 +39,6 @@ import numpy as np
 from numba import njit
 
 from allocation.routing import distances_to
-from pgmarl_sumo.kernel_ports import choice, linear_sum_assignment, pairwise_sum
 from pgmarl_sumo.observation import SENSINGS, STATE_KINDS
 from pgmarl_sumo.rewards import SHAPINGS, RewardConfig
 from pgmarl_sumo.topology import Topology
@@ -77,6 +78,161 @@ def distance_table(topology: Topology, nodes: np.ndarray) -> np.ndarray:
     return table[nodes]
 
 
+# --- exact ports of library routines (each tested against the library) ----------------------
+
+
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's summation of ``a[lo:lo + n]`` for ``n <= 128``: eight running sums."""
+    if n < 8:
+        res = -0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r = a[lo:lo + 8].copy()
+    i = 8
+    while i < n - n % 8:
+        for k in range(8):
+            r[k] += a[lo + i + k]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray) -> float:
+    """``a.sum()`` as numpy computes it: blocks of up to 128 added pairwise.
+
+    numpy halves a longer range (the first half a multiple of 8) and adds the
+    two sums; this walks the same tree with an explicit stack.
+    """
+    if a.size <= 128:
+        return _block_sum(a, 0, a.size)
+    depth = 64
+    los, ns = np.empty(depth, dtype=np.int64), np.empty(depth, dtype=np.int64)
+    halves, left = np.zeros(depth, dtype=np.int64), np.empty(depth)
+    sp, los[0], ns[0], halves[0] = 0, 0, a.size, 0
+    have, val = False, 0.0
+    while True:
+        if not have:
+            if ns[sp] <= 128:
+                val, have = _block_sum(a, los[sp], ns[sp]), True
+            else:
+                n2 = ns[sp] // 2
+                n2 -= n2 % 8
+                los[sp + 1], ns[sp + 1], halves[sp + 1] = los[sp], n2, 0
+                sp += 1
+            continue
+        if sp == 0:
+            return val
+        sp -= 1
+        n2 = ns[sp] // 2
+        n2 -= n2 % 8
+        if halves[sp] == 0:
+            left[sp], halves[sp], have = val, 1, False
+            los[sp + 1], ns[sp + 1], halves[sp + 1] = los[sp] + n2, ns[sp] - n2, 0
+            sp += 1
+        else:
+            val = left[sp] + val
+
+
+@njit(cache=True)
+def _lsa(c, col4row, u, v, spc, path, row4col, sr, sc, remaining) -> None:
+    """scipy's ``linear_sum_assignment`` of finite ``c`` (rows ≤ columns) into ``col4row``.
+
+    The other arguments are work arrays of at least ``c.shape[1]`` entries.
+    """
+    nr, nc = c.shape
+    u[:nr] = 0.0
+    v[:nc] = 0.0
+    path[:nc] = -1
+    col4row[:nr] = -1
+    row4col[:nc] = -1
+    for cur in range(nr):
+        # shortest augmenting path from row cur
+        min_val = 0.0
+        num = nc
+        for it in range(nc):
+            remaining[it] = nc - it - 1
+        sr[:nr] = False
+        sc[:nc] = False
+        spc[:nc] = np.inf
+        sink, i = -1, cur
+        while sink == -1:
+            index, lowest = -1, np.inf
+            sr[i] = True
+            for it in range(num):
+                j = remaining[it]
+                r = min_val + c[i, j] - u[i] - v[j]
+                if r < spc[j]:
+                    path[j] = i
+                    spc[j] = r
+                if spc[j] < lowest or (spc[j] == lowest and row4col[j] == -1):
+                    lowest = spc[j]
+                    index = it
+            min_val = lowest
+            j = remaining[index]
+            if row4col[j] == -1:
+                sink = j
+            else:
+                i = row4col[j]
+            sc[j] = True
+            num -= 1
+            remaining[index] = remaining[num]
+        # dual update, then augment
+        u[cur] += min_val
+        for i in range(nr):
+            if sr[i] and i != cur:
+                u[i] += min_val - spc[col4row[i]]
+        for j in range(nc):
+            if sc[j]:
+                v[j] -= min_val - spc[j]
+        j = sink
+        while True:
+            i = path[j]
+            row4col[j] = i
+            col4row[i], j = j, col4row[i]
+            if i == cur:
+                break
+
+
+@njit(cache=True)
+def _choice(rng, pop, idx, hash_set) -> None:
+    """``rng.choice(pop, idx.size, replace=False)`` into ``idx``, as numpy draws it.
+
+    numpy's Floyd sampling with an open-addressing hash set (``hash_set``: a
+    power of two at least ``1.2 * idx.size`` entries), then a Fisher–Yates
+    shuffle; numpy takes this route unless ``pop > 10000`` and
+    ``idx.size > pop // 50``.
+    """
+    size = idx.size
+    mask = hash_set.size - 1
+    hash_set[:] = -1
+    for j in range(pop - size, pop):
+        val = 0 if j == 0 else rng.integers(0, j + 1)
+        loc = val & mask
+        while hash_set[loc] != -1 and hash_set[loc] != val:
+            loc = (loc + 1) & mask
+        if hash_set[loc] == -1:
+            hash_set[loc] = val
+            idx[j - pop + size] = val
+        else:
+            loc = j & mask
+            while hash_set[loc] != -1:
+                loc = (loc + 1) & mask
+            hash_set[loc] = j
+            idx[j - pop + size] = j
+    for i in range(size - 1, 0, -1):
+        j = rng.integers(0, i + 1)
+        idx[i], idx[j] = idx[j], idx[i]
+
+
+# --- the episode -------------------------------------------------------------------------------
+
+
 @njit(cache=True)
 def _assign(field, remaining, pos, targets, work_f, work_i, work_b) -> None:
     """``FleetEnv.assign_targets`` with the ``hungarian`` allocator on BFS costs, in place.
@@ -106,7 +262,7 @@ def _assign(field, remaining, pos, targets, work_f, work_i, work_b) -> None:
                 big = max(big, abs(d))
     if n_fin == 0:
         return
-    penalty = pairwise_sum(flat[:n_fin]) + 1.0 + big * (k * m)
+    penalty = _pairwise_sum(flat[:n_fin]) + 1.0 + big * (k * m)
     # scipy solves a tall matrix transposed: rows are then the tasks
     tall = m < k
     nr, nc = (m, k) if tall else (k, m)
@@ -122,7 +278,7 @@ def _assign(field, remaining, pos, targets, work_f, work_i, work_b) -> None:
     size = max(k, remaining.size)
     w = k * m
     col4row = work_i[size:2 * size]
-    linear_sum_assignment(c, col4row, work_f[w:w + size], work_f[w + size:w + 2 * size],
+    _lsa(c, col4row, work_f[w:w + size], work_f[w + size:w + 2 * size],
          work_f[w + 2 * size:w + 3 * size], work_i[2 * size:3 * size], work_i[3 * size:4 * size],
          work_b[:size], work_b[size:2 * size], work_i[4 * size:5 * size])
     for r in range(nr):
@@ -312,7 +468,7 @@ def _episode(q, tables, moves, bits, xy, sign_tol, task_nodes, field, agents, rn
             if target[i] >= 0:
                 q[tables[i], states[i], acts[i]] += inc[i]
         states[:] = next_states
-        ret += pairwise_sum(reward)
+        ret += _pairwise_sum(reward)
     finished = done == n_tasks
     return total_steps, collisions, makespan if finished else t, ret, finished
 
@@ -327,7 +483,7 @@ def _train_pool(q, tables, moves, bits, xy, sign_tol, pool, pool_field, n_tasks,
     task_nodes = np.empty(n_tasks, dtype=np.int64)
     field = np.empty((n_tasks, pool_field.shape[1]))
     for e in range(eps.size):
-        choice(rng, pool.size, idx, hash_set)
+        _choice(rng, pool.size, idx, hash_set)
         for i in range(k):
             agents[i] = pool[idx[i]]
         for t in range(n_tasks):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from pgmarl_sumo import kernel, kernel_ports
+from pgmarl_sumo import kernel
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, random_map, sample_scenario
 from pgmarl_sumo.qlearning import PoolSampler, QConfig, train, train_python
 from pgmarl_sumo.rewards import RewardConfig
@@ -102,7 +102,7 @@ def test_choice_reproduces_numpy(pop, size):
     idx = np.empty(size, dtype=np.int64)
     hash_set = np.empty(1 << int(1.2 * size).bit_length(), dtype=np.int64)
     for _ in range(5):
-        kernel_ports.choice(r1, pop, idx, hash_set)
+        kernel._choice(r1, pop, idx, hash_set)
         assert idx.tolist() == r2.choice(pop, size=size, replace=False).tolist()
     assert r1.random() == r2.random(), "the streams stay in step"
 
@@ -121,7 +121,7 @@ def test_assignment_port_matches_scipy_including_ties():
         col4row = np.empty(size, dtype=np.int64)
         w = [np.empty(size) for _ in range(3)] + [np.empty(size, dtype=np.int64) for _ in range(2)]
         flags = [np.empty(size, dtype=bool) for _ in range(2)]
-        kernel_ports.linear_sum_assignment(c, col4row, *w, *flags, np.empty(size, dtype=np.int64))
+        kernel._lsa(c, col4row, *w, *flags, np.empty(size, dtype=np.int64))
         got = np.full(nr, -1)
         if tall:
             got[col4row[:nc]] = np.arange(nc)
@@ -134,7 +134,7 @@ def test_assignment_port_matches_scipy_including_ties():
 def test_pairwise_sum_is_numpys(n):
     rng = np.random.default_rng(n)
     a = rng.normal(size=n) * 10.0 ** rng.integers(-3, 4, n)
-    assert kernel_ports.pairwise_sum(a) == a.sum()
+    assert kernel._pairwise_sum(a) == a.sum()
 
 
 def test_distance_table_follows_closures():
