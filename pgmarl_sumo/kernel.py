@@ -526,8 +526,9 @@ def train_pool(
     log = np.empty((eps.size, 5))
     _train_pool(
         q, tables, topology.move_table(), topology.blocked_bits(), topology.xy, topology.sign_tol,
-        pool, distance_table(topology, pool), n_tasks, rng, np.asarray(eps, dtype=np.float64),
-        np.asarray(alpha, dtype=np.float64), gamma, max_steps, state_kind == "next-hop-sign",
+        pool, distance_table(topology, pool), n_tasks, rng,
+        np.ascontiguousarray(eps, dtype=np.float64), np.ascontiguousarray(alpha, dtype=np.float64),
+        gamma, max_steps, state_kind == "next-hop-sign",
         sensing == "static+teammates", rewards.task, rewards.collision, rewards.step, rewards.eta,
         SHAPINGS.index(rewards.shaping), rewards.gamma, hash_set, log,
     )
@@ -554,12 +555,12 @@ def episode(
     Returns ``(total_steps, collisions, makespan, return, success)``, the
     makespan being the step count when the episode was truncated.
     """
-    tasks = np.asarray(tasks, dtype=np.int64)
+    tasks = np.ascontiguousarray(tasks, dtype=np.int64)
     if tasks.size == 0:
         raise ValueError("an episode needs at least one task")
     return _episode(
         q, tables, topology.move_table(), topology.blocked_bits(), topology.xy, topology.sign_tol,
-        tasks, distance_table(topology, tasks), np.asarray(agents, dtype=np.int64), rng, eps, alpha,
+        tasks, distance_table(topology, tasks), np.ascontiguousarray(agents, dtype=np.int64), rng, eps, alpha,
         gamma, max_steps, state_kind == "next-hop-sign", sensing == "static+teammates",
         rewards.task, rewards.collision, rewards.step, rewards.eta, SHAPINGS.index(rewards.shaping),
         rewards.gamma,
