@@ -99,8 +99,7 @@ def _run(args: argparse.Namespace) -> int:
     from pgmarl_sumo.executor import remove_work
     from pgmarl_sumo.sumo.closures import load_closures
     from pgmarl_sumo.sumo.fleet_def import split_depots
-    from pgmarl_sumo.sumo.manifest import config_from_manifest
-    from pgmarl_sumo.sumo.run import RunConfig, default_closures, run_scenario
+    from pgmarl_sumo.sumo.run import RunConfig, config_from_manifest, default_closures, run_scenario
     from pgmarl_sumo.validation import MAX_TABLE_BYTES, check_file_size
     from sumo_nets import BUNDLED
 

@@ -32,7 +32,7 @@ from pgmarl_sumo.policies import (
     make_strategy,
 )
 from pgmarl_sumo.policy_file import save_policy
-from pgmarl_sumo.qlearning import QConfig, train
+from pgmarl_sumo.qlearning import PoolSampler, QConfig, train
 from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.topology import ACTIONS
@@ -202,10 +202,10 @@ class PaperReport:
         return out
 
 
-def trajectory_frame(
+def trajectory_columns(
     strategy: str, iteration: int, rec: EpisodeRecord, grid: GridMap, task_nodes: np.ndarray
-) -> pd.DataFrame:
-    """``trajectories.csv`` rows of one episode: one per agent for every t = 0…T."""
+) -> dict[str, np.ndarray]:
+    """``trajectories.csv`` columns of one episode: one row per agent for every t = 0…T."""
     steps, n = rec.positions.shape
     cells = grid.cell_of_node[rec.positions.ravel()]
     task_of_node = np.full(grid.topology.n_nodes, -1)
@@ -213,16 +213,16 @@ def trajectory_frame(
     tgt = rec.targets.ravel()
     names = np.array(ACTIONS + ("",), dtype=object)
     acts = np.vstack([rec.actions, np.full((1, n), len(ACTIONS))]).ravel()
-    return pd.DataFrame({
-        "strategy": strategy,
-        "iteration": iteration,
+    return {
+        "strategy": np.full(steps * n, strategy, dtype=object),
+        "iteration": np.full(steps * n, iteration),
         "t": np.repeat(np.arange(steps), n),
         "agent": np.tile(np.arange(n), steps),
         "row": cells[:, 0],
         "col": cells[:, 1],
         "action": names[acts],
         "target": np.where(tgt >= 0, task_of_node[np.maximum(tgt, 0)], -1),
-    })
+    }
 
 
 def run_paper(
@@ -239,10 +239,8 @@ def run_paper(
     seq_train, seq_tests, seq_eval = np.random.SeedSequence(cfg.seed).spawn(3)
     grid = GridMap(cfg.map)
 
-    def sampler(rng: np.random.Generator):
-        s = sample_scenario(grid, cfg.n_agents, cfg.n_tasks, rng)
-        return grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks)
-
+    # the draws of sample_scenario on the map, as nodes
+    sampler = PoolSampler.largest_component(grid.topology, cfg.n_agents, cfg.n_tasks)
     start = time.perf_counter()
     q, train_log = train(sampler, cfg.n_agents, cfg.q, cfg.rewards,
                          np.random.default_rng(seq_train), progress=progress)
@@ -277,7 +275,7 @@ def run_paper(
     for name in cfg.strategies:
         for row, rec, g, tasks in episodes(name):
             rows.append(row)
-            trajs.append(trajectory_frame(name, row["iteration"], rec, g, tasks))
+            trajs.append(trajectory_columns(name, row["iteration"], rec, g, tasks))
     evaluation = pd.DataFrame(rows)
     reference = None
     if cfg.reference is not None:
@@ -288,5 +286,5 @@ def run_paper(
         + [{"strategy": k, "phase": "exec", "seconds": v.exec_s, "decisions": int(v.decisions)}
            for k, v in per.iterrows()]
     )
-    return PaperReport(cfg, policy, train_log, evaluation, timing,
-                       pd.concat(trajs, ignore_index=True), list(scenarios), reference)
+    trajectories = pd.DataFrame({k: np.concatenate([t[k] for t in trajs]) for k in trajs[0]})
+    return PaperReport(cfg, policy, train_log, evaluation, timing, trajectories, list(scenarios), reference)

@@ -17,12 +17,13 @@ two (planning episodes, training, jobs, collection).
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import platform
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from importlib import metadata
 from pathlib import Path
 from typing import Literal
@@ -475,3 +476,24 @@ def default_closures(scenario: Path) -> tuple[Closure, ...]:
     path = scenario.parent / "closures.csv"
     return tuple(load_closures(path)) if path.exists() else ()
 
+
+def config_from_manifest(path: str | Path):
+    """The ``RunConfig`` a run's ``manifest.json`` recorded; one-line errors name the file."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())["config"]
+        known = {f.name for f in fields(RunConfig)}
+        unknown = set(data) - known
+        if unknown:
+            raise InputError(f"{path}: config: unknown field {sorted(unknown)[0]!r}")
+        data["q"] = QConfig(**data["q"])
+        data["rewards"] = RewardConfig(**data["rewards"])
+        data["closures"] = tuple(Closure(**c) for c in data["closures"])
+        data["depots"] = tuple(tuple(d) for d in data["depots"])
+        for key in ("strategies", "sumo_args"):
+            data[key] = tuple(data[key])
+        return RunConfig(**data)
+    except FileNotFoundError:
+        raise InputError(f"{path}: manifest not found") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{path}: not a run manifest ({type(exc).__name__}: {exc})") from None
