@@ -50,7 +50,7 @@ import pandas as pd
 from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.fleet import FleetEnv, Reassign
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, random_map, sample_scenario
-from pgmarl_sumo.observation import Sensing, StateKind
+from pgmarl_sumo.observation import Sensing, StateKind, sign_actions
 from pgmarl_sumo.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.policies import ALL_STRATEGIES, QPolicy, make_strategy
 from pgmarl_sumo.qlearning import PoolSampler, QConfig, greedy_actions, observe, train
@@ -62,6 +62,8 @@ from pgmarl_sumo.validation import COUNT, SEED, Range, check_fields, check_names
 
 TieBreak = Literal["random", "first"]
 METRICS = ("success", "total_steps", "collisions", "agent_collisions", "makespan")
+#: suffix of a variant's no-learning control row
+CONTROL_SUFFIX = ":no-learning"
 #: centralised or baseline strategies run on the same scenarios as every variant
 REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "hungarian-cbs",
                                "greedy")
@@ -322,6 +324,9 @@ class StudyConfig:
     """Where test scenarios come from."""
     q: QConfig = field(default_factory=QConfig)
     """Q-learning settings (state and sensing are overridden per variant)."""
+    controls: bool = True
+    """Beside every next-hop-sign variant, its no-learning control (``NAME:no-learning``): the same
+    execution rules with the table replaced by "move where the next-hop sign points"."""
 
     def __post_init__(self) -> None:
         check_fields(self, seeds=Range(1, 1000), seed=SEED, episodes=COUNT, tests=COUNT)
@@ -569,6 +574,11 @@ def study_seed(job: SeedJob) -> dict:
         eval_seeds = seq_eval.spawn(cfg.tests)
         named = [(n, make_variant_strategy(variant(n), *tables[variant(n).training_key()]))
                  for n in cfg.variants]
+        if cfg.controls:
+            hop = np.eye(5)[sign_actions()][None]
+            named += [(f"{n}{CONTROL_SUFFIX}", make_variant_strategy(variant(n), hop,
+                                                                     tables[variant(n).training_key()][1]))
+                      for n in cfg.variants if variant(n).state_kind == "next-hop-sign"]
         named += [(n, make_strategy(n)) for n in cfg.references]
         for name, strategy in named:
             for r in _evaluate(strategy, scenarios, setting, eval_seeds):

@@ -29,6 +29,20 @@ SENSINGS: tuple[str, ...] = ("static", "static+teammates")
 N_STATES = 144
 
 
+def sign_actions() -> np.ndarray:
+    """``(144,)`` the action each state's direction signs point along (stay where the signs are 0 or
+    diagonal): the no-learning table that only follows the broadcast next hop.
+
+    >>> int(sign_actions()[state_index(np.array([[0, 1]]), np.array([0]))[0]])  # north: up
+    0
+    """
+    sx, sy = np.divmod(np.arange(N_STATES) // 16, 3)
+    table = np.full(N_STATES, 4, dtype=np.int64)
+    for action, (dx, dy) in enumerate(DIRECTION_VECTORS):
+        table[(sx - 1 == dx) & (sy - 1 == dy)] = action
+    return table
+
+
 def signs(topology: Topology, nodes: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """``(k, 2)`` signs of the displacement from each node to its target (-1 target: 0)."""
     delta = topology.xy[np.where(targets >= 0, targets, nodes)] - topology.xy[nodes]

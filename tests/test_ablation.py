@@ -40,13 +40,18 @@ def test_tiny_study_writes_every_file_with_the_required_columns(tiny_study):
         assert (out / name).exists(), name
     records = pd.read_csv(out / "ablation.csv")
     assert CSV_COLUMNS <= set(records.columns)
-    assert len(records) == 2 * 3 * 4  # seeds × tests × (variants + references)
+    assert len(records) == 2 * 3 * 5  # seeds × tests × (variants + one no-learning control + references)
     table = pd.read_csv(out / "table.csv")
-    assert set(table["variant"]) == {"paper", "next-hop+decay+shield", "hungarian-bfs",
+    assert set(table["variant"]) == {"paper", "next-hop+decay+shield", "next-hop+decay+shield:no-learning",
+                                     "hungarian-bfs",
                                      "hungarian-pp"}
     base = table.set_index("variant")
-    assert base.at["hungarian-bfs", "steps_vs_hungarian-bfs"] == pytest.approx(1.0)
-    assert base.at["hungarian-pp", "steps_vs_hungarian-pp"] == pytest.approx(1.0)
+    ratio = base["steps_vs_hungarian-bfs"]
+    means = base["total_steps_mean"]
+    assert ratio["hungarian-pp"] == pytest.approx(
+        records[records.variant == "hungarian-pp"].total_steps.mean()
+        / records[records.variant == "hungarian-bfs"].total_steps.mean())  # a ratio of the paired means
+    assert means.notna().all()
     assert (base["n_seeds"] == 2).all()
     summary = (out / "summary.md").read_text()
     assert "next-hop+decay+shield" in summary and "steps ÷ hungarian-bfs" in summary
@@ -172,3 +177,13 @@ def test_wary_back_off_holds_back_from_a_cell_another_agent_can_enter():
         rec = run_episode(LearnedPolicy(q, cfg, back_off=True, wary=True), grid.topology, agents, tasks,
                           np.random.default_rng(seed))
         assert rec.success
+
+
+def test_every_next_hop_variant_runs_beside_its_no_learning_control():
+    from pgmarl_sumo.ablation import CONTROL_SUFFIX, StudyConfig, run_study
+
+    cfg = StudyConfig(variants=("paper", "next-hop+teammates+decay+back-off"), references=("hungarian-bfs",),
+                      seeds=1, episodes=60, tests=4)
+    rows = set(run_study(cfg).records.variant)
+    assert f"next-hop+teammates+decay+back-off{CONTROL_SUFFIX}" in rows
+    assert f"paper{CONTROL_SUFFIX}" not in rows  # the paper's target-sign state has no next hop to follow
