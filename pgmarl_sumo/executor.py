@@ -34,6 +34,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -162,11 +163,14 @@ def _stop(procs: list[subprocess.Popen]) -> None:
 
 
 def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
-             workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs") -> list[dict]:
+             workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs",
+             backend: str = "local", address: str | None = None) -> list[dict]:
     """Run ``fn`` on every job not yet done in ``work`` (see the module docstring).
 
     Returns one result per job, in the order of ``jobs``; ``work`` must come
-    from :func:`open_work`.
+    from :func:`open_work`. ``backend="ray"`` runs each job as a Ray task
+    instead (:mod:`pgmarl_sumo.ray_executor`; ``address`` names a running
+    cluster), its result saved here as it comes back.
     """
     _refuse_while_bootstrapping()
     if len(keys) != len(jobs) or len(set(keys)) != len(keys):
@@ -183,6 +187,15 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
     running: list[_Running] = []
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
                leave=False)
+    if backend == "ray":
+        from pgmarl_sumo.ray_executor import run_ray
+
+        with bar:
+            run_ray(target, jobs, keys, pending, out, results_dir, workers=workers, retries=retries,
+                    address=address, bar=bar)
+        return out  # type: ignore[return-value]
+    if backend != "local":
+        raise ValueError(f"unknown backend {backend!r}")
     try:
         while pending or running:
             while pending and len(running) < max(1, workers):
@@ -228,6 +241,22 @@ def _start(target: tuple[str, str], job: object, key: str, work: Path, logs: Pat
     except BrokenPipeError:
         pass  # the worker died at start; noticed by poll()
     return _Running(key, index, attempt, proc, log)
+
+
+def run_isolated(target: tuple[str, str], job: object, key: str) -> tuple[dict | None, str]:
+    """Run one job in a fresh interpreter with a private work folder, as :func:`run_jobs` would:
+    ``(result, "")``, or ``(None, why)`` when the worker died."""
+    with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-") as tmp:
+        work = Path(tmp)
+        (work / "results").mkdir()
+        r = _start(target, job, key, work, work, 0, 0)
+        try:
+            r.proc.wait()
+        finally:
+            _stop([r.proc])
+            r.proc.stdin.close()
+        result = load_result(work / "results", key) if r.proc.returncode == 0 else None
+        return result, ("" if result is not None else _death(r.proc.returncode, r.log))
 
 
 def _watch_parent(stdin) -> None:

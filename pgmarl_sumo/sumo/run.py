@@ -344,17 +344,24 @@ def _xy(network: SumoNetwork, points: list[tuple[str, float]]) -> np.ndarray:
     return a + (b - a) * frac[:, None]
 
 
-def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | None = None,
-                 resume: bool = False, retries: int = 0) -> SumoReport:
-    """Run every strategy for every episode; see the module docstring.
+@dataclass
+class Prepared:
+    """A checked :class:`RunConfig`: its network, closures and per-episode plans (nothing written yet)."""
 
-    Jobs run through :func:`pgmarl_sumo.executor.run_jobs`: each finished one
-    is kept in ``work`` (a temporary folder, removed at the end, when None), so
-    with ``resume`` an interrupted run recomputes only the missing jobs (and
-    reuses a policy it trained); a worker that dies is retried ``retries``
-    times, then reported as a failed episode.
-    """
-    wall = time.perf_counter()
+    cfg: RunConfig
+    network: SumoNetwork
+    begin_s: float
+    vtype: str | None
+    vclass: str
+    own_additional: tuple[str, ...]
+    fleet_files: tuple[str, ...]
+    runtime: ClosureSchedule
+    static: ClosureSchedule
+    plans: list
+
+
+def prepare(cfg: RunConfig) -> Prepared:
+    """Load and check the scenario (SUMO pre-flight included), closures and depots; draw the episodes."""
     if cfg.gui and not os.environ.get("DISPLAY"):
         raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
     vtype, vclass = read_vtype(cfg.vtype_file) if cfg.vtype_file else (None, cfg.vclass)
@@ -368,52 +375,95 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | No
     depots = check_depots(cfg.depots, network)
     runtime, static = resolve_closures(cfg, network)
     plans = plan_episodes(cfg, network, static, depots)
+    return Prepared(cfg, network, info.begin_s, vtype, vclass, own_additional, fleet_files, runtime, static,
+                    plans)
 
+
+@dataclass
+class JobPlan:
+    """The executor jobs of one :class:`RunConfig` and what turning their results into a report needs."""
+
+    prepared: Prepared
+    jobs: list[Job]
+    keys: list[str]
+    policy_file: Path | None
+    train_s: float
+
+    def report(self, results: list[dict]) -> SumoReport:
+        """The :class:`SumoReport` of these jobs' results (in the order of ``jobs``)."""
+        p = self.prepared
+        report = collect(p.cfg, p.network, self.jobs, results, p.runtime, p.static)
+        if self.policy_file is not None:
+            report.policy = Path(self.policy_file).read_bytes()
+        report.manifest["timing"]["train_s"] = self.train_s
+        return report
+
+
+def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resume: bool = False,
+              progress: bool = False) -> JobPlan:
+    """One job per (strategy, episode), scratch folders in ``work``; the closure rerouters and a trained
+    policy go to ``files`` (default ``work``), the policy trained here unless ``resume`` finds it."""
+    cfg, network, runtime = prepared.cfg, prepared.network, prepared.runtime
+    files = Path(work) if files is None else Path(files)
+    files.mkdir(parents=True, exist_ok=True)
+    rerouters = write_closure_rerouters(network.net_file, list(runtime), set(network.lanes),
+                                        files / "closure_rerouters.xml")
+    extra_files = prepared.fleet_files + ((str(rerouters),) if rerouters else ())
+    additional = prepared.own_additional + extra_files if extra_files else ()
+    policy_file, train_s = cfg.policy, 0.0
+    if "pgmarl" in cfg.strategies and policy_file is None:
+        trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
+        policy_file = files / f"{job_key('policy', trained_by)}.npz"
+        if not (resume and policy_file.exists()):
+            train_s = train_policy(cfg, network, policy_file, progress)
+    if policy_file is not None:
+        from pgmarl_sumo.policy_file import load_policy
+
+        load_policy(policy_file)  # refuse a bad file before any worker starts
+    policy_sha = hashlib.sha256(Path(policy_file).read_bytes()).hexdigest() if policy_file else None
+    jobs, keys = [], []
+    for e, (seed, tasks, depots) in enumerate(prepared.plans):
+        for s in cfg.strategies:
+            job = Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
+                      depots=depots, closures=tuple(runtime), static_closures=tuple(prepared.static),
+                      horizon_s=cfg.horizon_s, begin_s=prepared.begin_s, extra_args=cfg.sumo_args,
+                      additional_files=additional, vclass=prepared.vclass, vtype=prepared.vtype,
+                      decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
+                      taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s)
+            key = job_key(f"{s}-{e}", job, policy_sha)
+            jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
+                                policy_file=str(Path(policy_file).resolve()) if policy_file else None))
+            keys.append(key)
+    return JobPlan(prepared, jobs, keys, policy_file, train_s)
+
+
+def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | None = None,
+                 resume: bool = False, retries: int = 0) -> SumoReport:
+    """Run every strategy for every episode; see the module docstring.
+
+    Jobs run through :func:`pgmarl_sumo.executor.run_jobs`: each finished one
+    is kept in ``work`` (a temporary folder, removed at the end, when None), so
+    with ``resume`` an interrupted run recomputes only the missing jobs (and
+    reuses a policy it trained); a worker that dies is retried ``retries``
+    times, then reported as a failed episode.
+    """
+    wall = time.perf_counter()
+    prepared = prepare(cfg)
     own = work is None
     work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-sumo-")) if own else Path(work), resume=resume)
     try:
-        rerouters = write_closure_rerouters(network.net_file, list(runtime), set(network.lanes),
-                                            work / "closure_rerouters.xml")
-        extra_files = fleet_files + ((str(rerouters),) if rerouters else ())
-        additional = own_additional + extra_files if extra_files else ()
-        policy_file, train_s = cfg.policy, 0.0
-        if "pgmarl" in cfg.strategies and policy_file is None:
-            trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
-            policy_file = work / f"{job_key('policy', trained_by)}.npz"
-            if not (resume and policy_file.exists()):
-                train_s = train_policy(cfg, network, policy_file, progress)
-        if policy_file is not None:
-            from pgmarl_sumo.policy_file import load_policy
-
-            load_policy(policy_file)  # refuse a bad file before any worker starts
-        policy_sha = hashlib.sha256(Path(policy_file).read_bytes()).hexdigest() if policy_file else None
-        jobs, keys = [], []
-        for e, (seed, tasks, depots) in enumerate(plans):
-            for s in cfg.strategies:
-                job = Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
-                          depots=depots, closures=tuple(runtime), static_closures=tuple(static),
-                          horizon_s=cfg.horizon_s, begin_s=info.begin_s, extra_args=cfg.sumo_args,
-                          additional_files=additional, vclass=vclass, vtype=vtype,
-                          decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
-                          taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s)
-                key = job_key(f"{s}-{e}", job, policy_sha)
-                jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
-                                    policy_file=str(Path(policy_file).resolve()) if policy_file else None))
-                keys.append(key)
-        resumed = len(finished(work, keys))
+        plan = plan_jobs(prepared, work, resume=resume, progress=progress)
+        resumed = len(finished(work, plan.keys))
         workers = 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1)
-        results = run_jobs(run_job, jobs, keys, work, workers=workers, retries=retries, progress=progress,
-                           desc="episodes")
-        report = collect(cfg, network, jobs, results, runtime, static)
-        if policy_file is not None:
-            report.policy = Path(policy_file).read_bytes()
+        results = run_jobs(run_job, plan.jobs, plan.keys, work, workers=workers, retries=retries,
+                           progress=progress, desc="episodes")
+        report = plan.report(results)
     finally:
         if own:
             remove_work(work)
-    report.manifest["jobs"] = {"total": len(jobs), "resumed": resumed, "run": len(jobs) - resumed}
-    timing = report.manifest["timing"]
-    timing["train_s"] = train_s
-    timing["wall_s"] = time.perf_counter() - wall
+    n = len(plan.jobs)
+    report.manifest["jobs"] = {"total": n, "resumed": resumed, "run": n - resumed}
+    report.manifest["timing"]["wall_s"] = time.perf_counter() - wall
     return report
 
 

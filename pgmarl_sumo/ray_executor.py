@@ -1,0 +1,73 @@
+"""The Ray backend of :func:`pgmarl_sumo.executor.run_jobs` (``pip install "pgmarl-sumo[ray]"``).
+
+Each job is a Ray task (``num_cpus=1``) that runs it through
+:func:`pgmarl_sumo.executor.run_isolated`, i.e. in a fresh interpreter of its
+own (libsumo holds one simulation per process); the result comes back to the
+driver, which saves it in the work folder as it arrives, so resume, retries of
+dead workers and the error of a failed job are those of the local backend.
+Without ``address`` a local Ray instance with ``workers`` CPUs is started (and
+stopped at the end); an already initialised Ray is used as it is. Paths in the
+jobs (scenario files, the work folder's rerouter files) must be the same on
+every node of a cluster, e.g. on a shared file system.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections import deque
+from collections.abc import Sequence
+from pathlib import Path
+
+from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.executor import run_isolated, save_result, scratch_dir
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise InputError('--backend ray: Ray is not installed; pip install "pgmarl-sumo[ray]"') from None
+    return ray
+
+
+def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str], pending: deque,
+            out: list, results_dir: Path, *, workers: int, retries: int, address: str | None, bar) -> None:
+    """Run the ``pending`` ``(index, attempt)`` jobs as Ray tasks, filling ``out`` and ``results_dir``."""
+    ray = _ray()
+    started = not ray.is_initialized()
+    if started:
+        try:
+            ray.init(address=address, num_cpus=None if address else max(1, workers),
+                     include_dashboard=False, log_to_driver=False, configure_logging=False)
+        except ConnectionError as exc:
+            raise InputError(f"--address {address}: no Ray cluster there ({exc})") from None
+    limit = workers if workers > 0 else max(1, int(ray.cluster_resources().get("CPU", 1)))
+    task = ray.remote(num_cpus=1, max_retries=0)(run_isolated)
+    running: dict = {}
+    try:
+        while pending or running:
+            while pending and len(running) < limit:
+                i, attempt = pending.popleft()
+                running[task.remote(target, jobs[i], keys[i])] = (i, attempt)
+            done, _ = ray.wait(list(running), num_returns=1)
+            for ref in done:
+                i, attempt = running.pop(ref)
+                try:
+                    result, death = ray.get(ref)
+                except ray.exceptions.RayError as exc:  # the task's own process was lost
+                    result, death = None, f"Ray task failed ({type(exc).__name__})"
+                shutil.rmtree(scratch_dir(results_dir.parent, keys[i]), ignore_errors=True)
+                if result is None and attempt < retries:
+                    pending.append((i, attempt + 1))
+                    continue
+                if result is None:  # not saved, as on the local backend: a resumed run tries again
+                    result = {"error": death + (f" after {attempt + 1} attempts" if attempt else "")}
+                else:
+                    save_result(results_dir, keys[i], result)
+                out[i] = result
+                bar.update()
+    finally:
+        for ref in running:
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
