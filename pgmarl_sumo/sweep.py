@@ -189,7 +189,12 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     cells = []
     for name in names:
         scenario = _scenario(path, name)
-        sets = [_closures(path, e, scenario, scenario.stem == name) for e in closure_entries]
+        try:
+            sets = [_closures(path, e, scenario, scenario.stem == name) for e in closure_entries]
+        except InputError as exc:
+            if str(exc).startswith(str(path)):
+                raise
+            _fail(path, "axes.closures", str(exc))
         for seed, (label, closures), fleet, m in itertools.product(seeds, sets, fleets, tasks):
             try:
                 cfg = RunConfig(scenario=scenario, strategies=strategies, seed=seed, closures=closures,
