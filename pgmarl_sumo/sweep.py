@@ -211,7 +211,7 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     return Sweep(path, Path(out), tuple(cells), hashlib.sha256(raw).hexdigest())
 
 
-def _cell_folder(cell: Cell) -> str:
+def cell_folder(cell: Cell) -> str:
     """The cell's own folder name (rerouters, trained policy): not changed by ``workers``."""
     return job_key("cell", cell.label, replace(cell.cfg, workers=0))
 
@@ -224,7 +224,7 @@ def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = Non
         raise InputError(f"{sweep.out}: no results to report yet; run the sweep first")
     prepared = [prepare(c.cfg) for c in sweep.cells]  # every check before anything is written
     work = open_work(sweep.out, resume=resume or report_only)
-    plans = [plan_jobs(p, work, work / "cells" / _cell_folder(c), resume=True, progress=progress)
+    plans = [plan_jobs(p, work, work / "cells" / cell_folder(c), resume=True, progress=progress)
              for c, p in zip(sweep.cells, prepared, strict=True)]
     jobs = [j for p in plans for j in p.jobs]
     keys = [k for p in plans for k in p.keys]
@@ -232,8 +232,9 @@ def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = Non
     if report_only:
         results = [load_result(work / "results", k) or {"error": NOT_RUN} for k in keys]
     else:
-        if workers == 0 and backend == "local":
-            workers = sweep.cells[0].cfg.workers or os.cpu_count() or 1
+        workers = workers or sweep.cells[0].cfg.workers
+        if backend == "local":
+            workers = workers or os.cpu_count() or 1
         results = run_jobs(run_job, jobs, keys, work, workers=workers, progress=progress, desc="sweep",
                            backend=backend, address=address)
     missing = sum(r.get("error") == NOT_RUN for r in results)
