@@ -19,9 +19,10 @@ import time
 from pathlib import Path
 
 from pgmarl_sumo.executor import open_work, run_jobs
+from pgmarl_sumo.ray_executor import ray_backend
 from pgmarl_sumo.sumo.run import plan_jobs, prepare
+from pgmarl_sumo.sumo.sweep import cell_folder, load_sweep
 from pgmarl_sumo.sumo.worker import run_job
-from pgmarl_sumo.sweep import cell_folder, load_sweep
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "sweep-small.toml"
 
@@ -33,7 +34,8 @@ def _time(prepared, cells, root: Path, backend: str, workers: int) -> float:
     jobs = [j for p in plans for j in p.jobs]
     keys = [k for p in plans for k in p.keys]
     start = time.perf_counter()
-    results = run_jobs(run_job, jobs, keys, work, workers=workers, backend=backend)
+    results = run_jobs(run_job, jobs, keys, work, workers=workers,
+                       backend=ray_backend() if backend == "ray" else None)
     wall = time.perf_counter() - start
     failed = [r["error"] for r in results if r.get("error")]
     if failed:

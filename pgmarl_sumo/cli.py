@@ -24,7 +24,7 @@ from pgmarl_sumo.executor import JobFailed
 from pgmarl_sumo.options import add_options, values
 from pgmarl_sumo.outputs import check_output
 from pgmarl_sumo.replay_cli import register_cli as register_replay
-from pgmarl_sumo.sweep import register_cli as register_sweep
+from pgmarl_sumo.sumo.sweep import register_cli as register_sweep
 
 #: Options of the Q-learning and reward configs shared by ``paper``, ``run`` and ``train``.
 LEARNING = [("q.state_kind", "--state"), "q.sensing", "q.alpha", "q.alpha_end", "q.gamma", "q.eps_start",

@@ -164,13 +164,15 @@ def _stop(procs: list[subprocess.Popen]) -> None:
 
 def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
              workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs",
-             backend: str = "local", address: str | None = None) -> list[dict]:
+             backend: Callable[..., None] | None = None) -> list[dict]:
     """Run ``fn`` on every job not yet done in ``work`` (see the module docstring).
 
     Returns one result per job, in the order of ``jobs``; ``work`` must come
-    from :func:`open_work`. ``backend="ray"`` runs each job as a Ray task
-    instead (:mod:`pgmarl_sumo.ray_executor`; ``address`` names a running
-    cluster), its result saved here as it comes back.
+    from :func:`open_work`. ``backend`` replaces the local worker processes,
+    e.g. :func:`pgmarl_sumo.ray_executor.ray_backend`: it is called as
+    ``backend(target, jobs, keys, pending, out, results_dir, workers=,
+    retries=, bar=)`` to run the ``pending`` ``(index, attempt)`` jobs, saving
+    each result in ``results_dir`` and setting ``out[index]``.
     """
     _refuse_while_bootstrapping()
     if len(keys) != len(jobs) or len(set(keys)) != len(keys):
@@ -187,15 +189,10 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
     running: list[_Running] = []
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
                leave=False)
-    if backend == "ray":
-        from pgmarl_sumo.ray_executor import run_ray
-
+    if backend is not None:
         with bar:
-            run_ray(target, jobs, keys, pending, out, results_dir, workers=workers, retries=retries,
-                    address=address, bar=bar)
+            backend(target, jobs, keys, pending, out, results_dir, workers=workers, retries=retries, bar=bar)
         return out  # type: ignore[return-value]
-    if backend != "local":
-        raise ValueError(f"unknown backend {backend!r}")
     try:
         while pending or running:
             while pending and len(running) < max(1, workers):

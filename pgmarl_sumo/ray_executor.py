@@ -1,4 +1,4 @@
-"""The Ray backend of :func:`pgmarl_sumo.executor.run_jobs` (``pip install "pgmarl-sumo[ray]"``).
+"""A Ray backend for :func:`pgmarl_sumo.executor.run_jobs` (``pip install "pgmarl-sumo[ray]"``).
 
 Each job is a Ray task (``num_cpus=1``) that runs it through
 :func:`pgmarl_sumo.executor.run_isolated`, i.e. in a fresh interpreter of its
@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import shutil
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 
 from pgmarl_sumo.errors import InputError
@@ -30,8 +31,14 @@ def _ray():
     return ray
 
 
+def ray_backend(address: str | None = None) -> Callable[..., None]:
+    """The ``backend`` argument of :func:`~pgmarl_sumo.executor.run_jobs` that runs jobs on Ray."""
+    return partial(run_ray, address=address)
+
+
 def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str], pending: deque,
-            out: list, results_dir: Path, *, workers: int, retries: int, address: str | None, bar) -> None:
+            out: list, results_dir: Path, *, workers: int, retries: int, bar,
+            address: str | None = None) -> None:
     """Run the ``pending`` ``(index, attempt)`` jobs as Ray tasks, filling ``out`` and ``results_dir``."""
     ray = _ray()
     started = not ray.is_initialized()

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from pgmarl_sumo.cli import main
-from pgmarl_sumo.sweep import load_sweep, run_sweep
+from pgmarl_sumo.sumo.sweep import load_sweep, run_sweep
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
 SMALL = """

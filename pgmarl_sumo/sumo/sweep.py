@@ -235,8 +235,13 @@ def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = Non
         workers = workers or sweep.cells[0].cfg.workers
         if backend == "local":
             workers = workers or os.cpu_count() or 1
+        runner = None
+        if backend == "ray":
+            from pgmarl_sumo.ray_executor import ray_backend
+
+            runner = ray_backend(address)
         results = run_jobs(run_job, jobs, keys, work, workers=workers, progress=progress, desc="sweep",
-                           backend=backend, address=address)
+                           backend=runner)
     missing = sum(r.get("error") == NOT_RUN for r in results)
     report = SweepReport.merge(sweep, plans, results)
     report.manifest["jobs"] = {"total": len(keys), "resumed": done, "run": len(keys) - done - missing,
