@@ -13,6 +13,8 @@ import pandas as pd
 import pytest
 
 from pgmarl_sumo.cli import main
+from pgmarl_sumo.executor import open_work, run_jobs
+from pgmarl_sumo.ray_executor import ray_backend
 from pgmarl_sumo.sumo.sweep import load_sweep, run_sweep
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
@@ -112,15 +114,20 @@ def test_local_sweep_runs_every_job_and_puts_the_axes_in_the_report(local_sweep)
         "total": 8, "resumed": 0, "run": 8, "missing": 0}
 
 
-@pytest.mark.slow
-def test_ray_backend_gives_the_same_report_as_local_processes(local_sweep, tmp_path):
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray instance with 2 CPUs whose workers can import this folder's modules."""
     ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+             runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).parent)}})
+    yield ray
+    ray.shutdown()
+
+
+@pytest.mark.slow
+def test_ray_backend_gives_the_same_report_as_local_processes(local_sweep, local_ray, tmp_path):
     sweep, _, local = local_sweep
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        report = run_sweep(load_sweep(sweep.path, tmp_path / "out"), backend="ray", progress=False)
-    finally:
-        ray.shutdown()
+    report = run_sweep(load_sweep(sweep.path, tmp_path / "out"), backend="ray", progress=False)
     folder = report.save(tmp_path / "out" / "report")
     assert report.manifest["backend"] == "ray" and report.manifest["jobs"]["run"] == 8
     for name, frame in _frames(local).items():
@@ -153,3 +160,19 @@ def test_an_interrupted_sweep_reports_what_it_has_and_resumes_only_the_missing_j
     assert jobs == {"total": 8, "resumed": done, "run": 8 - done, "missing": 0}
     for name, frame in _frames(local).items():
         pd.testing.assert_frame_equal(frame, _frames(out / "report")[name], obj=name)
+
+
+@pytest.mark.slow
+def test_on_ray_a_killed_worker_fails_its_job_only_and_is_tried_again_on_resume(local_ray, tmp_path):
+    from test_executor import runs, toy_job
+
+    log = tmp_path / "log"
+    jobs, keys = [(n, 0.0, str(log)) for n in ("a", "die", "b")], ["a", "die", "b"]
+    work = open_work(tmp_path / "w", resume=False)
+    out = run_jobs(toy_job, jobs, keys, work, workers=2, backend=ray_backend())
+    assert out[1] == {"error": "worker killed by SIGKILL"}
+    assert [out[0]["name"], len(out[2]["frame"])] == ["a", 1]
+    assert sorted(p.name for p in (work / "results").glob("*.json")) == ["a.json", "b.json"]
+    again = run_jobs(toy_job, jobs, keys, open_work(work, resume=True), workers=2, backend=ray_backend())
+    assert again[1] == {"error": "worker killed by SIGKILL"} and again[0]["name"] == "a"
+    assert sorted(runs(log)) == ["a", "b", "die", "die"]
