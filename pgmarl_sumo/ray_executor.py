@@ -23,7 +23,8 @@ from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.executor import run_isolated, save_result, scratch_dir
 
 
-def _ray():
+def require_ray():
+    """The ``ray`` module, or an :class:`InputError` saying how to install it."""
     try:
         import ray
     except ImportError:
@@ -40,7 +41,7 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
             out: list, results_dir: Path, *, workers: int, retries: int, bar,
             address: str | None = None) -> None:
     """Run the ``pending`` ``(index, attempt)`` jobs as Ray tasks, filling ``out`` and ``results_dir``."""
-    ray = _ray()
+    ray = require_ray()
     started = not ray.is_initialized()
     if started:
         try:

@@ -89,6 +89,15 @@ def test_report_before_any_run_and_address_without_ray_are_refused(tmp_path, cap
     assert not (tmp_path / "out").exists()
 
 
+def test_ray_backend_without_ray_installed_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    path, out = _toml(tmp_path, SMALL), tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--backend", "ray"]) == 2
+    err = capsys.readouterr().err
+    assert err == 'pgmarl-sumo: error: --backend ray: Ray is not installed; pip install "pgmarl-sumo[ray]"\n'
+    assert not (tmp_path / "out").exists()
+
+
 def _frames(report_dir: Path) -> dict[str, pd.DataFrame]:
     out = {f: pd.read_csv(report_dir / f) for f in RESULTS}
     out["trajectories"] = pd.read_parquet(report_dir / "trajectories.parquet")

@@ -330,6 +330,10 @@ def _sweep(args: argparse.Namespace) -> int:
         raise InputError(f"--workers: must be at least 0, got {args.workers}")
     if args.address and args.backend != "ray":
         raise InputError("--address: only with --backend ray")
+    if args.backend == "ray":
+        from pgmarl_sumo.ray_executor import require_ray
+
+        require_ray()
     sweep = load_sweep(args.file, args.out)
     report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
                        resume=args.resume, report_only=args.report, progress=not args.quiet)
