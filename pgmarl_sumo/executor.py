@@ -18,6 +18,8 @@ parent does (their stdin pipe closes); on any exception in the parent
 (Ctrl-C, SIGTERM turned into an exception by the CLI) running workers are
 stopped and their scratch folders removed, while the finished results stay.
 Each job gets an empty scratch folder, :func:`scratch_dir`, removed when it ends.
+Another backend (``run_jobs(backend=...)``, e.g. Ray) runs the same jobs elsewhere,
+each through :func:`run_isolated`, and hands the results back to be saved here.
 """
 
 from __future__ import annotations

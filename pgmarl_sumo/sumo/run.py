@@ -9,6 +9,9 @@ cores. A failed episode (an error, or a worker that died) is reported with
 its error; the others are kept. The returned :class:`SumoReport` holds the
 DataFrames and writes the output folder atomically; wall-clock figures go to
 ``timing.csv`` so the result files are byte-identical for the same seed.
+Its steps are callable one by one (``sweep`` runs many configs' jobs in one
+executor run): :func:`prepare` checks a config, :func:`plan_jobs` makes its
+jobs, :meth:`JobPlan.report` turns their results into the report.
 """
 
 from __future__ import annotations

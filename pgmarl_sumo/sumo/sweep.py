@@ -27,6 +27,7 @@ import time
 import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import NoReturn
 
 import pandas as pd
 
@@ -70,7 +71,7 @@ class Sweep:
     text_sha256: str
 
 
-def _fail(path: Path, key: str, problem: str):
+def _fail(path: Path, key: str, problem: str) -> NoReturn:
     raise InputError(f"{path}: {key}: {problem}")
 
 
@@ -186,11 +187,13 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
         _fail(path, "axes.closures", "must be a non-empty list")
     fleets = _list(path, "axes.fleet", axes.get("fleet", default.fleet), int)
     tasks = _list(path, "axes.tasks", axes.get("tasks", default.tasks), int)
+    from sumo_nets import BUNDLED
+
     cells = []
     for name in names:
         scenario = _scenario(path, name)
         try:
-            sets = [_closures(path, e, scenario, scenario.stem == name) for e in closure_entries]
+            sets = [_closures(path, e, scenario, name in BUNDLED) for e in closure_entries]
         except InputError as exc:
             if str(exc).startswith(str(path)):
                 raise
