@@ -89,6 +89,14 @@ def test_report_before_any_run_and_address_without_ray_are_refused(tmp_path, cap
     assert not (tmp_path / "out").exists()
 
 
+def test_a_folder_with_results_needs_resume_or_report(tmp_path, capsys):
+    path, out = _toml(tmp_path, SMALL), tmp_path / "out"
+    (open_work(out, resume=False) / "results" / "x.json").write_text("{}")
+    assert main(["sweep", str(path), "--out", str(out)]) == 2
+    assert "--resume runs only the missing jobs" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["results", "work.json"]
+
+
 def test_ray_backend_without_ray_installed_says_how_to_install_it(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
     path, out = _toml(tmp_path, SMALL), tmp_path / "out"

@@ -223,8 +223,12 @@ def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = Non
               resume: bool = False, report_only: bool = False, progress: bool = True) -> SweepReport:
     """Run the sweep's missing jobs (none with ``report_only``) and merge every saved result."""
     wall = time.perf_counter()
-    if report_only and not (sweep.out / "results").is_dir():
+    results_dir = sweep.out / "results"
+    if report_only and not results_dir.is_dir():
         raise InputError(f"{sweep.out}: no results to report yet; run the sweep first")
+    if not (resume or report_only) and results_dir.is_dir() and any(results_dir.iterdir()):
+        raise InputError(f"{sweep.out}: holds results of this or another sweep; --resume runs only the "
+                         "missing jobs, --report rebuilds the report (or remove the folder)")
     prepared = [prepare(c.cfg) for c in sweep.cells]  # every check before anything is written
     work = open_work(sweep.out, resume=resume or report_only)
     plans = [plan_jobs(p, work, work / "cells" / cell_folder(c), resume=True, progress=progress)
