@@ -18,6 +18,8 @@ parent does (their stdin pipe closes); on any exception in the parent
 (Ctrl-C, SIGTERM turned into an exception by the CLI) running workers are
 stopped and their scratch folders removed, while the finished results stay.
 Each job gets an empty scratch folder, :func:`scratch_dir`, removed when it ends.
+Another backend (``run_jobs(backend=...)``, e.g. Ray) runs the same jobs elsewhere,
+each through :func:`run_isolated`, and hands the results back to be saved here.
 
 Size: the worker pool, its fault handling and the per-job result files are one
 protocol (parent and child halves of the same pipe).
@@ -37,6 +39,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -165,11 +168,16 @@ def _stop(procs: list[subprocess.Popen]) -> None:
 
 
 def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
-             workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs") -> list[dict]:
+             workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs",
+             backend: Callable[..., None] | None = None) -> list[dict]:
     """Run ``fn`` on every job not yet done in ``work`` (see the module docstring).
 
     Returns one result per job, in the order of ``jobs``; ``work`` must come
-    from :func:`open_work`.
+    from :func:`open_work`. ``backend`` replaces the local worker processes,
+    e.g. :func:`pgmarl_sumo.ray_executor.ray_backend`: it is called as
+    ``backend(target, jobs, keys, pending, out, results_dir, workers=,
+    retries=, bar=)`` to run the ``pending`` ``(index, attempt)`` jobs, saving
+    each result in ``results_dir`` and setting ``out[index]``.
     """
     _refuse_while_bootstrapping()
     if len(keys) != len(jobs) or len(set(keys)) != len(keys):
@@ -186,6 +194,10 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
     running: list[_Running] = []
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
                leave=False)
+    if backend is not None:
+        with bar:
+            backend(target, jobs, keys, pending, out, results_dir, workers=workers, retries=retries, bar=bar)
+        return out  # type: ignore[return-value]
     try:
         while pending or running:
             while pending and len(running) < max(1, workers):
@@ -231,6 +243,22 @@ def _start(target: tuple[str, str], job: object, key: str, work: Path, logs: Pat
     except BrokenPipeError:
         pass  # the worker died at start; noticed by poll()
     return _Running(key, index, attempt, proc, log)
+
+
+def run_isolated(target: tuple[str, str], job: object, key: str) -> tuple[dict | None, str]:
+    """Run one job in a fresh interpreter with a private work folder, as :func:`run_jobs` would:
+    ``(result, "")``, or ``(None, why)`` when the worker died."""
+    with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-") as tmp:
+        work = Path(tmp)
+        (work / "results").mkdir()
+        r = _start(target, job, key, work, work, 0, 0)
+        try:
+            r.proc.wait()
+        finally:
+            _stop([r.proc])
+            r.proc.stdin.close()
+        result = load_result(work / "results", key) if r.proc.returncode == 0 else None
+        return result, ("" if result is not None else _death(r.proc.returncode, r.log))
 
 
 def _watch_parent(stdin) -> None:
