@@ -172,9 +172,12 @@ class FakeSim:
     def add_fleet_type(self, type_id: str, vclass: str, params: dict[str, str], exists: bool = False) -> None:
         pass
 
-    def add_vehicle(self, vehicle: str, edge: str, pos: float, type_id: str, person_capacity: int) -> None:
+    def add_vehicle(self, vehicle: str, edge: str, pos: float, type_id: str, person_capacity: int) -> bool:
+        if self._closed(edge):
+            return False
         self.vehicles[vehicle] = _Vehicle([edge], pos=pos)
         self._departing.append(vehicle)
+        return True
 
     def set_route(self, vehicle: str, edges: list[str]) -> bool:
         veh = self.vehicles[vehicle]

@@ -231,3 +231,10 @@ def test_the_episode_clock_accounts_for_its_wall_time(tmp_path):
     # a fake episode lasts milliseconds, so call overheads show; real ones are checked in test_sumo_run
     assert 0.8 * result["wall_s"] <= parts <= result["wall_s"]
     assert min(result["loop_s"], result["compute_s"], result["sumo_s"]) > 0
+
+
+def test_closures_that_hold_every_depot_give_unreachable_tasks_and_a_successful_run(tmp_path):
+    closures = [Closure(edge, 0.0) for edge, _ in DEPOTS]
+    result, _, _ = run("hungarian-bfs-replan", TASKS, DEPOTS, closures=closures, tmp_path=tmp_path)
+    assert result["success"] and result["fleet_lost"] == len(DEPOTS)
+    assert (result["tasks"].status == "unreachable").all()

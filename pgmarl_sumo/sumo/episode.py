@@ -49,6 +49,7 @@ class Episode:
         static = ClosureSchedule.from_objects(job.static_closures).validate(self.network)
         self.closures = LiveClosures(self.sim, self.network, runtime, static)
         self.state = FleetState.create(len(job.depots), job.tasks, self.topology)
+        self.depot_arc = np.array([self.topology.arc_index(e) for e, _ in job.depots], dtype=np.int64)
         self.recorder = Recorder(job.decision_window_s, job.sample_s)
         self.clock = {"setup_s": 0.0, "loop_s": 0.0}
 
@@ -94,8 +95,10 @@ class Episode:
                 fleet_type = job.vtype or FLEET_TYPE
                 sim.add_fleet_type(fleet_type, job.vclass, self.type_params(), exists=job.vtype is not None)
                 for vid, (edge, pos) in zip(st.vehicles, job.depots, strict=True):
-                    sim.add_vehicle(vid, edge, pos, fleet_type, self.person_capacity)
-                    st.set_route(st.index[vid], (self.topology.arc_index(edge),))
+                    if sim.add_vehicle(vid, edge, pos, fleet_type, self.person_capacity):
+                        st.set_route(st.index[vid], (self.topology.arc_index(edge),))
+                    else:  # a closure holds its depot: it never enters, and counts as lost
+                        self.lose(st.index[vid])
                 self.setup()
                 odometers = np.zeros(st.n)
             while True:
@@ -169,12 +172,15 @@ class Episode:
         self.recorder.controller_s += time.perf_counter() - t0
 
     def unreachable_tasks(self) -> np.ndarray:
-        """Open tasks no fleet vehicle on the road can reach now (cost fields cached per closure set)."""
+        """Open tasks the network under the closures admits no route to from any fleet vehicle's
+        position or (for one not on the road yet) its depot (cost fields cached per closure set)."""
         st = self.state
-        left, on = st.open_tasks(), st.arc[st.arc >= 0]
-        if left.size == 0 or on.size == 0:
-            return np.zeros(0, dtype=np.int64)
-        reach = [np.isfinite(self.router.costs_to(int(st.task_arc[k]))[on]).any() for k in left]
+        left = st.open_tasks()
+        pending = ~st.on_road & ~st.lost & (st.arc < 0)
+        sources = np.concatenate([st.arc[st.arc >= 0], self.depot_arc[pending]])
+        if left.size == 0 or sources.size == 0:
+            return left
+        reach = [np.isfinite(self.router.costs_to(int(st.task_arc[k]))[sources]).any() for k in left]
         return left[~np.array(reach)]
 
     def settled(self) -> bool:

@@ -166,11 +166,12 @@ class Simulator:
         for key, value in params.items():
             vt.setParameter(type_id, key, value)
 
-    def add_vehicle(self, vehicle: str, edge: str, pos: float, type_id: str, person_capacity: int) -> None:
-        """Insert ``vehicle`` now at ``pos`` on ``edge``, its route that one edge."""
+    def add_vehicle(self, vehicle: str, edge: str, pos: float, type_id: str, person_capacity: int) -> bool:
+        """Insert ``vehicle`` now at ``pos`` on ``edge``, its route that one edge; False where SUMO
+        refuses (e.g. a closure holds every lane of the edge)."""
         self._sim.route.add(f"{vehicle}_start", [edge])
-        self._sim.vehicle.add(vehicle, f"{vehicle}_start", typeID=type_id, depart="now",
-                              departPos=str(pos), departLane="best", personCapacity=person_capacity)
+        return self._try(self._sim.vehicle.add, vehicle, f"{vehicle}_start", typeID=type_id, depart="now",
+                         departPos=str(pos), departLane="best", personCapacity=person_capacity)
 
     def set_route(self, vehicle: str, edges: list[str]) -> bool:
         return self._try(self._sim.vehicle.setRoute, vehicle, edges)
