@@ -45,7 +45,7 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
     started = not ray.is_initialized()
     if started:
         try:
-            ray.init(address=address, num_cpus=None if address else (workers or None),
+            ray.init(address=address or "local", num_cpus=None if address else (workers or None),
                      include_dashboard=False, log_to_driver=False, configure_logging=False)
         except ConnectionError as exc:
             raise InputError(f"--address {address}: no Ray cluster there ({exc})") from None

@@ -135,7 +135,7 @@ def test_local_sweep_runs_every_job_and_puts_the_axes_in_the_report(local_sweep)
 def local_ray():
     """A local Ray instance with 2 CPUs whose workers can import this folder's modules."""
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
              runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).parent)}})
     yield ray
     ray.shutdown()
