@@ -1,9 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-13 09:28:20.021364 by Eclipse SUMO randomTrips.py v1.28.0
+<!-- generated on 2026-12-13 10:08:05.289696 by Eclipse SUMO randomTrips.py v1.28.0
 <configuration>
-    <net-file value="/tmp/bench-scale-trqebpty/city.net.xml"/>
-    <route-file value="/tmp/bench-scale-trqebpty/city.rou.xml"/>
+    <net-file value="/tmp/bench-scale-8_spvhnd/city.net.xml"/>
+    <route-file value="/tmp/bench-scale-8_spvhnd/city.rou.xml"/>
     <fringe-factor value="5"/>
     <seed value="1"/>
     <end value="1200.0"/>

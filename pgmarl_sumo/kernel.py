@@ -29,6 +29,9 @@ stale copy of it after that file changed. Distance fields come from one table pe
 closure state (:func:`distance_table`), filled lazily with the BFS rows of
 the nodes that have been targets. Compiled code is cached on disk
 (``cache=True``), so only the first run on a machine pays the compilation.
+
+Size: numba's cache is per source file, so every compiled function lives here
+(a second file kept running stale code after edits).
 """
 
 from __future__ import annotations

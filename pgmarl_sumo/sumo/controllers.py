@@ -48,6 +48,9 @@ An edge-by-edge vehicle takes the connected open edge nearest its target
 along the turn graph when that edge has no compass direction (irregular
 junctions with more than four exits) or no compass move is open; with no
 connected open edge at all it parks. ``greedy`` keeps to compass moves.
+
+Size: the strategies share the dispatch base and the edge-by-edge machinery,
+and this docstring states their driving rules next to the code.
 """
 
 from __future__ import annotations

@@ -257,12 +257,7 @@ class SumoReport:
 
         out = Path(out)
         with atomic_dir(out, self.manifest, overwrite=overwrite) as tmp:
-            self.episodes.to_csv(tmp / "episodes.csv", index=False)
-            self.timing.to_csv(tmp / "timing.csv", index=False)
-            self.episodes.to_parquet(tmp / "episodes.parquet", index=False)
-            self.tasks.to_csv(tmp / "tasks.csv", index=False)
-            self.trajectories.to_parquet(tmp / "trajectories.parquet", index=False)
-            self.closures.to_csv(tmp / "closures.csv", index=False)
+            write_records(self, tmp)
             if self.policy is not None:
                 (tmp / "policy.npz").write_bytes(self.policy)
             for job, entries in self.sumo_outputs.items():
@@ -272,6 +267,17 @@ class SumoReport:
             (tmp / "summary.md").write_text(self.summary())
             write_report(tmp)
         return out
+
+
+def write_records(report, folder: Path) -> None:
+    """The record files of a run or sweep report: episodes (CSV and Parquet), timing, tasks,
+    trajectories, closures."""
+    report.episodes.to_csv(folder / "episodes.csv", index=False)
+    report.episodes.to_parquet(folder / "episodes.parquet", index=False)
+    report.timing.to_csv(folder / "timing.csv", index=False)
+    report.tasks.to_csv(folder / "tasks.csv", index=False)
+    report.trajectories.to_parquet(folder / "trajectories.parquet", index=False)
+    report.closures.to_csv(folder / "closures.csv", index=False)
 
 
 def versions() -> dict[str, str]:

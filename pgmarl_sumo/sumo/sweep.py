@@ -13,6 +13,9 @@ output folder being its work folder: each result is saved in
 The merged report (``OUT/report/``: the files of ``run`` with the axes as
 columns) is built from the saved results at the end, or at any time with
 ``--report``.
+
+Size: the sweep file's schema, its grid of runs and the merged report are one
+contract.
 """
 
 from __future__ import annotations
@@ -37,7 +40,15 @@ from pgmarl_sumo.executor import finished, job_key, load_result, open_work, run_
 from pgmarl_sumo.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.rewards import RewardConfig
-from pgmarl_sumo.sumo.run import SUMO_TRAINING, JobPlan, RunConfig, plan_jobs, prepare, versions
+from pgmarl_sumo.sumo.run import (
+    SUMO_TRAINING,
+    JobPlan,
+    RunConfig,
+    plan_jobs,
+    prepare,
+    versions,
+    write_records,
+)
 from pgmarl_sumo.sumo.worker import run_job
 from pgmarl_sumo.validation import ConfigError
 
@@ -322,12 +333,7 @@ class SweepReport:
         """Write the report folder atomically; returns it."""
         out = Path(out)
         with atomic_dir(out, self.manifest) as tmp:
-            self.episodes.to_csv(tmp / "episodes.csv", index=False)
-            self.episodes.to_parquet(tmp / "episodes.parquet", index=False)
-            self.timing.to_csv(tmp / "timing.csv", index=False)
-            self.tasks.to_csv(tmp / "tasks.csv", index=False)
-            self.trajectories.to_parquet(tmp / "trajectories.parquet", index=False)
-            self.closures.to_csv(tmp / "closures.csv", index=False)
+            write_records(self, tmp)
             (tmp / "summary.md").write_text(self.summary())
         return out
 
