@@ -21,3 +21,11 @@ def test_command_asks_sumo_for_collisions_ssm_and_the_seed(tmp_path):
     assert opts["--collision.action"] == "warn" and opts["--collision.check-junctions"] == "true"
     assert opts["--device.ssm.explicit"] == "insp0,insp1"
     assert opts["--device.ssm.file"] == str(tmp_path.resolve() / "ssm.xml")
+
+
+def test_demand_scales_the_background_traffic_through_sumo(tmp_path):
+    job = Job(strategy="greedy", episode=0, seed=1, sumocfg="x.sumocfg", tasks=(), depots=(("e", 1.0),),
+              closures=(), static_closures=(), horizon_s=100, out_dir=str(tmp_path), demand=3.0)
+    cmd = sumo_command(job)
+    assert cmd[cmd.index("--scale") + 1] == "3"
+    assert "--scale" not in sumo_command(Job(**{**job.__dict__, "demand": 1.0}))

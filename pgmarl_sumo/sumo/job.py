@@ -38,6 +38,8 @@ class Job:
     taxi_dispatch: str = "greedy"
     commit: str = "late"
     stall_s: float = 300.0
+    demand: float = 1.0
+    """Scale of the scenario's background traffic (SUMO's ``--scale``)."""
     """A vehicle on its way standing still this long gives its task back."""
     extra_args: tuple[str, ...] = field(default=())
     additional_files: tuple[str, ...] = ()
@@ -69,5 +71,6 @@ def sumo_command(job: Job) -> list[str]:
         "--duration-log.disable", "true", "--ignore-route-errors", "true",
         "--begin", f"{job.begin_s:g}", "--end", f"{job.begin_s + job.horizon_s + 1:g}",
         *(("--additional-files", ",".join(job.additional_files)) if job.additional_files else ()),
+        *(("--scale", f"{job.demand:g}") if job.demand != 1.0 else ()),
         *job.extra_args,
     ]

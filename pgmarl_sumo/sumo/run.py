@@ -128,6 +128,8 @@ class RunConfig:
     vtype_file: Path | None = None
     """A SUMO additional file defining the fleet's one vType (default: SUMO's default car)."""
     commit: str = "late"
+    demand: float = 1.0
+    """Scale of the scenario's background traffic: SUMO's ``--scale`` (3: three times the vehicles)."""
     stall_s: float = 300.0
     """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
     """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
@@ -136,7 +138,8 @@ class RunConfig:
     def __post_init__(self) -> None:
         check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),
                      seed=SEED, horizon_s=POSITIVE_TIME, service_s=NON_NEGATIVE_TIME,
-                     workers=Range(0, 1024), decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME)
+                     workers=Range(0, 1024), decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
+                     demand=Range(0.0, 100.0))
         check_names(self, "strategies", SUMO_STRATEGIES)
         if not all(isinstance(c, Closure) for c in self.closures):
             fail(self, "closures", "must be Closure objects")
@@ -383,7 +386,8 @@ def prepare(cfg: RunConfig) -> Prepared:
     fleet_files = (str(Path(cfg.vtype_file).resolve()),) if cfg.vtype_file else ()
     begin = ("--begin", f"{cfg.begin_s:g}") if cfg.begin_s is not None else ()
     # SUMO must load it (with the fleet's vType) before any training or worker starts
-    info = check_scenario(cfg.scenario, (*cfg.sumo_args, *begin, *(
+    scale = ("--scale", f"{cfg.demand:g}") if cfg.demand != 1.0 else ()
+    info = check_scenario(cfg.scenario, (*cfg.sumo_args, *begin, *scale, *(
         ("--additional-files", ",".join(own_additional + fleet_files)) if fleet_files else ())))
     depots = check_depots(cfg.depots, network)
     runtime, static = resolve_closures(cfg, network)
@@ -439,7 +443,8 @@ def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resu
                       horizon_s=cfg.horizon_s, begin_s=prepared.begin_s, extra_args=cfg.sumo_args,
                       additional_files=additional, vclass=prepared.vclass, vtype=prepared.vtype,
                       decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
-                      taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s)
+                      taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s,
+                      demand=cfg.demand)
             key = job_key(f"{s}-{e}", job, policy_sha)
             jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                 policy_file=str(Path(policy_file).resolve()) if policy_file else None))
