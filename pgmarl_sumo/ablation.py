@@ -50,6 +50,7 @@ import pandas as pd
 from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.fleet import FleetEnv, Reassign
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, random_map, sample_scenario
+from pgmarl_sumo.loops import LoopMemory
 from pgmarl_sumo.observation import Sensing, StateKind, sign_actions
 from pgmarl_sumo.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.policies import ALL_STRATEGIES, QPolicy, make_strategy
@@ -249,14 +250,15 @@ class LearnedPolicy(QPolicy):
         """Best-Q action whose node (blocked moves: the own node) was not visited recently."""
         if env is not self._env:
             self._env = env
-            self._recent = np.full((self.loop_breaker, env.pos.size), -1, dtype=np.int64)
+            self._memory = LoopMemory(window=self.loop_breaker)
         dest = env.topology.move_table()[env.pos]
         dest = np.where(dest >= 0, dest, env.pos[:, None])
-        fresh = ~(dest[None, :, :] == self._recent[:, :, None]).any(axis=0)
+        fresh = np.array([[not self._memory.seen(i, int(d)) for d in row] for i, row in enumerate(dest)])
         ranked = np.where(fresh, qrows, -np.inf)
         pick = np.argmax(ranked, axis=1)
         out = np.where(fresh.any(axis=1), pick, acts)
-        self._recent = np.vstack([self._recent[1:], env.pos[None, :]])
+        for i, node in enumerate(env.pos):
+            self._memory.visit(i, int(node))
         return out
 
 

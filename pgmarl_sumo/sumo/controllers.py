@@ -61,6 +61,7 @@ from typing import Literal
 import numpy as np
 
 from allocation.assignment import hungarian
+from pgmarl_sumo.loops import LoopMemory
 from pgmarl_sumo.observation import N_STATES, encode
 from pgmarl_sumo.policies import QPolicy
 from pgmarl_sumo.qlearning import QConfig, greedy_actions
@@ -295,7 +296,7 @@ class QController(EdgeController):
         super().__init__(network, router, commit)
         self.policy = policy
         self.rng = rng
-        self.visited: dict[int, tuple[int, set[int]]] = {}
+        self.memory = LoopMemory(window=None)
 
     def claimed(self, state: FleetState, v: int) -> np.ndarray:
         """``(arcs,)`` edges other moving fleet vehicles are on or have chosen next (broadcast
@@ -324,9 +325,7 @@ class QController(EdgeController):
         s = encode(topo, np.array([u]), task_node, np.zeros((1, topo.n_nodes)), cfg.state_kind, cfg.sensing,
                    moves=np.array([hop if np.isfinite(cost[hop]) else 4]), teammate_arcs=busy)
         wish = self.wish(s, v, u, hop)
-        if self.visited.get(v, (-1,))[0] != k:
-            self.visited[v] = (k, set())
-        seen = self.visited[v][1]
+        seen = self.memory.places(v, int(k))
         # "stay" or a blocked move cannot be driven at a junction, and re-entering an edge already
         # driven towards this target is a loop (of any length): then follow the broadcast potential
         pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in seen else hop
@@ -335,7 +334,7 @@ class QController(EdgeController):
         free = (arcs >= 0) & ~busy[safe] & ~np.isin(arcs, list(seen))
         if busy[arcs[pick]] and free.any():
             pick = int(np.argmin(np.where(free, cost, np.inf)))
-        seen.add(int(arcs[pick]))
+        self.memory.visit(v, int(arcs[pick]), int(k))
         return pick
 
     def wish(self, state_index: np.ndarray, v: int, u: int, hop: int) -> int:
