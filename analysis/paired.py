@@ -21,13 +21,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-
-def wilson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson interval of a proportion (``(nan, nan)`` for n = 0)."""
-    if n == 0:
-        return (np.nan, np.nan)
-    ci = stats.binomtest(successes, n).proportion_ci(confidence, method="wilson")
-    return (float(ci.low), float(ci.high))
+from analysis.stats import wilson
 
 
 def geometric_mean_ci(

@@ -48,6 +48,14 @@ UNBOUNDED = frozenset({"return", "reward"})
 """Metrics that may be negative."""
 
 
+def wilson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a proportion, in [0, 1] (``(nan, nan)`` for n = 0)."""
+    if n == 0:
+        return (np.nan, np.nan)
+    ci = stats.binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return _clip(float(ci.low), float(ci.high), (0.0, 1.0))
+
+
 def metric_domain(metric: str, values: np.ndarray | None = None) -> tuple[float, float]:
     """The range a metric's values (and so its intervals) can take.
 
@@ -233,11 +241,7 @@ def success_rate(
         group_failed = failed.loc[group.index]
         ok = as_bool(group.loc[~group_failed, success])
         n, k = int(ok.size), int(ok.sum())
-        if n:
-            ci = stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
-            low, high = _clip(ci.low, ci.high, (0.0, 1.0))
-        else:
-            low = high = np.nan
+        low, high = wilson(k, n, confidence)
         rows.append(
             dict(zip(by, key, strict=True))
             | {

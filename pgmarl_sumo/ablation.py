@@ -55,6 +55,7 @@ from pgmarl_sumo.observation import Sensing, StateKind, sign_actions
 from pgmarl_sumo.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.policies import ALL_STRATEGIES, QPolicy, make_strategy
 from pgmarl_sumo.qlearning import PoolSampler, QConfig, greedy_actions, observe, train
+from pgmarl_sumo.registry import NO_LEARNING_SUFFIX
 from pgmarl_sumo.rewards import RewardConfig, Shaping
 from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.strategy import Strategy
@@ -62,9 +63,6 @@ from pgmarl_sumo.topology import STAY
 from pgmarl_sumo.validation import COUNT, SEED, Range, check_fields, check_names
 
 TieBreak = Literal["random", "first"]
-METRICS = ("success", "total_steps", "collisions", "agent_collisions", "makespan")
-#: suffix of a variant's no-learning control row
-CONTROL_SUFFIX = ":no-learning"
 #: centralised or baseline strategies run on the same scenarios as every variant
 REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "hungarian-cbs",
                                "greedy")
@@ -578,7 +576,7 @@ def study_seed(job: SeedJob) -> dict:
                  for n in cfg.variants]
         if cfg.controls:
             hop = np.eye(5)[sign_actions()][None]
-            named += [(f"{n}{CONTROL_SUFFIX}", make_variant_strategy(variant(n), hop,
+            named += [(f"{n}{NO_LEARNING_SUFFIX}", make_variant_strategy(variant(n), hop,
                                                                      tables[variant(n).training_key()][1]))
                       for n in cfg.variants if variant(n).state_kind == "next-hop-sign"]
         named += [(n, make_strategy(n)) for n in cfg.references]

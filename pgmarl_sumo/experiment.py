@@ -22,6 +22,7 @@ import pandas as pd
 from pgmarl_sumo.episode import EpisodeRecord, run_episode
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario, sample_scenario, scenarios_json, validate_map
+from pgmarl_sumo.observation import sign_actions
 from pgmarl_sumo.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.policies import (
     ALL_STRATEGIES,
@@ -33,6 +34,7 @@ from pgmarl_sumo.policies import (
 )
 from pgmarl_sumo.policy_file import save_policy
 from pgmarl_sumo.qlearning import PoolSampler, QConfig, train
+from pgmarl_sumo.registry import NO_LEARNING_SUFFIX
 from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.shield import Shielded
 from pgmarl_sumo.topology import ACTIONS
@@ -105,7 +107,8 @@ class PaperReport:
     trajectories: pd.DataFrame
     scenarios: list[Scenario]
     reference: pd.DataFrame | None = None
-    """``eval.csv``-style records of :attr:`PaperConfig.reference`, with its planning counters."""
+    """``eval.csv``-style records of :attr:`PaperConfig.reference` (with its planning counters) and of
+    pgmarl's no-learning control (``pgmarl:no-learning``)."""
 
     def gap(self) -> pd.DataFrame:
         """Per strategy (and the reference): mean steps and makespan and their paired ratios to
@@ -150,11 +153,13 @@ class PaperReport:
         ]
         if self.reference is not None:
             lines += [
-                "## Optimality gap",
+                "## Optimality gap and the no-learning control",
                 "",
                 f"Each strategy's mean total steps and makespan over those of `{cfg.reference}` "
                 "(the same Hungarian assignments, each leg planned jointly by conflict-based search: "
-                "minimum sum of costs, no collision) and of `hungarian-bfs` on the same test scenarios.",
+                "minimum sum of costs, no collision) and of `hungarian-bfs` on the same test scenarios. "
+                f"`pgmarl{NO_LEARNING_SUFFIX}` is pgmarl's no-learning control: the same executor with "
+                "the Q-table replaced by \"move where the state's direction signs point\".",
                 "",
                 md_table(self.gap(), floatfmt=".3f"),
                 "",
@@ -258,8 +263,8 @@ def run_paper(
     grids = {s.map: GridMap(s.map) for s in scenarios}
     eval_seeds = seq_eval.spawn(len(scenarios))
 
-    def episodes(name: str):
-        strategy = make_strategy(name, policy)
+    def episodes(name: str, strategy: Strategy | None = None):
+        strategy = strategy or make_strategy(name, policy)
         if name.removesuffix(SHIELD_SUFFIX) == "pgmarl" and cfg.variant is not None:
             shielded = name != "pgmarl" and not isinstance(learned, Shielded)
             strategy = Shielded(learned) if shielded else learned
@@ -277,9 +282,15 @@ def run_paper(
             rows.append(row)
             trajs.append(trajectory_columns(name, row["iteration"], rec, g, tasks))
     evaluation = pd.DataFrame(rows)
-    reference = None
-    if cfg.reference is not None:
-        reference = pd.DataFrame([row for row, *_ in episodes(cfg.reference)])
+    # the no-learning control: the same executor, the table replaced by "move where the signs point"
+    hop = np.eye(5)[sign_actions()][None]
+    if cfg.variant is None:
+        control: Strategy = QPolicy(hop, cfg.q)
+    else:
+        control = make_variant_strategy(VARIANTS[cfg.variant], hop, cfg.q)
+    reference = pd.DataFrame([row for name in ([cfg.reference] if cfg.reference else [])
+                              for row, *_ in episodes(name)]
+                             + [row for row, *_ in episodes(f"pgmarl{NO_LEARNING_SUFFIX}", control)])
     per = evaluation.groupby("strategy", sort=False)[["exec_s", "decisions"]].sum()
     timing = pd.DataFrame(
         [{"strategy": "pgmarl", "phase": "train", "seconds": train_s, "decisions": None}]

@@ -38,6 +38,9 @@ STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("sumo-taxi", ("sumo",), "SUMO's own device.taxi dispatch (tasks as ride requests)"),
 )}
 SHIELD_SUFFIX = "+shield"
+#: a learned row's no-learning control: the same executor, the table replaced by "move where the
+#: direction signs point" (:func:`pgmarl_sumo.observation.sign_actions`)
+NO_LEARNING_SUFFIX = ":no-learning"
 
 
 def strategy_names(world: World) -> tuple[str, ...]:

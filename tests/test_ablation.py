@@ -180,7 +180,8 @@ def test_wary_back_off_holds_back_from_a_cell_another_agent_can_enter():
 
 
 def test_every_next_hop_variant_runs_beside_its_no_learning_control():
-    from pgmarl_sumo.ablation import CONTROL_SUFFIX, StudyConfig, run_study
+    from pgmarl_sumo.ablation import StudyConfig, run_study
+    from pgmarl_sumo.registry import NO_LEARNING_SUFFIX as CONTROL_SUFFIX
 
     cfg = StudyConfig(variants=("paper", "next-hop+teammates+decay+back-off"), references=("hungarian-bfs",),
                       seeds=1, episodes=60, tests=4)

@@ -77,3 +77,12 @@ def test_given_scenarios_are_the_tests(short_paper_cfg, short_paper_run, tmp_pat
     path.write_text(json.dumps(data))
     report = run_paper(short_paper_cfg, load_scenarios(path), progress=False)
     assert report.eval.groupby("strategy").size().tolist() == [2, 2, 2]
+
+
+def test_pgmarl_runs_beside_its_no_learning_control(short_paper_run):
+    report, out = short_paper_run
+    reference = pd.read_csv(out / "reference.csv")
+    control = reference[reference.strategy == "pgmarl:no-learning"]
+    assert len(control) == len(report.scenarios)
+    assert "pgmarl:no-learning" in (out / "summary.md").read_text()
+

@@ -73,7 +73,6 @@ from pgmarl_sumo.topology import N_ACTIONS
 
 #: when a vehicle keeps its task: from dispatch, or from the moment its service stop is set
 Commit = Literal["late", "dispatch"]
-COMMIT_RULES: tuple[str, ...] = ("late", "dispatch")
 #: an edge-by-edge vehicle plans past chosen edges shorter than this (m)
 LOOKAHEAD_M = 30.0
 

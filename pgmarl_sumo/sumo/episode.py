@@ -51,7 +51,7 @@ class Episode:
         self.state = FleetState.create(len(job.depots), job.tasks, self.topology)
         self.depot_arc = np.array([self.topology.arc_index(e) for e, _ in job.depots], dtype=np.int64)
         self.recorder = Recorder(job.decision_window_s, job.sample_s)
-        self.clock = {"setup_s": 0.0, "loop_s": 0.0}
+        self.clock = {"setup_s": 0.0, "loop_s": 0.0, "compute_s": 0.0}
 
     # --- hooks ------------------------------------------------------------------------------
     def sumo_args(self) -> list[str]:
@@ -167,9 +167,9 @@ class Episode:
         return entered, finished
 
     def timed(self, fn, *args) -> None:
-        t0 = time.perf_counter()
-        fn(*args)
-        self.recorder.controller_s += time.perf_counter() - t0
+        """Run a controller hook, its time counted as ``compute_s``."""
+        with self.span("compute_s"):
+            fn(*args)
 
     def unreachable_tasks(self) -> np.ndarray:
         """Open tasks the network under the closures admits no route to from any fleet vehicle's

@@ -29,7 +29,6 @@ class Recorder:
         self.sample_s = sample_s
         self.collisions = self.teleports = self.fleet_teleports = self.emergency_stops = 0
         self.conflicts = self.decisions = self.command_errors = self.missed_stops = self.stalls = 0
-        self.controller_s = 0.0
         self._last_entry: dict[int, tuple[float, int]] = {}
         self._rows: list[tuple] = []
         self._next_sample = 0.0
@@ -97,6 +96,6 @@ class Recorder:
             "background_time_loss_s": background_time_loss(sumo_dir / "tripinfo.xml", FLEET_PREFIX),
             "emergency_stops": self.emergency_stops,
             "command_errors": self.command_errors, "fleet_lost": int(state.lost.sum()),
-            "missed_stops": self.missed_stops, "stalls": self.stalls, "compute_s": self.controller_s,
+            "missed_stops": self.missed_stops, "stalls": self.stalls,
             "tasks": tasks, "trajectories": self.trajectories(),
         }

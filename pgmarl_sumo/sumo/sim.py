@@ -104,10 +104,6 @@ class Simulator:
     def time(self) -> float:
         return self._sim.simulation.getTime()
 
-    @property
-    def step_length(self) -> float:
-        return self._sim.simulation.getDeltaT()
-
     def step(self) -> StepEvents:
         """Advance one step; returns its events."""
         t0 = time.perf_counter()
