@@ -66,10 +66,14 @@ TieBreak = Literal["random", "first"]
 #: centralised or baseline strategies run on the same scenarios as every variant
 REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "hungarian-cbs",
                                "greedy")
-#: (metric, reference) ratios of the summary table; hungarian-cbs gives the optimality gap
+#: the pseudo-row of each scenario's lower bounds (:meth:`pgmarl_sumo.grid.Scenario.bounds`)
+BOUND = "lower-bound"
+#: (metric, reference) ratios of the summary table; hungarian-cbs and the lower bound give the
+#: optimality gap (``decisions``, one per agent-step with a target, is the sum of costs)
 GAPS: tuple[tuple[str, str], ...] = (
     ("total_steps", "hungarian-bfs"), ("total_steps", "hungarian-pp"), ("total_steps", "hungarian-cbs"),
-    ("makespan", "hungarian-bfs"), ("makespan", "hungarian-cbs"),
+    ("total_steps", BOUND), ("decisions", "hungarian-cbs"), ("decisions", BOUND),
+    ("makespan", "hungarian-bfs"), ("makespan", "hungarian-cbs"), ("makespan", BOUND),
 )
 
 
@@ -395,9 +399,14 @@ class StudyReport:
                 wide[f"{metric}_ci_high"] = wide["variant"].map(m["ci_high"])
                 for col in ("iqm", "iqm_ci_low", "iqm_ci_high"):
                     wide[f"{metric}_{col}"] = wide["variant"].map(m[col])
+            bounds = df.drop_duplicates(["seed", "iteration"]).dropna(subset=["steps_bound"]) \
+                if "steps_bound" in df else df.iloc[:0]
+            bounds = bounds.assign(variant=BOUND, total_steps=bounds["steps_bound"],
+                                   decisions=bounds["steps_bound"], makespan=bounds["makespan_bound"])
+            with_bound = pd.concat([df, bounds], ignore_index=True)
             for metric, base in GAPS:
-                if base in set(df["variant"]):
-                    r = ratio_to(df, "variant", metric, base, pair_on=["seed", "iteration"])
+                if base in set(with_bound["variant"]):
+                    r = ratio_to(with_bound, "variant", metric, base, pair_on=["seed", "iteration"])
                     wide[f"{metric.removeprefix('total_')}_vs_{base}"] = wide["variant"].map(
                         r.set_index("variant")["ratio"])
             if "hungarian-bfs" in set(df["variant"]):
@@ -453,7 +462,7 @@ class StudyReport:
         })
         for col in [c for c in tab.columns if "_vs_" in c]:
             shown[col.replace("median_steps_vs_", "median steps ÷ ").replace(
-                "_vs_", " ÷ ")] = tab[col]
+                "decisions_vs_", "sum of costs ÷ ").replace("_vs_", " ÷ ")] = tab[col]
         shown["seeds"] = tab["n_seeds"]
         per_v = self.records.groupby(["setting", "variant"], sort=False)[
             ["vetoes", "yields"]].mean().reset_index()
@@ -478,9 +487,13 @@ class StudyReport:
             "Variants (one factor at a time from `paper`, then combinations):", "",
             *[f"- `{n}`: {_describe(variant(n))}" for n in cfg.variants], "",
             md_table(shown, floatfmt=".3f"), "",
-            "Optimality gap: `steps ÷ hungarian-cbs` and `makespan ÷ hungarian-cbs` compare each "
-            "row with the same Hungarian assignments planned jointly by conflict-based search "
-            "(minimum sum of costs per leg, collision-free), beside the ratios to `hungarian-bfs`.",
+            "Optimality gap: `÷ hungarian-cbs` compares each row with the same Hungarian assignments "
+            "planned jointly by conflict-based search (minimum sum of costs per leg, collision-free), "
+            "beside the ratios to `hungarian-bfs`. `÷ lower-bound` divides by what no execution of the "
+            "scenario can beat, collisions ignored (the best split of the tasks among the agents and "
+            "visiting order, `allocation.bounds`; n/a past 12 tasks): an upper bound on the distance "
+            "from the optimum. Sum of costs: agent-steps spent holding a target — moving, waiting or "
+            "blocked (the `decisions` column).",
             "",
             "## Planners (per episode)", "",
             planners, "",
@@ -571,6 +584,7 @@ def study_seed(job: SeedJob) -> dict:
     for setting, seq_set in zip(cfg.test_settings, seq_tests.spawn(len(cfg.test_settings)), strict=True):
         rng = np.random.default_rng(seq_set)
         scenarios = [setting.sample(rng) for _ in range(cfg.tests)]
+        bounds = [dict(zip(("steps_bound", "makespan_bound"), s.bounds(), strict=True)) for s in scenarios]
         eval_seeds = seq_eval.spawn(cfg.tests)
         named = [(n, make_variant_strategy(variant(n), *tables[variant(n).training_key()]))
                  for n in cfg.variants]
@@ -582,7 +596,8 @@ def study_seed(job: SeedJob) -> dict:
         named += [(n, make_strategy(n)) for n in cfg.references]
         for name, strategy in named:
             for r in _evaluate(strategy, scenarios, setting, eval_seeds):
-                rows.append({"setting": setting.name, "variant": name, "seed": seed, **r})
+                rows.append({"setting": setting.name, "variant": name, "seed": seed, **r,
+                             **bounds[r["iteration"]]})
     return {"records": pd.DataFrame(rows), "training": pd.DataFrame(training)}
 
 

@@ -10,6 +10,7 @@ missing arcs.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -111,6 +112,17 @@ class Scenario:
 
     def to_json(self) -> dict:
         return {"map": list(self.map), "agents": self.agents.tolist(), "tasks": self.tasks.tolist()}
+
+    def bounds(self) -> tuple[float, float]:
+        """``(total moves, makespan)`` no execution can beat
+        (:func:`allocation.bounds.fleet_bounds`; NaN past its task limit)."""
+        from allocation.bounds import MAX_TASKS, fleet_bounds
+
+        if len(self.tasks) > MAX_TASKS:
+            return math.nan, math.nan
+        grid = GridMap(self.map)
+        dist = distances_to(grid.topology.graph(), grid.nodes(self.tasks), unweighted=True)
+        return fleet_bounds(dist[:, grid.nodes(self.agents)].T, dist[:, grid.nodes(self.tasks)].T)
 
 
 def check_scenario(scenario: Scenario, grid: GridMap) -> None:

@@ -22,7 +22,7 @@ from pgmarl_sumo.topology import STAY
 
 CSV_COLUMNS = {"setting", "variant", "seed", "iteration", "total_steps", "static_collisions",
                "agent_collisions", "collisions", "makespan", "success", "exec_s", "vetoes",
-               "yields"}
+               "yields", "steps_bound", "makespan_bound"}
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +58,20 @@ def test_tiny_study_writes_every_file_with_the_required_columns(tiny_study):
     # the shielded variant and the planner never collide
     safe = records[records["variant"].isin(["next-hop+decay+shield", "hungarian-pp"])]
     assert (safe["collisions"] == 0).all()
+
+
+def test_the_lower_bound_is_below_every_row_and_its_ratio_is_paired(tiny_study):
+    report, out = tiny_study
+    records, base = report.records, report.table().set_index("variant")
+    assert (base["makespan_vs_lower-bound"] >= 1).all()  # failed episodes count the cap
+    planners = base.loc[["hungarian-bfs", "hungarian-pp"]]
+    assert (planners["steps_vs_lower-bound"] >= 1).all()
+    # waits count in the sum of costs: it is never below the moves
+    assert (planners["decisions_vs_lower-bound"] >= planners["steps_vs_lower-bound"]).all()
+    pp = records[records.variant == "hungarian-pp"]
+    assert base.at["hungarian-pp", "steps_vs_lower-bound"] == pytest.approx(
+        pp.total_steps.mean() / pp.steps_bound.mean())
+    assert "sum of costs ÷ lower-bound" in (out / "summary.md").read_text()
 
 
 def test_every_variant_sees_the_same_scenarios(tiny_study):
