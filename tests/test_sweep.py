@@ -2,20 +2,23 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from pgmarl_sumo.cli import main
 from pgmarl_sumo.executor import open_work, run_jobs
 from pgmarl_sumo.ray_executor import ray_backend
-from pgmarl_sumo.sumo.sweep import load_sweep, run_sweep
+from pgmarl_sumo.sumo.sweep import SweepReport, load_sweep, run_sweep
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
 SMALL = """
@@ -106,6 +109,83 @@ def test_ray_backend_without_ray_installed_says_how_to_install_it(tmp_path, caps
     assert not (tmp_path / "out").exists()
 
 
+ROWS = """
+[axes]
+scenarios = ["district10"]
+seeds = [3, 4]
+demand = [1, 2]
+
+[[rows]]
+label = "replan (late)"
+strategy = "hungarian-bfs-replan"
+
+[[rows]]
+label = "replan (dispatch)"
+strategy = "hungarian-bfs-replan"
+options = { commit = "dispatch" }
+
+[[rows]]
+strategy = "nexthop"
+
+[options]
+episodes = 3
+"""
+
+
+def test_rows_with_their_own_options_become_cells_of_one_setting_on_the_same_episodes(tmp_path):
+    sweep = load_sweep(_toml(tmp_path, ROWS), tmp_path / "out")
+    assert len(sweep.cells) == 2 * 2 * 2  # seeds x demand x (two option sets of rows)
+    assert len({c.setting for c in sweep.cells}) == 2 and all("demand=" in c.setting for c in sweep.cells)
+    late = [c for c in sweep.cells if c.cfg.commit == "late"]
+    assert {c.cfg.strategies for c in late} == {("hungarian-bfs-replan", "nexthop")}
+    assert dict(late[0].rows) == {"hungarian-bfs-replan": "replan (late)"}
+    dispatch = next(c for c in sweep.cells if c.cfg.commit == "dispatch" and c.setting == late[0].setting
+                    and c.run_seed == late[0].run_seed)
+    assert dispatch.cfg.strategies == ("hungarian-bfs-replan",) and dispatch.cfg.demand == late[0].cfg.demand
+    # one seed draws the same episodes in every cell of a setting
+    assert replace(dispatch.cfg, commit="late", strategies=late[0].cfg.strategies) == late[0].cfg
+
+
+@pytest.mark.parametrize(("edit", "key"), [
+    (("[[rows]]\nstrategy = \"nexthop\"", "[[rows]]\nstrategy = \"nexthop\"\nlabel = \"replan (late)\""),
+     "rows[2].label"),
+    (("demand = [1, 2]", "demand = [1, 2]\nstrategies = [\"nexthop\"]"), "rows"),
+    (('options = { commit = "dispatch" }', 'options = { demand = 3 }'), "rows[1].options.demand"),
+    (('options = { commit = "dispatch" }', 'options = { commit = "never" }'), "options.commit"),
+    (('options = { commit = "dispatch" }', 'colour = 1'), "rows[1].colour"),
+    (("demand = [1, 2]", 'demand = ["x"]'), "axes.demand"),
+])
+def test_bad_rows_are_one_line_naming_the_key(tmp_path, capsys, edit, key):
+    text = ROWS.replace(*edit)
+    assert text != ROWS
+    assert main(["sweep", str(_toml(tmp_path, text)), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and key in err and not (tmp_path / "out").exists()
+
+
+def _verdict_report(learned_ratio: dict[str, float]) -> SweepReport:
+    rng = np.random.default_rng(0)
+    rows = []
+    for seed, episode in itertools.product((0, 1), range(10)):
+        base = 300 + 50 * rng.random()
+        for name, ratio in {"planner": 1.0, **learned_ratio}.items():
+            noise = 1 + 0.01 * rng.standard_normal()
+            rows.append({"setting": "s", "run_seed": seed, "episode": episode, "strategy": name,
+                         "makespan_s": base * ratio * noise, "success": True, "error": None})
+    return SweepReport(pd.DataFrame(rows), *[pd.DataFrame()] * 4, {}, [], learned=tuple(learned_ratio))
+
+
+def test_the_verdict_compares_each_learned_row_with_its_toughest_opponent():
+    report = _verdict_report({"learned": 0.9, "weak": 1.2})
+    table = report.verdict_table().set_index("row")
+    assert set(table.index) == {"learned", "weak"}  # learned rows are not each other's opponents
+    assert table.at["learned", "toughest"] == "planner" and table.at["learned", "verdict"] == "beats it"
+    assert table.at["learned", "n_paired"] == 20  # paired on (seed, episode), not on episode alone
+    assert table.at["weak", "verdict"] == "loses"
+    even = _verdict_report({"learned": 1.0}).verdict_table().iloc[0]
+    assert even.verdict == "no clear difference" and even.low < 1 < even.high
+
+
 def _frames(report_dir: Path) -> dict[str, pd.DataFrame]:
     out = {f: pd.read_csv(report_dir / f) for f in RESULTS}
     out["trajectories"] = pd.read_parquet(report_dir / "trajectories.parquet")
@@ -125,7 +205,7 @@ def test_local_sweep_runs_every_job_and_puts_the_axes_in_the_report(local_sweep)
     _, report, folder = local_sweep
     ep = pd.read_csv(folder / "episodes.csv")
     assert len(ep) == 8 and (ep.error.isna()).all()
-    assert list(ep.columns[:3]) == ["cell", "run_seed", "closure_set"]
+    assert list(ep.columns[:4]) == ["setting", "cell", "run_seed", "closure_set"]
     assert ep.groupby(["scenario", "run_seed", "strategy"]).size().eq(1).all()
     assert json.loads((folder / "manifest.json").read_text())["jobs"] == {
         "total": 8, "resumed": 0, "run": 8, "missing": 0}

@@ -127,13 +127,13 @@ class RunConfig:
     """vClass of the fleet (a ``vtype_file``'s own vClass replaces it)."""
     vtype_file: Path | None = None
     """A SUMO additional file defining the fleet's one vType (default: SUMO's default car)."""
-    commit: str = "late"
+    commit: Literal["late", "dispatch"] = "late"
+    """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
+    until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
     demand: float = 1.0
     """Scale of the scenario's background traffic: SUMO's ``--scale`` (3: three times the vehicles)."""
     stall_s: float = 300.0
     """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
-    """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
-    until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
 
     def __post_init__(self) -> None:
         check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),

@@ -1,12 +1,17 @@
 """``pgmarl-sumo sweep SWEEP.toml``: a grid of SUMO runs, one executor job per (strategy, episode).
 
 The TOML file names the axes (``[axes]``: scenarios, strategies, seeds,
-closures, fleet, tasks), fixed :class:`~pgmarl_sumo.sumo.run.RunConfig`
-fields (``[options]``, with ``[options.q]`` / ``[options.rewards]``
-sub-tables) and the output folder (``out``); the README's "Sweeps" section is
-the schema. Every combination of scenario, seed, closure set, fleet and task
-count is a *cell* — one ``RunConfig`` holding all strategies — whose jobs come
-from :func:`~pgmarl_sumo.sumo.run.plan_jobs`. The jobs of all cells run in one
+closures, and any of :data:`SCALAR_AXES`), fixed
+:class:`~pgmarl_sumo.sumo.run.RunConfig` fields (``[options]``, with
+``[options.q]`` / ``[options.rewards]`` sub-tables), optionally ``[[rows]]``
+(labelled strategies with options of their own, e.g. one strategy under two
+commitment rules or two policies) and the output folder (``out``); the
+README's "Sweeps" section is the schema. Every combination of scenario, seed,
+closure set and scalar axis values is a *setting* at one seed; its strategies
+(or rows with the same options) form a *cell* — one ``RunConfig`` — whose
+jobs come from :func:`~pgmarl_sumo.sumo.run.plan_jobs`. Rows of one setting
+run on the same episodes (tasks, depots, SUMO seeds), so the summary compares
+them pairwise per setting (:meth:`SweepReport.settings_summary`). The jobs of all cells run in one
 :func:`~pgmarl_sumo.executor.run_jobs` call (local processes or Ray), the
 output folder being its work folder: each result is saved in
 ``OUT/results/`` as it finishes, and ``--resume`` skips the finished ones.
@@ -32,6 +37,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import NoReturn
 
+import numpy as np
 import pandas as pd
 
 from pgmarl_sumo.closures import Closure, parse_close_option
@@ -52,11 +58,15 @@ from pgmarl_sumo.sumo.run import (
 from pgmarl_sumo.sumo.worker import run_job
 from pgmarl_sumo.validation import ConfigError
 
+#: ``[axes]`` keys of one value or a list of them, each the RunConfig field of the same name.
+SCALAR_AXES = ("fleet", "tasks", "commit", "demand")
 #: ``[axes]`` keys and the RunConfig field each sets.
 AXES = {"scenarios": "scenario", "strategies": "strategies", "seeds": "seed", "closures": "closures",
-        "fleet": "fleet", "tasks": "tasks"}
-#: Columns a sweep adds in front of ``run``'s: the cell, its master seed, its closure set.
-AXIS_COLUMNS = ("cell", "run_seed", "closure_set")
+        **{a: a for a in SCALAR_AXES}}
+#: Columns a sweep adds in front of ``run``'s: the setting, the cell, its master seed, its closure set.
+AXIS_COLUMNS = ("setting", "cell", "run_seed", "closure_set")
+#: Strategies whose episodes a trained policy drives: the candidates of the per-setting verdict.
+LEARNED = ("pgmarl",)
 _PATHS = ("tasks_file", "policy", "vtype_file")
 _NESTED = {"q": QConfig, "rewards": RewardConfig}
 NOT_RUN = "not run yet"
@@ -64,12 +74,16 @@ NOT_RUN = "not run yet"
 
 @dataclass(frozen=True)
 class Cell:
-    """One point of the grid: its label, its axis values, its RunConfig."""
+    """One RunConfig of the grid: its labels, its axis values, and each strategy's row label."""
 
     label: str
+    setting: str
+    """The axis values without the seed: cells of one setting share their episodes per seed."""
     run_seed: int
     closure_set: str
     cfg: RunConfig
+    rows: tuple[tuple[str, str], ...] = ()
+    """(strategy, row label) where ``[[rows]]`` name them (the label replaces the strategy)."""
 
 
 @dataclass(frozen=True)
@@ -125,27 +139,28 @@ def _closures(path: Path, entry: object, scenario: Path, bundled: bool) -> tuple
           f"EDGE@BEGIN:END strings, got {entry!r}")
 
 
-def _options(path: Path, table: dict) -> dict:
-    """``[options]`` as RunConfig keyword arguments (paths relative to the sweep file)."""
-    names = {f.name for f in fields(RunConfig)} - set(AXES.values()) - {"scenario"}
+def _options(path: Path, table: dict, axes: dict, where: str = "options") -> dict:
+    """``[options]`` (or a row's ``options``) as RunConfig keyword arguments (paths relative to the
+    sweep file); a field the file makes an axis is refused."""
+    names = {f.name for f in fields(RunConfig)} - {"scenario", "strategies"}
     out: dict = {}
     for key, value in table.items():
-        if key not in names:
-            hint = f" (an axis: set it in [axes] as {next(a for a, f in AXES.items() if f == key)!r})" \
-                if key in AXES.values() else ""
-            _fail(path, f"options.{key}", f"unknown key{hint}")
+        axis = next((a for a, f in AXES.items() if f == key), None)
+        if key not in names or axis in axes or axis in ("seeds", "closures"):
+            hint = f" (an axis: set it in [axes] as {axis!r})" if axis else ""
+            _fail(path, f"{where}.{key}", f"unknown key{hint}")
         if key in _NESTED:
             if not isinstance(value, dict):
-                _fail(path, f"options.{key}", "must be a table")
+                _fail(path, f"{where}.{key}", "must be a table")
             known = {f.name for f in fields(_NESTED[key])}
             for sub in value:
                 if sub not in known:
-                    _fail(path, f"options.{key}.{sub}", "unknown key")
+                    _fail(path, f"{where}.{key}.{sub}", "unknown key")
             base = SUMO_TRAINING if key == "q" else RewardConfig()
             try:
                 value = replace(base, **value)
             except (ConfigError, TypeError) as exc:
-                _fail(path, f"options.{key}", str(exc))
+                _fail(path, f"{where}.{key}", str(exc))
         elif key in _PATHS and isinstance(value, str):
             value = (path.parent / value).resolve()
         elif key == "sumo_args" and isinstance(value, str):
@@ -155,6 +170,43 @@ def _options(path: Path, table: dict) -> dict:
         out[key] = value
     if "q" in out and "rewards" not in out:  # one γ, as on the command line
         out["rewards"] = replace(RewardConfig(), gamma=out["q"].gamma)
+    return out
+
+
+def _axis_values(path: Path, axes: dict, key: str, default: RunConfig) -> list:
+    """The values of a scalar axis (its RunConfig default when the file does not set it)."""
+    value = getattr(default, key)
+    kind = (int, float) if isinstance(value, float) else type(value)
+    items = axes.get(key, value)
+    items = items if isinstance(items, list) else [items]
+    if not items or not all(isinstance(v, kind) and not isinstance(v, bool) for v in items):
+        names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+        _fail(path, f"axes.{key}", f"must be a {names} or a non-empty list of them, got {axes[key]!r}")
+    return items
+
+
+def _rows(path: Path, data: dict, axes: dict) -> list[tuple[str, str, dict]]:
+    """``[[rows]]`` as (label, strategy, RunConfig options of the row)."""
+    rows = data["rows"]
+    if "strategies" in axes:
+        _fail(path, "rows", "name strategies in [[rows]] or in axes.strategies, not both")
+    if not isinstance(rows, list) or not rows or not all(isinstance(r, dict) for r in rows):
+        _fail(path, "rows", "must be a non-empty array of tables ([[rows]])")
+    out, labels = [], set()
+    for i, row in enumerate(rows):
+        for key in row:
+            if key not in ("label", "strategy", "options"):
+                _fail(path, f"rows[{i}].{key}", "unknown key (valid: label, strategy, options)")
+        strategy = row.get("strategy")
+        if not isinstance(strategy, str):
+            _fail(path, f"rows[{i}].strategy", "missing (a strategy of run)")
+        label = row.get("label", strategy)
+        if not isinstance(label, str) or not label or label in labels:
+            _fail(path, f"rows[{i}].label", f"must be a new non-empty string, got {label!r}")
+        labels.add(label)
+        if not isinstance(row.get("options", {}), dict):
+            _fail(path, f"rows[{i}].options", "must be a table")
+        out.append((label, strategy, _options(path, row.get("options", {}), axes, f"rows[{i}].options")))
     return out
 
 
@@ -169,8 +221,8 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
     for key in data:
-        if key not in ("out", "axes", "options"):
-            _fail(path, key, "unknown key (valid: out, axes, options)")
+        if key not in ("out", "axes", "options", "rows"):
+            _fail(path, key, "unknown key (valid: out, axes, options, rows)")
     axes = data.get("axes")
     if not isinstance(axes, dict) or "scenarios" not in axes:
         _fail(path, "axes.scenarios", "missing (name at least one scenario)")
@@ -183,7 +235,7 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
             _fail(path, "out", f"must be a folder path, got {out!r}")
     if not isinstance(data.get("options", {}), dict):
         _fail(path, "options", "must be a table")
-    options = _options(path, data.get("options", {}))
+    options = _options(path, data.get("options", {}), axes)
     default = RunConfig(scenario=Path("x"))
     names = _list(path, "axes.scenarios", axes["scenarios"], str)
     seeds = axes.get("seeds", [default.seed])
@@ -192,12 +244,20 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
             _fail(path, "axes.seeds", f"a count must be at least 1, got {seeds}")
         seeds = list(range(seeds))
     seeds = _list(path, "axes.seeds", seeds, int)
-    strategies = tuple(_list(path, "axes.strategies", axes.get("strategies", list(default.strategies)), str))
+    if "rows" in data:
+        rows = _rows(path, data, axes)
+    else:
+        strategies = _list(path, "axes.strategies", axes.get("strategies", list(default.strategies)), str)
+        rows = [(s, s, {}) for s in strategies]
+    # rows with the same options share a cell (a RunConfig); the label replaces the strategy
+    groups: dict[str, list[tuple[str, str, dict]]] = {}
+    for row in rows:
+        groups.setdefault(repr(sorted(row[2].items())), []).append(row)
     closure_entries = axes.get("closures", ["default"])
     if not isinstance(closure_entries, list) or not closure_entries:
         _fail(path, "axes.closures", "must be a non-empty list")
-    fleets = _list(path, "axes.fleet", axes.get("fleet", default.fleet), int)
-    tasks = _list(path, "axes.tasks", axes.get("tasks", default.tasks), int)
+    scalars = {a: _axis_values(path, axes, a, default) for a in SCALAR_AXES}
+    shown = [a for a in SCALAR_AXES if a in axes and a not in ("fleet", "tasks")]
     from sumo_nets import BUNDLED
 
     cells = []
@@ -209,20 +269,36 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
             if str(exc).startswith(str(path)):
                 raise
             _fail(path, "axes.closures", str(exc))
-        for seed, (label, closures), fleet, m in itertools.product(seeds, sets, fleets, tasks):
-            try:
-                cfg = RunConfig(scenario=scenario, strategies=strategies, seed=seed, closures=closures,
-                                fleet=fleet, tasks=m, **options)
-            except ConfigError as exc:
-                key = next((f"axes.{a}" for a, f in AXES.items() if f == exc.field), f"options.{exc.field}")
-                _fail(path, key, exc.problem)
-            except TypeError as exc:
-                _fail(path, "options", str(exc))
-            cells.append(Cell(f"{Path(name).stem} seed={seed} closures={label} N={fleet} M={m}", seed,
-                              label, cfg))
+        for seed, (label, closures), *values in itertools.product(seeds, sets, *scalars.values()):
+            point = dict(zip(scalars, values, strict=True))
+            extra = "".join(f" {a}={point[a]}" for a in shown)
+            where = f"closures={label} N={point['fleet']} M={point['tasks']}{extra}"
+            for g, group in enumerate(groups.values()):
+                row = f"rows[{[r[0] for r in rows].index(group[0][0])}].options"
+                cfg = _run_config(path, axes, row, group[0][2], scenario=scenario,
+                                  strategies=tuple(r[1] for r in group), seed=seed, closures=closures,
+                                  **{**point, **options, **group[0][2]})
+                if len(set(cfg.strategies)) < len(cfg.strategies):
+                    _fail(path, "rows", f"two rows run {cfg.strategies} with the same options")
+                cell = f"{Path(name).stem} seed={seed} {where}" + (f" rows={g}" if len(groups) > 1 else "")
+                cells.append(Cell(cell, f"{Path(name).stem} {where}", seed, label, cfg,
+                                  tuple((r[1], r[0]) for r in group if r[0] != r[1])))
     if len({c.label for c in cells}) != len(cells):
         _fail(path, "axes", "names the same cell twice")
     return Sweep(path, Path(out), tuple(cells), hashlib.sha256(raw).hexdigest())
+
+
+def _run_config(path: Path, axes: dict, row: str, row_options: dict, **kw) -> RunConfig:
+    """``RunConfig(**kw)``, its refusal named by the sweep file's key (``row``: the row's options key)."""
+    try:
+        return RunConfig(**kw)
+    except ConfigError as exc:
+        axis = next((a for a, f in AXES.items() if f == exc.field), None)
+        key = f"{row}.{exc.field}" if exc.field in row_options else f"axes.{axis}" if axis in axes \
+            or axis in ("scenarios", "strategies", "seeds", "closures") else f"options.{exc.field}"
+        _fail(path, key, exc.problem)
+    except TypeError as exc:
+        _fail(path, "options", str(exc))
 
 
 def cell_folder(cell: Cell) -> str:
@@ -280,26 +356,34 @@ class SweepReport:
     closures: pd.DataFrame
     manifest: dict
     errors: list[str]
+    learned: tuple[str, ...] = ()
+    """Row labels driven by a trained policy (strategies in :data:`LEARNED`)."""
 
     @classmethod
     def merge(cls, sweep: Sweep, plans: list[JobPlan], results: list[dict]) -> SweepReport:
         """Collect each cell's results with :meth:`JobPlan.report` and stack them."""
         tables: dict[str, list[pd.DataFrame]] = {k: [] for k in ("episodes", "timing", "tasks",
                                                                  "trajectories", "closures")}
-        errors, cells, at = [], [], 0
+        errors, cells, at, learned = [], [], 0, set()
         sums = {"sumo_s": 0.0, "controller_s": 0.0, "train_s": 0.0}
         for cell, plan in zip(sweep.cells, plans, strict=True):
             part = plan.report(results[at:at + len(plan.jobs)])
             at += len(plan.jobs)
-            axes = {"cell": cell.label, "run_seed": cell.run_seed, "closure_set": cell.closure_set}
+            axes = {"setting": cell.setting, "cell": cell.label, "run_seed": cell.run_seed,
+                    "closure_set": cell.closure_set}
+            labels = dict(cell.rows)
+            learned.update(labels.get(s, s) for s in cell.cfg.strategies if s in LEARNED)
             for name, frames in tables.items():
                 frame = getattr(part, name)
+                if len(frame) and "strategy" in frame:
+                    frame = frame.assign(strategy=frame["strategy"].replace(labels))
                 if len(frame):
                     frames.append(frame.assign(**axes)[[*AXIS_COLUMNS, *frame.columns]])
             errors += [f"{cell.label}: {e}" for e in part.errors]
             for k in sums:
                 sums[k] += part.manifest["timing"][k]
-            cells.append({**axes, "config": part.manifest["config"], "episodes": part.manifest["episodes"]})
+            cells.append({**axes, "rows": labels, "config": part.manifest["config"],
+                          "episodes": part.manifest["episodes"]})
         merged = {k: pd.concat(v, ignore_index=True) if v else pd.DataFrame(columns=list(AXIS_COLUMNS))
                   for k, v in tables.items()}
         job_s = float(pd.to_numeric(merged["timing"].get("wall_s"), errors="coerce").sum()) \
@@ -308,10 +392,10 @@ class SweepReport:
                                cells=cells, versions=versions(), errors=errors,
                                timing={**sums, "job_s": job_s})
         return cls(merged["episodes"], merged["timing"], merged["tasks"], merged["trajectories"],
-                   merged["closures"], manifest, errors)
+                   merged["closures"], manifest, errors, tuple(sorted(learned)))
 
     def summary(self) -> str:
-        """``summary.md``: per scenario, the strategies' table; then the failed jobs."""
+        """``summary.md``: per setting, the rows' table; the learned rows' verdicts; the failed jobs."""
         from analysis.markdown import strategy_table
 
         jobs = self.manifest["jobs"]
@@ -319,15 +403,58 @@ class SweepReport:
                  f"{len(self.manifest['cells'])} cell(s), {jobs['total']} job(s): {jobs['run']} run now, "
                  f"{jobs['resumed']} from earlier runs, {jobs['missing']} not run yet.", ""]
         timed = self.episodes.merge(self.timing, on=[*AXIS_COLUMNS, "strategy", "episode"], how="left")
-        for scenario, part in timed.groupby("scenario", sort=False):
-            lines += [f"## {scenario}", "", strategy_table(part, ["makespan_s", "distance_m", "conflicts",
-                                                                  "collisions", "teleports"]), ""]
+        for setting, part in timed.groupby("setting", sort=False):
+            columns = ["makespan_s", "distance_m", "conflicts", "collisions", "teleports", "fleet_lost"]
+            lines += [f"## {setting}", "", strategy_table(part, columns), ""]
+        if self.learned:
+            lines += self.verdicts()
         if self.errors:
             lines += ["## Failed jobs", ""] + [f"- {e}" for e in self.errors] + [""]
         t = self.manifest["timing"]
         lines.append(f"Wall time {t['wall_s']:.1f} s; the jobs' own time {t['job_s']:.1f} s (summed over "
                      f"workers), inside SUMO {t['sumo_s']:.1f} s, training {t['train_s']:.1f} s.")
         return "\n".join(lines) + "\n"
+
+    def verdict_table(self) -> pd.DataFrame:
+        """Per setting and learned row: its paired makespan ratio to every other non-learned row, and
+        the toughest of them (the highest geometric-mean ratio) with its verdict."""
+        from analysis.paired import paired_comparison
+
+        ok = self.episodes[self.episodes.error.fillna("") == ""]
+        ok = ok.assign(pair=ok.run_seed.astype(str) + ":" + ok.episode.astype(str))
+        rows = []
+        for setting, part in ok.groupby("setting", sort=False):
+            names = list(part.strategy.drop_duplicates())
+            for row in (n for n in names if n in self.learned):
+                others = [n for n in names if n not in self.learned]
+                tables = {o: paired_comparison(part[part.strategy.isin([row, o])], "makespan_s", o,
+                                               pair_on="pair").loc[row] for o in others}
+                if not tables:
+                    continue
+                worst = max(tables, key=lambda o: tables[o].ratio_gmean if tables[o].n_paired else np.inf)
+                r = tables[worst]
+                verdict = ("beats it" if r.ratio_high < 1 else "loses" if r.ratio_low > 1
+                           else "no clear difference") if r.n_paired >= 2 else "too few paired episodes"
+                rows.append({"setting": setting, "row": row, "toughest": worst, "n_paired": int(r.n_paired),
+                             "ratio": r.ratio_gmean, "low": r.ratio_low, "high": r.ratio_high,
+                             "wins": int(r.wins), "ties": int(r.ties), "losses": int(r.losses),
+                             "verdict": verdict})
+        return pd.DataFrame(rows)
+
+    def verdicts(self) -> list[str]:
+        """The ``summary.md`` section of :meth:`verdict_table`."""
+        table = self.verdict_table()
+        lines = ["## Learned rows against the toughest other row, per setting", "",
+                 "Per setting, each learned row's makespan over every other (non-learned) row's on the "
+                 "episodes both finished, paired on (seed, episode): geometric mean with a bootstrap 95% "
+                 "interval; the toughest row is the one with the highest ratio. *beats it*: the whole "
+                 "interval is below 1.", "",
+                 "| setting | learned row | toughest other row | ratio [95% CI] (n paired) "
+                 "| win / tie / loss | verdict |", "| --- " * 6 + "|"]
+        for r in table.itertuples():
+            lines.append(f"| {r.setting} | {r.row} | {r.toughest} | {r.ratio:.3f} [{r.low:.3f}, "
+                         f"{r.high:.3f}] ({r.n_paired}) | {r.wins} / {r.ties} / {r.losses} | {r.verdict} |")
+        return [*lines, ""]
 
     def save(self, out: str | Path) -> Path:
         """Write the report folder atomically; returns it."""
