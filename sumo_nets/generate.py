@@ -20,6 +20,9 @@ by a fixed line, so two runs give byte-identical files.
     probability 0.6), 1–3 lanes, sidewalks (so edges carry lanes the fleet
     may not use), guessed traffic lights; a rerouter closes two streets from
     600 s to 1800 s. Its ``.sumocfg`` has a ``<gui_only>`` section.
+
+``python -m sumo_nets.generate --city JUNCTIONS --out DIR`` builds a larger
+random city in ``DIR/city`` on demand (:func:`city`; not bundled).
 """
 
 from __future__ import annotations
@@ -190,6 +193,28 @@ def _two_way_car_edges(net_file: Path) -> list[str]:
     return sorted(ids)
 
 
+def city(folder: Path, junctions: int = 1200, seed: int = 11, period: float = 1.0) -> Path:
+    """A seeded random city of about ``junctions`` junctions (not bundled: built on demand).
+
+    Two-lane streets, guessed traffic lights, background traffic (one vehicle
+    every ``period`` s for an hour) and a ``closures.csv`` beside the
+    ``.sumocfg`` (four two-way streets closed at staggered times), which a
+    sweep's ``"default"`` closure set picks up. Returns the ``.sumocfg``.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    net = folder / "city.net.xml"
+    _netgenerate(["--rand", "--rand.iterations", str(junctions), "--default.lanenumber", "2",
+                  "--tls.guess", "--seed", str(seed)], net)
+    with tempfile.TemporaryDirectory() as tmp:
+        _routes(net, folder / "city.rou.xml", seed, period, Path(tmp))
+    rng = np.random.default_rng(seed)
+    closed = rng.choice(_two_way_car_edges(net), size=4, replace=False).tolist()
+    rows = [f"{edge},{120 + 240 * i},{1020 + 240 * i}" for i, edge in enumerate(closed)]
+    (folder / "closures.csv").write_text("target,begin_s,end_s\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    _sumocfg(folder / "city.sumocfg", "city", additional=False, gui_only=False)
+    return folder / "city.sumocfg"
+
+
 BUILDERS = {"district10": district10, "irregular": irregular}
 
 
@@ -197,7 +222,14 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=HERE,
                         help="folder holding one folder per scenario")
+    parser.add_argument("--city", type=int, metavar="JUNCTIONS",
+                        help="build only a random city of about this many junctions in OUT/city "
+                        "(not bundled; e.g. for a study's generated-city scenario)")
+    parser.add_argument("--seed", type=int, default=11, help="the city's seed (default: 11)")
     args = parser.parse_args(argv)
+    if args.city:
+        print(f"city: {city(args.out / 'city', args.city, args.seed)}")
+        return
     for name, build in BUILDERS.items():
         build(args.out / name)
         print(f"{name}: {args.out / name}")

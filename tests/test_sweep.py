@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -273,3 +274,16 @@ def test_on_ray_a_killed_worker_fails_its_job_only_and_is_tried_again_on_resume(
     again = run_jobs(toy_job, jobs, keys, open_work(work, resume=True), workers=2, backend=ray_backend())
     assert again[1] == {"error": "worker killed by SIGKILL"} and again[0]["name"] == "a"
     assert sorted(runs(log)) == ["a", "b", "die", "die"]
+
+
+def test_default_closures_of_a_scenario_path_are_the_closures_csv_beside_it(tmp_path):
+    from sumo_nets import scenario_dir
+
+    copy = tmp_path / "copy"
+    shutil.copytree(scenario_dir("district10"), copy)
+    text = SMALL.replace('["district10", "irregular"]', '["copy/district10.sumocfg"]')
+    cell = load_sweep(_toml(tmp_path, text), tmp_path / "out").cells[0]
+    assert cell.closure_set == "default" and len(cell.cfg.closures) == len(
+        (copy / "closures.csv").read_text().splitlines()) - 1 > 0
+    (copy / "closures.csv").unlink()
+    assert load_sweep(_toml(tmp_path, text), tmp_path / "out").cells[0].cfg.closures == ()

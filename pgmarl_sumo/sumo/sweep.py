@@ -119,7 +119,7 @@ def _scenario(path: Path, name: str) -> Path:
     return file
 
 
-def _closures(path: Path, entry: object, scenario: Path, bundled: bool) -> tuple[str, tuple[Closure, ...]]:
+def _closures(path: Path, entry: object, scenario: Path) -> tuple[str, tuple[Closure, ...]]:
     """(label, closures) of one ``axes.closures`` entry."""
     from pgmarl_sumo.sumo.closures import load_closures
     from pgmarl_sumo.sumo.run import default_closures
@@ -128,8 +128,8 @@ def _closures(path: Path, entry: object, scenario: Path, bundled: bool) -> tuple
         return ",".join(entry) or "none", tuple(parse_close_option(c) for c in entry)
     if entry == "none":
         return "none", ()
-    if entry == "default":
-        return "default", default_closures(scenario) if bundled else ()
+    if entry == "default":  # the closures.csv beside the scenario, as the bundled ones have
+        return "default", default_closures(scenario)
     if isinstance(entry, str):
         file = (path.parent / entry).resolve()
         if not file.is_file():
@@ -258,13 +258,12 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
         _fail(path, "axes.closures", "must be a non-empty list")
     scalars = {a: _axis_values(path, axes, a, default) for a in SCALAR_AXES}
     shown = [a for a in SCALAR_AXES if a in axes and a not in ("fleet", "tasks")]
-    from sumo_nets import BUNDLED
 
     cells = []
     for name in names:
         scenario = _scenario(path, name)
         try:
-            sets = [_closures(path, e, scenario, name in BUNDLED) for e in closure_entries]
+            sets = [_closures(path, e, scenario) for e in closure_entries]
         except InputError as exc:
             if str(exc).startswith(str(path)):
                 raise
