@@ -39,7 +39,7 @@ PAPER = ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_
 RUN = ["fleet", "tasks", "tasks_file", "strategies", "policy", "episodes", "seed", ("horizon_s", "--horizon"),
        ("service_s", "--service"), ("q.episodes", "--train-episodes"), ("q.max_steps", "--train-max-steps"),
        *LEARNING, "workers", "taxi_dispatch", "gui", "commit", ("stall_s", "--stall"), ("begin_s", "--begin"),
-       "demand", "vclass", "vtype_file"]
+       "demand", "closure_info", "weight", "vclass", "vtype_file"]
 TRAIN = ["fleet", "tasks", "seed", ("q.episodes", "--episodes"), ("q.max_steps", "--max-steps"), *LEARNING]
 
 

@@ -75,6 +75,8 @@ class SumoNetwork:
             exists and is connected from a.
         ignored_ids: edge and lane ids of the file the fleet cannot use
             (closing them is valid and has no effect on the Topology).
+        speed_limit: ``(m,)`` speed limit of each arc (m/s, its fastest fleet
+            lane), or None where unknown.
     """
 
     topology: Topology
@@ -85,6 +87,7 @@ class SumoNetwork:
     successors: csr_matrix
     turn_ok: np.ndarray
     ignored_ids: frozenset[str]
+    speed_limit: np.ndarray | None = None
 
     def next_arcs(self, arc: int) -> np.ndarray:
         """Arc indices connected from ``arc`` for the fleet (closures not applied)."""
@@ -215,6 +218,7 @@ def load_network(
         successors=successors,
         turn_ok=_turn_table(topology, successors),
         ignored_ids=frozenset(ignored),
+        speed_limit=np.array([max(lane.getSpeed() for lane in ls) for _, ls in usable], dtype=np.float64),
     )
 
 

@@ -5,7 +5,7 @@ lane (a parking stop) so it blocks nobody; a vehicle without a task parks on
 its edge until it gets one; a vehicle that stands still on its way for
 ``stall_s`` gives its task back (:meth:`ControlledEpisode.watch_stall`).
 Dispatch runs once the whole fleet is on the road, whenever a service ends or
-a task is released, and after a closure change the platform sees.
+a task is released, and after a closure change the platform learns of.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ class ControlledEpisode(Episode):
         policy = load_policy(job.policy_file)[0] if job.policy_file else None
         self.controller = make_controller(job.strategy, self.network, self.router, policy,
                                           np.random.default_rng(job.seed), job.commit)
+        self.controller.truth = self.closures.truth.topology
         self.dispatched = False
         self.released = False
         """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""
@@ -148,7 +149,7 @@ class ControlledEpisode(Episode):
         route = [topo.arc_index(e) for e in edges[here:]]
         if len(route) == 1:
             nxt = self.network.next_arcs(route[0])
-            open_ = [a for a in nxt if not topo.closed[a]] or list(nxt)
+            open_ = [a for a in nxt if not self.closures.truth.topology.closed[a]] or list(nxt)
             if open_:
                 self.set_route(v, (*route, int(open_[0])))
                 route.append(int(open_[0]))

@@ -44,6 +44,11 @@ which happens on the edge before the task edge. Then:
   ``greedy`` heads for the Manhattan-nearest open task and takes the move that
   brings it closest.
 
+Closures are taken as the platform knows them (the Topology's mask,
+:mod:`pgmarl_sumo.sumo.knowledge`), except at the junction a vehicle is
+heading into, whose exits it sees as they are (:meth:`Controller.closures_at`):
+there an edge-by-edge vehicle's moves, fallback and observation use the truth.
+
 An edge-by-edge vehicle takes the connected open edge nearest its target
 along the turn graph when that edge has no compass direction (irregular
 junctions with more than four exits) or no compass move is open; with no
@@ -69,7 +74,7 @@ from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.state import FleetState
-from pgmarl_sumo.topology import N_ACTIONS
+from pgmarl_sumo.topology import N_ACTIONS, Topology
 
 #: when a vehicle keeps its task: from dispatch, or from the moment its service stop is set
 Commit = Literal["late", "dispatch"]
@@ -81,14 +86,22 @@ class Controller:
     """Shared dispatch; subclasses decide how a dispatched vehicle drives."""
 
     name = ""
-    #: whether the platform re-plans and dispatches when a closure changes
+    #: whether the platform re-plans and dispatches when it learns of a closure change
     sees_closures = True
+    #: the closures as they are (the episode sets it when they differ from what the platform knows)
+    truth: Topology | None = None
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
         self.network = network
         self.topology = network.topology
         self.router = router
         self.commit = commit
+
+    def closures_at(self, state: FleetState, v: int, u: int) -> Topology:
+        """The closures vehicle v goes by at junction u: as they are at the junction it is heading into
+        (it sees its exits), elsewhere as the platform knows them."""
+        own = self.truth is not None and state.arc[v] >= 0 and self.topology.arc_dst[state.arc[v]] == u
+        return self.truth if own else self.topology
 
     def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
         """(vehicle, task or -1) for each free vehicle: Hungarian over route lengths."""
@@ -181,13 +194,14 @@ class EdgeController(Controller):
         """A vehicle without a target entered an edge: it parks until the next dispatch."""
         yield Park(v)
 
-    def moves(self, a: int) -> tuple[int, np.ndarray]:
-        """(junction at arc a's end, ``(4,)`` arc of each feasible compass move from a, or -1)."""
+    def moves(self, a: int, closures: Topology | None = None) -> tuple[int, np.ndarray]:
+        """(junction at arc a's end, ``(4,)`` arc of each feasible compass move from a, or -1), open under
+        ``closures`` (default: as the platform knows them)."""
         topo = self.topology
         u = int(topo.arc_dst[a])
         arcs = topo.dir_arc[u].copy()
         ok = (arcs >= 0) & self.network.turn_ok[a]
-        ok[ok] = ~topo.closed[arcs[ok]]
+        ok[ok] = ~(topo if closures is None else closures).closed[arcs[ok]]
         return u, np.where(ok, arcs, -1)
 
     def decide(self, state: FleetState, v: int) -> Iterator[Decision]:
@@ -212,9 +226,10 @@ class EdgeController(Controller):
     def step(self, state: FleetState, v: int, a: int) -> int:
         """The arc vehicle v takes after arc a: the task edge at its junction, else the policy's move."""
         topo = self.topology
-        u, arcs = self.moves(a)
+        seen = self.closures_at(state, v, int(topo.arc_dst[a]))
+        u, arcs = self.moves(a, seen)
         t_arc = int(state.task_arc[state.target[v]])
-        if topo.arc_src[t_arc] == u and not topo.closed[t_arc] \
+        if topo.arc_src[t_arc] == u and not seen.closed[t_arc] \
                 and t_arc in self.network.next_arcs(a) and not self.yields(state, v, t_arc):
             return t_arc
         nxt = self.fallback(state, v, a)
@@ -232,7 +247,7 @@ class EdgeController(Controller):
         nxt = nxt[nxt != avoid] if nxt.size > 1 else nxt
         if nxt.size == 0:
             return -1
-        open_ = nxt[~self.topology.closed[nxt]]
+        open_ = nxt[~self.closures_at(state, v, int(self.topology.arc_dst[a])).closed[nxt]]
         if open_.size == 0:
             return int(nxt[0])
         to_task = self.router.costs_to(int(state.task_arc[state.target[v]]))
@@ -321,8 +336,9 @@ class QController(EdgeController):
         hop = int(np.argmin(cost))
         busy = self.claimed(state, v)
         task_node = topo.arc_src[state.task_arc[[k]]]
-        s = encode(topo, np.array([u]), task_node, np.zeros((1, topo.n_nodes)), cfg.state_kind, cfg.sensing,
-                   moves=np.array([hop if np.isfinite(cost[hop]) else 4]), teammate_arcs=busy)
+        s = encode(self.closures_at(state, v, u), np.array([u]), task_node, np.zeros((1, topo.n_nodes)),
+                   cfg.state_kind, cfg.sensing, moves=np.array([hop if np.isfinite(cost[hop]) else 4]),
+                   teammate_arcs=busy)
         wish = self.wish(s, v, u, hop)
         seen = self.memory.places(v, int(k))
         # "stay" or a blocked move cannot be driven at a junction, and re-entering an edge already

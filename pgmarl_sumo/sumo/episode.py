@@ -25,11 +25,13 @@ import numpy as np
 from pgmarl_sumo.closures import ClosureSchedule
 from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
 from pgmarl_sumo.sumo.job import Job, sumo_command
+from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.live_closures import LiveClosures
 from pgmarl_sumo.sumo.recorder import Recorder
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.sim import Simulator, StepEvents
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
+from pgmarl_sumo.sumo.traveltimes import LiveTravelTimes
 
 FLEET_TYPE = "inspector"
 
@@ -43,11 +45,15 @@ class Episode:
         self.job = job
         self.network = network or load_network(job.sumocfg, vclass=job.vclass)
         self.topology = self.network.topology
-        self.router = TurnRouter(self.network)
+        self.router = TurnRouter(self.network, job.weight)
         self.sim = sim or Simulator(gui=job.gui)
+        self.travel = LiveTravelTimes(self.sim, self.router) if job.weight == "traveltime" else None
         runtime = ClosureSchedule.from_objects(job.closures).validate(self.network)
         static = ClosureSchedule.from_objects(job.static_closures).validate(self.network)
-        self.closures = LiveClosures(self.sim, self.network, runtime, static)
+        self.closures = LiveClosures(self.sim, self.network, runtime, static,
+                                     ClosureInfo.parse(job.closure_info))
+        self.reach = self.router if self.closures.knowledge.exact else TurnRouter(self.closures.truth)
+        """Routes under the true closures: what is reachable."""
         self.state = FleetState.create(len(job.depots), job.tasks, self.topology)
         self.depot_arc = np.array([self.topology.arc_index(e) for e, _ in job.depots], dtype=np.int64)
         self.recorder = Recorder(job.decision_window_s, job.sample_s)
@@ -69,7 +75,7 @@ class Episode:
         raise NotImplementedError
 
     def on_closure(self) -> None:
-        """After a closure change altered the Topology."""
+        """After the platform learned of a closure change (it altered the Topology's mask)."""
 
     def missed_stop(self, v: int) -> bool:
         """After vehicle v's teleport: whether it jumped past its service stop (then it is released)."""
@@ -104,6 +110,8 @@ class Episode:
             while True:
                 with self.span("loop_s"):
                     t = sim.time
+                    if self.travel:
+                        self.travel.on_step(t)
                     changed = self.closures.due(t) and self.closures.apply(t)
                 if changed:
                     self.timed(self.on_closure)
@@ -164,6 +172,7 @@ class Episode:
         finished += [index[v] for v in events.teleports_ended if v in index and self.missed_stop(index[v])]
         self.recorder.sample(t, readings, [vid for v, vid in enumerate(st.vehicles)
                                            if not st.on_road[v] and not st.lost[v]])
+        self.closures.knowledge.sighted(t, st.arc[entered])
         return entered, finished
 
     def timed(self, fn, *args) -> None:
@@ -172,7 +181,7 @@ class Episode:
             fn(*args)
 
     def unreachable_tasks(self) -> np.ndarray:
-        """Open tasks the network under the closures admits no route to from any fleet vehicle's
+        """Open tasks the network under the closures as they are admits no route to from any fleet vehicle's
         position or (for one not on the road yet) its depot (cost fields cached per closure set)."""
         st = self.state
         left = st.open_tasks()
@@ -180,7 +189,7 @@ class Episode:
         sources = np.concatenate([st.arc[st.arc >= 0], self.depot_arc[pending]])
         if left.size == 0 or sources.size == 0:
             return left
-        reach = [np.isfinite(self.router.costs_to(int(st.task_arc[k]))[sources]).any() for k in left]
+        reach = [np.isfinite(self.reach.costs_to(int(st.task_arc[k]))[sources]).any() for k in left]
         return left[~np.array(reach)]
 
     def settled(self) -> bool:

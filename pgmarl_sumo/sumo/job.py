@@ -41,6 +41,10 @@ class Job:
     demand: float = 1.0
     """Scale of the scenario's background traffic (SUMO's ``--scale``)."""
     """A vehicle on its way standing still this long gives its task back."""
+    closure_info: str = "global"
+    """What the platform knows of closures (:class:`~pgmarl_sumo.sumo.knowledge.ClosureInfo`)."""
+    weight: str = "length"
+    """Routing weight of dispatch, planners and the broadcast potential: ``length`` or ``traveltime``."""
     extra_args: tuple[str, ...] = field(default=())
     additional_files: tuple[str, ...] = ()
     """Replaces the scenario's additional files when given (its own plus the closure rerouters)."""

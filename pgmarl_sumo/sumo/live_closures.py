@@ -9,6 +9,10 @@ and while a runtime closure holds, every background vehicle that departs
 with a closed edge in its route is rerouted as it departs (without this,
 traffic inserted later waits at the closure and teleports). Fleet vehicles
 are never rerouted by SUMO: their routes are their controller's.
+
+SUMO and the true mask (:attr:`LiveClosures.truth`) follow the schedules; the
+network's own mask is what the platform knows of them
+(:mod:`pgmarl_sumo.sumo.knowledge`), the same under ``global`` closure info.
 """
 
 from __future__ import annotations
@@ -19,17 +23,21 @@ import numpy as np
 
 from pgmarl_sumo.closures import ClosureSchedule
 from pgmarl_sumo.sumo.adapter import SumoNetwork
+from pgmarl_sumo.sumo.knowledge import GLOBAL, ClosureInfo, ClosureKnowledge
 from pgmarl_sumo.sumo.sim import Simulator
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
 
 
 class LiveClosures:
-    """Keeps SUMO's permissions and the network's closure mask in step with the schedules."""
+    """Keeps SUMO's permissions and the true closure mask in step with the schedules, and the network's
+    mask with what the platform knows."""
 
     def __init__(self, sim: Simulator, network: SumoNetwork, runtime: ClosureSchedule,
-                 static: ClosureSchedule) -> None:
+                 static: ClosureSchedule, info: ClosureInfo = GLOBAL) -> None:
         self.sim = sim
-        self.network = network
+        self.knowledge = ClosureKnowledge(info, network)
+        self.truth = self.knowledge.truth
+        """The network whose closure mask is the schedules' (``network`` itself under ``global``)."""
         self.runtime = runtime
         self.schedule = runtime + static
         self.change_times = sorted(float(t) for t in runtime.change_times())
@@ -51,11 +59,22 @@ class LiveClosures:
         return [f"{target}_{i}" for i in range(n)] if n else [target]
 
     def apply(self, t: float, initial: bool = False) -> bool:
-        """Make SUMO's permissions and the Topology mask match the schedules at t.
+        """Make SUMO's permissions and the true mask match the schedules at t (when a change is due), and
+        the network's mask what the platform knows then; returns whether the network's mask changed.
 
-        Returns whether the mask changed (then background vehicles were rerouted,
-        except at the initial application).
+        When the true mask changes, background vehicles are rerouted (except at
+        the initial application, whose closures the platform knows at once).
         """
+        changed = self._apply_truth(t, initial) if initial or self._truth_due(t) else np.zeros(0, dtype=int)
+        if initial:
+            self.knowledge.start()
+        else:
+            self.knowledge.changed(t, changed)
+        learned = self.knowledge.update(t)
+        return learned or (self.knowledge.exact and changed.size > 0)
+
+    def _apply_truth(self, t: float, initial: bool) -> np.ndarray:
+        """The schedules at t into SUMO and the true mask; returns the arcs whose true state changed."""
         while self._next < len(self.change_times) and self.change_times[self._next] <= t:
             self._next += 1
         want = self.targets(t)
@@ -71,8 +90,8 @@ class LiveClosures:
                     self.sim.set_lane_allowed(lane, allowed)
                 else:
                     self.sim.set_lane_disallowed(lane, disallowed)
-        changed = self.schedule.apply(self.network, t).size > 0
-        if changed and not initial:
+        changed = self.schedule.apply(self.truth, t)
+        if changed.size and not initial:
             self.reroutes += self.sim.reroute_vehicles_through(self._closed_edges(), skip_prefix=FLEET_PREFIX)
         return changed
 
@@ -83,14 +102,18 @@ class LiveClosures:
             self.reroutes += self.sim.reroute_vehicles_through(self._closed_edges(), only=background)
 
     def _closed_edges(self) -> set[str]:
-        topo = self.network.topology
+        topo = self.truth.topology
         return {topo.arc_ids[a] for a in np.flatnonzero(topo.closed)} | set(self._saved)
 
-    def due(self, t: float) -> bool:
-        """Whether a runtime change not applied yet is scheduled at or before t (events fire at the
-        first step at or after their time, whatever the step length)."""
+    def _truth_due(self, t: float) -> bool:
         return self._next < len(self.change_times) and self.change_times[self._next] <= t
 
+    def due(self, t: float) -> bool:
+        """Whether a runtime change not applied yet, or news of one, is due at or before t (events fire
+        at the first step at or after their time, whatever the step length)."""
+        return self.next_change() <= t
+
     def next_change(self) -> float:
-        """Time of the next runtime change not applied yet (inf if none)."""
-        return self.change_times[self._next] if self._next < len(self.change_times) else math.inf
+        """Time of the next runtime change not applied yet, or of news of one (inf if none)."""
+        truth = self.change_times[self._next] if self._next < len(self.change_times) else math.inf
+        return min(truth, self.knowledge.next_change())

@@ -5,14 +5,17 @@ on the *line graph*: nodes are the fleet's arcs (SUMO edges), arcs the
 connections allowed for its vClass (:attr:`SumoNetwork.successors`). A closed
 edge cannot be entered; a vehicle already on it may leave. A step costs the
 length of the edge entered (``weight="length"``, the default: on a road
-network the paper's BFS routing becomes shortest-distance routing) or 1
-(``weight="hops"``, BFS proper).
+network the paper's BFS routing becomes shortest-distance routing), 1
+(``weight="hops"``, BFS proper) or its travel time (``weight="traveltime"``:
+free-flow, length over speed limit, until :meth:`TurnRouter.set_step_cost`
+gives live ones, see :mod:`pgmarl_sumo.sumo.traveltimes`).
 
 Everything is answered from one cached field per target, ``costs_to``
 (a single-target Dijkstra on the reversed graph): dispatch cost matrices,
 routes (walked down the field) and the next-hop potential. A closure change
 drops only the fields it can alter: closing an arc that lies on a shortest
-path to the target, or opening one that gives a shorter path.
+path to the target, or opening one that gives a shorter path. New step
+costs drop every field.
 """
 
 from __future__ import annotations
@@ -24,18 +27,27 @@ from scipy.sparse.csgraph import shortest_path
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 
 _TOL = 1e-9
+#: what a step on the turn graph costs: the edge's length, 1, or its travel time
+WEIGHTS: tuple[str, ...] = ("length", "hops", "traveltime")
 
 
 class TurnRouter:
     """Closure-aware shortest paths over the turn graph of ``network``."""
 
     def __init__(self, network: SumoNetwork, weight: str = "length") -> None:
-        if weight not in ("length", "hops"):
-            raise ValueError(f"weight must be 'length' or 'hops', not {weight!r}")
+        if weight not in WEIGHTS:
+            raise ValueError(f"weight must be one of {', '.join(WEIGHTS)}, not {weight!r}")
         self.network = network
         self.weight = weight
         topo = network.topology
-        self.step_cost = topo.arc_length.copy() if weight == "length" else np.ones(topo.n_arcs)
+        if weight == "hops":
+            self.step_cost = np.ones(topo.n_arcs)
+        elif weight == "length":
+            self.step_cost = topo.arc_length.copy()
+        elif network.speed_limit is None:
+            raise ValueError("weight 'traveltime' needs the network's speed limits")
+        else:
+            self.step_cost = topo.arc_length / network.speed_limit
         self._preds = network.successors.T.tocsr()
         self._version = -1
         self._closed = np.zeros(topo.n_arcs, dtype=bool)
@@ -72,6 +84,13 @@ class TurnRouter:
             if not closed[b] and np.any(field[preds] > via_b + tol):
                 return True  # b opens a shorter path
         return False
+
+    def set_step_cost(self, cost: np.ndarray) -> None:
+        """New ``(arcs,)`` step costs (live travel times); every cached field is dropped."""
+        if self.weight == "hops":
+            raise ValueError("a 'hops' router has no step costs to set")
+        self.step_cost = np.asarray(cost, dtype=np.float64).copy()
+        self._graph, self._to = None, {}
 
     def costs_to(self, target: int) -> np.ndarray:
         """``(arcs,)`` cost from being on each arc to being on ``target`` (0 on it; cached)."""

@@ -45,6 +45,7 @@ from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, lo
 from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.manifest import reproduction
 from pgmarl_sumo.sumo.outputs import PREFIX as SUMO_PREFIX
 from pgmarl_sumo.sumo.outputs import write_outputs
@@ -134,6 +135,13 @@ class RunConfig:
     """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
     """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
     until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
+    closure_info: str = "global"
+    """What the platform knows of closures: ``global`` (every change at once), ``delayed:SECONDS`` (each
+    start and end that long after it) or ``local[:SECONDS]`` (a start once a fleet vehicle reaches the
+    junction before the closed edge, broadcast SECONDS later; an end SECONDS after it)."""
+    weight: Literal["length", "traveltime"] = "length"
+    """Routing weight of dispatch, the planners and the broadcast potential: edge ``length``, or
+    ``traveltime`` from live edge speeds in SUMO (free-flow where no vehicle is; updated every minute)."""
 
     def __post_init__(self) -> None:
         check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),
@@ -141,6 +149,10 @@ class RunConfig:
                      workers=Range(0, 1024), decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
                      demand=Range(0.0, 100.0))
         check_names(self, "strategies", SUMO_STRATEGIES)
+        try:
+            ClosureInfo.parse(self.closure_info)
+        except ValueError as exc:
+            fail(self, "closure_info", str(exc))
         if not all(isinstance(c, Closure) for c in self.closures):
             fail(self, "closures", "must be Closure objects")
         try:
@@ -217,7 +229,8 @@ class SumoReport:
         controller = self.timing.groupby("strategy").compute_s.mean().rename("controller s / episode")
         per_episode = pd.concat([lost, controller], axis=1).reindex(table.index)
         return "\n".join([
-            f"### Paired against `{reference}` (commitment rule: {self.config.commit})", "",
+            f"### Paired against `{reference}` (commitment rule: {self.config.commit}; closure info: "
+            f"{self.config.closure_info}; weight: {self.config.weight})", "",
             "Makespan ratios per episode on the episodes both strategies finished (failed episodes are "
             "censored; n paired says how many); success over all episodes with Wilson intervals; a tie is "
             "within 1%.", "",
@@ -444,7 +457,7 @@ def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resu
                       additional_files=additional, vclass=prepared.vclass, vtype=prepared.vtype,
                       decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
                       taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s,
-                      demand=cfg.demand)
+                      demand=cfg.demand, closure_info=cfg.closure_info, weight=cfg.weight)
             key = job_key(f"{s}-{e}", job, policy_sha)
             jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                 policy_file=str(Path(policy_file).resolve()) if policy_file else None))

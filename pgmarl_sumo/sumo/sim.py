@@ -136,6 +136,11 @@ class Simulator:
     def has_stops(self, vehicle: str) -> bool:
         return bool(self._sim.vehicle.getStops(vehicle))
 
+    def edge_speeds(self, edges: tuple[str, ...]) -> list[float]:
+        """Mean speed (m/s) of the vehicles on each edge in the last step; its speed limit where none was."""
+        get = self._sim.edge.getLastStepMeanSpeed
+        return [get(e) for e in edges]
+
     def lane_count(self, edge: str) -> int:
         """Lanes of ``edge`` (0 if it is not an edge)."""
         try:

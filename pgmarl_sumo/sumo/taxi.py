@@ -46,7 +46,7 @@ class TaxiEpisode(Episode):
 
     def request_open_tasks(self) -> None:
         """Book a ride for every task whose edge is open (SUMO refuses closed origins)."""
-        st, topo = self.state, self.topology
+        st, topo = self.state, self.closures.truth.topology  # SUMO's taxis see the closures as they are
         for k in np.flatnonzero(~self.requested & ~topo.closed[st.task_arc]):
             task, arc = self.job.tasks[k], int(st.task_arc[k])
             after = [a for a in self.network.next_arcs(arc) if not topo.closed[a]]
