@@ -37,7 +37,8 @@ def lattice_network(rows: list[str]) -> SumoNetwork:
     lanes = {a: (f"{a}_0",) for a in topo.arc_ids}
     return SumoNetwork(topology=topo, net_file=None, vclass="delivery", lanes=lanes,
                        lane_arc={f"{a}_0": (i, 0) for i, a in enumerate(topo.arc_ids)},
-                       successors=successors, turn_ok=turn_ok, ignored_ids=frozenset())
+                       successors=successors, turn_ok=turn_ok, ignored_ids=frozenset(),
+                       speed_limit=np.full(topo.n_arcs, 10.0))
 
 
 @dataclass
@@ -64,6 +65,8 @@ class FakeSim:
         self.vehicles: dict[str, _Vehicle] = {}
         self.subscribed: set[str] = set()
         self.disallowed: dict[str, list[str]] = {}
+        self.edge_speed: dict[str, float] = {}
+        """Mean speed :meth:`edge_speeds` reports per edge (default: the speed limit)."""
         self.entries: list[tuple[float, str, str]] = []
         """(time, vehicle, edge) of every edge entry."""
         self._departing: list[str] = []
@@ -164,6 +167,9 @@ class FakeSim:
 
     def has_stops(self, vehicle: str) -> bool:
         return bool(self.vehicles[vehicle].stops)
+
+    def edge_speeds(self, edges: tuple[str, ...]) -> list[float]:
+        return [self.edge_speed.get(e, float(self.net.speed_limit[self.topo.arc_index(e)])) for e in edges]
 
     def lane_count(self, edge: str) -> int:
         return 1 if edge in self.net.lanes else 0
