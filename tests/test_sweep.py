@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from pgmarl_sumo.cli import main
+from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.executor import open_work, run_jobs
 from pgmarl_sumo.ray_executor import ray_backend
 from pgmarl_sumo.sumo.sweep import load_sweep, run_sweep
@@ -52,6 +53,18 @@ def test_the_grid_has_one_cell_per_scenario_seed_closure_set_fleet_and_task_coun
     assert sweep.cells[0].cfg.closures and sweep.cells[0].closure_set == "default"
 
 
+def test_closure_info_weight_and_demand_are_axes_or_options(tmp_path):
+    text = SMALL.replace("tasks = 3", 'tasks = 3\nclosure_info = ["global", "local:30"]\ndemand = [1, 3]')
+    sweep = load_sweep(_toml(tmp_path, text + 'weight = "traveltime"\n'), tmp_path / "out")
+    assert len(sweep.cells) == 2 * 2 * 2 * 2
+    assert {(c.cfg.closure_info, c.cfg.demand, c.cfg.weight) for c in sweep.cells} == {
+        (i, d, "traveltime") for i in ("global", "local:30") for d in (1.0, 3.0)}
+    assert "closure_info=local:30 demand=3" in sweep.cells[-1].label
+    assert "closure_info" not in load_sweep(_toml(tmp_path, SMALL), tmp_path / "out").cells[0].label
+    with pytest.raises(InputError, match="axes.demand: also set in"):
+        load_sweep(_toml(tmp_path, text + "demand = 2\n"), tmp_path / "out")
+
+
 @pytest.mark.parametrize(("edit", "key"), [
     ("\nextra = 1\n", "extra"),
     ("\n[axes2]\n", "axes2"),
@@ -68,6 +81,10 @@ def test_the_grid_has_one_cell_per_scenario_seed_closure_set_fleet_and_task_coun
     (("tasks = 3", 'tasks = 3\nclosures = [["E4F4@30"]]'), "axes.closures: --close"),
     (("tasks = 3", 'tasks = 3\nclosures = ["missing.csv"]'), "axes.closures"),
     ("\n[options.q]\nepisodez = 3\n", "options.q.episodez"),
+    (("tasks = 3", 'tasks = 3\nclosure_info = ["global", "delayed:abc"]'), "axes.closure_info: must be"),
+    ("\nclosure_info = \"local:x\"\n", "options.closure_info: must be global"),
+    (("tasks = 3", 'tasks = 3\nweight = ["foo"]'), "axes.weight"),
+    (("tasks = 3", 'tasks = 3\ndemand = ["3"]'), "axes.demand"),
     ("[axes", None),
 ])
 def test_a_bad_sweep_file_is_one_line_naming_file_and_key_exit_2_nothing_written(tmp_path, capsys, edit, key):

@@ -1,7 +1,8 @@
 """``pgmarl-sumo sweep SWEEP.toml``: a grid of SUMO runs, one executor job per (strategy, episode).
 
 The TOML file names the axes (``[axes]``: scenarios, strategies, seeds,
-closures, fleet, tasks), fixed :class:`~pgmarl_sumo.sumo.run.RunConfig`
+closures, fleet, tasks, closure_info, weight, demand — the last three may
+instead be fixed in ``[options]``), fixed :class:`~pgmarl_sumo.sumo.run.RunConfig`
 fields (``[options]``, with ``[options.q]`` / ``[options.rewards]``
 sub-tables) and the output folder (``out``); the README's "Sweeps" section is
 the schema. Every combination of scenario, seed, closure set, fleet and task
@@ -54,9 +55,13 @@ from pgmarl_sumo.validation import ConfigError
 
 #: ``[axes]`` keys and the RunConfig field each sets.
 AXES = {"scenarios": "scenario", "strategies": "strategies", "seeds": "seed", "closures": "closures",
-        "fleet": "fleet", "tasks": "tasks"}
-#: Columns a sweep adds in front of ``run``'s: the cell, its master seed, its closure set.
-AXIS_COLUMNS = ("cell", "run_seed", "closure_set")
+        "fleet": "fleet", "tasks": "tasks", "closure_info": "closure_info", "weight": "weight",
+        "demand": "demand"}
+#: Axes that ``[options]`` may fix instead (one value), each with the type of its values.
+OPTION_AXES = {"closure_info": str, "weight": str, "demand": float}
+#: Columns a sweep adds in front of ``run``'s: the cell, its master seed, its closure set, what the platform
+#: knew of the closures, the routing weight and the demand scale.
+AXIS_COLUMNS = ("cell", "run_seed", "closure_set", "closure_info", "weight", "demand")
 _PATHS = ("tasks_file", "policy", "vtype_file")
 _NESTED = {"q": QConfig, "rewards": RewardConfig}
 NOT_RUN = "not run yet"
@@ -84,6 +89,11 @@ class Sweep:
 
 def _fail(path: Path, key: str, problem: str) -> NoReturn:
     raise InputError(f"{path}: {key}: {problem}")
+
+
+def _shown(value: object) -> str:
+    """An axis value in a label: numbers without trailing zeros."""
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _list(path: Path, key: str, value: object, kind: type) -> list:
@@ -127,7 +137,7 @@ def _closures(path: Path, entry: object, scenario: Path, bundled: bool) -> tuple
 
 def _options(path: Path, table: dict) -> dict:
     """``[options]`` as RunConfig keyword arguments (paths relative to the sweep file)."""
-    names = {f.name for f in fields(RunConfig)} - set(AXES.values()) - {"scenario"}
+    names = {f.name for f in fields(RunConfig)} - (set(AXES.values()) - set(OPTION_AXES)) - {"scenario"}
     out: dict = {}
     for key, value in table.items():
         if key not in names:
@@ -198,6 +208,15 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
         _fail(path, "axes.closures", "must be a non-empty list")
     fleets = _list(path, "axes.fleet", axes.get("fleet", default.fleet), int)
     tasks = _list(path, "axes.tasks", axes.get("tasks", default.tasks), int)
+    crossed = {}
+    for key, kind in OPTION_AXES.items():
+        if key in axes and key in options:
+            _fail(path, f"axes.{key}", f"also set in [options]: set {key} in one of the two")
+        if key in axes:
+            values = axes[key] if isinstance(axes[key], list) else [axes[key]]
+            values = [float(v) if kind is float and isinstance(v, int) and not isinstance(v, bool) else v
+                      for v in values]
+            crossed[key] = _list(path, f"axes.{key}", values, kind)
     from sumo_nets import BUNDLED
 
     cells = []
@@ -209,17 +228,22 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
             if str(exc).startswith(str(path)):
                 raise
             _fail(path, "axes.closures", str(exc))
-        for seed, (label, closures), fleet, m in itertools.product(seeds, sets, fleets, tasks):
+        for seed, (label, closures), fleet, m, *values in itertools.product(seeds, sets, fleets, tasks,
+                                                                             *crossed.values()):
+            extra = dict(zip(crossed, values, strict=True))
             try:
                 cfg = RunConfig(scenario=scenario, strategies=strategies, seed=seed, closures=closures,
-                                fleet=fleet, tasks=m, **options)
+                                fleet=fleet, tasks=m, **options, **extra)
             except ConfigError as exc:
-                key = next((f"axes.{a}" for a, f in AXES.items() if f == exc.field), f"options.{exc.field}")
+                key = next((f"axes.{a}" for a, f in AXES.items()
+                            if f == exc.field and (a in axes or a not in OPTION_AXES)),
+                           f"options.{exc.field}")
                 _fail(path, key, exc.problem)
             except TypeError as exc:
                 _fail(path, "options", str(exc))
-            cells.append(Cell(f"{Path(name).stem} seed={seed} closures={label} N={fleet} M={m}", seed,
-                              label, cfg))
+            crossing = "".join(f" {k}={_shown(v)}" for k, v in extra.items())
+            cells.append(Cell(f"{Path(name).stem} seed={seed} closures={label} N={fleet} M={m}{crossing}",
+                              seed, label, cfg))
     if len({c.label for c in cells}) != len(cells):
         _fail(path, "axes", "names the same cell twice")
     return Sweep(path, Path(out), tuple(cells), hashlib.sha256(raw).hexdigest())
@@ -291,7 +315,8 @@ class SweepReport:
         for cell, plan in zip(sweep.cells, plans, strict=True):
             part = plan.report(results[at:at + len(plan.jobs)])
             at += len(plan.jobs)
-            axes = {"cell": cell.label, "run_seed": cell.run_seed, "closure_set": cell.closure_set}
+            axes = {"cell": cell.label, "run_seed": cell.run_seed, "closure_set": cell.closure_set,
+                    **{k: getattr(cell.cfg, k) for k in OPTION_AXES}}
             for name, frames in tables.items():
                 frame = getattr(part, name)
                 if len(frame):
@@ -319,9 +344,12 @@ class SweepReport:
                  f"{len(self.manifest['cells'])} cell(s), {jobs['total']} job(s): {jobs['run']} run now, "
                  f"{jobs['resumed']} from earlier runs, {jobs['missing']} not run yet.", ""]
         timed = self.episodes.merge(self.timing, on=[*AXIS_COLUMNS, "strategy", "episode"], how="left")
-        for scenario, part in timed.groupby("scenario", sort=False):
-            lines += [f"## {scenario}", "", strategy_table(part, ["makespan_s", "distance_m", "conflicts",
-                                                                  "collisions", "teleports"]), ""]
+        varied = [c for c in OPTION_AXES if c in timed and timed[c].nunique() > 1]
+        for key, part in timed.groupby(["scenario", *varied], sort=False):
+            settings = ", ".join(f"{c} {_shown(v)}" for c, v in zip(varied, key[1:], strict=True))
+            lines += [f"## {key[0]}" + (f" ({settings})" if settings else ""), "",
+                      strategy_table(part, ["makespan_s", "distance_m", "conflicts", "collisions",
+                                            "teleports"]), ""]
         if self.errors:
             lines += ["## Failed jobs", ""] + [f"- {e}" for e in self.errors] + [""]
         t = self.manifest["timing"]
