@@ -81,3 +81,64 @@ def test_trajectories_are_clean_and_add_up_to_the_distance(grid_job):
     last = t.sort_values("time_s").groupby("vehicle").odometer_m.last()
     assert last.sum() == pytest.approx(result["distance_m"], rel=0.01)
     assert pd.api.types.is_float_dtype(t.x)
+
+
+def _episode(job, work, **changes):
+    """An in-process episode of ``job`` with ``changes``, in a folder of its own, that logs when the
+    platform learned of a closure change."""
+    from pgmarl_sumo.sumo.controlled import ControlledEpisode
+
+    out = work / "-".join(f"{k}-{changes[k]}".replace(":", "-") for k in ("closure_info", "weight")
+                          if k in changes)
+    out.mkdir(parents=True, exist_ok=True)
+    ep = ControlledEpisode(dataclasses.replace(job, out_dir=str(out), **changes))
+    ep.learned = []
+    on_closure = ep.on_closure
+
+    def logged():
+        ep.learned.append(ep.sim.time)
+        on_closure()
+
+    ep.on_closure = logged
+    return ep
+
+
+def test_a_delayed_platform_learns_of_the_closure_after_the_delay(grid_job):
+    job, closure, work, _ = grid_job
+    ep = _episode(job, work, closure_info="delayed:45")
+    result = ep.run()
+    assert ep.learned[:1] == [closure.begin_s + 45]  # the episode may end before the reopening is known
+    assert result["closures_applied"] == 1 and result["tasks_done"] == len(job.tasks)
+
+
+def test_a_local_platform_learns_of_the_closure_only_from_its_fleet(grid_job):
+    from pgmarl_sumo.sumo.tasks import Task
+
+    job, closure, work, _ = grid_job
+    # a task on the closed edge draws the fleet to it; the closure starts after the fleet set off
+    cut_closure = dataclasses.replace(closure, begin_s=5.0)
+    ep = _episode(job, work, closure_info="local", closures=(cut_closure,),
+                  tasks=(*job.tasks, Task("on-the-cut", closure.target, 5.0, 5.0)))
+    cut = ep.topology.arc_index(closure.target)
+    reports = []
+    sighted = ep.closures.knowledge.sighted
+
+    def logged(t, arcs):
+        if t > cut_closure.begin_s and (ep.topology.arc_dst[arcs] == ep.topology.arc_src[cut]).any():
+            reports.append(t)
+        sighted(t, arcs)
+
+    ep.closures.knowledge.sighted = logged
+    result = ep.run()
+    assert reports and ep.learned[0] == reports[0]  # known when a fleet vehicle first came near it
+    assert result["tasks_done"] == len(job.tasks) + 1  # served once the reopening was known
+
+
+def test_traveltime_weight_follows_the_live_edge_speeds(grid_job):
+    job, _, work, _ = grid_job
+    ep = _episode(job, work, weight="traveltime")
+    free_flow = ep.router.step_cost.copy()
+    result = ep.run()
+    assert result["tasks_done"] == len(job.tasks)
+    assert ep.travel.updates >= 2  # free flow at the start, then live times each period
+    assert (ep.router.step_cost > free_flow * 1.05).any()  # traffic slowed some edge down
