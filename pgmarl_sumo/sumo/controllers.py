@@ -88,7 +88,7 @@ class Controller:
     name = ""
     #: whether the platform re-plans and dispatches when it learns of a closure change
     sees_closures = True
-    #: the closures as they are (the episode sets it when they differ from what the platform knows)
+    #: the closures as they are (the episode sets it; None: as the platform knows them)
     truth: Topology | None = None
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
