@@ -399,11 +399,12 @@ class StudyReport:
                 wide[f"{metric}_ci_high"] = wide["variant"].map(m["ci_high"])
                 for col in ("iqm", "iqm_ci_low", "iqm_ci_high"):
                     wide[f"{metric}_{col}"] = wide["variant"].map(m[col])
-            bounds = df.drop_duplicates(["seed", "iteration"]).dropna(subset=["steps_bound"]) \
-                if "steps_bound" in df else df.iloc[:0]
-            bounds = bounds.assign(variant=BOUND, total_steps=bounds["steps_bound"],
-                                   decisions=bounds["steps_bound"], makespan=bounds["makespan_bound"])
-            with_bound = pd.concat([df, bounds], ignore_index=True)
+            with_bound = df
+            if "steps_bound" in df:
+                b = df.drop_duplicates(["seed", "iteration"]).dropna(subset=["steps_bound"])
+                b = b.assign(variant=BOUND, total_steps=b["steps_bound"], decisions=b["steps_bound"],
+                             makespan=b["makespan_bound"])
+                with_bound = pd.concat([df, b], ignore_index=True)
             for metric, base in GAPS:
                 if base in set(with_bound["variant"]):
                     r = ratio_to(with_bound, "variant", metric, base, pair_on=["seed", "iteration"])

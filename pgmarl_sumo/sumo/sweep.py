@@ -11,9 +11,9 @@ closure set and scalar axis values is a *setting* at one seed; its strategies
 (or rows with the same options) form a *cell* — one ``RunConfig`` — whose
 jobs come from :func:`~pgmarl_sumo.sumo.run.plan_jobs`. Rows of one setting
 run on the same episodes (tasks, depots, SUMO seeds), so the summary compares
-them pairwise per setting (:meth:`SweepReport.settings_summary`). The jobs of all cells run in one
-:func:`~pgmarl_sumo.executor.run_jobs` call (local processes or Ray), the
-output folder being its work folder: each result is saved in
+them pairwise per setting (:meth:`SweepReport.verdict_table`). The jobs of all
+cells run in one :func:`~pgmarl_sumo.executor.run_jobs` call (local processes
+or Ray), the output folder being its work folder: each result is saved in
 ``OUT/results/`` as it finishes, and ``--resume`` skips the finished ones.
 The merged report (``OUT/report/``: the files of ``run`` with the axes as
 columns) is built from the saved results at the end, or at any time with
@@ -59,12 +59,13 @@ from pgmarl_sumo.sumo.worker import run_job
 from pgmarl_sumo.validation import ConfigError
 
 #: ``[axes]`` keys of one value or a list of them, each the RunConfig field of the same name.
-SCALAR_AXES = ("fleet", "tasks", "commit", "demand")
+SCALAR_AXES = ("fleet", "tasks", "commit", "closure_info", "weight", "demand")
 #: ``[axes]`` keys and the RunConfig field each sets.
 AXES = {"scenarios": "scenario", "strategies": "strategies", "seeds": "seed", "closures": "closures",
         **{a: a for a in SCALAR_AXES}}
-#: Columns a sweep adds in front of ``run``'s: the setting, the cell, its master seed, its closure set.
-AXIS_COLUMNS = ("setting", "cell", "run_seed", "closure_set")
+#: Columns a sweep adds in front of ``run``'s: the setting, the cell, its master seed, its closure set,
+#: and the scalar axes that are not columns of ``run``'s tables already.
+AXIS_COLUMNS = ("setting", "cell", "run_seed", "closure_set", "commit", "closure_info", "weight", "demand")
 #: Strategies whose episodes a trained policy drives: the candidates of the per-setting verdict.
 LEARNED = ("pgmarl",)
 _PATHS = ("tasks_file", "policy", "vtype_file")
@@ -98,6 +99,11 @@ class Sweep:
 
 def _fail(path: Path, key: str, problem: str) -> NoReturn:
     raise InputError(f"{path}: {key}: {problem}")
+
+
+def _shown(value: object) -> str:
+    """An axis value in a label: numbers without trailing zeros."""
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _list(path: Path, key: str, value: object, kind: type) -> list:
@@ -270,7 +276,7 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
             _fail(path, "axes.closures", str(exc))
         for seed, (label, closures), *values in itertools.product(seeds, sets, *scalars.values()):
             point = dict(zip(scalars, values, strict=True))
-            extra = "".join(f" {a}={point[a]}" for a in shown)
+            extra = "".join(f" {a}={_shown(point[a])}" for a in shown)
             where = f"closures={label} N={point['fleet']} M={point['tasks']}{extra}"
             for g, group in enumerate(groups.values()):
                 row = f"rows[{[r[0] for r in rows].index(group[0][0])}].options"
@@ -369,7 +375,7 @@ class SweepReport:
             part = plan.report(results[at:at + len(plan.jobs)])
             at += len(plan.jobs)
             axes = {"setting": cell.setting, "cell": cell.label, "run_seed": cell.run_seed,
-                    "closure_set": cell.closure_set}
+                    "closure_set": cell.closure_set, **{k: getattr(cell.cfg, k) for k in AXIS_COLUMNS[4:]}}
             labels = dict(cell.rows)
             learned.update(labels.get(s, s) for s in cell.cfg.strategies if s in LEARNED)
             for name, frames in tables.items():
