@@ -22,10 +22,15 @@ class StrategyInfo:
     summary: str
     learned: bool = False
     """Needs a trained policy."""
+    default: bool = True
+    """Run when no strategies are named."""
 
 
 STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("pgmarl", ("grid", "sumo"), "the learned Q-tables on the PG-MARL observation", learned=True),
+    StrategyInfo("pgmarl-learned-yield", ("sumo",), "the pgmarl executor without the hand-written "
+                 "yielding rule: the table decides when to give way (train it with train --in-sumo)",
+                 learned=True, default=False),
     StrategyInfo("nexthop", ("sumo",), "the pgmarl executor with the Q choice replaced by the shortest-path "
                  "next hop (the no-learning control)"),
     StrategyInfo("hungarian-bfs", ("grid", "sumo"), "Hungarian assignment + shortest routes (the paper's "
@@ -46,6 +51,11 @@ NO_LEARNING_SUFFIX = ":no-learning"
 def strategy_names(world: World) -> tuple[str, ...]:
     """Names of the strategies that run in ``world``, in registry order."""
     return tuple(s.name for s in STRATEGIES.values() if world in s.worlds)
+
+
+def default_names(world: World) -> tuple[str, ...]:
+    """The strategies of ``world`` run when none are named."""
+    return tuple(s.name for s in STRATEGIES.values() if world in s.worlds and s.default)
 
 
 def describe(world: World) -> str:

@@ -41,6 +41,9 @@ which happens on the edge before the task edge. Then:
   no loop, where one exists. ``nexthop`` is the same executor with the
   Q-table's choice replaced by the best drivable move: the no-learning
   control, so what the table adds is the difference between the two.
+  ``pgmarl-learned-yield`` is the same executor without the yielding rule: its
+  table, trained in SUMO itself (:class:`pgmarl_sumo.sumo.env.SumoFleetEnv`,
+  teammate bits and a conflict penalty), decides when to give way.
   ``greedy`` heads for the Manhattan-nearest open task and takes the move that
   brings it closest.
 
@@ -289,6 +292,8 @@ class QController(EdgeController):
     """``pgmarl``: the learned Q-tables on the live PG-MARL observation."""
 
     name = "pgmarl"
+    #: the hand-written yielding rule (off: the table alone decides when to give way)
+    yielding = True
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, policy: QPolicy,
                  rng: np.random.Generator, commit: Commit = "late") -> None:
@@ -309,9 +314,12 @@ class QController(EdgeController):
 
     def yields(self, state: FleetState, v: int, arc: int) -> bool:
         """A teammate on ``arc`` or heading into it has it first (its task edge included)."""
-        return bool(self.claimed(state, v)[arc])
+        return self.yielding and bool(self.claimed(state, v)[arc])
 
-    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
+    def sense(self, state: FleetState, v: int, u: int, arcs: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+        """What vehicle v sees at junction u: ``(state index (1,), cost of each feasible move to the
+        task edge (inf: none), the best move, claimed edges)``."""
         topo, cfg = self.topology, self.policy.cfg
         k = state.target[v]
         # the broadcast potential on the turn graph: cost of each feasible move to the task edge
@@ -323,6 +331,11 @@ class QController(EdgeController):
         task_node = topo.arc_src[state.task_arc[[k]]]
         s = encode(topo, np.array([u]), task_node, np.zeros((1, topo.n_nodes)), cfg.state_kind, cfg.sensing,
                    moves=np.array([hop if np.isfinite(cost[hop]) else 4]), teammate_arcs=busy)
+        return s, cost, hop, busy
+
+    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
+        k = state.target[v]
+        s, cost, hop, busy = self.sense(state, v, u, arcs)
         wish = self.wish(s, v, u, hop)
         seen = self.memory.places(v, int(k))
         # "stay" or a blocked move cannot be driven at a junction, and re-entering an edge already
@@ -330,8 +343,8 @@ class QController(EdgeController):
         pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in seen else hop
         # yielding: an edge a teammate is on or heading into is left to it while another move exists
         # that does not close a loop
-        free = (arcs >= 0) & ~busy[safe] & ~np.isin(arcs, list(seen))
-        if busy[arcs[pick]] and free.any():
+        free = (arcs >= 0) & ~busy[np.maximum(arcs, 0)] & ~np.isin(arcs, list(seen))
+        if self.yielding and busy[arcs[pick]] and free.any():
             pick = int(np.argmin(np.where(free, cost, np.inf)))
         self.memory.visit(v, int(arcs[pick]), int(k))
         return pick
@@ -340,6 +353,14 @@ class QController(EdgeController):
         """The move vehicle v's policy prefers at junction u: the Q-table's best in this state (ties at
         random)."""
         return int(greedy_actions(self.policy.rows([v], state_index), self.rng)[0])
+
+
+class LearnedYieldController(QController):
+    """``pgmarl-learned-yield``: the pgmarl executor without the yielding rule; the table's teammate
+    bits (and, in training, the conflict penalty) decide when to give way."""
+
+    name = "pgmarl-learned-yield"
+    yielding = False
 
 
 class NextHopController(QController):
@@ -352,7 +373,8 @@ class NextHopController(QController):
 
 
 CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c for c in (RouteController, ReplanController, GreedyController, QController, NextHopController)}
+    c.name: c for c in (RouteController, ReplanController, GreedyController, QController,
+                        LearnedYieldController, NextHopController)}
 
 
 def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QPolicy | None,
@@ -362,9 +384,9 @@ def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy:
     ``nexthop`` runs the pgmarl executor: it needs ``policy`` only for the
     observation settings, and without one uses next-hop-sign with teammates.
     """
-    if name in (QController.name, NextHopController.name):
-        if policy is None and name == QController.name:
-            raise ValueError("the pgmarl strategy needs a policy")
+    if issubclass(CONTROLLERS.get(name, Controller), QController):
+        if policy is None and name != NextHopController.name:
+            raise ValueError(f"the {name} strategy needs a policy")
         policy = policy or QPolicy(np.zeros((1, N_STATES, N_ACTIONS)),
                                    QConfig(state_kind="next-hop-sign", sensing="static+teammates"))
         return CONTROLLERS[name](network, router, policy, rng, commit)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from contextlib import contextmanager
 
 import numpy as np
@@ -86,6 +86,16 @@ class Episode:
     def run(self) -> dict:
         """Run the episode; timing: ``setup_s`` (start, fleet, close, records), ``loop_s`` (the loop's
         own work), ``compute_s`` (controllers) and ``sumo_s`` (``simulationStep``) add up to ``wall_s``."""
+        steps = self.steps()
+        while True:
+            try:
+                next(steps)
+            except StopIteration as end:
+                return end.value
+
+    def steps(self) -> Generator[float, None, dict]:
+        """The loop, paused after each step's :meth:`control` (yields the SUMO time); returns
+        :meth:`run`'s result. Closing the generator early closes the simulation."""
         job, sim, st = self.job, self.sim, self.state
         wall = time.perf_counter()
         with sim:
@@ -118,6 +128,7 @@ class Episode:
                     self.recorder.on_step(events)
                     entered, finished = self.observe(events, t, odometers)
                 self.timed(self.control, t, entered, finished)
+                yield t
             with self.span("setup_s"):
                 sim.close()  # SUMO writes its output files on close
         with self.span("setup_s"):

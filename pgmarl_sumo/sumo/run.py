@@ -39,7 +39,7 @@ from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.executor import finished, job_key, open_work, remove_work, run_jobs, scratch_dir
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.qlearning import QConfig
-from pgmarl_sumo.registry import strategy_names
+from pgmarl_sumo.registry import STRATEGIES, default_names, strategy_names
 from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
 from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
@@ -91,7 +91,7 @@ class RunConfig:
     """Tasks M drawn per episode (ignored with ``tasks_file``)."""
     tasks_file: Path | None = None
     """A tasks CSV ``task_id,edge,pos,service_s`` used in every episode."""
-    strategies: tuple[str, ...] = SUMO_STRATEGIES
+    strategies: tuple[str, ...] = default_names("sumo")
     """Strategies to run, each on the same tasks, depots and closures."""
     closures: tuple[Closure, ...] = ()
     """Temporary closures injected at run time."""
@@ -425,7 +425,7 @@ def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resu
     files.mkdir(parents=True, exist_ok=True)
     additional = prepared.own_additional + prepared.fleet_files if prepared.fleet_files else ()
     policy_file, train_s = cfg.policy, 0.0
-    if "pgmarl" in cfg.strategies and policy_file is None:
+    if any(STRATEGIES[s].learned for s in cfg.strategies) and policy_file is None:
         trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
         policy_file = files / f"{job_key('policy', trained_by)}.npz"
         if not (resume and policy_file.exists()):

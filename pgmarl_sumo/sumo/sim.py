@@ -59,10 +59,12 @@ class VehicleReading:
 
 
 class Simulator:
-    """One SUMO simulation through libsumo, or through traci with ``gui=True``."""
+    """One SUMO simulation through libsumo, or through traci with ``gui=True`` or ``own_process=True``
+    (SUMO in a child process of its own, so several simulations can live in one Python process)."""
 
-    def __init__(self, gui: bool = False) -> None:
+    def __init__(self, gui: bool = False, own_process: bool = False) -> None:
         self.gui = gui
+        self.own_process = own_process or gui
         self._sim = None
         self.sumo_s = 0.0
         """Wall seconds spent inside ``simulationStep``."""
@@ -74,14 +76,17 @@ class Simulator:
         import traci.constants as tc
 
         binary = str(Path(sumo.SUMO_HOME) / "bin" / ("sumo-gui" if self.gui else "sumo"))
-        if self.gui:
-            import traci as sim
+        if self.own_process:
+            import traci
 
-            sim.start([binary, *args, "--start", "--quit-on-end"])
+            label = f"pgmarl-{id(self)}"
+            traci.start([binary, *args, *(("--start", "--quit-on-end") if self.gui else ())], label=label)
+            sim, self._error = traci.getConnection(label), traci.TraCIException
         else:
             import libsumo as sim
 
             sim.start([binary, *args])
+            self._error = sim.TraCIException
         self._sim, self._tc = sim, tc
         self._events = [getattr(tc, name) for name in _EVENT_VARS]
         self._vars = [getattr(tc, name) for name in _VEHICLE_VARS]
@@ -140,14 +145,29 @@ class Simulator:
         """Lanes of ``edge`` (0 if it is not an edge)."""
         try:
             return self._sim.edge.getLaneNumber(edge)
-        except self._sim.TraCIException:
+        except self._error:
             return 0
+
+    def watch_edges(self, edges: list[str]) -> None:
+        """Read ``edges`` in :meth:`edge_readings` from now on."""
+        tc = self._tc
+        for e in edges:
+            self._sim.edge.subscribe(e, [tc.LAST_STEP_VEHICLE_HALTING_NUMBER, tc.LAST_STEP_MEAN_SPEED])
+
+    def edge_readings(self) -> dict[str, tuple[int, float]]:
+        """(halting vehicles, mean speed m/s) of each watched edge in the last step."""
+        halting, speed = self._tc.LAST_STEP_VEHICLE_HALTING_NUMBER, self._tc.LAST_STEP_MEAN_SPEED
+        return {e: (r[halting], r[speed]) for e, r in self._sim.edge.getAllSubscriptionResults().items()}
+
+    def speed_limits(self, edges: list[str]) -> list[float]:
+        """The speed limit (m/s) of each edge: its first lane's."""
+        return [self._sim.lane.getMaxSpeed(f"{e}_0") for e in edges]
 
     # --- commands (False where SUMO refuses) -----------------------------------------------
     def _try(self, fn, *args, **kwargs) -> bool:
         try:
             fn(*args, **kwargs)
-        except self._sim.TraCIException:
+        except self._error:
             return False
         return True
 

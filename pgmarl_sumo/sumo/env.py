@@ -1,0 +1,356 @@
+"""The fleet in SUMO as a PettingZoo ``ParallelEnv``: one agent per fleet vehicle, learning in SUMO itself.
+
+An agent acts when its vehicle must choose the edge after a junction (the
+choice the ``pgmarl`` executor makes with its Q-table); :meth:`SumoFleetEnv.step`
+applies the deciding agents' actions and advances SUMO until some agent must
+decide again, or the episode ends. Everything else is the platform's, as in
+``run``: the same episode loop (:meth:`~pgmarl_sumo.sumo.episode.Episode.steps`),
+Hungarian dispatch, the commitment rule, closures, the task-edge rule at the
+task's junction and the fall-back to the broadcast hop where the chosen move
+cannot be driven (``stay``, a blocked move, or one that closes a loop). The
+executor is ``pgmarl-learned-yield`` (no hand-written yielding); with
+``yielding=True`` that of ``pgmarl``.
+
+Observation (``MultiDiscrete``, ``int64``, 15 values) of a deciding agent at
+junction u: ``[state, sx+1, sy+1, closed×4, teammate×4, congested×4]`` —
+``state`` is the PG-MARL state index the tabular learner uses
+(:func:`pgmarl_sumo.observation.encode` with the run's state kind and
+sensing), ``sx, sy`` the next-hop signs, and per compass direction (up, down,
+left, right) whether the adjacent edge is closed now, whether a teammate is on
+or heading into it, and whether it is congested: a halting vehicle on it, or
+a mean speed under ``congested_fraction`` of its limit in the last step (read
+through edge subscriptions). An agent that is not deciding observes zeros.
+
+Actions are ``Discrete(5)`` (up, down, left, right, stay);
+``infos[agent]["action_mask"]`` (``int8``) marks the moves that can be driven
+and close no loop. A masked action is legal and means the broadcast hop; a
+waiting agent's mask allows only stay, and its action (which may be left out)
+is ignored. ``infos[agent]`` also holds ``acting``, ``subtask_done`` (its
+service ended since its last decision: cut the bootstrap there) and
+``reward_terms``.
+
+Reward per step and agent: ``rewards.step`` per simulated second while it has
+a target (``travel``), ``rewards.task`` when its service ends (``task``),
+``rewards.collision`` when it enters an edge a teammate entered less than
+``decision_window_s`` before (``conflict``). Shaping is not applied.
+
+Episodes: each :meth:`reset` draws tasks, depots and a SUMO seed from the
+env's generator (seeded by ``reset(seed=...)``) as ``run`` draws an episode,
+and restarts SUMO. libsumo holds one simulation per process: one env per
+process, or ``own_process=True`` (traci; SUMO in a child process, slower) to
+hold several, e.g. to compare two envs step by step.
+"""
+
+from __future__ import annotations
+
+import copy
+import shutil
+import tempfile
+from dataclasses import replace
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+from gymnasium.spaces import Discrete, MultiDiscrete
+from pettingzoo import ParallelEnv
+
+from pgmarl_sumo.observation import N_STATES
+from pgmarl_sumo.policies import QPolicy
+from pgmarl_sumo.sumo.controlled import ControlledEpisode
+from pgmarl_sumo.sumo.controllers import LearnedYieldController, QController
+from pgmarl_sumo.sumo.fleet_def import check_depots
+from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.recorder import Recorder
+from pgmarl_sumo.sumo.run import RunConfig, plan_episodes, plan_jobs, prepare
+from pgmarl_sumo.sumo.sim import Simulator
+from pgmarl_sumo.sumo.state import FleetState, TaskStatus
+from pgmarl_sumo.topology import ACTIONS, N_ACTIONS, STAY
+
+#: observation layout: state index, next-hop signs + 1, closed, teammate, congested bits (×4 each)
+OBS_NVEC = np.array([N_STATES, 3, 3, *[2] * 12], dtype=np.int64)
+REWARD_TERMS = ("travel", "task", "conflict")
+
+
+class _EnvController:
+    """Mixin for a pgmarl executor whose choice at a junction is an agent's action.
+
+    Edge decisions are deferred (:attr:`pending`) until the episode pauses;
+    :meth:`request` then finds the vehicles whose decision includes a choice
+    and what each sees there; :meth:`decide_now` makes the decision with the
+    action in :attr:`actions`.
+    """
+
+    def reset_requests(self) -> None:
+        self.pending: dict[int, None] = {}
+        self.requests: dict[int, tuple] = {}
+        self.actions: dict[int, int] = {}
+        self.probing = False
+
+    def decide(self, state: FleetState, v: int):
+        self.pending.setdefault(v)
+        return iter(())
+
+    def decide_now(self, state: FleetState, v: int):
+        return super().decide(state, v)
+
+    def request(self, state: FleetState, v: int) -> bool:
+        """Whether vehicle v's next decision holds a choice (then noted in :attr:`requests`)."""
+        self.probing = True
+        try:
+            for _ in self.decide_now(state, v):
+                pass
+        finally:
+            self.probing = False
+        return v in self.requests
+
+    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
+        if not self.probing:
+            return super().choose(state, v, u, arcs)
+        s, cost, hop, busy = self.sense(state, v, u, arcs)
+        if v not in self.requests:
+            seen = self.memory.places(v, int(state.target[v]))
+            self.requests[v] = (u, arcs, int(s[0]), hop, busy, seen)
+        return hop
+
+    def wish(self, state_index: np.ndarray, v: int, u: int, hop: int) -> int:
+        a = self.actions.pop(v, hop)
+        return hop if a == STAY else a
+
+
+class _LearnedYield(_EnvController, LearnedYieldController):
+    pass
+
+
+class _RuleYield(_EnvController, QController):
+    pass
+
+
+class _EnvRecorder(Recorder):
+    """Notes which vehicles entered an edge in conflict."""
+
+    conflicted: list[int]
+
+    def on_entry(self, v: int, arc: int, t: float) -> None:
+        before = self.conflicts
+        super().on_entry(v, arc, t)
+        if self.conflicts > before:
+            self.conflicted.append(v)
+
+
+class _EnvEpisode(ControlledEpisode):
+    """A controlled episode whose junction choices wait for the agents' actions."""
+
+    def __init__(self, job: Job, sim: Simulator, network, cfg: RunConfig, yielding: bool) -> None:
+        super().__init__(job, sim, network)
+        cls = _RuleYield if yielding else _LearnedYield
+        self.controller = cls(self.network, self.router, QPolicy(np.zeros((1, N_STATES, N_ACTIONS)), cfg.q),
+                              np.random.default_rng(job.seed), job.commit)
+        self.controller.reset_requests()
+        self.recorder = _EnvRecorder(job.decision_window_s, job.sample_s)
+        self.recorder.conflicted = []
+        self.weights = cfg.rewards
+        n = self.state.n
+        self.terms = {k: np.zeros(n) for k in REWARD_TERMS}
+        self.served = np.zeros(n, dtype=bool)
+        self.last_t = job.begin_s
+
+    def setup(self) -> None:
+        self.edges = list(self.topology.arc_ids)
+        self.sim.watch_edges(self.edges)
+        self.limits = np.array(self.sim.speed_limits(self.edges))
+
+    def control(self, t: float, entered: list[int], finished: list[int]) -> None:
+        st, w = self.state, self.weights
+        self.terms["travel"][st.target >= 0] += w.step * (t - self.last_t)
+        self.last_t = t
+        open_before = st.status != TaskStatus.DONE
+        super().control(t, entered, finished)
+        for k in np.flatnonzero(open_before & (st.status == TaskStatus.DONE)):
+            v = st.task_vehicle[k]
+            self.terms["task"][v] += w.task
+            self.served[v] = True
+        for v in self.recorder.conflicted:
+            self.terms["conflict"][v] += w.collision
+        self.recorder.conflicted = []
+        ctrl = self.controller
+        pending, ctrl.pending = list(ctrl.pending), {}
+        for v in pending:
+            if st.target[v] >= 0 and not st.lost[v] and not ctrl.request(st, v):
+                self.apply(ctrl.decide_now(st, v))
+
+    def congested(self, fraction: float) -> np.ndarray:
+        """``(arcs,)`` whether each edge had a halting vehicle or a slow mean speed in the last step."""
+        read = self.sim.edge_readings()
+        halting = np.array([read[e][0] for e in self.edges])
+        speed = np.array([read[e][1] for e in self.edges])
+        return (halting > 0) | (speed < fraction * self.limits)
+
+
+class SumoFleetEnv(ParallelEnv):
+    """The SUMO fleet for PettingZoo users (see the module docstring).
+
+    Args:
+        config: the scenario and episode settings as for ``run`` (a :class:`RunConfig`;
+            ``fleet``, ``tasks``, ``horizon_s``, ``closures``, ``commit``, ``demand``, ``q``'s state
+            kind and sensing, ``rewards``, ``decision_window_s`` … apply), or a path or bundled name.
+        yielding: keep the hand-written yielding rule (``pgmarl``'s executor) instead of learning it.
+        congested_fraction: an edge whose mean speed is under this fraction of its limit is congested.
+        own_process: run SUMO through traci in a child process instead of libsumo in this one.
+        render_mode: None or ``"ansi"``.
+    """
+
+    metadata = {"name": "pgmarl_sumo_v0", "render_modes": ["ansi"], "is_parallelizable": True}
+
+    def __init__(self, config: RunConfig | str | Path = "district10", *, yielding: bool = False,
+                 congested_fraction: float = 0.5, own_process: bool = False,
+                 render_mode: str | None = None) -> None:
+        if render_mode not in (None, "ansi"):
+            raise ValueError(f"render_mode must be None or 'ansi', not {render_mode!r}")
+        if not isinstance(config, RunConfig):
+            from sumo_nets import BUNDLED, scenario_path
+
+            config = RunConfig(scenario=scenario_path(config) if config in BUNDLED else Path(config))
+        self.cfg = replace(config, strategies=("nexthop",), episodes=1, policy=None)
+        self.prepared = prepare(self.cfg)
+        self._depots = check_depots(self.cfg.depots, self.prepared.network)
+        self.yielding, self.congested_fraction = yielding, congested_fraction
+        self.own_process, self.render_mode = own_process, render_mode
+        self.possible_agents = [f"agent_{i}" for i in range(self.cfg.fleet)]
+        self.agents: list[str] = []
+        self._obs_space = {a: MultiDiscrete(OBS_NVEC) for a in self.possible_agents}
+        self._act_space = {a: Discrete(N_ACTIONS) for a in self.possible_agents}
+        self._rng = np.random.default_rng()
+        self._work = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-env-"))
+        self._steps = None
+        self.episode: _EnvEpisode | None = None
+        self.result: dict | None = None
+        """The finished episode's ``run`` record (``episodes.csv`` metrics), else None."""
+
+    @cache  # noqa: B019  (one space object per agent, as PettingZoo asks)
+    def observation_space(self, agent: str) -> MultiDiscrete:
+        return self._obs_space[agent]
+
+    @cache  # noqa: B019
+    def action_space(self, agent: str) -> Discrete:
+        return self._act_space[agent]
+
+    # --- episodes -------------------------------------------------------------------------------
+    def _job(self) -> Job:
+        p = self.prepared
+        seed = int(self._rng.integers(0, 2**31 - 1))
+        plans = plan_episodes(replace(self.cfg, seed=seed), p.network, p.static, self._depots)
+        job = plan_jobs(replace(p, plans=plans), self._work).jobs[0]
+        Path(job.out_dir).mkdir(parents=True, exist_ok=True)
+        return job
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self._stop()
+        job = self._job()
+        self.episode = _EnvEpisode(job, Simulator(own_process=self.own_process),
+                                   copy.deepcopy(self.prepared.network), self.cfg, self.yielding)
+        self._steps = self.episode.steps()
+        self.result = None
+        self.agents = list(self.possible_agents)
+        self._advance()
+        obs, _, _, _, infos = self._outcome()
+        return obs, infos
+
+    def _advance(self) -> None:
+        """Run SUMO until an agent must decide or the episode ends."""
+        ctrl = self.episode.controller
+        while self._steps is not None and not ctrl.requests:
+            try:
+                next(self._steps)
+            except StopIteration as end:
+                self.result, self._steps = end.value, None
+
+    def _stop(self) -> None:
+        if self._steps is not None:
+            self._steps.close()  # closes the simulation
+            self._steps = None
+
+    def step(self, actions: dict):
+        if not self.agents:
+            return {}, {}, {}, {}, {}
+        ep = self.episode
+        ctrl, st = ep.controller, ep.state
+        unknown = set(actions) - set(self.agents)
+        if unknown:
+            raise ValueError(f"actions: {sorted(map(str, unknown))[0]} is not a live agent "
+                             f"(live: {', '.join(self.agents)})")
+        for k in REWARD_TERMS:
+            ep.terms[k][:] = 0.0
+        ep.served[:] = False
+        requests, ctrl.requests = ctrl.requests, {}
+        for v in requests:
+            agent = self.possible_agents[v]
+            if agent not in actions:
+                raise ValueError(f"actions: no action for {agent}, which must decide")
+            a = actions[agent]
+            if isinstance(a, np.ndarray) and a.ndim == 0:
+                a = a[()]
+            if isinstance(a, bool | np.bool_) or not isinstance(a, int | np.integer) or not 0 <= a < N_ACTIONS:
+                raise ValueError(f"actions[{agent!r}]: {a!r} is not an action; use an integer 0-4 "
+                                 f"({', '.join(ACTIONS)})")
+            ctrl.actions[v] = int(a)
+            if st.target[v] >= 0 and not st.lost[v]:
+                ep.apply(ctrl.decide_now(st, v))
+            ctrl.actions.pop(v, None)
+        self._advance()
+        return self._outcome()
+
+    def _outcome(self):
+        ep = self.episode
+        st, ctrl = ep.state, ep.controller
+        ended = self._steps is None
+        done = ended and ep.last_t < ep.job.end_s  # settled before the horizon: nothing left to do
+        live = [(v, a) for v, a in enumerate(self.possible_agents) if a in self.agents]
+        congested = ep.congested(self.congested_fraction) if ctrl.requests else None
+        obs, infos = {}, {}
+        for v, agent in live:
+            o, mask = np.zeros(OBS_NVEC.size, dtype=np.int64), np.zeros(N_ACTIONS, dtype=np.int8)
+            req = ctrl.requests.get(v)
+            if req is None:
+                mask[STAY] = 1
+            else:
+                u, arcs, s, hop, busy, seen = req
+                topo = ep.topology
+                compass = topo.dir_arc[u]
+                safe = np.maximum(compass, 0)
+                exists = compass >= 0
+                o[0] = s
+                o[1:3] = divmod((s // 16), 3)
+                o[3:7] = exists & topo.closed[safe]
+                o[7:11] = exists & busy[safe]
+                o[11:15] = exists & congested[safe]
+                mask[:4] = (arcs >= 0) & ~np.isin(arcs, list(seen))
+                if not mask.any():
+                    mask[hop] = 1
+            obs[agent] = o
+            infos[agent] = {"action_mask": mask, "acting": req is not None, "subtask_done": bool(ep.served[v]),
+                            "reward_terms": {k: float(ep.terms[k][v]) for k in REWARD_TERMS}}
+        rewards = {a: float(sum(ep.terms[k][v] for k in REWARD_TERMS)) for v, a in live}
+        terminations = {a: done or bool(st.lost[v]) for v, a in live}
+        truncations = {a: ended and not done for _, a in live}
+        self.agents = [a for v, a in live if not (ended or st.lost[v])]
+        return obs, rewards, terminations, truncations, infos
+
+    def render(self) -> str | None:
+        """ansi: SUMO time and, per agent, its edge, target task and whether it decides now."""
+        if self.render_mode is None or self.episode is None:
+            return None
+        ep = self.episode
+        st, topo = ep.state, ep.topology
+        lines = [f"t={ep.last_t:g}s tasks done {int((st.status == TaskStatus.DONE).sum())}/{len(st.tasks)}"]
+        for v, agent in enumerate(self.possible_agents):
+            edge = topo.arc_ids[st.arc[v]] if st.arc[v] >= 0 else "-"
+            mark = " deciding" if v in ep.controller.requests else ""
+            lines.append(f"{agent}: edge {edge} target {int(st.target[v])}{mark}")
+        return "\n".join(lines)
+
+    def close(self) -> None:
+        """End the simulation and remove the env's scratch folder."""
+        self._stop()
+        shutil.rmtree(self._work, ignore_errors=True)
