@@ -31,6 +31,7 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("RewardConfig", "reward_terms"), "pgmarl_sumo.rewards"),
     "Shielded": "pgmarl_sumo.shield",
     **dict.fromkeys(("SumoNetwork", "load_network"), "pgmarl_sumo.sumo.adapter"),
+    "SumoFleetEnv": "pgmarl_sumo.sumo.env",
     **dict.fromkeys(("RunConfig", "SumoReport", "run_scenario"), "pgmarl_sumo.sumo.run"),
     **dict.fromkeys(("ACTIONS", "Topology"), "pgmarl_sumo.topology"),
 }
@@ -77,5 +78,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs only
     from pgmarl_sumo.strategy import Strategy  # noqa: F401
     from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network  # noqa: F401
     from pgmarl_sumo.sumo.closures import load_closures  # noqa: F401
+    from pgmarl_sumo.sumo.env import SumoFleetEnv  # noqa: F401
     from pgmarl_sumo.sumo.run import RunConfig, SumoReport, run_scenario  # noqa: F401
     from pgmarl_sumo.topology import ACTIONS, Topology  # noqa: F401

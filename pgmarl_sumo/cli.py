@@ -41,6 +41,9 @@ RUN = ["fleet", "tasks", "tasks_file", "strategies", "policy", "episodes", "seed
        *LEARNING, "workers", "taxi_dispatch", "gui", "commit", ("stall_s", "--stall"), ("begin_s", "--begin"),
        "demand", "vclass", "vtype_file"]
 TRAIN = ["fleet", "tasks", "seed", ("q.episodes", "--episodes"), ("q.max_steps", "--max-steps"), *LEARNING]
+#: train --in-sumo: the rollouts' episode settings
+TRAIN_SUMO = [("horizon_s", "--horizon"), ("service_s", "--service"), "workers", "commit", "demand",
+              "decision_window_s"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -145,7 +148,19 @@ def _train(args: argparse.Namespace) -> None:
     from pgmarl_sumo.sumo.run import RunConfig, train_policy
 
     out = check_output(args.out, overwrite=args.overwrite, kind="file")
-    kw = values(RunConfig, _synced(args), [*TRAIN, "rewards.gamma"])
+    kw = values(RunConfig, _synced(args), [*TRAIN, *TRAIN_SUMO, "rewards.gamma"])
+    if args.in_sumo:
+        from pgmarl_sumo.sumo.learn import train_policy_in_sumo
+
+        if args.grid or args.scenario is None:
+            raise InputError("--in-sumo: name the SUMO scenario to train in")
+        cfg = RunConfig(scenario=_scenario(args.scenario), **kw)
+        log = train_policy_in_sumo(cfg, out, yielding=args.yield_rule, progress=not args.quiet)
+        last = log.tail(max(1, len(log) // 10))
+        print(f"wrote {out} ({len(log)} SUMO episodes in {log.attrs['train_s']:.0f} s; last {len(last)}: "
+              f"tasks done {last.tasks_done.mean():.1f}, conflicts {last.conflicts.mean():.1f}, "
+              f"decisions {last.decisions.mean():.0f})")
+        return
     if args.grid or args.scenario is None and args.grid is None:
         cfg = PaperConfig(n_agents=kw["fleet"], n_tasks=kw["tasks"], seed=kw["seed"], q=kw["q"],
                           rewards=kw["rewards"], max_steps=kw["q"].max_steps)
@@ -232,6 +247,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", help="a .sumocfg or bundled name; without it, the paper's grid")
     p.add_argument("--grid", action="store_true", default=None, help="train on the paper's grid")
     flags = add_options(p, RunConfig, TRAIN)
+    p.add_argument("--in-sumo", action="store_true",
+                   help="learn from SumoFleetEnv rollouts in the scenario itself (worker processes); the "
+                   "table then drives --strategies pgmarl-learned-yield (or pgmarl with --yield-rule)")
+    p.add_argument("--yield-rule", action="store_true",
+                   help="with --in-sumo: keep the hand-written yielding rule while learning")
+    flags.update(add_options(p.add_argument_group("--in-sumo rollouts"), RunConfig, TRAIN_SUMO))
     p.set_defaults(_flags={**flags, **{("PaperConfig", f): flags[("RunConfig", g)] for f, g in
                                        (("n_agents", "fleet"), ("n_tasks", "tasks"), ("seed", "seed"))}})
     _out(p, "policy.npz", "policy file")

@@ -280,26 +280,31 @@ class SumoFleetEnv(ParallelEnv):
         if unknown:
             raise ValueError(f"actions: {sorted(map(str, unknown))[0]} is not a live agent "
                              f"(live: {', '.join(self.agents)})")
+        chosen = {v: self._action(actions, self.possible_agents[v]) for v in ctrl.requests}
         for k in REWARD_TERMS:
             ep.terms[k][:] = 0.0
         ep.served[:] = False
-        requests, ctrl.requests = ctrl.requests, {}
-        for v in requests:
-            agent = self.possible_agents[v]
-            if agent not in actions:
-                raise ValueError(f"actions: no action for {agent}, which must decide")
-            a = actions[agent]
-            if isinstance(a, np.ndarray) and a.ndim == 0:
-                a = a[()]
-            if isinstance(a, bool | np.bool_) or not isinstance(a, int | np.integer) or not 0 <= a < N_ACTIONS:
-                raise ValueError(f"actions[{agent!r}]: {a!r} is not an action; use an integer 0-4 "
-                                 f"({', '.join(ACTIONS)})")
-            ctrl.actions[v] = int(a)
+        ctrl.requests = {}
+        for v, a in chosen.items():
+            ctrl.actions[v] = a
             if st.target[v] >= 0 and not st.lost[v]:
                 ep.apply(ctrl.decide_now(st, v))
             ctrl.actions.pop(v, None)
         self._advance()
         return self._outcome()
+
+    @staticmethod
+    def _action(actions: dict, agent: str) -> int:
+        """The deciding ``agent``'s action, checked."""
+        if agent not in actions:
+            raise ValueError(f"actions: no action for {agent}, which must decide")
+        a = actions[agent]
+        if isinstance(a, np.ndarray) and a.ndim == 0:
+            a = a[()]
+        if isinstance(a, bool | np.bool_) or not isinstance(a, int | np.integer) or not 0 <= a < N_ACTIONS:
+            raise ValueError(f"actions[{agent!r}]: {a!r} is not an action; use an integer 0-4 "
+                             f"({', '.join(ACTIONS)})")
+        return int(a)
 
     def _outcome(self):
         ep = self.episode
@@ -329,7 +334,8 @@ class SumoFleetEnv(ParallelEnv):
                 if not mask.any():
                     mask[hop] = 1
             obs[agent] = o
-            infos[agent] = {"action_mask": mask, "acting": req is not None, "subtask_done": bool(ep.served[v]),
+            infos[agent] = {"action_mask": mask, "acting": req is not None,
+                            "subtask_done": bool(ep.served[v]),
                             "reward_terms": {k: float(ep.terms[k][v]) for k in REWARD_TERMS}}
         rewards = {a: float(sum(ep.terms[k][v] for k in REWARD_TERMS)) for v, a in live}
         terminations = {a: done or bool(st.lost[v]) for v, a in live}

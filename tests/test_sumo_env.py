@@ -1,0 +1,86 @@
+"""SumoFleetEnv: PettingZoo's own checkers (warnings are errors) and what an agent sees and is paid."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from pgmarl_sumo import SumoFleetEnv
+from pgmarl_sumo.sumo.env import OBS_NVEC
+from pgmarl_sumo.sumo.run import RunConfig
+from pgmarl_sumo.topology import STAY
+from sumo_nets import scenario_path
+
+pytestmark = pytest.mark.filterwarnings("error")
+
+SMALL = RunConfig(scenario=scenario_path("district10"), fleet=3, tasks=4, horizon_s=300.0)
+
+
+def test_parallel_api():
+    env = SumoFleetEnv(SMALL)
+    parallel_api_test(env, num_cycles=200)
+    env.close()
+
+
+def test_parallel_seed():
+    # two envs side by side in one process: SUMO in a child process each
+    parallel_seed_test(lambda: SumoFleetEnv(SMALL, own_process=True), num_cycles=50)
+
+
+def _play(env, seed, policy):
+    """One episode; returns per step (obs, rewards, infos) and the episode's record."""
+    obs, infos = env.reset(seed=seed)
+    trace = [(obs, {}, infos)]
+    while env.agents:
+        obs, rewards, _, _, infos = env.step({a: policy(obs[a], infos[a]) for a in env.agents})
+        trace.append((obs, rewards, infos))
+    return trace, env.result
+
+
+def test_observations_masks_and_rewards_match_the_episode():
+    env = SumoFleetEnv(SMALL)
+    trace, result = _play(env, 3, lambda o, i: STAY)  # stay: every choice is the broadcast hop
+    acting = [(o[a], i[a]) for o, _, i in trace for a in i if i[a]["acting"]]
+    assert acting, "no agent ever decided"
+    for o, info in acting:
+        assert o.dtype == np.int64 and o.shape == OBS_NVEC.shape
+        assert env.observation_space("agent_0").contains(o)
+        # the signs are those the state index encodes, and a move the mask allows is a compass move
+        assert (o[0] // 16) == o[1] * 3 + o[2]
+        assert info["action_mask"].dtype == np.int8 and info["action_mask"][STAY] == 0
+        assert info["action_mask"][:4].any()
+    waiting = [(o[a], i[a]) for o, _, i in trace for a in i if not i[a]["acting"]]
+    assert all(not o.any() and i["action_mask"].tolist() == [0, 0, 0, 0, 1] for o, i in waiting)
+    # one task reward per service, in the reward terms of the vehicle that served it
+    task_paid = sum(i[a]["reward_terms"]["task"] for _, _, i in trace for a in i)
+    assert task_paid == pytest.approx(result["tasks_done"] * SMALL.rewards.task)
+    conflict_paid = sum(i[a]["reward_terms"]["conflict"] for _, _, i in trace for a in i)
+    assert conflict_paid == pytest.approx(result["conflicts"] * SMALL.rewards.collision)
+    travel = sum(i[a]["reward_terms"]["travel"] for _, _, i in trace[1:] for a in i)
+    assert travel < 0
+    assert sum(r for _, rw, _ in trace for r in rw.values()) == pytest.approx(
+        task_paid + conflict_paid + travel)
+    # following the hop every time, the fleet serves tasks
+    assert result["tasks_done"] > 0
+    env.close()
+
+
+def test_actions_steer_the_vehicles():
+    """Always the first allowed move differs from always the hop: the actions reach SUMO."""
+    env = SumoFleetEnv(SMALL)
+    _, hop = _play(env, 5, lambda o, i: STAY)
+    _, first = _play(env, 5, lambda o, i: int(np.flatnonzero(i["action_mask"])[0]))
+    assert (hop["distance_m"], hop["decisions"]) != (first["distance_m"], first["decisions"])
+    env.close()
+
+
+def test_bad_actions_are_refused():
+    env = SumoFleetEnv(SMALL)
+    _, infos = env.reset(seed=0)
+    deciding = next(a for a in env.agents if infos[a]["acting"])
+    with pytest.raises(ValueError, match="not an action"):
+        env.step({a: 7 if a == deciding else STAY for a in env.agents})
+    with pytest.raises(ValueError, match="must decide"):
+        env.step({})
+    with pytest.raises(ValueError, match="not a live agent"):
+        env.step({"agent_99": 0})
+    env.close()

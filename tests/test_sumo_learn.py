@@ -1,0 +1,53 @@
+"""Q-learning in SUMO itself: every rollout transition updates the table; a seed gives one table."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from pgmarl_sumo.cli import main
+from pgmarl_sumo.policy_file import load_policy
+from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.sumo.env import SumoFleetEnv
+from pgmarl_sumo.sumo.learn import learn, rollout, train_in_sumo
+from pgmarl_sumo.sumo.run import SUMO_TRAINING, RunConfig
+from sumo_nets import scenario_path
+
+SMALL = RunConfig(scenario=scenario_path("district10"), fleet=3, tasks=4, horizon_s=400.0,
+                  q=replace(SUMO_TRAINING, episodes=4))
+
+
+def test_every_transition_updates_its_entry():
+    env = SumoFleetEnv(SMALL)
+    tables = np.arange(SMALL.fleet)
+    tr = rollout(env, np.zeros((3, 144, 5)), tables, eps=1.0, seed=0)
+    env.close()
+    assert tr.agents.size > 10 and tr.terminal.any()
+    q = np.zeros((3, 144, 5))
+    learn(q, tables, tr, alpha=0.1, gamma=0.95)
+    keys = list(zip(tr.agents.tolist(), tr.states.tolist(), tr.actions.tolist(), strict=True))
+    changed = set(zip(*(a.tolist() for a in np.nonzero(q)), strict=True))
+    # no transition skipped, nothing else touched
+    assert {k for k, r in zip(keys, tr.rewards, strict=True) if r != 0} <= changed <= set(keys)
+    # an entry visited once by a terminal transition holds exactly α·r (no bootstrap)
+    once = [i for i, k in enumerate(keys) if keys.count(k) == 1 and tr.terminal[i]]
+    assert once
+    for i in once:
+        assert q[keys[i]] == pytest.approx(0.1 * tr.rewards[i])
+
+
+def test_training_in_sumo_is_deterministic_and_the_cli_writes_a_policy(tmp_path, capsys):
+    q1, log = train_in_sumo(SMALL, workers=1, progress=False)
+    assert len(log) == 4 and (q1 != 0).sum() > 20
+    out = tmp_path / "p.npz"
+    assert main(["train", "district10", "--in-sumo", "--fleet", "3", "--tasks", "4", "--horizon", "400",
+                 "--episodes", "4", "--workers", "2", "--out", str(out), "--quiet"]) == 0
+    policy, meta = load_policy(out)
+    assert "in SUMO" in meta["trained_on"] and QConfig(**meta["q"]) == SMALL.q
+    np.testing.assert_array_equal(policy.q, q1)  # 1 worker or 2: the same table
+    assert "4 SUMO episodes" in capsys.readouterr().out
+
+
+def test_in_sumo_needs_a_scenario(tmp_path, capsys):
+    assert main(["train", "--in-sumo", "--out", str(tmp_path / "p.npz")]) == 2
+    assert "--in-sumo: name the SUMO scenario" in capsys.readouterr().err
