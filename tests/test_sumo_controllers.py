@@ -128,6 +128,10 @@ def test_pgmarl_yields_an_edge_a_teammate_is_heading_into(tmp_path):
     result, sim, _ = run("pgmarl", tasks, [("0,0>0,1", 10.0), ("1,0>1,1", 10.0)], policy=policy,
                          tmp_path=tmp_path)
     assert result["tasks_done"] == 2 and result["conflicts"] == 0
+    # without the rule, a table blind to its teammate bits drives into the teammate's edge
+    result, sim, _ = run("pgmarl-learned-yield", tasks, [("0,0>0,1", 10.0), ("1,0>1,1", 10.0)], policy=policy,
+                         tmp_path=tmp_path)
+    assert result["tasks_done"] == 2 and result["conflicts"] > 0
 
 
 def test_fleet_state_invariants_hold_under_random_operations():

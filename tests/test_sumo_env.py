@@ -26,6 +26,16 @@ def test_parallel_seed():
     parallel_seed_test(lambda: SumoFleetEnv(SMALL, own_process=True), num_cycles=50)
 
 
+def test_two_libsumo_envs_cannot_share_the_process():
+    a, b = SumoFleetEnv(SMALL), SumoFleetEnv(SMALL)
+    a.reset(seed=0)
+    with pytest.raises(RuntimeError, match="own_process=True"):
+        b.reset(seed=0)
+    a.close()
+    b.reset(seed=0)  # free again
+    b.close()
+
+
 def _play(env, seed, policy):
     """One episode; returns per step (obs, rewards, infos) and the episode's record."""
     obs, infos = env.reset(seed=seed)

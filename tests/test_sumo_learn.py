@@ -3,6 +3,7 @@
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pgmarl_sumo.cli import main
@@ -46,6 +47,12 @@ def test_training_in_sumo_is_deterministic_and_the_cli_writes_a_policy(tmp_path,
     assert "in SUMO" in meta["trained_on"] and QConfig(**meta["q"]) == SMALL.q
     np.testing.assert_array_equal(policy.q, q1)  # 1 worker or 2: the same table
     assert "4 SUMO episodes" in capsys.readouterr().out
+    # the table drives the learned-yielding strategy of run
+    runs = tmp_path / "runs"
+    assert main(["run", "district10", "--strategies", "pgmarl-learned-yield,nexthop", "--policy", str(out),
+                 "--episodes", "1", "--horizon", "600", "--workers", "1", "--out", str(runs), "--quiet"]) == 0
+    episodes = pd.read_csv(runs / "episodes.csv")
+    assert set(episodes.strategy) == {"pgmarl-learned-yield", "nexthop"} and (episodes.error.isna()).all()
 
 
 def test_in_sumo_needs_a_scenario(tmp_path, capsys):

@@ -200,6 +200,8 @@ class SumoFleetEnv(ParallelEnv):
     """
 
     metadata = {"name": "pgmarl_sumo_v0", "render_modes": ["ansi"], "is_parallelizable": True}
+    #: the env whose episode holds this process's libsumo simulation
+    _libsumo_holder: SumoFleetEnv | None = None
 
     def __init__(self, config: RunConfig | str | Path = "district10", *, yielding: bool = False,
                  congested_fraction: float = 0.5, own_process: bool = False,
@@ -247,6 +249,12 @@ class SumoFleetEnv(ParallelEnv):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         self._stop()
+        if not self.own_process:
+            holder = SumoFleetEnv._libsumo_holder
+            if holder is not None and holder is not self and holder._steps is not None:
+                raise RuntimeError("another SumoFleetEnv's episode holds this process's libsumo simulation: "
+                                   "close it first, or give own_process=True to run SUMO in a child process")
+            SumoFleetEnv._libsumo_holder = self
         job = self._job()
         self.episode = _EnvEpisode(job, Simulator(own_process=self.own_process),
                                    copy.deepcopy(self.prepared.network), self.cfg, self.yielding)
@@ -264,12 +272,15 @@ class SumoFleetEnv(ParallelEnv):
             try:
                 next(self._steps)
             except StopIteration as end:
-                self.result, self._steps = end.value, None
+                self.result = end.value
+                self._stop()
 
     def _stop(self) -> None:
         if self._steps is not None:
             self._steps.close()  # closes the simulation
             self._steps = None
+        if SumoFleetEnv._libsumo_holder is self:
+            SumoFleetEnv._libsumo_holder = None
 
     def step(self, actions: dict):
         if not self.agents:
