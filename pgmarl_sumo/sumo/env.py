@@ -279,6 +279,8 @@ class SumoFleetEnv(ParallelEnv):
         if self._steps is not None:
             self._steps.close()  # closes the simulation
             self._steps = None
+        if self.episode is not None:  # SUMO's output files of the episode
+            shutil.rmtree(self.episode.job.out_dir, ignore_errors=True)
         if SumoFleetEnv._libsumo_holder is self:
             SumoFleetEnv._libsumo_holder = None
 
