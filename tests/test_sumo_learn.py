@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from pgmarl_sumo.cli import main
+from pgmarl_sumo.executor import JobFailed
 from pgmarl_sumo.policy_file import load_policy
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.sumo.env import SumoFleetEnv
@@ -58,3 +59,10 @@ def test_training_in_sumo_is_deterministic_and_the_cli_writes_a_policy(tmp_path,
 def test_in_sumo_needs_a_scenario(tmp_path, capsys):
     assert main(["train", "--in-sumo", "--out", str(tmp_path / "p.npz")]) == 2
     assert "--in-sumo: name the SUMO scenario" in capsys.readouterr().err
+
+
+def test_a_worker_that_dies_ends_the_training_instead_of_hanging(tmp_path):
+    # the worker's env cannot load its scenario: the worker process exits, the pool breaks
+    cfg = replace(SMALL, scenario=tmp_path / "missing.sumocfg")
+    with pytest.raises(JobFailed, match="rollout worker died"):
+        train_in_sumo(cfg, workers=1, progress=False)
