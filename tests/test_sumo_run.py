@@ -15,7 +15,7 @@ import pytest
 
 from pgmarl_sumo.closures import Closure
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.registry import strategy_names
+from pgmarl_sumo.registry import default_names
 from pgmarl_sumo.sumo.outputs import FILES as SUMO_FILES
 from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, SUMO_TRAINING, RunConfig, run_scenario
 from pgmarl_sumo.sumo.worker import run_job
@@ -50,7 +50,7 @@ def test_every_file_with_the_required_columns(district_run):
     assert sum(t.get("id").startswith("insp") for t in trips) == report.config.fleet
     ep = pd.read_parquet(out / "episodes.parquet")
     assert list(ep.columns) == list(EPISODE_COLUMNS)
-    assert set(ep.strategy) == set(strategy_names("sumo"))
+    assert set(ep.strategy) == set(default_names("sumo"))
     assert (ep.error == "").all(), ep.error.tolist()
     tasks = pd.read_csv(out / "tasks.csv")
     assert {"task_id", "edge", "pos", "vehicle", "done_at_s", "status"} <= set(tasks.columns)
