@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 import sumo
 
-from pgmarl_sumo.sumo.run import RunConfig, run_scenario
+from pgmarl_sumo.sumo.plan import RunConfig
+from pgmarl_sumo.sumo.run import run_scenario
 
 TOOLS = Path(sumo.SUMO_HOME) / "tools"
 BIN = Path(sumo.SUMO_HOME) / "bin"

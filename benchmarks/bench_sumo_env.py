@@ -27,7 +27,7 @@ import numpy as np
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.env import SumoFleetEnv
 from pgmarl_sumo.sumo.job import sumo_command
-from pgmarl_sumo.sumo.run import RunConfig
+from pgmarl_sumo.sumo.plan import RunConfig
 from pgmarl_sumo.sumo.sim import Simulator
 from pgmarl_sumo.topology import STAY
 from sumo_nets import scenario_path

@@ -20,7 +20,8 @@ from pathlib import Path
 
 from pgmarl_sumo.executor import open_work, run_jobs
 from pgmarl_sumo.ray_executor import ray_backend
-from pgmarl_sumo.sumo.run import plan_jobs, prepare
+from pgmarl_sumo.sumo.plan import prepare
+from pgmarl_sumo.sumo.run import plan_jobs
 from pgmarl_sumo.sumo.sweep import cell_folder, load_sweep
 from pgmarl_sumo.sumo.worker import run_job
 

@@ -32,7 +32,8 @@ _EXPORTS: dict[str, str] = {
     "Shielded": "pgmarl_sumo.shield",
     **dict.fromkeys(("SumoNetwork", "load_network"), "pgmarl_sumo.sumo.adapter"),
     "SumoFleetEnv": "pgmarl_sumo.sumo.env",
-    **dict.fromkeys(("RunConfig", "SumoReport", "run_scenario"), "pgmarl_sumo.sumo.run"),
+    "RunConfig": "pgmarl_sumo.sumo.plan",
+    **dict.fromkeys(("SumoReport", "run_scenario"), "pgmarl_sumo.sumo.run"),
     **dict.fromkeys(("ACTIONS", "Topology"), "pgmarl_sumo.topology"),
 }
 __all__ = sorted(_EXPORTS)
@@ -79,5 +80,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs only
     from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network  # noqa: F401
     from pgmarl_sumo.sumo.closures import load_closures  # noqa: F401
     from pgmarl_sumo.sumo.env import SumoFleetEnv  # noqa: F401
-    from pgmarl_sumo.sumo.run import RunConfig, SumoReport, run_scenario  # noqa: F401
+    from pgmarl_sumo.sumo.plan import RunConfig  # noqa: F401
+    from pgmarl_sumo.sumo.run import SumoReport, run_scenario  # noqa: F401
     from pgmarl_sumo.topology import ACTIONS, Topology  # noqa: F401

@@ -39,7 +39,7 @@ PAPER = ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_
 RUN = ["fleet", "tasks", "tasks_file", "strategies", "policy", "episodes", "seed", ("horizon_s", "--horizon"),
        ("service_s", "--service"), ("q.episodes", "--train-episodes"), ("q.max_steps", "--train-max-steps"),
        *LEARNING, "workers", "taxi_dispatch", "gui", "commit", ("stall_s", "--stall"), ("begin_s", "--begin"),
-       "demand", "closure_info", "weight", "vclass", "vtype_file"]
+       "demand", "closure_info", "weight", "training", "vclass", "vtype_file"]
 TRAIN = ["fleet", "tasks", "seed", ("q.episodes", "--episodes"), ("q.max_steps", "--max-steps"), *LEARNING]
 #: train --in-sumo: the rollouts' episode settings
 TRAIN_SUMO = [("horizon_s", "--horizon"), ("service_s", "--service"), "workers", "commit", "demand",
@@ -103,7 +103,8 @@ def _run(args: argparse.Namespace) -> int:
     from pgmarl_sumo.executor import remove_work
     from pgmarl_sumo.sumo.closures import load_closures
     from pgmarl_sumo.sumo.fleet_def import split_depots
-    from pgmarl_sumo.sumo.run import RunConfig, config_from_manifest, default_closures, run_scenario
+    from pgmarl_sumo.sumo.plan import RunConfig
+    from pgmarl_sumo.sumo.run import config_from_manifest, default_closures, run_scenario
     from pgmarl_sumo.validation import MAX_TABLE_BYTES, check_file_size
     from sumo_nets import BUNDLED
 
@@ -145,7 +146,8 @@ def _train(args: argparse.Namespace) -> None:
     from pgmarl_sumo.policies import QPolicy
     from pgmarl_sumo.policy_file import save_policy
     from pgmarl_sumo.qlearning import train
-    from pgmarl_sumo.sumo.run import RunConfig, train_policy
+    from pgmarl_sumo.sumo.plan import RunConfig
+    from pgmarl_sumo.sumo.run import train_policy
 
     out = check_output(args.out, overwrite=args.overwrite, kind="file")
     kw = values(RunConfig, _synced(args), [*TRAIN, *TRAIN_SUMO, "rewards.gamma"])
@@ -200,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     from pgmarl_sumo.experiment import PaperConfig
     from pgmarl_sumo.policies import ALL_STRATEGIES
-    from pgmarl_sumo.sumo.run import SUMO_STRATEGIES, RunConfig
+    from pgmarl_sumo.sumo.plan import SUMO_STRATEGIES, RunConfig
 
     parser = Parser(
         prog="pgmarl-sumo", description="Inspection-fleet scheduling: PG-MARL versus planners, on the "

@@ -80,5 +80,6 @@ def load_policy(path: str | Path) -> tuple[QPolicy, dict]:
         cfg = QConfig(**meta["q"])
         RewardConfig(**meta["rewards"])
     except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"{path}: metadata does not match this version ({exc})") from None
+        problem = " ".join(str(exc).split())  # a key with a line break stays on the one line
+        raise InputError(f"{path}: metadata does not match this version ({problem})") from None
     return QPolicy(q, cfg), meta

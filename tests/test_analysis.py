@@ -525,7 +525,8 @@ def _column(kind: str, rng: np.random.Generator, size: int, high: float) -> np.n
 
 
 def _sumo_report(n: int, kind: str):
-    from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, RunConfig, SumoReport
+    from pgmarl_sumo.sumo.plan import RunConfig
+    from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, SumoReport
 
     rng = np.random.default_rng(n)
     rows = []

@@ -202,7 +202,7 @@ def test_every_option_default_is_the_config_default():
     from pgmarl_sumo.cli import PAPER, RUN, TRAIN, build_parser
     from pgmarl_sumo.experiment import PaperConfig
     from pgmarl_sumo.options import values
-    from pgmarl_sumo.sumo.run import RunConfig
+    from pgmarl_sumo.sumo.plan import RunConfig
 
     parser = build_parser()
     run = values(RunConfig, parser.parse_args(["run"]), RUN)
@@ -260,7 +260,7 @@ def test_run_and_run_district10_use_the_same_default_closures(tmp_path, monkeypa
 
 def test_configs_validate_in_python_too():
     from pgmarl_sumo.qlearning import QConfig
-    from pgmarl_sumo.sumo.run import RunConfig
+    from pgmarl_sumo.sumo.plan import RunConfig
 
     cfg = RunConfig(scenario="x.sumocfg", strategies="greedy")
     assert cfg.scenario == Path("x.sumocfg") and cfg.strategies == ("greedy",)

@@ -6,7 +6,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from pgmarl_sumo import SumoFleetEnv
 from pgmarl_sumo.sumo.env import OBS_NVEC
-from pgmarl_sumo.sumo.run import RunConfig
+from pgmarl_sumo.sumo.plan import RunConfig
 from pgmarl_sumo.topology import STAY
 from sumo_nets import scenario_path
 

@@ -12,7 +12,7 @@ from pgmarl_sumo.policy_file import load_policy
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.sumo.env import SumoFleetEnv
 from pgmarl_sumo.sumo.learn import learn, rollout, train_in_sumo
-from pgmarl_sumo.sumo.run import SUMO_TRAINING, RunConfig
+from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig
 from sumo_nets import scenario_path
 
 SMALL = RunConfig(scenario=scenario_path("district10"), fleet=3, tasks=4, horizon_s=400.0,
@@ -66,3 +66,20 @@ def test_a_worker_that_dies_ends_the_training_instead_of_hanging(tmp_path):
     cfg = replace(SMALL, scenario=tmp_path / "missing.sumocfg")
     with pytest.raises(JobFailed, match="rollout worker died"):
         train_in_sumo(cfg, workers=1, progress=False)
+
+
+def test_a_run_trained_in_sumo_gives_each_learned_strategy_its_own_table(tmp_path):
+    from pgmarl_sumo.sumo.plan import prepare
+    from pgmarl_sumo.sumo.run import plan_jobs
+
+    cfg = replace(SMALL, training="sumo", strategies=("pgmarl", "pgmarl-learned-yield", "nexthop"),
+                  episodes=1, workers=1)
+    plan = plan_jobs(prepare(cfg), tmp_path / "work")
+    files = {j.strategy: j.policy_file for j in plan.jobs}
+    assert files["nexthop"] is None and files["pgmarl"] != files["pgmarl-learned-yield"]
+    sources = {s: load_policy(f)[1]["trained_on"] for s, f in files.items() if f}
+    assert "the yielding rule" in sources["pgmarl"] and "learned yielding" in sources["pgmarl-learned-yield"]
+    assert plan.train_s > 0
+    # resumed, the same tables are found, not trained again
+    again = plan_jobs(prepare(cfg), tmp_path / "work", resume=True)
+    assert again.train_s == 0 and [j.policy_file for j in again.jobs] == [j.policy_file for j in plan.jobs]

@@ -17,7 +17,8 @@ from pgmarl_sumo.closures import Closure
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.registry import default_names
 from pgmarl_sumo.sumo.outputs import FILES as SUMO_FILES
-from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, SUMO_TRAINING, RunConfig, run_scenario
+from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig
+from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, run_scenario
 from pgmarl_sumo.sumo.worker import run_job
 from sumo_nets import scenario_path
 

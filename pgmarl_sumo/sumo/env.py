@@ -60,8 +60,8 @@ from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.controllers import LearnedYieldController, QController
 from pgmarl_sumo.sumo.fleet_def import check_depots
 from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.plan import RunConfig, episode_jobs, plan_episodes, prepare
 from pgmarl_sumo.sumo.recorder import Recorder
-from pgmarl_sumo.sumo.run import RunConfig, plan_episodes, plan_jobs, prepare
 from pgmarl_sumo.sumo.sim import Simulator
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 from pgmarl_sumo.topology import ACTIONS, N_ACTIONS, STAY
@@ -241,7 +241,7 @@ class SumoFleetEnv(ParallelEnv):
         p = self.prepared
         seed = int(self._rng.integers(0, 2**31 - 1))
         plans = plan_episodes(replace(self.cfg, seed=seed), p.network, p.static, self._depots)
-        job = plan_jobs(replace(p, plans=plans), self._work).jobs[0]
+        job = episode_jobs(replace(p, plans=plans), self._work, {})[0][0]
         Path(job.out_dir).mkdir(parents=True, exist_ok=True)
         return job
 

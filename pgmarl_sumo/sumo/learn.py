@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 
 from pgmarl_sumo.executor import JobFailed
 from pgmarl_sumo.qlearning import _tables, greedy_actions, q_update
-from pgmarl_sumo.sumo.run import RunConfig
+from pgmarl_sumo.sumo.plan import RunConfig
 from pgmarl_sumo.topology import N_ACTIONS
 
 #: episodes per round (they act on the same table); fixed, so results do not depend on the workers

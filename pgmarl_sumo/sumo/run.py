@@ -10,8 +10,10 @@ its error; the others are kept. The returned :class:`SumoReport` holds the
 DataFrames and writes the output folder atomically; wall-clock figures go to
 ``timing.csv`` so the result files are byte-identical for the same seed.
 Its steps are callable one by one (``sweep`` runs many configs' jobs in one
-executor run): :func:`prepare` checks a config, :func:`plan_jobs` makes its
-jobs, :meth:`JobPlan.report` turns their results into the report.
+executor run): :func:`~pgmarl_sumo.sumo.plan.prepare` checks a config
+(:class:`~pgmarl_sumo.sumo.plan.RunConfig` lives in :mod:`pgmarl_sumo.sumo.plan`
+with the planning steps), :func:`plan_jobs` trains the policies it needs and
+makes its jobs, :meth:`JobPlan.report` turns their results into the report.
 
 Size: the run's configuration, its report and the orchestration that ties the
 two (planning episodes, training, jobs, collection).
@@ -19,51 +21,35 @@ two (planning episodes, training, jobs, collection).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
 import platform
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields
 from importlib import metadata
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 
 from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import finished, job_key, open_work, remove_work, run_jobs, scratch_dir
+from pgmarl_sumo.executor import finished, job_key, open_work, remove_work, run_jobs
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.qlearning import QConfig
-from pgmarl_sumo.registry import STRATEGIES, default_names, strategy_names
+from pgmarl_sumo.registry import STRATEGIES
 from pgmarl_sumo.rewards import RewardConfig
-from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
+from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
-from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import Job
-from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.manifest import reproduction
 from pgmarl_sumo.sumo.outputs import PREFIX as SUMO_PREFIX
 from pgmarl_sumo.sumo.outputs import write_outputs
-from pgmarl_sumo.sumo.preflight import check_scenario
-from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
+from pgmarl_sumo.sumo.plan import Prepared, RunConfig, episode_jobs, prepare
 from pgmarl_sumo.sumo.worker import run_job
-from pgmarl_sumo.validation import (
-    NON_NEGATIVE_TIME,
-    POSITIVE_TIME,
-    SEED,
-    Range,
-    check_fields,
-    check_names,
-    coerce,
-    fail,
-)
 
-SUMO_STRATEGIES: tuple[str, ...] = strategy_names("sumo")
 EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
     "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
@@ -73,98 +59,6 @@ EPISODE_COLUMNS: tuple[str, ...] = (
 #: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
 TIMING_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s")
-
-
-#: How ``run`` and ``train`` learn a SUMO policy: the ablation's best variant (next-hop-sign,
-#: teammate sensing, α decaying from 0.1 to 0.01).
-SUMO_TRAINING = QConfig(state_kind="next-hop-sign", sensing="static+teammates", alpha_end=0.01)
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """One ``run``: the scenario, the fleet, the strategies, the closures."""
-
-    scenario: Path
-    """The ``.sumocfg`` (its own background traffic and static closures are used)."""
-    fleet: int = 3
-    """Inspection vehicles N."""
-    tasks: int = 6
-    """Tasks M drawn per episode (ignored with ``tasks_file``)."""
-    tasks_file: Path | None = None
-    """A tasks CSV ``task_id,edge,pos,service_s`` used in every episode."""
-    strategies: tuple[str, ...] = default_names("sumo")
-    """Strategies to run, each on the same tasks, depots and closures."""
-    closures: tuple[Closure, ...] = ()
-    """Temporary closures injected at run time."""
-    depots: tuple[tuple[str, float | None], ...] = ()
-    """Fixed (edge, pos) start points, one per vehicle (pos None: mid-edge; default: drawn per episode)."""
-    policy: Path | None = None
-    """A trained policy file; without one a policy is trained on the scenario first."""
-    episodes: int = 5
-    """Episodes per strategy."""
-    seed: int = 0
-    """Master seed: tasks, depots, SUMO ``--seed`` and tie-breaking derive from it."""
-    horizon_s: float = 1800.0
-    """Simulated seconds after the scenario's begin before remaining tasks time out."""
-    begin_s: float | None = None
-    """SUMO time to start at instead of the scenario's ``begin``."""
-    sumo_args: tuple[str, ...] = ()
-    """Extra SUMO options, passed through (the pre-flight checks them)."""
-    service_s: float = 30.0
-    """Inspection time at a sampled task (s)."""
-    q: QConfig = field(default_factory=lambda: SUMO_TRAINING)
-    """Q-learning of the policy trained when none is given."""
-    rewards: RewardConfig = field(default_factory=RewardConfig)
-    """Rewards of the policy trained when none is given."""
-    workers: int = 0
-    """Worker processes (0: one per core)."""
-    decision_window_s: float = 10.0
-    """Two fleet vehicles entering one edge within this window is a conflict."""
-    gui: bool = False
-    """Open sumo-gui through traci (needs a display; runs one job at a time)."""
-    taxi_dispatch: Literal["greedy", "greedyClosest", "greedyShared", "routeExtension"] = "greedy"
-    """``device.taxi.dispatch-algorithm`` of the ``sumo-taxi`` strategy."""
-    vclass: str = FLEET_VCLASS
-    """vClass of the fleet (a ``vtype_file``'s own vClass replaces it)."""
-    vtype_file: Path | None = None
-    """A SUMO additional file defining the fleet's one vType (default: SUMO's default car)."""
-    commit: Literal["late", "dispatch"] = "late"
-    """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
-    until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
-    demand: float = 1.0
-    """Scale of the scenario's background traffic: SUMO's ``--scale`` (3: three times the vehicles)."""
-    stall_s: float = 300.0
-    """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
-    closure_info: str = "global"
-    """What the platform knows of closures: ``global`` (every change at once), ``delayed:SECONDS`` (each
-    start and end that long after it) or ``local[:SECONDS]`` (a start once a fleet vehicle reaches the
-    junction before the closed edge, broadcast SECONDS later; an end SECONDS after it)."""
-    weight: Literal["length", "traveltime"] = "length"
-    """Routing weight of dispatch, the planners and the broadcast potential: edge ``length``, or
-    ``traveltime`` from live edge speeds in SUMO (free-flow where no vehicle is; updated every minute)."""
-
-    def __post_init__(self) -> None:
-        check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),
-                     seed=SEED, horizon_s=POSITIVE_TIME, service_s=NON_NEGATIVE_TIME,
-                     workers=Range(0, 1024), decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
-                     demand=Range(0.0, 100.0))
-        check_names(self, "strategies", SUMO_STRATEGIES)
-        try:
-            ClosureInfo.parse(self.closure_info)
-        except ValueError as exc:
-            fail(self, "closure_info", str(exc))
-        if not all(isinstance(c, Closure) for c in self.closures):
-            fail(self, "closures", "must be Closure objects")
-        try:
-            depots = tuple((str(e), None if p is None else coerce(p, float, NON_NEGATIVE_TIME))
-                           for e, p in self.depots)
-        except (TypeError, ValueError):
-            fail(self, "depots", "must be (edge, pos) pairs with pos a finite number ≥ 0")
-        object.__setattr__(self, "depots", depots)
-        if depots and len(depots) != self.fleet:
-            fail(self, "depots", f"{len(depots)} given for a fleet of {self.fleet}")
-        if self.rewards.gamma != self.q.gamma:
-            fail(self, "rewards", f"gamma {self.rewards.gamma:g} differs from q.gamma {self.q.gamma:g}")
 
 
 @dataclass
@@ -180,8 +74,9 @@ class SumoReport:
     edges: pd.DataFrame
     depots: pd.DataFrame
     task_points: pd.DataFrame
-    policy: bytes | None = None
-    """The policy file pgmarl used, as written (saved as ``policy.npz``)."""
+    policies: dict[str, bytes] = field(default_factory=dict)
+    """The policy file each learned strategy used, as written (``policy.npz`` for pgmarl,
+    ``policy-STRATEGY.npz`` for the others)."""
     errors: list[str] = field(default_factory=list)
     sumo_outputs: dict[str, dict] = field(default_factory=dict)
     """SUMO's own outputs per job ``STRATEGY-EPISODE`` (:mod:`pgmarl_sumo.sumo.outputs`)."""
@@ -274,8 +169,9 @@ class SumoReport:
         out = Path(out)
         with atomic_dir(out, self.manifest, overwrite=overwrite) as tmp:
             write_records(self, tmp)
-            if self.policy is not None:
-                (tmp / "policy.npz").write_bytes(self.policy)
+            for strategy, policy in self.policies.items():
+                name = "policy.npz" if strategy == "pgmarl" else f"policy-{strategy}.npz"
+                (tmp / name).write_bytes(policy)
             for job, entries in self.sumo_outputs.items():
                 write_outputs(entries, tmp / "sumo" / job)
             for stem, fig in self.figures().items():
@@ -342,28 +238,6 @@ def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress:
     return time.perf_counter() - start
 
 
-def resolve_closures(cfg: RunConfig, network: SumoNetwork) -> tuple[ClosureSchedule, ClosureSchedule]:
-    """(runtime, static) closure schedules, validated against the network."""
-    runtime = ClosureSchedule.from_objects(cfg.closures).validate(network)
-    static = sumocfg_closures(cfg.scenario).validate(network)
-    return runtime, static
-
-
-def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
-                  depots: tuple[tuple[str, float], ...] = ()):
-    """Per episode: (SUMO seed, tasks, depots), the same for every strategy."""
-    static.apply(network, 0.0)
-    fixed = read_tasks(cfg.tasks_file, network) if cfg.tasks_file else None
-    out = []
-    for child in np.random.SeedSequence(cfg.seed).spawn(cfg.episodes):
-        rng = np.random.default_rng(child)
-        sumo_seed = int(rng.integers(0, 2**31 - 1))
-        tasks = fixed or sample_tasks(network, cfg.tasks, rng, cfg.service_s)
-        starts = depots or sample_points(network, cfg.fleet, rng, exclude={t.edge for t in tasks})
-        out.append((sumo_seed, tuple(tasks), tuple(starts)))
-    return out
-
-
 def _xy(network: SumoNetwork, points: list[tuple[str, float]]) -> np.ndarray:
     """Approximate coordinates of (edge, pos) points along their edge's chord."""
     topo = network.topology
@@ -374,57 +248,21 @@ def _xy(network: SumoNetwork, points: list[tuple[str, float]]) -> np.ndarray:
 
 
 @dataclass
-class Prepared:
-    """A checked :class:`RunConfig`: its network, closures and per-episode plans (nothing written yet)."""
-
-    cfg: RunConfig
-    network: SumoNetwork
-    begin_s: float
-    vtype: str | None
-    vclass: str
-    own_additional: tuple[str, ...]
-    fleet_files: tuple[str, ...]
-    runtime: ClosureSchedule
-    static: ClosureSchedule
-    plans: list
-
-
-def prepare(cfg: RunConfig) -> Prepared:
-    """Load and check the scenario (SUMO pre-flight included), closures and depots; draw the episodes."""
-    if cfg.gui and not os.environ.get("DISPLAY"):
-        raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
-    vtype, vclass = read_vtype(cfg.vtype_file) if cfg.vtype_file else (None, cfg.vclass)
-    network = load_network(cfg.scenario, vclass=vclass)
-    own_additional = tuple(str(p.resolve()) for p in config_files(cfg.scenario, "additional-files"))
-    fleet_files = (str(Path(cfg.vtype_file).resolve()),) if cfg.vtype_file else ()
-    begin = ("--begin", f"{cfg.begin_s:g}") if cfg.begin_s is not None else ()
-    # SUMO must load it (with the fleet's vType) before any training or worker starts
-    scale = ("--scale", f"{cfg.demand:g}") if cfg.demand != 1.0 else ()
-    info = check_scenario(cfg.scenario, (*cfg.sumo_args, *begin, *scale, *(
-        ("--additional-files", ",".join(own_additional + fleet_files)) if fleet_files else ())))
-    depots = check_depots(cfg.depots, network)
-    runtime, static = resolve_closures(cfg, network)
-    plans = plan_episodes(cfg, network, static, depots)
-    return Prepared(cfg, network, info.begin_s, vtype, vclass, own_additional, fleet_files, runtime, static,
-                    plans)
-
-
-@dataclass
 class JobPlan:
     """The executor jobs of one :class:`RunConfig` and what turning their results into a report needs."""
 
     prepared: Prepared
     jobs: list[Job]
     keys: list[str]
-    policy_file: Path | None
+    policies: dict[str, Path]
+    """The policy file of each learned strategy."""
     train_s: float
 
     def report(self, results: list[dict]) -> SumoReport:
         """The :class:`SumoReport` of these jobs' results (in the order of ``jobs``)."""
         p = self.prepared
         report = collect(p.cfg, p.network, self.jobs, results, p.runtime, p.static)
-        if self.policy_file is not None:
-            report.policy = Path(self.policy_file).read_bytes()
+        report.policies = {s: f.read_bytes() for s, f in self.policies.items()}
         report.manifest["timing"]["train_s"] = self.train_s
         return report
 
@@ -433,36 +271,44 @@ def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resu
               progress: bool = False) -> JobPlan:
     """One job per (strategy, episode), scratch folders in ``work``; a trained policy goes to ``files``
     (default ``work``), trained here unless ``resume`` finds it."""
-    cfg, network, runtime = prepared.cfg, prepared.network, prepared.runtime
+    from pgmarl_sumo.policy_file import load_policy
+
+    cfg, network = prepared.cfg, prepared.network
     files = Path(work) if files is None else Path(files)
     files.mkdir(parents=True, exist_ok=True)
-    additional = prepared.own_additional + prepared.fleet_files if prepared.fleet_files else ()
-    policy_file, train_s = cfg.policy, 0.0
-    if any(STRATEGIES[s].learned for s in cfg.strategies) and policy_file is None:
-        trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
-        policy_file = files / f"{job_key('policy', trained_by)}.npz"
-        if not (resume and policy_file.exists()):
-            train_s = train_policy(cfg, network, policy_file, progress)
-    if policy_file is not None:
-        from pgmarl_sumo.policy_file import load_policy
 
-        load_policy(policy_file)  # refuse a bad file before any worker starts
-    policy_sha = hashlib.sha256(Path(policy_file).read_bytes()).hexdigest() if policy_file else None
-    jobs, keys = [], []
-    for e, (seed, tasks, depots) in enumerate(prepared.plans):
-        for s in cfg.strategies:
-            job = Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
-                      depots=depots, closures=tuple(runtime), static_closures=tuple(prepared.static),
-                      horizon_s=cfg.horizon_s, begin_s=prepared.begin_s, extra_args=cfg.sumo_args,
-                      additional_files=additional, vclass=prepared.vclass, vtype=prepared.vtype,
-                      decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
-                      taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s,
-                      demand=cfg.demand, closure_info=cfg.closure_info, weight=cfg.weight)
-            key = job_key(f"{s}-{e}", job, policy_sha)
-            jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
-                                policy_file=str(Path(policy_file).resolve()) if policy_file else None))
-            keys.append(key)
-    return JobPlan(prepared, jobs, keys, policy_file, train_s)
+    policies: dict[str, Path] = {}
+    train_s = 0.0
+    for s in (s for s in cfg.strategies if STRATEGIES[s].learned):
+        if cfg.policy is None:
+            policies[s], secs = _trained_policy(cfg, s, network, files, resume, progress)
+            train_s += secs
+        else:
+            policies[s] = Path(cfg.policy)
+        load_policy(policies[s])  # refuse a bad file before any worker starts
+    jobs, keys = episode_jobs(prepared, work, policies)
+    return JobPlan(prepared, jobs, keys, policies, train_s)
+
+
+def _trained_policy(cfg: RunConfig, strategy: str, network: SumoNetwork, files: Path, resume: bool,
+                    progress: bool) -> tuple[Path, float]:
+    """The policy file ``strategy`` drives with, trained as ``cfg.training`` says unless ``resume`` finds
+    it; returns it and the seconds spent training."""
+    trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
+    if cfg.training == "sumo":  # rollouts of this very setting, with or without the yielding rule
+        yielding = strategy == "pgmarl"
+        trained_by |= {k: getattr(cfg, k) for k in ("training", "horizon_s", "service_s", "closures",
+                                                    "commit", "demand", "closure_info", "weight",
+                                                    "decision_window_s")}
+        trained_by["yielding"] = yielding
+    out = files / f"{job_key('policy', trained_by)}.npz"
+    if resume and out.exists():
+        return out, 0.0
+    if cfg.training == "sumo":
+        from pgmarl_sumo.sumo.learn import train_policy_in_sumo
+
+        return out, train_policy_in_sumo(cfg, out, yielding=yielding, progress=progress).attrs["train_s"]
+    return out, train_policy(cfg, network, out, progress)
 
 
 def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | None = None,

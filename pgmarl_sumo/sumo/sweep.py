@@ -46,15 +46,8 @@ from pgmarl_sumo.executor import finished, job_key, load_result, open_work, run_
 from pgmarl_sumo.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.rewards import RewardConfig
-from pgmarl_sumo.sumo.run import (
-    SUMO_TRAINING,
-    JobPlan,
-    RunConfig,
-    plan_jobs,
-    prepare,
-    versions,
-    write_records,
-)
+from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig, prepare
+from pgmarl_sumo.sumo.run import JobPlan, plan_jobs, versions, write_records
 from pgmarl_sumo.sumo.worker import run_job
 from pgmarl_sumo.validation import ConfigError
 
