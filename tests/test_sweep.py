@@ -9,7 +9,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,7 @@ from pgmarl_sumo.ray_executor import ray_backend
 from pgmarl_sumo.sumo.sweep import SweepReport, load_sweep, run_sweep
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 SMALL = """
 [axes]
 scenarios = ["district10", "irregular"]
@@ -304,3 +305,29 @@ def test_default_closures_of_a_scenario_path_are_the_closures_csv_beside_it(tmp_
         (copy / "closures.csv").read_text().splitlines()) - 1 > 0
     (copy / "closures.csv").unlink()
     assert load_sweep(_toml(tmp_path, text), tmp_path / "out").cells[0].cfg.closures == ()
+
+
+#: what the study's rows set for themselves; every other field is the setting's
+ROW_OPTIONS = ("strategies", "training", "q", "rewards", "commit")
+
+
+@pytest.mark.parametrize("name", ["study.toml", "study-reduced.toml"])
+def test_the_shipped_study_files_define_every_row_on_shared_episodes(tmp_path, name):
+    from sumo_nets import scenario_dir
+
+    text = (EXAMPLES / name).read_text()
+    shutil.copytree(scenario_dir("district10"), tmp_path / "city")  # stands in for the generated city
+    shutil.copy(scenario_dir("district10") / "district10.sumocfg", tmp_path / "city" / "city.sumocfg")
+    sweep = load_sweep(_toml(tmp_path, text), tmp_path / "out")
+    rows = {label for c in sweep.cells for label in dict(c.rows).values()} | {
+        s for c in sweep.cells for s in c.cfg.strategies if s not in dict(c.rows)}
+    assert {"pgmarl (grid-trained)", "pgmarl (SUMO-trained)", "learned yielding (SUMO-trained)", "nexthop",
+            "hungarian-bfs", "replan (late)", "replan (dispatch)", "sumo-taxi"} <= rows
+    for setting in {c.setting for c in sweep.cells}:
+        cells = [c for c in sweep.cells if c.setting == setting]
+        for seed in {c.run_seed for c in cells}:  # one seed, one episode draw for every row
+            same = {tuple((f.name, getattr(c.cfg, f.name)) for f in fields(c.cfg)
+                          if f.name not in ROW_OPTIONS) for c in cells if c.run_seed == seed}
+            assert len(same) == 1
+    trained_in_sumo = [c for c in sweep.cells if c.cfg.training == "sumo"]
+    assert trained_in_sumo and all(c.cfg.q.episodes <= 300 for c in trained_in_sumo)

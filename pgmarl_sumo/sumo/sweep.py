@@ -45,6 +45,7 @@ from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.executor import finished, job_key, load_result, open_work, run_jobs
 from pgmarl_sumo.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.registry import STRATEGIES
 from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig, prepare
 from pgmarl_sumo.sumo.run import JobPlan, plan_jobs, versions, write_records
@@ -59,8 +60,6 @@ AXES = {"scenarios": "scenario", "strategies": "strategies", "seeds": "seed", "c
 #: Columns a sweep adds in front of ``run``'s: the setting, the cell, its master seed, its closure set,
 #: and the scalar axes that are not columns of ``run``'s tables already.
 AXIS_COLUMNS = ("setting", "cell", "run_seed", "closure_set", "commit", "closure_info", "weight", "demand")
-#: Strategies whose episodes a trained policy drives: the candidates of the per-setting verdict.
-LEARNED = ("pgmarl",)
 _PATHS = ("tasks_file", "policy", "vtype_file")
 _NESTED = {"q": QConfig, "rewards": RewardConfig}
 NOT_RUN = "not run yet"
@@ -355,7 +354,7 @@ class SweepReport:
     manifest: dict
     errors: list[str]
     learned: tuple[str, ...] = ()
-    """Row labels driven by a trained policy (strategies in :data:`LEARNED`)."""
+    """Row labels driven by a trained policy (the registry's learned strategies)."""
 
     @classmethod
     def merge(cls, sweep: Sweep, plans: list[JobPlan], results: list[dict]) -> SweepReport:
@@ -370,7 +369,7 @@ class SweepReport:
             axes = {"setting": cell.setting, "cell": cell.label, "run_seed": cell.run_seed,
                     "closure_set": cell.closure_set, **{k: getattr(cell.cfg, k) for k in AXIS_COLUMNS[4:]}}
             labels = dict(cell.rows)
-            learned.update(labels.get(s, s) for s in cell.cfg.strategies if s in LEARNED)
+            learned.update(labels.get(s, s) for s in cell.cfg.strategies if STRATEGIES[s].learned)
             for name, frames in tables.items():
                 frame = getattr(part, name)
                 if len(frame) and "strategy" in frame:
