@@ -11,7 +11,8 @@ log–log) per strategy, and a workers row: the same jobs with 1 and 2 workers
 (speed-up ÷ workers).
 
     python benchmarks/bench_scale.py                      # sizes 5/20 20/80 50/200 100/400
-    python benchmarks/bench_scale.py --sizes 5/20,200/1000 --horizon 3600
+    python benchmarks/bench_scale.py --sizes 200/1000 --horizon 3600 --no-workers-row
+    python benchmarks/bench_scale.py --sizes '' --workers-row 50/200 --workers-episodes 4
 
 pgmarl uses a grid-trained policy (``pgmarl-sumo train --grid``), so no
 training on the city is timed.
@@ -81,9 +82,11 @@ def main() -> None:
     ap.add_argument("--horizon", type=float, default=1800.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-workers-row", action="store_true")
+    ap.add_argument("--workers-row", default="", help="FLEET/TASKS (default: the first size)")
+    ap.add_argument("--workers-episodes", type=int, default=2, help="per strategy, workers row")
     args = ap.parse_args()
     strategies = tuple(args.strategies.split(","))
-    sizes = [tuple(map(int, s.split("/"))) for s in args.sizes.split(",")]
+    sizes = [tuple(map(int, s.split("/"))) for s in args.sizes.split(",") if s]
     with tempfile.TemporaryDirectory(prefix="bench-scale-") as tmp:
         folder = Path(tmp)
         t0 = time.perf_counter()
@@ -113,14 +116,15 @@ def main() -> None:
                 x, y = np.log([p[0] for p in points]), np.log([max(p[1], 1e-6) for p in points])
                 print(f"growth exponent of controller time in fleet size, {s}: {np.polyfit(x, y, 1)[0]:.2f}")
         if not args.no_workers_row:
-            fleet, tasks = sizes[0]
+            fleet, tasks = tuple(map(int, args.workers_row.split("/"))) if args.workers_row else sizes[0]
             walls = []
             for workers in (1, 2):
                 cfg = RunConfig(scenario=cfg_file, fleet=fleet, tasks=tasks, strategies=strategies,
-                                policy=policy, episodes=2, seed=args.seed, horizon_s=args.horizon,
-                                workers=workers)
+                                policy=policy, episodes=args.workers_episodes, seed=args.seed,
+                                horizon_s=args.horizon, workers=workers)
                 walls.append(one_run(cfg)[1])
-            print(f"workers: {len(strategies) * 2} jobs of {fleet}/{tasks}: 1 worker {walls[0]:.1f} s, "
+            jobs = len(strategies) * args.workers_episodes
+            print(f"workers: {jobs} jobs of {fleet}/{tasks}: 1 worker {walls[0]:.1f} s, "
                   f"2 workers {walls[1]:.1f} s, efficiency {walls[0] / walls[1] / 2:.2f}")
 
 
