@@ -44,6 +44,7 @@ def build_city(folder: Path, junctions: int, seed: int, horizon: float) -> Path:
                     "--seed", str(seed), "--default.lanenumber", "2", "--tls.guess", "true", "-o", str(net)],
                    check=True, capture_output=True)
     subprocess.run([sys.executable, str(TOOLS / "randomTrips.py"), "-n", str(net), "-r", str(trips),
+                    "-o", str(folder / "city.trips.xml"),
                     "-e", str(horizon), "-p", "1.5", "--seed", str(seed), "--validate",
                     "--fringe-factor", "5"], check=True, capture_output=True)
     cfg = folder / "city.sumocfg"
