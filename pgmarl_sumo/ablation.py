@@ -545,22 +545,36 @@ def _describe(v: Variant) -> str:
 
 @dataclass(frozen=True)
 class SeedJob:
-    """One training seed of a study: plain data, so a worker process can run it."""
+    """Part ``part`` of ``parts`` of one training seed of a study (a contiguous share of the evaluated
+    strategies, the Q-tables they need trained): plain data, so a worker process can run it."""
 
     cfg: StudyConfig
     seed: int
+    part: int = 0
+    parts: int = 1
+
+
+def evaluated(cfg: StudyConfig) -> list[tuple[str, str | None, bool]]:
+    """``(name, variant, no_learning)`` of every strategy a study evaluates, in report order: the
+    variants, their no-learning controls, the references (variant None)."""
+    return ([(n, n, False) for n in cfg.variants]
+            + [(f"{n}{NO_LEARNING_SUFFIX}", n, True) for n in cfg.variants
+               if cfg.controls and variant(n).state_kind == "next-hop-sign"]
+            + [(n, None, False) for n in cfg.references])
 
 
 def study_seed(job: SeedJob) -> dict:
-    """Train the Q-tables of one seed and evaluate every variant and reference on its scenarios;
-    returns the ``records`` and ``training`` frames of that seed."""
+    """Train the Q-tables of one seed that its part needs and evaluate the part's strategies on the
+    seed's scenarios; returns the ``records`` and ``training`` frames."""
     cfg, seed = job.cfg, job.seed
+    every = evaluated(cfg)
+    named = every[job.part * len(every) // job.parts:(job.part + 1) * len(every) // job.parts]
     rows, training = [], []
     seq_train, seq_tests, seq_eval = np.random.SeedSequence(seed).spawn(3)
     tables = {}
-    for name in cfg.variants:
-        key = variant(name).training_key()
-        if key not in tables:
+    for _, name, _ in named:
+        key = None if name is None else variant(name).training_key()
+        if key is not None and key not in tables:
             q, qcfg, secs, log = _train(cfg, key, seq_train)
             tables[key] = (q, qcfg)
             tail = log.tail(100)
@@ -568,52 +582,45 @@ def study_seed(job: SeedJob) -> dict:
                              "shared_table": key[3], "alpha_end": key[4], "seed": seed, "train_s": secs,
                              "last100_success": tail["success"].mean(),
                              "last100_steps": tail["total_steps"].mean()})
+    hop = np.eye(5)[sign_actions()][None]
     for setting, seq_set in zip(cfg.test_settings, seq_tests.spawn(len(cfg.test_settings)), strict=True):
         rng = np.random.default_rng(seq_set)
         scenarios = [setting.sample(rng) for _ in range(cfg.tests)]
         eval_seeds = seq_eval.spawn(cfg.tests)
-        named = [(n, make_variant_strategy(variant(n), *tables[variant(n).training_key()]))
-                 for n in cfg.variants]
-        if cfg.controls:
-            hop = np.eye(5)[sign_actions()][None]
-            named += [(f"{n}{NO_LEARNING_SUFFIX}", make_variant_strategy(variant(n), hop,
-                                                                     tables[variant(n).training_key()][1]))
-                      for n in cfg.variants if variant(n).state_kind == "next-hop-sign"]
-        named += [(n, make_strategy(n)) for n in cfg.references]
-        for name, strategy in named:
+        strategies = []
+        for label, name, control in named:
+            if name is None:
+                strategies.append((label, make_strategy(label)))
+                continue
+            q, qcfg = tables[variant(name).training_key()]
+            strategies.append((label, make_variant_strategy(variant(name), hop if control else q, qcfg)))
+        for label, strategy in strategies:
             for r in _evaluate(strategy, scenarios, setting, eval_seeds):
-                rows.append({"setting": setting.name, "variant": name, "seed": seed, **r})
+                rows.append({"setting": setting.name, "variant": label, "seed": seed, **r})
     return {"records": pd.DataFrame(rows), "training": pd.DataFrame(training)}
 
 
 def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation", *, progress: bool = False,
-              workers: int = 1) -> StudyReport:
+              workers: int = 1, backend: str = "local", address: str | None = None) -> StudyReport:
     """Train every needed Q-table per seed and evaluate variants and references.
 
-    With ``workers`` > 1 the seeds run in parallel worker processes
-    (:mod:`pgmarl_sumo.executor`); the records are the same either way.
+    With ``workers`` > 1 (or ``backend`` "ray") the seeds, each split into parts
+    of its strategies, run as jobs of :func:`pgmarl_sumo.backends.run_all`; the
+    records are the same either way.
     """
-    from tqdm.auto import tqdm
+    from pgmarl_sumo.backends import run_all
 
-    jobs = [SeedJob(cfg, s) for s in range(cfg.seed, cfg.seed + cfg.seeds)]
-    if workers <= 1:
-        results = [study_seed(j) for j in tqdm(jobs, desc="seeds", disable=not progress, leave=False)]
-    else:
-        import tempfile
-
-        from pgmarl_sumo.executor import JobFailed, open_work, remove_work, run_jobs
-
-        work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-ablate-")), resume=False)
-        try:
-            results = run_jobs(study_seed, jobs, [f"seed-{j.seed}" for j in jobs], work, workers=workers,
-                               progress=progress, desc="seeds")
-        finally:
-            remove_work(work)
-        for job, r in zip(jobs, results, strict=True):
-            if "error" in r:
-                raise JobFailed(f"seed {job.seed}: {r['error']}")
-    return StudyReport(cfg, pd.concat([r["records"] for r in results], ignore_index=True),
-                       pd.concat([r["training"] for r in results], ignore_index=True), title)
+    parts = 1 if workers <= 1 else min(len(evaluated(cfg)), -(-2 * workers // cfg.seeds))
+    jobs = [SeedJob(cfg, s, p, parts) for s in range(cfg.seed, cfg.seed + cfg.seeds) for p in range(parts)]
+    results = run_all(study_seed, jobs, [f"seed-{j.seed}-part-{j.part}" for j in jobs], workers=workers,
+                      backend=backend, address=address, progress=progress, desc="seeds")
+    order = {s.name: i for i, s in enumerate(cfg.test_settings)}
+    records = pd.concat([r["records"] for r in results], ignore_index=True).sort_values(
+        ["seed", "setting"], key=lambda c: c.map(order) if c.name == "setting" else c, kind="stable",
+        ignore_index=True)
+    training = pd.concat([r["training"] for r in results], ignore_index=True).drop_duplicates(
+        ["seed", "state", "sensing", "shaping", "shared_table", "alpha_end"], ignore_index=True)
+    return StudyReport(cfg, records, training, title)
 
 
 def generalisation_config(seeds: int = 3, episodes: int = 2500, tests: int = 50,
@@ -628,29 +635,29 @@ STUDY = ["seeds", "seed", "episodes", "tests"]
 
 
 def _ablate(args: argparse.Namespace) -> None:
-    from pgmarl_sumo.errors import InputError
+    from pgmarl_sumo.backends import backend_options
     from pgmarl_sumo.options import values
     from pgmarl_sumo.outputs import check_output
 
     out = check_output(args.out, overwrite=args.overwrite)
-    if args.workers < 1:
-        raise InputError(f"--workers: must be at least 1, got {args.workers}")
+    run = backend_options(args)
     kw = values(StudyConfig, args, STUDY)
     names = args.variants or None
     start = time.perf_counter()
     if args.generalisation:
         cfg = replace(generalisation_config(kw["seeds"], kw["episodes"], kw["tests"],
                                             names or GENERALISATION_VARIANTS), seed=kw["seed"])
-        report = run_study(cfg, "PG-MARL generalisation", progress=not args.quiet, workers=args.workers)
+        report = run_study(cfg, "PG-MARL generalisation", progress=not args.quiet, **run)
     else:
         cfg = StudyConfig(variants=names or ABLATION_VARIANTS, **kw)
-        report = run_study(cfg, progress=not args.quiet, workers=args.workers)
+        report = run_study(cfg, progress=not args.quiet, **run)
     report.save(out, overwrite=args.overwrite)
     print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
 
 
 def register_cli(subparsers) -> None:
     """Add the ``ablate`` subcommand to the ``pgmarl-sumo`` parser."""
+    from pgmarl_sumo.backends import add_backend_options
     from pgmarl_sumo.options import add_options
 
     p = subparsers.add_parser("ablate", help="PG-MARL ablation (or --generalisation) study")
@@ -664,6 +671,5 @@ def register_cli(subparsers) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing output folder this tool wrote (others are never replaced)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--workers", type=int, default=1,
-                   help="seeds run in parallel worker processes (default: 1, in this process)")
+    add_backend_options(p, "training seeds (each split into parts of its evaluation)")
     p.set_defaults(func=_ablate, _flags={**flags, ("StudyConfig", "variants"): "--variants"})

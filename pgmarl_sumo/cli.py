@@ -22,6 +22,7 @@ from importlib import metadata
 from pathlib import Path
 
 from pgmarl_sumo.ablation import register_cli as register_ablate
+from pgmarl_sumo.backends import add_backend_options, backend_options
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.executor import JobFailed
 from pgmarl_sumo.options import add_options, values
@@ -71,10 +72,11 @@ def _paper(args: argparse.Namespace) -> None:
     from pgmarl_sumo.grid import load_scenarios
 
     out = check_output(args.out, overwrite=args.overwrite)
+    run = backend_options(args)
     cfg = PaperConfig(**values(PaperConfig, _synced(args, steps="max_steps"),
                                [*PAPER, "q.max_steps", "rewards.gamma"]))
     scenarios = load_scenarios(args.scenarios) if args.scenarios else None
-    report = run_paper(cfg, scenarios, progress=not args.quiet)
+    report = run_paper(cfg, scenarios, progress=not args.quiet, **run)
     print(f"wrote {report.save(out, overwrite=args.overwrite)}")
 
 
@@ -198,6 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_options(p, PaperConfig, PAPER, listing={"strategies": ALL_STRATEGIES, "variant": tuple(VARIANTS)})
     p.add_argument("--scenarios", type=Path, help="evaluate on the scenarios of this JSON file")
+    add_backend_options(p, "the strategies' evaluations")
     _out(p, "runs/paper")
     p.set_defaults(func=_paper)
 

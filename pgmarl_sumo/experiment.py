@@ -230,18 +230,80 @@ def trajectory_columns(
     }
 
 
+@dataclass(frozen=True)
+class EvalJob:
+    """Some strategies of a paper run evaluated on its test scenarios: plain data, so a worker process
+    can run it (see :func:`evaluate_strategies`)."""
+
+    cfg: PaperConfig
+    q: np.ndarray
+    scenarios: tuple[Scenario, ...]
+    names: tuple[str, ...]
+
+
+#: pgmarl's no-learning control in ``reference.csv``: its executor, the table replaced by "move where
+#: the signs point".
+CONTROL = f"pgmarl{NO_LEARNING_SUFFIX}"
+
+
+def evaluate_strategies(job: EvalJob) -> dict:
+    """Each of the job's strategies, built afresh, run on every scenario with that scenario's
+    tie-breaking stream: ``eval`` rows and ``trajectories`` of ``cfg.strategies``, ``reference``
+    rows of the others."""
+    cfg, scenarios = job.cfg, job.scenarios
+    eval_seeds = np.random.SeedSequence(cfg.seed).spawn(3)[2].spawn(len(scenarios))
+    grids = {s.map: GridMap(s.map) for s in scenarios}
+    policy = QPolicy(job.q, cfg.q)
+    rows: dict[str, list] = {"eval": [], "reference": []}
+    trajs = []
+    for name in job.names:
+        ours = name in cfg.strategies
+        table = np.eye(5)[sign_actions()][None] if name == CONTROL else job.q
+        if cfg.variant is not None and name.removesuffix(SHIELD_SUFFIX) in ("pgmarl", CONTROL):
+            from pgmarl_sumo.ablation import VARIANTS, make_variant_strategy
+
+            strategy: Strategy = make_variant_strategy(VARIANTS[cfg.variant], table, cfg.q)
+            if name.endswith(SHIELD_SUFFIX) and not isinstance(strategy, Shielded):
+                strategy = Shielded(strategy)
+        elif name == CONTROL:
+            strategy = QPolicy(table, cfg.q)
+        else:
+            strategy = make_strategy(name, policy)
+        for i, s in enumerate(scenarios):
+            g = grids[s.map]
+            tasks = g.nodes(s.tasks)
+            rec = run_episode(strategy, g.topology, g.nodes(s.agents), tasks,
+                              np.random.default_rng(eval_seeds[i]), cfg.max_steps)
+            stats = strategy.stats() if hasattr(strategy, "stats") else {}
+            rows["eval" if ours else "reference"].append({"strategy": name, "iteration": i, **rec.metrics(),
+                                                          **stats})
+            if ours:
+                trajs.append(trajectory_columns(name, i, rec, g, tasks))
+    out = {k: pd.DataFrame(v) for k, v in rows.items() if v}
+    if trajs:
+        out["trajectories"] = pd.DataFrame({k: np.concatenate([t[k] for t in trajs]) for k in trajs[0]})
+    return out
+
+
 def run_paper(
     cfg: PaperConfig = PaperConfig(),
     scenarios: list[Scenario] | None = None,
     *,
     progress: bool = True,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
 ) -> PaperReport:
     """Train PG-MARL on ``cfg.map`` and evaluate every strategy on the test scenarios.
 
     With ``scenarios`` given, those are the tests (each on its own map);
-    otherwise ``cfg.tests`` are sampled on ``cfg.map``.
+    otherwise ``cfg.tests`` are sampled on ``cfg.map``. With ``workers`` > 1
+    (or ``backend`` "ray") the strategies are evaluated in that many jobs of
+    :func:`pgmarl_sumo.backends.run_all`; the results are the same either way.
     """
-    seq_train, seq_tests, seq_eval = np.random.SeedSequence(cfg.seed).spawn(3)
+    from pgmarl_sumo.backends import run_all
+
+    seq_train, seq_tests, _ = np.random.SeedSequence(cfg.seed).spawn(3)
     grid = GridMap(cfg.map)
 
     # the draws of sample_scenario on the map, as nodes
@@ -250,52 +312,25 @@ def run_paper(
     q, train_log = train(sampler, cfg.n_agents, cfg.q, cfg.rewards,
                          np.random.default_rng(seq_train), progress=progress)
     train_s = time.perf_counter() - start
-    policy = QPolicy(q, cfg.q)
-    learned: Strategy = policy
-    if cfg.variant is not None:
-        from pgmarl_sumo.ablation import VARIANTS, make_variant_strategy
-
-        learned = make_variant_strategy(VARIANTS[cfg.variant], q, cfg.q)
-
     if scenarios is None:
         rng = np.random.default_rng(seq_tests)
         scenarios = [sample_scenario(grid, cfg.n_agents, cfg.n_tasks, rng) for _ in range(cfg.tests)]
-    grids = {s.map: GridMap(s.map) for s in scenarios}
-    eval_seeds = seq_eval.spawn(len(scenarios))
 
-    def episodes(name: str, strategy: Strategy | None = None):
-        strategy = strategy or make_strategy(name, policy)
-        if name.removesuffix(SHIELD_SUFFIX) == "pgmarl" and cfg.variant is not None:
-            shielded = name != "pgmarl" and not isinstance(learned, Shielded)
-            strategy = Shielded(learned) if shielded else learned
-        for i, s in enumerate(scenarios):
-            g = grids[s.map]
-            tasks = g.nodes(s.tasks)
-            rec = run_episode(strategy, g.topology, g.nodes(s.agents), tasks,
-                              np.random.default_rng(eval_seeds[i]), cfg.max_steps)
-            stats = strategy.stats() if hasattr(strategy, "stats") else {}
-            yield {"strategy": name, "iteration": i, **rec.metrics(), **stats}, rec, g, tasks
-
-    rows, trajs = [], []
-    for name in cfg.strategies:
-        for row, rec, g, tasks in episodes(name):
-            rows.append(row)
-            trajs.append(trajectory_columns(name, row["iteration"], rec, g, tasks))
-    evaluation = pd.DataFrame(rows)
-    # the no-learning control: the same executor, the table replaced by "move where the signs point"
-    hop = np.eye(5)[sign_actions()][None]
-    if cfg.variant is None:
-        control: Strategy = QPolicy(hop, cfg.q)
-    else:
-        control = make_variant_strategy(VARIANTS[cfg.variant], hop, cfg.q)
-    reference = pd.DataFrame([row for name in ([cfg.reference] if cfg.reference else [])
-                              for row, *_ in episodes(name)]
-                             + [row for row, *_ in episodes(f"pgmarl{NO_LEARNING_SUFFIX}", control)])
+    names = [*cfg.strategies, *([cfg.reference] if cfg.reference else []), CONTROL]
+    parts = max(1, min(workers, len(names)))
+    jobs = [EvalJob(cfg, q, tuple(scenarios), tuple(names[p * len(names) // parts:
+                                                       (p + 1) * len(names) // parts]))
+            for p in range(parts)]
+    results = run_all(evaluate_strategies, jobs, [f"eval-{p}" for p in range(parts)], workers=workers,
+                      backend=backend, address=address, progress=progress, desc="evaluation")
+    evaluation, reference, trajectories = (
+        pd.concat([r[k] for r in results if k in r], ignore_index=True)
+        for k in ("eval", "reference", "trajectories"))
     per = evaluation.groupby("strategy", sort=False)[["exec_s", "decisions"]].sum()
     timing = pd.DataFrame(
         [{"strategy": "pgmarl", "phase": "train", "seconds": train_s, "decisions": None}]
         + [{"strategy": k, "phase": "exec", "seconds": v.exec_s, "decisions": int(v.decisions)}
            for k, v in per.iterrows()]
     )
-    trajectories = pd.DataFrame({k: np.concatenate([t[k] for t in trajs]) for k in trajs[0]})
-    return PaperReport(cfg, policy, train_log, evaluation, timing, trajectories, list(scenarios), reference)
+    return PaperReport(cfg, QPolicy(q, cfg.q), train_log, evaluation, timing, trajectories, list(scenarios),
+                       reference)

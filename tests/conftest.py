@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from pgmarl_sumo.experiment import PaperConfig, run_paper
@@ -18,6 +20,16 @@ def short_paper_run(short_paper_cfg, tmp_path_factory):
     report = run_paper(short_paper_cfg, progress=False)
     out = report.save(tmp_path_factory.mktemp("paper") / "out")
     return report, out
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray instance with 2 CPUs whose workers can import this folder's modules."""
+    ray = pytest.importorskip("ray")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
+             runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).parent)}})
+    yield ray
+    ray.shutdown()
 
 
 @pytest.fixture(scope="session")

@@ -131,16 +131,6 @@ def test_local_sweep_runs_every_job_and_puts_the_axes_in_the_report(local_sweep)
         "total": 8, "resumed": 0, "run": 8, "missing": 0}
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    """A local Ray instance with 2 CPUs whose workers can import this folder's modules."""
-    ray = pytest.importorskip("ray")
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
-             runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).parent)}})
-    yield ray
-    ray.shutdown()
-
-
 @pytest.mark.slow
 def test_ray_backend_gives_the_same_report_as_local_processes(local_sweep, local_ray, tmp_path):
     sweep, _, local = local_sweep
