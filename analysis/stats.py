@@ -276,9 +276,10 @@ def ratio_to(
     confidence: float = 0.95,
     *,
     rng: np.random.Generator | None = None,
+    ci: bool = True,
 ) -> pd.DataFrame:
     """Per group of ``by``: the ratio of the metric's ``stat`` ("mean" or "median") to the
-    baseline group's, with a bootstrap interval.
+    baseline group's, with a bootstrap interval (NaN without ``ci``: no resampling).
 
     With ``pair_on`` (e.g. ``"iteration"`` or ``["seed", "iteration"]``) each
     group is compared only on the keys it shares with the baseline (rows sharing a
@@ -316,7 +317,7 @@ def ratio_to(
         low, high = (
             bootstrap_ci([x, b], _ratio_of(stat), domain, confidence=confidence,
                          paired=bool(keys), rng=rng)
-            if base_value else (np.nan, np.nan)
+            if base_value and ci else (np.nan, np.nan)
         )
         rows.append(
             {

@@ -124,7 +124,8 @@ class PaperReport:
         for base in (self.config.reference, "hungarian-bfs"):
             if base in names:
                 for metric in ("total_steps", "makespan"):
-                    r = ratio_to(df, "strategy", metric, base, pair_on="iteration").set_index("strategy")
+                    r = ratio_to(df, "strategy", metric, base, pair_on="iteration", ci=False)
+                    r = r.set_index("strategy")
                     out[f"{metric.removeprefix('total_')} ÷ {base}"] = out["strategy"].map(r["ratio"])
         if "plan_s" in df.columns:
             out["plan ms / episode"] = out["strategy"].map(1000 * df.groupby("strategy")["plan_s"].mean())
