@@ -61,17 +61,20 @@ def grid_policy(folder: Path) -> Path:
 
 
 def one_run(cfg: RunConfig) -> tuple[dict, float]:
+    """Per strategy, summed over its episodes: controller, SUMO and loop seconds, decisions, tasks."""
     start = time.perf_counter()
     report = run_scenario(cfg, progress=False)
     wall = time.perf_counter() - start
-    t = report.timing.set_index("strategy")
-    e = report.episodes.set_index("strategy")
+    t = report.timing.groupby("strategy")[["compute_s", "sumo_s", "loop_s"]].sum()
+    e = report.episodes.groupby("strategy")
     rows = {}
     for s in cfg.strategies:
+        errors = e.get_group(s)["error"].dropna().astype(str)
         rows[s] = {"controller_s": float(t.loc[s, "compute_s"]), "sumo_s": float(t.loc[s, "sumo_s"]),
-                   "loop_s": float(t.loc[s, "loop_s"]), "decisions": int(e.loc[s, "decisions"]),
-                   "done": int(e.loc[s, "tasks_done"]), "unreachable": int(e.loc[s, "tasks_unreachable"]),
-                   "error": e.loc[s, "error"]}
+                   "loop_s": float(t.loc[s, "loop_s"]), "decisions": int(e.get_group(s)["decisions"].sum()),
+                   "done": int(e.get_group(s)["tasks_done"].sum()),
+                   "unreachable": int(e.get_group(s)["tasks_unreachable"].sum()),
+                   "error": "; ".join(x for x in errors if x)}
     return rows, wall
 
 
