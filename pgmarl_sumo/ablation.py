@@ -335,12 +335,16 @@ class StudyConfig:
             check_names(self, "references", ALL_STRATEGIES)
 
 
+def _qconfig(cfg: StudyConfig, key: tuple) -> QConfig:
+    """The Q-learning settings of a training key."""
+    state_kind, sensing, _, shared, alpha_end = key
+    return replace(cfg.q, episodes=cfg.episodes, state_kind=state_kind, sensing=sensing,
+                   shared_table=shared, alpha_end=alpha_end, max_steps=cfg.train_setting.max_steps)
+
+
 def _train(cfg: StudyConfig, key: tuple, seed: np.random.SeedSequence):
-    state_kind, sensing, shaping, shared, alpha_end = key
-    qcfg = replace(cfg.q, episodes=cfg.episodes, state_kind=state_kind, sensing=sensing,
-                   shared_table=shared, alpha_end=alpha_end,
-                   max_steps=cfg.train_setting.max_steps)
-    rewards = RewardConfig(shaping=shaping, gamma=qcfg.gamma)
+    qcfg = _qconfig(cfg, key)
+    rewards = RewardConfig(shaping=key[2], gamma=qcfg.gamma)
     setting = cfg.train_setting
     if setting.side:
         def sampler(rng: np.random.Generator):
@@ -572,8 +576,8 @@ def study_seed(job: SeedJob) -> dict:
     rows, training = [], []
     seq_train, seq_tests, seq_eval = np.random.SeedSequence(seed).spawn(3)
     tables = {}
-    for _, name, _ in named:
-        key = None if name is None else variant(name).training_key()
+    for _, name, control in named:  # a no-learning control needs its variant's settings, not its table
+        key = None if name is None or control else variant(name).training_key()
         if key is not None and key not in tables:
             q, qcfg, secs, log = _train(cfg, key, seq_train)
             tables[key] = (q, qcfg)
@@ -592,8 +596,11 @@ def study_seed(job: SeedJob) -> dict:
             if name is None:
                 strategies.append((label, make_strategy(label)))
                 continue
-            q, qcfg = tables[variant(name).training_key()]
-            strategies.append((label, make_variant_strategy(variant(name), hop if control else q, qcfg)))
+            key = variant(name).training_key()
+            if control:
+                strategies.append((label, make_variant_strategy(variant(name), hop, _qconfig(cfg, key))))
+            else:
+                strategies.append((label, make_variant_strategy(variant(name), *tables[key])))
         for label, strategy in strategies:
             for r in _evaluate(strategy, scenarios, setting, eval_seeds):
                 rows.append({"setting": setting.name, "variant": label, "seed": seed, **r})
