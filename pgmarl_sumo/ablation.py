@@ -383,11 +383,15 @@ class StudyReport:
     records: pd.DataFrame
     training: pd.DataFrame
     title: str
+    _table: pd.DataFrame | None = field(default=None, init=False, repr=False, compare=False)
 
     def table(self) -> pd.DataFrame:
-        """Per setting and variant: success, total steps, collisions across seeds, and ratios."""
+        """Per setting and variant: success, total steps, collisions across seeds, and ratios
+        (computed once per report)."""
         from analysis.stats import ratio_to, seed_level
 
+        if self._table is not None:
+            return self._table.copy()
         out = []
         for setting, df in self.records.groupby("setting", sort=False):
             stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
@@ -401,18 +405,19 @@ class StudyReport:
                     wide[f"{metric}_{col}"] = wide["variant"].map(m[col])
             for metric, base in GAPS:
                 if base in set(df["variant"]):
-                    r = ratio_to(df, "variant", metric, base, pair_on=["seed", "iteration"])
+                    r = ratio_to(df, "variant", metric, base, pair_on=["seed", "iteration"], ci=False)
                     wide[f"{metric.removeprefix('total_')}_vs_{base}"] = wide["variant"].map(
                         r.set_index("variant")["ratio"])
             if "hungarian-bfs" in set(df["variant"]):
                 r = ratio_to(df, "variant", "total_steps", "hungarian-bfs",
-                             pair_on=["seed", "iteration"], stat="median")
+                             pair_on=["seed", "iteration"], stat="median", ci=False)
                 wide["median_steps_vs_hungarian-bfs"] = wide["variant"].map(
                     r.set_index("variant")["ratio"])
             wide.insert(0, "setting", setting)
             wide["n_seeds"] = wide["variant"].map(m["n"])
             out.append(wide)
-        return pd.concat(out, ignore_index=True)
+        self._table = pd.concat(out, ignore_index=True)
+        return self._table.copy()
 
     def shield_cost(self) -> pd.DataFrame:
         """Each strategy run with and without the shield: paired total-steps ratio and both
@@ -431,7 +436,7 @@ class StudyReport:
         for setting, df in self.records.groupby("setting", sort=False):
             for shielded, plain in pairs:
                 sub = df[df["variant"].isin([shielded, plain])]
-                r = ratio_to(sub, "variant", "total_steps", plain, pair_on=["seed", "iteration"])
+                r = ratio_to(sub, "variant", "total_steps", plain, pair_on=["seed", "iteration"], ci=False)
                 mean = sub.groupby("variant")[["success", "collisions"]].mean()
                 rows.append({"setting": setting, "shielded": shielded, "without": plain,
                              "n pairs": int(r.set_index("variant").at[shielded, "n"]),
