@@ -383,18 +383,25 @@ class StudyReport:
     records: pd.DataFrame
     training: pd.DataFrame
     title: str
-    _table: pd.DataFrame | None = field(default=None, init=False, repr=False, compare=False)
+    _seed_level: list | None = field(default=None, init=False, repr=False, compare=False)
+
+    def seed_level(self) -> list[tuple[str, pd.DataFrame, pd.DataFrame]]:
+        """Per setting: its records and :func:`analysis.stats.seed_level` of success, total steps
+        and collisions by variant (computed once per report: the table and the figures share it)."""
+        from analysis.stats import seed_level
+
+        if self._seed_level is None:
+            metrics = ["success", "total_steps", "collisions"]
+            self._seed_level = [(setting, df, seed_level(df, "variant", metrics))
+                                for setting, df in self.records.groupby("setting", sort=False)]
+        return self._seed_level
 
     def table(self) -> pd.DataFrame:
-        """Per setting and variant: success, total steps, collisions across seeds, and ratios
-        (computed once per report)."""
-        from analysis.stats import ratio_to, seed_level
+        """Per setting and variant: success, total steps, collisions across seeds, and ratios."""
+        from analysis.stats import ratio_to
 
-        if self._table is not None:
-            return self._table.copy()
         out = []
-        for setting, df in self.records.groupby("setting", sort=False):
-            stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
+        for setting, df, stats in self.seed_level():
             wide = pd.DataFrame({"variant": df["variant"].drop_duplicates().to_list()})
             for metric in ("success", "total_steps", "collisions"):
                 m = stats[stats["metric"] == metric].set_index("variant")
@@ -416,8 +423,7 @@ class StudyReport:
             wide.insert(0, "setting", setting)
             wide["n_seeds"] = wide["variant"].map(m["n"])
             out.append(wide)
-        self._table = pd.concat(out, ignore_index=True)
-        return self._table.copy()
+        return pd.concat(out, ignore_index=True)
 
     def shield_cost(self) -> pd.DataFrame:
         """Each strategy run with and without the shield: paired total-steps ratio and both
@@ -505,11 +511,9 @@ class StudyReport:
     def figures(self) -> dict:
         """Bar charts (CI across seeds) of success (mean), total steps and collisions (IQM) per setting."""
         from analysis.figures import ablation_bars
-        from analysis.stats import seed_level
 
         figs = {}
-        for setting, df in self.records.groupby("setting", sort=False):
-            stats = seed_level(df, "variant", ["success", "total_steps", "collisions"])
+        for setting, _, stats in self.seed_level():
             for metric in ("success", "total_steps", "collisions"):
                 fig = ablation_bars(stats, metric, title=f"{setting}: {metric.replace('_', ' ')}",
                                     stat="mean" if metric == "success" else "iqm")
