@@ -70,7 +70,7 @@ def run_episode(
     while not env.finished and not env.truncated:
         acts = strategy.act(env, rng)
         acts = np.where(env.targets >= 0, acts, STAY)
-        decisions += int((env.targets >= 0).sum())
+        decisions += int(np.count_nonzero(env.targets >= 0))
         env.step(acts)
         actions.append(acts)
         positions.append(env.pos.copy())

@@ -130,7 +130,7 @@ class FleetEnv:
     # --- dynamics -------------------------------------------------------------------
     @property
     def finished(self) -> bool:
-        return not self.remaining.any()
+        return not np.count_nonzero(self.remaining)
 
     @property
     def truncated(self) -> bool:
@@ -149,9 +149,9 @@ class FleetEnv:
         res = resolve(self.pos, intended, self.topology.n_nodes)
         self.pos = res.new_pos
         self.t += 1
-        self.total_steps += int(res.moved.sum())
-        self.static_collisions += int(res.static_blocked.sum())
-        self.agent_collisions += int(res.agent_blocked.sum())
+        self.total_steps += int(np.count_nonzero(res.moved))
+        self.static_collisions += int(np.count_nonzero(res.static_blocked))
+        self.agent_collisions += int(np.count_nonzero(res.agent_blocked))
 
         hit = self._task_at[self.pos]
         completed = (hit >= 0) & self.remaining[np.maximum(hit, 0)]
@@ -163,7 +163,7 @@ class FleetEnv:
         after = np.where(active & ~reached, field[tgt_rows, self.pos], 0.0)
         if self.finished and self.makespan < 0:
             self.makespan = self.t
-        if completed.any() or self.reassign == "every-step":
+        if np.count_nonzero(completed) or self.reassign == "every-step":
             self.assign_targets()
         return StepOutcome(
             actions=actions,

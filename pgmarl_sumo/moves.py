@@ -50,13 +50,13 @@ def resolve(pos: np.ndarray, intended: np.ndarray, n_nodes: int) -> Resolution:
     agent_blocked = np.zeros(pos.size, dtype=bool)
     occupant = np.full(n_nodes, -1, dtype=np.int64)
     occupant[pos] = np.arange(pos.size)
-    while moving.any():
+    while np.count_nonzero(moving):
         counts = np.bincount(nxt, minlength=n_nodes)
         vertex = moving & (counts[nxt] > 1)
         j = occupant[nxt]
         swap = moving & (j >= 0) & (nxt[np.maximum(j, 0)] == pos)
         block = vertex | swap
-        if not block.any():
+        if not np.count_nonzero(block):
             break
         nxt = np.where(block, pos, nxt)
         moving &= ~block
