@@ -299,8 +299,9 @@ def run_paper(
 
     With ``scenarios`` given, those are the tests (each on its own map);
     otherwise ``cfg.tests`` are sampled on ``cfg.map``. With ``workers`` > 1
-    (or ``backend`` "ray") the strategies are evaluated in that many jobs of
-    :func:`pgmarl_sumo.backends.run_all`; the results are the same either way.
+    (or ``backend`` "ray") each strategy is evaluated in a job of its own,
+    ``workers`` at a time (:func:`pgmarl_sumo.backends.run_all`); the results
+    are the same either way.
     """
     from pgmarl_sumo.backends import run_all
 
@@ -318,11 +319,10 @@ def run_paper(
         scenarios = [sample_scenario(grid, cfg.n_agents, cfg.n_tasks, rng) for _ in range(cfg.tests)]
 
     names = [*cfg.strategies, *([cfg.reference] if cfg.reference else []), CONTROL]
-    parts = max(1, min(workers, len(names)))
-    jobs = [EvalJob(cfg, q, tuple(scenarios), tuple(names[p * len(names) // parts:
-                                                       (p + 1) * len(names) // parts]))
-            for p in range(parts)]
-    results = run_all(evaluate_strategies, jobs, [f"eval-{p}" for p in range(parts)], workers=workers,
+    # in this process: one job of every strategy; else one job per strategy, queued to the workers
+    groups = [tuple(names)] if workers <= 1 and backend == "local" else [(n,) for n in names]
+    jobs = [EvalJob(cfg, q, tuple(scenarios), g) for g in groups]
+    results = run_all(evaluate_strategies, jobs, [f"eval-{i}" for i in range(len(jobs))], workers=workers,
                       backend=backend, address=address, progress=progress, desc="evaluation")
     evaluation, reference, trajectories = (
         pd.concat([r[k] for r in results if k in r], ignore_index=True)
