@@ -40,6 +40,7 @@ class TaxiEpisode(Episode):
 
     def setup(self) -> None:
         self.persons = [f"task_{t.task_id}" for t in self.job.tasks]
+        self.person_index = {p: k for k, p in enumerate(self.persons)}
         self.boarded = np.full(len(self.persons), np.nan)
         self.requested = np.zeros(len(self.persons), dtype=bool)
         self.request_open_tasks()
@@ -58,14 +59,13 @@ class TaxiEpisode(Episode):
         st = self.state
         if not self.requested.all():
             self.request_open_tasks()
-        riders = self.sim.riders()
-        for k, pid in enumerate(self.persons):
-            veh = riders.get(pid, "")
+        for pid, veh in self.sim.riders().items():  # each booked person, "" until it boards
+            k = self.person_index[pid]
             if veh and np.isnan(self.boarded[k]):
                 self.boarded[k] = t
                 st.task_vehicle[k] = st.index.get(veh, -1)
                 st.status[k] = TaskStatus.ASSIGNED
-            if st.status[k] == TaskStatus.ASSIGNED and t >= self.boarded[k] + self.service_s:
-                st.status[k] = TaskStatus.DONE
-                st.done_at[k] = self.boarded[k] + self.service_s
+        done = (st.status == TaskStatus.ASSIGNED) & (t >= self.boarded + self.service_s)
+        st.status[done] = TaskStatus.DONE
+        st.done_at[done] = self.boarded[done] + self.service_s
         self.recorder.decisions = int(np.isfinite(self.boarded).sum())
