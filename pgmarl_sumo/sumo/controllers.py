@@ -142,7 +142,9 @@ class RouteController(Controller):
         the service stop is set now under dispatch commitment, or when the task edge is next."""
         source, target = int(state.arc[v]), int(state.task_arc[state.target[v]])
         options = []
-        for leave_first in (False, True):
+        # on the task edge, a second option loops round the block (a route that leaves the edge first);
+        # elsewhere every route leaves its first edge, so the two options would be one
+        for leave_first in (False, True) if source == target else (False,):
             route = self.router.route(source, target, leave_first=leave_first)
             if route is None:
                 break

@@ -54,6 +54,7 @@ class TurnRouter:
         self._graph: csr_matrix | None = None
         self._reverse: csr_matrix | None = None
         self._to: dict[int, np.ndarray] = {}
+        self._csr_lists: tuple | None = None
         self.solves = 0
         """Single-target shortest-path solves so far (a cache miss each)."""
 
@@ -103,19 +104,29 @@ class TurnRouter:
 
     def cost_matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """``(len(sources), len(targets))`` route costs from each source arc to each target arc."""
-        if len(targets) == 0:
-            return np.zeros((len(sources), 0))
-        return np.stack([self.costs_to(int(t))[sources] for t in targets], axis=1)
+        out = np.empty((len(sources), len(targets)))
+        self.graph()
+        for j, t in enumerate(np.asarray(targets).tolist()):
+            field = self._to.get(t)
+            out[:, j] = (self.costs_to(t) if field is None else field)[sources]
+        return out
+
+    def _lists(self) -> tuple[list[int], list[int], list[float]]:
+        """The graph's CSR arrays as Python lists (route walks step through them one arc at a time)."""
+        g = self.graph()
+        if self._csr_lists is None or self._csr_lists[0] is not g:
+            self._csr_lists = (g, g.indptr.tolist(), g.indices.tolist(), g.data.tolist())
+        return self._csr_lists[1:]
 
     def _next(self, a: int, field: np.ndarray) -> tuple[int, float]:
-        """The successor of arc a that is cheapest to the target, and its cost from a."""
-        g = self.graph()
-        nxt = g.indices[g.indptr[a]:g.indptr[a + 1]]
-        if nxt.size == 0:
-            return -1, np.inf
-        cost = g.data[g.indptr[a]:g.indptr[a + 1]] + field[nxt]
-        i = int(np.argmin(cost))
-        return int(nxt[i]), float(cost[i])
+        """The successor of arc a that is cheapest to the target (the first of equals), and its cost."""
+        indptr, indices, data = self._lists()
+        best, best_cost = -1, np.inf
+        for i in range(indptr[a], indptr[a + 1]):
+            cost = data[i] + field[indices[i]]
+            if cost < best_cost or best < 0:
+                best, best_cost = indices[i], cost
+        return best, best_cost
 
     def route(self, source: int, target: int, *, leave_first: bool = False) -> list[int] | None:
         """Arcs from ``source`` to ``target`` inclusive, or None if unreachable.
