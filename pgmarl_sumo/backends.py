@@ -60,10 +60,11 @@ def add_backend_options(p: argparse.ArgumentParser, jobs: str) -> None:
     p.add_argument("--address", help="a running Ray cluster's address (ray start --head prints it)")
 
 
-def backend_options(args: argparse.Namespace) -> dict:
-    """The checked ``workers``, ``backend`` and ``address`` of :func:`add_backend_options`."""
-    if args.workers < 1:
-        raise InputError(f"--workers: must be at least 1, got {args.workers}")
+def backend_options(args: argparse.Namespace, least: int = 1) -> dict:
+    """The checked ``workers`` (at least ``least``), ``backend`` and ``address`` of
+    :func:`add_backend_options`."""
+    if args.workers < least:
+        raise InputError(f"--workers: must be at least {least}, got {args.workers}")
     if args.address and args.backend != "ray":
         raise InputError("--address: only with --backend ray")
     if args.backend == "ray":

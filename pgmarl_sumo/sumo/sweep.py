@@ -40,6 +40,7 @@ from typing import NoReturn
 import numpy as np
 import pandas as pd
 
+from pgmarl_sumo.backends import backend_options
 from pgmarl_sumo.closures import Closure, parse_close_option
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.executor import finished, job_key, load_result, open_work, run_jobs
@@ -463,14 +464,7 @@ class SweepReport:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    if args.workers < 0:
-        raise InputError(f"--workers: must be at least 0, got {args.workers}")
-    if args.address and args.backend != "ray":
-        raise InputError("--address: only with --backend ray")
-    if args.backend == "ray":
-        from pgmarl_sumo.ray_executor import require_ray
-
-        require_ray()
+    backend_options(args, least=0)  # 0: options.workers, else one per core
     sweep = load_sweep(args.file, args.out)
     report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
                        resume=args.resume, report_only=args.report, progress=not args.quiet)
