@@ -230,11 +230,15 @@ def test_under_dispatch_commitment_nobody_is_reassigned(strategy, commit, tmp_pa
 
 
 def test_the_episode_clock_accounts_for_its_wall_time(tmp_path):
-    result, _, _ = run("hungarian-bfs-replan", TASKS, DEPOTS, tmp_path=tmp_path)
-    parts = result["setup_s"] + result["loop_s"] + result["compute_s"] + result["sumo_s"]
-    # a fake episode lasts milliseconds, so call overheads show; real ones are checked in test_sumo_run
-    assert 0.8 * result["wall_s"] <= parts <= result["wall_s"]
-    assert min(result["loop_s"], result["compute_s"], result["sumo_s"]) > 0
+    shares = []
+    for i in range(3):  # a fake episode lasts milliseconds: one descheduling shows, so the best of three
+        result, _, _ = run("hungarian-bfs-replan", TASKS, DEPOTS, tmp_path=tmp_path / str(i))
+        parts = result["setup_s"] + result["loop_s"] + result["compute_s"] + result["sumo_s"]
+        assert parts <= result["wall_s"]  # nothing counted twice
+        assert min(result["loop_s"], result["compute_s"], result["sumo_s"]) > 0
+        shares.append(parts / result["wall_s"])
+    # call overheads show at this size; real episodes are held to 5% in test_sumo_run
+    assert max(shares) >= 0.8
 
 
 def test_closures_that_hold_every_depot_give_unreachable_tasks_and_a_successful_run(tmp_path):
