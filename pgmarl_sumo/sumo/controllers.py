@@ -361,7 +361,8 @@ class QController(EdgeController):
         pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in seen else hop
         # yielding: an edge a teammate is on or heading into is left to it while another move exists
         # that does not close a loop
-        free = (arcs >= 0) & ~busy[np.maximum(arcs, 0)] & ~np.isin(arcs, list(seen))
+        fresh = np.array([a not in seen for a in arcs.tolist()])
+        free = (arcs >= 0) & ~busy[np.maximum(arcs, 0)] & fresh
         if self.yielding and busy[arcs[pick]] and free.any():
             pick = int(np.argmin(np.where(free, cost, np.inf)))
         self.memory.visit(v, int(arcs[pick]), int(k))
