@@ -83,3 +83,28 @@ def test_a_run_trained_in_sumo_gives_each_learned_strategy_its_own_table(tmp_pat
     # resumed, the same tables are found, not trained again
     again = plan_jobs(prepare(cfg), tmp_path / "work", resume=True)
     assert again.train_s == 0 and [j.policy_file for j in again.jobs] == [j.policy_file for j in plan.jobs]
+
+
+@pytest.mark.slow
+def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed_one():
+    import multiprocessing
+    import os
+    import signal
+    import threading
+    import time
+
+    cfg = replace(SMALL, q=replace(SUMO_TRAINING, episodes=8))
+    undisturbed, _ = train_in_sumo(cfg, workers=2, progress=False)
+    out = {}
+    thread = threading.Thread(target=lambda: out.update(zip(("q", "log"), train_in_sumo(cfg, workers=2,
+                                                                                          progress=False))))
+    thread.start()
+    end = time.monotonic() + 120
+    while not multiprocessing.active_children() and time.monotonic() < end:
+        time.sleep(0.05)
+    time.sleep(1.0)  # inside a rollout
+    os.kill(multiprocessing.active_children()[0].pid, signal.SIGKILL)
+    thread.join(300)
+    assert not thread.is_alive()
+    np.testing.assert_array_equal(out["q"], undisturbed)
+    assert out["log"].episode.tolist() == list(range(8))

@@ -14,8 +14,11 @@ Rollouts run in worker processes (libsumo: one simulation per process), each
 worker keeping one env that every reset restarts. Episodes go in rounds of
 ``batch``: all episodes of a round act on the table as it was at the round's
 start, and their transitions update it in episode order, so a seed gives the
-same table with any number of workers. A worker that dies ends the training
-with :class:`~pgmarl_sumo.executor.JobFailed` (the pool never hangs on it).
+same table with any number of workers. When a worker dies (libsumo can
+crash), the round's missing episodes run again on fresh workers, from the same
+table snapshot and seeds, so the table is the one an undisturbed run gives; a
+second death in the round ends the training with
+:class:`~pgmarl_sumo.executor.JobFailed` (the pool never hangs on it).
 """
 
 from __future__ import annotations
@@ -39,6 +42,8 @@ from pgmarl_sumo.topology import N_ACTIONS
 
 #: episodes per round (they act on the same table); fixed, so results do not depend on the workers
 BATCH = 4
+#: times a round's missing episodes run again on fresh workers after a worker died (SUMO can crash)
+RETRIES = 1
 LOG_COLUMNS = ("episode", "epsilon", "decisions", "tasks_done", "conflicts", "makespan_s", "return",
                "success")
 
@@ -125,25 +130,36 @@ def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, p
              for c in np.random.SeedSequence([cfg.seed, 2]).spawn(qc.episodes)]
     n_workers = max(1, min(workers or os.cpu_count() or 1, batch, qc.episodes))
     log = []
-    pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                               initargs=(cfg, yielding))
+
+    def new_pool() -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
+                                   initargs=(cfg, yielding))
+
+    pool = new_pool()
     try:
         with tqdm(total=qc.episodes, desc="training in SUMO", disable=not progress, leave=False) as bar:
             for lo in range(0, qc.episodes, batch):
                 eps = [qc.epsilon(ep) for ep in range(lo, min(lo + batch, qc.episodes))]
-                futures = [pool.submit(_rollout_job, q.copy(), tables, e, seeds[lo + i])
-                           for i, e in enumerate(eps)]
-                for i, fut in enumerate(futures):
+                snapshot, done, retries = q.copy(), 0, RETRIES
+                while done < len(eps):
+                    futures = [pool.submit(_rollout_job, snapshot, tables, eps[i], seeds[lo + i])
+                               for i in range(done, len(eps))]
                     try:
-                        tr = fut.result()
-                    except BrokenProcessPool:
-                        raise JobFailed(f"training in SUMO: a rollout worker died (episode {lo + i})") \
-                            from None
-                    learn(q, tables, tr, qc.learning_rate(lo + i), qc.gamma)
-                    log.append((lo + i, eps[i], int(tr.agents.size), tr.record["tasks_done"],
-                                tr.record["conflicts"], tr.record["makespan_s"], float(tr.rewards.sum()),
-                                bool(tr.record["success"])))
-                    bar.update()
+                        for fut in futures:
+                            tr, i = fut.result(), lo + done
+                            learn(q, tables, tr, qc.learning_rate(i), qc.gamma)
+                            log.append((i, eps[done], int(tr.agents.size), tr.record["tasks_done"],
+                                        tr.record["conflicts"], tr.record["makespan_s"],
+                                        float(tr.rewards.sum()), bool(tr.record["success"])))
+                            done += 1
+                            bar.update()
+                    except BrokenProcessPool:  # the round's missing episodes again, on fresh workers
+                        pool.shutdown(wait=False, cancel_futures=True)
+                        if retries == 0:
+                            raise JobFailed(f"training in SUMO: a rollout worker died (episode {lo + done}, "
+                                            f"{RETRIES + 1} times)") from None
+                        retries -= 1
+                        pool = new_pool()
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
     return q, pd.DataFrame(log, columns=list(LOG_COLUMNS))
