@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -159,6 +160,9 @@ def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, p
                             raise JobFailed(f"training in SUMO: a rollout worker died (episode {lo + done}, "
                                             f"{RETRIES + 1} times)") from None
                         retries -= 1
+                        print(f"pgmarl-sumo: training in SUMO: a rollout worker died (episode {lo + done}); "
+                              f"running the round's {len(eps) - done} missing episode(s) again",
+                              file=sys.stderr)
                         pool = new_pool()
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
