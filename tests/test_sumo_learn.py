@@ -86,7 +86,7 @@ def test_a_run_trained_in_sumo_gives_each_learned_strategy_its_own_table(tmp_pat
 
 
 @pytest.mark.slow
-def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed_one():
+def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed_one(capsys):
     import multiprocessing
     import os
     import signal
@@ -108,3 +108,4 @@ def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed
     assert not thread.is_alive()
     np.testing.assert_array_equal(out["q"], undisturbed)
     assert out["log"].episode.tolist() == list(range(8))
+    assert "missing episode(s) again" in capsys.readouterr().err
