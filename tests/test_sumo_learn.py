@@ -64,7 +64,7 @@ def test_in_sumo_needs_a_scenario(tmp_path, capsys):
 def test_a_worker_that_dies_ends_the_training_instead_of_hanging(tmp_path):
     # the worker's env cannot load its scenario: the worker process exits, the pool breaks
     cfg = replace(SMALL, scenario=tmp_path / "missing.sumocfg")
-    with pytest.raises(JobFailed, match="rollout worker died"):
+    with pytest.raises(JobFailed, match="rollout worker died in every episode"):
         train_in_sumo(cfg, workers=1, progress=False)
 
 
@@ -86,7 +86,7 @@ def test_a_run_trained_in_sumo_gives_each_learned_strategy_its_own_table(tmp_pat
 
 
 @pytest.mark.slow
-def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed_one(capsys):
+def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed_one():
     import multiprocessing
     import os
     import signal
@@ -108,4 +108,4 @@ def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed
     assert not thread.is_alive()
     np.testing.assert_array_equal(out["q"], undisturbed)
     assert out["log"].episode.tolist() == list(range(8))
-    assert "missing episode(s) again" in capsys.readouterr().err
+    assert (out["log"].error == "").all()

@@ -15,10 +15,12 @@ worker keeping one env that every reset restarts. Episodes go in rounds of
 ``batch``: all episodes of a round act on the table as it was at the round's
 start, and their transitions update it in episode order, so a seed gives the
 same table with any number of workers. When a worker dies (libsumo can
-crash), the round's missing episodes run again on fresh workers, from the same
-table snapshot and seeds, so the table is the one an undisturbed run gives; a
-second death in the round ends the training with
-:class:`~pgmarl_sumo.executor.JobFailed` (the pool never hangs on it).
+crash), the round's missing episodes run again one at a time, each in a fresh
+worker, from the same table snapshot and seeds: the table is the one an
+undisturbed run gives, unless an episode kills its worker again — then it is
+left out and logged (``error``), and only a round that loses every episode
+ends the training with :class:`~pgmarl_sumo.executor.JobFailed` (the pool
+never hangs on it).
 """
 
 from __future__ import annotations
@@ -43,10 +45,8 @@ from pgmarl_sumo.topology import N_ACTIONS
 
 #: episodes per round (they act on the same table); fixed, so results do not depend on the workers
 BATCH = 4
-#: times a round's missing episodes run again on fresh workers after a worker died (SUMO can crash)
-RETRIES = 1
 LOG_COLUMNS = ("episode", "epsilon", "decisions", "tasks_done", "conflicts", "makespan_s", "return",
-               "success")
+               "success", "error")
 
 
 @dataclass(frozen=True)
@@ -132,38 +132,57 @@ def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, p
     n_workers = max(1, min(workers or os.cpu_count() or 1, batch, qc.episodes))
     log = []
 
-    def new_pool() -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn"), initializer=_init_worker,
+    def new_pool(n: int) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                    initargs=(cfg, yielding))
 
-    pool = new_pool()
+    def record(i: int, tr: Transitions | None) -> None:
+        """Learn from episode i (in episode order) and log it; None: its worker died."""
+        if tr is None:
+            log.append((i, qc.epsilon(i), 0, 0, 0, np.nan, np.nan, False, "rollout worker died"))
+            return
+        learn(q, tables, tr, qc.learning_rate(i), qc.gamma)
+        log.append((i, qc.epsilon(i), int(tr.agents.size), tr.record["tasks_done"], tr.record["conflicts"],
+                    tr.record["makespan_s"], float(tr.rewards.sum()), bool(tr.record["success"]), ""))
+
+    pool = new_pool(n_workers)
     try:
         with tqdm(total=qc.episodes, desc="training in SUMO", disable=not progress, leave=False) as bar:
             for lo in range(0, qc.episodes, batch):
-                eps = [qc.epsilon(ep) for ep in range(lo, min(lo + batch, qc.episodes))]
-                snapshot, done, retries = q.copy(), 0, RETRIES
-                while done < len(eps):
-                    futures = [pool.submit(_rollout_job, snapshot, tables, eps[i], seeds[lo + i])
-                               for i in range(done, len(eps))]
-                    try:
-                        for fut in futures:
-                            tr, i = fut.result(), lo + done
-                            learn(q, tables, tr, qc.learning_rate(i), qc.gamma)
-                            log.append((i, eps[done], int(tr.agents.size), tr.record["tasks_done"],
-                                        tr.record["conflicts"], tr.record["makespan_s"],
-                                        float(tr.rewards.sum()), bool(tr.record["success"])))
-                            done += 1
-                            bar.update()
-                    except BrokenProcessPool:  # the round's missing episodes again, on fresh workers
-                        pool.shutdown(wait=False, cancel_futures=True)
-                        if retries == 0:
-                            raise JobFailed(f"training in SUMO: a rollout worker died (episode {lo + done}, "
-                                            f"{RETRIES + 1} times)") from None
-                        retries -= 1
-                        print(f"pgmarl-sumo: training in SUMO: a rollout worker died (episode {lo + done}); "
-                              f"running the round's {len(eps) - done} missing episode(s) again",
+                round_ = range(lo, min(lo + batch, qc.episodes))
+                snapshot, done = q.copy(), lo
+                args = {i: (snapshot, tables, qc.epsilon(i), seeds[i]) for i in round_}
+                futures = [pool.submit(_rollout_job, *args[i]) for i in round_]
+                try:
+                    for fut in futures:
+                        record(done, fut.result())
+                        done += 1
+                        bar.update()
+                except BrokenProcessPool:
+                    # a worker died (libsumo can crash): the round's other episodes one at a time, each in
+                    # a fresh worker, from the same snapshot, so only an episode that kills its worker
+                    # again is lost
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    lost = []
+                    for i in range(done, round_.stop):
+                        alone = new_pool(1)
+                        try:
+                            tr = alone.submit(_rollout_job, *args[i]).result()
+                        except BrokenProcessPool:
+                            tr = None
+                            lost.append(i)
+                        finally:
+                            alone.shutdown(wait=False, cancel_futures=True)
+                        record(i, tr)
+                        bar.update()
+                    if len(lost) == len(round_):
+                        raise JobFailed(f"training in SUMO: a rollout worker died in every episode of "
+                                        f"{lo}-{round_.stop - 1}") from None
+                    if lost:
+                        print(f"pgmarl-sumo: training in SUMO: episode(s) {', '.join(map(str, lost))} "
+                              "killed their worker (a SUMO crash) twice; trained without them",
                               file=sys.stderr)
-                        pool = new_pool()
+                    pool = new_pool(n_workers)
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
     return q, pd.DataFrame(log, columns=list(LOG_COLUMNS))
