@@ -96,8 +96,11 @@ def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed
     cfg = replace(SMALL, q=replace(SUMO_TRAINING, episodes=8))
     undisturbed, _ = train_in_sumo(cfg, workers=2, progress=False)
     out = {}
-    thread = threading.Thread(target=lambda: out.update(zip(("q", "log"), train_in_sumo(cfg, workers=2,
-                                                                                          progress=False))))
+
+    def train() -> None:
+        out["q"], out["log"] = train_in_sumo(cfg, workers=2, progress=False)
+
+    thread = threading.Thread(target=train)
     thread.start()
     end = time.monotonic() + 120
     while not multiprocessing.active_children() and time.monotonic() < end:
