@@ -124,6 +124,18 @@ def test_a_failing_episode_is_reported_not_raised(tmp_path):
     assert "missing.sumocfg" in result["error"]
 
 
+def test_an_output_folder_with_a_colon_in_its_path_gets_sumo_s_own_files(tmp_path):
+    # SUMO reads an output name holding ':' as host:port
+    from pgmarl_sumo.cli import main
+
+    out = tmp_path / "delayed:60" / "run"
+    assert main(["run", "district10", "--episodes", "1", "--strategies", "nexthop", "--fleet", "2",
+                 "--tasks", "2", "--horizon", "300", "--out", str(out), "--quiet"]) == 0
+    episodes = pd.read_csv(out / "episodes.csv")
+    assert episodes.error.isna().all() and episodes.success.all()
+    assert {p.name for p in (out / "sumo" / "nexthop-0").iterdir()} >= {"tripinfo.xml", "ssm.xml"}
+
+
 def test_gui_without_display_says_so(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     with pytest.raises(InputError, match="no display"):

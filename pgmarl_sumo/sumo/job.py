@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,8 +63,17 @@ class Job:
 
     @property
     def sumo_dir(self) -> Path:
-        """Where SUMO writes this job's own outputs (:mod:`pgmarl_sumo.sumo.outputs`)."""
-        return Path(self.out_dir).resolve()
+        """Where SUMO writes this job's own outputs (:mod:`pgmarl_sumo.sumo.outputs`).
+
+        SUMO reads an output name holding ``:`` as ``host:port``, so a folder whose path holds one
+        (a user's ``--out``) is reached through a link without one in the temporary folder, which
+        :func:`pgmarl_sumo.sumo.worker.run_job` makes for the job's run and removes after it.
+        """
+        path = Path(self.out_dir).resolve()
+        if ":" not in str(path):
+            return path
+        digest = hashlib.sha256(str(path).encode()).hexdigest()[:16]
+        return Path(tempfile.gettempdir()) / f"pgmarl-sumo-{digest}"
 
 
 def sumo_command(job: Job) -> list[str]:
