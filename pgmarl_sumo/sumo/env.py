@@ -222,7 +222,8 @@ class SumoFleetEnv(ParallelEnv):
         self._obs_space = {a: MultiDiscrete(OBS_NVEC) for a in self.possible_agents}
         self._act_space = {a: Discrete(N_ACTIONS) for a in self.possible_agents}
         self._rng = np.random.default_rng()
-        self._work = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-env-"))
+        self._scratch = tempfile.TemporaryDirectory(prefix="pgmarl-sumo-env-")  # removed at close or exit
+        self._work = Path(self._scratch.name)
         self._steps = None
         self.episode: _EnvEpisode | None = None
         self.result: dict | None = None
@@ -371,4 +372,4 @@ class SumoFleetEnv(ParallelEnv):
     def close(self) -> None:
         """End the simulation and remove the env's scratch folder."""
         self._stop()
-        shutil.rmtree(self._work, ignore_errors=True)
+        self._scratch.cleanup()
