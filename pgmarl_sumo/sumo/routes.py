@@ -118,9 +118,10 @@ class TurnRouter:
             self._csr_lists = (g, g.indptr.tolist(), g.indices.tolist(), g.data.tolist())
         return self._csr_lists[1:]
 
-    def _next(self, a: int, field: np.ndarray) -> tuple[int, float]:
+    @staticmethod
+    def _next(a: int, field: np.ndarray, csr: tuple[list[int], list[int], list[float]]) -> tuple[int, float]:
         """The successor of arc a that is cheapest to the target (the first of equals), and its cost."""
-        indptr, indices, data = self._lists()
+        indptr, indices, data = csr
         best, best_cost = -1, np.inf
         for i in range(indptr[a], indptr[a + 1]):
             cost = data[i] + field[indices[i]]
@@ -135,14 +136,15 @@ class TurnRouter:
         ``target`` even when they are equal (a loop back to a point behind).
         """
         field = self.costs_to(target)
+        csr = self._lists()
         path = [source]
         if leave_first:
-            nxt, cost = self._next(source, field)
+            nxt, cost = self._next(source, field, csr)
             if not np.isfinite(cost):
                 return None
             path.append(nxt)
         elif not np.isfinite(field[source]):
             return None
         while path[-1] != target:
-            path.append(self._next(path[-1], field)[0])
+            path.append(self._next(path[-1], field, csr)[0])
         return path

@@ -99,10 +99,12 @@ def _shown(value: object) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
-def _list(path: Path, key: str, value: object, kind: type) -> list:
+def _list(path: Path, key: str, value: object, kind: type | tuple[type, ...]) -> list:
+    """``value`` as a non-empty list of ``kind`` (one value or a list of them)."""
     items = value if isinstance(value, list) else [value]
     if not items or not all(isinstance(v, kind) and not isinstance(v, bool) for v in items):
-        _fail(path, key, f"must be a {kind.__name__} or a non-empty list of them, got {value!r}")
+        names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+        _fail(path, key, f"must be a {names} or a non-empty list of them, got {value!r}")
     return items
 
 
@@ -176,12 +178,7 @@ def _axis_values(path: Path, axes: dict, key: str, default: RunConfig) -> list:
     """The values of a scalar axis (its RunConfig default when the file does not set it)."""
     value = getattr(default, key)
     kind = (int, float) if isinstance(value, float) else type(value)
-    items = axes.get(key, value)
-    items = items if isinstance(items, list) else [items]
-    if not items or not all(isinstance(v, kind) and not isinstance(v, bool) for v in items):
-        names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
-        _fail(path, f"axes.{key}", f"must be a {names} or a non-empty list of them, got {axes[key]!r}")
-    return items
+    return _list(path, f"axes.{key}", axes.get(key, value), kind)
 
 
 def _rows(path: Path, data: dict, axes: dict) -> list[tuple[str, str, dict]]:
