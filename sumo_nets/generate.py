@@ -142,6 +142,7 @@ def _incident_edges(net_file: Path, junctions: list[str]) -> list[str]:
 
 def district10(folder: Path) -> None:
     """The 10×10 grid with the PAPER_MAP walls as static closures."""
+    folder = folder.resolve()  # SUMO's tools run in other folders
     folder.mkdir(parents=True, exist_ok=True)
     net = folder / "district10.net.xml"
     _netgenerate(["--grid", "--grid.number", "10", "--grid.length", "100",
@@ -162,6 +163,7 @@ def district10(folder: Path) -> None:
 
 def irregular(folder: Path) -> None:
     """A random district with one-way streets, several lanes and traffic lights."""
+    folder = folder.resolve()
     folder.mkdir(parents=True, exist_ok=True)
     net = folder / "irregular.net.xml"
     _netgenerate(["--rand", "--rand.iterations", "100", "--rand.min-distance", "80",
@@ -201,6 +203,7 @@ def city(folder: Path, junctions: int = 1200, seed: int = 11, period: float = 1.
     ``.sumocfg`` (four two-way streets closed at staggered times), which a
     sweep's ``"default"`` closure set picks up. Returns the ``.sumocfg``.
     """
+    folder = folder.resolve()
     folder.mkdir(parents=True, exist_ok=True)
     net = folder / "city.net.xml"
     _netgenerate(["--rand", "--rand.iterations", str(junctions), "--default.lanenumber", "2",

@@ -141,3 +141,15 @@ def test_sumo_runs_bundled_scenario(name):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "Error" not in proc.stderr
+
+
+def test_generate_city_into_a_relative_folder(tmp_path, monkeypatch):
+    """SUMO's tools run in other folders: a relative ``--out`` must still name the net they read."""
+    from sumo_nets.generate import main
+
+    monkeypatch.chdir(tmp_path)
+    main(["--city", "30", "--out", "examples"])
+    cfg = tmp_path / "examples" / "city" / "city.sumocfg"
+    assert config_files(cfg, "net-file") == [cfg.parent / "city.net.xml"]
+    assert (cfg.parent / "city.rou.xml").stat().st_size > 0
+    assert (cfg.parent / "closures.csv").read_text(encoding="utf-8").count("\n") == 5
