@@ -80,3 +80,19 @@ def test_leave_first_loops_back_to_the_same_edge(irregular):
     loop = router.route(5, 5, leave_first=True)
     assert loop[0] == 5 and loop[-1] == 5 and len(loop) > 2
     assert router.route(a, a) == [a]
+
+
+def test_cost_matrix_solves_each_missing_target_once_and_matches_the_fields(irregular):
+    topo = irregular.topology
+    rng = np.random.default_rng(1)
+    topo.set_closed(rng.random(topo.n_arcs) < 0.05)
+    router = TurnRouter(irregular)
+    sources, targets = rng.choice(topo.n_arcs, 6, replace=False), rng.choice(topo.n_arcs, 5, replace=False)
+    router.costs_to(int(targets[0]))
+    cost = router.cost_matrix(sources, np.r_[targets, targets[:2]])  # repeated targets: solved once
+    assert router.solves == len(targets)
+    fresh = TurnRouter(irregular)
+    for j, t in enumerate(np.r_[targets, targets[:2]]):
+        np.testing.assert_array_equal(cost[:, j], fresh.costs_to(int(t))[sources])
+    assert router.cost_matrix(sources, targets[:0]).shape == (6, 0)
+    topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))

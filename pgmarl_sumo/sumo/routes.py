@@ -96,19 +96,27 @@ class TurnRouter:
     def costs_to(self, target: int) -> np.ndarray:
         """``(arcs,)`` cost from being on each arc to being on ``target`` (0 on it; cached)."""
         self.graph()
-        if target not in self._to:
-            self.solves += 1
-            self._to[target] = shortest_path(self._reverse, directed=True, unweighted=self.weight == "hops",
-                                             indices=[target])[0]
-        return self._to[target]
+        field = self._to.get(target)
+        return self._solve([target])[0] if field is None else field
+
+    def _solve(self, targets: list[int]) -> np.ndarray:
+        """Fields of ``targets`` (not cached yet), solved in one call and cached."""
+        self.solves += len(targets)
+        fields = shortest_path(self._reverse, directed=True, unweighted=self.weight == "hops",
+                               indices=targets)
+        self._to.update(zip(targets, fields, strict=True))
+        return fields
 
     def cost_matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """``(len(sources), len(targets))`` route costs from each source arc to each target arc."""
-        out = np.empty((len(sources), len(targets)))
         self.graph()
-        for j, t in enumerate(np.asarray(targets).tolist()):
-            field = self._to.get(t)
-            out[:, j] = (self.costs_to(t) if field is None else field)[sources]
+        targets = np.asarray(targets).tolist()
+        missing = list(dict.fromkeys(t for t in targets if t not in self._to))
+        if missing:
+            self._solve(missing)
+        out = np.empty((len(sources), len(targets)))
+        for j, t in enumerate(targets):
+            out[:, j] = self._to[t][sources]
         return out
 
     def _lists(self) -> tuple[list[int], list[int], list[float]]:
