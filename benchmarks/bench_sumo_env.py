@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -82,6 +83,7 @@ def main() -> None:
         decisions += dec
         inside += sumo_s
         job = env.episode.job
+        Path(job.out_dir).mkdir(parents=True)  # the env removed its episode's outputs
         tot["bare"] += (bare(job, steps), steps)
         tot["run"] += run_loop(job)
     env.close()
