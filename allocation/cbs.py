@@ -285,9 +285,9 @@ def conflict_based_search(
     dist = goal_distances(moves, goals) if dist is None else dist
     paths = np.repeat(starts[:, None], horizon + 1, axis=1)
     costs, bounds = [], []
-    for i in range(k):
+    for i in range(k):  # ties go towards fewer conflicts with the agents planned before this one
         found = _space_time_search(moves, int(starts[i]), int(goals[i]), dist[i], horizon,
-                                   occupancy=_Occupancy(paths, i, moves.shape[0]), weight=weight)
+                                   occupancy=_Occupancy(paths[:i + 1], i, moves.shape[0]), weight=weight)
         if found is None:
             return MAPFResult(None, -1, np.inf, 0, "infeasible")
         paths[i], cost, lb = found

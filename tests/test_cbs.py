@@ -10,7 +10,7 @@ import pytest
 from allocation.cbs import conflict_based_search, conflicts, goal_distances, path_cost
 from pgmarl_sumo.ablation import StudyConfig, run_study
 from pgmarl_sumo.episode import run_episode
-from pgmarl_sumo.grid import GridMap, load_scenarios, random_map, sample_scenario
+from pgmarl_sumo.grid import PAPER_MAP, GridMap, load_scenarios, random_map, sample_scenario
 from pgmarl_sumo.moves import resolve
 from pgmarl_sumo.policies import make_strategy
 
@@ -95,6 +95,24 @@ def test_swap_in_a_corridor_uses_the_side_pocket():
     assert res.status == "optimal" and res.cost == brute_force(moves, starts, goals)
     assert_valid(moves, starts, goals, res.paths)
     assert conflicts(res.paths) == (0, None)
+
+
+def test_agents_whose_own_shortest_paths_never_meet_keep_them():
+    """At the root each agent breaks ties towards fewer conflicts with the agents planned before it;
+    an agent not planned yet is nowhere (it once counted as parked at its start for the whole
+    horizon, so agent 1 left its shortest path to avoid agent 2's start cell, which agent 2 had left
+    long before)."""
+    grid = GridMap(PAPER_MAP)
+    moves = grid.topology.move_table()
+    starts = grid.nodes(np.array([[1, 7], [2, 3], [4, 6]]))
+    goals = grid.nodes(np.array([[1, 9], [4, 8], [6, 8]]))
+    dist = goal_distances(moves, goals)
+    alone = np.stack([conflict_based_search(moves, starts[[i]], goals[[i]], 20, dist=dist[[i]]).paths[0]
+                      for i in range(3)])
+    assert conflicts(alone)[0] == 0
+    assert grid.nodes(np.array([[4, 6]]))[0] in alone[1]  # agent 1's own path crosses agent 2's start
+    joint = conflict_based_search(moves, starts, goals, 20, dist=dist)
+    np.testing.assert_array_equal(joint.paths, alone)
 
 
 def test_infeasible_and_budget():
