@@ -12,7 +12,11 @@ time step costs 1 (its arrival time); after that — and for a parked agent
 from the start — each move costs 1 and waiting is free. A visited goal does
 not hold the agent: it may move on to let others pass, and a parked agent may
 be asked to step aside, each at the price of its moves. Paths cover
-``t = 0…horizon``; an agent stays where its path ends.
+``t = 0…horizon``; an agent stays where its path ends. With
+``leave_at_goal`` an agent with a goal is instead gone the step after it
+arrives (node ``-1``: nowhere, no cost), the model of a fleet whose agent is
+handed its next task at once; the caller replans at the first arrival.
+Optional ``tie_cost`` per node breaks ties between equally cheap paths.
 
 :func:`conflict_based_search` with ``weight = 1`` returns a minimum-cost
 conflict-free plan (CBS: best-first over the constraint tree, each agent's
@@ -105,10 +109,12 @@ class _Occupancy:
         others = np.delete(paths, skip, axis=0)
         steps = paths.shape[1]
         self.count = np.zeros((steps, n_nodes), dtype=np.int64)
-        np.add.at(self.count, (np.broadcast_to(np.arange(steps), others.shape), others), 1)
-        t = np.broadcast_to(np.arange(steps - 1), (others.shape[0], steps - 1))
+        t = np.broadcast_to(np.arange(steps), others.shape)
+        here = others >= 0  # -1: an agent that has left at its goal is nowhere
+        np.add.at(self.count, (t[here], others[here]), 1)
+        t = t[:, :-1]
         u, v = others[:, :-1], others[:, 1:]
-        moving = u != v
+        moving = (u != v) & (u >= 0) & (v >= 0)
         self.moves = set(zip(t[moving].tolist(), u[moving].tolist(), v[moving].tolist(), strict=True))
 
     def conflicts(self, t: int, u: int, v: int) -> int:
@@ -125,14 +131,18 @@ def _space_time_search(
     constraints: _Constraints = _NONE,
     occupancy: _Occupancy | None = None,
     weight: float = 1.0,
+    leaves: bool = False,
+    tie_cost: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int, float] | None:
     """One agent's path under ``constraints``: ``(path, cost, lower_bound)`` or ``None``.
 
     A focal search over (node, time, goal visited): among open states whose
     f = g + h is within ``weight`` of the smallest, the one with fewest
-    conflicts against ``occupancy`` (then the largest g) is expanded; with
-    ``weight = 1`` this is A* with conflict tie-breaking and the path is
-    optimal. ``h`` is the hop distance to the goal (0 once visited).
+    conflicts against ``occupancy`` (then the smallest f, then the smallest sum of
+    ``tie_cost`` over the nodes entered, then the largest g) is expanded; with
+    ``weight = 1`` this is A* with these tie-breaks and the path is optimal.
+    ``h`` is the hop distance to the goal (0 once visited). An agent that
+    ``leaves`` is gone from its goal on arrival (``-1`` for the rest of the path).
     """
     latest: dict[int, int] = {}
     for t, v in constraints.vertex:
@@ -142,30 +152,30 @@ def _space_time_search(
         return None
     seen0 = goal < 0 or start == goal
     tie = itertools.count()
-    # state -> (g, conflicts, parent state); a state is (t, node, visited)
-    best: dict[tuple, tuple[int, int, tuple | None]] = {}
+    # state -> (g, conflicts, tie cost, parent state); a state is (t, node, visited)
+    best: dict[tuple, tuple[int, int, int, tuple | None]] = {}
     closed: dict[tuple, int] = {}
     open_f: list = []  # (f, tie, state, g) — every open entry
-    pending: list = []  # (f, tie, state, g, c) — open, not yet in focal
-    focal: list = []  # (c, f, -g, tie, state)
+    pending: list = []  # (f, tie, state, g, c, b) — open, not yet in focal
+    focal: list = []  # (c, f, b, -g, tie, state)
 
     def h(v: int, visited: bool) -> int:
         return 0 if visited else int(dist[v])
 
-    def push(state: tuple, g: int, c: int, parent: tuple | None) -> None:
+    def push(state: tuple, g: int, c: int, nb: int, parent: tuple | None) -> None:
         old = best.get(state)
-        if old is not None and (old[0], old[1]) <= (g, c):
+        if old is not None and old[:3] <= (g, c, nb):
             return
-        best[state] = (g, c, parent)
+        best[state] = (g, c, nb, parent)
         f = g + h(state[1], state[2])
         k = next(tie)
         heapq.heappush(open_f, (f, k, state, g))
-        heapq.heappush(pending, (f, k, state, g, c))
+        heapq.heappush(pending, (f, k, state, g, c, nb))
 
     def live(state: tuple, g: int) -> bool:
         return best[state][0] == g and closed.get(state, 1 << 60) > g
 
-    push((0, start, seen0), 0, 0, None)
+    push((0, start, seen0), 0, 0, 0, None)
     while True:
         while open_f and not live(open_f[0][2], open_f[0][3]):
             heapq.heappop(open_f)
@@ -173,21 +183,21 @@ def _space_time_search(
             return None
         fmin = open_f[0][0]
         while pending and pending[0][0] <= weight * fmin:
-            f, k, state, g, c = heapq.heappop(pending)
-            if live(state, g) and best[state][1] == c:
-                heapq.heappush(focal, (c, f, -g, k, state))
-        c, f, neg_g, _, state = heapq.heappop(focal)
+            f, k, state, g, c, nb = heapq.heappop(pending)
+            if live(state, g) and best[state][1:3] == (c, nb):
+                heapq.heappush(focal, (c, f, nb, -g, k, state))
+        c, f, nb, neg_g, _, state = heapq.heappop(focal)
         g = -neg_g
-        if not live(state, g) or best[state][1] != c:
+        if not live(state, g) or best[state][1:3] != (c, nb):
             continue
         closed[state] = g
         t, v, visited = state
-        if visited and latest.get(v, -1) <= t:
-            path = np.full(horizon + 1, v, dtype=np.int64)
+        if visited and (leaves or latest.get(v, -1) <= t):
+            path = np.full(horizon + 1, -1 if leaves else v, dtype=np.int64)
             s: tuple | None = state
             while s is not None:
                 path[s[0]] = s[1]
-                s = best[s][2]
+                s = best[s][3]
             return path, path_cost(path, goal), float(fmin)
         if t == horizon:
             continue
@@ -200,17 +210,20 @@ def _space_time_search(
                 continue
             step = 0 if visited and w == v else 1
             extra = occupancy.conflicts(t, v, w) if occupancy is not None else 0
-            push((t + 1, w, now), g + step, c + extra, state)
+            tied = 0 if tie_cost is None else int(tie_cost[w])
+            push((t + 1, w, now), g + step, c + extra, nb + tied, state)
 
 
 def path_cost(path: np.ndarray, goal: int) -> int:
-    """Cost of one path: arrival time at ``goal`` plus the moves made after it (-1: no goal)."""
+    """Cost of one path: arrival time at ``goal`` plus the moves made after it (``goal`` -1: none;
+    a node -1: the agent has left)."""
     path = np.asarray(path)
     hit = np.flatnonzero(path == goal) if goal >= 0 else np.array([0])
     if hit.size == 0:
         raise ValueError(f"the path never visits its goal {goal}")
     arrival = int(hit[0])
-    return arrival + int((path[arrival + 1:] != path[arrival:-1]).sum())
+    u, v = path[arrival:-1], path[arrival + 1:]
+    return arrival + int(((u != v) & (u >= 0) & (v >= 0)).sum())
 
 
 def conflicts(paths: np.ndarray) -> tuple[int, tuple | None]:
@@ -224,9 +237,9 @@ def conflicts(paths: np.ndarray) -> tuple[int, tuple | None]:
     if k < 2:
         return 0, None
     i, j = np.triu_indices(k, 1)
-    vertex = paths[i] == paths[j]
+    vertex = (paths[i] == paths[j]) & (paths[i] >= 0)  # -1: gone, nowhere
     a, b = paths[:, :-1], paths[:, 1:]
-    swap = (a[i] == b[j]) & (b[i] == a[j]) & (a[i] != b[i])
+    swap = (a[i] == b[j]) & (b[i] == a[j]) & (a[i] != b[i]) & (a[i] >= 0) & (b[i] >= 0)
     n = int(vertex.sum() + swap.sum())
     if n == 0:
         return 0, None
@@ -262,6 +275,8 @@ def conflict_based_search(
     max_nodes: int = 2000,
     max_seconds: float | None = None,
     dist: np.ndarray | None = None,
+    leave_at_goal: bool = False,
+    tie_cost: np.ndarray | None = None,
 ) -> MAPFResult:
     """Conflict-free paths of minimum sum of costs (``weight`` 1) or within ``weight`` of it.
 
@@ -275,6 +290,13 @@ def conflict_based_search(
         max_seconds: wall-time budget (``None``: none).
         dist: ``(k, n)`` hop distance from every node to each agent's goal, if known
             (rows of parked agents are not read); computed otherwise.
+        leave_at_goal: an agent with a goal is gone on arrival (its path is -1 from the next
+            step: no conflicts, no cost), as one that is handed a new task at once would be; a
+            caller must replan when the first agent arrives.
+        tie_cost: ``(n,)`` non-negative integers: among paths as cheap and with as few
+            conflicts, the one whose nodes sum to the least is preferred (e.g. the distance to
+            the nearest open task: a path past tasks, done by whoever visits them, and near
+            the ones still to hand out).
     """
     if weight < 1:
         raise ValueError(f"weight must be >= 1, not {weight}")
@@ -283,11 +305,13 @@ def conflict_based_search(
     k = starts.size
     deadline = None if max_seconds is None else time.perf_counter() + max_seconds
     dist = goal_distances(moves, goals) if dist is None else dist
+    leaves = (goals >= 0) & leave_at_goal
     paths = np.repeat(starts[:, None], horizon + 1, axis=1)
     costs, bounds = [], []
     for i in range(k):  # ties go towards fewer conflicts with the agents planned before this one
         found = _space_time_search(moves, int(starts[i]), int(goals[i]), dist[i], horizon,
-                                   occupancy=_Occupancy(paths[:i + 1], i, moves.shape[0]), weight=weight)
+                                   occupancy=_Occupancy(paths[:i + 1], i, moves.shape[0]), weight=weight,
+                                   leaves=bool(leaves[i]), tie_cost=tie_cost)
         if found is None:
             return MAPFResult(None, -1, np.inf, 0, "infeasible")
         paths[i], cost, lb = found
@@ -307,7 +331,7 @@ def conflict_based_search(
             status: Status = "optimal" if weight == 1 else "bounded"
             return MAPFResult(pick.paths, pick.cost, lb, expanded, status)
         expanded += 1
-        children = [_replan(pick, agent, extra, moves, starts, goals, dist, horizon, weight)
+        children = [_replan(pick, agent, extra, moves, starts, goals, dist, horizon, weight, leaves, tie_cost)
                     for agent, extra in _branches(pick.first)]
         children = [c for c in children if c is not None]
         bypass = [c for c in children if c.cost <= pick.cost and c.conflicts < pick.conflicts]
@@ -329,14 +353,15 @@ def _branches(conflict: tuple) -> list[tuple[int, tuple[str, tuple]]]:
 
 
 def _replan(node: _Node, agent: int, extra: tuple[str, tuple], moves: np.ndarray, starts: np.ndarray,
-            goals: np.ndarray, dist: np.ndarray, horizon: int, weight: float) -> _Node | None:
+            goals: np.ndarray, dist: np.ndarray, horizon: int, weight: float,
+            leaves: np.ndarray, tie_cost: np.ndarray | None) -> _Node | None:
     old = node.constraints[agent]
     kind, item = extra
     cons = (_Constraints(old.vertex | {item}, old.edge) if kind == "vertex"
             else _Constraints(old.vertex, old.edge | {item}))
     occ = _Occupancy(node.paths, agent, moves.shape[0])
     found = _space_time_search(moves, int(starts[agent]), int(goals[agent]), dist[agent], horizon,
-                               cons, occ, weight)
+                               cons, occ, weight, bool(leaves[agent]), tie_cost)
     if found is None:
         return None
     path, cost, lb = found

@@ -16,7 +16,11 @@ distance + number of agents)``, at least ``min_horizon`` steps.
   (:func:`allocation.cbs.conflict_based_search`): minimum sum of costs for the
   leg, vertex and swap conflicts excluded. An agent that visited its task may
   move on, and one without a target may be asked to step aside, each at the
-  price of its moves (the cost model of :mod:`allocation.cbs`). The searches
+  price of its moves (the cost model of :mod:`allocation.cbs`); while open
+  tasks wait for an agent, one that reaches its target is planned as gone
+  (it is handed a task at once). Among equally cheap plans the search
+  prefers paths through open tasks (a visit completes one) and near the
+  tasks still to hand out (:meth:`HungarianCBS.tie_cost`). The searches
   of ``weights`` are tried in turn, each within ``max_nodes`` constraint-tree
   nodes (and ``max_seconds``, if set): by default optimal CBS, then the
   bounded search with w = 1.5 (each leg ≤ 1.5 × its optimum). When every one
@@ -113,6 +117,13 @@ class HungarianCBS(_PlannedStrategy):
     """Constraint-tree nodes each search may expand."""
     max_seconds: float | None = None
     """Wall-time budget of each search (None: none; a time budget makes runs machine-dependent)."""
+    leave_at_goal: bool = True
+    """While open tasks wait for an agent, plan one that reaches its target as gone (it is handed a
+    task at once and the leg is replanned); False: as staying there, free to step aside."""
+    near_tasks: bool = True
+    """Among equally cheap plans prefer paths through open tasks (a visit completes one, whoever
+    makes it) and near the tasks still to hand out (:meth:`tie_cost`); False: the first moves in
+    action order."""
     name = "hungarian-cbs"
 
     def __post_init__(self) -> None:
@@ -129,13 +140,26 @@ class HungarianCBS(_PlannedStrategy):
         return {"legs": self.legs, "bounded_legs": self.bounded, "partial_legs": self.partial,
                 "fallback_legs": self.fallbacks, "plan_s": self.plan_s}
 
+    @staticmethod
+    def tie_cost(env: FleetEnv) -> np.ndarray:
+        """``(nodes,)`` hops to the nearest open task no agent holds (any open task if all are held),
+        0 on every open task: the search's tie-break between equally cheap plans."""
+        free = env.remaining.copy()
+        free[env.targets[env.targets >= 0]] = False
+        near = env.potentials.field[free if free.any() else env.remaining].min(axis=0)
+        near[env.tasks[env.remaining]] = 0
+        return np.where(np.isfinite(near), near, env.topology.n_nodes).astype(np.int64)
+
     def _search(self, moves: np.ndarray, env: FleetEnv, goals: np.ndarray, horizon: int,
                 weights: tuple[float, ...]) -> np.ndarray | None:
         """Paths of the first search of ``weights`` that succeeds, or None."""
+        waiting = np.count_nonzero(env.remaining) > np.count_nonzero(env.targets >= 0)
+        tie_cost = self.tie_cost(env) if self.near_tasks else None
         for w in weights:
             res = conflict_based_search(moves, env.pos, goals, horizon, weight=w,
                                         max_nodes=self.max_nodes, max_seconds=self.max_seconds,
-                                        dist=env.target_fields())
+                                        dist=env.target_fields(), tie_cost=tie_cost,
+                                        leave_at_goal=self.leave_at_goal and waiting)
             if res.paths is not None:
                 self.bounded += int(w > 1)
                 return res.paths

@@ -7,18 +7,27 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from allocation.cbs import conflict_based_search, conflicts, goal_distances, path_cost
+from allocation.cbs import (
+    _Constraints,
+    _space_time_search,
+    conflict_based_search,
+    conflicts,
+    goal_distances,
+    path_cost,
+)
 from pgmarl_sumo.ablation import StudyConfig, run_study
 from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, load_scenarios, random_map, sample_scenario
 from pgmarl_sumo.moves import resolve
+from pgmarl_sumo.planned import HungarianCBS
 from pgmarl_sumo.policies import make_strategy
 
 PP_FAILURES = Path(__file__).parent / "data" / "pp_failures.json"
 
 
-def brute_force(moves: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> int | None:
-    """Optimal sum of costs by Dijkstra over joint states (positions, goals visited); None: no plan."""
+def brute_force(moves: np.ndarray, starts: np.ndarray, goals: np.ndarray, leave: bool = False) -> int | None:
+    """Optimal sum of costs by Dijkstra over joint states (positions, goals visited); None: no plan.
+    With ``leave`` an agent that has visited its goal is gone the step after (position -1)."""
     k = starts.size
     visited = tuple(bool(g < 0 or g == s) for s, g in zip(starts, goals, strict=True))
     start = (tuple(int(s) for s in starts), visited)
@@ -30,11 +39,16 @@ def brute_force(moves: np.ndarray, starts: np.ndarray, goals: np.ndarray) -> int
             continue
         if all(seen):
             return d
-        for nxt in itertools.product(*(set(moves[p][moves[p] >= 0].tolist()) for p in pos)):
-            if len(set(nxt)) < k or any(nxt[i] == pos[j] and nxt[j] == pos[i] and pos[i] != pos[j]
-                                        for i in range(k) for j in range(i + 1, k)):
+        gone = [leave and s and g >= 0 for s, g in zip(seen, goals, strict=True)]
+        options = ({-1} if out else set(moves[p][moves[p] >= 0].tolist())
+                   for p, out in zip(pos, gone, strict=True))
+        for nxt in itertools.product(*options):
+            here = [n for n in nxt if n >= 0]
+            if len(set(here)) < len(here) or any(
+                    nxt[i] == pos[j] and nxt[j] == pos[i] and pos[i] != pos[j] and min(nxt[i], nxt[j]) >= 0
+                    for i in range(k) for j in range(i + 1, k)):
                 continue
-            cost = sum(1 if not s else int(n != p) for p, n, s in zip(pos, nxt, seen, strict=True))
+            cost = sum(1 if not s else int(n != p and n >= 0) for p, n, s in zip(pos, nxt, seen, strict=True))
             state = (nxt, tuple(s or n == g for s, n, g in zip(seen, nxt, goals, strict=True)))
             if d + cost < dist.get(state, 1 << 30):
                 dist[state] = d + cost
@@ -63,11 +77,15 @@ def tiny_instance(seed: int):
 
 
 def assert_valid(moves: np.ndarray, starts: np.ndarray, goals: np.ndarray, paths: np.ndarray) -> None:
-    """Paths start right, visit their goals, use legal moves and execute without a blocked move."""
+    """Paths start right, visit their goals, use legal moves and execute without a blocked move; an
+    agent gone (-1) left from its goal and stays gone."""
     assert (paths[:, 0] == starts).all()
     for t in range(paths.shape[1] - 1):
-        assert (moves[paths[:, t]] == paths[:, t + 1, None]).any(axis=1).all(), "not a move"
-        res = resolve(paths[:, t], paths[:, t + 1], moves.shape[0])
+        left = (paths[:, t] >= 0) & (paths[:, t + 1] < 0)
+        assert (paths[left, t] == goals[left]).all() and (paths[paths[:, t] < 0, t + 1] < 0).all()
+        on = paths[:, t + 1] >= 0
+        assert (moves[paths[on, t]] == paths[on, t + 1, None]).any(axis=1).all(), "not a move"
+        res = resolve(paths[on, t], paths[on, t + 1], moves.shape[0])
         assert not res.agent_blocked.any()
     for p, g in zip(paths, goals, strict=True):
         assert g < 0 or (p == g).any()
@@ -84,6 +102,76 @@ def test_cbs_sum_of_costs_is_the_brute_force_optimum(seed):
     assert bounded.status == "bounded" and best <= bounded.cost <= 1.5 * best
     assert bounded.lower_bound <= best
     assert_valid(moves, starts, goals, bounded.paths)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_leaving_at_the_goal_is_the_brute_force_optimum_and_tie_costs_keep_it(seed):
+    moves, starts, goals, _ = tiny_instance(seed)
+    best = brute_force(moves, starts, goals, leave=True)
+    res = conflict_based_search(moves, starts, goals, horizon=30, leave_at_goal=True)
+    assert res.status == "optimal" and res.cost == best
+    assert_valid(moves, starts, goals, res.paths)
+    tied = conflict_based_search(moves, starts, goals, horizon=30, leave_at_goal=True,
+                                 tie_cost=np.random.default_rng(seed).integers(0, 5, moves.shape[0]))
+    assert tied.cost == best  # a tie-break never costs anything
+    assert_valid(moves, starts, goals, tied.paths)
+
+
+def test_an_agent_that_leaves_its_goal_frees_the_corridor():
+    # 0-1-2-3 in a row: agent 0 goes 1 → 2; agent 1 goes 0 → 3 through 2, where agent 0 would stay
+    moves = np.array([[-1, -1, -1, 1, 0], [-1, -1, 0, 2, 1], [-1, -1, 1, 3, 2], [-1, -1, 2, -1, 3]])
+    starts, goals = np.array([1, 0]), np.array([2, 3])
+    assert conflict_based_search(moves, starts, goals, horizon=8, max_nodes=200).paths is None
+    res = conflict_based_search(moves, starts, goals, horizon=8, leave_at_goal=True)
+    assert res.status == "optimal" and res.cost == 1 + 3
+    assert res.paths.tolist() == [[1, 2] + [-1] * 7, [0, 1, 2, 3] + [-1] * 5]
+    assert conflicts(res.paths) == (0, None)
+
+
+def test_a_leaving_agent_ignores_constraints_on_its_goal_after_it_left():
+    moves = np.array([[-1, -1, -1, 1, 0], [-1, -1, 0, 2, 1], [-1, -1, 1, 3, 2], [-1, -1, 2, -1, 3]])
+    later = _Constraints(frozenset({(3, 2)}), frozenset())  # not on node 2 at t = 3
+    dist = goal_distances(moves, np.array([2]))[0]
+    path, cost, _ = _space_time_search(moves, 1, 2, dist, 8, later, leaves=True)
+    assert cost == 1 and path.tolist() == [1, 2] + [-1] * 7
+    path, cost, _ = _space_time_search(moves, 1, 2, dist, 8, later)
+    assert cost == 2 and path[3] != 2  # one that stays must step off (a visited goal holds nobody)
+
+
+def test_tie_costs_pick_among_equally_short_paths():
+    grid = GridMap(("...", "...", "..."))
+    moves = grid.topology.move_table()
+    starts, goals = grid.nodes(np.array([[0, 0]])), grid.nodes(np.array([[2, 2]]))
+    for cell in ([0, 2], [2, 0], [1, 1]):
+        tie = np.full(moves.shape[0], 5)
+        tie[grid.nodes(np.array([cell]))] = 0
+        res = conflict_based_search(moves, starts, goals, horizon=6, tie_cost=tie)
+        assert res.cost == 4 and grid.nodes(np.array([cell]))[0] in res.paths[0]
+
+
+def test_hungarian_cbs_tie_cost_points_at_open_tasks_nobody_holds():
+    grid = GridMap(("....",))
+    env = make_strategy("hungarian-cbs").make_env(grid.topology, 50)
+    env.reset(grid.nodes(np.array([[0, 0]])), grid.nodes(np.array([[0, 1], [0, 3]])))
+    assert env.target_nodes().tolist() == grid.nodes(np.array([[0, 1]])).tolist()
+    assert HungarianCBS.tie_cost(env).tolist() == [3, 0, 1, 0]  # hops to the unheld task; 0 on tasks
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_hungarian_cbs_tie_breaks_lower_the_sum_of_costs(seed):
+    """Leaving at the goal and the tie cost are what give hungarian-cbs the lowest sum of costs:
+    without them it does no better than the shielded hungarian-bfs on these draws."""
+    rng = np.random.default_rng(seed)
+    total = {"shield": 0, "plain": 0, "cbs": 0}
+    for i in range(40):
+        grid = GridMap(random_map((10, 10), 7, rng))
+        s = sample_scenario(grid, 3, 6, rng)
+        for name, strategy in (("shield", make_strategy("hungarian-bfs+shield")),
+                               ("plain", HungarianCBS(leave_at_goal=False, near_tasks=False)),
+                               ("cbs", HungarianCBS())):
+            total[name] += run_episode(strategy, grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks),
+                                       np.random.default_rng(i)).decisions
+    assert total["cbs"] < total["plain"] and total["cbs"] < total["shield"]
 
 
 def test_swap_in_a_corridor_uses_the_side_pocket():
