@@ -156,21 +156,21 @@ def _space_time_search(
     best: dict[tuple, tuple[int, int, int, tuple | None]] = {}
     closed: dict[tuple, int] = {}
     open_f: list = []  # (f, tie, state, g) — every open entry
-    pending: list = []  # (f, tie, state, g, c, b) — open, not yet in focal
-    focal: list = []  # (c, f, b, -g, tie, state)
+    pending: list = []  # (f, tie, state, g, c, tc) — open, not yet in focal
+    focal: list = []  # (c, f, tc, -g, tie, state)
 
     def h(v: int, visited: bool) -> int:
         return 0 if visited else int(dist[v])
 
-    def push(state: tuple, g: int, c: int, nb: int, parent: tuple | None) -> None:
+    def push(state: tuple, g: int, c: int, tc: int, parent: tuple | None) -> None:
         old = best.get(state)
-        if old is not None and old[:3] <= (g, c, nb):
+        if old is not None and old[:3] <= (g, c, tc):
             return
-        best[state] = (g, c, nb, parent)
+        best[state] = (g, c, tc, parent)
         f = g + h(state[1], state[2])
         k = next(tie)
         heapq.heappush(open_f, (f, k, state, g))
-        heapq.heappush(pending, (f, k, state, g, c, nb))
+        heapq.heappush(pending, (f, k, state, g, c, tc))
 
     def live(state: tuple, g: int) -> bool:
         return best[state][0] == g and closed.get(state, 1 << 60) > g
@@ -183,12 +183,12 @@ def _space_time_search(
             return None
         fmin = open_f[0][0]
         while pending and pending[0][0] <= weight * fmin:
-            f, k, state, g, c, nb = heapq.heappop(pending)
-            if live(state, g) and best[state][1:3] == (c, nb):
-                heapq.heappush(focal, (c, f, nb, -g, k, state))
-        c, f, nb, neg_g, _, state = heapq.heappop(focal)
+            f, k, state, g, c, tc = heapq.heappop(pending)
+            if live(state, g) and best[state][1:3] == (c, tc):
+                heapq.heappush(focal, (c, f, tc, -g, k, state))
+        c, f, tc, neg_g, _, state = heapq.heappop(focal)
         g = -neg_g
-        if not live(state, g) or best[state][1:3] != (c, nb):
+        if not live(state, g) or best[state][1:3] != (c, tc):
             continue
         closed[state] = g
         t, v, visited = state
@@ -211,7 +211,7 @@ def _space_time_search(
             step = 0 if visited and w == v else 1
             extra = occupancy.conflicts(t, v, w) if occupancy is not None else 0
             tied = 0 if tie_cost is None else int(tie_cost[w])
-            push((t + 1, w, now), g + step, c + extra, nb + tied, state)
+            push((t + 1, w, now), g + step, c + extra, tc + tied, state)
 
 
 def path_cost(path: np.ndarray, goal: int) -> int:
