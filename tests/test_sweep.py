@@ -103,6 +103,21 @@ def test_a_bad_sweep_file_is_one_line_naming_file_and_key_exit_2_nothing_written
     assert not out.exists()
 
 
+def test_report_trains_nothing_and_counts_an_untrained_row_as_not_run(tmp_path):
+    """``--report`` only reads what was saved: a learned row whose policy was never trained is
+    reported as not run, not trained first (on a study that meant hours before a report)."""
+    one = SMALL.replace('["district10", "irregular"]', '["district10"]').replace("seeds = 2", "seeds = 1")
+    first = _toml(tmp_path, one.replace('["hungarian-bfs-replan", "nexthop"]', '["nexthop"]'))
+    out = tmp_path / "out"
+    assert main(["sweep", str(first), "--out", str(out), "--quiet"]) == 0
+    both = tmp_path / "both.toml"
+    both.write_text(one.replace('["hungarian-bfs-replan", "nexthop"]', '["nexthop", "pgmarl"]'))
+    assert main(["sweep", str(both), "--out", str(out), "--report"]) == 0
+    jobs = json.loads((out / "report" / "manifest.json").read_text())["jobs"]
+    assert jobs == {"total": 2, "resumed": 1, "run": 0, "missing": 1}
+    assert not list(out.rglob("*.npz"))
+
+
 def test_report_before_any_run_and_address_without_ray_are_refused(tmp_path, capsys):
     path = _toml(tmp_path, SMALL)
     assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--report"]) == 2

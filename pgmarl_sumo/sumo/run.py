@@ -268,9 +268,11 @@ class JobPlan:
 
 
 def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resume: bool = False,
-              progress: bool = False) -> JobPlan:
+              progress: bool = False, train: bool = True) -> JobPlan:
     """One job per (strategy, episode), scratch folders in ``work``; a trained policy goes to ``files``
-    (default ``work``), trained here unless ``resume`` finds it."""
+    (default ``work``), trained here unless ``resume`` finds it. With ``train`` False nothing is
+    trained: a learned strategy whose policy is not there yet keeps no policy, and no result of a
+    finished job matches its keys (they hold the policy file's hash)."""
     from pgmarl_sumo.policy_file import load_policy
 
     cfg, network = prepared.cfg, prepared.network
@@ -281,6 +283,8 @@ def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resu
     train_s = 0.0
     for s in (s for s in cfg.strategies if STRATEGIES[s].learned):
         if cfg.policy is None:
+            if not train and not _policy_file(cfg, s, files).exists():
+                continue
             policies[s], secs = _trained_policy(cfg, s, network, files, resume, progress)
             train_s += secs
         else:
@@ -290,24 +294,29 @@ def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resu
     return JobPlan(prepared, jobs, keys, policies, train_s)
 
 
+def _policy_file(cfg: RunConfig, strategy: str, files: Path) -> Path:
+    """Where the policy ``strategy`` drives with is kept in ``files``: named by what trains it."""
+    trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
+    if cfg.training == "sumo":  # rollouts of this very setting, with or without the yielding rule
+        trained_by |= {k: getattr(cfg, k) for k in ("training", "horizon_s", "service_s", "closures",
+                                                    "commit", "demand", "closure_info", "weight",
+                                                    "decision_window_s")}
+        trained_by["yielding"] = strategy == "pgmarl"
+    return files / f"{job_key('policy', trained_by)}.npz"
+
+
 def _trained_policy(cfg: RunConfig, strategy: str, network: SumoNetwork, files: Path, resume: bool,
                     progress: bool) -> tuple[Path, float]:
     """The policy file ``strategy`` drives with, trained as ``cfg.training`` says unless ``resume`` finds
     it; returns it and the seconds spent training."""
-    trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
-    if cfg.training == "sumo":  # rollouts of this very setting, with or without the yielding rule
-        yielding = strategy == "pgmarl"
-        trained_by |= {k: getattr(cfg, k) for k in ("training", "horizon_s", "service_s", "closures",
-                                                    "commit", "demand", "closure_info", "weight",
-                                                    "decision_window_s")}
-        trained_by["yielding"] = yielding
-    out = files / f"{job_key('policy', trained_by)}.npz"
+    out = _policy_file(cfg, strategy, files)
     if resume and out.exists():
         return out, 0.0
     if cfg.training == "sumo":
         from pgmarl_sumo.sumo.learn import train_policy_in_sumo
 
-        return out, train_policy_in_sumo(cfg, out, yielding=yielding, progress=progress).attrs["train_s"]
+        return out, train_policy_in_sumo(cfg, out, yielding=strategy == "pgmarl",
+                                         progress=progress).attrs["train_s"]
     return out, train_policy(cfg, network, out, progress)
 
 

@@ -313,8 +313,8 @@ def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = Non
                          "missing jobs, --report rebuilds the report (or remove the folder)")
     prepared = [prepare(c.cfg) for c in sweep.cells]  # every check before anything is written
     work = open_work(sweep.out, resume=resume or report_only)
-    plans = [plan_jobs(p, work, work / "cells" / cell_folder(c), resume=True, progress=progress)
-             for c, p in zip(sweep.cells, prepared, strict=True)]
+    plans = [plan_jobs(p, work, work / "cells" / cell_folder(c), resume=True, progress=progress,
+                       train=not report_only) for c, p in zip(sweep.cells, prepared, strict=True)]
     jobs = [j for p in plans for j in p.jobs]
     keys = [k for p in plans for k in p.keys]
     done = len(finished(work, keys))
