@@ -16,6 +16,7 @@ the adjacent node sets the bit too). An agent without a target sees signs 0.
 
 from __future__ import annotations
 
+from collections.abc import Container
 from typing import Literal
 
 import numpy as np
@@ -125,3 +126,38 @@ def encode(
     else:
         raise ValueError(f"unknown state kind {state_kind!r}; valid: {', '.join(STATE_KINDS)}")
     return state_index(s, local_bits(topology, nodes, sensing, teammate_arcs))
+
+
+def encode_one(
+    topology: Topology,
+    node: int,
+    target: int,
+    state_kind: StateKind = "target-sign",
+    sensing: Sensing = "static",
+    *,
+    move: int = 4,
+    teammate_arcs: Container[int] = frozenset(),
+) -> int:
+    """The state index of one agent, as :func:`encode` gives it, in plain Python (a SUMO vehicle
+    decides alone, and numpy's per-call cost would dominate on one element).
+
+    ``move`` is the next-hop move (0–3, 4 for none; ``next-hop-sign``) and
+    ``teammate_arcs`` the arcs a teammate holds; ``target`` -1 gives signs 0.
+    """
+    if state_kind == "target-sign":
+        sx = sy = 0
+        if target >= 0:
+            (x0, y0), (x1, y1) = topology.xy[node].tolist(), topology.xy[target].tolist()
+            tol = topology.sign_tol
+            sx = 0 if abs(x1 - x0) <= tol else (1 if x1 > x0 else -1)
+            sy = 0 if abs(y1 - y0) <= tol else (1 if y1 > y0 else -1)
+    elif state_kind == "next-hop-sign":
+        sx, sy = DIRECTION_VECTORS[move].tolist() if move < 4 and target >= 0 else (0, 0)
+    else:
+        raise ValueError(f"unknown state kind {state_kind!r}; valid: {', '.join(STATE_KINDS)}")
+    bits = int(topology.blocked_bits()[node])
+    if sensing == "static+teammates":
+        for d, arc in enumerate(topology.dir_arc[node].tolist()):
+            if arc >= 0 and arc in teammate_arcs:
+                bits |= 1 << d
+    return ((sx + 1) * 3 + (sy + 1)) * 16 + bits

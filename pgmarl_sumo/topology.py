@@ -159,6 +159,10 @@ class Topology:
 
         return self._cached("moves", build)
 
+    def closed_arcs(self) -> frozenset[int]:
+        """The closed arcs as a set: a membership test for one arc at a time, without numpy."""
+        return self._cached("closed-set", lambda: frozenset(np.flatnonzero(self.closed).tolist()))
+
     def blocked_bits(self) -> np.ndarray:
         """``(n,)`` 4-bit static O_local: bit d set where direction d is blocked."""
 

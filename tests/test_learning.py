@@ -1,12 +1,14 @@
 """The Q-update and both shaping forms on hand-computed transitions; training that learns."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from pgmarl_sumo.episode import run_episode
 from pgmarl_sumo.fleet import FleetEnv
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
-from pgmarl_sumo.observation import encode
+from pgmarl_sumo.observation import encode, encode_one
 from pgmarl_sumo.policies import QPolicy, make_strategy
 from pgmarl_sumo.qlearning import PoolSampler, QConfig, q_update, train
 from pgmarl_sumo.rewards import RewardConfig, reward_terms, total_reward
@@ -99,6 +101,29 @@ def test_observation_encodes_signs_and_bits():
     mates = encode(topo, grid.nodes([(0, 1), (0, 2)]), np.array([-1, -1]),
                    np.zeros((2, topo.n_nodes)), sensing="static+teammates")
     assert mates[0] == (1 * 3 + 1) * 16 + (0b0011 | 0b1000)
+
+
+@pytest.mark.parametrize("state_kind", ["target-sign", "next-hop-sign"])
+@pytest.mark.parametrize("sensing", ["static", "static+teammates"])
+def test_the_one_agent_encoding_equals_the_batch_one(state_kind, sensing):
+    """The SUMO executor's scalar encoding is the grid's, on coordinates jittered to the sign
+    tolerance, with a closure and teammates."""
+    rng = np.random.default_rng(0)
+    grid = GridMap(("....", ".#..", "...."))
+    jitter = 0.125 * rng.integers(-2, 3, grid.topology.xy.shape)
+    topo = dataclasses.replace(grid.topology, xy=grid.topology.xy + jitter, sign_tol=0.25)
+    topo.close([3, 7])
+    nodes = np.arange(topo.n_nodes).repeat(topo.n_nodes + 1)
+    targets = np.tile(np.arange(-1, topo.n_nodes), topo.n_nodes)
+    moves = rng.integers(0, 5, nodes.size)
+    mates = rng.random(topo.n_arcs) < 0.3
+    batch = encode(topo, nodes, targets, np.zeros((nodes.size, topo.n_nodes)), state_kind, sensing,
+                   moves=moves, teammate_arcs=mates)
+    held = set(np.flatnonzero(mates).tolist())
+    one = [encode_one(topo, int(n), int(t), state_kind, sensing, move=int(m), teammate_arcs=held)
+           for n, t, m in zip(nodes, targets, moves, strict=True)]
+    assert one == batch.tolist()
+    assert len(set(one)) > 20  # signs, closures and teammates all vary
 
 
 # --- learning: a learner that stops learning fails these -----------------------------------

@@ -95,4 +95,14 @@ def test_cost_matrix_solves_each_missing_target_once_and_matches_the_fields(irre
     for j, t in enumerate(np.r_[targets, targets[:2]]):
         np.testing.assert_array_equal(cost[:, j], fresh.costs_to(int(t))[sources])
     assert router.cost_matrix(sources, targets[:0]).shape == (6, 0)
+    more = rng.choice(topo.n_arcs, 40, replace=False)
+    wide = router.cost_matrix(sources, more)  # the field store grows past its first rows
+    for j, t in enumerate(more):
+        np.testing.assert_array_equal(wide[:, j], fresh.costs_to(int(t))[sources])
+    handed_out = router.costs_to(int(targets[0]))  # row 0 of the store
+    held = handed_out.copy()
+    topo.close([int(targets[0])])  # drops row 0's field and keeps most others
+    router.cost_matrix(sources, more)
+    assert int(targets[0]) not in router._row and len(router._row) > len(more) // 2
+    np.testing.assert_array_equal(handed_out, held)  # a field handed out earlier never changes
     topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))

@@ -63,6 +63,7 @@ and this docstring states their driving rules next to the code.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from typing import Literal
 
@@ -70,7 +71,7 @@ import numpy as np
 
 from allocation.assignment import hungarian
 from pgmarl_sumo.loops import LoopMemory
-from pgmarl_sumo.observation import N_STATES, encode
+from pgmarl_sumo.observation import N_STATES, encode_one
 from pgmarl_sumo.policies import QPolicy
 from pgmarl_sumo.qlearning import QConfig, greedy_actions
 from pgmarl_sumo.sumo.adapter import SumoNetwork
@@ -176,10 +177,25 @@ class ReplanController(RouteController):
 
 
 class EdgeController(Controller):
-    """Edge-by-edge driving: subclasses choose the compass move."""
+    """Edge-by-edge driving: subclasses choose the compass move.
+
+    A decision touches a handful of arcs, so it runs on Python tuples of the
+    network built once (each arc's exits, the compass move of each direction
+    at its end) rather than on numpy arrays.
+    """
 
     #: choose among compass moves even when the best drivable edge has no compass direction
     compass_only = False
+
+    def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
+        super().__init__(network, router, commit)
+        topo, succ = self.topology, network.successors
+        self._dst, self._src = topo.arc_dst.tolist(), topo.arc_src.tolist()
+        self._length = topo.arc_length.tolist()
+        indptr, indices = succ.indptr.tolist(), succ.indices.tolist()
+        self._exits = [tuple(indices[indptr[a]:indptr[a + 1]]) for a in range(topo.n_arcs)]
+        ahead = topo.dir_arc[topo.arc_dst]
+        self._compass = [tuple(row) for row in np.where(network.turn_ok & (ahead >= 0), ahead, -1).tolist()]
 
     def start(self, state: FleetState, v: int) -> Iterator[Decision]:
         """Decide now, unless the vehicle is crossing a junction (it decides on entry)."""
@@ -199,15 +215,11 @@ class EdgeController(Controller):
         """A vehicle without a target entered an edge: it parks until the next dispatch."""
         yield Park(v)
 
-    def moves(self, a: int, closures: Topology | None = None) -> tuple[int, np.ndarray]:
-        """(junction at arc a's end, ``(4,)`` arc of each feasible compass move from a, or -1), open under
+    def moves(self, a: int, closures: Topology | None = None) -> tuple[int, tuple[int, ...]]:
+        """(junction at arc a's end, arc of each feasible compass move from a, or -1), open under
         ``closures`` (default: as the platform knows them)."""
-        topo = self.topology
-        u = int(topo.arc_dst[a])
-        arcs = topo.dir_arc[u].copy()
-        ok = (arcs >= 0) & self.network.turn_ok[a]
-        ok[ok] = ~(topo if closures is None else closures).closed[arcs[ok]]
-        return u, np.where(ok, arcs, -1)
+        closed = (closures or self.topology).closed_arcs()
+        return self._dst[a], tuple(-1 if b in closed else b for b in self._compass[a])
 
     def decide(self, state: FleetState, v: int) -> Iterator[Decision]:
         """Choose the edge after the current one (and after that while the chosen edge is short,
@@ -220,7 +232,7 @@ class EdgeController(Controller):
             if nxt < 0:
                 break
             route.append(nxt)
-            if nxt == t_arc or self.topology.arc_length[nxt] >= LOOKAHEAD_M or len(route) > 4:
+            if nxt == t_arc or self._length[nxt] >= LOOKAHEAD_M or len(route) > 4:
                 break
         if len(route) == 1:
             yield Park(v, choices=choices)
@@ -230,16 +242,16 @@ class EdgeController(Controller):
 
     def step(self, state: FleetState, v: int, a: int) -> int:
         """The arc vehicle v takes after arc a: the task edge at its junction, else the policy's move."""
-        topo = self.topology
-        seen = self.closures_at(state, v, int(topo.arc_dst[a]))
+        u = self._dst[a]
+        seen = self.closures_at(state, v, u)
         u, arcs = self.moves(a, seen)
         t_arc = int(state.task_arc[state.target[v]])
-        if topo.arc_src[t_arc] == u and not seen.closed[t_arc] \
-                and t_arc in self.network.next_arcs(a) and not self.yields(state, v, t_arc):
+        if self._src[t_arc] == u and t_arc not in seen.closed_arcs() \
+                and t_arc in self._exits[a] and not self.yields(state, v, t_arc):
             return t_arc
         nxt = self.fallback(state, v, a)
-        if (arcs >= 0).any() and (nxt in arcs or self.compass_only):
-            nxt = int(arcs[self.choose(state, v, u, arcs)])
+        if any(b >= 0 for b in arcs) and (nxt in arcs or self.compass_only):
+            nxt = arcs[self.choose(state, v, u, arcs)]
         return nxt
 
     def yields(self, state: FleetState, v: int, arc: int) -> bool:
@@ -248,17 +260,19 @@ class EdgeController(Controller):
 
     def fallback(self, state: FleetState, v: int, a: int, avoid: int = -1) -> int:
         """The connected open edge nearest the target along the turn graph, else any connected edge."""
-        nxt = self.network.next_arcs(a)
-        nxt = nxt[nxt != avoid] if nxt.size > 1 else nxt
-        if nxt.size == 0:
+        nxt = self._exits[a]
+        if len(nxt) > 1:
+            nxt = tuple(b for b in nxt if b != avoid)
+        if not nxt:
             return -1
-        open_ = nxt[~self.closures_at(state, v, int(self.topology.arc_dst[a])).closed[nxt]]
-        if open_.size == 0:
-            return int(nxt[0])
+        closed = self.closures_at(state, v, self._dst[a]).closed_arcs()
+        open_ = [b for b in nxt if b not in closed]
+        if not open_:
+            return nxt[0]
         to_task = self.router.costs_to(int(state.task_arc[state.target[v]]))
-        return int(open_[np.argmin(to_task[open_])])
+        return min(open_, key=to_task.__getitem__)
 
-    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
+    def choose(self, state: FleetState, v: int, u: int, arcs: tuple[int, ...]) -> int:
         """Index (0–3) of the compass move vehicle v takes among the feasible ``arcs`` at junction u."""
         raise NotImplementedError
 
@@ -297,8 +311,8 @@ class GreedyController(EdgeController):
         if state.target[v] >= 0:
             yield from super().decide(state, v)
 
-    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
-        topo = self.topology
+    def choose(self, state: FleetState, v: int, u: int, arcs: tuple[int, ...]) -> int:
+        topo, arcs = self.topology, np.asarray(arcs)
         goal = topo.xy[topo.arc_src[state.task_arc[state.target[v]]]]
         ends = topo.xy[topo.arc_dst[np.maximum(arcs, 0)]]
         dist = np.where(arcs >= 0, np.abs(ends - goal).sum(axis=1), np.inf)
@@ -318,60 +332,62 @@ class QController(EdgeController):
         self.policy = policy
         self.rng = rng
         self.memory = LoopMemory(window=None)
+        self._claims: set[int] | None = None
 
-    def claimed(self, state: FleetState, v: int) -> np.ndarray:
-        """``(arcs,)`` edges other moving fleet vehicles are on or have chosen next (broadcast
-        intentions); a parked vehicle stands off the road and claims nothing."""
-        others = state.others(v)
-        others = others[~state.parked[others]]
-        busy = np.zeros(self.topology.n_arcs, dtype=bool)
-        busy[state.arc[others]] = True
-        busy[state.route_end[others]] = True
-        return busy
+    def step(self, state: FleetState, v: int, a: int) -> int:
+        self._claims = None  # the fleet's claims are read afresh for each choice
+        return super().step(state, v, a)
+
+    def claimed(self, state: FleetState, v: int) -> set[int]:
+        """Edges other moving fleet vehicles are on or have chosen next (broadcast intentions); a
+        parked vehicle stands off the road and claims nothing. Read once per :meth:`step`."""
+        if self._claims is None:
+            moving = (state.arc >= 0) & ~state.parked
+            moving[v] = False
+            self._claims = set(state.arc[moving].tolist()) | set(state.route_end[moving].tolist())
+            self._claims.discard(-1)
+        return self._claims
 
     def yields(self, state: FleetState, v: int, arc: int) -> bool:
         """A teammate on ``arc`` or heading into it has it first (its task edge included)."""
-        return self.yielding and bool(self.claimed(state, v)[arc])
+        return self.yielding and arc in self.claimed(state, v)
 
-    def sense(self, state: FleetState, v: int, u: int, arcs: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
-        """What vehicle v sees at junction u: ``(state index (1,), cost of each feasible move to the
+    def sense(self, state: FleetState, v: int, u: int, arcs: tuple[int, ...]
+              ) -> tuple[int, list[float], int, set[int]]:
+        """What vehicle v sees at junction u: ``(state index, cost of each feasible move to the
         task edge (inf: none), the best move, claimed edges)``."""
-        topo, cfg = self.topology, self.policy.cfg
-        k = state.target[v]
+        cfg = self.policy.cfg
+        t_arc = int(state.task_arc[state.target[v]])
         # the broadcast potential on the turn graph: cost of each feasible move to the task edge
-        to_task = self.router.costs_to(int(state.task_arc[k]))
-        safe = np.maximum(arcs, 0)
-        cost = np.where(arcs >= 0, self.router.step_cost[safe] + to_task[safe], np.inf)
-        hop = int(np.argmin(cost))
+        to_task, step_cost = self.router.costs_to(t_arc), self.router.step_cost
+        cost = [float(step_cost[b] + to_task[b]) if b >= 0 else math.inf for b in arcs]
+        hop = cost.index(min(cost))
         busy = self.claimed(state, v)
-        task_node = topo.arc_src[state.task_arc[[k]]]
-        s = encode(self.closures_at(state, v, u), np.array([u]), task_node, np.zeros((1, topo.n_nodes)),
-                   cfg.state_kind, cfg.sensing, moves=np.array([hop if np.isfinite(cost[hop]) else 4]),
-                   teammate_arcs=busy)
+        s = encode_one(self.closures_at(state, v, u), u, self._src[t_arc], cfg.state_kind, cfg.sensing,
+                       move=hop if math.isfinite(cost[hop]) else 4, teammate_arcs=busy)
         return s, cost, hop, busy
 
-    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
-        k = state.target[v]
+    def choose(self, state: FleetState, v: int, u: int, arcs: tuple[int, ...]) -> int:
+        k = int(state.target[v])
         s, cost, hop, busy = self.sense(state, v, u, arcs)
         wish = self.wish(s, v, u, hop)
-        seen = self.memory.places(v, int(k))
+        fresh = [b >= 0 and not self.memory.seen(v, b, k) for b in arcs]
         # "stay" or a blocked move cannot be driven at a junction, and re-entering an edge already
         # driven towards this target is a loop (of any length): then follow the broadcast potential
-        pick = wish if wish < 4 and arcs[wish] >= 0 and int(arcs[wish]) not in seen else hop
+        pick = wish if wish < 4 and fresh[wish] else hop
         # yielding: an edge a teammate is on or heading into is left to it while another move exists
         # that does not close a loop
-        fresh = np.array([a not in seen for a in arcs.tolist()])
-        free = (arcs >= 0) & ~busy[np.maximum(arcs, 0)] & fresh
-        if self.yielding and busy[arcs[pick]] and free.any():
-            pick = int(np.argmin(np.where(free, cost, np.inf)))
-        self.memory.visit(v, int(arcs[pick]), int(k))
+        free = [i for i, b in enumerate(arcs) if fresh[i] and b not in busy]
+        if self.yielding and arcs[pick] in busy and free:
+            pick = min(free, key=cost.__getitem__)
+        self.memory.visit(v, arcs[pick], k)
         return pick
 
-    def wish(self, state_index: np.ndarray, v: int, u: int, hop: int) -> int:
+    def wish(self, state_index: int, v: int, u: int, hop: int) -> int:
         """The move vehicle v's policy prefers at junction u: the Q-table's best in this state (ties at
         random)."""
-        return int(greedy_actions(self.policy.rows([v], state_index), self.rng)[0])
+        q = self.policy.q
+        return int(greedy_actions(q[v % len(q), state_index][None], self.rng)[0])
 
 
 class LearnedYieldController(QController):
@@ -387,7 +403,7 @@ class NextHopController(QController):
 
     name = "nexthop"
 
-    def wish(self, state_index: np.ndarray, v: int, u: int, hop: int) -> int:
+    def wish(self, state_index: int, v: int, u: int, hop: int) -> int:
         return hop
 
 

@@ -103,16 +103,16 @@ class _EnvController:
             self.probing = False
         return v in self.requests
 
-    def choose(self, state: FleetState, v: int, u: int, arcs: np.ndarray) -> int:
+    def choose(self, state: FleetState, v: int, u: int, arcs: tuple[int, ...]) -> int:
         if not self.probing:
             return super().choose(state, v, u, arcs)
         s, cost, hop, busy = self.sense(state, v, u, arcs)
         if v not in self.requests:
             seen = self.memory.places(v, int(state.target[v]))
-            self.requests[v] = (u, arcs, int(s[0]), hop, busy, seen)
+            self.requests[v] = (u, np.array(arcs), s, hop, busy, seen)
         return hop
 
-    def wish(self, state_index: np.ndarray, v: int, u: int, hop: int) -> int:
+    def wish(self, state_index: int, v: int, u: int, hop: int) -> int:
         a = self.actions.pop(v, hop)
         return hop if a == STAY else a
 
@@ -341,7 +341,7 @@ class SumoFleetEnv(ParallelEnv):
                 o[0] = s
                 o[1:3] = divmod((s // 16), 3)
                 o[3:7] = exists & ctrl.closures_at(ep.state, v, u).closed[safe]  # its own exits as they are
-                o[7:11] = exists & busy[safe]
+                o[7:11] = exists & np.isin(safe, list(busy))
                 o[11:15] = exists & congested[safe]
                 mask[:4] = (arcs >= 0) & ~np.isin(arcs, list(seen))
                 if not mask.any():

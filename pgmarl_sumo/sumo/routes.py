@@ -53,7 +53,8 @@ class TurnRouter:
         self._closed = np.zeros(topo.n_arcs, dtype=bool)
         self._graph: csr_matrix | None = None
         self._reverse: csr_matrix | None = None
-        self._to: dict[int, np.ndarray] = {}
+        self._fields = np.empty((0, topo.n_arcs))
+        self._row: dict[int, int] = {}
         self._csr_lists: tuple | None = None
         self.solves = 0
         """Single-target shortest-path solves so far (a cache miss each)."""
@@ -67,7 +68,8 @@ class TurnRouter:
             self._graph = (self.network.successors @ open_).tocsr()
             self._graph.eliminate_zeros()
             self._reverse = self._graph.T.tocsr()
-            self._to = {t: f for t, f in self._to.items() if not self._alters(f, changed, topo.closed)}
+            self._keep([t for t, r in self._row.items()
+                        if not self._alters(self._fields[r], changed, topo.closed)])
             self._closed = topo.closed.copy()
             self._version = topo.version
         return self._graph
@@ -91,33 +93,45 @@ class TurnRouter:
         if self.weight == "hops":
             raise ValueError("a 'hops' router has no step costs to set")
         self.step_cost = np.asarray(cost, dtype=np.float64).copy()
-        self._graph, self._to = None, {}
+        self._graph = None
+        self._keep([])
 
     def costs_to(self, target: int) -> np.ndarray:
         """``(arcs,)`` cost from being on each arc to being on ``target`` (0 on it; cached)."""
         self.graph()
-        field = self._to.get(target)
-        return self._solve([target])[0] if field is None else field
+        row = self._row.get(target)
+        return self._solve([target])[0] if row is None else self._fields[row]
 
     def _solve(self, targets: list[int]) -> np.ndarray:
         """Fields of ``targets`` (not cached yet), solved in one call and cached."""
         self.solves += len(targets)
         fields = shortest_path(self._reverse, directed=True, unweighted=self.weight == "hops",
                                indices=targets)
-        self._to.update(zip(targets, fields, strict=True))
+        n = len(self._row)
+        if n + len(targets) > len(self._fields):  # grow by doubling; earlier rows are copied, not changed
+            grown = np.empty((max(2 * len(self._fields), n + len(targets), 16), self._fields.shape[1]))
+            grown[:n] = self._fields[:n]
+            self._fields = grown
+        self._fields[n:n + len(targets)] = fields
+        self._row.update(zip(targets, range(n, n + len(targets)), strict=True))
         return fields
+
+    def _keep(self, targets: list[int]) -> None:
+        """Drop every cached field but those of ``targets``, into a new array (a field handed out
+        earlier never changes)."""
+        self._fields = self._fields[[self._row[t] for t in targets]]
+        self._row = {t: i for i, t in enumerate(targets)}
 
     def cost_matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """``(len(sources), len(targets))`` route costs from each source arc to each target arc."""
         self.graph()
         targets = np.asarray(targets).tolist()
-        missing = list(dict.fromkeys(t for t in targets if t not in self._to))
-        if missing:
-            self._solve(missing)
-        out = np.empty((len(sources), len(targets)))
-        for j, t in enumerate(targets):
-            out[:, j] = self._to[t][sources]
-        return out
+        rows = [self._row.get(t, -1) for t in targets]
+        if -1 in rows:
+            self._solve(list(dict.fromkeys(t for t, r in zip(targets, rows, strict=True) if r < 0)))
+            rows = [self._row[t] for t in targets]
+        at_sources = self._fields[:len(self._row)].take(np.asarray(sources, dtype=np.int64), axis=1)
+        return at_sources[rows].T
 
     def _lists(self) -> tuple[list[int], list[int], list[float]]:
         """The graph's CSR arrays as Python lists (route walks step through them one arc at a time)."""
