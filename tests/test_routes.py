@@ -99,10 +99,10 @@ def test_cost_matrix_solves_each_missing_target_once_and_matches_the_fields(irre
     wide = router.cost_matrix(sources, more)  # the field store grows past its first rows
     for j, t in enumerate(more):
         np.testing.assert_array_equal(wide[:, j], fresh.costs_to(int(t))[sources])
-    handed_out = router.costs_to(int(targets[0]))  # row 0 of the store
+    handed_out = router.costs_to(int(targets[0]))  # column 0 of the store
     held = handed_out.copy()
-    topo.close([int(targets[0])])  # drops row 0's field and keeps most others
+    topo.close([int(targets[0])])  # drops column 0's field and keeps most others
     router.cost_matrix(sources, more)
-    assert int(targets[0]) not in router._row and len(router._row) > len(more) // 2
+    assert int(targets[0]) not in router._col and len(router._col) > len(more) // 2
     np.testing.assert_array_equal(handed_out, held)  # a field handed out earlier never changes
     topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))

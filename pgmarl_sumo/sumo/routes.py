@@ -12,7 +12,9 @@ gives live ones, see :mod:`pgmarl_sumo.sumo.traveltimes`).
 
 Everything is answered from one cached field per target, ``costs_to``
 (a single-target Dijkstra on the reversed graph): dispatch cost matrices,
-routes (walked down the field) and the next-hop potential. A closure change
+routes (walked down the field) and the next-hop potential. The fields are the
+columns of one array, so a dispatch's cost matrix is two gathers: the source
+rows, then the target columns. A closure change
 drops only the fields it can alter: closing an arc that lies on a shortest
 path to the target, or opening one that gives a shorter path. New step
 costs drop every field.
@@ -53,8 +55,8 @@ class TurnRouter:
         self._closed = np.zeros(topo.n_arcs, dtype=bool)
         self._graph: csr_matrix | None = None
         self._reverse: csr_matrix | None = None
-        self._fields = np.empty((0, topo.n_arcs))
-        self._row: dict[int, int] = {}
+        self._fields = np.empty((topo.n_arcs, 0))  # column j: the field of the target in row j
+        self._col: dict[int, int] = {}
         self._csr_lists: tuple | None = None
         self.solves = 0
         """Single-target shortest-path solves so far (a cache miss each)."""
@@ -68,8 +70,8 @@ class TurnRouter:
             self._graph = (self.network.successors @ open_).tocsr()
             self._graph.eliminate_zeros()
             self._reverse = self._graph.T.tocsr()
-            self._keep([t for t, r in self._row.items()
-                        if not self._alters(self._fields[r], changed, topo.closed)])
+            self._keep([t for t, j in self._col.items()
+                        if not self._alters(self._fields[:, j], changed, topo.closed)])
             self._closed = topo.closed.copy()
             self._version = topo.version
         return self._graph
@@ -99,39 +101,38 @@ class TurnRouter:
     def costs_to(self, target: int) -> np.ndarray:
         """``(arcs,)`` cost from being on each arc to being on ``target`` (0 on it; cached)."""
         self.graph()
-        row = self._row.get(target)
-        return self._solve([target])[0] if row is None else self._fields[row]
+        j = self._col.get(target)
+        return self._solve([target])[0] if j is None else self._fields[:, j]
 
     def _solve(self, targets: list[int]) -> np.ndarray:
         """Fields of ``targets`` (not cached yet), solved in one call and cached."""
         self.solves += len(targets)
         fields = shortest_path(self._reverse, directed=True, unweighted=self.weight == "hops",
                                indices=targets)
-        n = len(self._row)
-        if n + len(targets) > len(self._fields):  # grow by doubling; earlier rows are copied, not changed
-            grown = np.empty((max(2 * len(self._fields), n + len(targets), 16), self._fields.shape[1]))
-            grown[:n] = self._fields[:n]
+        n, cap = len(self._col), self._fields.shape[1]
+        if n + len(targets) > cap:  # grow by doubling; earlier columns are copied, not changed
+            grown = np.empty((self._fields.shape[0], max(2 * cap, n + len(targets), 16)))
+            grown[:, :n] = self._fields[:, :n]
             self._fields = grown
-        self._fields[n:n + len(targets)] = fields
-        self._row.update(zip(targets, range(n, n + len(targets)), strict=True))
+        self._fields[:, n:n + len(targets)] = fields.T
+        self._col.update(zip(targets, range(n, n + len(targets)), strict=True))
         return fields
 
     def _keep(self, targets: list[int]) -> None:
         """Drop every cached field but those of ``targets``, into a new array (a field handed out
         earlier never changes)."""
-        self._fields = self._fields[[self._row[t] for t in targets]]
-        self._row = {t: i for i, t in enumerate(targets)}
+        self._fields = self._fields[:, [self._col[t] for t in targets]]
+        self._col = {t: j for j, t in enumerate(targets)}
 
     def cost_matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """``(len(sources), len(targets))`` route costs from each source arc to each target arc."""
         self.graph()
         targets = np.asarray(targets).tolist()
-        rows = [self._row.get(t, -1) for t in targets]
-        if -1 in rows:
-            self._solve(list(dict.fromkeys(t for t, r in zip(targets, rows, strict=True) if r < 0)))
-            rows = [self._row[t] for t in targets]
-        at_sources = self._fields[:len(self._row)].take(np.asarray(sources, dtype=np.int64), axis=1)
-        return at_sources[rows].T
+        cols = [self._col.get(t, -1) for t in targets]
+        if -1 in cols:
+            self._solve(list(dict.fromkeys(t for t, j in zip(targets, cols, strict=True) if j < 0)))
+            cols = [self._col[t] for t in targets]
+        return self._fields[np.asarray(sources, dtype=np.int64)][:, cols]
 
     def _lists(self) -> tuple[list[int], list[int], list[float]]:
         """The graph's CSR arrays as Python lists (route walks step through them one arc at a time)."""
