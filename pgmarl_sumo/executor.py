@@ -205,9 +205,10 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
                 running.append(_start(target, jobs[i], keys[i], work, logs, i, attempt))
             time.sleep(0.02)
             for r in [r for r in running if r.proc.poll() is not None]:
+                # the scratch folder first: a stop landing once the job has left ``running`` leaves none
+                shutil.rmtree(scratch_dir(work, r.key), ignore_errors=True)
                 running.remove(r)
                 r.proc.stdin.close()
-                shutil.rmtree(scratch_dir(work, r.key), ignore_errors=True)
                 result = load_result(results_dir, r.key) if r.proc.returncode == 0 else None
                 if result is None and r.attempt < retries:
                     pending.append((r.index, r.attempt + 1))

@@ -20,7 +20,7 @@ from functools import partial
 from pathlib import Path
 
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import run_isolated, save_result, scratch_dir
+from pgmarl_sumo.executor import STOP_GRACE_S, run_isolated, save_result, scratch_dir
 
 
 def require_ray():
@@ -59,12 +59,14 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
                 running[task.remote(target, jobs[i], keys[i])] = (i, attempt)
             done, _ = ray.wait(list(running), num_returns=1)
             for ref in done:
-                i, attempt = running.pop(ref)
+                i, attempt = running[ref]
                 try:
                     result, death = ray.get(ref)
                 except ray.exceptions.RayError as exc:  # the task's own process was lost
                     result, death = None, f"Ray task failed ({type(exc).__name__})"
+                # the scratch folder first: a stop landing once the task has left ``running`` leaves none
                 shutil.rmtree(scratch_dir(results_dir.parent, keys[i]), ignore_errors=True)
+                del running[ref]
                 if result is None and attempt < retries:
                     pending.append((i, attempt + 1))
                     continue
@@ -77,5 +79,9 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
     finally:
         for ref in running:
             ray.cancel(ref, force=True)
+        if running:  # the cancelled tasks' processes end, then their scratch folders go
+            ray.wait(list(running), num_returns=len(running), timeout=STOP_GRACE_S)
+        for i, _ in running.values():
+            shutil.rmtree(scratch_dir(results_dir.parent, keys[i]), ignore_errors=True)
         if started:
             ray.shutdown()

@@ -17,8 +17,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pgmarl_sumo import executor
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import load_result, open_work, run_jobs
+from pgmarl_sumo.executor import load_result, open_work, run_jobs, scratch_dir
 
 HERE = Path(__file__).parent
 
@@ -33,6 +34,14 @@ def toy_job(job: tuple[str, float, str]) -> dict:
         os.kill(os.getpid(), signal.SIGKILL)
     time.sleep(sleep_s)
     return {"name": name, "value": len(name), "frame": pd.DataFrame({"i": range(len(name))})}
+
+
+def scratch_job(job: tuple[str, str]) -> dict:
+    """``(work, key)``: writes a file into its scratch folder, as a SUMO episode does, and returns."""
+    folder = scratch_dir(Path(job[0]), job[1])
+    folder.mkdir(parents=True)
+    (folder / "sumo-output.xml").write_text("<x/>")
+    return {"key": job[1]}
 
 
 def runs(log: Path) -> list[str]:
@@ -57,6 +66,48 @@ def test_a_killed_worker_is_reported_and_the_others_are_kept(tmp_path):
     out = run_jobs(toy_job, jobs, ["a", "die", "b"], open_work(tmp_path / "w", resume=False), workers=2)
     assert out[1] == {"error": "worker killed by SIGKILL"}
     assert out[0]["name"] == "a" and out[2]["name"] == "b"
+
+
+def test_a_stop_while_a_finished_worker_is_collected_leaves_no_scratch_folder(tmp_path, monkeypatch):
+    """Ctrl-C landing just as the driver takes a finished job off its running list: the job's scratch
+    folder is gone all the same (it once stayed, as the stop came before its removal)."""
+    start = executor._start
+
+    def start_that_is_stopped(*args):
+        running = start(*args)
+        stdin = running.proc.stdin
+
+        class StopOnClose:  # the driver closes a finished worker's stdin once it is off the list
+            def close(self):
+                stdin.close()
+                raise KeyboardInterrupt
+
+        running.proc.stdin = StopOnClose()
+        return running
+
+    monkeypatch.setattr(executor, "_start", start_that_is_stopped)
+    work = open_work(tmp_path / "w", resume=False)
+    with pytest.raises(KeyboardInterrupt):
+        run_jobs(scratch_job, [(str(work), "a")], ["a"], work)
+    assert load_result(work / "results", "a") == {"key": "a"}
+    assert not list((work / "scratch").glob("*"))
+
+
+@pytest.mark.slow
+def test_a_stop_while_a_ray_result_is_collected_leaves_no_scratch_folder(tmp_path, monkeypatch, local_ray):
+    from pgmarl_sumo.ray_executor import ray_backend
+
+    get = local_ray.get
+
+    def get_then_stop(ref):
+        get(ref)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(local_ray, "get", get_then_stop)
+    work = open_work(tmp_path / "w", resume=False)
+    with pytest.raises(KeyboardInterrupt):
+        run_jobs(scratch_job, [(str(work), "a")], ["a"], work, backend=ray_backend())
+    assert (work / "scratch").exists() and not list((work / "scratch").glob("*"))
 
 
 @pytest.mark.slow
