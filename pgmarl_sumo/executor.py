@@ -46,6 +46,7 @@ import traceback
 from collections import deque
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from urllib.parse import quote
 
 import pandas as pd
 from tqdm.auto import tqdm
@@ -99,12 +100,18 @@ def remove_work(work: Path) -> None:
         shutil.rmtree(work, ignore_errors=True)
 
 
+def _frame_file(folder: Path, key: str, name: str) -> Path:
+    """Where frame ``name`` of result ``key`` is kept: the name percent-encoded, so that a ``:`` (as in
+    ``sumo:fcd.parquet``) or a separator never reaches the file system."""
+    return folder / f"{key}.{quote(name, safe='._-')}.parquet"
+
+
 def save_result(folder: Path, key: str, result: dict) -> None:
     """Persist one result: frames as Parquet first, then the JSON of scalars (its presence marks done)."""
     scalars, frames = {}, []
     for name, value in result.items():
         if isinstance(value, pd.DataFrame):
-            write_bytes_atomic(folder / f"{key}.{name}.parquet",
+            write_bytes_atomic(_frame_file(folder, key, name),
                                writer=lambda tmp, v=value: v.to_parquet(tmp, index=False))
             frames.append(name)
         else:
@@ -120,7 +127,9 @@ def load_result(folder: Path, key: str) -> dict | None:
         data = json.loads((folder / f"{key}.json").read_text())
         out = dict(data["scalars"])
         for name in data["frames"]:
-            out[name] = pd.read_parquet(folder / f"{key}.{name}.parquet")
+            path = _frame_file(folder, key, name)
+            # results saved before the names were encoded keep the name as it was
+            out[name] = pd.read_parquet(path if path.exists() else folder / f"{key}.{name}.parquet")
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return out

@@ -19,7 +19,7 @@ import pytest
 
 from pgmarl_sumo import executor
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import load_result, open_work, run_jobs, scratch_dir
+from pgmarl_sumo.executor import load_result, open_work, run_jobs, save_result, scratch_dir
 
 HERE = Path(__file__).parent
 
@@ -58,6 +58,17 @@ def test_results_come_back_in_order_and_are_persisted_without_pickle(tmp_path):
     assert [len(r["frame"]) for r in out] == [1, 2, 3]
     assert sorted(p.suffix for p in (work / "results").iterdir()) == [".json"] * 3 + [".parquet"] * 3
     assert load_result(work / "results", "bb")["value"] == 2
+
+
+def test_frame_names_reach_the_file_system_encoded_and_old_names_still_load(tmp_path):
+    frame = pd.DataFrame({"x": [1, 2]})
+    save_result(tmp_path, "job-1", {"n": 3, "sumo:fcd.parquet": frame, "a/b": frame})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "job-1.a%2Fb.parquet", "job-1.json", "job-1.sumo%3Afcd.parquet.parquet"]
+    back = load_result(tmp_path, "job-1")
+    assert back["n"] == 3 and back["sumo:fcd.parquet"].equals(frame) and back["a/b"].equals(frame)
+    (tmp_path / "job-1.sumo%3Afcd.parquet.parquet").rename(tmp_path / "job-1.sumo:fcd.parquet.parquet")
+    assert load_result(tmp_path, "job-1")["sumo:fcd.parquet"].equals(frame)  # saved before the encoding
 
 
 def test_a_killed_worker_is_reported_and_the_others_are_kept(tmp_path):
