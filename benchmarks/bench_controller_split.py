@@ -9,7 +9,9 @@ cost-matrix gather, the Hungarian solver (scipy's ``linear_sum_assignment``),
 libsumo's ``setRoute``/``setStop`` and the edge-by-edge decisions. The
 library calls alone are the floor that no change to our own code removes; the
 script prints it as a fraction of SUMO's time, next to ``compute_s / sumo_s``.
-The timers add a few per cent to ``compute_s``.
+The timers add a few per cent to ``compute_s``. It also counts the dispatcher's target changes
+and how many of them hand a vehicle back a task it held before (assignment churn under late
+commitment).
 
     python benchmarks/bench_controller_split.py --strategy pgmarl --size 100/400
 """
@@ -20,7 +22,7 @@ import argparse
 import sys
 import tempfile
 import time
-from collections import Counter
+from collections import Counter, defaultdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -65,6 +67,18 @@ def timed_generator(owner, name: str, label: str) -> None:
     setattr(owner, name, wrapper)
 
 
+def count_target_changes(held: dict[int, list[int]]) -> None:
+    """Note in ``held[v]`` each new target vehicle v is given."""
+    assign = controlled.ControlledEpisode.assign
+
+    def wrapper(self, v: int, k: int) -> None:
+        if k >= 0 and (not held[v] or held[v][-1] != k):
+            held[v].append(k)
+        assign(self, v, k)
+
+    controlled.ControlledEpisode.assign = wrapper
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--strategy", default="pgmarl")
@@ -86,6 +100,8 @@ def main() -> None:
         for cls in classes:
             if name in vars(cls):
                 timed_generator(cls, name, f"decide: {name}")
+    held: dict[int, list[int]] = defaultdict(list)
+    count_target_changes(held)
     with tempfile.TemporaryDirectory(prefix="bench-split-") as tmp:
         folder = Path(tmp)
         cfg_file = build_city(folder, args.junctions, args.seed, args.horizon)
@@ -103,6 +119,10 @@ def main() -> None:
         print(f"{label:<42} {calls[label]:>6} {seconds[label]:>8.3f} {seconds[label] / sumo_s:>7.3f}")
     floor = sum(seconds[k] for k in seconds if "scipy" in k or k.startswith("libsumo"))
     print(f"{'library calls (scipy, libsumo) together':<42} {'':>6} {floor:>8.3f} {floor / sumo_s:>7.3f}")
+    changes = sum(len(h) - 1 for h in held.values())
+    back = sum(h[i] in h[:i - 1] for h in held.values() for i in range(2, len(h)))
+    print(f"target changes after a vehicle's first target: {changes}, of them back to a task it held "
+          f"before: {back}")
 
 
 if __name__ == "__main__":
