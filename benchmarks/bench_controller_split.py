@@ -9,7 +9,7 @@ cost-matrix gather, the Hungarian solver (scipy's ``linear_sum_assignment``),
 libsumo's ``setRoute``/``setStop`` and the edge-by-edge decisions. The
 library calls alone are the floor that no change to our own code removes; the
 script prints it as a fraction of SUMO's time, next to ``compute_s / sumo_s``.
-The timers add a few per cent to ``compute_s``. It also counts the dispatcher's target changes
+The timers' own cost counts in ``compute_s``. It also counts the dispatcher's target changes
 and how many of them hand a vehicle back a task it held before (assignment churn under late
 commitment).
 

@@ -218,7 +218,7 @@ class EdgeController(Controller):
     def moves(self, a: int, closures: Topology | None = None) -> tuple[int, tuple[int, ...]]:
         """(junction at arc a's end, arc of each feasible compass move from a, or -1), open under
         ``closures`` (default: as the platform knows them)."""
-        closed = (closures or self.topology).closed_arcs()
+        closed = (self.topology if closures is None else closures).closed_arcs()
         return self._dst[a], tuple(-1 if b in closed else b for b in self._compass[a])
 
     def decide(self, state: FleetState, v: int) -> Iterator[Decision]:
@@ -242,8 +242,7 @@ class EdgeController(Controller):
 
     def step(self, state: FleetState, v: int, a: int) -> int:
         """The arc vehicle v takes after arc a: the task edge at its junction, else the policy's move."""
-        u = self._dst[a]
-        seen = self.closures_at(state, v, u)
+        seen = self.closures_at(state, v, self._dst[a])
         u, arcs = self.moves(a, seen)
         t_arc = int(state.task_arc[state.target[v]])
         if self._src[t_arc] == u and t_arc not in seen.closed_arcs() \
@@ -386,8 +385,7 @@ class QController(EdgeController):
     def wish(self, state_index: int, v: int, u: int, hop: int) -> int:
         """The move vehicle v's policy prefers at junction u: the Q-table's best in this state (ties at
         random)."""
-        q = self.policy.q
-        return int(greedy_actions(q[v % len(q), state_index][None], self.rng)[0])
+        return int(greedy_actions(self.policy.rows([v], [state_index]), self.rng)[0])
 
 
 class LearnedYieldController(QController):
