@@ -8,7 +8,8 @@ and prints, per row: controller seconds ÷ SUMO seconds (both from
 decision, the loop's own share, tasks done, and the workers' peak RSS. Then
 the growth exponent of controller time in the fleet size (least squares on
 log–log) per strategy, and a workers row: the same jobs with 1 and 2 workers
-(speed-up ÷ workers).
+(speed-up ÷ workers). With ``--switch-margins 0,0.2`` each size runs once per
+dispatch switching margin (``run --switch-margin``), in the same run.
 
     python benchmarks/bench_scale.py                      # sizes 5/20 20/80 50/200 100/400
     python benchmarks/bench_scale.py --sizes 200/1000 --horizon 3600 --no-workers-row
@@ -74,6 +75,7 @@ def one_run(cfg: RunConfig) -> tuple[dict, float]:
         rows[s] = {"controller_s": float(t.loc[s, "compute_s"]), "sumo_s": float(t.loc[s, "sumo_s"]),
                    "loop_s": float(t.loc[s, "loop_s"]), "decisions": int(e.get_group(s)["decisions"].sum()),
                    "done": int(e.get_group(s)["tasks_done"].sum()),
+                   "makespan_s": float(e.get_group(s)["makespan_s"].sum()),
                    "unreachable": int(e.get_group(s)["tasks_unreachable"].sum()),
                    "error": "; ".join(x for x in errors if x)}
     return rows, wall
@@ -89,37 +91,44 @@ def main() -> None:
     ap.add_argument("--no-workers-row", action="store_true")
     ap.add_argument("--workers-row", default="", help="FLEET/TASKS (default: the first size)")
     ap.add_argument("--workers-episodes", type=int, default=2, help="per strategy, workers row")
+    ap.add_argument("--switch-margins", default="0",
+                    help="the dispatch's switching margins, M,...: each size runs under each")
     args = ap.parse_args()
     strategies = tuple(args.strategies.split(","))
     sizes = [tuple(map(int, s.split("/"))) for s in args.sizes.split(",") if s]
+    margins = [float(m) for m in args.switch_margins.split(",")]
     with tempfile.TemporaryDirectory(prefix="bench-scale-") as tmp:
         folder = Path(tmp)
         t0 = time.perf_counter()
         cfg_file = build_city(folder, args.junctions, args.seed, args.horizon)
         policy = grid_policy(folder) if "pgmarl" in strategies else None
         print(f"city: {args.junctions} junctions (built in {time.perf_counter() - t0:.1f} s)")
-        print(f"{'fleet/tasks':>11} {'strategy':<22} {'ctrl/SUMO':>9} {'loop/SUMO':>9} {'ms/decision':>11} "
-              f"{'done':>9} {'wall s':>7}")
-        controller: dict[str, list[tuple[int, float]]] = {s: [] for s in strategies}
+        print(f"{'fleet/tasks':>11} {'margin':>6} {'strategy':<22} {'ctrl/SUMO':>9} {'loop/SUMO':>9} "
+              f"{'ms/decision':>11} {'done':>9} {'makespan':>8} {'wall s':>7}")
+        controller: dict[tuple[str, float], list[tuple[int, float]]] = {}
         for fleet, tasks in sizes:
-            cfg = RunConfig(scenario=cfg_file, fleet=fleet, tasks=tasks, strategies=strategies, policy=policy,
-                            episodes=1, seed=args.seed, horizon_s=args.horizon, workers=2)
-            rows, wall = one_run(cfg)
-            for s, r in rows.items():
-                if r["error"]:
-                    print(f"{fleet:>5}/{tasks:<5} {s:<22} failed: {r['error']}")
-                    continue
-                controller[s].append((fleet, r["controller_s"]))
-                per = 1000 * r["controller_s"] / max(r["decisions"], 1)
-                print(f"{fleet:>5}/{tasks:<5} {s:<22} {r['controller_s'] / r['sumo_s']:>9.3f} "
-                      f"{r['loop_s'] / r['sumo_s']:>9.3f} {per:>11.3f} "
-                      f"{r['done']:>4}+{r['unreachable']}u/{tasks:<3} {wall:>7.1f}")
+            for margin in margins:
+                cfg = RunConfig(scenario=cfg_file, fleet=fleet, tasks=tasks, strategies=strategies,
+                                policy=policy, episodes=1, seed=args.seed, horizon_s=args.horizon, workers=2,
+                                switch_margin=margin)
+                rows, wall = one_run(cfg)
+                for s, r in rows.items():
+                    if r["error"]:
+                        print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {s:<22} failed: {r['error']}")
+                        continue
+                    controller.setdefault((s, margin), []).append((fleet, r["controller_s"]))
+                    per = 1000 * r["controller_s"] / max(r["decisions"], 1)
+                    ctrl, loop = r["controller_s"] / r["sumo_s"], r["loop_s"] / r["sumo_s"]
+                    done = f"{r['done']:>4}+{r['unreachable']}u/{tasks:<3}"
+                    print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {s:<22} {ctrl:>9.3f} {loop:>9.3f} "
+                          f"{per:>11.3f} {done} {r['makespan_s']:>8.0f} {wall:>7.1f}")
         rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         print(f"peak RSS of a worker: {rss:.0f} MiB")
-        for s, points in controller.items():
+        for (s, margin), points in controller.items():
             if len(points) >= 2:
                 x, y = np.log([p[0] for p in points]), np.log([max(p[1], 1e-6) for p in points])
-                print(f"growth exponent of controller time in fleet size, {s}: {np.polyfit(x, y, 1)[0]:.2f}")
+                print(f"growth exponent of controller time in fleet size, {s} (margin {margin:g}): "
+                      f"{np.polyfit(x, y, 1)[0]:.2f}")
         if not args.no_workers_row:
             fleet, tasks = tuple(map(int, args.workers_row.split("/"))) if args.workers_row else sizes[0]
             walls = []

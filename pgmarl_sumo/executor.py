@@ -65,9 +65,26 @@ class JobFailed(RuntimeError):
     """A job whose result a caller cannot do without failed (its error says why)."""
 
 
+#: field metadata of an option added after results were saved: hashed only when set, so they keep their keys
+KEYED_WHEN_SET = {"keyed_when_set": True}
+
+
+def _key_data(obj: object) -> object:
+    """``obj`` as plain data for a key: dataclasses as ``asdict`` gives them, less the
+    :data:`KEYED_WHEN_SET` fields at their default."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _key_data(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if not (f.metadata.get("keyed_when_set") and getattr(obj, f.name) == f.default)}
+    if isinstance(obj, list | tuple):
+        return [_key_data(x) for x in obj]
+    if isinstance(obj, dict):
+        return {k: _key_data(v) for k, v in obj.items()}
+    return obj
+
+
 def job_key(label: str, job: object, *extra: object) -> str:
     """``LABEL-DIGEST``: a stable key from the job's fields (``extra`` too, e.g. an input file's hash)."""
-    data = dataclasses.asdict(job) if dataclasses.is_dataclass(job) else job  # type: ignore[arg-type]
+    data = _key_data(job) if dataclasses.is_dataclass(job) else job
     text = json.dumps([data, *extra], sort_keys=True, default=str)
     return f"{label}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 

@@ -113,6 +113,13 @@ def greedy_actions(q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.argmax(best * rng.random(q.shape), axis=1)
 
 
+def greedy_action(q_row: np.ndarray, rng: np.random.Generator) -> int:
+    """:func:`greedy_actions` of one row, on Python floats: the same draws, the same choice."""
+    row, draw = q_row.tolist(), rng.random(len(q_row)).tolist()
+    best = max(row)
+    return max(range(len(row)), key=lambda i: draw[i] if row[i] == best else 0.0)
+
+
 def q_update(
     q: np.ndarray,
     agents: np.ndarray,

@@ -269,3 +269,20 @@ def test_ablation_seeds_in_worker_processes_give_the_same_records():
         pd.testing.assert_frame_equal(a.drop(columns=wall, errors="ignore"),
                                       b.drop(columns=wall, errors="ignore"))
     assert sorted(set(here.records.seed)) == [4, 5]
+
+
+def test_an_option_added_later_changes_no_key_until_it_is_set():
+    """Results saved before an option existed keep their keys; setting it gives new ones."""
+    import dataclasses
+
+    from pgmarl_sumo.closures import Closure
+    from pgmarl_sumo.executor import job_key
+    from pgmarl_sumo.sumo.job import Job
+    from pgmarl_sumo.sumo.tasks import Task
+
+    job = Job(strategy="pgmarl", episode=0, seed=1, sumocfg="a.sumocfg", tasks=(Task("t", "e", 1.0, 2.0),),
+              depots=(("e", 0.5),), closures=(Closure("e", 0.0, 9.0),), static_closures=(), horizon_s=60.0)
+    before = {k: v for k, v in dataclasses.asdict(job).items() if k != "switch_margin"}
+    assert job_key("x", job) == job_key("x", before)
+    assert job_key("x", dataclasses.replace(job, switch_margin=0.2)) != job_key("x", job)
+    assert job_key("x", dataclasses.replace(job, seed=2)) != job_key("x", job)

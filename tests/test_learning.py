@@ -10,7 +10,7 @@ from pgmarl_sumo.fleet import FleetEnv
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
 from pgmarl_sumo.observation import encode, encode_one
 from pgmarl_sumo.policies import QPolicy, make_strategy
-from pgmarl_sumo.qlearning import PoolSampler, QConfig, q_update, train
+from pgmarl_sumo.qlearning import PoolSampler, QConfig, greedy_action, greedy_actions, q_update, train
 from pgmarl_sumo.rewards import RewardConfig, reward_terms, total_reward
 from pgmarl_sumo.topology import LEFT, RIGHT, UP
 
@@ -130,6 +130,19 @@ def test_the_one_agent_encoding_equals_the_batch_one(state_kind, sensing):
 
 PAPER = GridMap(PAPER_MAP)
 SHAPING_ONLY = {"task": 0.0, "collision": 0.0, "step": 0.0}
+
+def test_the_one_row_greedy_choice_equals_the_batch_one():
+    """The SUMO executor's scalar greedy choice takes the same action and leaves the generator where the
+    batch one does, on rows with ties of every size (ties at random, so a skipped tie-break fails)."""
+    q = np.random.default_rng(1).integers(0, 3, (200, 5)).astype(float)
+    batch = greedy_actions(q, np.random.default_rng(7))
+    rng = np.random.default_rng(7)
+    one = [greedy_action(row, rng) for row in q]
+    assert one == batch.tolist()
+    assert rng.random() == np.random.default_rng(7).random(q.size + 1)[-1]
+    tied = q == q.max(axis=1, keepdims=True)
+    assert len({a for a, t in zip(one, tied.sum(axis=1), strict=True) if t == 5}) > 1
+
 
 
 def paper_training(episodes: int, seed: int = 11, rewards: RewardConfig | None = None, **q):

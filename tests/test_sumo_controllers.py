@@ -246,3 +246,73 @@ def test_closures_that_hold_every_depot_give_unreachable_tasks_and_a_successful_
     result, _, _ = run("hungarian-bfs-replan", TASKS, DEPOTS, closures=closures, tmp_path=tmp_path)
     assert result["success"] and result["fleet_lost"] == len(DEPOTS)
     assert (result["tasks"].status == "unreachable").all()
+
+
+@pytest.mark.parametrize("strategy", ["pgmarl", "hungarian-bfs-replan"])
+def test_sumo_is_not_asked_to_set_the_route_a_vehicle_already_drives(strategy, tmp_path):
+    """Re-dispatch often hands a vehicle the next edges it already has: the runner keeps its route then,
+    and still records the decision."""
+    policy = hop_policy(tmp_path / "p.npz") if strategy == "pgmarl" else None
+    net = lattice_network(OPEN_4X4)
+    tasks = [*TASKS, Task("d", "2,1>2,2", 50.0, 10.0), Task("e", "0,2>0,3", 50.0, 10.0)]
+    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=tuple(tasks), depots=tuple(DEPOTS),
+              closures=(), static_closures=(), horizon_s=900, policy_file=policy, out_dir=str(tmp_path))
+    sim = FakeSim(net)
+    ep = ControlledEpisode(job, sim=sim, network=net)
+    asked, kept = [], []
+    sim_set, ep_set = sim.set_route, ep.set_route
+
+    def sumo_set(vehicle, edges):
+        veh = sim.vehicles[vehicle]
+        assert edges != veh.route[veh.index:], f"{vehicle} asked for the route it drives"
+        asked.append(vehicle)
+        return sim_set(vehicle, edges)
+
+    def runner_set(v, arcs):
+        n = len(asked)
+        ok = ep_set(v, arcs)
+        if len(asked) == n:
+            kept.append(v)
+            assert ok and ep.state.routes[v] == tuple(arcs)
+        return ok
+
+    sim.set_route, ep.set_route = sumo_set, runner_set
+    assert ep.run()["tasks_done"] == len(tasks)
+    assert asked and kept
+
+
+def test_the_switching_margin_keeps_a_task_unless_another_saves_more():
+    from pgmarl_sumo.sumo.controllers import make_controller
+    from pgmarl_sumo.sumo.routes import TurnRouter
+
+    net = lattice_network(OPEN_4X4)
+    topo = net.topology
+    tasks = (Task("far", "3,2>3,3", 50.0, 5.0), Task("near", "1,2>1,3", 50.0, 5.0))
+    st = FleetState(("insp0",), tasks, np.array([topo.arc_index(t.edge) for t in tasks]))
+    st.arc[0], st.target[0] = topo.arc_index("1,0>1,1"), 0  # holds the far task, not committed yet
+    router = TurnRouter(net)
+    far, near = router.cost_matrix(st.arc[:1], st.task_arc)[0]
+    assert near < far
+    ctl = make_controller("hungarian-bfs-replan", net, router, None, np.random.default_rng(0))
+    even = 1 - near / far  # the margin at which both tasks cost the vehicle the same
+    for margin, given in ((0.0, [(0, 1)]), (even - 0.01, [(0, 1)]), (even + 0.01, [])):
+        ctl.switch_margin = margin
+        assert list(ctl.assign(st, np.array([0]))) == given, margin  # [] : it keeps driving to its task
+    st.parked[0] = True  # a parked vehicle is started again on the task it keeps
+    assert list(ctl.assign(st, np.array([0]))) == [(0, 0)]
+
+
+def test_every_episode_kind_gives_its_controller_the_truth_and_the_dispatch_rule(tmp_path):
+    from pgmarl_sumo.sumo.env import _EnvEpisode
+    from pgmarl_sumo.sumo.plan import RunConfig
+
+    net = lattice_network(OPEN_4X4)
+    job = Job(strategy="nexthop", episode=0, seed=1, sumocfg="fake", tasks=tuple(TASKS), depots=tuple(DEPOTS),
+              closures=(), static_closures=(), horizon_s=900, out_dir=str(tmp_path), switch_margin=0.3,
+              closure_info="delayed:60")
+    cfg = RunConfig(scenario=tmp_path / "x.sumocfg")
+    for ep in (ControlledEpisode(job, sim=FakeSim(net), network=net),
+               _EnvEpisode(job, FakeSim(net), net, cfg, yielding=False)):
+        assert ep.controller.truth is ep.closures.truth.topology
+        assert ep.controller.truth is not ep.controller.topology  # delayed knowledge: two masks
+        assert ep.controller.switch_margin == 0.3

@@ -14,7 +14,7 @@ import numpy as np
 
 from pgmarl_sumo.policy_file import load_policy
 from pgmarl_sumo.sumo.adapter import SumoNetwork
-from pgmarl_sumo.sumo.controllers import make_controller
+from pgmarl_sumo.sumo.controllers import Controller, make_controller
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.episode import Episode
 from pgmarl_sumo.sumo.job import Job
@@ -31,13 +31,18 @@ class ControlledEpisode(Episode):
 
     def __init__(self, job: Job, sim: Simulator | None = None, network: SumoNetwork | None = None) -> None:
         super().__init__(job, sim, network)
-        policy = load_policy(job.policy_file)[0] if job.policy_file else None
-        self.controller = make_controller(job.strategy, self.network, self.router, policy,
-                                          np.random.default_rng(job.seed), job.commit)
+        self.controller = self.make_controller(job)
         self.controller.truth = self.closures.truth.topology
+        self.controller.switch_margin = job.switch_margin
         self.dispatched = False
         self.released = False
         """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""
+
+    def make_controller(self, job: Job) -> Controller:
+        """The job's strategy, driving with its policy file if it has one."""
+        policy = load_policy(job.policy_file)[0] if job.policy_file else None
+        return make_controller(job.strategy, self.network, self.router, policy,
+                               np.random.default_rng(job.seed), job.commit)
 
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
         """Finish services, dispatch (first once the whole fleet is on the road), steer."""
@@ -70,7 +75,7 @@ class ControlledEpisode(Episode):
             if k < 0:
                 st.target[v] = -1
                 self.park(v)
-            elif k != st.target[v] or not self.controller.driving(st, v):
+            elif k != st.target[v] or st.parked[v]:
                 self.assign(v, k)
                 self.unpark(v)
                 self.apply(self.controller.start(st, v))
@@ -111,9 +116,12 @@ class ControlledEpisode(Episode):
                 self.set_route(v, d.detour)
 
     def set_route(self, v: int, arcs: tuple[int, ...]) -> bool:
-        """Replace vehicle v's route; a refusal (e.g. mid-junction) is counted."""
-        if self.sim.set_route(self.state.vehicles[v], [self.topology.arc_ids[a] for a in arcs]):
-            self.state.set_route(v, arcs)
+        """Replace vehicle v's route; a refusal (e.g. mid-junction) is counted. SUMO is not asked to
+        replace a route with the same edges from an edge (not a junction) on."""
+        st = self.state
+        same = not st.on_internal[v] and st.routes[v][st.route_pos[v]:] == tuple(arcs)
+        if same or self.sim.set_route(st.vehicles[v], [self.topology.arc_ids[a] for a in arcs]):
+            st.set_route(v, arcs)
             return True
         self.recorder.command_errors += 1
         return False

@@ -8,7 +8,8 @@ choice sees the earlier ones. Controllers never touch the simulator.
 Targets come from the platform's dispatch (:meth:`Controller.assign`):
 Hungarian assignment of free vehicles to open tasks over route lengths on the
 turn graph, at the start and whenever a service ends or a task is released
-(``greedy`` picks its own nearest task instead). The run's commitment rule is
+(``greedy`` picks its own nearest task instead); with a switching margin m a
+vehicle's cost to the task it already holds counts (1 − m) times. The run's commitment rule is
 the same for every strategy: with ``dispatch`` a vehicle keeps its task once
 assigned; with ``late`` it may be re-assigned until its service stop is set,
 which happens on the edge before the task edge. Then:
@@ -73,7 +74,7 @@ from allocation.assignment import hungarian
 from pgmarl_sumo.loops import LoopMemory
 from pgmarl_sumo.observation import N_STATES, encode_one
 from pgmarl_sumo.policies import QPolicy
-from pgmarl_sumo.qlearning import QConfig, greedy_actions
+from pgmarl_sumo.qlearning import QConfig, greedy_action
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.routes import TurnRouter
@@ -94,6 +95,9 @@ class Controller:
     sees_closures = True
     #: the closures as they are (the episode sets it; None: as the platform knows them)
     truth: Topology | None = None
+    #: dispatch keeps a vehicle on its task unless another assignment saves more than this fraction of
+    #: its route cost to it (the episode sets it)
+    switch_margin = 0.0
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
         self.network = network
@@ -108,16 +112,21 @@ class Controller:
         return self.truth if own else self.topology
 
     def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
-        """(vehicle, task or -1) for each free vehicle: Hungarian over route lengths."""
+        """(vehicle, task or -1) by Hungarian over route lengths, for each free vehicle but those that
+        keep driving to the target they have."""
         tasks = state.open_tasks()
-        cost = self.router.cost_matrix(state.arc[free], state.task_arc[tasks])
-        pick = hungarian(cost) if tasks.size else np.full(free.size, -1)
-        for v, p in zip(free, pick, strict=True):
-            yield int(v), int(tasks[p]) if p >= 0 else -1
-
-    def driving(self, state: FleetState, v: int) -> bool:
-        """Whether vehicle v already follows a plan for its target."""
-        return not state.parked[v]
+        pick = np.full(free.size, -1)
+        if tasks.size:
+            cost = self.router.cost_matrix(state.arc[free], state.task_arc[tasks])
+            if self.switch_margin:  # a switching cost: the task each vehicle holds costs it less
+                held = state.target[free]
+                col = np.searchsorted(tasks, held).clip(max=tasks.size - 1)
+                rows = np.flatnonzero((held >= 0) & (tasks[col] == held))
+                cost[rows, col[rows]] *= 1.0 - self.switch_margin
+            pick = hungarian(cost)
+            pick = np.where(pick >= 0, tasks[pick], -1)
+        news = (pick != state.target[free]) | (pick < 0) | state.parked[free]
+        yield from zip(free[news].tolist(), pick[news].tolist(), strict=True)
 
     def start(self, state: FleetState, v: int) -> Iterator[Decision]:
         """Decisions for a vehicle that was just given a new target."""
@@ -385,7 +394,7 @@ class QController(EdgeController):
     def wish(self, state_index: int, v: int, u: int, hop: int) -> int:
         """The move vehicle v's policy prefers at junction u: the Q-table's best in this state (ties at
         random)."""
-        return int(greedy_actions(self.policy.rows([v], [state_index]), self.rng)[0])
+        return greedy_action(self.policy.rows([v], [state_index])[0], self.rng)
 
 
 class LearnedYieldController(QController):

@@ -141,10 +141,8 @@ class _EnvEpisode(ControlledEpisode):
     """A controlled episode whose junction choices wait for the agents' actions."""
 
     def __init__(self, job: Job, sim: Simulator, network, cfg: RunConfig, yielding: bool) -> None:
+        self.cfg, self.yielding = cfg, yielding
         super().__init__(job, sim, network)
-        cls = _RuleYield if yielding else _LearnedYield
-        self.controller = cls(self.network, self.router, QPolicy(np.zeros((1, N_STATES, N_ACTIONS)), cfg.q),
-                              np.random.default_rng(job.seed), job.commit)
         self.controller.reset_requests()
         self.recorder = _EnvRecorder(job.decision_window_s, job.sample_s)
         self.recorder.conflicted = []
@@ -153,6 +151,12 @@ class _EnvEpisode(ControlledEpisode):
         self.terms = {k: np.zeros(n) for k in REWARD_TERMS}
         self.served = np.zeros(n, dtype=bool)
         self.last_t = job.begin_s
+
+    def make_controller(self, job: Job) -> _EnvController:
+        """The executor whose junction choices wait for the agents' actions."""
+        cls = _RuleYield if self.yielding else _LearnedYield
+        return cls(self.network, self.router, QPolicy(np.zeros((1, N_STATES, N_ACTIONS)), self.cfg.q),
+                   np.random.default_rng(job.seed), job.commit)
 
     def setup(self) -> None:
         self.edges = list(self.topology.arc_ids)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pgmarl_sumo.closures import Closure
+from pgmarl_sumo.executor import KEYED_WHEN_SET
 from pgmarl_sumo.sumo.outputs import output_args
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
 from pgmarl_sumo.sumo.tasks import Task
@@ -40,13 +41,15 @@ class Job:
     taxi_dispatch: str = "greedy"
     commit: str = "late"
     stall_s: float = 300.0
+    """A vehicle on its way standing still this long gives its task back."""
     demand: float = 1.0
     """Scale of the scenario's background traffic (SUMO's ``--scale``)."""
-    """A vehicle on its way standing still this long gives its task back."""
     closure_info: str = "global"
     """What the platform knows of closures (:class:`~pgmarl_sumo.sumo.knowledge.ClosureInfo`)."""
     weight: str = "length"
     """Routing weight of dispatch, planners and the broadcast potential: ``length`` or ``traveltime``."""
+    switch_margin: float = field(default=0.0, metadata=KEYED_WHEN_SET)
+    """Dispatch keeps a vehicle on its task unless another assignment saves more than this fraction."""
     extra_args: tuple[str, ...] = field(default=())
     additional_files: tuple[str, ...] = ()
     """Replaces the scenario's additional files when given (its own plus the closure rerouters)."""

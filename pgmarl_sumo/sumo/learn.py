@@ -39,7 +39,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from pgmarl_sumo.executor import JobFailed
-from pgmarl_sumo.qlearning import _tables, greedy_actions, q_update
+from pgmarl_sumo.qlearning import _tables, greedy_action, q_update
 from pgmarl_sumo.sumo.plan import RunConfig
 from pgmarl_sumo.topology import N_ACTIONS
 
@@ -77,7 +77,7 @@ def rollout(env, q: np.ndarray, tables: np.ndarray, eps: float, seed: int) -> Tr
             if agent in open_:
                 rows.append((v, *open_.pop(agent), s, False))
             a = int(rng.integers(N_ACTIONS)) if rng.random() < eps else \
-                int(greedy_actions(q[tables[[v]], [s]], rng)[0])
+                greedy_action(q[tables[v], s], rng)
             actions[agent] = a
             open_[agent] = [s, a, 0.0]
         if not env.agents:

@@ -18,7 +18,7 @@ import numpy as np
 
 from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import job_key, scratch_dir
+from pgmarl_sumo.executor import KEYED_WHEN_SET, job_key, scratch_dir
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.registry import default_names, strategy_names
 from pgmarl_sumo.rewards import RewardConfig
@@ -115,12 +115,17 @@ class RunConfig:
     weight: Literal["length", "traveltime"] = "length"
     """Routing weight of dispatch, the planners and the broadcast potential: edge ``length``, or
     ``traveltime`` from live edge speeds in SUMO (free-flow where no vehicle is; updated every minute)."""
+    # out of the repr, which names a sweep's cell folders (the policy files in one are keyed with it)
+    switch_margin: float = field(default=0.0, repr=False, metadata=KEYED_WHEN_SET)
+    """A switching cost for the Hungarian dispatch under late commitment: a vehicle's route cost to the
+    task it holds counts (1 - margin) times, so it keeps the task unless another assignment saves more
+    (0: every dispatch re-solves freely)."""
 
     def __post_init__(self) -> None:
         check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),
                      seed=SEED, horizon_s=POSITIVE_TIME, service_s=NON_NEGATIVE_TIME,
                      workers=Range(0, 1024), decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
-                     demand=Range(0.0, 100.0))
+                     demand=Range(0.0, 100.0), switch_margin=Range(0.0, 0.99))
         check_names(self, "strategies", SUMO_STRATEGIES)
         try:
             ClosureInfo.parse(self.closure_info)
@@ -213,7 +218,8 @@ def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> t
                       additional_files=additional, vclass=prepared.vclass, vtype=prepared.vtype,
                       decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
                       taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s,
-                      demand=cfg.demand, closure_info=cfg.closure_info, weight=cfg.weight)
+                      demand=cfg.demand, closure_info=cfg.closure_info, weight=cfg.weight,
+                      switch_margin=cfg.switch_margin)
             key = job_key(f"{s}-{e}", job, shas.get(s))
             jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                 policy_file=str(policies[s].resolve()) if s in policies else None))

@@ -302,6 +302,8 @@ def _policy_file(cfg: RunConfig, strategy: str, files: Path) -> Path:
                                                     "commit", "demand", "closure_info", "weight",
                                                     "decision_window_s")}
         trained_by["yielding"] = strategy == "pgmarl"
+        if cfg.switch_margin:
+            trained_by["switch_margin"] = cfg.switch_margin
     return files / f"{job_key('policy', trained_by)}.npz"
 
 
