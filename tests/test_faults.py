@@ -134,3 +134,33 @@ def test_the_readme_example_runs_as_a_notebook_cell(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     exec(compile(_readme_example(), "<cell>", "exec"), {"__name__": "__main__"})  # what a kernel does
     assert len(pd.read_csv(tmp_path / "runs" / "mine" / "episodes.csv")) == 4
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_a_training_stopped_by_a_signal_to_it_alone_leaves_no_rollout_worker(tmp_path, sig):
+    """A process manager may signal the main process only; its rollout workers must not outlive it."""
+    train = subprocess.Popen([EXE, "train", "district10", "--in-sumo", "--episodes", "400", "--workers", "2",
+                              "--quiet", "--out", str(tmp_path / "p.npz")], stderr=subprocess.DEVNULL,
+                             start_new_session=True)
+
+    def rollout_workers() -> list[int]:
+        try:
+            kids = Path(f"/proc/{train.pid}/task/{train.pid}/children").read_text().split()
+            return [int(k) for k in kids if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes()]
+        except OSError:
+            return []
+
+    _wait_for(lambda: len(rollout_workers()) == 2)
+    workers = rollout_workers()
+    time.sleep(2)  # into the rollouts
+    os.kill(train.pid, sig)
+    train.wait(30)
+
+    def alive(p: int) -> bool:
+        try:
+            return "Z" not in Path(f"/proc/{p}/stat").read_text().split()[2]
+        except OSError:
+            return False
+
+    _wait_for(lambda: not any(alive(p) for p in workers), timeout=15)
+    assert not (tmp_path / "p.npz").exists()

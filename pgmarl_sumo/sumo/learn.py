@@ -20,7 +20,8 @@ worker, from the same table snapshot and seeds: the table is the one an
 undisturbed run gives, unless an episode kills its worker again — then it is
 left out and logged (``error``), and only a round that loses every episode
 ends the training with :class:`~pgmarl_sumo.executor.JobFailed` (the pool
-never hangs on it).
+never hangs on it). A worker ends itself within a second once the process
+that trains is gone, however it was stopped.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -110,11 +112,20 @@ def learn(q: np.ndarray, tables: np.ndarray, tr: Transitions, alpha: float, gamm
 _ENV = None
 
 
-def _init_worker(cfg: RunConfig, yielding: bool) -> None:
+def _init_worker(cfg: RunConfig, yielding: bool, parent: int) -> None:
     global _ENV
     from pgmarl_sumo.sumo.env import SumoFleetEnv
 
+    threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
     _ENV = SumoFleetEnv(cfg, yielding=yielding)
+
+
+def _exit_with(parent: int) -> None:
+    """End this worker once the process that started it is gone (killed, or stopped by a signal sent to it
+    alone), so no rollout outlives its training."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
 
 
 def _rollout_job(q: np.ndarray, tables: np.ndarray, eps: float, seed: int) -> Transitions:
@@ -134,7 +145,7 @@ def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, p
 
     def new_pool(n: int) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                                   initargs=(cfg, yielding))
+                                   initargs=(cfg, yielding, os.getpid()))
 
     def record(i: int, tr: Transitions | None) -> None:
         """Learn from episode i (in episode order) and log it; None: its worker died."""
