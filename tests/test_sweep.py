@@ -58,6 +58,14 @@ def test_the_grid_has_one_cell_per_scenario_seed_closure_set_fleet_and_task_coun
     assert sweep.cells[0].cfg.closures and sweep.cells[0].closure_set == "default"
 
 
+def test_a_setting_is_named_by_the_fleet_and_tasks_it_runs(tmp_path):
+    text = SMALL.replace("fleet = 2\ntasks = 3\n", "")
+    text = text.replace("episodes = 1", "episodes = 1\nfleet = 5\ntasks = 7")
+    cells = load_sweep(_toml(tmp_path, text), tmp_path / "out").cells
+    assert {(c.cfg.fleet, c.cfg.tasks) for c in cells} == {(5, 7)}
+    assert all(" N=5 M=7" in c.setting for c in cells)
+
+
 def test_closure_info_weight_and_demand_are_axes_or_options(tmp_path):
     text = SMALL.replace("tasks = 3", 'tasks = 3\nclosure_info = ["global", "local:30"]\ndemand = [1, 3]')
     sweep = load_sweep(_toml(tmp_path, text + 'weight = "traveltime"\n'), tmp_path / "out")
@@ -187,6 +195,8 @@ def test_rows_with_their_own_options_become_cells_of_one_setting_on_the_same_epi
     (('options = { commit = "dispatch" }', 'options = { demand = 3 }'), "rows[1].options.demand"),
     (('options = { commit = "dispatch" }', 'options = { commit = "never" }'), "options.commit"),
     (('options = { commit = "dispatch" }', 'colour = 1'), "rows[1].colour"),
+    (('options = { commit = "dispatch" }', 'options = { fleet = 4 }'), "rows[1].options.fleet"),
+    (('options = { commit = "dispatch" }', 'options = { service_s = 5 }'), "rows[1].options.service_s"),
     (("demand = [1, 2]", 'demand = ["x"]'), "axes.demand"),
 ])
 def test_bad_rows_are_one_line_naming_the_key(tmp_path, capsys, edit, key):

@@ -62,6 +62,8 @@ AXES = {"scenarios": "scenario", "strategies": "strategies", "seeds": "seed", "c
 #: and the scalar axes that are not columns of ``run``'s tables already.
 AXIS_COLUMNS = ("setting", "cell", "run_seed", "closure_set", "commit", "closure_info", "weight", "demand")
 _PATHS = ("tasks_file", "policy", "vtype_file")
+#: RunConfig fields that shape the episodes drawn: the same for every row of a setting
+_EPISODE_FIELDS = ("fleet", "tasks", "tasks_file", "depots", "service_s")
 _NESTED = {"q": QConfig, "rewards": RewardConfig}
 NOT_RUN = "not run yet"
 
@@ -202,6 +204,10 @@ def _rows(path: Path, data: dict, axes: dict) -> list[tuple[str, str, dict]]:
         labels.add(label)
         if not isinstance(row.get("options", {}), dict):
             _fail(path, f"rows[{i}].options", "must be a table")
+        for key in row.get("options", {}):
+            if key in _EPISODE_FIELDS:
+                _fail(path, f"rows[{i}].options.{key}", "shapes the episodes every row is compared on: "
+                      "set it in [options] or [axes]")
         out.append((label, strategy, _options(path, row.get("options", {}), axes, f"rows[{i}].options")))
     return out
 
@@ -252,7 +258,7 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     closure_entries = axes.get("closures", ["default"])
     if not isinstance(closure_entries, list) or not closure_entries:
         _fail(path, "axes.closures", "must be a non-empty list")
-    scalars = {a: _axis_values(path, axes, a, default) for a in SCALAR_AXES}
+    scalars = {a: [options[a]] if a in options else _axis_values(path, axes, a, default) for a in SCALAR_AXES}
     shown = [a for a in SCALAR_AXES if a in axes and a not in ("fleet", "tasks")]
 
     cells = []
