@@ -352,7 +352,7 @@ class QController(EdgeController):
         if self._claims is None:
             moving = (state.arc >= 0) & ~state.parked
             moving[v] = False
-            self._claims = set(state.arc[moving].tolist()) | set(state.route_end[moving].tolist())
+            self._claims = set(np.concatenate((state.arc[moving], state.route_end[moving])).tolist())
             self._claims.discard(-1)
         return self._claims
 
