@@ -77,10 +77,13 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
                 out[i] = result
                 bar.update()
     finally:
-        for ref in running:
+        # only unfinished tasks are cancelled: a force-cancel racing a task's completion aborts the
+        # driver process in Ray 2.61 ("Tried to complete task that was not pending")
+        unfinished = ray.wait(list(running), num_returns=len(running), timeout=0)[1] if running else []
+        for ref in unfinished:
             ray.cancel(ref, force=True)
-        if running:  # the cancelled tasks' processes end, then their scratch folders go
-            ray.wait(list(running), num_returns=len(running), timeout=STOP_GRACE_S)
+        if unfinished:  # the cancelled tasks' processes end, then their scratch folders go
+            ray.wait(unfinished, num_returns=len(unfinished), timeout=STOP_GRACE_S)
         for i, _ in running.values():
             shutil.rmtree(scratch_dir(results_dir.parent, keys[i]), ignore_errors=True)
         if started:

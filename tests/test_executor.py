@@ -114,11 +114,14 @@ def test_a_stop_while_a_ray_result_is_collected_leaves_no_scratch_folder(tmp_pat
         get(ref)
         raise KeyboardInterrupt
 
+    cancelled = []
     monkeypatch.setattr(local_ray, "get", get_then_stop)
+    monkeypatch.setattr(local_ray, "cancel", lambda ref, **kw: cancelled.append(ref))
     work = open_work(tmp_path / "w", resume=False)
     with pytest.raises(KeyboardInterrupt):
         run_jobs(scratch_job, [(str(work), "a")], ["a"], work, backend=ray_backend())
     assert (work / "scratch").exists() and not list((work / "scratch").glob("*"))
+    assert not cancelled  # a finished task is never cancelled (that race aborts the driver in Ray)
 
 
 @pytest.mark.slow
