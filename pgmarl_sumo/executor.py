@@ -66,7 +66,8 @@ class JobFailed(RuntimeError):
 
 
 #: field metadata of an option added after results were saved: hashed only when set, so they keep their keys
-KEYED_WHEN_SET = {"keyed_when_set": True}
+_WHEN_SET = "keyed_when_set"
+KEYED_WHEN_SET = {_WHEN_SET: True}
 
 
 def _key_data(obj: object) -> object:
@@ -74,7 +75,7 @@ def _key_data(obj: object) -> object:
     :data:`KEYED_WHEN_SET` fields at their default."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: _key_data(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                if not (f.metadata.get("keyed_when_set") and getattr(obj, f.name) == f.default)}
+                if not (f.metadata.get(_WHEN_SET) and getattr(obj, f.name) == f.default)}
     if isinstance(obj, list | tuple):
         return [_key_data(x) for x in obj]
     if isinstance(obj, dict):
