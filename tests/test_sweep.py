@@ -219,6 +219,20 @@ def _verdict_report(learned_ratio: dict[str, float]) -> SweepReport:
     return SweepReport(pd.DataFrame(rows), *[pd.DataFrame()] * 4, {}, [], learned=tuple(learned_ratio))
 
 
+def test_the_overview_gives_each_row_its_mean_over_finished_episodes_per_setting():
+    rows = [{"scenario": "d.sumocfg", "setting": f"d closures=default N=3 M=6 demand={d}", "strategy": name,
+             "episode": e, "makespan_s": 100.0 * d + e + (50 if name == "b" else 0), "success": ok(e),
+             "error": err}
+            for d in (1, 3) for e in range(4)
+            for name, ok, err in (("a", lambda e: True, None), ("b", lambda e: e < 2, None),
+                                  ("c", lambda e: None, "not run yet"))]
+    text = "\n".join(SweepReport(pd.DataFrame(rows), *[pd.DataFrame()] * 4, {}, []).overview())
+    assert "| row | demand=1 | demand=3 |" in text  # the settings' common prefix is dropped
+    assert "| a | 102 (4/4) | 302 (4/4) |" in text
+    assert "| b | 150 (2/4) | 350 (2/4) |" in text  # finished episodes only: 0 and 1
+    assert "| c |" not in text  # a row not run yet is left out
+
+
 def test_the_verdict_compares_each_learned_row_with_its_toughest_opponent():
     report = _verdict_report({"learned": 0.9, "weak": 1.2})
     table = report.verdict_table().set_index("row")

@@ -403,6 +403,7 @@ class SweepReport:
         lines = [f"# Sweep {Path(self.manifest['sweep_file']).name}", "",
                  f"{len(self.manifest['cells'])} cell(s), {jobs['total']} job(s): {jobs['run']} run now, "
                  f"{jobs['resumed']} from earlier runs, {jobs['missing']} not run yet.", ""]
+        lines += self.overview()
         timed = self.episodes.merge(self.timing, on=[*AXIS_COLUMNS, "strategy", "episode"], how="left")
         for setting, part in timed.groupby("setting", sort=False):
             columns = ["makespan_s", "distance_m", "conflicts", "collisions", "teleports", "fleet_lost"]
@@ -415,6 +416,31 @@ class SweepReport:
         lines.append(f"Wall time {t['wall_s']:.1f} s; the jobs' own time {t['job_s']:.1f} s (summed over "
                      f"workers), inside SUMO {t['sumo_s']:.1f} s, training {t['train_s']:.1f} s.")
         return "\n".join(lines) + "\n"
+
+    def overview(self) -> list[str]:
+        """The ``summary.md`` section of mean makespans, per scenario: rows × settings."""
+        ran = self.episodes[self.episodes.error.fillna("") != NOT_RUN]
+        if ran.empty:
+            return []
+        lines = ["## Mean makespan at a glance", "",
+                 "Seconds, over the episodes each row finished (finished / run). A row that fails the "
+                 "hardest episodes looks faster than it is here; the verdicts below pair episodes both "
+                 "rows finished.", ""]
+        for scenario, part in ran.groupby("scenario", sort=False):
+            settings = list(part.setting.drop_duplicates())
+            cut = os.path.commonprefix(settings).rfind(" ") + 1 if len(settings) > 1 else 0
+            lines += [f"### {scenario}", "", "| row | " + " | ".join(s[cut:] for s in settings) + " |",
+                      "| --- |" + " ---: |" * len(settings)]
+            for row, of_row in part.groupby("strategy", sort=False):
+                cells = []
+                for setting in settings:
+                    x = of_row[of_row.setting == setting]
+                    done = x.success.fillna(False).astype(bool)
+                    mean = f"{x.makespan_s[done].mean():.0f}" if done.any() else "–"
+                    cells.append(f"{mean} ({int(done.sum())}/{len(x)})")
+                lines.append(f"| {row} | " + " | ".join(cells) + " |")
+            lines.append("")
+        return lines
 
     def verdict_table(self) -> pd.DataFrame:
         """Per setting and learned row: its paired makespan ratio to every other non-learned row, and
