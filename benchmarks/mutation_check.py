@@ -39,6 +39,8 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
     ("greedy ties not random", "pgmarl_sumo/qlearning.py",
      "np.argmax(best * rng.random(q.shape), axis=1)",
      "np.argmax(best + 0 * rng.random(q.shape), axis=1)"),
+    ("SUMO greedy choice: ties not random", "pgmarl_sumo/qlearning.py",
+     "key=lambda i: draw[i] if row[i] == best else 0.0", "key=lambda i: 1.0 if row[i] == best else 0.0"),
     ("bootstrap through terminal", "pgmarl_sumo/qlearning.py",
      "terminal = out.reached_target[learners] | env.finished",
      "terminal = out.reached_target[learners] & False"),
