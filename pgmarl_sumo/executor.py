@@ -108,6 +108,8 @@ def open_work(work: Path, *, resume: bool) -> Path:
         if not sub.exists():
             sub.mkdir(parents=True)
             normal_mode(sub, folder=True)
+    for stray in results.glob(".*"):  # a save a stop cut short between its temporary file and the rename
+        stray.unlink(missing_ok=True)
     (work / _MARKER).write_text(json.dumps({"tool": TOOL, "kind": "work folder"}))
     return work
 

@@ -60,6 +60,15 @@ def test_results_come_back_in_order_and_are_persisted_without_pickle(tmp_path):
     assert load_result(work / "results", "bb")["value"] == 2
 
 
+def test_resume_removes_the_temporary_file_of_a_save_a_stop_cut_short(tmp_path):
+    work = open_work(tmp_path / "w", resume=False)
+    save_result(work / "results", "a", {"n": 1})
+    (work / "results" / ".b.json.k2j4x.json").write_text("{")  # a stop landed between write and rename
+    open_work(work, resume=True)
+    assert sorted(p.name for p in (work / "results").iterdir()) == ["a.json"]
+    assert load_result(work / "results", "a") == {"n": 1}
+
+
 def test_frame_names_reach_the_file_system_encoded_and_old_names_still_load(tmp_path):
     frame = pd.DataFrame({"x": [1, 2]})
     save_result(tmp_path, "job-1", {"n": 3, "sumo:fcd.parquet": frame, "a/b": frame})
@@ -195,8 +204,7 @@ def test_stopping_the_parent_stops_the_workers_and_resume_recomputes_only_the_re
     log = tmp_path / "log"
     parent = subprocess.Popen(_script(tmp_path, 60), stderr=subprocess.PIPE)
     results = tmp_path / "w" / "results"
-    _wait_for(lambda: results.exists() and len(list(results.glob("*.json"))) == 2
-              and len(runs(log)) == 4)
+    _wait_for(lambda: (results / "a.json").exists() and (results / "b.json").exists() and len(runs(log)) == 4)
     workers = [int(line.split()[1]) for line in log.read_text().splitlines() if line.startswith("slow")]
     parent.send_signal(sig)
     assert parent.wait(30) == (143 if sig == signal.SIGTERM else -signal.SIGKILL)

@@ -82,7 +82,7 @@ def test_a_stopped_run_keeps_finished_episodes_and_resume_recomputes_only_the_re
     results = tmp_path / "out.partial" / "results"
     run = subprocess.Popen([EXE, *ARGS, "--out", str(out)], stderr=subprocess.PIPE, text=True,
                            start_new_session=True)
-    _wait_for(lambda: results.exists() and len(list(results.glob("*.json"))) >= 1)
+    _wait_for(lambda: results.exists() and len(list(results.glob("[!.]*.json"))) >= 1)
     workers = _children(run.pid)
     os.killpg(run.pid, sig)  # the whole group, as a terminal's Ctrl-C does
     assert run.wait(60) == code
@@ -91,7 +91,7 @@ def test_a_stopped_run_keeps_finished_episodes_and_resume_recomputes_only_the_re
     assert not out.exists() and not list((tmp_path / "out.partial").glob("scratch/*"))
     assert not any(Path(f"/proc/{p}").exists() and "Z" not in Path(f"/proc/{p}/stat").read_text().split()[2]
                    for p in workers)
-    kept = len(list(results.glob("*.json")))
+    kept = len(list(results.glob("[!.]*.json")))
     assert 1 <= kept < 4
     assert subprocess.run([EXE, *ARGS, "--out", str(out)], capture_output=True, timeout=60).returncode == 2
     done = subprocess.run([EXE, *ARGS, "--out", str(out), "--resume"], capture_output=True, text=True,
