@@ -59,6 +59,8 @@ _MARKER = "work.json"
 _CHILD = "from pgmarl_sumo.executor import _child; _child()"
 #: Seconds a stopped worker gets between SIGTERM and SIGKILL.
 STOP_GRACE_S = 3.0
+#: A temporary result file older than this is left over from a stopped save, not one being written.
+STRAY_AGE_S = 600.0
 
 
 class JobFailed(RuntimeError):
@@ -108,8 +110,11 @@ def open_work(work: Path, *, resume: bool) -> Path:
         if not sub.exists():
             sub.mkdir(parents=True)
             normal_mode(sub, folder=True)
-    for stray in results.glob(".*"):  # a save a stop cut short between its temporary file and the rename
-        stray.unlink(missing_ok=True)
+    # the temporary file of a save a stop cut short before its rename; a fresh one may be another
+    # process's save in flight (a --report while the run goes on)
+    for stray in results.glob(".*"):
+        if time.time() - stray.stat().st_mtime > STRAY_AGE_S:
+            stray.unlink(missing_ok=True)
     (work / _MARKER).write_text(json.dumps({"tool": TOOL, "kind": "work folder"}))
     return work
 

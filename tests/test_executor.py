@@ -63,9 +63,12 @@ def test_results_come_back_in_order_and_are_persisted_without_pickle(tmp_path):
 def test_resume_removes_the_temporary_file_of_a_save_a_stop_cut_short(tmp_path):
     work = open_work(tmp_path / "w", resume=False)
     save_result(work / "results", "a", {"n": 1})
-    (work / "results" / ".b.json.k2j4x.json").write_text("{")  # a stop landed between write and rename
+    stray, fresh = work / "results" / ".b.json.k2j4x.json", work / "results" / ".c.json.9xq2p.json"
+    stray.write_text("{")  # a stop landed between write and rename, long ago
+    os.utime(stray, (time.time() - executor.STRAY_AGE_S - 1,) * 2)
+    fresh.write_text("{")  # another process's save in flight
     open_work(work, resume=True)
-    assert sorted(p.name for p in (work / "results").iterdir()) == ["a.json"]
+    assert sorted(p.name for p in (work / "results").iterdir()) == [fresh.name, "a.json"]
     assert load_result(work / "results", "a") == {"n": 1}
 
 
