@@ -7,8 +7,9 @@ pandas DataFrames. :func:`run_jobs` runs every job in a fresh interpreter
 ``__main__`` is never re-imported, so a script without a main guard is safe),
 at most ``workers`` at a time, and persists each result as it completes in
 the work folder: ``results/KEY.json`` (scalars) and ``results/KEY.NAME.parquet``
-(frames), never pickle. With ``resume`` the jobs whose result is there are
-not run again.
+(frames), never pickle, each through a temporary file and a rename. With
+``resume`` the jobs whose result is there are not run again, and the temporary
+file of a save that a stop cut short is removed.
 
 Faults: a worker that dies (a signal, a non-zero exit, a crash of the
 simulator) is noticed when its process ends, its job is retried up to
