@@ -56,6 +56,8 @@ from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.outputs import TOOL, normal_mode, write_bytes_atomic
 
 _KEY = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+=-]{0,150}")
+#: the name of a result file's temporary sibling (``write_bytes_atomic``: mkstemp's 8 random characters)
+_TEMPORARY = re.compile(r"\..+\.(json|parquet)\.[a-z0-9_]{8}\.\1")
 _MARKER = "work.json"
 _CHILD = "from pgmarl_sumo.executor import _child; _child()"
 #: Seconds a stopped worker gets between SIGTERM and SIGKILL.
@@ -114,7 +116,7 @@ def open_work(work: Path, *, resume: bool) -> Path:
     # the temporary file of a save a stop cut short before its rename; a fresh one may be another
     # process's save in flight (a --report while the run goes on)
     for stray in results.glob(".*"):
-        if time.time() - stray.stat().st_mtime > STRAY_AGE_S:
+        if _TEMPORARY.fullmatch(stray.name) and time.time() - stray.stat().st_mtime > STRAY_AGE_S:
             stray.unlink(missing_ok=True)
     (work / _MARKER).write_text(json.dumps({"tool": TOOL, "kind": "work folder"}))
     return work

@@ -63,12 +63,15 @@ def test_results_come_back_in_order_and_are_persisted_without_pickle(tmp_path):
 def test_resume_removes_the_temporary_file_of_a_save_a_stop_cut_short(tmp_path):
     work = open_work(tmp_path / "w", resume=False)
     save_result(work / "results", "a", {"n": 1})
-    stray, fresh = work / "results" / ".b.json.k2j4x.json", work / "results" / ".c.json.9xq2p.json"
+    stray, fresh = work / "results" / ".b.json.k2j4x7qz.json", work / "results" / ".c.json.9xq2p0ab.json"
     stray.write_text("{")  # a stop landed between write and rename, long ago
-    os.utime(stray, (time.time() - executor.STRAY_AGE_S - 1,) * 2)
     fresh.write_text("{")  # another process's save in flight
+    theirs = work / "results" / ".notes"  # not a temporary file of ours, however old
+    theirs.write_text("mine")
+    for old in (stray, theirs):
+        os.utime(old, (time.time() - executor.STRAY_AGE_S - 1,) * 2)
     open_work(work, resume=True)
-    assert sorted(p.name for p in (work / "results").iterdir()) == [fresh.name, "a.json"]
+    assert sorted(p.name for p in (work / "results").iterdir()) == [fresh.name, theirs.name, "a.json"]
     assert load_result(work / "results", "a") == {"n": 1}
 
 
