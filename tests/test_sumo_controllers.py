@@ -248,37 +248,23 @@ def test_closures_that_hold_every_depot_give_unreachable_tasks_and_a_successful_
     assert (result["tasks"].status == "unreachable").all()
 
 
-@pytest.mark.parametrize("strategy", ["pgmarl", "hungarian-bfs-replan"])
-def test_sumo_is_not_asked_to_set_the_route_a_vehicle_already_drives(strategy, tmp_path):
-    """Re-dispatch often hands a vehicle the next edges it already has: the runner keeps its route then,
-    and still records the decision."""
-    policy = hop_policy(tmp_path / "p.npz") if strategy == "pgmarl" else None
+def test_a_route_a_rerouter_changed_is_set_again_even_with_the_edges_the_runner_recorded(tmp_path):
+    """A scenario's rerouter may change a fleet vehicle's route behind the runner's back: setting the
+    edges the runner last recorded must still reach SUMO."""
     net = lattice_network(OPEN_4X4)
-    tasks = [*TASKS, Task("d", "2,1>2,2", 50.0, 10.0), Task("e", "0,2>0,3", 50.0, 10.0)]
-    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=tuple(tasks), depots=tuple(DEPOTS),
-              closures=(), static_closures=(), horizon_s=900, policy_file=policy, out_dir=str(tmp_path))
+    job = Job(strategy="nexthop", episode=0, seed=1, sumocfg="fake", tasks=tuple(TASKS), depots=tuple(DEPOTS),
+              closures=(), static_closures=(), horizon_s=900, out_dir=str(tmp_path))
     sim = FakeSim(net)
     ep = ControlledEpisode(job, sim=sim, network=net)
-    asked, kept = [], []
-    sim_set, ep_set = sim.set_route, ep.set_route
-
-    def sumo_set(vehicle, edges):
-        veh = sim.vehicles[vehicle]
-        assert edges != veh.route[veh.index:], f"{vehicle} asked for the route it drives"
-        asked.append(vehicle)
-        return sim_set(vehicle, edges)
-
-    def runner_set(v, arcs):
-        n = len(asked)
-        ok = ep_set(v, arcs)
-        if len(asked) == n:
-            kept.append(v)
-            assert ok and ep.state.routes[v] == tuple(arcs)
-        return ok
-
-    sim.set_route, ep.set_route = sumo_set, runner_set
-    assert ep.run()["tasks_done"] == len(tasks)
-    assert asked and kept
+    steps = ep.steps()
+    while not ep.dispatched:
+        next(steps)
+    v = next(i for i in range(ep.state.n) if len(ep.state.route_ahead(i)) >= 1)
+    veh, recorded = sim.vehicles[ep.state.vehicles[v]], ep.state.routes[v][ep.state.route_pos[v]:]
+    veh.route, veh.index = [veh.route[veh.index]], 0  # what a rerouter might leave: another route
+    assert ep.set_route(v, recorded)
+    assert veh.route == [net.topology.arc_ids[a] for a in recorded]
+    steps.close()
 
 
 def test_the_switching_margin_keeps_a_task_unless_another_saves_more():

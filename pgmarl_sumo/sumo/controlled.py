@@ -116,12 +116,10 @@ class ControlledEpisode(Episode):
                 self.set_route(v, d.detour)
 
     def set_route(self, v: int, arcs: tuple[int, ...]) -> bool:
-        """Replace vehicle v's route; a refusal (e.g. mid-junction) is counted. SUMO is not asked to
-        replace a route with the same edges from an edge (not a junction) on."""
-        st = self.state
-        same = not st.on_internal[v] and st.routes[v][st.route_pos[v]:] == tuple(arcs)
-        if same or self.sim.set_route(st.vehicles[v], [self.topology.arc_ids[a] for a in arcs]):
-            st.set_route(v, arcs)
+        """Replace vehicle v's route; a refusal (e.g. mid-junction) is counted. SUMO is always asked,
+        even for the edges v's route already holds: a scenario's rerouter may have changed it since."""
+        if self.sim.set_route(self.state.vehicles[v], [self.topology.arc_ids[a] for a in arcs]):
+            self.state.set_route(v, arcs)
             return True
         self.recorder.command_errors += 1
         return False
