@@ -70,22 +70,18 @@ class JobFailed(RuntimeError):
     """A job whose result a caller cannot do without failed (its error says why)."""
 
 
-#: field metadata of an option added after results were saved: hashed only when set, so they keep their keys
+#: metadata of a job field added after results were saved: hashed only when set, so they keep their keys
 _WHEN_SET = "keyed_when_set"
 KEYED_WHEN_SET = {_WHEN_SET: True}
 
 
-def _key_data(obj: object) -> object:
-    """``obj`` as plain data for a key: dataclasses as ``asdict`` gives them, less the
-    :data:`KEYED_WHEN_SET` fields at their default."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _key_data(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                if not (f.metadata.get(_WHEN_SET) and getattr(obj, f.name) == f.default)}
-    if isinstance(obj, list | tuple):
-        return [_key_data(x) for x in obj]
-    if isinstance(obj, dict):
-        return {k: _key_data(v) for k, v in obj.items()}
-    return obj
+def _key_data(job: object) -> dict:
+    """A dataclass job's fields (``asdict``), less its :data:`KEYED_WHEN_SET` fields at their default."""
+    data = dataclasses.asdict(job)  # type: ignore[call-overload]
+    for f in dataclasses.fields(job):  # type: ignore[arg-type]
+        if f.metadata.get(_WHEN_SET) and data[f.name] == f.default:
+            del data[f.name]
+    return data
 
 
 def job_key(label: str, job: object, *extra: object) -> str:
@@ -116,8 +112,11 @@ def open_work(work: Path, *, resume: bool) -> Path:
     # the temporary file of a save a stop cut short before its rename; a fresh one may be another
     # process's save in flight (a --report while the run goes on)
     for stray in results.glob(".*"):
-        if _TEMPORARY.fullmatch(stray.name) and time.time() - stray.stat().st_mtime > STRAY_AGE_S:
-            stray.unlink(missing_ok=True)
+        try:
+            if _TEMPORARY.fullmatch(stray.name) and time.time() - stray.stat().st_mtime > STRAY_AGE_S:
+                stray.unlink()
+        except FileNotFoundError:  # renamed or removed meanwhile by the process that wrote it
+            pass
     (work / _MARKER).write_text(json.dumps({"tool": TOOL, "kind": "work folder"}))
     return work
 
