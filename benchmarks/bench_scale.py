@@ -75,7 +75,7 @@ def one_run(cfg: RunConfig) -> tuple[dict, float]:
         rows[s] = {"controller_s": float(t.loc[s, "compute_s"]), "sumo_s": float(t.loc[s, "sumo_s"]),
                    "loop_s": float(t.loc[s, "loop_s"]), "decisions": int(e.get_group(s)["decisions"].sum()),
                    "done": int(e.get_group(s)["tasks_done"].sum()),
-                   "makespan_s": float(e.get_group(s)["makespan_s"].sum()),
+                   "makespan_s": float(e.get_group(s)["makespan_s"].mean()),
                    "unreachable": int(e.get_group(s)["tasks_unreachable"].sum()),
                    "error": "; ".join(x for x in errors if x)}
     return rows, wall
