@@ -1,12 +1,16 @@
 """SumoFleetEnv: PettingZoo's own checkers (warnings are errors) and what an agent sees and is paid."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from pgmarl_sumo import SumoFleetEnv
+from pgmarl_sumo.rewards import RewardConfig
 from pgmarl_sumo.sumo.env import OBS_NVEC
 from pgmarl_sumo.sumo.plan import RunConfig
+from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.topology import STAY
 from sumo_nets import scenario_path
 
@@ -67,10 +71,57 @@ def test_observations_masks_and_rewards_match_the_episode():
     assert conflict_paid == pytest.approx(result["conflicts"] * SMALL.rewards.collision)
     travel = sum(i[a]["reward_terms"]["travel"] for _, _, i in trace[1:] for a in i)
     assert travel < 0
+    assert all(i[a]["reward_terms"]["shaping"] == 0 for _, _, i in trace for a in i)  # not asked for
     assert sum(r for _, rw, _ in trace for r in rw.values()) == pytest.approx(
         task_paid + conflict_paid + travel)
     # following the hop every time, the fleet serves tasks
     assert result["tasks_done"] > 0
+    env.close()
+
+
+@pytest.mark.parametrize("form", ["paper", "ng"])
+def test_the_shaping_pays_each_decision_its_progress_in_free_flow_seconds(form):
+    """Each payment against distances this test reads off its own free-flow router: η and γ used, d′ to
+    the target held at the decision, d′ = 0 when a service ends, and the trajectory left as it was."""
+    eta = 2.0
+    cfg = replace(SMALL, sumo_shaping=form, rewards=replace(RewardConfig(), eta=eta))
+    gamma = 1.0 if form == "paper" else cfg.rewards.gamma
+    env = SumoFleetEnv(cfg)
+    obs, infos = env.reset(seed=3)
+    router = TurnRouter(env.episode.closures.truth, "traveltime")
+    st = env.episode.state
+    legs, paid, expected, ends = {}, [], [], 0
+
+    def distance(target, v):
+        return router.costs_to(target)[st.arc[v]]
+
+    def start_legs():
+        for v, a in enumerate(env.possible_agents):
+            if a in infos and infos[a]["acting"]:
+                legs[v] = (int(st.task_arc[st.target[v]]), distance(int(st.task_arc[st.target[v]]), v))
+
+    start_legs()
+    while env.agents:
+        obs, rewards, terms, _, infos = env.step({a: STAY for a in env.agents})
+        for v, a in enumerate(env.possible_agents):
+            if a not in infos:
+                continue
+            due = 0.0
+            if v in legs and (infos[a]["subtask_done"] or terms[a]):
+                due, ends = eta * legs.pop(v)[1], ends + 1
+            if v in legs and infos[a]["acting"]:
+                target, d = legs[v]
+                due += eta * (d - gamma * distance(target, v))
+            paid.append(infos[a]["reward_terms"]["shaping"])
+            expected.append(due)
+        start_legs()
+    assert ends > 0 and sum(expected) > 0
+    np.testing.assert_allclose(paid, expected, rtol=1e-9, atol=1e-9)
+    shaped = env.result
+    env.close()
+    env = SumoFleetEnv(SMALL)
+    _, plain = _play(env, 3, lambda o, i: STAY)
+    assert (shaped["distance_m"], shaped["decisions"]) == (plain["distance_m"], plain["decisions"])
     env.close()
 
 

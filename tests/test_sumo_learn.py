@@ -112,3 +112,18 @@ def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed
     np.testing.assert_array_equal(out["q"], undisturbed)
     assert out["log"].episode.tolist() == list(range(8))
     assert (out["log"].error == "").all()
+
+
+def test_a_shaped_training_gets_its_own_policy_file_and_says_so(tmp_path):
+    from pgmarl_sumo.sumo.run import _policy_file
+
+    cfg = replace(SMALL, training="sumo")
+    plain = _policy_file(cfg, "pgmarl", tmp_path)
+    assert _policy_file(replace(cfg, sumo_shaping="none"), "pgmarl", tmp_path) == plain  # the default
+    names = {_policy_file(replace(cfg, sumo_shaping=f), "pgmarl", tmp_path) for f in ("paper", "ng")}
+    assert len(names) == 2 and plain not in names
+    out = tmp_path / "p.npz"
+    assert main(["train", "district10", "--in-sumo", "--fleet", "3", "--tasks", "4", "--horizon", "300",
+                 "--episodes", "1", "--workers", "1", "--sumo-shaping", "ng", "--out", str(out),
+                 "--quiet"]) == 0
+    assert load_policy(out)[1]["rewards"]["shaping"] == "ng"  # the shaping SUMO paid, not the grid's

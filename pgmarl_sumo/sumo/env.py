@@ -32,7 +32,8 @@ service ended since its last decision: cut the bootstrap there) and
 Reward per step and agent: ``rewards.step`` per simulated second while it has
 a target (``travel``), ``rewards.task`` when its service ends (``task``),
 ``rewards.collision`` when it enters an edge a teammate entered less than
-``decision_window_s`` before (``conflict``). Shaping is not applied.
+``decision_window_s`` before (``conflict``), and with ``sumo_shaping`` set the
+potential-based term of :meth:`_EnvEpisode.shape` at each decision (``shaping``).
 
 Episodes: each :meth:`reset` draws tasks, depots and a SUMO seed from the
 env's generator (seeded by ``reset(seed=...)``) as ``run`` draws an episode,
@@ -46,6 +47,7 @@ from __future__ import annotations
 import copy
 import shutil
 import tempfile
+from collections.abc import Iterable
 from dataclasses import replace
 from functools import cache
 from pathlib import Path
@@ -62,13 +64,14 @@ from pgmarl_sumo.sumo.fleet_def import check_depots
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.plan import RunConfig, episode_jobs, plan_episodes, prepare
 from pgmarl_sumo.sumo.recorder import Recorder
+from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.sim import Simulator
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 from pgmarl_sumo.topology import ACTIONS, N_ACTIONS, STAY
 
 #: observation layout: state index, next-hop signs + 1, closed, teammate, congested bits (×4 each)
 OBS_NVEC = np.array([N_STATES, 3, 3, *[2] * 12], dtype=np.int64)
-REWARD_TERMS = ("travel", "task", "conflict")
+REWARD_TERMS = ("travel", "task", "conflict", "shaping")
 
 
 class _EnvController:
@@ -151,6 +154,10 @@ class _EnvEpisode(ControlledEpisode):
         self.terms = {k: np.zeros(n) for k in REWARD_TERMS}
         self.served = np.zeros(n, dtype=bool)
         self.last_t = job.begin_s
+        self.potential = None if cfg.sumo_shaping == "none" else TurnRouter(self.closures.truth, "traveltime")
+        """Free-flow travel times under the true closures: the shaping potential's distances."""
+        self.legs: dict[int, tuple[int, float]] = {}
+        """Per vehicle with an open decision: its target arc then, and its distance d to it."""
 
     def make_controller(self, job: Job) -> _EnvController:
         """The executor whose junction choices wait for the agents' actions."""
@@ -181,6 +188,31 @@ class _EnvEpisode(ControlledEpisode):
         for v in pending:
             if st.target[v] >= 0 and not st.lost[v] and not ctrl.request(st, v):
                 self.apply(ctrl.decide_now(st, v))
+
+    def shape(self, deciding: Iterable[int], done: bool) -> None:
+        """Pay the shaping term of each transition that ends now (``sumo_shaping``).
+
+        A transition runs from a vehicle's decision to its next one, η·(d − γ·d′) with γ = 1 under
+        ``paper``, both distances to the target it had when it decided (a re-dispatch mid-way charges
+        no jump); it ends with d′ = 0 when the vehicle's service ends, it leaves the simulation or the
+        episode is done. A truncated transition pays nothing; an unreachable target pays nothing.
+        """
+        if self.potential is None:
+            return
+        st, w = self.state, self.weights
+        gamma = 1.0 if self.cfg.sumo_shaping == "paper" else w.gamma
+        for v in [v for v in self.legs if self.served[v] or st.lost[v] or done]:
+            d = self.legs.pop(v)[1]
+            self.terms["shaping"][v] += w.eta * d if np.isfinite(d) else 0.0
+        for v in deciding:
+            here = st.arc[v]
+            if v in self.legs:
+                target, d = self.legs[v]
+                d_next = self.potential.costs_to(target)[here]
+                if np.isfinite(d) and np.isfinite(d_next):
+                    self.terms["shaping"][v] += w.eta * (d - gamma * d_next)
+            target = int(st.task_arc[st.target[v]])
+            self.legs[v] = (target, float(self.potential.costs_to(target)[here]))
 
     def congested(self, fraction: float) -> np.ndarray:
         """``(arcs,)`` whether each edge had a halting vehicle or a slow mean speed in the last step."""
@@ -331,6 +363,7 @@ class SumoFleetEnv(ParallelEnv):
         done = ended and ep.last_t < ep.job.end_s  # settled before the horizon: nothing left to do
         live = [(v, a) for v, a in enumerate(self.possible_agents) if a in self.agents]
         congested = ep.congested(self.congested_fraction) if ctrl.requests else None
+        ep.shape(ctrl.requests, done)
         obs, infos = {}, {}
         for v, agent in live:
             o, mask = np.zeros(OBS_NVEC.size, dtype=np.int64), np.zeros(N_ACTIONS, dtype=np.int8)

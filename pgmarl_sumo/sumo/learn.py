@@ -33,7 +33,7 @@ import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -208,6 +208,8 @@ def train_policy_in_sumo(cfg: RunConfig, out_file: Path, *, yielding: bool = Fal
     start = time.perf_counter()
     q, log = train_in_sumo(cfg, yielding=yielding, workers=cfg.workers, progress=progress)
     rule = "the yielding rule" if yielding else "learned yielding"
-    save_policy(out_file, QPolicy(q, cfg.q), cfg.rewards, f"{cfg.scenario} (in SUMO, {rule})")
+    # the rewards as paid in SUMO: its shaping is sumo_shaping's, not the grid's
+    save_policy(out_file, QPolicy(q, cfg.q), replace(cfg.rewards, shaping=cfg.sumo_shaping),
+                f"{cfg.scenario} (in SUMO, {rule})")
     log.attrs["train_s"] = time.perf_counter() - start
     return log

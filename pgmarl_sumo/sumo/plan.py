@@ -120,6 +120,11 @@ class RunConfig:
     """A switching cost for the Hungarian dispatch under late commitment: a vehicle's route cost to the
     task it holds counts (1 - margin) times, so it keeps the task unless another assignment saves more
     (0: every dispatch re-solves freely)."""
+    sumo_shaping: Literal["none", "paper", "ng"] = field(default="none", repr=False, metadata=KEYED_WHEN_SET)
+    """Potential-based reward shaping of training in SUMO (``training = "sumo"``, ``train --in-sumo``):
+    per decision ``paper`` pays η·(d − d′), ``ng`` η·(d − γ·d′), with d the free-flow travel time (s)
+    from the vehicle's edge to its target under the true closures (0 once the leg ends), η
+    ``rewards.eta`` and γ ``q.gamma``; ``none`` pays no shaping (the grid's is ``rewards.shaping``)."""
 
     def __post_init__(self) -> None:
         check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),

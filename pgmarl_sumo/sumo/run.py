@@ -302,8 +302,8 @@ def _policy_file(cfg: RunConfig, strategy: str, files: Path) -> Path:
                                                     "commit", "demand", "closure_info", "weight",
                                                     "decision_window_s")}
         trained_by["yielding"] = strategy == "pgmarl"
-        if cfg.switch_margin:
-            trained_by["switch_margin"] = cfg.switch_margin
+        trained_by |= {k: getattr(cfg, k) for k in ("switch_margin", "sumo_shaping")
+                       if getattr(cfg, k) != RunConfig.__dataclass_fields__[k].default}
     return files / f"{job_key('policy', trained_by)}.npz"
 
 
