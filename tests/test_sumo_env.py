@@ -101,7 +101,15 @@ def test_the_shaping_pays_each_decision_its_progress_in_free_flow_seconds(form):
                 legs[v] = (int(st.task_arc[st.target[v]]), distance(int(st.task_arc[st.target[v]]), v))
 
     start_legs()
+    steps = 0
     while env.agents:
+        steps += 1
+        if steps == 5:  # a vehicle with an open decision is lost (as when SUMO removes it): its leg ends
+            import libsumo
+
+            v = next(iter(legs))
+            libsumo.vehicle.unsubscribe(st.vehicles[v])
+            env.episode.lose(v)
         obs, rewards, terms, _, infos = env.step({a: STAY for a in env.agents})
         for v, a in enumerate(env.possible_agents):
             if a not in infos:
@@ -115,13 +123,8 @@ def test_the_shaping_pays_each_decision_its_progress_in_free_flow_seconds(form):
             paid.append(infos[a]["reward_terms"]["shaping"])
             expected.append(due)
         start_legs()
-    assert ends > 0 and sum(expected) > 0
+    assert ends > 0 and sum(expected) > 0 and st.lost.sum() == 1
     np.testing.assert_allclose(paid, expected, rtol=1e-9, atol=1e-9)
-    shaped = env.result
-    env.close()
-    env = SumoFleetEnv(SMALL)
-    _, plain = _play(env, 3, lambda o, i: STAY)
-    assert (shaped["distance_m"], shaped["decisions"]) == (plain["distance_m"], plain["decisions"])
     env.close()
 
 
