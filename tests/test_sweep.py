@@ -20,7 +20,7 @@ from pgmarl_sumo.cli import main
 from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.executor import open_work, run_jobs
 from pgmarl_sumo.ray_executor import ray_backend
-from pgmarl_sumo.sumo.sweep import SweepReport, load_sweep, run_sweep
+from pgmarl_sumo.sumo.sweep import SweepReport, cell_folder, load_sweep, run_sweep
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -360,3 +360,17 @@ def test_the_shipped_study_files_define_every_row_on_shared_episodes(tmp_path, n
             assert len(same) == 1
     trained_in_sumo = [c for c in sweep.cells if c.cfg.training == "sumo"]
     assert trained_in_sumo and all(c.cfg.q.episodes <= 300 for c in trained_in_sumo)
+
+
+def test_the_shaping_file_adds_one_row_to_the_study_and_shares_its_cells(tmp_path):
+    """Resumed into the study's folder, study-shaping.toml finds every cell of the study's rows."""
+    from sumo_nets import scenario_dir
+
+    shutil.copytree(scenario_dir("district10"), tmp_path / "city")
+    shutil.copy(scenario_dir("district10") / "district10.sumocfg", tmp_path / "city" / "city.sumocfg")
+    study, shaping = (load_sweep(_toml(tmp_path, (EXAMPLES / n).read_text()), tmp_path / "out").cells
+                      for n in ("study.toml", "study-shaping.toml"))
+    folders = {cell_folder(c) for c in study}
+    new = [c for c in shaping if cell_folder(c) not in folders]
+    assert len(shaping) - len(new) == 3 * 2 * 3 and {c.cfg.sumo_shaping for c in new} == {"paper"}
+    assert [c.cfg.strategies for c in new] == [("pgmarl",)] * 6
