@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -69,10 +69,12 @@ def strategy_table(
     by: str = "strategy",
     confidence: float = 0.95,
     floatfmt: str = ".1f",
+    label: Callable[[str], str] = strategy_label,
 ) -> str:
     """Per strategy: n, each metric's mean [bootstrap CI] and median (IQR), success rate
     [Wilson CI] and milliseconds per decision, as a markdown table (success reads
-    ``n/a`` without a ``success`` column).
+    ``n/a`` without a ``success`` column). ``label`` names the rows (default: the
+    paper's names; ``str`` keeps the strategy ids, as the SUMO reports' other tables do).
 
     Works on the grid's ``eval`` records (time from ``exec_s``) and on SUMO
     ``episodes`` (time from ``compute_s``); the time column reads ``n/a`` when
@@ -83,7 +85,7 @@ def strategy_table(
     stats = describe(df, by, metrics, confidence).set_index([by, "metric"])
     names = list(df[by].drop_duplicates())
     pct = f"{100 * confidence:g}%"
-    out = pd.DataFrame({"Strategy": [strategy_label(s) for s in names]})
+    out = pd.DataFrame({"Strategy": [label(s) for s in names]})
     out["n"] = [int((ok[by] == s).sum()) for s in names]
     for metric in metrics:
         rows = [stats.loc[(s, metric)] for s in names]

@@ -63,6 +63,8 @@ def test_every_file_with_the_required_columns(district_run):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["versions"]["eclipse-sumo"] == "1.28.0"
     assert {"sumo_s", "controller_s", "wall_s", "train_s"} <= set(manifest["timing"])
+    summary = (out / "summary.md").read_text()  # every table names a strategy as the CLI does
+    assert all(f"| {s} |" in summary for s in default_names("sumo")) and "Auction+BFS" not in summary
 
 
 def test_reachable_tasks_are_done_by_the_planners(district_run):

@@ -101,7 +101,7 @@ class SumoReport:
             f"the same edge within {cfg.decision_window_s:g} s.",
             "",
             strategy_table(timed, ["makespan_s", "distance_m", "conflicts", "collisions",
-                                           "near_misses", "teleports"]),
+                                   "near_misses", "teleports"], label=str),
             "",
         ]
         for reference in ("hungarian-bfs-replan", "nexthop"):

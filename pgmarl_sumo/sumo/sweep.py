@@ -407,7 +407,7 @@ class SweepReport:
         timed = self.episodes.merge(self.timing, on=[*AXIS_COLUMNS, "strategy", "episode"], how="left")
         for setting, part in timed.groupby("setting", sort=False):
             columns = ["makespan_s", "distance_m", "conflicts", "collisions", "teleports", "fleet_lost"]
-            lines += [f"## {setting}", "", strategy_table(part, columns), ""]
+            lines += [f"## {setting}", "", strategy_table(part, columns, label=str), ""]
         if self.learned:
             lines += self.verdicts()
         if self.errors:
