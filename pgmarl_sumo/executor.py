@@ -53,11 +53,9 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.outputs import TOOL, normal_mode, write_bytes_atomic
+from pgmarl_sumo.outputs import TOOL, is_temporary_sibling, normal_mode, write_bytes_atomic
 
 _KEY = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+=-]{0,150}")
-#: the name of a result file's temporary sibling (``write_bytes_atomic``: mkstemp's 8 random characters)
-_TEMPORARY = re.compile(r"\..+\.(json|parquet)\.[a-z0-9_]{8}\.\1")
 _MARKER = "work.json"
 _CHILD = "from pgmarl_sumo.executor import _child; _child()"
 #: Seconds a stopped worker gets between SIGTERM and SIGKILL.
@@ -75,8 +73,9 @@ _WHEN_SET = "keyed_when_set"
 KEYED_WHEN_SET = {_WHEN_SET: True}
 
 
-def _key_data(job: object) -> dict:
-    """A dataclass job's fields (``asdict``), less its :data:`KEYED_WHEN_SET` fields at their default."""
+def key_data(job: object) -> dict:
+    """A dataclass's fields as a key hashes them (``asdict``), less its :data:`KEYED_WHEN_SET` fields at
+    their default."""
     data = dataclasses.asdict(job)  # type: ignore[call-overload]
     for f in dataclasses.fields(job):  # type: ignore[arg-type]
         if f.metadata.get(_WHEN_SET) and data[f.name] == f.default:
@@ -86,7 +85,7 @@ def _key_data(job: object) -> dict:
 
 def job_key(label: str, job: object, *extra: object) -> str:
     """``LABEL-DIGEST``: a stable key from the job's fields (``extra`` too, e.g. an input file's hash)."""
-    data = _key_data(job) if dataclasses.is_dataclass(job) else job
+    data = key_data(job) if dataclasses.is_dataclass(job) else job
     text = json.dumps([data, *extra], sort_keys=True, default=str)
     return f"{label}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
@@ -113,7 +112,7 @@ def open_work(work: Path, *, resume: bool) -> Path:
     # process's save in flight (a --report while the run goes on)
     for stray in results.glob(".*"):
         try:
-            if _TEMPORARY.fullmatch(stray.name) and time.time() - stray.stat().st_mtime > STRAY_AGE_S:
+            if is_temporary_sibling(stray.name) and time.time() - stray.stat().st_mtime > STRAY_AGE_S:
                 stray.unlink()
         except FileNotFoundError:  # renamed or removed meanwhile by the process that wrote it
             pass

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import tempfile
 import zipfile
@@ -155,6 +156,17 @@ def atomic_dir(path: str | Path, manifest: dict, *, overwrite: bool = True) -> I
     os.replace(tmp, path)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+#: the name of :func:`write_bytes_atomic`'s temporary sibling: ``.NAME.``, mkstemp's 8 characters, NAME's
+#: suffix
+_TEMPORARY_SIBLING = re.compile(r"\.(?P<name>.+)\.[a-z0-9_]{8}(?P<suffix>\.[^.]+)")
+
+
+def is_temporary_sibling(name: str) -> bool:
+    """Whether ``name`` is that of a temporary file :func:`write_bytes_atomic` writes before its rename."""
+    m = _TEMPORARY_SIBLING.fullmatch(name)
+    return m is not None and m["name"].endswith(m["suffix"])
 
 
 def write_bytes_atomic(path: str | Path, data: bytes | None = None, *, writer=None) -> None:

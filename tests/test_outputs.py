@@ -159,3 +159,13 @@ def test_no_command_writes_into_the_working_directory(tmp_path, monkeypatch, cap
     assert ("empty path" if out == "" else "working directory") in err
     assert len(err.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("name", ["a.json", "KEY.frame.parquet", "policy.npz"])
+def test_the_temporary_sibling_of_an_atomic_write_is_told_apart(tmp_path, name):
+    from pgmarl_sumo.outputs import is_temporary_sibling, write_bytes_atomic
+
+    seen = []
+    write_bytes_atomic(tmp_path / name, writer=lambda tmp: seen.append(tmp.name) or tmp.write_bytes(b"x"))
+    assert is_temporary_sibling(seen[0]) and not is_temporary_sibling(name)
+    assert not is_temporary_sibling(".notes") and not is_temporary_sibling(f".{name}")

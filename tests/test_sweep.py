@@ -340,14 +340,19 @@ def test_default_closures_of_a_scenario_path_are_the_closures_csv_beside_it(tmp_
 ROW_OPTIONS = ("strategies", "training", "q", "rewards", "commit")
 
 
-@pytest.mark.parametrize("name", ["study.toml", "study-reduced.toml"])
-def test_the_shipped_study_files_define_every_row_on_shared_episodes(tmp_path, name):
+def _shipped_study(tmp_path: Path, name: str):
+    """``examples/NAME`` loaded beside a copy of district10 that stands in for the generated city."""
     from sumo_nets import scenario_dir
 
-    text = (EXAMPLES / name).read_text()
-    shutil.copytree(scenario_dir("district10"), tmp_path / "city")  # stands in for the generated city
-    shutil.copy(scenario_dir("district10") / "district10.sumocfg", tmp_path / "city" / "city.sumocfg")
-    sweep = load_sweep(_toml(tmp_path, text), tmp_path / "out")
+    if not (tmp_path / "city").exists():
+        shutil.copytree(scenario_dir("district10"), tmp_path / "city")
+        shutil.copy(scenario_dir("district10") / "district10.sumocfg", tmp_path / "city" / "city.sumocfg")
+    return load_sweep(_toml(tmp_path, (EXAMPLES / name).read_text()), tmp_path / "out")
+
+
+@pytest.mark.parametrize("name", ["study.toml", "study-reduced.toml"])
+def test_the_shipped_study_files_define_every_row_on_shared_episodes(tmp_path, name):
+    sweep = _shipped_study(tmp_path, name)
     rows = {label for c in sweep.cells for label in dict(c.rows).values()} | {
         s for c in sweep.cells for s in c.cfg.strategies if s not in dict(c.rows)}
     assert {"pgmarl (grid-trained)", "pgmarl (SUMO-trained)", "learned yielding (SUMO-trained)", "nexthop",
@@ -364,12 +369,7 @@ def test_the_shipped_study_files_define_every_row_on_shared_episodes(tmp_path, n
 
 def test_the_shaping_file_adds_one_row_to_the_study_and_shares_its_cells(tmp_path):
     """Resumed into the study's folder, study-shaping.toml finds every cell of the study's rows."""
-    from sumo_nets import scenario_dir
-
-    shutil.copytree(scenario_dir("district10"), tmp_path / "city")
-    shutil.copy(scenario_dir("district10") / "district10.sumocfg", tmp_path / "city" / "city.sumocfg")
-    study, shaping = (load_sweep(_toml(tmp_path, (EXAMPLES / n).read_text()), tmp_path / "out").cells
-                      for n in ("study.toml", "study-shaping.toml"))
+    study, shaping = (_shipped_study(tmp_path, n).cells for n in ("study.toml", "study-shaping.toml"))
     folders = {cell_folder(c) for c in study}
     new = [c for c in shaping if cell_folder(c) not in folders]
     assert len(shaping) - len(new) == 3 * 2 * 3 and {c.cfg.sumo_shaping for c in new} == {"paper"}

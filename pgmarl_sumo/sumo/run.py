@@ -36,7 +36,7 @@ import pandas as pd
 
 from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import finished, job_key, open_work, remove_work, run_jobs
+from pgmarl_sumo.executor import finished, job_key, key_data, open_work, remove_work, run_jobs
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.registry import STRATEGIES
@@ -302,8 +302,7 @@ def _policy_file(cfg: RunConfig, strategy: str, files: Path) -> Path:
                                                     "commit", "demand", "closure_info", "weight",
                                                     "decision_window_s")}
         trained_by["yielding"] = strategy == "pgmarl"
-        trained_by |= {k: getattr(cfg, k) for k in ("switch_margin", "sumo_shaping")
-                       if getattr(cfg, k) != RunConfig.__dataclass_fields__[k].default}
+        trained_by |= {k: v for k, v in key_data(cfg).items() if k in ("switch_margin", "sumo_shaping")}
     return files / f"{job_key('policy', trained_by)}.npz"
 
 

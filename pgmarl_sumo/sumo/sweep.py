@@ -419,6 +419,8 @@ class SweepReport:
 
     def overview(self) -> list[str]:
         """The ``summary.md`` section of mean makespans, per scenario: rows × settings."""
+        from analysis.markdown import table
+
         ran = self.episodes[self.episodes.error.fillna("") != NOT_RUN]
         if ran.empty:
             return []
@@ -429,17 +431,14 @@ class SweepReport:
         for scenario, part in ran.groupby("scenario", sort=False):
             settings = list(part.setting.drop_duplicates())
             cut = os.path.commonprefix(settings).rfind(" ") + 1 if len(settings) > 1 else 0
-            lines += [f"### {scenario}", "", "| row | " + " | ".join(s[cut:] for s in settings) + " |",
-                      "| --- |" + " ---: |" * len(settings)]
-            for row, of_row in part.groupby("strategy", sort=False):
-                cells = []
-                for setting in settings:
-                    x = of_row[of_row.setting == setting]
-                    done = x.success.fillna(False).astype(bool)
-                    mean = f"{x.makespan_s[done].mean():.0f}" if done.any() else "–"
-                    cells.append(f"{mean} ({int(done.sum())}/{len(x)})")
-                lines.append(f"| {row} | " + " | ".join(cells) + " |")
-            lines.append("")
+            done = part.success.fillna(False).astype(bool)
+            by = part.assign(done=done, finished=part.makespan_s.where(done)).groupby(
+                ["strategy", "setting"], sort=False)
+            cells = (by.finished.mean().map(lambda m: "–" if np.isnan(m) else f"{m:.0f}") + " ("
+                     + by.done.sum().astype(str) + "/" + by.size().astype(str) + ")")
+            grid = cells.unstack("setting").reindex(index=part.strategy.unique(), columns=settings)
+            grid.columns = [s[cut:] for s in settings]
+            lines += [f"### {scenario}", "", table(grid.rename_axis("row").reset_index()), ""]
         return lines
 
     def verdict_table(self) -> pd.DataFrame:
