@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 import shutil
 import signal
 import subprocess
@@ -374,3 +375,16 @@ def test_the_shaping_file_adds_one_row_to_the_study_and_shares_its_cells(tmp_pat
     new = [c for c in shaping if cell_folder(c) not in folders]
     assert len(shaping) - len(new) == 3 * 2 * 3 and {c.cfg.sumo_shaping for c in new} == {"paper"}
     assert [c.cfg.strategies for c in new] == [("pgmarl",)] * 6
+
+
+def test_the_readme_pairing_snippet_runs_on_a_sweep_report(tmp_path, monkeypatch, capsys):
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    code = re.search(r"Any row against any reference.*?```python\n(.*?)```", readme, re.S).group(1)
+    report = _verdict_report({"learned": 0.9}).episodes.replace({"strategy": {"planner": "nexthop"}})
+    (tmp_path / "runs" / "study" / "report").mkdir(parents=True)
+    report.to_csv(tmp_path / "runs" / "study" / "report" / "episodes.csv", index=False)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README", "exec"), {})
+    out = capsys.readouterr().out
+    learned = next(line for line in out.splitlines() if line.startswith("learned"))
+    assert 0.85 < float(learned.split()[1]) < 0.95 and learned.split()[-1] == "20"  # 20 (seed, episode) pairs
