@@ -1,8 +1,9 @@
 """SumoFleetEnv rollout throughput against bare ``simulationStep`` and the ``run`` loop, in one run.
 
 Per episode (tasks, depots and SUMO seed drawn by ``SumoFleetEnv.reset(seed)``,
-district10 unless ``--scenario``), three loops over the same SUMO command
-line (the episode's, outputs included), one after the other in this process:
+district10 unless ``--scenario`` names another bundled one or a ``.sumocfg``), three
+loops over the same SUMO command line (the episode's, outputs included), one after
+the other in this process:
 
 - ``bare``: ``simulationStep`` alone, no fleet, for as many steps as the env episode took;
 - ``run``: the ``run`` loop of the same episode (:class:`ControlledEpisode`, ``nexthop``);
@@ -31,7 +32,7 @@ from pgmarl_sumo.sumo.job import sumo_command
 from pgmarl_sumo.sumo.plan import RunConfig
 from pgmarl_sumo.sumo.sim import Simulator
 from pgmarl_sumo.topology import STAY
-from sumo_nets import scenario_path
+from sumo_nets import BUNDLED, scenario_path
 
 
 def env_episode(env: SumoFleetEnv, seed: int) -> tuple[float, int, int, float]:
@@ -65,14 +66,15 @@ def run_loop(job) -> tuple[float, int]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="district10")
+    ap.add_argument("--scenario", default="district10", help="a bundled name or a .sumocfg path")
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--fleet", type=int, default=3)
     ap.add_argument("--tasks", type=int, default=6)
     ap.add_argument("--horizon", type=float, default=900.0)
     ap.add_argument("--traci", action="store_true", help="also the env with SUMO in a child process (traci)")
     args = ap.parse_args()
-    cfg = RunConfig(scenario=scenario_path(args.scenario), fleet=args.fleet, tasks=args.tasks,
+    scenario = scenario_path(args.scenario) if args.scenario in BUNDLED else Path(args.scenario)
+    cfg = RunConfig(scenario=scenario, fleet=args.fleet, tasks=args.tasks,
                     horizon_s=args.horizon)
     env = SumoFleetEnv(cfg)
     tot = {k: np.zeros(2) for k in ("bare", "run", "env", "traci")}  # (wall s, steps)

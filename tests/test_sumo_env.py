@@ -1,5 +1,6 @@
 """SumoFleetEnv: PettingZoo's own checkers (warnings are errors) and what an agent sees and is paid."""
 
+from collections import Counter
 from dataclasses import replace
 
 import numpy as np
@@ -125,6 +126,39 @@ def test_the_shaping_pays_each_decision_its_progress_in_free_flow_seconds(form):
         start_legs()
     assert ends > 0 and sum(expected) > 0 and st.lost.sum() == 1
     np.testing.assert_allclose(paid, expected, rtol=1e-9, atol=1e-9)
+    env.close()
+
+
+@pytest.mark.parametrize(("fraction", "alone"), [(0.9, "slow"), (0.1, "halting")])
+def test_the_congested_bits_are_the_exits_traffic_in_the_last_step(fraction, alone):
+    """Per compass exit of the deciding junction: a halting vehicle on it, or a mean speed under the
+    env's fraction of its first lane's limit, read from SUMO itself; no exit, no bit. Each fraction
+    meets exits where one of the two rules alone sets the bit."""
+    import libsumo
+
+    env = SumoFleetEnv(replace(SMALL, demand=3.0, horizon_s=600.0), congested_fraction=fraction)
+    obs, infos = env.reset(seed=4)
+    topo, ctrl = env.episode.topology, env.episode.controller
+    seen = Counter()  # which rule alone sets an exit's bit, both, or neither
+    while env.agents:
+        for a in env.agents:
+            if not infos[a]["acting"]:
+                continue
+            u = ctrl.requests[env.possible_agents.index(a)][0]
+            expected = []
+            for arc in topo.dir_arc[u]:
+                if arc < 0:
+                    expected.append(0)
+                    continue
+                edge = topo.arc_ids[arc]
+                halting = libsumo.edge.getLastStepHaltingNumber(edge) > 0
+                limit = libsumo.lane.getMaxSpeed(f"{edge}_0")
+                slow = libsumo.edge.getLastStepMeanSpeed(edge) < fraction * limit
+                seen[("both" if slow else "halting") if halting else ("slow" if slow else "free")] += 1
+                expected.append(int(halting or slow))
+            assert obs[a][11:15].tolist() == expected
+        obs, _, _, _, infos = env.step({a: STAY for a in env.agents if infos[a]["acting"]})
+    assert seen[alone] > 0 and seen["free"] > 0, seen
     env.close()
 
 

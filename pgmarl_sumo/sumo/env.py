@@ -19,7 +19,7 @@ sensing), ``sx, sy`` the next-hop signs, and per compass direction (up, down,
 left, right) whether the adjacent edge is closed now, whether a teammate is on
 or heading into it, and whether it is congested: a halting vehicle on it, or
 a mean speed under ``congested_fraction`` of its limit in the last step (read
-through edge subscriptions). An agent that is not deciding observes zeros.
+from SUMO for those exits only, when the agent decides). An agent that is not deciding observes zeros.
 
 Actions are ``Discrete(5)`` (up, down, left, right, stay);
 ``infos[agent]["action_mask"]`` (``int8``) marks the moves that can be driven
@@ -167,7 +167,6 @@ class _EnvEpisode(ControlledEpisode):
 
     def setup(self) -> None:
         self.edges = list(self.topology.arc_ids)
-        self.sim.watch_edges(self.edges)
         self.limits = np.array(self.sim.speed_limits(self.edges))
 
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
@@ -214,12 +213,14 @@ class _EnvEpisode(ControlledEpisode):
             target = int(st.task_arc[st.target[v]])
             self.legs[v] = (target, float(self.potential.costs_to(target)[here]))
 
-    def congested(self, fraction: float) -> np.ndarray:
-        """``(arcs,)`` whether each edge had a halting vehicle or a slow mean speed in the last step."""
-        read = self.sim.edge_readings()
-        halting = np.array([read[e][0] for e in self.edges])
-        speed = np.array([read[e][1] for e in self.edges])
-        return (halting > 0) | (speed < fraction * self.limits)
+    def congested(self, arcs: np.ndarray, fraction: float) -> np.ndarray:
+        """Whether each of ``arcs`` (−1: none) had a halting vehicle, or a mean speed under ``fraction``
+        of its limit, in the last step."""
+        out = np.zeros(len(arcs), dtype=bool)
+        for i in np.flatnonzero(arcs >= 0):
+            halting, speed = self.sim.edge_traffic(self.edges[arcs[i]])
+            out[i] = halting > 0 or speed < fraction * self.limits[arcs[i]]
+        return out
 
 
 class SumoFleetEnv(ParallelEnv):
@@ -362,7 +363,6 @@ class SumoFleetEnv(ParallelEnv):
         ended = self._steps is None
         done = ended and ep.last_t < ep.job.end_s  # settled before the horizon: nothing left to do
         live = [(v, a) for v, a in enumerate(self.possible_agents) if a in self.agents]
-        congested = ep.congested(self.congested_fraction) if ctrl.requests else None
         ep.shape(ctrl.requests, done)
         obs, infos = {}, {}
         for v, agent in live:
@@ -379,7 +379,7 @@ class SumoFleetEnv(ParallelEnv):
                 o[1:3] = divmod((s // 16), 3)
                 o[3:7] = exists & ctrl.closures_at(ep.state, v, u).closed[safe]  # its own exits as they are
                 o[7:11] = exists & np.isin(safe, list(busy))
-                o[11:15] = exists & congested[safe]
+                o[11:15] = ep.congested(compass, self.congested_fraction)
                 mask[:4] = (arcs >= 0) & ~np.isin(arcs, list(seen))
                 if not mask.any():
                     mask[hop] = 1

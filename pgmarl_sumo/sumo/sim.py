@@ -153,16 +153,10 @@ class Simulator:
         except self._error:
             return 0
 
-    def watch_edges(self, edges: list[str]) -> None:
-        """Read ``edges`` in :meth:`edge_readings` from now on."""
-        tc = self._tc
-        for e in edges:
-            self._sim.edge.subscribe(e, [tc.LAST_STEP_VEHICLE_HALTING_NUMBER, tc.LAST_STEP_MEAN_SPEED])
-
-    def edge_readings(self) -> dict[str, tuple[int, float]]:
-        """(halting vehicles, mean speed m/s) of each watched edge in the last step."""
-        halting, speed = self._tc.LAST_STEP_VEHICLE_HALTING_NUMBER, self._tc.LAST_STEP_MEAN_SPEED
-        return {e: (r[halting], r[speed]) for e, r in self._sim.edge.getAllSubscriptionResults().items()}
+    def edge_traffic(self, edge: str) -> tuple[int, float]:
+        """(halting vehicles, mean speed m/s) on ``edge`` in the last step; its speed limit where none was."""
+        get = self._sim.edge
+        return get.getLastStepHaltingNumber(edge), get.getLastStepMeanSpeed(edge)
 
     def speed_limits(self, edges: list[str]) -> list[float]:
         """The speed limit (m/s) of each edge: its first lane's."""
