@@ -2,17 +2,19 @@
 
 A job is plain picklable data with a stable key (see :func:`job_key`); the job
 function is a module-level ``fn(job) -> dict`` returning JSON scalars and
-pandas DataFrames. :func:`run_jobs` runs every job in a fresh interpreter
-(``python -c``: one libsumo simulation per process, and the caller's
-``__main__`` is never re-imported, so a script without a main guard is safe),
-at most ``workers`` at a time, and persists each result as it completes in
-the work folder: ``results/KEY.json`` (scalars) and ``results/KEY.NAME.parquet``
+pandas DataFrames. :func:`run_jobs` runs the jobs in at most ``workers``
+worker interpreters (``python -c``, so the caller's ``__main__`` is never
+re-imported and a script without a main guard is safe), one job at a time each
+(libsumo: one simulation per process). A worker takes job after job, so its
+imports and caches serve many jobs; one whose job failed is retired and the
+next job gets a fresh one. Each result is persisted as it completes in the
+work folder: ``results/KEY.json`` (scalars) and ``results/KEY.NAME.parquet``
 (frames), never pickle, each through a temporary file and a rename. With
 ``resume`` the jobs whose result is there are not run again, and the temporary
 file of a save that a stop cut short is removed.
 
-Faults: a worker that dies (a signal, a non-zero exit, a crash of the
-simulator) is noticed when its process ends, its job is retried up to
+Faults: a worker that dies (a signal, an exit, a crash of the simulator)
+before its job's result is saved is noticed when its process ends, its job is retried up to
 ``retries`` times and then reported as ``{"error": "worker killed by SIGKILL
 …"}``; the other jobs go on. Workers ignore SIGINT, and exit when their
 parent does (their stdin pipe closes); on any exception in the parent
@@ -35,6 +37,7 @@ import json
 import multiprocessing as mp
 import os
 import pickle
+import queue
 import re
 import shutil
 import signal
@@ -172,9 +175,36 @@ def _refuse_while_bootstrapping() -> None:
                  "put the calling code under `if __name__ == \"__main__\":`")
 
 
-class _Running:
-    def __init__(self, key: str, index: int, attempt: int, proc: subprocess.Popen, log: Path):
-        self.key, self.index, self.attempt, self.proc, self.log = key, index, attempt, proc, log
+class _Worker:
+    """A worker process and the job it runs now (``index``, ``attempt``, ``key``, ``log``; None: idle)."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc = proc
+        self.index, self.attempt, self.key, self.log = -1, 0, "", Path()
+
+    @property
+    def busy(self) -> bool:
+        return self.index >= 0
+
+    def give(self, target: tuple[str, str], job: object, key: str, work: Path, log: Path, index: int,
+             attempt: int) -> None:
+        """Send the worker its next job (its output goes to ``log``)."""
+        self.index, self.attempt, self.key, self.log = index, attempt, key, log
+        log.write_bytes(b"")
+        _send(self.proc, pickle.dumps({"target": target, "job": job, "key": key, "work": str(work),
+                                       "log": str(log)}))
+
+    def done(self, results_dir: Path) -> bool:
+        """Whether the job's result is saved, or the worker died without saving it."""
+        return (results_dir / f"{self.key}.json").exists() or self.proc.poll() is not None
+
+    def retire(self) -> None:
+        """End the worker (it has no job left)."""
+        _stop([self.proc])
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
 
 
 def _death(rc: int, log: Path) -> str:
@@ -226,59 +256,73 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
     target = (fn.__module__, fn.__qualname__)
     out: list[dict | None] = [load_result(results_dir, k) for k in keys]
     pending = deque((i, 0) for i, r in enumerate(out) if r is None)
-    running: list[_Running] = []
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
                leave=False)
     if backend is not None:
         with bar:
             backend(target, jobs, keys, pending, out, results_dir, workers=workers, retries=retries, bar=bar)
         return out  # type: ignore[return-value]
+    pool: list[_Worker] = []
     try:
-        while pending or running:
-            while pending and len(running) < max(1, workers):
+        while pending or any(w.busy for w in pool):
+            for w in [w for w in pool if not w.busy and w.proc.poll() is not None]:
+                pool.remove(w)  # gone while idle
+                w.retire()
+            idle = [w for w in pool if not w.busy]
+            while pending and (idle or len(pool) < max(1, workers)):
                 i, attempt = pending.popleft()
-                running.append(_start(target, jobs[i], keys[i], work, logs, i, attempt))
+                if idle:
+                    w = idle.pop()
+                else:
+                    w = _spawn(logs / f"{keys[i]}.log")
+                    pool.append(w)
+                w.give(target, jobs[i], keys[i], work, logs / f"{keys[i]}.log", i, attempt)
             time.sleep(0.02)
-            for r in [r for r in running if r.proc.poll() is not None]:
-                # the scratch folder first: a stop landing once the job has left ``running`` leaves none
-                shutil.rmtree(scratch_dir(work, r.key), ignore_errors=True)
-                running.remove(r)
-                r.proc.stdin.close()
-                result = load_result(results_dir, r.key) if r.proc.returncode == 0 else None
-                if result is None and r.attempt < retries:
-                    pending.append((r.index, r.attempt + 1))
+            for w in [w for w in pool if w.busy and w.done(results_dir)]:
+                # the scratch folder first: a stop landing once the job has left the worker leaves none
+                shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
+                index, attempt, log = w.index, w.attempt, w.log
+                w.index = -1
+                result = load_result(results_dir, w.key)
+                if result is None or result.get("error"):
+                    pool.remove(w)  # died, or its job failed: what it leaves behind serves no other job
+                    w.retire()
+                if result is None and attempt < retries:
+                    pending.append((index, attempt + 1))
                     continue
                 if result is None:
-                    result = {"error": _death(r.proc.returncode, r.log) + (
-                        f" after {r.attempt + 1} attempts" if r.attempt else "")}
+                    w.proc.wait()
+                    result = {"error": _death(w.proc.returncode, log) + (
+                        f" after {attempt + 1} attempts" if attempt else "")}
                 else:
-                    r.log.unlink(missing_ok=True)
-                out[r.index] = result
+                    log.unlink(missing_ok=True)
+                out[index] = result
                 bar.update()
     finally:
-        _stop([r.proc for r in running])
-        for r in running:
-            shutil.rmtree(scratch_dir(work, r.key), ignore_errors=True)
-        for r in running:
-            r.proc.stdin.close()
+        _stop([w.proc for w in pool])  # all at once, one grace period
+        for w in pool:
+            if w.busy:
+                shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
+            w.retire()
         bar.close()
     return out  # type: ignore[return-value]
 
 
-def _start(target: tuple[str, str], job: object, key: str, work: Path, logs: Path, index: int,
-           attempt: int) -> _Running:
-    log = logs / f"{key}.log"
+def _spawn(log: Path) -> _Worker:
+    """A new worker process (its start-up output goes to ``log``)."""
     with log.open("wb") as fh:
         proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE, stdout=fh,
                                 stderr=subprocess.STDOUT)
-    head = json.dumps(sys.path).encode()
-    payload = pickle.dumps({"target": target, "job": job, "key": key, "work": str(work)})
+    _send(proc, json.dumps(sys.path).encode())
+    return _Worker(proc)
+
+
+def _send(proc: subprocess.Popen, block: bytes) -> None:
     try:
-        proc.stdin.write(b"".join(len(b).to_bytes(8, "big") + b for b in (head, payload)))
+        proc.stdin.write(len(block).to_bytes(8, "big") + block)
         proc.stdin.flush()
-    except BrokenPipeError:
-        pass  # the worker died at start; noticed by poll()
-    return _Running(key, index, attempt, proc, log)
+    except (BrokenPipeError, ValueError):
+        pass  # the worker died; noticed by poll()
 
 
 def run_isolated(target: tuple[str, str], job: object, key: str) -> tuple[dict | None, str]:
@@ -287,38 +331,50 @@ def run_isolated(target: tuple[str, str], job: object, key: str) -> tuple[dict |
     with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-") as tmp:
         work = Path(tmp)
         (work / "results").mkdir()
-        r = _start(target, job, key, work, work, 0, 0)
+        log = work / f"{key}.log"
+        w = _spawn(log)
         try:
-            r.proc.wait()
+            w.give(target, job, key, work, log, 0, 0)
+            while not w.done(work / "results"):
+                time.sleep(0.02)
         finally:
-            _stop([r.proc])
-            r.proc.stdin.close()
-        result = load_result(work / "results", key) if r.proc.returncode == 0 else None
-        return result, ("" if result is not None else _death(r.proc.returncode, r.log))
+            w.retire()
+        result = load_result(work / "results", key)
+        return result, ("" if result is not None else _death(w.proc.returncode, log))
 
 
-def _watch_parent(stdin) -> None:
-    """Exit as soon as the parent's end of our stdin closes (the parent died or stopped us)."""
-    stdin.read()
-    os._exit(1)
+def _read_jobs(stdin, jobs: queue.SimpleQueue) -> None:
+    """Queue each job the parent sends; exit as soon as the parent's end of our stdin closes (it died,
+    stopped us or let us go), whether a job runs or not."""
+    while True:
+        size = stdin.read(8)
+        if len(size) < 8:
+            os._exit(1)
+        jobs.put(stdin.read(int.from_bytes(size, "big")))
 
 
 def _child() -> None:
-    """Worker entry point: read one job from stdin, run it, persist its result."""
+    """Worker entry point: run the jobs the parent sends, one after the other, persisting each result."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     stdin = sys.stdin.buffer
     sys.path[:] = json.loads(stdin.read(int.from_bytes(stdin.read(8), "big")))
-    msg = pickle.loads(stdin.read(int.from_bytes(stdin.read(8), "big")))
-    threading.Thread(target=_watch_parent, args=(stdin,), daemon=True).start()
-    module, qualname = msg["target"]
-    fn = importlib.import_module(module)
-    for part in qualname.split("."):
-        fn = getattr(fn, part)
-    try:
-        result = fn(msg["job"])
-    except Exception as exc:
-        traceback.print_exc()
-        result = {"error": f"{type(exc).__name__}: {exc}"}
-    save_result(Path(msg["work"]) / "results", msg["key"], result)
-    sys.stdout.flush()
-    os._exit(0)
+    jobs: queue.SimpleQueue = queue.SimpleQueue()
+    threading.Thread(target=_read_jobs, args=(stdin, jobs), daemon=True).start()
+    while True:
+        msg = pickle.loads(jobs.get())
+        fd = os.open(msg["log"], os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
+        module, qualname = msg["target"]
+        fn = importlib.import_module(module)
+        for part in qualname.split("."):
+            fn = getattr(fn, part)
+        try:
+            result = fn(msg["job"])
+        except Exception as exc:
+            traceback.print_exc()
+            result = {"error": f"{type(exc).__name__}: {exc}"}
+        sys.stdout.flush()
+        sys.stderr.flush()
+        save_result(Path(msg["work"]) / "results", msg["key"], result)

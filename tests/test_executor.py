@@ -25,13 +25,17 @@ HERE = Path(__file__).parent
 
 
 def toy_job(job: tuple[str, float, str]) -> dict:
-    """``(name, sleep_s, log)``: logs its name and pid, may sleep or kill itself, returns a frame."""
+    """``(name, sleep_s, log)``: logs its name and pid, may sleep, kill itself or raise, returns a frame."""
     name, sleep_s, log = job
     with open(log, "a") as fh:
         fh.write(f"{name} {os.getpid()}\n")
     if name.startswith("die") and not (name.endswith("once") and Path(log + name).exists()):
         Path(log + name).touch()
+        if name.endswith("loud"):
+            print("dying", flush=True)
         os.kill(os.getpid(), signal.SIGKILL)
+    if name.startswith("raise"):
+        raise ValueError(name)
     time.sleep(sleep_s)
     return {"name": name, "value": len(name), "frame": pd.DataFrame({"i": range(len(name))})}
 
@@ -86,6 +90,26 @@ def test_frame_names_reach_the_file_system_encoded_and_old_names_still_load(tmp_
     assert load_result(tmp_path, "job-1")["sumo:fcd.parquet"].equals(frame)  # saved before the encoding
 
 
+def pids(log: Path) -> dict[str, str]:
+    return dict(line.split() for line in log.read_text().splitlines())
+
+
+def test_a_worker_runs_job_after_job_until_one_fails(tmp_path):
+    """One worker takes the jobs in turn (its imports serve them all); a job that raises or kills its
+    worker retires it, and the next job starts in a fresh one. A death is told from the dead job's own
+    output, not the output of the jobs before it on that worker."""
+    log = tmp_path / "log"
+    names = ["a", "b", "raise", "c", "d", "die-loud", "e"]
+    work = open_work(tmp_path / "w", resume=False)
+    out = run_jobs(toy_job, [(n, 0.0, str(log)) for n in names], names, work, workers=1)
+    assert [r.get("name") for r in out] == ["a", "b", None, "c", "d", None, "e"]
+    assert out[2]["error"] == "ValueError: raise"
+    assert out[5]["error"] == "worker killed by SIGKILL (dying)"
+    pid = pids(log)
+    assert pid["a"] == pid["b"] == pid["raise"] != pid["c"] == pid["d"] == pid["die-loud"] != pid["e"]
+    assert sorted(p.name for p in (work / "logs").iterdir()) == ["die-loud.log"]  # kept where it died
+
+
 def test_a_killed_worker_is_reported_and_the_others_are_kept(tmp_path):
     log = tmp_path / "log"
     jobs = [(n, 0.0, str(log)) for n in ("a", "die", "b")]
@@ -95,27 +119,21 @@ def test_a_killed_worker_is_reported_and_the_others_are_kept(tmp_path):
 
 
 def test_a_stop_while_a_finished_worker_is_collected_leaves_no_scratch_folder(tmp_path, monkeypatch):
-    """Ctrl-C landing just as the driver takes a finished job off its running list: the job's scratch
-    folder is gone all the same (it once stayed, as the stop came before its removal)."""
-    start = executor._start
+    """Ctrl-C landing just as the driver collects a finished job's result: the job's scratch folder is
+    gone all the same (it once stayed, as the stop came before its removal)."""
+    load = executor.load_result
 
-    def start_that_is_stopped(*args):
-        running = start(*args)
-        stdin = running.proc.stdin
+    def load_then_stop(folder, key):
+        result = load(folder, key)
+        if result is not None:  # the driver collecting the finished job (at the start it has none)
+            raise KeyboardInterrupt
+        return result
 
-        class StopOnClose:  # the driver closes a finished worker's stdin once it is off the list
-            def close(self):
-                stdin.close()
-                raise KeyboardInterrupt
-
-        running.proc.stdin = StopOnClose()
-        return running
-
-    monkeypatch.setattr(executor, "_start", start_that_is_stopped)
+    monkeypatch.setattr(executor, "load_result", load_then_stop)
     work = open_work(tmp_path / "w", resume=False)
     with pytest.raises(KeyboardInterrupt):
         run_jobs(scratch_job, [(str(work), "a")], ["a"], work)
-    assert load_result(work / "results", "a") == {"key": "a"}
+    assert load(work / "results", "a") == {"key": "a"}
     assert not list((work / "scratch").glob("*"))
 
 
