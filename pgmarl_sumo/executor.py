@@ -22,7 +22,7 @@ parent does (their stdin pipe closes); on any exception in the parent
 stopped and their scratch folders removed, while the finished results stay.
 Each job gets an empty scratch folder, :func:`scratch_dir`, removed when it ends.
 Another backend (``run_jobs(backend=...)``, e.g. Ray) runs the same jobs elsewhere,
-each through :func:`run_isolated`, and hands the results back to be saved here.
+each on a :class:`JobRunner`, and hands the results back to be saved here.
 
 Size: the worker pool, its fault handling and the per-job result files are one
 protocol (parent and child halves of the same pipe).
@@ -325,22 +325,40 @@ def _send(proc: subprocess.Popen, block: bytes) -> None:
         pass  # the worker died; noticed by poll()
 
 
-def run_isolated(target: tuple[str, str], job: object, key: str) -> tuple[dict | None, str]:
-    """Run one job in a fresh interpreter with a private work folder, as :func:`run_jobs` would:
-    ``(result, "")``, or ``(None, why)`` when the worker died."""
-    with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-") as tmp:
-        work = Path(tmp)
-        (work / "results").mkdir()
-        log = work / f"{key}.log"
-        w = _spawn(log)
-        try:
-            w.give(target, job, key, work, log, 0, 0)
-            while not w.done(work / "results"):
-                time.sleep(0.02)
-        finally:
+class JobRunner:
+    """Runs jobs one after the other in a worker process of its own with a private work folder, as
+    :func:`run_jobs` would (a remote backend's unit, e.g. a Ray actor). A worker whose job failed or
+    died is ended, and the next job gets a fresh one."""
+
+    def __init__(self) -> None:
+        self._folder = tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-")
+        self.work = Path(self._folder.name)
+        self._worker: _Worker | None = None
+
+    def run(self, target: tuple[str, str], job: object, key: str) -> tuple[dict | None, str]:
+        """``(result, "")``, or ``(None, why)`` when the worker died; nothing of it stays here."""
+        results, log = self.work / "results", self.work / f"{key}.log"
+        results.mkdir(exist_ok=True)
+        if self._worker is None or self._worker.proc.poll() is not None:
+            self._worker = _spawn(log)
+        w = self._worker
+        w.give(target, job, key, self.work, log, 0, 0)
+        while not w.done(results):
+            time.sleep(0.02)
+        w.index = -1
+        result = load_result(results, key)
+        if result is None or result.get("error"):
             w.retire()
-        result = load_result(work / "results", key)
-        return result, ("" if result is not None else _death(w.proc.returncode, log))
+            self._worker = None
+        why = "" if result is not None else _death(w.proc.returncode, log)
+        shutil.rmtree(results)
+        log.unlink(missing_ok=True)
+        return result, why
+
+    def close(self) -> None:
+        if self._worker is not None:
+            self._worker.retire()
+        self._folder.cleanup()
 
 
 def _read_jobs(stdin, jobs: queue.SimpleQueue) -> None:

@@ -1,8 +1,9 @@
 """A Ray backend for :func:`pgmarl_sumo.executor.run_jobs` (``pip install "pgmarl-sumo[ray]"``).
 
-Each job is a Ray task (``num_cpus=1``) that runs it through
-:func:`pgmarl_sumo.executor.run_isolated`, i.e. in a fresh interpreter of its
-own (libsumo holds one simulation per process); the result comes back to the
+Jobs run on Ray actors (``num_cpus=1``, at most ``workers`` of them), each a
+:class:`pgmarl_sumo.executor.JobRunner`: job after job in a worker interpreter
+of its own (libsumo holds one simulation per process), a fresh one after a
+failed job, as on the local backend; each result comes back to the
 driver, which saves it in the work folder as it arrives, so resume, retries of
 dead workers and the error of a failed job are those of the local backend.
 Without ``address`` a local Ray instance with ``workers`` CPUs is started (and
@@ -20,7 +21,7 @@ from functools import partial
 from pathlib import Path
 
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import STOP_GRACE_S, run_isolated, save_result, scratch_dir
+from pgmarl_sumo.executor import STOP_GRACE_S, JobRunner, save_result, scratch_dir
 
 
 def require_ray():
@@ -50,20 +51,28 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
         except ConnectionError as exc:
             raise InputError(f"--address {address}: no Ray cluster there ({exc})") from None
     limit = workers if workers > 0 else max(1, int(ray.cluster_resources().get("CPU", 1)))
-    task = ray.remote(num_cpus=1, max_retries=0)(run_isolated)
-    running: dict = {}
+    runner = ray.remote(num_cpus=1, max_restarts=0)(JobRunner)
+    idle: list = []
+    actors: list = []
+    running: dict = {}  # task -> (index, attempt, actor)
     try:
         while pending or running:
-            while pending and len(running) < limit:
+            while pending and (idle or len(actors) < limit):
                 i, attempt = pending.popleft()
-                running[task.remote(target, jobs[i], keys[i])] = (i, attempt)
+                if not idle:
+                    actors.append(runner.remote())
+                    idle.append(actors[-1])
+                actor = idle.pop()
+                running[actor.run.remote(target, jobs[i], keys[i])] = (i, attempt, actor)
             done, _ = ray.wait(list(running), num_returns=1)
             for ref in done:
-                i, attempt = running[ref]
+                i, attempt, actor = running[ref]
                 try:
                     result, death = ray.get(ref)
-                except ray.exceptions.RayError as exc:  # the task's own process was lost
+                    idle.append(actor)
+                except ray.exceptions.RayError as exc:  # the actor's own process was lost
                     result, death = None, f"Ray task failed ({type(exc).__name__})"
+                    actors.remove(actor)
                 # the scratch folder first: a stop landing once the task has left ``running`` leaves none
                 shutil.rmtree(scratch_dir(results_dir.parent, keys[i]), ignore_errors=True)
                 del running[ref]
@@ -77,14 +86,11 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
                 out[i] = result
                 bar.update()
     finally:
-        # only unfinished tasks are cancelled: a force-cancel racing a task's completion aborts the
-        # driver process in Ray 2.61 ("Tried to complete task that was not pending")
-        unfinished = ray.wait(list(running), num_returns=len(running), timeout=0)[1] if running else []
-        for ref in unfinished:
-            ray.cancel(ref, force=True)
-        if unfinished:  # the cancelled tasks' processes end, then their scratch folders go
-            ray.wait(unfinished, num_returns=len(unfinished), timeout=STOP_GRACE_S)
-        for i, _ in running.values():
+        for actor in actors:  # its worker process exits once the actor is gone
+            ray.kill(actor)
+        if running:  # the killed actors' tasks end, then their scratch folders go
+            ray.wait(list(running), num_returns=len(running), timeout=STOP_GRACE_S)
+        for i, _, _ in running.values():
             shutil.rmtree(scratch_dir(results_dir.parent, keys[i]), ignore_errors=True)
         if started:
             ray.shutdown()

@@ -110,6 +110,25 @@ def test_a_worker_runs_job_after_job_until_one_fails(tmp_path):
     assert sorted(p.name for p in (work / "logs").iterdir()) == ["die-loud.log"]  # kept where it died
 
 
+def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
+    """JobRunner (a Ray actor's unit): job after job in one worker, a fresh one after a failure or a
+    death, and no result left in its own folder (the driver saves them)."""
+    from pgmarl_sumo.executor import JobRunner
+
+    log = tmp_path / "log"
+    runner = JobRunner()
+    target = (toy_job.__module__, toy_job.__qualname__)
+    out = {n: runner.run(target, (n, 0.0, str(log)), n) for n in ["a", "raise", "b", "die", "c"]}
+    assert out["a"][0]["name"] == "a" and out["a"][1] == ""
+    assert out["raise"][0]["error"] == "ValueError: raise"
+    assert out["die"] == (None, "worker killed by SIGKILL")
+    pid = pids(log)
+    assert pid["a"] == pid["raise"] != pid["b"] == pid["die"] != pid["c"]
+    assert not list(runner.work.rglob("*.json"))
+    runner.close()
+    assert not runner.work.exists()
+
+
 def test_a_killed_worker_is_reported_and_the_others_are_kept(tmp_path):
     log = tmp_path / "log"
     jobs = [(n, 0.0, str(log)) for n in ("a", "die", "b")]
@@ -147,14 +166,11 @@ def test_a_stop_while_a_ray_result_is_collected_leaves_no_scratch_folder(tmp_pat
         get(ref)
         raise KeyboardInterrupt
 
-    cancelled = []
     monkeypatch.setattr(local_ray, "get", get_then_stop)
-    monkeypatch.setattr(local_ray, "cancel", lambda ref, **kw: cancelled.append(ref))
     work = open_work(tmp_path / "w", resume=False)
     with pytest.raises(KeyboardInterrupt):
         run_jobs(scratch_job, [(str(work), "a")], ["a"], work, backend=ray_backend())
     assert (work / "scratch").exists() and not list((work / "scratch").glob("*"))
-    assert not cancelled  # a finished task is never cancelled (that race aborts the driver in Ray)
 
 
 @pytest.mark.slow
