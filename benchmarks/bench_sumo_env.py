@@ -14,7 +14,8 @@ Times are wall seconds including SUMO's start and close. Printed: SUMO steps/s
 of each loop and its ratio to ``bare``, agent decisions/s of the env, and the
 env's share of time inside ``simulationStep``.
 
-    python benchmarks/bench_sumo_env.py [--episodes 3] [--fleet 3] [--tasks 6] [--horizon 900] [--traci]
+    python benchmarks/bench_sumo_env.py [--episodes 3] [--fleet 3] [--tasks 6] [--horizon 900] [--demand 1]
+                                        [--traci]
 """
 
 from __future__ import annotations
@@ -71,11 +72,12 @@ def main() -> None:
     ap.add_argument("--fleet", type=int, default=3)
     ap.add_argument("--tasks", type=int, default=6)
     ap.add_argument("--horizon", type=float, default=900.0)
+    ap.add_argument("--demand", type=float, default=1.0, help="scale of the background traffic")
     ap.add_argument("--traci", action="store_true", help="also the env with SUMO in a child process (traci)")
     args = ap.parse_args()
     scenario = scenario_path(args.scenario) if args.scenario in BUNDLED else Path(args.scenario)
     cfg = RunConfig(scenario=scenario, fleet=args.fleet, tasks=args.tasks,
-                    horizon_s=args.horizon)
+                    horizon_s=args.horizon, demand=args.demand)
     env = SumoFleetEnv(cfg)
     tot = {k: np.zeros(2) for k in ("bare", "run", "env", "traci")}  # (wall s, steps)
     decisions, inside = 0, 0.0
@@ -96,7 +98,8 @@ def main() -> None:
             tot["traci"] += (wall, steps)
         tenv.close()
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"{args.scenario}, fleet {args.fleet}, tasks {args.tasks}, {args.episodes} episodes; load {load}")
+    print(f"{args.scenario}, fleet {args.fleet}, tasks {args.tasks}, demand ×{args.demand:g}, "
+          f"{args.episodes} episodes; load {load}")
     base = tot["bare"][1] / tot["bare"][0]
     print(f"{'loop':<12}{'SUMO steps':>11}{'wall s':>9}{'steps/s':>10}{'÷ bare':>8}")
     for name, (wall, steps) in tot.items():
