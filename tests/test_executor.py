@@ -1,6 +1,6 @@
 """The job executor: results persisted per job, dead workers reported or retried, resume, signals.
 
-Every worker is a fresh interpreter (about a second to start), so most of these are marked slow.
+A worker is an interpreter of its own (about a second to start), so most of these are marked slow.
 """
 
 from __future__ import annotations
