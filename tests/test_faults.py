@@ -19,8 +19,8 @@ from pgmarl_sumo.sumo.run import TIMING_COLUMNS
 pytestmark = pytest.mark.slow
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
-ARGS = ["run", "--strategies", "hungarian-bfs-replan,greedy", "--episodes", "2", "--horizon", "300",
-        "--workers", "1", "--quiet"]
+ARGS = ["run", "--strategies", "hungarian-bfs-replan,greedy", "--episodes", "4", "--horizon", "300",
+        "--workers", "1", "--quiet"]  # 8 jobs: a stop after the first result lands amid the rest
 RESULTS = ["episodes.csv", "episodes.parquet", "tasks.csv", "trajectories.parquet", "closures.csv"]
 README = Path(__file__).parents[1] / "README.md"
 
@@ -92,13 +92,13 @@ def test_a_stopped_run_keeps_finished_episodes_and_resume_recomputes_only_the_re
     assert not any(Path(f"/proc/{p}").exists() and "Z" not in Path(f"/proc/{p}/stat").read_text().split()[2]
                    for p in workers)
     kept = len(list(results.glob("[!.]*.json")))
-    assert 1 <= kept < 4
+    assert 1 <= kept < 8
     assert subprocess.run([EXE, *ARGS, "--out", str(out)], capture_output=True, timeout=60).returncode == 2
     done = subprocess.run([EXE, *ARGS, "--out", str(out), "--resume"], capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     jobs = json.loads((out / "manifest.json").read_text())["jobs"]
-    assert jobs == {"total": 4, "resumed": kept, "run": 4 - kept}
+    assert jobs == {"total": 8, "resumed": kept, "run": 8 - kept}
     assert not (tmp_path / "out.partial").exists()
     for name in RESULTS:
         assert (out / name).read_bytes() == (reference / name).read_bytes(), name
@@ -107,13 +107,19 @@ def test_a_stopped_run_keeps_finished_episodes_and_resume_recomputes_only_the_re
 def test_a_killed_worker_fails_its_episode_and_the_run_goes_on(tmp_path):
     out = tmp_path / "out"
     run = subprocess.Popen([EXE, *ARGS, "--out", str(out)], stderr=subprocess.PIPE, text=True)
-    _wait_for(lambda: _children(run.pid))
+    scratch, results = tmp_path / "out.partial" / "scratch", tmp_path / "out.partial" / "results"
+
+    def amid_a_job() -> bool:  # SUMO's outputs are open and the job's result is not saved yet
+        return any((d / "tripinfo.xml").exists() and not (results / f"{d.name}.json").exists()
+                   for d in scratch.glob("*"))
+
+    _wait_for(lambda: _children(run.pid) and amid_a_job())  # a worker between two jobs loses none
     os.kill(_children(run.pid)[0], signal.SIGKILL)
     assert run.wait(600) == 0
     ep = pd.read_csv(out / "episodes.csv", keep_default_na=False)
     failed = ep[ep.error != ""]
     assert len(failed) == 1 and failed.error.iloc[0] == "worker killed by SIGKILL", ep.error.tolist()
-    assert (ep.error == "").sum() == 3
+    assert (ep.error == "").sum() == 7
     assert "episode failed" in run.stderr.read()
 
 

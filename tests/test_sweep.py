@@ -287,13 +287,13 @@ def test_an_interrupted_sweep_reports_what_it_has_and_resumes_only_the_missing_j
     args = [EXE, "sweep", str(sweep.path), "--out", str(out), "--workers", "1", "--quiet"]
     run = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
     end = time.monotonic() + 300
-    while len(list((out / "results").glob("[!.]*.json"))) < 3:
+    while not list((out / "results").glob("[!.]*.json")):  # then 7 jobs are left: the stop lands amid them
         assert run.poll() is None and time.monotonic() < end, run.stderr.read() if run.poll() else "timeout"
         time.sleep(0.05)
     run.send_signal(signal.SIGTERM)
     assert run.wait(60) == 143
     done = len(list((out / "results").glob("[!.]*.json")))
-    assert 3 <= done < 8 and not (out / "report").exists()
+    assert 1 <= done < 8 and not (out / "report").exists()
 
     partial = subprocess.run([*args, "--report"], capture_output=True, text=True, timeout=300)
     assert partial.returncode == 0, partial.stderr
