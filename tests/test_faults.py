@@ -41,6 +41,10 @@ def _children(pid: int) -> list[int]:
         return []
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "out"
@@ -80,8 +84,10 @@ def test_a_stopped_run_keeps_finished_episodes_and_resume_recomputes_only_the_re
         reference, tmp_path, sig, code, last):
     out = tmp_path / "out"
     results = tmp_path / "out.partial" / "results"
+    # Ctrl-C reaches a foreground job, whose SIGINT is not ignored; a shell's background job (CI
+    # started with `&`) inherits an ignored SIGINT, so the run gets SIGINT as the terminal gives it
     run = subprocess.Popen([EXE, *ARGS, "--out", str(out)], stderr=subprocess.PIPE, text=True,
-                           start_new_session=True)
+                           start_new_session=True, preexec_fn=_default_sigint)
     _wait_for(lambda: results.exists() and len(list(results.glob("[!.]*.json"))) >= 1)
     workers = _children(run.pid)
     os.killpg(run.pid, sig)  # the whole group, as a terminal's Ctrl-C does
