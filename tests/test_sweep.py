@@ -125,6 +125,9 @@ def test_report_trains_nothing_and_counts_an_untrained_row_as_not_run(tmp_path):
     jobs = json.loads((out / "report" / "manifest.json").read_text())["jobs"]
     assert jobs == {"total": 2, "resumed": 1, "run": 0, "missing": 1}
     assert not list(out.rglob("*.npz"))
+    summary = (out / "report" / "summary.md").read_text()  # a job not run yet is neither run nor failed
+    assert "1 of its 2 jobs not run yet." in summary and "| nexthop |" in summary
+    assert "ended with an error" not in summary and "## Failed jobs" not in summary
 
 
 def test_report_before_any_run_and_address_without_ray_are_refused(tmp_path, capsys):

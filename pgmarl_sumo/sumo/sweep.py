@@ -405,13 +405,19 @@ class SweepReport:
                  f"{jobs['resumed']} from earlier runs, {jobs['missing']} not run yet.", ""]
         lines += self.overview()
         timed = self.episodes.merge(self.timing, on=[*AXIS_COLUMNS, "strategy", "episode"], how="left")
+        columns = ["makespan_s", "distance_m", "conflicts", "collisions", "teleports", "fleet_lost"]
         for setting, part in timed.groupby("setting", sort=False):
-            columns = ["makespan_s", "distance_m", "conflicts", "collisions", "teleports", "fleet_lost"]
-            lines += [f"## {setting}", "", strategy_table(part, columns, label=str), ""]
+            waiting = part.error.fillna("") == NOT_RUN
+            lines += [f"## {setting}", ""]
+            if not waiting.all():
+                lines += [strategy_table(part[~waiting], columns, label=str), ""]
+            if waiting.any():
+                lines += [f"{int(waiting.sum())} of its {len(part)} jobs not run yet.", ""]
         if self.learned:
             lines += self.verdicts()
-        if self.errors:
-            lines += ["## Failed jobs", ""] + [f"- {e}" for e in self.errors] + [""]
+        failed = [e for e in self.errors if not e.endswith(NOT_RUN)]
+        if failed:
+            lines += ["## Failed jobs", ""] + [f"- {e}" for e in failed] + [""]
         t = self.manifest["timing"]
         lines.append(f"Wall time {t['wall_s']:.1f} s; the jobs' own time {t['job_s']:.1f} s (summed over "
                      f"workers), inside SUMO {t['sumo_s']:.1f} s, training {t['train_s']:.1f} s.")
