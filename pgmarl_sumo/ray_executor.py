@@ -86,6 +86,9 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
                 out[i] = result
                 bar.update()
     finally:
+        closing = [actor.close.remote() for actor in idle]  # an idle actor removes its folder first
+        if closing:
+            ray.wait(closing, num_returns=len(closing), timeout=STOP_GRACE_S)
         for actor in actors:  # its worker process exits once the actor is gone
             ray.kill(actor)
         if running:  # the killed actors' tasks end, then their scratch folders go
