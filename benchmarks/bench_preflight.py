@@ -6,8 +6,10 @@ time and step length, and simulate two steps. ``binary`` is :func:`check_scenari
 runs: ``--save-configuration``, then the load); ``libsumo`` starts a spawned process (libsumo
 holds one simulation per process, so the parent must stay clean), imports libsumo there, loads,
 reads ``simulation.getOption("begin")`` and ``getDeltaT()``, steps twice and returns. Times are
-wall seconds from call to result, best of ``--repeats``, the two interleaved; the script exits 1
-if the two disagree on begin or step length.
+wall seconds from call to result, best of ``--repeats``, the two interleaved, with
+``check_scenario``'s in-process cache cleared before each ``binary`` call; ``cached`` is a second
+call with the same options (the cache's answer). The script exits 1 if the two disagree on begin or
+step length.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+from pgmarl_sumo.sumo import preflight
 from pgmarl_sumo.sumo.preflight import LOAD_ARGS, check_scenario
 
 
@@ -50,14 +53,18 @@ def main() -> int:
     p.add_argument("--repeats", type=int, default=5)
     args = p.parse_args()
     cfg = args.scenario or scenario_path("district10")
-    best = {"binary": float("inf"), "libsumo": float("inf")}
+    best = {"binary": float("inf"), "cached": float("inf"), "libsumo": float("inf")}
     seen = set()
     for _ in range(args.repeats):
         for name in best:
             start = time.perf_counter()
             if name == "binary":
+                preflight._checked.cache_clear()
+                start = time.perf_counter()
                 info = check_scenario(cfg)
                 seen.add((info.begin_s, info.step_length_s))
+            elif name == "cached":
+                check_scenario(cfg)
             else:
                 seen.add(libsumo_preflight(cfg))
             best[name] = min(best[name], time.perf_counter() - start)

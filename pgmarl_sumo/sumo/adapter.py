@@ -36,6 +36,8 @@ Size: reading the network and the compass matching it needs are one job.
 
 from __future__ import annotations
 
+import copy
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from xml.sax import SAXException
@@ -138,7 +140,8 @@ def load_network(
     vclass: str = FLEET_VCLASS,
     sign_tol_fraction: float = SIGN_TOL_FRACTION,
 ) -> SumoNetwork:
-    """Read a ``.net.xml`` or ``.sumocfg`` into a :class:`SumoNetwork`.
+    """Read a ``.net.xml`` or ``.sumocfg`` into a :class:`SumoNetwork` (a copy of the one read first in
+    this process while the net file stays as it was).
 
     >>> import sumo_nets
     >>> net = load_network(sumo_nets.scenario_path("district10"))
@@ -153,6 +156,18 @@ def load_network(
     net_file = net_file_of(path)
     if not net_file.is_file():
         raise InputError(f"{net_file}: net file not found")
+    return copy.deepcopy(_read_network(net_file, stamp(net_file), vclass, sign_tol_fraction))
+
+
+def stamp(*paths: Path) -> tuple[tuple[str, int, int], ...]:
+    """What identifies the contents of ``paths`` cheaply: each resolved path, mtime and size."""
+    return tuple((str(p.resolve()), p.stat().st_mtime_ns, p.stat().st_size) for p in map(Path, paths))
+
+
+@functools.lru_cache(maxsize=4)
+def _read_network(net_file: Path, file_stamp: tuple, vclass: str, sign_tol_fraction: float) -> SumoNetwork:
+    """:func:`load_network`'s reading, once per net file (as it is) and filter in a process; callers get
+    copies, since an episode or a closure schedule alters the Topology's mask."""
     try:
         net = sumolib.net.readNet(str(net_file), withFoes=False)
     except (SAXException, ValueError, KeyError, AttributeError, TypeError) as exc:

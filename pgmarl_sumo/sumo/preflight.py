@@ -27,6 +27,7 @@ says how to write one.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import subprocess
@@ -41,6 +42,7 @@ import sumolib
 from sumolib.miscutils import parseTime
 
 from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.sumo.adapter import config_files, stamp
 
 #: SUMO's defaults for the options :class:`ScenarioInfo` reports (``sumo --help``).
 SUMO_DEFAULTS: dict[str, str] = {"begin": "0", "end": "-1", "step-length": "1", "time-to-teleport": "300"}
@@ -136,9 +138,35 @@ def _info(scenario: Path, full: Path) -> ScenarioInfo:
 
 
 def check_scenario(scenario: str | Path, extra_args: Sequence[str] = ()) -> ScenarioInfo:
-    """Load ``scenario`` in SUMO with ``extra_args`` and two steps; see the module docstring."""
+    """Load ``scenario`` in SUMO with ``extra_args`` and two steps; see the module docstring. A scenario
+    SUMO loaded is not loaded again in this process with the same options while the cfg and the
+    files it or ``extra_args`` name stay as they were (a sweep's cells share their scenario)."""
     scenario = Path(scenario)
     tag = _root_tag(scenario)
+    inputs = _inputs(scenario, extra_args) if tag in ("configuration", "sumoConfiguration") else None
+    if inputs is None:
+        return _load(scenario, tag, extra_args)
+    return _checked(scenario, tag, tuple(extra_args), stamp(scenario, *inputs))
+
+
+def _inputs(scenario: Path, extra_args: Sequence[str]) -> list[Path] | None:
+    """The files the cfg and ``extra_args`` name, or None where one is missing or the cfg is unreadable
+    (SUMO then says what is wrong)."""
+    try:
+        named = [f for option in ("net-file", "route-files", "additional-files")
+                 for f in config_files(scenario, option)]
+    except InputError:
+        return None
+    named += [Path(part) for arg in extra_args for part in arg.split(",") if Path(part).is_file()]
+    return named if all(f.is_file() for f in named) else None
+
+
+@functools.lru_cache(maxsize=64)
+def _checked(scenario: Path, tag: str, extra_args: tuple[str, ...], file_stamp: tuple) -> ScenarioInfo:
+    return _load(scenario, tag, extra_args)
+
+
+def _load(scenario: Path, tag: str, extra_args: Sequence[str]) -> ScenarioInfo:
     if tag == "net":
         raise InputError(
             f"{scenario}: a network, not a scenario: give a .sumocfg naming it (net-file) and any "

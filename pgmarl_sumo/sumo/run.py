@@ -21,6 +21,7 @@ two (planning episodes, training, jobs, collection).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -41,7 +42,7 @@ from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.registry import STRATEGIES
 from pgmarl_sumo.rewards import RewardConfig
-from pgmarl_sumo.sumo.adapter import SumoNetwork
+from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
 from pgmarl_sumo.sumo.closures import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.manifest import reproduction
@@ -206,10 +207,15 @@ def versions() -> dict[str, str]:
 
 def edge_segments(net_file: Path) -> pd.DataFrame:
     """One row per straight piece of every non-internal edge's shape (for the map)."""
+    return _edge_segments(Path(net_file), stamp(net_file)).copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _edge_segments(net_file: Path, file_stamp: tuple) -> pd.DataFrame:
     import sumolib
 
     rows = []
-    for e in sumolib.net.readNet(str(net_file)).getEdges(withInternal=False):
+    for e in sumolib.net.readNet(str(net_file), withFoes=False).getEdges(withInternal=False):
         shape = e.getShape()
         rows += [(e.getID(), *a, *b) for a, b in zip(shape[:-1], shape[1:], strict=True)]
     return pd.DataFrame(rows, columns=["edge", "x0", "y0", "x1", "y1"])
