@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import time
 
@@ -306,3 +307,17 @@ def test_openstreetmap_ids_work_for_tasks_closures_and_depots(tmp_path):
     assert sorted(net.topology.arc_ids[a] for a in np.flatnonzero(closed)) == sorted([edge, back])
     points = sample_points(net, 2, np.random.default_rng(1), exclude={edge})
     assert all(e in net.lanes and e != edge for e, _ in points)
+
+
+def test_a_network_read_once_is_handed_out_as_copies_and_read_again_once_its_file_changes(tmp_path):
+    """An episode closes arcs on its network: no copy may see another's closures, and a changed net
+    file is read anew."""
+    net = tmp_path / "n.net.xml"
+    shutil.copy(sumo_nets.scenario_dir("district10") / "district10.net.xml", net)
+    first = load_network(net)
+    first.topology.close([0])
+    again = load_network(net)
+    assert again.topology.n_arcs == 360 and not again.topology.closed.any()
+    assert again.topology is not first.topology
+    shutil.copy(sumo_nets.scenario_dir("irregular") / "irregular.net.xml", net)
+    assert load_network(net).topology.n_arcs != 360

@@ -89,6 +89,21 @@ def test_a_truncated_route_file_is_refused_although_its_first_steps_load(tmp_pat
         check_scenario(path)
 
 
+def test_a_scenario_that_passed_is_checked_again_once_a_file_it_names_changes(tmp_path):
+    """The pre-flight is kept for the process only while the files stay as they were."""
+    routes = tmp_path / "r.rou.xml"
+    shutil.copy(ROUTES, routes)
+    path = _cfg(tmp_path, _input(str(routes)))
+    check_scenario(path)
+    check_scenario(path)  # the kept answer
+    routes.write_text(ROUTES.read_text()[: int(ROUTES.stat().st_size * 0.6)])
+    with pytest.raises(InputError, match="end of input|input ended"):
+        check_scenario(path)
+    with pytest.raises(InputError, match="No option"):  # other options: another check
+        shutil.copy(ROUTES, routes)
+        check_scenario(path, ["--no-such-option", "1"])
+
+
 def test_scenario_info_reads_times_from_the_cfg_and_extra_args(tmp_path):
     plain = _cfg(tmp_path, _input(str(ROUTES)), "plain.sumocfg")
     assert check_scenario(plain) == ScenarioInfo(0.0, 1.0, math.inf, 300.0)
