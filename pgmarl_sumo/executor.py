@@ -6,16 +6,16 @@ pandas DataFrames. :func:`run_jobs` runs the jobs in at most ``workers``
 worker interpreters (``python -c``, so the caller's ``__main__`` is never
 re-imported and a script without a main guard is safe), one job at a time each
 (libsumo: one simulation per process). A worker takes job after job, so its
-imports and caches serve many jobs; one whose job failed is retired and the
-next job gets a fresh one. Each result is persisted as it completes in the
+imports and caches serve many jobs; one whose job failed or died is retired
+and the next job gets a fresh one. Each result is persisted as it completes in the
 work folder: ``results/KEY.json`` (scalars) and ``results/KEY.NAME.parquet``
 (frames), never pickle, each through a temporary file and a rename. With
 ``resume`` the jobs whose result is there are not run again, and the temporary
 file of a save that a stop cut short is removed.
 
 Faults: a worker that dies (a signal, an exit, a crash of the simulator)
-before its job's result is saved is noticed when its process ends, its job is retried up to
-``retries`` times and then reported as ``{"error": "worker killed by SIGKILL
+before its job's result is saved is noticed when its process ends; its job
+is retried up to ``retries`` times and then reported as ``{"error": "worker killed by SIGKILL
 …"}``; the other jobs go on. Workers ignore SIGINT, and exit when their
 parent does (their stdin pipe closes); on any exception in the parent
 (Ctrl-C, SIGTERM turned into an exception by the CLI) running workers are
@@ -176,7 +176,7 @@ def _refuse_while_bootstrapping() -> None:
 
 
 class _Worker:
-    """A worker process and the job it runs now (``index``, ``attempt``, ``key``, ``log``; None: idle)."""
+    """A worker process and the job it runs now (``index``, ``attempt``, ``key``, ``log``; index −1: idle)."""
 
     def __init__(self, proc: subprocess.Popen):
         self.proc = proc
