@@ -198,6 +198,15 @@ class _Worker:
         """Whether the job's result is saved, or the worker died without saving it."""
         return (results_dir / f"{self.key}.json").exists() or self.proc.poll() is not None
 
+    def collect(self, results_dir: Path) -> tuple[dict | None, str]:
+        """The done job's result, or ``(None, why the worker died)``. The worker is idle again, or ended
+        where its job failed or it died: what a failed job leaves behind serves no other."""
+        self.index = -1
+        result = load_result(results_dir, self.key)
+        if result is None or result.get("error"):
+            self.retire()
+        return result, "" if result is not None else _death(self.proc.returncode, self.log)
+
     def retire(self) -> None:
         """End the worker (it has no job left)."""
         _stop([self.proc])
@@ -266,7 +275,7 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
     try:
         while pending or any(w.busy for w in pool):
             for w in [w for w in pool if not w.busy and w.proc.poll() is not None]:
-                pool.remove(w)  # gone while idle
+                pool.remove(w)  # ended after its job, or gone while idle
                 w.retire()
             idle = [w for w in pool if not w.busy]
             while pending and (idle or len(pool) < max(1, workers)):
@@ -282,18 +291,12 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
                 # the scratch folder first: a stop landing once the job has left the worker leaves none
                 shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
                 index, attempt, log = w.index, w.attempt, w.log
-                w.index = -1
-                result = load_result(results_dir, w.key)
-                if result is None or result.get("error"):
-                    pool.remove(w)  # died, or its job failed: what it leaves behind serves no other job
-                    w.retire()
+                result, death = w.collect(results_dir)
                 if result is None and attempt < retries:
                     pending.append((index, attempt + 1))
                     continue
                 if result is None:
-                    w.proc.wait()
-                    result = {"error": _death(w.proc.returncode, log) + (
-                        f" after {attempt + 1} attempts" if attempt else "")}
+                    result = {"error": death + (f" after {attempt + 1} attempts" if attempt else "")}
                 else:
                     log.unlink(missing_ok=True)
                 out[index] = result
@@ -345,12 +348,7 @@ class JobRunner:
         w.give(target, job, key, self.work, log, 0, 0)
         while not w.done(results):
             time.sleep(0.02)
-        w.index = -1
-        result = load_result(results, key)
-        if result is None or result.get("error"):
-            w.retire()
-            self._worker = None
-        why = "" if result is not None else _death(w.proc.returncode, log)
+        result, why = w.collect(results)  # an ended worker is replaced at the next job
         shutil.rmtree(results)
         log.unlink(missing_ok=True)
         return result, why

@@ -161,7 +161,8 @@ def load_network(
 
 def stamp(*paths: Path) -> tuple[tuple[str, int, int], ...]:
     """What identifies the contents of ``paths`` cheaply: each resolved path, mtime and size."""
-    return tuple((str(p.resolve()), p.stat().st_mtime_ns, p.stat().st_size) for p in map(Path, paths))
+    stats = [(Path(p).resolve(), Path(p).stat()) for p in paths]
+    return tuple((str(p), st.st_mtime_ns, st.st_size) for p, st in stats)
 
 
 @functools.lru_cache(maxsize=4)
