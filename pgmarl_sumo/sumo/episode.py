@@ -129,8 +129,10 @@ class Episode:
                     done = t >= job.end_s or (t > job.begin_s and self.settled())
                 if done:
                     break
-                events = sim.step()
-                with self.span("loop_s"):
+                with self.span("loop_s"):  # the step's reading of its events; simulationStep is sumo_s
+                    sumo_before = sim.sumo_s
+                    events = sim.step()
+                    self.clock["loop_s"] -= sim.sumo_s - sumo_before
                     t = sim.time
                     self.closures.on_departed(events.departed)
                     self.recorder.on_step(events)
