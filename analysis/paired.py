@@ -45,7 +45,12 @@ def paired_comparison(
     df: pd.DataFrame, metric: str, reference: str, *, by: str = "strategy", pair_on: str = "episode",
     ok: str = "success", tie: float = 0.01, seed: int = 0,
 ) -> pd.DataFrame:
-    """One row per strategy (the reference included, as 1.0) indexed by ``by``; see the module docstring."""
+    """One row per strategy (the reference included, as 1.0) indexed by ``by``; see the module docstring.
+
+    A row whose ``ok`` is missing (an episode not run yet, as in a partial sweep report) counts
+    nowhere: not as an episode, a success or a pair.
+    """
+    df = df[df[ok].notna()]
     ref = df[df[by] == reference].set_index(pair_on)
     rows = {}
     for name, g in df.groupby(by, sort=False):

@@ -493,6 +493,17 @@ def test_paired_comparison_censors_failures_and_counts_wins():
     assert abs(t.ratio_gmean - (0.8 * 1.005 * 1.5) ** (1 / 3)) < 1e-12
 
 
+def test_paired_comparison_counts_an_episode_not_run_nowhere():
+    from analysis.paired import paired_comparison
+
+    df = pd.DataFrame({"strategy": ["ref", "ref", "s", "s"], "episode": [0, 1, 0, 1],
+                       "makespan_s": [100.0, np.nan, 110.0, np.nan], "success": [True, np.nan, True, np.nan]})
+    t = paired_comparison(df, "makespan_s", "ref").loc["s"]
+    assert (t.n_episodes, t.success, t.n_paired) == (1, 1.0, 1)
+    df.loc[3, "success"] = False  # a result: the episode failed
+    assert paired_comparison(df, "makespan_s", "ref").loc["s", "success"] == 0.5
+
+
 @pytest.mark.parametrize("values", [[1.0], [2.0, 2.0], [0.5, 3.0], [1.0, 1.0, 1.0]])
 def test_paired_intervals_stay_positive_and_say_n_a_for_one_pair(values):
     from analysis.paired import paired_comparison, paired_markdown
