@@ -331,10 +331,11 @@ def _send(proc: subprocess.Popen, block: bytes) -> None:
 class JobRunner:
     """Runs jobs one after the other in a worker process of its own with a private work folder, as
     :func:`run_jobs` would (a remote backend's unit, e.g. a Ray actor). A worker whose job failed or
-    died is ended, and the next job gets a fresh one."""
+    died is ended, and the next job gets a fresh one. The folder is made in ``base`` (default: the
+    system's temporary folder), so a driver that had to kill the runner can remove it."""
 
-    def __init__(self) -> None:
-        self._folder = tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-")
+    def __init__(self, base: str | Path | None = None) -> None:
+        self._folder = tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-", dir=base)
         self.work = Path(self._folder.name)
         self._worker: _Worker | None = None
 
@@ -354,9 +355,11 @@ class JobRunner:
         return result, why
 
     def close(self) -> None:
+        """Remove the folder, then end the worker: a driver that stops waiting for a slow worker to
+        end (a remote backend kills its actors after a grace period) leaves no folder behind."""
+        self._folder.cleanup()
         if self._worker is not None:
             self._worker.retire()
-        self._folder.cleanup()
 
 
 def _read_jobs(stdin, jobs: queue.SimpleQueue) -> None:

@@ -3,7 +3,8 @@
 Jobs run on Ray actors (``num_cpus=1``, at most ``workers`` of them), each a
 :class:`pgmarl_sumo.executor.JobRunner`: job after job in a worker interpreter
 of its own (libsumo holds one simulation per process), a fresh one after a
-failed job, as on the local backend; each result comes back to the
+failed job, as on the local backend, with its folder in the work folder's
+``runners`` (removed at the end, also when a stop killed the actors); each result comes back to the
 driver, which saves it in the work folder as it arrives, so resume, retries of
 dead workers and the error of a failed job are those of the local backend.
 Without ``address`` a local Ray instance with ``workers`` CPUs is started (and
@@ -52,6 +53,8 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
             raise InputError(f"--address {address}: no Ray cluster there ({exc})") from None
     limit = workers if workers > 0 else max(1, int(ray.cluster_resources().get("CPU", 1)))
     runner = ray.remote(num_cpus=1, max_restarts=0)(JobRunner)
+    folders = results_dir.parent / "runners"  # the actors' own folders, removed at the end
+    folders.mkdir(exist_ok=True)
     idle: list = []
     actors: list = []
     running: dict = {}  # task -> (index, attempt, actor)
@@ -60,7 +63,7 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
             while pending and (idle or len(actors) < limit):
                 i, attempt = pending.popleft()
                 if not idle:
-                    actors.append(runner.remote())
+                    actors.append(runner.remote(str(folders)))
                     idle.append(actors[-1])
                 actor = idle.pop()
                 running[actor.run.remote(target, jobs[i], keys[i])] = (i, attempt, actor)
@@ -95,5 +98,6 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
             ray.wait(list(running), num_returns=len(running), timeout=STOP_GRACE_S)
         for i, _, _ in running.values():
             shutil.rmtree(scratch_dir(results_dir.parent, keys[i]), ignore_errors=True)
+        shutil.rmtree(folders, ignore_errors=True)  # those of actors killed before they closed
         if started:
             ray.shutdown()

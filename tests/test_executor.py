@@ -129,6 +129,20 @@ def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
     assert not runner.work.exists()
 
 
+def test_a_job_runner_removes_its_folder_before_it_waits_for_its_worker_to_end(tmp_path, monkeypatch):
+    """A Ray driver kills actors whose close takes longer than its grace period (a loaded machine
+    ending a worker slowly); the folder must be gone by then."""
+    from pgmarl_sumo.executor import JobRunner
+
+    runner = JobRunner()
+    runner.run((toy_job.__module__, toy_job.__qualname__), ("a", 0.0, str(tmp_path / "log")), "a")
+    seen = []
+    stop = executor._stop
+    monkeypatch.setattr(executor, "_stop", lambda procs: (seen.append(runner.work.exists()), stop(procs)))
+    runner.close()
+    assert seen == [False]
+
+
 def test_a_killed_worker_is_reported_and_the_others_are_kept(tmp_path):
     log = tmp_path / "log"
     jobs = [(n, 0.0, str(log)) for n in ("a", "die", "b")]
@@ -171,6 +185,7 @@ def test_a_stop_while_a_ray_result_is_collected_leaves_no_scratch_folder(tmp_pat
     with pytest.raises(KeyboardInterrupt):
         run_jobs(scratch_job, [(str(work), "a")], ["a"], work, backend=ray_backend())
     assert (work / "scratch").exists() and not list((work / "scratch").glob("*"))
+    assert not (work / "runners").exists()  # the killed actor's own folder too
 
 
 @pytest.mark.slow

@@ -9,7 +9,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import fields, replace
 from pathlib import Path
@@ -277,9 +276,8 @@ def test_local_sweep_runs_every_job_and_puts_the_axes_in_the_report(local_sweep)
 @pytest.mark.slow
 def test_ray_backend_gives_the_same_report_as_local_processes(local_sweep, local_ray, tmp_path):
     sweep, _, local = local_sweep
-    folders = set(Path(tempfile.gettempdir()).glob("pgmarl-sumo-job-*"))  # the actors' own folders
     report = run_sweep(load_sweep(sweep.path, tmp_path / "out"), backend="ray", progress=False)
-    assert set(Path(tempfile.gettempdir()).glob("pgmarl-sumo-job-*")) == folders  # removed at the end
+    assert not (tmp_path / "out" / "runners").exists()  # the actors' own folders, removed at the end
     folder = report.save(tmp_path / "out" / "report")
     assert report.manifest["backend"] == "ray" and report.manifest["jobs"]["run"] == 8
     for name, frame in _frames(local).items():
