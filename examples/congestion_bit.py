@@ -38,6 +38,7 @@ from pgmarl_sumo.topology import N_ACTIONS, STAY
 from sumo_nets import BUNDLED, scenario_path
 
 HOP = sign_actions()
+CONGESTED = 11  # where the observation's congested bits start (up, down, left, right; see SumoFleetEnv)
 
 
 class CongestionBit:
@@ -50,22 +51,23 @@ class CongestionBit:
         return getattr(self.env, name)
 
     @staticmethod
-    def _with_bit(obs: dict) -> dict:
+    def with_bit(obs: dict) -> dict:
+        """The observations with the bit added to each state index."""
         out = {}
         for agent, o in obs.items():
             hop = HOP[o[0]]
             out[agent] = o.copy()
-            if hop != STAY and o[11 + hop]:
+            if hop != STAY and o[CONGESTED + hop]:
                 out[agent][0] += N_STATES
         return out
 
     def reset(self, seed: int | None = None):
         obs, infos = self.env.reset(seed=seed)
-        return self._with_bit(obs), infos
+        return self.with_bit(obs), infos
 
     def step(self, actions: dict):
         obs, *rest = self.env.step(actions)
-        return (self._with_bit(obs), *rest)
+        return (self.with_bit(obs), *rest)
 
 
 def train(env, cfg: RunConfig, rows: int) -> np.ndarray:

@@ -31,7 +31,7 @@ def test_the_bit_is_set_by_the_hop_exit_alone(signs):
     hop = int(sign_actions()[_obs(signs, (0, 0, 0, 0))[0]])
     only_hop = tuple(int(i == hop) for i in range(4))
     all_but_hop = tuple(1 - b for b in only_hop)
-    out = congestion_bit.CongestionBit._with_bit({"a": _obs(signs, only_hop), "b": _obs(signs, all_but_hop)})
+    out = congestion_bit.CongestionBit.with_bit({"a": _obs(signs, only_hop), "b": _obs(signs, all_but_hop)})
     assert out["a"][0] == _obs(signs, only_hop)[0] + N_STATES
     assert out["b"][0] == _obs(signs, all_but_hop)[0]
     np.testing.assert_array_equal(out["a"][1:], _obs(signs, only_hop)[1:])  # the rest as observed
@@ -39,7 +39,7 @@ def test_the_bit_is_set_by_the_hop_exit_alone(signs):
 
 def test_no_hop_no_bit():
     o = _obs((0, 0), (1, 1, 1, 1))  # no target: signs 0, the hop is stay
-    assert congestion_bit.CongestionBit._with_bit({"a": o})["a"][0] == o[0]
+    assert congestion_bit.CongestionBit.with_bit({"a": o})["a"][0] == o[0]
 
 
 @pytest.mark.slow
