@@ -4,7 +4,7 @@ Jobs run on Ray actors (``num_cpus=1``, at most ``workers`` of them), each a
 :class:`pgmarl_sumo.executor.JobRunner`: job after job in a worker interpreter
 of its own (libsumo holds one simulation per process), a fresh one after a
 failed job, as on the local backend, with its folder in the work folder's
-``runners`` (removed at the end, also when a stop killed the actors); each result comes back to the
+``runners`` (removed by the driver once it has killed the actors); each result comes back to the
 driver, which saves it in the work folder as it arrives, so resume, retries of
 dead workers and the error of a failed job are those of the local backend.
 Without ``address`` a local Ray instance with ``workers`` CPUs is started (and
@@ -89,15 +89,12 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
                 out[i] = result
                 bar.update()
     finally:
-        closing = [actor.close.remote() for actor in idle]  # an idle actor removes its folder first
-        if closing:
-            ray.wait(closing, num_returns=len(closing), timeout=STOP_GRACE_S)
         for actor in actors:  # its worker process exits once the actor is gone
             ray.kill(actor)
         if running:  # the killed actors' tasks end, then their scratch folders go
             ray.wait(list(running), num_returns=len(running), timeout=STOP_GRACE_S)
         for i, _, _ in running.values():
             shutil.rmtree(scratch_dir(results_dir.parent, keys[i]), ignore_errors=True)
-        shutil.rmtree(folders, ignore_errors=True)  # those of actors killed before they closed
+        shutil.rmtree(folders, ignore_errors=True)  # the killed actors' own folders
         if started:
             ray.shutdown()
