@@ -22,6 +22,7 @@ test episodes come from a stream training never draws from.
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -31,8 +32,10 @@ import pandas as pd
 from analysis.paired import paired_comparison
 from pgmarl_sumo import SumoFleetEnv
 from pgmarl_sumo.closures import read_csv
+from pgmarl_sumo.errors import InputError
 from pgmarl_sumo.observation import N_STATES, sign_actions
-from pgmarl_sumo.sumo.learn import learn, rollout
+from pgmarl_sumo.outputs import write_bytes_atomic
+from pgmarl_sumo.sumo.learn import episode_seeds, learn, rollout
 from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.topology import N_ACTIONS, STAY
 from sumo_nets import BUNDLED, scenario_path
@@ -75,8 +78,7 @@ def train(env, cfg: RunConfig, rows: int) -> np.ndarray:
     qc = cfg.q
     q = np.zeros((cfg.fleet, rows, N_ACTIONS))
     tables = np.arange(cfg.fleet)
-    for i, c in enumerate(np.random.SeedSequence([cfg.seed, 2]).spawn(qc.episodes)):
-        seed = int(np.random.default_rng(c).integers(0, 2**31 - 1))
+    for i, seed in enumerate(episode_seeds(cfg.seed, qc.episodes)):
         learn(q, tables, rollout(env, q, tables, qc.epsilon(i), seed), qc.learning_rate(i), qc.gamma)
     return q
 
@@ -90,8 +92,7 @@ def run_seed(cfg: RunConfig, tests: int) -> list[dict]:
         arms = {"nexthop": (CongestionBit(env), hop),
                 "base": (env, train(env, cfg, N_STATES)),
                 "bit": (CongestionBit(env), train(CongestionBit(env), cfg, 2 * N_STATES))}
-        seeds = [int(np.random.default_rng(c).integers(0, 2**31 - 1))
-                 for c in np.random.SeedSequence([cfg.seed, 3]).spawn(tests)]
+        seeds = episode_seeds(cfg.seed, tests, stream=3)
         out = []
         for name, (e, q) in arms.items():
             for k, s in enumerate(seeds):
@@ -127,8 +128,8 @@ def main() -> None:
         records += run_seed(replace(base, seed=seed), a.tests)
     e = pd.DataFrame(records)
     e["pair"] = e.seed.astype(str) + "/" + e.episode.astype(str)
-    if a.out:
-        e.to_csv(a.out, index=False)
+    if a.out:  # whole or not at all
+        write_bytes_atomic(a.out, writer=lambda tmp: e.to_csv(tmp, index=False))
     hop = e[e.strategy == "nexthop"]
     k, n = hop.at_congested_hop.sum(), hop.transitions.sum()
     print(f"nexthop's decisions (learned transitions) at a congested next-hop exit: {k} of {n} "
@@ -140,4 +141,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except InputError as exc:  # a scenario SUMO refuses, a bad closures.csv: one line, before training
+        print(f"congestion_bit.py: error: {exc}", file=sys.stderr)
+        sys.exit(2)

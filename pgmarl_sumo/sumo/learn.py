@@ -132,14 +132,20 @@ def _rollout_job(q: np.ndarray, tables: np.ndarray, eps: float, seed: int) -> Tr
     return rollout(_ENV, q, tables, eps, seed)
 
 
+def episode_seeds(seed: int, n: int, stream: int = 2) -> list[int]:
+    """The env seeds of ``n`` episodes drawn from ``stream`` of ``seed``: stream 2 is what training in
+    SUMO rolls out, so another stream gives episodes training never sees."""
+    return [int(np.random.default_rng(c).integers(0, 2**31 - 1))
+            for c in np.random.SeedSequence([seed, stream]).spawn(n)]
+
+
 def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, progress: bool = True,
                   batch: int = BATCH) -> tuple[np.ndarray, pd.DataFrame]:
     """Train ``cfg.q`` on SUMO rollouts of ``cfg``'s scenario; returns ``(q, train_log)`` (one row per
     episode: :data:`LOG_COLUMNS`)."""
     qc = cfg.q
     tables, q = _tables(cfg.fleet, qc)
-    seeds = [int(np.random.default_rng(c).integers(0, 2**31 - 1))
-             for c in np.random.SeedSequence([cfg.seed, 2]).spawn(qc.episodes)]
+    seeds = episode_seeds(cfg.seed, qc.episodes)
     n_workers = max(1, min(workers or os.cpu_count() or 1, batch, qc.episodes))
     log = []
 
