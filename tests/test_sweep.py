@@ -355,7 +355,7 @@ def _shipped_study(tmp_path: Path, name: str):
     return load_sweep(_toml(tmp_path, (EXAMPLES / name).read_text()), tmp_path / "out")
 
 
-@pytest.mark.parametrize("name", ["study.toml", "study-reduced.toml"])
+@pytest.mark.parametrize("name", ["study.toml", "study-reduced.toml", "study-city-reduced.toml"])
 def test_the_shipped_study_files_define_every_row_on_shared_episodes(tmp_path, name):
     sweep = _shipped_study(tmp_path, name)
     rows = {label for c in sweep.cells for label in dict(c.rows).values()} | {
