@@ -30,6 +30,10 @@ def hungarian(cost: np.ndarray) -> np.ndarray:
     if n_agents == 0 or n_tasks == 0:
         return out
     finite = np.isfinite(cost)
+    if finite.all():
+        rows, cols = linear_sum_assignment(cost)
+        out[rows] = cols
+        return out
     if not finite.any():
         return out
     penalty = cost[finite].sum() + 1.0 + abs(cost[finite]).max() * cost.size

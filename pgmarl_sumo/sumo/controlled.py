@@ -44,6 +44,9 @@ class ControlledEpisode(Episode):
         return make_controller(job.strategy, self.network, self.router, policy,
                                np.random.default_rng(job.seed), job.commit)
 
+    def setup(self) -> None:
+        self.controller.prepare(self.state)
+
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
         """Finish services, dispatch (first once the whole fleet is on the road), steer."""
         st = self.state

@@ -68,6 +68,7 @@ import math
 from collections.abc import Iterator
 from typing import Literal
 
+import numba
 import numpy as np
 
 from allocation.assignment import hungarian
@@ -75,6 +76,7 @@ from pgmarl_sumo.loops import LoopMemory
 from pgmarl_sumo.observation import N_STATES, encode_one
 from pgmarl_sumo.policies import QPolicy
 from pgmarl_sumo.qlearning import QConfig, greedy_action
+from pgmarl_sumo.sumo import hop_kernel
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.routes import TurnRouter
@@ -127,6 +129,9 @@ class Controller:
             pick = np.where(pick >= 0, tasks[pick], -1)
         news = (pick != state.target[free]) | (pick < 0) | state.parked[free]
         yield from zip(free[news].tolist(), pick[news].tolist(), strict=True)
+
+    def prepare(self, state: FleetState) -> None:
+        """Once the fleet is inserted, before the first decision (the default needs nothing)."""
 
     def start(self, state: FleetState, v: int) -> Iterator[Decision]:
         """Decisions for a vehicle that was just given a new target."""
@@ -333,6 +338,11 @@ class QController(EdgeController):
     name = "pgmarl"
     #: the hand-written yielding rule (off: the table alone decides when to give way)
     yielding = True
+    #: the Q-table makes the choice (off: the broadcast next hop, :meth:`NextHopController.wish`)
+    uses_table = True
+    #: decide through :mod:`~pgmarl_sumo.sumo.hop_kernel` (off, or where a subclass overrides a method
+    #: the kernel repeats: these Python methods)
+    compiled = True
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, policy: QPolicy,
                  rng: np.random.Generator, commit: Commit = "late") -> None:
@@ -341,6 +351,61 @@ class QController(EdgeController):
         self.rng = rng
         self.memory = LoopMemory(window=None)
         self._claims: set[int] | None = None
+        topo, succ = self.topology, network.successors
+        self._net = (topo.arc_dst.astype(np.int64), topo.arc_src.astype(np.int64),
+                     succ.indptr.astype(np.int64), succ.indices.astype(np.int64),
+                     np.asarray(self._compass, dtype=np.int64).reshape(-1, 4),
+                     topo.dir_arc.astype(np.int64), np.asarray(topo.xy, dtype=np.float64),
+                     float(topo.sign_tol))
+        self._arc_length = topo.arc_length.astype(np.float64)
+        cfg = policy.cfg
+        kind = hop_kernel.TARGET_SIGN if cfg.state_kind == "target-sign" else hop_kernel.NEXT_HOP_SIGN
+        self._policy = (np.ascontiguousarray(policy.q, dtype=np.float64), self.uses_table, self.yielding,
+                        kind, cfg.sensing == "static+teammates")
+        self._stamp = np.zeros((0, topo.n_arcs), dtype=np.int64)
+        """Loop memory of the compiled path: arc b was chosen by vehicle v since its target changed
+        where ``_stamp[v, b] == _epoch[v]``."""
+        self._epoch = self._last_target = np.zeros(0, dtype=np.int64)
+        self._draws, self._cursor = np.zeros(0), np.zeros(1, dtype=np.int64)
+        """The compiled path's block of ``rng.random`` draws, used in order from ``_cursor[0]``."""
+        cls = type(self)
+        self.compiled = self.compiled and cls.wish in (QController.wish, NextHopController.wish) and all(
+            getattr(cls, m) is getattr(QController, m) for m in _KERNEL_REPEATS)
+
+    def prepare(self, state: FleetState) -> None:
+        """Size the compiled path's loop memory for ``state``'s fleet and load the kernel for its
+        argument types (compiling it on a machine's first run), outside the controller's time."""
+        n = state.n
+        self._stamp = np.zeros((n, self.topology.n_arcs), dtype=np.int64)
+        self._epoch, self._last_target = np.zeros(n, dtype=np.int64), np.full(n, -1, dtype=np.int64)
+        if self.compiled:  # a field is a column of the router's array
+            column = np.zeros((self.topology.n_arcs, 2))[:, 0]
+            hop_kernel.decide.compile(tuple(numba.typeof(x) for x in self._kernel_args(state, 0, 0, column)))
+
+    def _kernel_args(self, state: FleetState, v: int, t_arc: int, to_task: np.ndarray) -> tuple:
+        truth = self.topology if self.truth is None else self.truth
+        return (v, LOOKAHEAD_M, self._arc_length, (*self._net, self.router.step_cost, to_task),
+                (self.topology.closed, truth.closed, self.topology.blocked_bits(), truth.blocked_bits(),
+                 self.truth is not None),
+                (state.arc, state.route_end, state.parked, state.target), self._policy,
+                (self._stamp, self._epoch, self._last_target), self._draws, self._cursor, t_arc)
+
+    def decide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        if not self.compiled:
+            yield from super().decide(state, v)
+            return
+        if self._stamp.shape[0] != state.n:
+            self.prepare(state)
+        if self.uses_table and self._draws.size - self._cursor[0] < hop_kernel.MAX_DRAWS:
+            self._draws = np.concatenate((self._draws[self._cursor[0]:], self.rng.random(4096)))
+            self._cursor[0] = 0
+        t_arc = int(state.task_arc[state.target[v]])
+        args = self._kernel_args(state, v, t_arc, self.router.costs_to(t_arc))
+        route, detour, choices = hop_kernel.decide(*args)
+        if route.size == 0:
+            yield Park(v, choices=choices)
+        else:
+            yield Hop(v, tuple(route.tolist()), tuple(detour.tolist()), choices=choices)
 
     def step(self, state: FleetState, v: int, a: int) -> int:
         self._claims = None  # the fleet's claims are read afresh for each choice
@@ -409,10 +474,15 @@ class NextHopController(QController):
     """``nexthop``: the pgmarl executor with the Q choice replaced by the shortest-path hop (no learning)."""
 
     name = "nexthop"
+    uses_table = False
 
     def wish(self, state_index: int, v: int, u: int, hop: int) -> int:
         return hop
 
+
+#: the methods :mod:`~pgmarl_sumo.sumo.hop_kernel` repeats (with ``wish``)
+_KERNEL_REPEATS = ("decide", "step", "fallback", "moves", "closures_at", "choose", "sense", "claimed",
+                   "yields")
 
 CONTROLLERS: dict[str, type[Controller]] = {
     c.name: c for c in (RouteController, ReplanController, GreedyController, QController,

@@ -57,7 +57,7 @@ class TurnRouter:
         self._reverse: csr_matrix | None = None
         self._fields = np.empty((topo.n_arcs, 0))  # column j: the field of the target in row j
         self._col: dict[int, int] = {}
-        self._csr_lists: tuple | None = None
+        self._hops: dict[int, np.ndarray] = {}
         self.solves = 0
         """Single-target shortest-path solves so far (a cache miss each)."""
 
@@ -101,8 +101,9 @@ class TurnRouter:
     def costs_to(self, target: int) -> np.ndarray:
         """``(arcs,)`` cost from being on each arc to being on ``target`` (0 on it; cached)."""
         self.graph()
-        j = self._col.get(target)
-        return self._solve([target])[0] if j is None else self._fields[:, j]
+        if target not in self._col:
+            self._solve([target])
+        return self._fields[:, self._col[target]]
 
     def _solve(self, targets: list[int]) -> np.ndarray:
         """Fields of ``targets`` (not cached yet), solved in one call and cached."""
@@ -123,6 +124,7 @@ class TurnRouter:
         earlier never changes)."""
         self._fields = self._fields[:, [self._col[t] for t in targets]]
         self._col = {t: j for j, t in enumerate(targets)}
+        self._hops = {}
 
     def cost_matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """``(len(sources), len(targets))`` route costs from each source arc to each target arc."""
@@ -134,23 +136,22 @@ class TurnRouter:
             cols = [self._col[t] for t in targets]
         return self._fields[np.asarray(sources, dtype=np.int64)][:, cols]
 
-    def _lists(self) -> tuple[list[int], list[int], list[float]]:
-        """The graph's CSR arrays as Python lists (route walks step through them one arc at a time)."""
+    def next_arcs(self, target: int) -> np.ndarray:
+        """``(arcs,)`` the successor of each arc that is cheapest to ``target`` (the first of equals in
+        the graph's order; -1: none): the step a route to it takes (cached, dropped with the fields)."""
         g = self.graph()
-        if self._csr_lists is None or self._csr_lists[0] is not g:
-            self._csr_lists = (g, g.indptr.tolist(), g.indices.tolist(), g.data.tolist())
-        return self._csr_lists[1:]
-
-    @staticmethod
-    def _next(a: int, field: np.ndarray, csr: tuple[list[int], list[int], list[float]]) -> tuple[int, float]:
-        """The successor of arc a that is cheapest to the target (the first of equals), and its cost."""
-        indptr, indices, data = csr
-        best, best_cost = -1, np.inf
-        for i in range(indptr[a], indptr[a + 1]):
-            cost = data[i] + field[indices[i]]
-            if cost < best_cost or best < 0:
-                best, best_cost = indices[i], cost
-        return best, best_cost
+        nxt = self._hops.get(target)
+        if nxt is None:
+            field = self.costs_to(target)
+            counts = np.diff(g.indptr)
+            cost = g.data + field[g.indices]
+            best = np.minimum.reduceat(cost, g.indptr[:-1][counts > 0]) if cost.size else cost
+            hit = np.flatnonzero(cost == np.repeat(best, counts[counts > 0]))
+            row_of = np.repeat(np.arange(g.shape[0]), counts)[hit]
+            first = np.r_[True, row_of[1:] != row_of[:-1]] if hit.size else hit.astype(bool)
+            nxt = self._hops[target] = np.full(g.shape[0], -1, dtype=np.int64)
+            nxt[row_of[first]] = g.indices[hit[first]]
+        return nxt
 
     def route(self, source: int, target: int, *, leave_first: bool = False) -> list[int] | None:
         """Arcs from ``source`` to ``target`` inclusive, or None if unreachable.
@@ -158,16 +159,14 @@ class TurnRouter:
         With ``leave_first`` the route must leave ``source`` before reaching
         ``target`` even when they are equal (a loop back to a point behind).
         """
-        field = self.costs_to(target)
-        csr = self._lists()
+        field, nxt = self.costs_to(target), self.next_arcs(target)
         path = [source]
         if leave_first:
-            nxt, cost = self._next(source, field, csr)
-            if not np.isfinite(cost):
+            if nxt[source] < 0 or not np.isfinite(field[nxt[source]]):
                 return None
-            path.append(nxt)
+            path.append(int(nxt[source]))
         elif not np.isfinite(field[source]):
             return None
         while path[-1] != target:
-            path.append(self._next(path[-1], field, csr)[0])
+            path.append(int(nxt[path[-1]]))
         return path
