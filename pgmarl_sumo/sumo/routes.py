@@ -57,7 +57,9 @@ class TurnRouter:
         self._reverse: csr_matrix | None = None
         self._fields = np.empty((topo.n_arcs, 0))  # column j: the field of the target in row j
         self._col: dict[int, int] = {}
-        self._hops: dict[int, np.ndarray] = {}
+        self._csr_lists: tuple | None = None
+        self._hops: dict[int, dict[int, int]] = {}
+        """Per target, the successor each arc's route to it takes (dropped with the fields)."""
         self.solves = 0
         """Single-target shortest-path solves so far (a cache miss each)."""
 
@@ -136,22 +138,23 @@ class TurnRouter:
             cols = [self._col[t] for t in targets]
         return self._fields[np.asarray(sources, dtype=np.int64)][:, cols]
 
-    def next_arcs(self, target: int) -> np.ndarray:
-        """``(arcs,)`` the successor of each arc that is cheapest to ``target`` (the first of equals in
-        the graph's order; -1: none): the step a route to it takes (cached, dropped with the fields)."""
+    def _lists(self) -> tuple[list[int], list[int], list[float]]:
+        """The graph's CSR arrays as Python lists (route walks step through them one arc at a time)."""
         g = self.graph()
-        nxt = self._hops.get(target)
-        if nxt is None:
-            field = self.costs_to(target)
-            counts = np.diff(g.indptr)
-            cost = g.data + field[g.indices]
-            best = np.minimum.reduceat(cost, g.indptr[:-1][counts > 0]) if cost.size else cost
-            hit = np.flatnonzero(cost == np.repeat(best, counts[counts > 0]))
-            row_of = np.repeat(np.arange(g.shape[0]), counts)[hit]
-            first = np.r_[True, row_of[1:] != row_of[:-1]] if hit.size else hit.astype(bool)
-            nxt = self._hops[target] = np.full(g.shape[0], -1, dtype=np.int64)
-            nxt[row_of[first]] = g.indices[hit[first]]
-        return nxt
+        if self._csr_lists is None or self._csr_lists[0] is not g:
+            self._csr_lists = (g, g.indptr.tolist(), g.indices.tolist(), g.data.tolist())
+        return self._csr_lists[1:]
+
+    @staticmethod
+    def _next(a: int, field: np.ndarray, csr: tuple[list[int], list[int], list[float]]) -> tuple[int, float]:
+        """The successor of arc a that is cheapest to the target (the first of equals), and its cost."""
+        indptr, indices, data = csr
+        best, best_cost = -1, np.inf
+        for i in range(indptr[a], indptr[a + 1]):
+            cost = data[i] + field[indices[i]]
+            if cost < best_cost or best < 0:
+                best, best_cost = indices[i], cost
+        return best, best_cost
 
     def route(self, source: int, target: int, *, leave_first: bool = False) -> list[int] | None:
         """Arcs from ``source`` to ``target`` inclusive, or None if unreachable.
@@ -159,14 +162,21 @@ class TurnRouter:
         With ``leave_first`` the route must leave ``source`` before reaching
         ``target`` even when they are equal (a loop back to a point behind).
         """
-        field, nxt = self.costs_to(target), self.next_arcs(target)
+        field = self.costs_to(target)
+        csr = self._lists()
         path = [source]
         if leave_first:
-            if nxt[source] < 0 or not np.isfinite(field[nxt[source]]):
+            nxt, cost = self._next(source, field, csr)
+            if not np.isfinite(cost):
                 return None
-            path.append(int(nxt[source]))
+            path.append(nxt)
         elif not np.isfinite(field[source]):
             return None
+        hops = self._hops.setdefault(target, {})  # the steps earlier routes to this target took
         while path[-1] != target:
-            path.append(int(nxt[path[-1]]))
+            a = path[-1]
+            nxt = hops.get(a)
+            if nxt is None:
+                nxt = hops[a] = self._next(a, field, csr)[0]
+            path.append(nxt)
         return path
