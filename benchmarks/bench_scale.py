@@ -9,7 +9,11 @@ decision, the loop's own share, tasks done, and the workers' peak RSS. Then
 the growth exponent of controller time in the fleet size (least squares on
 log–log) per strategy, and a workers row: the same jobs with 1 and 2 workers
 (speed-up ÷ workers). With ``--switch-margins 0,0.2`` each size runs once per
-dispatch switching margin (``run --switch-margin``), in the same run.
+dispatch switching margin (``run --switch-margin``), in the same run. With
+``--repeats R`` each size runs R times (the same episodes) and a row shows the
+run with the median controller ÷ SUMO ratio, the range of the R ratios after
+it: SUMO's own time for one episode varies by up to 2× between runs on a
+shared machine, and the ratio with it.
 
     python benchmarks/bench_scale.py                      # sizes 5/20 20/80 50/200 100/400
     python benchmarks/bench_scale.py --sizes 200/1000 --horizon 3600 --no-workers-row
@@ -93,6 +97,8 @@ def main() -> None:
     ap.add_argument("--workers-episodes", type=int, default=2, help="per strategy, workers row")
     ap.add_argument("--switch-margins", default="0",
                     help="the dispatch's switching margins, M,...: each size runs under each")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="runs of each size: a row is the run with the median ctrl/SUMO (range after it)")
     args = ap.parse_args()
     strategies = tuple(args.strategies.split(","))
     sizes = [tuple(map(int, s.split("/"))) for s in args.sizes.split(",") if s]
@@ -111,17 +117,22 @@ def main() -> None:
                 cfg = RunConfig(scenario=cfg_file, fleet=fleet, tasks=tasks, strategies=strategies,
                                 policy=policy, episodes=1, seed=args.seed, horizon_s=args.horizon, workers=2,
                                 switch_margin=margin)
-                rows, wall = one_run(cfg)
-                for s, r in rows.items():
-                    if r["error"]:
-                        print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {s:<22} failed: {r['error']}")
+                runs = [one_run(cfg) for _ in range(args.repeats)]
+                wall = float(np.mean([w for _, w in runs]))
+                for s in strategies:
+                    reps = [rows[s] for rows, _ in runs]
+                    if any(r["error"] for r in reps):
+                        print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {s:<22} failed: {reps[0]['error']}")
                         continue
+                    ratios = [r["controller_s"] / r["sumo_s"] for r in reps]
+                    r = reps[int(np.argsort(ratios)[len(ratios) // 2])]  # the median run
                     controller.setdefault((s, margin), []).append((fleet, r["controller_s"]))
                     per = 1000 * r["controller_s"] / max(r["decisions"], 1)
                     ctrl, loop = r["controller_s"] / r["sumo_s"], r["loop_s"] / r["sumo_s"]
                     done = f"{r['done']:>4}+{r['unreachable']}u/{tasks:<3}"
+                    spread = f"  ({min(ratios):.3f}–{max(ratios):.3f})" if len(ratios) > 1 else ""
                     print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {s:<22} {ctrl:>9.3f} {loop:>9.3f} "
-                          f"{per:>11.3f} {done} {r['makespan_s']:>8.0f} {wall:>7.1f}")
+                          f"{per:>11.3f} {done} {r['makespan_s']:>8.0f} {wall:>7.1f}{spread}")
         rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         print(f"peak RSS of a worker: {rss:.0f} MiB")
         for (s, margin), points in controller.items():

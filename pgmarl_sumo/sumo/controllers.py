@@ -58,6 +58,12 @@ along the turn graph when that edge has no compass direction (irregular
 junctions with more than four exits) or no compass move is open; with no
 connected open edge at all it parks. ``greedy`` keeps to compass moves.
 
+The pgmarl executors (``pgmarl``, ``pgmarl-learned-yield``, ``nexthop``) make
+each edge-by-edge decision in :mod:`~pgmarl_sumo.sumo.hop_kernel`, compiled; the
+Python methods below are the readable reference the kernel repeats choice for
+choice (a test compares them), and they run wherever a subclass overrides one
+of them (:class:`~pgmarl_sumo.sumo.env.SumoFleetEnv`'s executors do).
+
 Size: the strategies share the dispatch base and the edge-by-edge machinery,
 and this docstring states their driving rules next to the code.
 """
