@@ -344,8 +344,6 @@ class QController(EdgeController):
     name = "pgmarl"
     #: the hand-written yielding rule (off: the table alone decides when to give way)
     yielding = True
-    #: the Q-table makes the choice (off: the broadcast next hop, :meth:`NextHopController.wish`)
-    uses_table = True
     #: decide through :mod:`~pgmarl_sumo.sumo.hop_kernel` (off, or where a subclass overrides a method
     #: the kernel repeats: these Python methods)
     compiled = True
@@ -364,26 +362,28 @@ class QController(EdgeController):
                      topo.dir_arc.astype(np.int64), np.asarray(topo.xy, dtype=np.float64),
                      float(topo.sign_tol))
         self._arc_length = topo.arc_length.astype(np.float64)
+        cls = type(self)
+        self.uses_table = cls.wish is QController.wish
+        """The Q-table makes the choice (else the broadcast next hop, :meth:`NextHopController.wish`)."""
+        self.compiled = self.compiled and cls.wish in (QController.wish, NextHopController.wish) and all(
+            getattr(cls, m) is getattr(QController, m) for m in _KERNEL_REPEATS)
         cfg = policy.cfg
         kind = hop_kernel.TARGET_SIGN if cfg.state_kind == "target-sign" else hop_kernel.NEXT_HOP_SIGN
         self._policy = (np.ascontiguousarray(policy.q, dtype=np.float64), self.uses_table, self.yielding,
                         kind, cfg.sensing == "static+teammates")
-        self._stamp = np.zeros((0, topo.n_arcs), dtype=np.int64)
+        self._stamp = np.zeros((0, topo.n_arcs), dtype=np.int32)
         """Loop memory of the compiled path: arc b was chosen by vehicle v since its target changed
         where ``_stamp[v, b] == _epoch[v]``."""
-        self._epoch = self._last_target = np.zeros(0, dtype=np.int64)
+        self._epoch, self._last_target = np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int64)
         self._draws, self._cursor = np.zeros(0), np.zeros(1, dtype=np.int64)
         """The compiled path's block of ``rng.random`` draws, used in order from ``_cursor[0]``."""
-        cls = type(self)
-        self.compiled = self.compiled and cls.wish in (QController.wish, NextHopController.wish) and all(
-            getattr(cls, m) is getattr(QController, m) for m in _KERNEL_REPEATS)
 
     def prepare(self, state: FleetState) -> None:
         """Size the compiled path's loop memory for ``state``'s fleet and load the kernel for its
         argument types (compiling it on a machine's first run), outside the controller's time."""
         n = state.n
-        self._stamp = np.zeros((n, self.topology.n_arcs), dtype=np.int64)
-        self._epoch, self._last_target = np.zeros(n, dtype=np.int64), np.full(n, -1, dtype=np.int64)
+        self._stamp = np.zeros((n, self.topology.n_arcs), dtype=np.int32)
+        self._epoch, self._last_target = np.zeros(n, dtype=np.int32), np.full(n, -1, dtype=np.int64)
         if self.compiled:  # a field is a column of the router's array
             column = np.zeros((self.topology.n_arcs, 2))[:, 0]
             hop_kernel.decide.compile(tuple(numba.typeof(x) for x in self._kernel_args(state, 0, 0, column)))
@@ -480,7 +480,6 @@ class NextHopController(QController):
     """``nexthop``: the pgmarl executor with the Q choice replaced by the shortest-path hop (no learning)."""
 
     name = "nexthop"
-    uses_table = False
 
     def wish(self, state_index: int, v: int, u: int, hop: int) -> int:
         return hop
