@@ -79,7 +79,7 @@ import numpy as np
 
 from allocation.assignment import hungarian
 from pgmarl_sumo.loops import LoopMemory
-from pgmarl_sumo.observation import N_STATES, encode_one
+from pgmarl_sumo.observation import N_STATES, STATE_KINDS, encode_one
 from pgmarl_sumo.policies import QPolicy
 from pgmarl_sumo.qlearning import QConfig, greedy_action
 from pgmarl_sumo.sumo import hop_kernel
@@ -215,7 +215,9 @@ class EdgeController(Controller):
         indptr, indices = succ.indptr.tolist(), succ.indices.tolist()
         self._exits = [tuple(indices[indptr[a]:indptr[a + 1]]) for a in range(topo.n_arcs)]
         ahead = topo.dir_arc[topo.arc_dst]
-        self._compass = [tuple(row) for row in np.where(network.turn_ok & (ahead >= 0), ahead, -1).tolist()]
+        self._compass_table = np.where(network.turn_ok & (ahead >= 0), ahead, -1).astype(np.int64)
+        """``(arcs, 4)`` the arc of each compass move at arc a's end (-1: none or no connection)."""
+        self._compass = [tuple(row) for row in self._compass_table.tolist()]
 
     def start(self, state: FleetState, v: int) -> Iterator[Decision]:
         """Decide now, unless the vehicle is crossing a junction (it decides on entry)."""
@@ -358,7 +360,7 @@ class QController(EdgeController):
         topo, succ = self.topology, network.successors
         self._net = (topo.arc_dst.astype(np.int64), topo.arc_src.astype(np.int64),
                      succ.indptr.astype(np.int64), succ.indices.astype(np.int64),
-                     np.asarray(self._compass, dtype=np.int64).reshape(-1, 4),
+                     self._compass_table,
                      topo.dir_arc.astype(np.int64), np.asarray(topo.xy, dtype=np.float64),
                      float(topo.sign_tol))
         self._arc_length = topo.arc_length.astype(np.float64)
@@ -368,9 +370,8 @@ class QController(EdgeController):
         self.compiled = self.compiled and cls.wish in (QController.wish, NextHopController.wish) and all(
             getattr(cls, m) is getattr(QController, m) for m in _KERNEL_REPEATS)
         cfg = policy.cfg
-        kind = hop_kernel.TARGET_SIGN if cfg.state_kind == "target-sign" else hop_kernel.NEXT_HOP_SIGN
         self._policy = (np.ascontiguousarray(policy.q, dtype=np.float64), self.uses_table, self.yielding,
-                        kind, cfg.sensing == "static+teammates")
+                        STATE_KINDS.index(cfg.state_kind), cfg.sensing == "static+teammates")
         self._stamp = np.zeros((0, topo.n_arcs), dtype=np.int32)
         """Loop memory of the compiled path: arc b was chosen by vehicle v since its target changed
         where ``_stamp[v, b] == _epoch[v]``."""

@@ -21,7 +21,8 @@ overrides them) or :func:`decide` here, which repeats them step by step:
   decision); ``nexthop`` draws nothing.
 
 A test runs both paths on random fleet states and compares every decision and
-the draws used. Compiled code is cached on disk (``cache=True``).
+the draws used. Compiled code is cached on disk (``cache=True``); numba freezes
+the imported ``DIRECTION_VECTORS`` and ``TARGET_SIGN`` into it as constants.
 """
 
 from __future__ import annotations
@@ -29,11 +30,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: state kinds and sensings by code (the kernel's ``kind`` and ``teammates`` arguments)
-TARGET_SIGN, NEXT_HOP_SIGN = 0, 1
+from pgmarl_sumo.observation import STATE_KINDS
+from pgmarl_sumo.topology import DIRECTION_VECTORS
+
+#: the kernel's ``kind`` argument: the state kind's index in ``STATE_KINDS``
+TARGET_SIGN = STATE_KINDS.index("target-sign")
 #: the most draws one decision takes: five per choice, at most four choices
 MAX_DRAWS = 20
-_DIR = np.array([[0, 1], [0, -1], [-1, 0], [1, 0]], dtype=np.int64)
 
 
 @njit(cache=True)
@@ -109,7 +112,7 @@ def _step(v, a, t_arc, net, seen_closed, fleet, policy, memory, draws, cursor):
         t_node = src[t_arc]
         sx, sy = _sign(xy[t_node, 0] - xy[u, 0], sign_tol), _sign(xy[t_node, 1] - xy[u, 1], sign_tol)
     elif np.isfinite(cost[hop]):
-        sx, sy = _DIR[hop, 0], _DIR[hop, 1]
+        sx, sy = DIRECTION_VECTORS[hop, 0], DIRECTION_VECTORS[hop, 1]
     else:
         sx, sy = 0, 0
     bits = bits_truth[u] if own else bits_known[u]
