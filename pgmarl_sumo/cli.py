@@ -40,12 +40,12 @@ PAPER = ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_
 RUN = ["fleet", "tasks", "tasks_file", "strategies", "policy", "episodes", "seed", ("horizon_s", "--horizon"),
        ("service_s", "--service"), ("q.episodes", "--train-episodes"), ("q.max_steps", "--train-max-steps"),
        *LEARNING, "workers", "taxi_dispatch", "gui", "commit", ("stall_s", "--stall"), ("begin_s", "--begin"),
-       "demand", "closure_info", "weight", "switch_margin", "training", "sumo_shaping", "vclass",
+       "demand", "closure_info", "weight", "switch_margin", "ties", "training", "sumo_shaping", "vclass",
        "vtype_file"]
 TRAIN = ["fleet", "tasks", "seed", ("q.episodes", "--episodes"), ("q.max_steps", "--max-steps"), *LEARNING]
 #: train --in-sumo: the rollouts' episode settings
 TRAIN_SUMO = [("horizon_s", "--horizon"), ("service_s", "--service"), "workers", "commit", "switch_margin",
-              "sumo_shaping", "demand", "decision_window_s"]
+              "ties", "sumo_shaping", "demand", "decision_window_s"]
 
 
 class Terminated(KeyboardInterrupt):

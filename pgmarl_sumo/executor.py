@@ -74,14 +74,23 @@ class JobFailed(RuntimeError):
 #: metadata of a job field added after results were saved: hashed only when set, so they keep their keys
 _WHEN_SET = "keyed_when_set"
 KEYED_WHEN_SET = {_WHEN_SET: True}
+_UNLESS = "keyed_unless"
+
+
+def keyed_unless(value: object) -> dict:
+    """Metadata of a job field added after results were saved whose default is new behaviour: hashed
+    unless it holds ``value``, the behaviour those results had, so they keep their keys and results of
+    the new default get keys of their own."""
+    return {_UNLESS: value}
 
 
 def key_data(job: object) -> dict:
     """A dataclass's fields as a key hashes them (``asdict``), less its :data:`KEYED_WHEN_SET` fields at
-    their default."""
+    their default and its :func:`keyed_unless` fields at their old value."""
     data = dataclasses.asdict(job)  # type: ignore[call-overload]
     for f in dataclasses.fields(job):  # type: ignore[arg-type]
-        if f.metadata.get(_WHEN_SET) and data[f.name] == f.default:
+        unkeyed = f.metadata.get(_UNLESS, f.default if f.metadata.get(_WHEN_SET) else dataclasses.MISSING)
+        if unkeyed is not dataclasses.MISSING and data[f.name] == unkeyed:
             del data[f.name]
     return data
 

@@ -352,3 +352,21 @@ def test_an_option_added_later_changes_no_key_until_it_is_set():
     assert job_key("x", job) == job_key("x", before)
     assert job_key("x", dataclasses.replace(job, switch_margin=0.2)) != job_key("x", job)
     assert job_key("x", dataclasses.replace(job, seed=2)) != job_key("x", job)
+
+
+def test_an_option_whose_default_changed_the_rule_keys_the_new_rule_and_keeps_the_old_keys():
+    """``ties``: the results of the solver's pick (the rule before the option) keep their keys; the
+    new default ``held`` gets keys of its own, so ``--resume`` never mixes the two rules."""
+    import dataclasses
+
+    from pgmarl_sumo.executor import job_key
+    from pgmarl_sumo.sumo.job import Job
+    from pgmarl_sumo.sumo.tasks import Task
+
+    job = Job(strategy="nexthop", episode=0, seed=1, sumocfg="a.sumocfg", tasks=(Task("t", "e", 1.0, 2.0),),
+              depots=(("e", 0.5),), closures=(), static_closures=(), horizon_s=60.0)
+    assert job.ties == "held"
+    old = dataclasses.replace(job, ties="solver")
+    before = {k: v for k, v in dataclasses.asdict(old).items() if k not in ("switch_margin", "ties")}
+    assert job_key("x", old) == job_key("x", before)
+    assert job_key("x", job) != job_key("x", old)

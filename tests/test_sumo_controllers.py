@@ -288,6 +288,33 @@ def test_the_switching_margin_keeps_a_task_unless_another_saves_more():
     assert list(ctl.assign(st, np.array([0]))) == [(0, 0)]
 
 
+def test_among_equally_good_assignments_the_dispatch_keeps_the_held_tasks():
+    """Two vehicles on one edge cost the same to every task, so handing them their two tasks either way
+    round costs the same: ``held`` keeps what they hold, the solver's pick swaps them, and a task that
+    is better by more than the tolerance still wins."""
+    from pgmarl_sumo.sumo.controllers import TIE_TOLERANCE, make_controller
+    from pgmarl_sumo.sumo.routes import TurnRouter
+
+    net = lattice_network(OPEN_4X4)
+    topo = net.topology
+    tasks = (Task("p", "3,2>3,3", 50.0, 5.0), Task("q", "0,2>0,3", 50.0, 5.0))
+    st = FleetState(("insp0", "insp1"), tasks, np.array([topo.arc_index(t.edge) for t in tasks]))
+    st.arc[:] = topo.arc_index("1,0>1,1")
+    router = TurnRouter(net)
+    ctl = make_controller("hungarian-bfs-replan", net, router, None, np.random.default_rng(0))
+    ctl.ties = "solver"
+    solver = dict(ctl.assign(st, np.array([0, 1])))  # nobody holds a task yet: the solver's pick
+    st.target[:] = [solver[1], solver[0]]  # each holds the task the solver gives the other
+    assert dict(ctl.assign(st, np.array([0, 1]))) == solver  # the solver swaps them back
+    ctl.ties = "held"
+    assert list(ctl.assign(st, np.array([0, 1]))) == []  # both keep driving to their tasks
+    cost = router.cost_matrix(st.arc[:1], st.task_arc)[0]
+    nearer = int(np.argmin(cost))
+    st.target[:] = [1 - nearer, -1]  # vehicle 0 alone, holding the farther task
+    assert cost[1 - nearer] - cost[nearer] >= 1.0 > TIE_TOLERANCE * (1 + cost.max())  # 1 m: no tie
+    assert list(ctl.assign(st, np.array([0]))) == [(0, nearer)]
+
+
 def test_every_episode_kind_gives_its_controller_the_truth_and_the_dispatch_rule(tmp_path):
     from pgmarl_sumo.sumo.env import _EnvEpisode
     from pgmarl_sumo.sumo.plan import RunConfig
@@ -295,10 +322,11 @@ def test_every_episode_kind_gives_its_controller_the_truth_and_the_dispatch_rule
     net = lattice_network(OPEN_4X4)
     job = Job(strategy="nexthop", episode=0, seed=1, sumocfg="fake", tasks=tuple(TASKS), depots=tuple(DEPOTS),
               closures=(), static_closures=(), horizon_s=900, out_dir=str(tmp_path), switch_margin=0.3,
-              closure_info="delayed:60")
+              closure_info="delayed:60", ties="solver")
     cfg = RunConfig(scenario=tmp_path / "x.sumocfg")
     for ep in (ControlledEpisode(job, sim=FakeSim(net), network=net),
                _EnvEpisode(job, FakeSim(net), net, cfg, yielding=False)):
         assert ep.controller.truth is ep.closures.truth.topology
         assert ep.controller.truth is not ep.controller.topology  # delayed knowledge: two masks
         assert ep.controller.switch_margin == 0.3
+        assert ep.controller.ties == "solver"

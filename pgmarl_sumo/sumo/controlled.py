@@ -34,6 +34,7 @@ class ControlledEpisode(Episode):
         self.controller = self.make_controller(job)
         self.controller.truth = self.closures.truth.topology
         self.controller.switch_margin = job.switch_margin
+        self.controller.ties = job.ties
         self.dispatched = False
         self.released = False
         """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""

@@ -9,7 +9,11 @@ Targets come from the platform's dispatch (:meth:`Controller.assign`):
 Hungarian assignment of free vehicles to open tasks over route lengths on the
 turn graph, at the start and whenever a service ends or a task is released
 (``greedy`` picks its own nearest task instead); with a switching margin m a
-vehicle's cost to the task it already holds counts (1 − m) times. The run's commitment rule is
+vehicle's cost to the task it already holds counts (1 − m) times. Among equally good
+assignments the dispatch keeps the tasks vehicles hold (``ties="held"``): route costs tie
+often — two vehicles whose routes to two tasks meet at a junction cost the same either way
+round — and the solver's arbitrary pick among them would swap tasks back and forth at every
+dispatch (``ties="solver"``, the rule before 2026-12-18). The run's commitment rule is
 the same for every strategy: with ``dispatch`` a vehicle keeps its task once
 assigned; with ``late`` it may be re-assigned until its service stop is set,
 which happens on the edge before the task edge. Then:
@@ -91,6 +95,13 @@ from pgmarl_sumo.topology import N_ACTIONS, Topology
 
 #: when a vehicle keeps its task: from dispatch, or from the moment its service stop is set
 Commit = Literal["late", "dispatch"]
+#: what the dispatch does among equally good assignments: keep the tasks vehicles hold, or take the
+#: solver's pick
+Ties = Literal["held", "solver"]
+#: under ``ties="held"`` a held task's cost c counts ``TIE_TOLERANCE * (1 + c)`` less: assignments whose
+#: costs differ by less than that per kept task count as equal (far below a millimetre or a
+#: millisecond on a city's routes, far above the rounding of their sums)
+TIE_TOLERANCE = 1e-9
 #: an edge-by-edge vehicle plans past chosen edges shorter than this (m)
 LOOKAHEAD_M = 30.0
 
@@ -106,6 +117,8 @@ class Controller:
     #: dispatch keeps a vehicle on its task unless another assignment saves more than this fraction of
     #: its route cost to it (the episode sets it)
     switch_margin = 0.0
+    #: among equally good assignments, keep the held tasks or take the solver's pick (the episode sets it)
+    ties: Ties = "held"
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
         self.network = network
@@ -121,16 +134,18 @@ class Controller:
 
     def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
         """(vehicle, task or -1) by Hungarian over route lengths, for each free vehicle but those that
-        keep driving to the target they have."""
+        keep driving to the target they have. The task a vehicle holds costs it less: by the switching
+        margin, and under ``ties="held"`` by the tie tolerance."""
         tasks = state.open_tasks()
         pick = np.full(free.size, -1)
         if tasks.size:
             cost = self.router.cost_matrix(state.arc[free], state.task_arc[tasks])
-            if self.switch_margin:  # a switching cost: the task each vehicle holds costs it less
-                held = state.target[free]
-                col = np.searchsorted(tasks, held).clip(max=tasks.size - 1)
-                rows = np.flatnonzero((held >= 0) & (tasks[col] == held))
-                cost[rows, col[rows]] *= 1.0 - self.switch_margin
+            held = state.target[free]
+            col = np.searchsorted(tasks, held).clip(max=tasks.size - 1)
+            rows = np.flatnonzero((held >= 0) & (tasks[col] == held))
+            kept = cost[rows, col[rows]]
+            cost[rows, col[rows]] = kept * (1.0 - self.switch_margin) - (
+                TIE_TOLERANCE * (1.0 + kept) if self.ties == "held" else 0.0)
             pick = hungarian(cost)
             pick = np.where(pick >= 0, tasks[pick], -1)
         news = (pick != state.target[free]) | (pick < 0) | state.parked[free]

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pgmarl_sumo.closures import Closure
-from pgmarl_sumo.executor import KEYED_WHEN_SET
+from pgmarl_sumo.executor import KEYED_WHEN_SET, keyed_unless
 from pgmarl_sumo.sumo.outputs import output_args
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
 from pgmarl_sumo.sumo.tasks import Task
@@ -50,6 +50,8 @@ class Job:
     """Routing weight of dispatch, planners and the broadcast potential: ``length`` or ``traveltime``."""
     switch_margin: float = field(default=0.0, metadata=KEYED_WHEN_SET)
     """Dispatch keeps a vehicle on its task unless another assignment saves more than this fraction."""
+    ties: str = field(default="held", metadata=keyed_unless("solver"))
+    """Among equally good assignments dispatch keeps the held tasks (``held``) or takes the solver's pick."""
     extra_args: tuple[str, ...] = field(default=())
     additional_files: tuple[str, ...] = ()
     """Replaces the scenario's additional files when given (its own plus the closure rerouters)."""

@@ -18,7 +18,7 @@ import numpy as np
 
 from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import KEYED_WHEN_SET, job_key, scratch_dir
+from pgmarl_sumo.executor import KEYED_WHEN_SET, job_key, keyed_unless, scratch_dir
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.registry import default_names, strategy_names
 from pgmarl_sumo.rewards import RewardConfig
@@ -119,7 +119,11 @@ class RunConfig:
     switch_margin: float = field(default=0.0, repr=False, metadata=KEYED_WHEN_SET)
     """A switching cost for the Hungarian dispatch under late commitment: a vehicle's route cost to the
     task it holds counts (1 - margin) times, so it keeps the task unless another assignment saves more
-    (0: every dispatch re-solves freely)."""
+    (0: no switching cost)."""
+    ties: Literal["held", "solver"] = field(default="held", repr=False, metadata=keyed_unless("solver"))
+    """What the Hungarian dispatch does among equally good assignments: keep the tasks vehicles hold
+    (``held``), or take whatever the solver returns (``solver``: the rule of the results before
+    2026-12-18, under which tasks swap back and forth between vehicles at every dispatch)."""
     sumo_shaping: Literal["none", "paper", "ng"] = field(default="none", repr=False, metadata=KEYED_WHEN_SET)
     """Potential-based reward shaping of training in SUMO (``training = "sumo"``, ``train --in-sumo``):
     per decision ``paper`` pays η·(d − d′), ``ng`` η·(d − γ·d′), with d the free-flow travel time (s)
@@ -224,7 +228,7 @@ def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> t
                       decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
                       taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s,
                       demand=cfg.demand, closure_info=cfg.closure_info, weight=cfg.weight,
-                      switch_margin=cfg.switch_margin)
+                      switch_margin=cfg.switch_margin, ties=cfg.ties)
             key = job_key(f"{s}-{e}", job, shas.get(s))
             jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                 policy_file=str(policies[s].resolve()) if s in policies else None))

@@ -308,7 +308,8 @@ def _policy_file(cfg: RunConfig, strategy: str, files: Path) -> Path:
                                                     "commit", "demand", "closure_info", "weight",
                                                     "decision_window_s")}
         trained_by["yielding"] = strategy == "pgmarl"
-        trained_by |= {k: v for k, v in key_data(cfg).items() if k in ("switch_margin", "sumo_shaping")}
+        trained_by |= {k: v for k, v in key_data(cfg).items()
+                       if k in ("switch_margin", "ties", "sumo_shaping")}
     return files / f"{job_key('policy', trained_by)}.npz"
 
 
@@ -425,6 +426,7 @@ def config_from_manifest(path: str | Path):
         unknown = set(data) - known
         if unknown:
             raise InputError(f"{path}: config: unknown field {sorted(unknown)[0]!r}")
+        data.setdefault("ties", "solver")  # a manifest from before the field ran under the solver's pick
         data["q"] = QConfig(**data["q"])
         data["rewards"] = RewardConfig(**data["rewards"])
         data["closures"] = tuple(Closure(**c) for c in data["closures"])
