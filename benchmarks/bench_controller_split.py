@@ -87,6 +87,7 @@ def main() -> None:
     ap.add_argument("--horizon", type=float, default=1800.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--switch-margin", type=float, default=0.0, help="the dispatch's switching margin")
+    ap.add_argument("--ties", default="held", choices=("held", "solver"), help="the dispatch's tie rule")
     args = ap.parse_args()
     fleet, tasks = map(int, args.size.split("/"))
     timed(routes.TurnRouter, "_solve", "router: field solves (scipy dijkstra)")
@@ -109,7 +110,7 @@ def main() -> None:
         policy = grid_policy(folder) if "pgmarl" in args.strategy else None
         cfg = RunConfig(scenario=cfg_file, fleet=fleet, tasks=tasks, strategies=(args.strategy,),
                         policy=policy, episodes=1, seed=args.seed, horizon_s=args.horizon, workers=1,
-                        switch_margin=args.switch_margin)
+                        switch_margin=args.switch_margin, ties=args.ties)
         job = plan_jobs(prepare(cfg), folder / "work").jobs[0]
         r = run_job(job)
     sumo_s, compute_s = r["sumo_s"], r["compute_s"]

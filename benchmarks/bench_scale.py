@@ -9,7 +9,8 @@ decision, the loop's own share, tasks done, and the workers' peak RSS. Then
 the growth exponent of controller time in the fleet size (least squares on
 log–log) per strategy, and a workers row: the same jobs with 1 and 2 workers
 (speed-up ÷ workers). With ``--switch-margins 0,0.2`` each size runs once per
-dispatch switching margin (``run --switch-margin``), in the same run. With
+dispatch switching margin (``run --switch-margin``), and with ``--ties held,solver``
+once per tie rule (``run --ties``), in the same run. With
 ``--repeats R`` each size runs R times (the same episodes) and a row shows the
 run with the median controller ÷ SUMO ratio, the range of the R ratios after
 it: SUMO's own time for one episode varies by up to 2× between runs on a
@@ -97,49 +98,52 @@ def main() -> None:
     ap.add_argument("--workers-episodes", type=int, default=2, help="per strategy, workers row")
     ap.add_argument("--switch-margins", default="0",
                     help="the dispatch's switching margins, M,...: each size runs under each")
+    ap.add_argument("--ties", default="held", help="the dispatch's tie rules, held and/or solver: each size "
+                    "runs under each")
     ap.add_argument("--repeats", type=int, default=1,
                     help="runs of each size: a row is the run with the median ctrl/SUMO (range after it)")
     args = ap.parse_args()
     strategies = tuple(args.strategies.split(","))
     sizes = [tuple(map(int, s.split("/"))) for s in args.sizes.split(",") if s]
-    margins = [float(m) for m in args.switch_margins.split(",")]
+    rules = [(float(m), t) for m in args.switch_margins.split(",") for t in args.ties.split(",")]
     with tempfile.TemporaryDirectory(prefix="bench-scale-") as tmp:
         folder = Path(tmp)
         t0 = time.perf_counter()
         cfg_file = build_city(folder, args.junctions, args.seed, args.horizon)
         policy = grid_policy(folder) if "pgmarl" in strategies else None
         print(f"city: {args.junctions} junctions (built in {time.perf_counter() - t0:.1f} s)")
-        print(f"{'fleet/tasks':>11} {'margin':>6} {'strategy':<22} {'ctrl/SUMO':>9} {'loop/SUMO':>9} "
-              f"{'ms/decision':>11} {'done':>9} {'makespan':>8} {'wall s':>7}")
-        controller: dict[tuple[str, float], list[tuple[int, float]]] = {}
+        print(f"{'fleet/tasks':>11} {'margin':>6} {'ties':>6} {'strategy':<22} {'ctrl/SUMO':>9} "
+              f"{'loop/SUMO':>9} {'ms/decision':>11} {'done':>9} {'makespan':>8} {'wall s':>7}")
+        controller: dict[tuple[str, float, str], list[tuple[int, float]]] = {}
         for fleet, tasks in sizes:
-            for margin in margins:
+            for margin, ties in rules:
                 cfg = RunConfig(scenario=cfg_file, fleet=fleet, tasks=tasks, strategies=strategies,
                                 policy=policy, episodes=1, seed=args.seed, horizon_s=args.horizon, workers=2,
-                                switch_margin=margin)
+                                switch_margin=margin, ties=ties)
                 runs = [one_run(cfg) for _ in range(args.repeats)]
                 wall = float(np.mean([w for _, w in runs]))
                 for s in strategies:
                     reps = [rows[s] for rows, _ in runs]
                     if any(r["error"] for r in reps):
-                        print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {s:<22} failed: {reps[0]['error']}")
+                        print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {ties:>6} {s:<22} "
+                              f"failed: {reps[0]['error']}")
                         continue
                     ratios = [r["controller_s"] / r["sumo_s"] for r in reps]
                     r = reps[int(np.argsort(ratios)[len(ratios) // 2])]  # the median run
-                    controller.setdefault((s, margin), []).append((fleet, r["controller_s"]))
+                    controller.setdefault((s, margin, ties), []).append((fleet, r["controller_s"]))
                     per = 1000 * r["controller_s"] / max(r["decisions"], 1)
                     ctrl, loop = r["controller_s"] / r["sumo_s"], r["loop_s"] / r["sumo_s"]
                     done = f"{r['done']:>4}+{r['unreachable']}u/{tasks:<3}"
                     spread = f"  ({min(ratios):.3f}–{max(ratios):.3f})" if len(ratios) > 1 else ""
-                    print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {s:<22} {ctrl:>9.3f} {loop:>9.3f} "
+                    print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {ties:>6} {s:<22} {ctrl:>9.3f} {loop:>9.3f} "
                           f"{per:>11.3f} {done} {r['makespan_s']:>8.0f} {wall:>7.1f}{spread}")
         rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         print(f"peak RSS of a worker: {rss:.0f} MiB")
-        for (s, margin), points in controller.items():
+        for (s, margin, ties), points in controller.items():
             if len(points) >= 2:
                 x, y = np.log([p[0] for p in points]), np.log([max(p[1], 1e-6) for p in points])
-                print(f"growth exponent of controller time in fleet size, {s} (margin {margin:g}): "
-                      f"{np.polyfit(x, y, 1)[0]:.2f}")
+                print(f"growth exponent of controller time in fleet size, {s} (margin {margin:g}, "
+                      f"ties {ties}): {np.polyfit(x, y, 1)[0]:.2f}")
         if not args.no_workers_row:
             fleet, tasks = tuple(map(int, args.workers_row.split("/"))) if args.workers_row else sizes[0]
             walls = []

@@ -1,9 +1,9 @@
 """Mutation check: break the learning core one way at a time and see whether the fast tests notice.
 
 Each mutation replaces one exact snippet of a core module (the pure-Python
-reference in ``qlearning``, ``rewards``, ``moves``, ``observation``, the SUMO env's shaping and the
-compiled kernel) in a copy of the project; the fast suite then runs on the copy
-(``pytest -x -m "not slow"``, stopping at the first failure). A mutation is
+reference in ``qlearning``, ``rewards``, ``moves``, ``observation``, the SUMO env's shaping, the
+SUMO dispatch's tie rule and the compiled kernel) in a copy of the project; the fast suite then
+runs on the copy (``pytest -x -m "not slow"``, stopping at the first failure). A mutation is
 *killed* when a test fails; the line names that test. The script prints one line per mutation and the
 kill rate; it exits 1 if the unmutated copy fails, or a snippet is no longer
 found (the list has gone stale).
@@ -78,6 +78,8 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
      "idx[i], idx[j] = idx[j], idx[i]", "idx[i], idx[j] = idx[i], idx[j]"),
     ("kernel: ng shaping without gamma", K,
      "shape = eta * (b - r_gamma * after)", "shape = eta * (b - after)"),
+    ("SUMO dispatch: ties not kept", "pgmarl_sumo/sumo/controllers.py",
+     'TIE_TOLERANCE * (1.0 + kept) if self.ties == "held" else 0.0', "0.0"),
 )
 PYTEST = ["-m", "pytest", "-q", "-x", "-m", "not slow", "-p", "no:cacheprovider", "tests"]
 

@@ -550,7 +550,7 @@ class StudyReport:
             self.table().to_csv(tmp / "table.csv", index=False)
             (tmp / "config.json").write_text(json.dumps(asdict(self.config), indent=1))
             for stem, fig in self.figures().items():
-                fig.savefig(tmp / f"{stem}.png", dpi=110, bbox_inches="tight")
+                fig.savefig(tmp / f"{stem}.png", dpi=110)
             (tmp / "summary.md").write_text(self.summary())
             write_report(tmp)
         return out

@@ -202,7 +202,7 @@ class PaperReport:
             (tmp / "config.json").write_text(json.dumps(asdict(self.config), indent=1))
             save_policy(tmp / "policy.npz", self.policy, self.config.rewards, "grid")
             for stem, fig in self.figures().items():
-                fig.savefig(tmp / f"{stem}.png", dpi=120, bbox_inches="tight")
+                fig.savefig(tmp / f"{stem}.png", dpi=120)
             (tmp / "summary.md").write_text(self.summary())
             write_report(tmp)
         return out

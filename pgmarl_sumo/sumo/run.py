@@ -176,7 +176,7 @@ class SumoReport:
             for job, entries in self.sumo_outputs.items():
                 write_outputs(entries, tmp / "sumo" / job)
             for stem, fig in self.figures().items():
-                fig.savefig(tmp / f"{stem}.png", dpi=120, bbox_inches="tight")
+                fig.savefig(tmp / f"{stem}.png", dpi=120)
             (tmp / "summary.md").write_text(self.summary())
             write_report(tmp)
         return out
