@@ -190,7 +190,7 @@ def compute_time(timing: pd.DataFrame) -> Figure:
     ax.set_title("Computational cost: execution over all test episodes, and training")
     ax.legend(handles=[Patch(facecolor="grey", edgecolor="black", label="execution (testing)"),
                        Patch(facecolor="grey", alpha=0.45, hatch="//", edgecolor="black",
-                             label="training")], loc="upper left")
+                             label="training")], loc="best")
     ax.grid(axis="y", alpha=0.3)
     return fig
 
