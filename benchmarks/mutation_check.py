@@ -79,7 +79,7 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
     ("kernel: ng shaping without gamma", K,
      "shape = eta * (b - r_gamma * after)", "shape = eta * (b - after)"),
     ("SUMO dispatch: ties not kept", "pgmarl_sumo/sumo/controllers.py",
-     'TIE_TOLERANCE * (1.0 + kept) if self.ties == "held" else 0.0', "0.0"),
+     'if self.ties == "held" else 0.0', 'if False else 0.0'),
 )
 PYTEST = ["-m", "pytest", "-q", "-x", "-m", "not slow", "-p", "no:cacheprovider", "tests"]
 

@@ -288,6 +288,7 @@ def test_the_switching_margin_keeps_a_task_unless_another_saves_more():
     assert list(ctl.assign(st, np.array([0]))) == [(0, 0)]
 
 
+@pytest.mark.filterwarnings("error")  # inf - inf on an unreachable held task would warn (and be NaN)
 def test_among_equally_good_assignments_the_dispatch_keeps_the_held_tasks():
     """Two vehicles on one edge cost the same to every task, so handing them their two tasks either way
     round costs the same: ``held`` keeps what they hold, the solver's pick swaps them, and a task that
@@ -313,6 +314,10 @@ def test_among_equally_good_assignments_the_dispatch_keeps_the_held_tasks():
     st.target[:] = [1 - nearer, -1]  # vehicle 0 alone, holding the farther task
     assert cost[1 - nearer] - cost[nearer] >= 1.0 > TIE_TOLERANCE * (1 + cost.max())  # 1 m: no tie
     assert list(ctl.assign(st, np.array([0]))) == [(0, nearer)]
+    topo.close([int(st.task_arc[1 - nearer])])  # the held task cut off: no longer reachable
+    assert list(ctl.assign(st, np.array([0]))) == [(0, nearer)]
+    topo.close([int(st.task_arc[nearer])])  # neither is: the vehicle drops its task
+    assert list(ctl.assign(st, np.array([0]))) == [(0, -1)]
 
 
 def test_every_episode_kind_gives_its_controller_the_truth_and_the_dispatch_rule(tmp_path):
