@@ -174,12 +174,9 @@ def test_a_task_cut_off_waits_for_the_reopening_while_the_vehicle_serves_another
 def test_a_manifest_from_before_the_tie_rule_repeats_the_solvers_pick(tmp_path):
     """``--from-manifest`` repeats a run: a manifest written before ``ties`` existed ran under the
     solver's pick, one written since names its rule."""
-    from dataclasses import asdict
+    from pgmarl_sumo.sumo.run import config_from_manifest, config_record
 
-    from pgmarl_sumo.sumo.run import config_from_manifest
-
-    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(RunConfig(scenario=tmp_path / "x"))
-              .items()}
+    config = config_record(RunConfig(scenario=tmp_path / "x"))
     assert config.pop("ties") == "held"
     for extra, rule in (({}, "solver"), ({"ties": "held"}, "held")):
         path = tmp_path / "manifest.json"

@@ -144,8 +144,8 @@ class Controller:
             col = np.searchsorted(tasks, held).clip(max=tasks.size - 1)
             rows = np.flatnonzero((held >= 0) & (tasks[col] == held))
             kept = cost[rows, col[rows]]
-            finite = np.where(np.isfinite(kept), kept, 0.0)  # an unreachable held task stays at inf
-            tie = TIE_TOLERANCE * (1.0 + finite) if self.ties == "held" else 0.0
+            reachable = np.where(np.isfinite(kept), kept, 0.0)  # an unreachable held task stays at inf
+            tie = TIE_TOLERANCE * (1.0 + reachable) if self.ties == "held" else 0.0
             cost[rows, col[rows]] = kept * (1.0 - self.switch_margin) - tie
             pick = hungarian(cost)
             pick = np.where(pick >= 0, tasks[pick], -1)

@@ -107,8 +107,8 @@ class TurnRouter:
             self._solve([target])
         return self._fields[:, self._col[target]]
 
-    def _solve(self, targets: list[int]) -> np.ndarray:
-        """Fields of ``targets`` (not cached yet), solved in one call and cached."""
+    def _solve(self, targets: list[int]) -> None:
+        """Solve the fields of ``targets`` (not cached yet) in one call and cache them."""
         self.solves += len(targets)
         fields = shortest_path(self._reverse, directed=True, unweighted=self.weight == "hops",
                                indices=targets)
@@ -119,7 +119,6 @@ class TurnRouter:
             self._fields = grown
         self._fields[:, n:n + len(targets)] = fields.T
         self._col.update(zip(targets, range(n, n + len(targets)), strict=True))
-        return fields
 
     def _keep(self, targets: list[int]) -> None:
         """Drop every cached field but those of ``targets``, into a new array (a field handed out

@@ -393,7 +393,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
     static_closed = sorted({c.target for c in static.active(0.0)})
     ok = timing[episodes.error == ""]
     manifest = {
-        "config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+        "config": config_record(cfg),
         **reproduction(cfg, jobs, runtime, static),
         "versions": versions(),
         "static_closed_edges": static_closed,
@@ -415,6 +415,12 @@ def default_closures(scenario: Path) -> tuple[Closure, ...]:
     """The example runtime schedule ``closures.csv`` next to a bundled scenario (none if absent)."""
     path = scenario.parent / "closures.csv"
     return tuple(load_closures(path)) if path.exists() else ()
+
+
+def config_record(cfg: RunConfig) -> dict:
+    """``cfg`` as ``manifest.json`` records it (paths as strings); :func:`config_from_manifest` reads it
+    back."""
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()}
 
 
 def config_from_manifest(path: str | Path):
