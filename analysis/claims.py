@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .labels import strategy_label
+from .labels import duration, strategy_label
 from .markdown import interval
 from .stats import as_bool, is_failed, ratio_to, training_curve
 
@@ -158,8 +158,8 @@ def _exec_time(run: _Run) -> Verdict:
     parts = []
     for s in present:
         decisions = sums.at[s, "decisions"]
-        per = f", {1000 * seconds[s] / decisions:.3g} ms/decision" if decisions > 0 else ""
-        parts.append(f"{_name(s)} {seconds[s]:.3g} s{per}")
+        per = f", {duration(seconds[s] / decisions)}/decision" if decisions > 0 else ""
+        parts.append(f"{_name(s)} {duration(seconds[s])}{per}")
     ok = seconds.idxmin() == GREEDY and seconds.idxmax() == PGMARL
     evidence = "execution time over all test episodes: " + "; ".join(parts)
     return (AGREES if ok else DISAGREES), evidence

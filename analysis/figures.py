@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from .labels import metric_label, strategy_colors, strategy_label
+from .labels import duration, metric_label, strategy_colors, strategy_label
 from .stats import is_failed, training_curve
 
 __all__ = [
@@ -177,7 +177,7 @@ def compute_time(timing: pd.DataFrame) -> Figure:
                          alpha=1.0 if phase == "exec" else 0.45,
                          hatch=None if phase == "exec" else "//", edgecolor="black")
             if phase == "exec" and decisions > 0:
-                ax.bar_label(bar, labels=[f"{1000 * seconds / decisions:.3g} ms\nper decision"],
+                ax.bar_label(bar, labels=[f"{duration(seconds / decisions)}\nper decision"],
                              fontsize="small", padding=2)
     positive = [h for h in heights if h > 0]
     log = bool(positive) and max(positive) / min(positive) > LOG_SPREAD

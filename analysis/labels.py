@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-__all__ = ["metric_label", "strategy_colors", "strategy_label"]
+__all__ = ["duration", "metric_label", "strategy_colors", "strategy_label"]
 
 STRATEGY_LABELS = {
     "greedy": "Greedy",
@@ -48,3 +48,11 @@ def strategy_colors(names: Iterable[str]) -> dict[str, str]:
     """A colour per strategy: fixed ones for the paper's, the next free cycle colours after."""
     spare = (f"C{i}" for i in range(3, 100))
     return {name: _STRATEGY_COLORS.get(name) or next(spare) for name in names}
+
+
+def duration(seconds: float) -> str:
+    """A time in the unit that keeps it readable: ``3.2 s``, ``45.1 ms``, ``0.206 µs``."""
+    for unit, scale in (("s", 1.0), ("ms", 1e-3)):
+        if abs(seconds) >= scale:
+            return f"{seconds / scale:.3g} {unit}"
+    return f"{seconds / 1e-6:.3g} µs"

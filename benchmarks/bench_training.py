@@ -17,9 +17,11 @@ Rows 2-4 must give the same Q-tables and train log, or the script exits 1.
 Compilation is measured apart, in fresh interpreters on an empty numba cache
 (``compile``) and then on the cache that run filled (``cache load``): the time
 of the first 2-episode training after the imports. Then, optionally,
-execution: :func:`pgmarl_sumo.episode.run_episode` of ``greedy``,
-``hungarian-bfs`` and ``pgmarl`` (the trained policy) on ``--tests`` sampled
-scenarios, seconds per decision.
+execution: ``greedy``, ``hungarian-bfs`` and ``pgmarl`` (the trained policy) on
+``--tests`` sampled scenarios, through :func:`pgmarl_sumo.episode.run_episode`
+(the compiled kernel) and :func:`~pgmarl_sumo.episode.run_episode_python` (the
+reference) episode by episode, seconds per decision; the records must be
+identical, or the script exits 1.
 
 Each training row is the best of its repeats (interleaved); results must be
 identical across repeats. Execution runs once. Times are CPU seconds of this
@@ -40,7 +42,7 @@ import time
 
 import numpy as np
 
-from pgmarl_sumo.episode import run_episode
+from pgmarl_sumo.episode import run_episode, run_episode_python
 from pgmarl_sumo.fleet import FleetEnv
 from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
 from pgmarl_sumo.policies import QPolicy, make_strategy
@@ -104,22 +106,30 @@ def first_call_seconds(cache_dir: str) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def execution(policy: QPolicy, scenarios, seeds, grid: GridMap, clock) -> dict[str, tuple]:
-    """Per strategy: (seconds, decisions, mean makespan, successes) over the test scenarios."""
-    out = {}
+def execution(policy: QPolicy, scenarios, seeds, grid: GridMap, clock) -> dict[str, dict] | str:
+    """Per strategy and path (``compiled``: ``run_episode``; ``python``: ``run_episode_python``):
+    seconds, decisions, mean makespan and successes over the test scenarios, the paths
+    interleaved episode by episode; an error message if their records differ."""
+    out: dict[str, dict] = {}
+    paths = {"compiled": run_episode, "python": run_episode_python}
     for name in STRATEGIES:
         strategy = make_strategy(name, policy)
-        sec, decisions, makespan, success = 0.0, 0, 0, 0
+        totals = {path: [0.0, 0, 0, 0] for path in paths}
         for s, seed in zip(scenarios, seeds, strict=True):
-            rng = np.random.default_rng(seed)
-            t0 = clock()
-            rec = run_episode(strategy, grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks),
-                              rng, MAX_STEPS)
-            sec += clock() - t0
-            decisions += rec.decisions
-            makespan += rec.makespan
-            success += rec.success
-        out[name] = (sec, decisions, makespan / len(scenarios), success)
+            recs = {}
+            for path, run in paths.items():
+                t0 = clock()
+                recs[path] = rec = run(strategy, grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks),
+                                       np.random.default_rng(seed), MAX_STEPS)
+                sec = clock() - t0
+                for i, v in enumerate((sec, rec.decisions, rec.makespan, rec.success)):
+                    totals[path][i] += v
+            a, b = recs.values()
+            if not (a.metrics() | {"exec_s": 0} == b.metrics() | {"exec_s": 0}
+                    and np.array_equal(a.positions, b.positions) and np.array_equal(a.actions, b.actions)):
+                return f"{name}: the compiled and python episodes differ"
+        out[name] = {path: (sec, dec, makespan / len(scenarios), success)
+                     for path, (sec, dec, makespan, success) in totals.items()}
     return out
 
 
@@ -154,6 +164,9 @@ def main(argv: list[str] | None = None) -> int:
     bare_env(sampler, 2, seed, clock)
     training(train, pool_sampler, 2, seed, clock)
     training(train, sampler, 2, seed, clock)
+    warm = sample_scenario(grid, N_AGENTS, N_TASKS, np.random.default_rng(0))
+    run_episode(make_strategy("greedy"), grid.topology, grid.nodes(warm.agents), grid.nodes(warm.tasks),
+                np.random.default_rng(0), 1)
 
     rows = {"env (random, no learning)": None, "python (reference)": (train_python, sampler),
             "compiled per episode": (train, sampler), "compiled": (train, pool_sampler)}
@@ -201,15 +214,19 @@ def main(argv: list[str] | None = None) -> int:
         scenarios = [sample_scenario(grid, N_AGENTS, N_TASKS, test_rng) for _ in range(args.tests)]
         policy = QPolicy(ref[0], QConfig(episodes=e))
         out = execution(policy, scenarios, seq_eval.spawn(args.tests), grid, clock)
-        greedy_per = out["greedy"][0] / out["greedy"][1]
+        if isinstance(out, str):
+            print(f"error: {out}", file=sys.stderr)
+            return 1
         print()
-        print(f"execution on {args.tests} sampled scenarios (run_episode, the trained policy)")
-        print(f"{'strategy':<15} {'seconds':>8} {'decisions':>9} {'us/decision':>11} "
-              f"{'x greedy':>8} {'makespan':>8} {'solved':>6}")
+        print(f"execution on {args.tests} sampled scenarios (the trained policy): run_episode (compiled) "
+              "and run_episode_python, interleaved; identical records")
+        print(f"{'strategy':<15} {'path':<9} {'seconds':>8} {'decisions':>9} {'us/decision':>11} "
+              f"{'x compiled':>10} {'makespan':>8} {'solved':>6}")
         for name in STRATEGIES:
-            sec, dec, makespan, success = out[name]
-            print(f"{name:<15} {sec:8.3f} {dec:9d} {sec / dec * 1e6:11.1f} "
-                  f"{sec / dec / greedy_per:8.2f} {makespan:8.1f} {success:3d}/{args.tests}")
+            fast = out[name]["compiled"][0]
+            for path, (sec, dec, makespan, success) in out[name].items():
+                print(f"{name:<15} {path:<9} {sec:8.3f} {dec:9d} {sec / dec * 1e6:11.2f} "
+                      f"{sec / fast:10.1f} {makespan:8.1f} {success:3d}/{args.tests}")
     return 0
 
 

@@ -1,12 +1,12 @@
 """Mutation check: break the learning core one way at a time and see whether the fast tests notice.
 
 Each mutation replaces one exact snippet of a core module (the pure-Python
-reference in ``qlearning``, ``rewards``, ``moves``, ``observation``, the SUMO env's shaping, the
-SUMO dispatch's tie rule and the compiled kernel) in a copy of the project; the fast suite then
-runs on the copy (``pytest -x -m "not slow"``, stopping at the first failure). A mutation is
-*killed* when a test fails; the line names that test. The script prints one line per mutation and the
-kill rate; it exits 1 if the unmutated copy fails, or a snippet is no longer
-found (the list has gone stale).
+reference in ``qlearning``, ``rewards``, ``moves``, ``observation``, the SUMO env's shaping,
+the SUMO dispatch's tie rule, and the compiled kernel's training and evaluation) in a copy of
+the project; the fast suite then runs on the copy (``pytest -x -m "not slow"``, stopping at
+the first failure). A mutation is *killed* when a test fails; the line names that test. The
+script prints one line per mutation and the kill rate; it exits 1 if the unmutated copy
+fails, or a snippet is no longer found (the list has gone stale).
 
     python benchmarks/mutation_check.py [--only SUBSTRING ...] [--ignore TEST_FILE ...] [--list]
 
@@ -78,6 +78,14 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
      "idx[i], idx[j] = idx[j], idx[i]", "idx[i], idx[j] = idx[i], idx[j]"),
     ("kernel: ng shaping without gamma", K,
      "shape = eta * (b - r_gamma * after)", "shape = eta * (b - after)"),
+    ("eval kernel: descent ties not random", K,
+     "val = draws[i, a] if d_next[a] == low else 0.0", "val = 1.0 if d_next[a] == low else 0.0"),
+    ("eval kernel: greedy sensor ignored", K,
+     "use_second = moves[p, first] < 0 and second_useful", "use_second = False and second_useful"),
+    ("eval kernel: Q ties not random", K,
+     "val = draws[i, a] if row[a] == top else 0.0", "val = 1.0 if row[a] == top else 0.0"),
+    ("eval kernel: greedy targets kept", K,
+     "reassign = kind == _GREEDY", "reassign = False"),
     ("SUMO dispatch: ties not kept", "pgmarl_sumo/sumo/controllers.py",
      'if self.ties == "held" else 0.0', 'if False else 0.0'),
 )

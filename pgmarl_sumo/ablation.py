@@ -209,6 +209,12 @@ class LearnedPolicy(QPolicy):
             acts = self._back_off(env, qrows, acts, rng)
         return np.where(env.targets >= 0, acts, STAY)
 
+    def kernel_kind(self) -> str | None:
+        """``q-table`` when every rule is QPolicy's (random ties, Hungarian targets on completion)."""
+        plain = (self.tie_break == "random" and not self.loop_breaker and self.reassign == "on-completion"
+                 and not self.no_stay and not self.back_off)
+        return super().kernel_kind() if plain else None
+
     def _back_off(self, env: FleetEnv, qrows: np.ndarray, acts: np.ndarray,
                   rng: np.random.Generator) -> np.ndarray:
         """Mask moves into sensed teammates; after a blocked move or two steps without progress,

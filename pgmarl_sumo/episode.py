@@ -1,4 +1,13 @@
-"""Run one strategy on one scenario in the discrete FleetEnv and record it."""
+"""Run one strategy on one scenario in the discrete FleetEnv and record it.
+
+:func:`run_episode` runs the episode in the compiled kernel
+(:func:`pgmarl_sumo.kernel.evaluate`) where it implements the strategy
+(:meth:`~pgmarl_sumo.strategy.Strategy.kernel_kind`: ``greedy``,
+``hungarian-bfs``, ``pgmarl`` and its no-learning control); else, and always in
+:func:`run_episode_python` (the readable reference), through
+:class:`~pgmarl_sumo.fleet.FleetEnv` and the strategy's ``act``. Both give the
+same record for the same generator, apart from ``exec_s``.
+"""
 
 from __future__ import annotations
 
@@ -59,9 +68,43 @@ def run_episode(
     """Execute ``strategy`` until every task is done or ``max_steps`` is reached.
 
     ``exec_s`` is the wall time of the whole episode (decisions, allocation,
-    dynamics); ``decisions`` counts actions chosen for agents with a target.
-    A failed episode's makespan is the step cap.
+    dynamics; compiled code where the kernel implements the strategy);
+    ``decisions`` counts actions chosen for agents with a target. A failed
+    episode's makespan is the step cap.
     """
+    kind = strategy.kernel_kind()
+    if kind is None:
+        return run_episode_python(strategy, topology, agents, tasks, rng, max_steps)
+    from pgmarl_sumo import kernel
+
+    tables = ({"q": strategy.q, "state_kind": strategy.cfg.state_kind, "sensing": strategy.cfg.sensing}
+              if kind == "q-table" else {})
+    counts, positions, actions, targets = kernel.evaluate(kind, topology, agents, tasks, rng, max_steps,
+                                                          **tables)
+    finished = counts["makespan"] >= 0
+    return EpisodeRecord(
+        total_steps=counts["total_steps"],
+        static_collisions=counts["static_collisions"],
+        agent_collisions=counts["agent_collisions"],
+        makespan=counts["makespan"] if finished else counts["t"],
+        success=finished,
+        exec_s=counts["exec_s"],
+        decisions=counts["decisions"],
+        positions=positions,
+        actions=actions,
+        targets=targets,
+    )
+
+
+def run_episode_python(
+    strategy: Strategy,
+    topology: Topology,
+    agents: np.ndarray,
+    tasks: np.ndarray,
+    rng: np.random.Generator,
+    max_steps: int = 200,
+) -> EpisodeRecord:
+    """:func:`run_episode` through :class:`~pgmarl_sumo.fleet.FleetEnv` and ``strategy.act`` only."""
     env = strategy.make_env(topology, max_steps)
     start = time.perf_counter()
     env.reset(agents, tasks)

@@ -36,10 +36,11 @@ Size: numba's cache is per source file, so every compiled function lives here
 
 from __future__ import annotations
 
+import time
 import weakref
 
 import numpy as np
-from numba import njit
+from numba import njit, objmode
 
 from allocation.routing import distances_to
 from pgmarl_sumo.observation import SENSINGS, STATE_KINDS
@@ -568,3 +569,212 @@ def episode(
         rewards.task, rewards.collision, rewards.step, rewards.eta, SHAPINGS.index(rewards.shaping),
         rewards.gamma,
     )
+
+
+# --- evaluation: one episode of a strategy, recorded ------------------------------------------
+
+#: the strategies' acts :func:`evaluate` implements (index = the compiled code's ``kind``)
+EVAL_KINDS = ("greedy", "hungarian-bfs", "q-table")
+_GREEDY, _DESCENT, _Q_TABLE = range(3)
+_UP, _DOWN, _LEFT, _RIGHT, _STAY = range(5)
+
+
+@njit(cache=True)
+def _nearest(xy, task_nodes, remaining, pos, targets) -> None:
+    """``FleetEnv.assign_targets`` with the ``greedy`` allocator on Manhattan costs, in place."""
+    for i in range(pos.size):
+        best, low = -1, np.inf
+        for t in range(task_nodes.size):
+            if remaining[t]:
+                tn = task_nodes[t]
+                c = abs(xy[pos[i], 0] - xy[tn, 0]) + abs(xy[pos[i], 1] - xy[tn, 1])
+                if c < low:
+                    best, low = t, c
+        targets[i] = best
+
+
+@njit(cache=True)
+def _greedy_acts(moves, xy, task_nodes, pos, targets, acts) -> None:
+    """``Greedy.act``: the larger axis first, the other reducing axis if the sensor reports it blocked."""
+    for i in range(pos.size):
+        p = pos[i]
+        tn = task_nodes[targets[i]] if targets[i] >= 0 else p
+        dx, dy = xy[tn, 0] - xy[p, 0], xy[tn, 1] - xy[p, 1]
+        vertical = _UP if dy > 0 else _DOWN
+        horizontal = _RIGHT if dx > 0 else _LEFT
+        if abs(dy) >= abs(dx):
+            first, second, second_useful = vertical, horizontal, dx != 0
+        else:
+            first, second, second_useful = horizontal, vertical, dy != 0
+        use_second = moves[p, first] < 0 and second_useful and moves[p, second] >= 0
+        act = second if use_second else first
+        acts[i] = act if targets[i] >= 0 and (dx != 0 or dy != 0) else _STAY
+
+
+@njit(cache=True)
+def _descent_acts(moves, field, pos, targets, rng, acts) -> None:
+    """``observation.descent_moves`` with random ties (the draws of ``rng.random((agents, 4))``)."""
+    k = pos.size
+    draws = np.empty((k, 4))
+    for i in range(k):
+        for a in range(4):
+            draws[i, a] = rng.random()
+    d_next = np.empty(4)
+    for i in range(k):
+        acts[i] = _STAY
+        if targets[i] < 0:
+            continue  # an infinite row: nothing descends
+        row, p = field[targets[i]], pos[i]
+        low = np.inf
+        for a in range(4):
+            m = moves[p, a]
+            d = row[m] if m >= 0 else np.inf
+            d_next[a] = d if d < row[p] else np.inf
+            low = min(low, d_next[a])
+        pick, top = 0, -1.0
+        for a in range(4):
+            val = draws[i, a] if d_next[a] == low else 0.0
+            if val > top:
+                pick, top = a, val
+        if np.isfinite(d_next[pick]):
+            acts[i] = pick
+
+
+@njit(cache=True)
+def _q_acts(q, tables, states, rng, acts) -> None:
+    """``QPolicy.act``: each agent's table row at its state, greedy with random ties
+    (the draws of ``rng.random((agents, 5))``)."""
+    k, n_actions = states.size, q.shape[2]
+    draws = np.empty((k, n_actions))
+    for i in range(k):
+        for a in range(n_actions):
+            draws[i, a] = rng.random()
+    for i in range(k):
+        row = q[tables[i], states[i]]
+        top = row.max()
+        best_a, best_v = 0, -1.0
+        for a in range(n_actions):
+            val = draws[i, a] if row[a] == top else 0.0
+            if val > best_v:
+                best_a, best_v = a, val
+        acts[i] = best_a
+
+
+@njit(cache=True)
+def _clock() -> float:
+    """``time.perf_counter()`` from compiled code."""
+    with objmode(now="float64"):
+        now = time.perf_counter()
+    return now
+
+
+@njit(cache=True)
+def _evaluate(kind, q, tables, moves, bits, xy, sign_tol, task_nodes, field, agents, rng, max_steps,
+              next_hop, teammates, positions, actions, target_nodes):
+    start = _clock()
+    k, n_tasks = agents.size, task_nodes.size
+    pos = agents.copy()
+    remaining = np.ones(n_tasks, dtype=np.bool_)
+    task_at = np.full(moves.shape[0], -1, dtype=np.int64)
+    for t in range(n_tasks):
+        task_at[task_nodes[t]] = t
+    targets = np.full(k, -1, dtype=np.int64)
+    size = max(k, n_tasks)
+    work_f = np.empty(k * n_tasks + 4 * size)
+    work_i = np.empty(5 * size, dtype=np.int64)
+    work_b = np.empty(2 * size, dtype=np.bool_)
+    states = np.empty(k, dtype=np.int64)
+    acts = np.empty(k, dtype=np.int64)
+    intended = np.empty(k, dtype=np.int64)
+    nxt = np.empty(k, dtype=np.int64)
+    moving = np.empty(k, dtype=np.bool_)
+    static = np.empty(k, dtype=np.bool_)
+    blocked = np.empty(k, dtype=np.bool_)
+    block = np.empty(k, dtype=np.bool_)
+    t = total_steps = n_static = n_agent = decisions = done = 0
+    makespan = -1
+    reassign = True
+    while True:
+        if reassign:
+            if kind == _GREEDY:
+                _nearest(xy, task_nodes, remaining, pos, targets)
+            else:
+                _assign(field, remaining, pos, targets, work_f, work_i, work_b)
+        for i in range(k):
+            positions[t, i] = pos[i]
+            target_nodes[t, i] = task_nodes[targets[i]] if targets[i] >= 0 else -1
+        if done == n_tasks or t >= max_steps:
+            break
+        if kind == _GREEDY:
+            _greedy_acts(moves, xy, task_nodes, pos, targets, acts)
+        elif kind == _DESCENT:
+            _descent_acts(moves, field, pos, targets, rng, acts)
+        else:
+            _observe(moves, bits, xy, sign_tol, field, task_nodes, pos, targets, next_hop, teammates,
+                     states)
+            _q_acts(q, tables, states, rng, acts)
+        for i in range(k):
+            if targets[i] < 0:
+                acts[i] = _STAY
+            else:
+                decisions += 1
+            actions[t, i] = acts[i]
+            intended[i] = moves[pos[i], acts[i]]
+        _resolve(pos, intended, nxt, moving, static, blocked, block)
+        t += 1
+        reassign = kind == _GREEDY
+        for i in range(k):
+            pos[i] = nxt[i]
+            total_steps += moving[i]
+            n_static += static[i]
+            n_agent += blocked[i]
+            hit = task_at[pos[i]]
+            if hit >= 0 and remaining[hit]:
+                remaining[hit] = False
+                done += 1
+                reassign = True
+        if done == n_tasks and makespan < 0:
+            makespan = t
+    return t, total_steps, n_static, n_agent, makespan, decisions, _clock() - start
+
+
+def evaluate(
+    kind: str,
+    topology: Topology,
+    agents: np.ndarray,
+    tasks: np.ndarray,
+    rng: np.random.Generator,
+    max_steps: int,
+    q: np.ndarray | None = None,
+    state_kind: str = "target-sign",
+    sensing: str = "static",
+) -> tuple[dict[str, float], np.ndarray, np.ndarray, np.ndarray]:
+    """One evaluation episode of the act ``kind`` (one of :data:`EVAL_KINDS`; ``q-table``: the
+    tables ``q``, agent i on table ``i mod len(q)``, under ``state_kind`` and ``sensing``), as
+    :func:`pgmarl_sumo.episode.run_episode_python` runs it, draw for draw.
+
+    Returns the counts ``t``, ``total_steps``, ``static_collisions``, ``agent_collisions``,
+    ``makespan`` (-1 unless finished), ``decisions`` and ``exec_s``: the episode's wall time
+    (decisions, allocation, dynamics), clocked inside the compiled code. Outside it are the
+    topology's distance table (built once per topology and closure state), the call itself
+    (10–15 µs, mostly handing ``rng`` over) and, on a process's first call, compiling or loading
+    the code. Then the
+    ``positions``, ``actions`` and ``targets`` of :class:`~pgmarl_sumo.episode.EpisodeRecord`.
+    """
+    tasks = np.ascontiguousarray(tasks, dtype=np.int64)
+    agents = np.ascontiguousarray(agents, dtype=np.int64)
+    if tasks.size == 0:
+        raise ValueError("an episode needs at least one task")
+    q = np.zeros((1, 1, 5)) if q is None else np.ascontiguousarray(q, dtype=np.float64)
+    k = agents.size
+    positions = np.empty((max_steps + 1, k), dtype=np.int64)
+    targets = np.empty((max_steps + 1, k), dtype=np.int64)
+    actions = np.empty((max_steps, k), dtype=np.int64)
+    fixed = (EVAL_KINDS.index(kind), q, np.arange(k, dtype=np.int64) % len(q), topology.move_table(),
+             topology.blocked_bits(), topology.xy, topology.sign_tol, tasks)
+    flags = (state_kind == "next-hop-sign", sensing == "static+teammates", positions, actions, targets)
+    field = distance_table(topology, tasks)
+    counts = _evaluate(*fixed, field, agents, rng, max_steps, *flags)
+    t = counts[0]
+    names = ("t", "total_steps", "static_collisions", "agent_collisions", "makespan", "decisions", "exec_s")
+    return dict(zip(names, counts, strict=True)), positions[:t + 1], actions[:t], targets[:t + 1]

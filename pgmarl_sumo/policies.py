@@ -60,12 +60,18 @@ class Greedy(Strategy):
         acts = np.where(use_second, second, first)
         return np.where((targets >= 0) & ((dx != 0) | (dy != 0)), acts, STAY)
 
+    def kernel_kind(self) -> str | None:
+        return "greedy"
+
 
 class HungarianBFS(Strategy):
     name = "hungarian-bfs"
 
     def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
         return descent_moves(env.topology, env.pos, env.target_fields(), rng)
+
+    def kernel_kind(self) -> str | None:
+        return "hungarian-bfs"
 
 
 @dataclass
@@ -83,6 +89,9 @@ class QPolicy(Strategy):
     def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
         acts = greedy_actions(self.rows(np.arange(env.pos.size), observe(env, self.cfg)), rng)
         return np.where(env.targets >= 0, acts, STAY)
+
+    def kernel_kind(self) -> str | None:
+        return "q-table"
 
 
 BASELINES: dict[str, Callable[[], Strategy]] = {

@@ -2,7 +2,8 @@
 
 A strategy names the allocation it needs (``allocator``, ``metric``,
 ``reassign``, used to build its :class:`~pgmarl_sumo.fleet.FleetEnv`) and maps
-the environment to one action per agent in :meth:`Strategy.act`.
+the environment to one action per agent in :meth:`Strategy.act`; where the
+compiled kernel repeats both, :meth:`Strategy.kernel_kind` names its code.
 """
 
 from __future__ import annotations
@@ -29,3 +30,9 @@ class Strategy:
 
     def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
         raise NotImplementedError
+
+    def kernel_kind(self) -> str | None:
+        """The name in :data:`pgmarl_sumo.kernel.EVAL_KINDS` of the compiled code that runs this
+        strategy's episodes exactly (allocation and act), or None: Python only. A subclass that
+        changes either must override this."""
+        return None
