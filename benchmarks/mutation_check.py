@@ -60,7 +60,7 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
     ("teammates not sensed", "pgmarl_sumo/observation.py",
      "bits = bits | (mate * (1 << np.arange(4))).sum(axis=1)", "bits = bits"),
     ("sign axes swapped", "pgmarl_sumo/observation.py",
-     "((s[:, 0] + 1) * 3 + (s[:, 1] + 1)) * 16", "((s[:, 1] + 1) * 3 + (s[:, 0] + 1)) * 16"),
+     "((signs[:, 0] + 1) * 3 + (signs[:, 1] + 1)) * 16", "((signs[:, 1] + 1) * 3 + (signs[:, 0] + 1)) * 16"),
     ("kernel: no Q update", K,
      "q[tables[i], states[i], acts[i]] += inc[i]", "q[tables[i], states[i], acts[i]] += 0.0 * inc[i]"),
     ("kernel: eta hard-coded", K, "shape = eta * (b - after)", "shape = 1.5 * (b - after)"),
