@@ -1,4 +1,4 @@
-"""Compiled training episode (numba): the same computation as the pure-Python path, bit for bit.
+"""Compiled training and evaluation episodes (numba): the computation of the pure-Python paths, bit for bit.
 
 :func:`pgmarl_sumo.qlearning.train` runs one training episode either through
 :class:`~pgmarl_sumo.fleet.FleetEnv` and the numpy helpers of
@@ -29,6 +29,11 @@ stale copy of it after that file changed. Distance fields come from one table pe
 closure state (:func:`distance_table`), filled lazily with the BFS rows of
 the nodes that have been targets. Compiled code is cached on disk
 (``cache=True``), so only the first run on a machine pays the compilation.
+
+:func:`evaluate` runs one recorded episode of ``greedy``, ``hungarian-bfs`` or
+Q-tables as :func:`pgmarl_sumo.episode.run_episode_python` runs it, the same
+draws (``rng.random((agents, 4))`` per step for the BFS descent's ties,
+``rng.random((agents, 5))`` for the tables') and the same records.
 
 Size: numba's cache is per source file, so every compiled function lives here
 (a second file kept running stale code after edits).
@@ -575,7 +580,7 @@ def episode(
 
 #: the strategies' acts :func:`evaluate` implements (index = the compiled code's ``kind``)
 EVAL_KINDS = ("greedy", "hungarian-bfs", "q-table")
-_GREEDY, _DESCENT, _Q_TABLE = range(3)
+_GREEDY, _DESCENT = 0, 1  # EVAL_KINDS' first two; any other kind is the q-table
 _UP, _DOWN, _LEFT, _RIGHT, _STAY = range(5)
 
 
@@ -758,8 +763,8 @@ def evaluate(
     (decisions, allocation, dynamics), clocked inside the compiled code. Outside it are the
     topology's distance table (built once per topology and closure state), the call itself
     (10–15 µs, mostly handing ``rng`` over) and, on a process's first call, compiling or loading
-    the code. Then the
-    ``positions``, ``actions`` and ``targets`` of :class:`~pgmarl_sumo.episode.EpisodeRecord`.
+    the code. Then the ``positions``, ``actions`` and ``targets`` of
+    :class:`~pgmarl_sumo.episode.EpisodeRecord`.
     """
     tasks = np.ascontiguousarray(tasks, dtype=np.int64)
     agents = np.ascontiguousarray(agents, dtype=np.int64)
