@@ -126,7 +126,8 @@ def execution(policy: QPolicy, scenarios, seeds, grid: GridMap, clock) -> dict[s
                     totals[path][i] += v
             a, b = recs.values()
             if not (a.metrics() | {"exec_s": 0} == b.metrics() | {"exec_s": 0}
-                    and np.array_equal(a.positions, b.positions) and np.array_equal(a.actions, b.actions)):
+                    and all(np.array_equal(getattr(a, f), getattr(b, f))
+                            for f in ("positions", "actions", "targets"))):
                 return f"{name}: the compiled and python episodes differ"
         out[name] = {path: (sec, dec, makespan / len(scenarios), success)
                      for path, (sec, dec, makespan, success) in totals.items()}

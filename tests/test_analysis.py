@@ -37,6 +37,7 @@ from analysis import (
     training_curve,
     training_steps,
 )
+from analysis.labels import duration
 
 N = 20
 
@@ -363,6 +364,10 @@ def test_compute_time_figure(agreeing, tmp_path) -> None:
     assert ax.get_yscale() == "log"  # 30 s vs 0.01 s
     assert any("ms\nper decision" in t.get_text() for t in ax.texts)
     _saves(fig, tmp_path, "fig5")
+
+
+def test_durations_read_in_their_own_unit() -> None:
+    assert [duration(x) for x in (3.2, 0.0451, 2.06e-7, 1e-3)] == ["3.2 s", "45.1 ms", "0.206 µs", "1 ms"]
 
 
 def test_episode_boxes(tmp_path) -> None:
