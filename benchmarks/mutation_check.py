@@ -85,7 +85,10 @@ MUTATIONS: tuple[tuple[str, str, str, str], ...] = (
     ("eval kernel: Q ties not random", K,
      "val = draws[i, a] if row[a] == top else 0.0", "val = 1.0 if row[a] == top else 0.0"),
     ("eval kernel: greedy targets kept", K,
-     "reassign = kind == _GREEDY", "reassign = False"),
+     "reassign = kind == _GREEDY or every_step", "reassign = every_step"),
+    ("eval kernel: no-stay ignored", K, "row[_STAY] = -np.inf", "row[_STAY] = row[_STAY]"),
+    ("eval kernel: every-step ignored", K,
+     "reassign = kind == _GREEDY or every_step", "reassign = kind == _GREEDY"),
     ("SUMO dispatch: ties not kept", "pgmarl_sumo/sumo/controllers.py",
      'if self.ties == "held" else 0.0', 'if False else 0.0'),
 )

@@ -209,11 +209,13 @@ class LearnedPolicy(QPolicy):
             acts = self._back_off(env, qrows, acts, rng)
         return np.where(env.targets >= 0, acts, STAY)
 
-    def kernel_kind(self) -> str | None:
-        """``q-table`` when every rule is QPolicy's (random ties, Hungarian targets on completion)."""
-        plain = (self.tie_break == "random" and not self.loop_breaker and self.reassign == "on-completion"
-                 and not self.no_stay and not self.back_off)
-        return super().kernel_kind() if plain else None
+    def kernel_args(self) -> dict | None:
+        """QPolicy's, with first-index ties, no stay and every-step reassignment; the loop breaker
+        and the back-off run in Python."""
+        if self.loop_breaker or self.back_off:
+            return None
+        return {**super().kernel_args(), "first_ties": self.tie_break == "first", "no_stay": self.no_stay,
+                "every_step": self.reassign == "every-step"}
 
     def _back_off(self, env: FleetEnv, qrows: np.ndarray, acts: np.ndarray,
                   rng: np.random.Generator) -> np.ndarray:

@@ -2,8 +2,9 @@
 
 :func:`run_episode` runs the episode in the compiled kernel
 (:func:`pgmarl_sumo.kernel.evaluate`) where it implements the strategy
-(:meth:`~pgmarl_sumo.strategy.Strategy.kernel_kind`: ``greedy``,
-``hungarian-bfs``, ``pgmarl`` and its no-learning control); else, and always in
+(:meth:`~pgmarl_sumo.strategy.Strategy.kernel_args`: ``greedy``,
+``hungarian-bfs``, ``pgmarl``, its no-learning control and the ablation
+variants without loop breaker or back-off); else, and always in
 :func:`run_episode_python` (the readable reference), through
 :class:`~pgmarl_sumo.fleet.FleetEnv` and the strategy's ``act``. Both give the
 same record for the same generator, apart from ``exec_s``.
@@ -72,15 +73,13 @@ def run_episode(
     ``decisions`` counts actions chosen for agents with a target. A failed
     episode's makespan is the step cap.
     """
-    kind = strategy.kernel_kind()
-    if kind is None:
+    args = strategy.kernel_args()
+    if args is None:
         return run_episode_python(strategy, topology, agents, tasks, rng, max_steps)
     from pgmarl_sumo import kernel
 
-    tables = ({"q": strategy.q, "state_kind": strategy.cfg.state_kind, "sensing": strategy.cfg.sensing}
-              if kind == "q-table" else {})
-    counts, positions, actions, targets = kernel.evaluate(kind, topology, agents, tasks, rng, max_steps,
-                                                          **tables)
+    counts, positions, actions, targets = kernel.evaluate(topology=topology, agents=agents, tasks=tasks,
+                                                          rng=rng, max_steps=max_steps, **args)
     finished = counts["makespan"] >= 0
     return EpisodeRecord(
         total_steps=counts["total_steps"],

@@ -31,8 +31,9 @@ the nodes that have been targets. Compiled code is cached on disk
 (``cache=True``), so only the first run on a machine pays the compilation.
 
 :func:`evaluate` runs one recorded episode of ``greedy``, ``hungarian-bfs`` or
-Q-tables as :func:`pgmarl_sumo.episode.run_episode_python` runs it, the same
-draws (``rng.random((agents, 4))`` per step for the BFS descent's ties,
+Q-tables (with the ablation's tie, stay and reassignment rules) as
+:func:`pgmarl_sumo.episode.run_episode_python` runs it, the same draws
+(``rng.random((agents, 4))`` per step for the BFS descent's ties,
 ``rng.random((agents, 5))`` for the tables') and the same records.
 
 Size: numba's cache is per source file, so every compiled function lives here
@@ -646,19 +647,29 @@ def _descent_acts(moves, field, pos, targets, rng, acts) -> None:
 
 
 @njit(cache=True)
-def _q_acts(q, tables, states, rng, acts) -> None:
-    """``QPolicy.act``: each agent's table row at its state, greedy with random ties
-    (the draws of ``rng.random((agents, 5))``)."""
+def _q_acts(q, tables, states, rng, first_ties, no_stay, acts) -> None:
+    """``QPolicy.act``: each agent's table row at its state, greedy with random ties (the draws
+    of ``rng.random((agents, 5))``) or, with ``first_ties``, the first best action (no draws);
+    with ``no_stay``, ``stay`` is never best (the ablation's ``LearnedPolicy`` rules)."""
     k, n_actions = states.size, q.shape[2]
-    draws = np.empty((k, n_actions))
+    draws = np.zeros((k, n_actions))
+    if not first_ties:
+        for i in range(k):
+            for a in range(n_actions):
+                draws[i, a] = rng.random()
+    row = np.empty(n_actions)
     for i in range(k):
-        for a in range(n_actions):
-            draws[i, a] = rng.random()
-    for i in range(k):
-        row = q[tables[i], states[i]]
+        row[:] = q[tables[i], states[i]]
+        if no_stay:
+            row[_STAY] = -np.inf
         top = row.max()
         best_a, best_v = 0, -1.0
         for a in range(n_actions):
+            if first_ties:
+                if row[a] == top:
+                    best_a = a
+                    break
+                continue
             val = draws[i, a] if row[a] == top else 0.0
             if val > best_v:
                 best_a, best_v = a, val
@@ -675,7 +686,7 @@ def _clock() -> float:
 
 @njit(cache=True)
 def _evaluate(kind, q, tables, moves, bits, xy, sign_tol, task_nodes, field, agents, rng, max_steps,
-              next_hop, teammates, positions, actions, target_nodes):
+              next_hop, teammates, first_ties, no_stay, every_step, positions, actions, target_nodes):
     start = _clock()
     k, n_tasks = agents.size, task_nodes.size
     pos = agents.copy()
@@ -717,7 +728,7 @@ def _evaluate(kind, q, tables, moves, bits, xy, sign_tol, task_nodes, field, age
         else:
             _observe(moves, bits, xy, sign_tol, field, task_nodes, pos, targets, next_hop, teammates,
                      states)
-            _q_acts(q, tables, states, rng, acts)
+            _q_acts(q, tables, states, rng, first_ties, no_stay, acts)
         for i in range(k):
             if targets[i] < 0:
                 acts[i] = _STAY
@@ -727,7 +738,7 @@ def _evaluate(kind, q, tables, moves, bits, xy, sign_tol, task_nodes, field, age
             intended[i] = moves[pos[i], acts[i]]
         _resolve(pos, intended, nxt, moving, static, blocked, block)
         t += 1
-        reassign = kind == _GREEDY
+        reassign = kind == _GREEDY or every_step
         for i in range(k):
             pos[i] = nxt[i]
             total_steps += moving[i]
@@ -753,10 +764,17 @@ def evaluate(
     q: np.ndarray | None = None,
     state_kind: str = "target-sign",
     sensing: str = "static",
+    first_ties: bool = False,
+    no_stay: bool = False,
+    every_step: bool = False,
 ) -> tuple[dict[str, float], np.ndarray, np.ndarray, np.ndarray]:
-    """One evaluation episode of the act ``kind`` (one of :data:`EVAL_KINDS`; ``q-table``: the
-    tables ``q``, agent i on table ``i mod len(q)``, under ``state_kind`` and ``sensing``), as
+    """One evaluation episode of the act ``kind`` (one of :data:`EVAL_KINDS`), as
     :func:`pgmarl_sumo.episode.run_episode_python` runs it, draw for draw.
+
+    ``q-table`` takes the tables ``q`` (agent i on table ``i mod len(q)``) under ``state_kind``
+    and ``sensing``, with the ablation's rules: ``first_ties`` (the first best action instead of
+    a random one), ``no_stay`` (never ``stay``) and ``every_step`` (the Hungarian targets
+    recomputed every step, not on task completion).
 
     Returns the counts ``t``, ``total_steps``, ``static_collisions``, ``agent_collisions``,
     ``makespan`` (-1 unless finished), ``decisions`` and ``exec_s``: the episode's wall time
@@ -775,11 +793,11 @@ def evaluate(
     positions = np.empty((max_steps + 1, k), dtype=np.int64)
     targets = np.empty((max_steps + 1, k), dtype=np.int64)
     actions = np.empty((max_steps, k), dtype=np.int64)
-    fixed = (EVAL_KINDS.index(kind), q, np.arange(k, dtype=np.int64) % len(q), topology.move_table(),
-             topology.blocked_bits(), topology.xy, topology.sign_tol, tasks)
-    flags = (state_kind == "next-hop-sign", sensing == "static+teammates", positions, actions, targets)
-    field = distance_table(topology, tasks)
-    counts = _evaluate(*fixed, field, agents, rng, max_steps, *flags)
+    counts = _evaluate(
+        EVAL_KINDS.index(kind), q, np.arange(k, dtype=np.int64) % len(q), topology.move_table(),
+        topology.blocked_bits(), topology.xy, topology.sign_tol, tasks, distance_table(topology, tasks),
+        agents, rng, max_steps, state_kind == "next-hop-sign", sensing == "static+teammates", first_ties,
+        no_stay, every_step, positions, actions, targets)
     t = counts[0]
     names = ("t", "total_steps", "static_collisions", "agent_collisions", "makespan", "decisions", "exec_s")
     return dict(zip(names, counts, strict=True)), positions[:t + 1], actions[:t], targets[:t + 1]

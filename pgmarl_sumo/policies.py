@@ -60,8 +60,8 @@ class Greedy(Strategy):
         acts = np.where(use_second, second, first)
         return np.where((targets >= 0) & ((dx != 0) | (dy != 0)), acts, STAY)
 
-    def kernel_kind(self) -> str | None:
-        return "greedy"
+    def kernel_args(self) -> dict | None:
+        return {"kind": "greedy"}
 
 
 class HungarianBFS(Strategy):
@@ -70,8 +70,8 @@ class HungarianBFS(Strategy):
     def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
         return descent_moves(env.topology, env.pos, env.target_fields(), rng)
 
-    def kernel_kind(self) -> str | None:
-        return "hungarian-bfs"
+    def kernel_args(self) -> dict | None:
+        return {"kind": "hungarian-bfs"}
 
 
 @dataclass
@@ -90,8 +90,9 @@ class QPolicy(Strategy):
         acts = greedy_actions(self.rows(np.arange(env.pos.size), observe(env, self.cfg)), rng)
         return np.where(env.targets >= 0, acts, STAY)
 
-    def kernel_kind(self) -> str | None:
-        return "q-table"
+    def kernel_args(self) -> dict | None:
+        return {"kind": "q-table", "q": self.q, "state_kind": self.cfg.state_kind,
+                "sensing": self.cfg.sensing}
 
 
 BASELINES: dict[str, Callable[[], Strategy]] = {

@@ -3,7 +3,7 @@
 A strategy names the allocation it needs (``allocator``, ``metric``,
 ``reassign``, used to build its :class:`~pgmarl_sumo.fleet.FleetEnv`) and maps
 the environment to one action per agent in :meth:`Strategy.act`; where the
-compiled kernel repeats both, :meth:`Strategy.kernel_kind` names its code.
+compiled kernel repeats both, :meth:`Strategy.kernel_args` says how to call it.
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ class Strategy:
     def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
         raise NotImplementedError
 
-    def kernel_kind(self) -> str | None:
-        """The name in :data:`pgmarl_sumo.kernel.EVAL_KINDS` of the compiled code that runs this
-        strategy's episodes exactly (allocation and act), or None: Python only. A subclass that
-        changes either must override this."""
+    def kernel_args(self) -> dict | None:
+        """The arguments of :func:`pgmarl_sumo.kernel.evaluate` (its ``kind`` and the rest) that
+        run this strategy's episodes exactly, allocation and act, or None: Python only. A
+        subclass that changes either must override this."""
         return None

@@ -36,6 +36,9 @@ STRATEGIES = {
     "shared-table+next-hop+teammates": lambda: QPolicy(
         tied_tables(1, 1), QConfig(state_kind="next-hop-sign", sensing="static+teammates")),
     "no-learning control": lambda: QPolicy(np.eye(N_ACTIONS)[sign_actions()][None]),
+    "first ties, never stay": lambda: LearnedPolicy(tied_tables(3, 2), tie_break="first", no_stay=True),
+    "never stay": lambda: LearnedPolicy(tied_tables(3, 3), no_stay=True),
+    "every-step targets": lambda: LearnedPolicy(trained_tables(), reassign="every-step"),
 }
 
 
@@ -68,10 +71,10 @@ def paper_episodes(n: int, n_agents: int = 3, n_tasks: int = 6):
 @pytest.mark.parametrize("name", list(STRATEGIES))
 def test_compiled_episodes_equal_the_reference_on_the_paper_map(name):
     strategy = STRATEGIES[name]()
-    assert strategy.kernel_kind() is not None
+    assert strategy.kernel_args() is not None
     recs = compare(strategy, paper_episodes(25))
     assert all(r.decisions for r in recs)
-    if name in ("greedy", "trained"):
+    if name in ("greedy", "trained", "every-step targets"):
         assert {r.success for r in recs} == {True, False}, "both outcomes exercised"
 
 
@@ -109,19 +112,39 @@ def test_compiled_equals_reference_with_closures_and_a_sign_tolerance(name):
 
 def test_strategies_the_kernel_does_not_implement_run_in_python():
     q = tied_tables(3, 0)
-    assert LearnedPolicy(q).kernel_kind() == "q-table"
-    assert LearnedPolicy(q, back_off=True).kernel_kind() is None
-    assert LearnedPolicy(q, loop_breaker=4).kernel_kind() is None
-    assert LearnedPolicy(q, tie_break="first").kernel_kind() is None
-    assert Shielded(QPolicy(q)).kernel_kind() is None
-    assert make_strategy("hungarian-cbs").kernel_kind() is None
-    # a rule the kernel lacks (never stay) changes the episode, and run_episode keeps it
+    assert LearnedPolicy(q, back_off=True).kernel_args() is None
+    assert LearnedPolicy(q, back_off=True, wary=True).kernel_args() is None
+    assert LearnedPolicy(q, loop_breaker=4).kernel_args() is None
+    assert Shielded(QPolicy(q)).kernel_args() is None
+    assert make_strategy("hungarian-cbs").kernel_args() is None
+    assert make_strategy("hungarian-pp").kernel_args() is None
+    # a rule the kernel lacks (the loop breaker) changes the episode, and run_episode keeps it
     grid = GridMap(PAPER_MAP)
     s = sample_scenario(grid, 3, 6, np.random.default_rng(0))
     args = (grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks))
-    ruled = run_episode(LearnedPolicy(q, no_stay=True), *args, np.random.default_rng(0))
-    plain = run_episode(QPolicy(q), *args, np.random.default_rng(0))
-    assert np.array_equal(ruled.actions, run_episode_python(LearnedPolicy(q, no_stay=True), *args,
-                                                            np.random.default_rng(0)).actions)
-    active = ruled.targets[:-1] >= 0
-    assert (ruled.actions[active] != 4).all() and (plain.actions[plain.targets[:-1] >= 0] == 4).any()
+    ruled = run_episode(LearnedPolicy(q, loop_breaker=4), *args, np.random.default_rng(0))
+    assert_same_record(ruled, run_episode_python(LearnedPolicy(q, loop_breaker=4), *args,
+                                                 np.random.default_rng(0)), "loop breaker")
+    assert not np.array_equal(ruled.actions, run_episode(QPolicy(q), *args, np.random.default_rng(0)).actions)
+
+
+def test_the_ablation_rules_change_the_compiled_episode():
+    """Each rule the kernel takes from LearnedPolicy is applied: without it the episode differs."""
+    grid = GridMap(PAPER_MAP)
+    s = sample_scenario(grid, 3, 6, np.random.default_rng(0))
+    args = (grid.topology, grid.nodes(s.agents), grid.nodes(s.tasks), np.random.default_rng(0))
+    q = tied_tables(3, 0)
+    plain = run_episode(LearnedPolicy(q), *args)
+    assert LearnedPolicy(q).kernel_args() == {**QPolicy(q).kernel_args(), "first_ties": False,
+                                              "no_stay": False, "every_step": False}
+    for rule in ({"tie_break": "first"}, {"no_stay": True}):
+        ruled = run_episode(LearnedPolicy(q, **rule), *args[:3], np.random.default_rng(0))
+        assert not np.array_equal(ruled.actions, plain.actions), rule
+    # every-step targets: the Hungarian assignment redone as the agents move; seen in the targets
+    trained, differ = trained_tables(), 0
+    for topo, agents, tasks, max_steps in paper_episodes(10):
+        once, every = (run_episode(LearnedPolicy(trained, reassign=r), topo, agents, tasks,
+                                   np.random.default_rng(0), max_steps)
+                       for r in ("on-completion", "every-step"))
+        differ += not np.array_equal(once.targets, every.targets)
+    assert differ
