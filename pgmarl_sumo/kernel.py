@@ -650,27 +650,26 @@ def _descent_acts(moves, field, pos, targets, rng, acts) -> None:
 def _q_acts(q, tables, states, rng, first_ties, no_stay, acts) -> None:
     """``QPolicy.act``: each agent's table row at its state, greedy with random ties (the draws
     of ``rng.random((agents, 5))``) or, with ``first_ties``, the first best action (no draws);
-    with ``no_stay``, ``stay`` is never best (the ablation's ``LearnedPolicy`` rules)."""
+    with ``no_stay``, ``stay`` is never best (the ablation's ``LearnedPolicy`` rules). Rows are
+    finite (trained, or checked on loading)."""
     k, n_actions = states.size, q.shape[2]
-    draws = np.zeros((k, n_actions))
+    draws = np.empty((k, n_actions))
     if not first_ties:
         for i in range(k):
             for a in range(n_actions):
                 draws[i, a] = rng.random()
-    row = np.empty(n_actions)
     for i in range(k):
-        row[:] = q[tables[i], states[i]]
-        if no_stay:
-            row[_STAY] = -np.inf
-        top = row.max()
+        row = q[tables[i], states[i]]
+        top = -np.inf
+        for a in range(n_actions):
+            if not (no_stay and a == _STAY):
+                top = max(top, row[a])
         best_a, best_v = 0, -1.0
         for a in range(n_actions):
-            if first_ties:
-                if row[a] == top:
-                    best_a = a
-                    break
-                continue
-            val = draws[i, a] if row[a] == top else 0.0
+            if row[a] == top and not (no_stay and a == _STAY):
+                val = 1.0 if first_ties else draws[i, a]
+            else:
+                val = 0.0
             if val > best_v:
                 best_a, best_v = a, val
         acts[i] = best_a
