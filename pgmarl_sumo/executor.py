@@ -84,12 +84,18 @@ def keyed_unless(value: object) -> dict:
     return {_UNLESS: value}
 
 
+def former_value(f: dataclasses.Field) -> object:
+    """What a :func:`keyed_unless` field held before it existed (``dataclasses.MISSING`` for others):
+    the value a record written before the field ran under."""
+    return f.metadata.get(_UNLESS, dataclasses.MISSING)
+
+
 def key_data(job: object) -> dict:
     """A dataclass's fields as a key hashes them (``asdict``), less its :data:`KEYED_WHEN_SET` fields at
-    their default and its :func:`keyed_unless` fields at their old value."""
+    their default and its :func:`keyed_unless` fields at their former value."""
     data = dataclasses.asdict(job)  # type: ignore[call-overload]
     for f in dataclasses.fields(job):  # type: ignore[arg-type]
-        unkeyed = f.metadata.get(_UNLESS, f.default if f.metadata.get(_WHEN_SET) else dataclasses.MISSING)
+        unkeyed = f.default if f.metadata.get(_WHEN_SET) else former_value(f)
         if unkeyed is not dataclasses.MISSING and data[f.name] == unkeyed:
             del data[f.name]
     return data

@@ -51,7 +51,7 @@ from numba import njit, objmode
 from allocation.routing import distances_to
 from pgmarl_sumo.observation import SENSINGS, STATE_KINDS
 from pgmarl_sumo.rewards import SHAPINGS, RewardConfig
-from pgmarl_sumo.topology import Topology
+from pgmarl_sumo.topology import DOWN, LEFT, RIGHT, STAY, UP, Topology
 
 #: Topologies with more nodes get their fields per episode instead of a cached table.
 MAX_TABLE_NODES = 2048
@@ -244,11 +244,32 @@ def _choice(rng, pop, idx, hash_set) -> None:
 
 
 @njit(cache=True)
+def _start(agents, task_nodes, n_nodes):
+    """An episode's start: positions, remaining tasks, the task index at each node (-1 none), targets
+    (none yet) and :func:`_assign`'s work arrays."""
+    k, n_tasks = agents.size, task_nodes.size
+    task_at = np.full(n_nodes, -1, dtype=np.int64)
+    for t in range(n_tasks):
+        task_at[task_nodes[t]] = t
+    size = max(k, n_tasks)
+    return (agents.copy(), np.ones(n_tasks, dtype=np.bool_), task_at, np.full(k, -1, dtype=np.int64),
+            np.empty(k * n_tasks + 4 * size), np.empty(5 * size, dtype=np.int64),
+            np.empty(2 * size, dtype=np.bool_))
+
+
+@njit(cache=True)
+def _move_work(k):
+    """:func:`_resolve`'s arrays for ``k`` agents: intended, next, moving, static, blocked, work."""
+    return (np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64), np.empty(k, dtype=np.bool_),
+            np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_))
+
+
+@njit(cache=True)
 def _assign(field, remaining, pos, targets, work_f, work_i, work_b) -> None:
     """``FleetEnv.assign_targets`` with the ``hungarian`` allocator on BFS costs, in place.
 
-    Work arrays: ``work_f`` floats of ``agents * tasks + 4 * size``, ``work_i``
-    ints and ``work_b`` booleans of ``5 * size`` and ``2 * size`` entries
+    Work arrays (:func:`_start` makes them): ``work_f`` floats of ``agents * tasks + 4 * size``,
+    ``work_i`` ints and ``work_b`` booleans of ``5 * size`` and ``2 * size`` entries
     (``size = max(agents, tasks)``).
     """
     left = work_i[:remaining.size]
@@ -372,33 +393,47 @@ def _observe(moves, bits, xy, sign_tol, field, task_nodes, pos, targets, next_ho
 
 
 @njit(cache=True)
+def _q_acts(q, tables, states, rng, first_ties, no_stay, acts) -> None:
+    """``QPolicy.act``: each agent's table row at its state, greedy with random ties (the draws
+    of ``rng.random((agents, 5))``) or, with ``first_ties``, the first best action (no draws);
+    with ``no_stay``, ``stay`` is never best (the ablation's ``LearnedPolicy`` rules). Rows are
+    finite (trained, or checked on loading)."""
+    k, n_actions = states.size, q.shape[2]
+    draws = np.empty((k, n_actions))
+    if not first_ties:
+        for i in range(k):
+            for a in range(n_actions):
+                draws[i, a] = rng.random()
+    for i in range(k):
+        row = q[tables[i], states[i]]
+        top = -np.inf
+        for a in range(n_actions):
+            if not (no_stay and a == STAY):
+                top = max(top, row[a])
+        best_a, best_v = 0, -1.0
+        for a in range(n_actions):
+            if row[a] == top and not (no_stay and a == STAY):
+                val = 1.0 if first_ties else draws[i, a]
+            else:
+                val = 0.0
+            if val > best_v:
+                best_a, best_v = a, val
+        acts[i] = best_a
+
+
+@njit(cache=True)
 def _episode(q, tables, moves, bits, xy, sign_tol, task_nodes, field, agents, rng, eps, alpha,
              gamma, max_steps, next_hop, teammates, r_task, r_collision, r_step, eta, shaping,
              r_gamma):
     k, n_tasks = agents.size, task_nodes.size
     n_actions = moves.shape[1]
-    pos = agents.copy()
-    remaining = np.ones(n_tasks, dtype=np.bool_)
-    task_at = np.full(moves.shape[0], -1, dtype=np.int64)
-    for t in range(n_tasks):
-        task_at[task_nodes[t]] = t
-    targets = np.full(k, -1, dtype=np.int64)
-    size = max(k, n_tasks)
-    work_f = np.empty(k * n_tasks + 4 * size)
-    work_i = np.empty(5 * size, dtype=np.int64)
-    work_b = np.empty(2 * size, dtype=np.bool_)
+    pos, remaining, task_at, targets, work_f, work_i, work_b = _start(agents, task_nodes, moves.shape[0])
     _assign(field, remaining, pos, targets, work_f, work_i, work_b)
     states = np.empty(k, dtype=np.int64)
     next_states = np.empty(k, dtype=np.int64)
     _observe(moves, bits, xy, sign_tol, field, task_nodes, pos, targets, next_hop, teammates, states)
     acts = np.empty(k, dtype=np.int64)
-    intended = np.empty(k, dtype=np.int64)
-    nxt = np.empty(k, dtype=np.int64)
-    moving = np.empty(k, dtype=np.bool_)
-    static = np.empty(k, dtype=np.bool_)
-    blocked = np.empty(k, dtype=np.bool_)
-    block = np.empty(k, dtype=np.bool_)
-    ties = np.empty((k, n_actions))
+    intended, nxt, moving, static, blocked, block = _move_work(k)
     explore = np.empty(k)
     target = np.empty(k, dtype=np.int64)
     before = np.empty(k)
@@ -410,21 +445,13 @@ def _episode(q, tables, moves, bits, xy, sign_tol, task_nodes, field, agents, rn
     while done < n_tasks and t < max_steps:
         # act: greedy with random ties, ε-exploration, agents without a target stay
         # the stream of rng.random((k, 5)), rng.random(k), rng.integers(0, 5, k)
-        for i in range(k):
-            for a in range(n_actions):
-                ties[i, a] = rng.random()
+        _q_acts(q, tables, states, rng, False, False, acts)
         for i in range(k):
             explore[i] = rng.random()
         random_acts = rng.integers(0, n_actions, k)
         for i in range(k):
-            row = q[tables[i], states[i]]
-            top = row.max()
-            best_a, best_v = 0, -1.0
-            for a in range(n_actions):
-                val = ties[i, a] if row[a] == top else 0.0
-                if val > best_v:
-                    best_a, best_v = a, val
-            acts[i] = random_acts[i] if explore[i] < eps else best_a
+            if explore[i] < eps:
+                acts[i] = random_acts[i]
             target[i] = targets[i]
             if target[i] < 0:
                 acts[i] = n_actions - 1
@@ -582,7 +609,6 @@ def episode(
 #: the strategies' acts :func:`evaluate` implements (index = the compiled code's ``kind``)
 EVAL_KINDS = ("greedy", "hungarian-bfs", "q-table")
 _GREEDY, _DESCENT = 0, 1  # EVAL_KINDS' first two; any other kind is the q-table
-_UP, _DOWN, _LEFT, _RIGHT, _STAY = range(5)
 
 
 @njit(cache=True)
@@ -606,15 +632,15 @@ def _greedy_acts(moves, xy, task_nodes, pos, targets, acts) -> None:
         p = pos[i]
         tn = task_nodes[targets[i]] if targets[i] >= 0 else p
         dx, dy = xy[tn, 0] - xy[p, 0], xy[tn, 1] - xy[p, 1]
-        vertical = _UP if dy > 0 else _DOWN
-        horizontal = _RIGHT if dx > 0 else _LEFT
+        vertical = UP if dy > 0 else DOWN
+        horizontal = RIGHT if dx > 0 else LEFT
         if abs(dy) >= abs(dx):
             first, second, second_useful = vertical, horizontal, dx != 0
         else:
             first, second, second_useful = horizontal, vertical, dy != 0
         use_second = moves[p, first] < 0 and second_useful and moves[p, second] >= 0
         act = second if use_second else first
-        acts[i] = act if targets[i] >= 0 and (dx != 0 or dy != 0) else _STAY
+        acts[i] = act if targets[i] >= 0 and (dx != 0 or dy != 0) else STAY
 
 
 @njit(cache=True)
@@ -627,7 +653,7 @@ def _descent_acts(moves, field, pos, targets, rng, acts) -> None:
             draws[i, a] = rng.random()
     d_next = np.empty(4)
     for i in range(k):
-        acts[i] = _STAY
+        acts[i] = STAY
         if targets[i] < 0:
             continue  # an infinite row: nothing descends
         row, p = field[targets[i]], pos[i]
@@ -647,35 +673,6 @@ def _descent_acts(moves, field, pos, targets, rng, acts) -> None:
 
 
 @njit(cache=True)
-def _q_acts(q, tables, states, rng, first_ties, no_stay, acts) -> None:
-    """``QPolicy.act``: each agent's table row at its state, greedy with random ties (the draws
-    of ``rng.random((agents, 5))``) or, with ``first_ties``, the first best action (no draws);
-    with ``no_stay``, ``stay`` is never best (the ablation's ``LearnedPolicy`` rules). Rows are
-    finite (trained, or checked on loading)."""
-    k, n_actions = states.size, q.shape[2]
-    draws = np.empty((k, n_actions))
-    if not first_ties:
-        for i in range(k):
-            for a in range(n_actions):
-                draws[i, a] = rng.random()
-    for i in range(k):
-        row = q[tables[i], states[i]]
-        top = -np.inf
-        for a in range(n_actions):
-            if not (no_stay and a == _STAY):
-                top = max(top, row[a])
-        best_a, best_v = 0, -1.0
-        for a in range(n_actions):
-            if row[a] == top and not (no_stay and a == _STAY):
-                val = 1.0 if first_ties else draws[i, a]
-            else:
-                val = 0.0
-            if val > best_v:
-                best_a, best_v = a, val
-        acts[i] = best_a
-
-
-@njit(cache=True)
 def _clock() -> float:
     """``time.perf_counter()`` from compiled code."""
     with objmode(now="float64"):
@@ -688,24 +685,10 @@ def _evaluate(kind, q, tables, moves, bits, xy, sign_tol, task_nodes, field, age
               next_hop, teammates, first_ties, no_stay, every_step, positions, actions, target_nodes):
     start = _clock()
     k, n_tasks = agents.size, task_nodes.size
-    pos = agents.copy()
-    remaining = np.ones(n_tasks, dtype=np.bool_)
-    task_at = np.full(moves.shape[0], -1, dtype=np.int64)
-    for t in range(n_tasks):
-        task_at[task_nodes[t]] = t
-    targets = np.full(k, -1, dtype=np.int64)
-    size = max(k, n_tasks)
-    work_f = np.empty(k * n_tasks + 4 * size)
-    work_i = np.empty(5 * size, dtype=np.int64)
-    work_b = np.empty(2 * size, dtype=np.bool_)
+    pos, remaining, task_at, targets, work_f, work_i, work_b = _start(agents, task_nodes, moves.shape[0])
     states = np.empty(k, dtype=np.int64)
     acts = np.empty(k, dtype=np.int64)
-    intended = np.empty(k, dtype=np.int64)
-    nxt = np.empty(k, dtype=np.int64)
-    moving = np.empty(k, dtype=np.bool_)
-    static = np.empty(k, dtype=np.bool_)
-    blocked = np.empty(k, dtype=np.bool_)
-    block = np.empty(k, dtype=np.bool_)
+    intended, nxt, moving, static, blocked, block = _move_work(k)
     t = total_steps = n_static = n_agent = decisions = done = 0
     makespan = -1
     reassign = True
@@ -730,7 +713,7 @@ def _evaluate(kind, q, tables, moves, bits, xy, sign_tol, task_nodes, field, age
             _q_acts(q, tables, states, rng, first_ties, no_stay, acts)
         for i in range(k):
             if targets[i] < 0:
-                acts[i] = _STAY
+                acts[i] = STAY
             else:
                 decisions += 1
             actions[t, i] = acts[i]

@@ -28,7 +28,7 @@ import os
 import platform
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from importlib import metadata
 from pathlib import Path
 
@@ -37,7 +37,7 @@ import pandas as pd
 
 from pgmarl_sumo.closures import Closure, ClosureSchedule
 from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import finished, job_key, key_data, open_work, remove_work, run_jobs
+from pgmarl_sumo.executor import finished, former_value, job_key, key_data, open_work, remove_work, run_jobs
 from pgmarl_sumo.outputs import atomic_dir
 from pgmarl_sumo.qlearning import QConfig
 from pgmarl_sumo.registry import STRATEGIES
@@ -432,7 +432,9 @@ def config_from_manifest(path: str | Path):
         unknown = set(data) - known
         if unknown:
             raise InputError(f"{path}: config: unknown field {sorted(unknown)[0]!r}")
-        data.setdefault("ties", "solver")  # a manifest from before the field ran under the solver's pick
+        for f in fields(RunConfig):  # a manifest from before a keyed_unless field: the value it ran under
+            if f.name not in data and (old := former_value(f)) is not MISSING:
+                data[f.name] = old
         data["q"] = QConfig(**data["q"])
         data["rewards"] = RewardConfig(**data["rewards"])
         data["closures"] = tuple(Closure(**c) for c in data["closures"])
