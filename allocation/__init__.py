@@ -1,12 +1,6 @@
 """Pure allocation and routing algorithms over numpy/scipy inputs.
 
-Nothing here imports :mod:`pgmarl_sumo` or :mod:`analysis`: every function
-takes cost matrices or CSR graphs and returns arrays.
+Nothing here imports the rest of the project: every function takes cost matrices
+or CSR graphs and returns arrays. Import the module you need (``assignment``,
+``routing``, ``bounds``, ``cbs``, ``prioritized``); this package loads none of them.
 """
-
-from allocation.assignment import ALLOCATORS, greedy_nearest, hungarian
-from allocation.cbs import MAPFResult, conflict_based_search
-from allocation.routing import distances_to, next_hops
-
-__all__ = ["ALLOCATORS", "MAPFResult", "conflict_based_search", "distances_to", "greedy_nearest",
-           "hungarian", "next_hops"]

@@ -29,9 +29,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from bench_scale import build_city, grid_policy  # noqa: E402
 
+from pgmarl_sumo.runs.sumo_run import plan_jobs  # noqa: E402
 from pgmarl_sumo.sumo import controlled, controllers, routes, sim  # noqa: E402
-from pgmarl_sumo.sumo.plan import RunConfig, prepare  # noqa: E402
-from pgmarl_sumo.sumo.run import plan_jobs  # noqa: E402
+from pgmarl_sumo.sumo.config import RunConfig, prepare  # noqa: E402
 from pgmarl_sumo.sumo.worker import run_job  # noqa: E402
 
 seconds: Counter = Counter()

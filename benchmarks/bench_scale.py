@@ -2,7 +2,7 @@
 
 Builds a seeded ``netgenerate --rand`` city (``--junctions``, default 1,500)
 with random background traffic (``randomTrips.py``), then runs one episode
-per fleet/task size and strategy through :func:`pgmarl_sumo.sumo.run.run_scenario`
+per fleet/task size and strategy through :func:`pgmarl_sumo.runs.sumo_run.run_scenario`
 and prints, per row: controller seconds ÷ SUMO seconds (both from
 ``timing.csv``, measured in the same run), controller CPU per routing
 decision, the loop's own share, tasks done, and the workers' peak RSS. Then
@@ -37,8 +37,8 @@ from pathlib import Path
 import numpy as np
 import sumo
 
-from pgmarl_sumo.sumo.plan import RunConfig
-from pgmarl_sumo.sumo.run import run_scenario
+from pgmarl_sumo.runs.sumo_run import run_scenario
+from pgmarl_sumo.sumo.config import RunConfig
 
 TOOLS = Path(sumo.SUMO_HOME) / "tools"
 BIN = Path(sumo.SUMO_HOME) / "bin"

@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
+from pgmarl_sumo.core.topology import STAY
+from pgmarl_sumo.sumo.config import RunConfig
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.env import SumoFleetEnv
 from pgmarl_sumo.sumo.job import sumo_command
-from pgmarl_sumo.sumo.plan import RunConfig
 from pgmarl_sumo.sumo.sim import Simulator
-from pgmarl_sumo.topology import STAY
 from sumo_nets import BUNDLED, scenario_path
 
 

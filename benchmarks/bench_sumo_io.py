@@ -66,7 +66,7 @@ def command(args: argparse.Namespace) -> list[str]:
 def fleet_plan(n: int) -> list[tuple[str, float, str, float]]:
     """(depot edge, pos, destination edge, pos) per fleet vehicle; seeded."""
     from pgmarl_sumo.sumo.adapter import load_network
-    from pgmarl_sumo.sumo.closures import sumocfg_closures
+    from pgmarl_sumo.sumo.rerouters import sumocfg_closures
     from pgmarl_sumo.sumo.tasks import sample_points
     from sumo_nets import scenario_path
 

@@ -3,7 +3,7 @@
 The jobs are those of ``examples/sweep-small.toml`` with ``--seeds`` seeds (2 scenarios × 2
 strategies × seeds, one episode each, horizon 300 s). The cells are prepared once (pre-flight,
 closures, episode plans); each measurement plans the jobs into a fresh work folder and times
-:func:`pgmarl_sumo.executor.run_jobs` alone, wall seconds. Ray runs on one local instance
+:func:`pgmarl_sumo.runs.executor.run_jobs` alone, wall seconds. Ray runs on one local instance
 started beforehand with 2 CPUs and warmed up (cluster start-up is printed apart, not timed in
 the runs); its concurrency is capped at the number of workers. Speed-up = t(1 worker) / t(2
 workers); efficiency = speed-up / 2. Order: local 1, local 2, ray 1, ray 2, ``--repeats`` times;
@@ -18,11 +18,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from pgmarl_sumo.executor import open_work, run_jobs
-from pgmarl_sumo.ray_executor import ray_backend
-from pgmarl_sumo.sumo.plan import prepare
-from pgmarl_sumo.sumo.run import plan_jobs
-from pgmarl_sumo.sumo.sweep import cell_folder, load_sweep
+from pgmarl_sumo.runs.executor import open_work, run_jobs
+from pgmarl_sumo.runs.ray_executor import ray_backend
+from pgmarl_sumo.runs.sumo_run import plan_jobs
+from pgmarl_sumo.runs.sweep import cell_folder, load_sweep
+from pgmarl_sumo.sumo.config import prepare
 from pgmarl_sumo.sumo.worker import run_job
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "sweep-small.toml"

@@ -1,15 +1,15 @@
 """Training speed of PG-MARL: the compiled kernel against the pure-Python reference, same results.
 
-On the paper grid (:data:`pgmarl_sumo.grid.PAPER_MAP`, 3 agents, 6 tasks, step
+On the paper grid (:data:`pgmarl_sumo.grid.maps.PAPER_MAP`, 3 agents, 6 tasks, step
 cap 200), the paper's Q-learning settings, all seeded:
 
 1. ``env``: the bare environment loop, random actions (agents without a target
    stay), ``FleetEnv.step`` only, no learning: the cost of the world alone;
-2. ``python``: :func:`pgmarl_sumo.qlearning.train_python`, the readable
+2. ``python``: :func:`pgmarl_sumo.grid.training.train_python`, the readable
    reference (``FleetEnv`` and the numpy helpers);
-3. ``compiled per episode``: :func:`~pgmarl_sumo.qlearning.train` with a plain
+3. ``compiled per episode``: :func:`~pgmarl_sumo.grid.training.train` with a plain
    sampler callable (the sampler runs in Python, each episode in the kernel);
-4. ``compiled``: ``train`` with a :class:`~pgmarl_sumo.qlearning.PoolSampler`
+4. ``compiled``: ``train`` with a :class:`~pgmarl_sumo.grid.training.PoolSampler`
    (the same draws; the whole training in compiled code): what ``paper`` and
    ``ablate`` run.
 
@@ -18,8 +18,8 @@ Compilation is measured apart, in fresh interpreters on an empty numba cache
 (``compile``) and then on the cache that run filled (``cache load``): the time
 of the first 2-episode training after the imports. Then, optionally,
 execution: ``greedy``, ``hungarian-bfs`` and ``pgmarl`` (the trained policy) on
-``--tests`` sampled scenarios, through :func:`pgmarl_sumo.episode.run_episode`
-(the compiled kernel) and :func:`~pgmarl_sumo.episode.run_episode_python` (the
+``--tests`` sampled scenarios, through :func:`pgmarl_sumo.grid.episode.run_episode`
+(the compiled kernel) and :func:`~pgmarl_sumo.grid.episode.run_episode_python` (the
 reference) episode by episode, seconds per decision; the records must be
 identical, or the script exits 1.
 
@@ -42,22 +42,23 @@ import time
 
 import numpy as np
 
-from pgmarl_sumo.episode import run_episode, run_episode_python
-from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
-from pgmarl_sumo.policies import QPolicy, make_strategy
-from pgmarl_sumo.qlearning import PoolSampler, QConfig, train, train_python
-from pgmarl_sumo.rewards import RewardConfig
-from pgmarl_sumo.topology import N_ACTIONS, STAY
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.core.topology import N_ACTIONS, STAY
+from pgmarl_sumo.grid.episode import run_episode, run_episode_python
+from pgmarl_sumo.grid.fleet import FleetEnv
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, sample_scenario
+from pgmarl_sumo.grid.strategies import QPolicy, make_strategy
+from pgmarl_sumo.grid.training import PoolSampler, train, train_python
 
 N_AGENTS, N_TASKS, MAX_STEPS = 3, 6, 200
 STRATEGIES = ("greedy", "hungarian-bfs", "pgmarl")
 FIRST_CALL = """
 import time
 import numpy as np
-from pgmarl_sumo.grid import PAPER_MAP, GridMap
-from pgmarl_sumo.qlearning import PoolSampler, QConfig, train
-from pgmarl_sumo.rewards import RewardConfig
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
+from pgmarl_sumo.grid.training import PoolSampler, QConfig, train
+from pgmarl_sumo.core.rewards import RewardConfig
 grid = GridMap(PAPER_MAP)
 start = time.perf_counter()
 train(PoolSampler.largest_component(grid.topology, 3, 6), 3, QConfig(episodes=2), RewardConfig(),

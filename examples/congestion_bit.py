@@ -31,13 +31,13 @@ import pandas as pd
 
 from analysis.paired import paired_comparison
 from pgmarl_sumo import SumoFleetEnv
-from pgmarl_sumo.closures import read_csv
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.observation import N_STATES, sign_actions
-from pgmarl_sumo.outputs import write_bytes_atomic
+from pgmarl_sumo.core.closures import read_csv
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.files import write_bytes_atomic
+from pgmarl_sumo.core.observation import N_STATES, sign_actions
+from pgmarl_sumo.core.topology import N_ACTIONS, STAY
+from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.sumo.learn import episode_seeds, learn, rollout
-from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig
-from pgmarl_sumo.topology import N_ACTIONS, STAY
 from sumo_nets import BUNDLED, scenario_path
 
 HOP = sign_actions()

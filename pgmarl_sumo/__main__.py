@@ -1,5 +1,5 @@
 import sys
 
-from pgmarl_sumo.cli import main
+from pgmarl_sumo.cli.main import main
 
 sys.exit(main())

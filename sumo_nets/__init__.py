@@ -6,7 +6,7 @@ SUMO rerouter) and ``<name>.sumocfg`` referencing them by relative path, plus
 ``closures.csv`` (an example ``target,begin_s,end_s`` schedule for
 ``--closures``). ``python -m sumo_nets.generate`` rebuilds them; see that
 module for what each contains and how district10's junctions map to
-:data:`pgmarl_sumo.grid.PAPER_MAP` cells.
+:data:`pgmarl_sumo.grid.maps.PAPER_MAP` cells.
 
 >>> scenario_path().name
 'district10.sumocfg'
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.core.errors import InputError
 
 #: Names of the bundled scenarios.
 BUNDLED: tuple[str, ...] = ("district10", "irregular")

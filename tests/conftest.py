@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from pgmarl_sumo.experiment import PaperConfig, run_paper
-from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.runs.paper import PaperConfig, run_paper
 
 
 @pytest.fixture(scope="session")

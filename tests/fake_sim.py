@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.sparse import csr_matrix
 
-from pgmarl_sumo.grid import GridMap
+from pgmarl_sumo.grid.maps import GridMap
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.sim import StepEvents, VehicleReading
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import sumo
 
-from pgmarl_sumo.closures import Closure
+from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.sumo.adapter import load_network
 
 SUMO_HOME = Path(sumo.SUMO_HOME)

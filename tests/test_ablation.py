@@ -4,7 +4,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pgmarl_sumo.ablation import (
+from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.core.topology import STAY
+from pgmarl_sumo.grid.fleet import FleetEnv
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, sample_scenario
+from pgmarl_sumo.grid.shield import Shielded
+from pgmarl_sumo.runs.ablation import (
     VARIANTS,
     LearnedPolicy,
     StudyConfig,
@@ -13,12 +19,6 @@ from pgmarl_sumo.ablation import (
     scaled_setting,
     variant,
 )
-from pgmarl_sumo.cli import main
-from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
-from pgmarl_sumo.qlearning import QConfig
-from pgmarl_sumo.shield import Shielded
-from pgmarl_sumo.topology import STAY
 
 CSV_COLUMNS = {"setting", "variant", "seed", "iteration", "total_steps", "static_collisions",
                "agent_collisions", "collisions", "makespan", "success", "exec_s", "vetoes",
@@ -140,7 +140,7 @@ def test_variant_strategy_is_shielded_when_asked():
 
 def _follow_the_sign() -> np.ndarray:
     """A Q-table that always moves in the direction its state's sign names."""
-    from pgmarl_sumo.topology import DIRECTION_VECTORS
+    from pgmarl_sumo.core.topology import DIRECTION_VECTORS
 
     q = np.zeros((1, 144, 5))
     for s in range(144):
@@ -172,7 +172,7 @@ def test_back_off_resolves_a_head_on_stand_off_without_messages(seed):
 
 
 def test_wary_back_off_holds_back_from_a_cell_another_agent_can_enter():
-    from pgmarl_sumo.episode import run_episode
+    from pgmarl_sumo.grid.episode import run_episode
 
     grid = GridMap(("...", "...", "..."))
     agents, tasks = grid.nodes([(1, 0), (0, 1)]), grid.nodes([(1, 2), (2, 1)])
@@ -194,8 +194,8 @@ def test_wary_back_off_holds_back_from_a_cell_another_agent_can_enter():
 
 
 def test_every_next_hop_variant_runs_beside_its_no_learning_control():
-    from pgmarl_sumo.ablation import StudyConfig, run_study
-    from pgmarl_sumo.registry import NO_LEARNING_SUFFIX as CONTROL_SUFFIX
+    from pgmarl_sumo.core.registry import NO_LEARNING_SUFFIX as CONTROL_SUFFIX
+    from pgmarl_sumo.runs.ablation import StudyConfig, run_study
 
     cfg = StudyConfig(variants=("paper", "next-hop+teammates+decay+back-off"), references=("hungarian-bfs",),
                       seeds=1, episodes=60, tests=4)

@@ -13,10 +13,11 @@ import sumolib
 from scenario_factory import SPECS, build_net, plain_net
 
 import sumo_nets
-from pgmarl_sumo.closures import ClosureSchedule, parse_close_option
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.observation import encode, signs
-from pgmarl_sumo.potentials import Potentials
+from pgmarl_sumo.core.closures import ClosureSchedule, parse_close_option
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.observation import encode, signs
+from pgmarl_sumo.core.potentials import Potentials
+from pgmarl_sumo.core.topology import DOWN, LEFT, RIGHT, UP
 from pgmarl_sumo.sumo.adapter import (
     COMPASS,
     FLEET_VCLASS,
@@ -24,9 +25,8 @@ from pgmarl_sumo.sumo.adapter import (
     config_files,
     load_network,
 )
-from pgmarl_sumo.sumo.closures import sumocfg_closures
+from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points
-from pgmarl_sumo.topology import DOWN, LEFT, RIGHT, UP
 
 
 @pytest.fixture(scope="module")

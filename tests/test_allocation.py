@@ -4,8 +4,9 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from allocation import distances_to, greedy_nearest, hungarian
-from pgmarl_sumo.grid import GridMap, random_map
+from allocation.assignment import greedy_nearest, hungarian
+from allocation.routing import distances_to
+from pgmarl_sumo.grid.maps import GridMap, random_map
 
 
 def brute_force_cost(cost: np.ndarray) -> tuple[int, float]:

@@ -541,8 +541,8 @@ def _column(kind: str, rng: np.random.Generator, size: int, high: float) -> np.n
 
 
 def _sumo_report(n: int, kind: str):
-    from pgmarl_sumo.sumo.plan import RunConfig
-    from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, SumoReport
+    from pgmarl_sumo.runs.sumo_run import EPISODE_COLUMNS, SumoReport
+    from pgmarl_sumo.sumo.config import RunConfig
 
     rng = np.random.default_rng(n)
     rows = []
@@ -564,7 +564,7 @@ def _sumo_report(n: int, kind: str):
 
 
 def _paper_report(n: int, kind: str):
-    from pgmarl_sumo.experiment import PaperConfig, PaperReport
+    from pgmarl_sumo.runs.paper import PaperConfig, PaperReport
 
     rng = np.random.default_rng(n)
     frames = []
@@ -582,7 +582,7 @@ def _paper_report(n: int, kind: str):
 
 
 def _study_report(n: int, kind: str):
-    from pgmarl_sumo.ablation import StudyConfig, StudyReport
+    from pgmarl_sumo.runs.ablation import StudyConfig, StudyReport
 
     rng = np.random.default_rng(n)
     rows = []

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from allocation.bounds import MAX_TASKS, fleet_bounds, walk_costs
-from pgmarl_sumo.ablation import PAPER_SETTING, scaled_setting
-from pgmarl_sumo.episode import run_episode
-from pgmarl_sumo.grid import GridMap
-from pgmarl_sumo.policies import make_strategy
+from pgmarl_sumo.grid.episode import run_episode
+from pgmarl_sumo.grid.maps import GridMap
+from pgmarl_sumo.grid.strategies import make_strategy
+from pgmarl_sumo.runs.ablation import PAPER_SETTING, scaled_setting
 
 
 def brute_force(start: np.ndarray, between: np.ndarray) -> tuple[float, float]:

@@ -15,12 +15,12 @@ from allocation.cbs import (
     goal_distances,
     path_cost,
 )
-from pgmarl_sumo.ablation import StudyConfig, run_study
-from pgmarl_sumo.episode import run_episode
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, load_scenarios, random_map, sample_scenario
-from pgmarl_sumo.moves import resolve
-from pgmarl_sumo.planned import HungarianCBS
-from pgmarl_sumo.policies import make_strategy
+from pgmarl_sumo.grid.episode import run_episode
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, load_scenarios, random_map, sample_scenario
+from pgmarl_sumo.grid.moves import resolve
+from pgmarl_sumo.grid.planned import HungarianCBS
+from pgmarl_sumo.grid.strategies import make_strategy
+from pgmarl_sumo.runs.ablation import StudyConfig, run_study
 
 PP_FAILURES = Path(__file__).parent / "data" / "pp_failures.json"
 

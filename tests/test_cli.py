@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pgmarl_sumo.cli import main
-from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.core.errors import InputError
 
 GOOD = {"map": ["....", ".#..", "...."], "agents": [[0, 0]], "tasks": [[2, 3]]}
 
@@ -83,7 +83,7 @@ def test_run_rejects_a_tasks_file_naming_an_unknown_edge(tmp_path, capsys):
 
 
 def test_train_writes_a_loadable_policy(tmp_path):
-    from pgmarl_sumo.policy_file import load_policy
+    from pgmarl_sumo.core.policy_file import load_policy
 
     path = tmp_path / "p.npz"
     assert main(["train", "--grid", "--episodes", "30", "--out", str(path), "--quiet"]) == 0
@@ -199,10 +199,13 @@ def test_tasks_file_with_nan_service_is_refused(tmp_path, capsys):
 
 
 def test_every_option_default_is_the_config_default():
-    from pgmarl_sumo.cli import PAPER, RUN, TRAIN, build_parser
-    from pgmarl_sumo.experiment import PaperConfig
-    from pgmarl_sumo.options import values
-    from pgmarl_sumo.sumo.plan import RunConfig
+    from pgmarl_sumo.cli.main import build_parser
+    from pgmarl_sumo.cli.options import values
+    from pgmarl_sumo.cli.paper import PAPER
+    from pgmarl_sumo.cli.run import RUN
+    from pgmarl_sumo.cli.train import TRAIN
+    from pgmarl_sumo.runs.paper import PaperConfig
+    from pgmarl_sumo.sumo.config import RunConfig
 
     parser = build_parser()
     run = values(RunConfig, parser.parse_args(["run"]), RUN)
@@ -213,21 +216,23 @@ def test_every_option_default_is_the_config_default():
 
 
 def test_learning_options_reach_the_config(tmp_path):
-    from pgmarl_sumo.cli import PAPER, _synced, build_parser
-    from pgmarl_sumo.experiment import PaperConfig
-    from pgmarl_sumo.options import values
+    from pgmarl_sumo.cli.common import synced
+    from pgmarl_sumo.cli.main import build_parser
+    from pgmarl_sumo.cli.options import values
+    from pgmarl_sumo.cli.paper import PAPER
+    from pgmarl_sumo.runs.paper import PaperConfig
 
     args = build_parser().parse_args(["paper", "--eta", "0.5", "--gamma", "0.9", "--max-steps", "50",
                                       "--reward-collision", "-3", "--alpha", "0.2"])
-    cfg = PaperConfig(**values(PaperConfig, _synced(args, steps="max_steps"),
+    cfg = PaperConfig(**values(PaperConfig, synced(args, steps="max_steps"),
                                [*PAPER, "q.max_steps", "rewards.gamma"]))
     assert (cfg.rewards.eta, cfg.rewards.gamma, cfg.q.gamma, cfg.rewards.collision) == (0.5, 0.9, 0.9, -3)
     assert (cfg.max_steps, cfg.q.max_steps, cfg.q.alpha) == (50, 50, 0.2)
 
 
 def test_help_shows_defaults_strategy_names_and_version(capsys, monkeypatch):
-    from pgmarl_sumo.cli import build_parser
-    from pgmarl_sumo.registry import strategy_names
+    from pgmarl_sumo.cli.main import build_parser
+    from pgmarl_sumo.core.registry import strategy_names
 
     monkeypatch.setenv("COLUMNS", "400")
     help_text = build_parser()._subparsers._group_actions[0].choices["run"].format_help()
@@ -242,7 +247,7 @@ def test_help_shows_defaults_strategy_names_and_version(capsys, monkeypatch):
 
 @pytest.mark.parametrize("scenario", [[], ["district10"]])
 def test_run_and_run_district10_use_the_same_default_closures(tmp_path, monkeypatch, scenario):
-    import pgmarl_sumo.sumo.run as run_module
+    import pgmarl_sumo.runs.sumo_run as run_module
     from sumo_nets import scenario_path
 
     seen = {}
@@ -259,8 +264,8 @@ def test_run_and_run_district10_use_the_same_default_closures(tmp_path, monkeypa
 
 
 def test_configs_validate_in_python_too():
-    from pgmarl_sumo.qlearning import QConfig
-    from pgmarl_sumo.sumo.plan import RunConfig
+    from pgmarl_sumo.core.qtable import QConfig
+    from pgmarl_sumo.sumo.config import RunConfig
 
     cfg = RunConfig(scenario="x.sumocfg", strategies="greedy")
     assert cfg.scenario == Path("x.sumocfg") and cfg.strategies == ("greedy",)
@@ -269,7 +274,7 @@ def test_configs_validate_in_python_too():
             RunConfig(scenario="x", **bad)
     with pytest.raises(ValueError, match="alpha_end"):
         QConfig(alpha_end=math.nan)
-    from pgmarl_sumo.experiment import PaperConfig
+    from pgmarl_sumo.runs.paper import PaperConfig
 
     with pytest.raises(InputError, match="PaperConfig.map: sides over 256"):
         PaperConfig(map=("." * 1500,) * 2)
@@ -303,7 +308,7 @@ def test_a_scenario_whose_rerouters_close_every_edge_is_refused(tmp_path, capsys
 
 
 def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):
-    import pgmarl_sumo.sumo.run as run_module
+    import pgmarl_sumo.runs.sumo_run as run_module
 
     class Failed:
         episodes = pd.DataFrame({"strategy": ["greedy", "greedy", "nexthop"], "error": ["x", "y", ""]})
@@ -318,8 +323,8 @@ def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):
 
 
 def test_paper_variant_trains_and_runs_the_ablation_variant():
-    from pgmarl_sumo.experiment import PaperConfig, run_paper
-    from pgmarl_sumo.qlearning import QConfig
+    from pgmarl_sumo.core.qtable import QConfig
+    from pgmarl_sumo.runs.paper import PaperConfig, run_paper
 
     def pgmarl_rows(variant):
         cfg = PaperConfig(tests=4, seed=2, q=QConfig(episodes=60), variant=variant,

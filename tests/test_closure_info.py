@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from fake_sim import FakeSim, lattice_network
 
-from pgmarl_sumo.cli import main
-from pgmarl_sumo.closures import Closure
-from pgmarl_sumo.policies import QPolicy
-from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.core.closures import Closure
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.grid.strategies import QPolicy
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.controllers import make_controller
 from pgmarl_sumo.sumo.job import Job

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import sumo_nets
-from pgmarl_sumo.closures import Closure, ClosureSchedule, parse_close_option, read_csv
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.grid import PAPER_MAP, GridMap
-from pgmarl_sumo.potentials import Potentials
+from pgmarl_sumo.core.closures import Closure, ClosureSchedule, parse_close_option, read_csv
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.potentials import Potentials
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
 from pgmarl_sumo.sumo.adapter import load_network
-from pgmarl_sumo.sumo.closures import load_closures, read_rerouters, sumocfg_closures
+from pgmarl_sumo.sumo.rerouters import load_closures, read_rerouters, sumocfg_closures
 
 REROUTERS = """<additional>
   <rerouter id="a" edges="A0A1">
@@ -310,11 +310,11 @@ def test_osm_style_ids_work_in_close_option_and_schedules():
 
 
 def test_core_closures_import_nothing_from_the_sumo_side():
-    import pgmarl_sumo.closures as core
+    import pgmarl_sumo.core.closures as core
 
     tree = ast.parse(Path(core.__file__).read_text())
     names = {n.name for node in ast.walk(tree) if isinstance(node, ast.Import) for n in node.names}
     names |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
-    assert "pgmarl_sumo.topology" in names
+    assert "pgmarl_sumo.core.topology" in names
     assert not {n for n in names if n.startswith(("pgmarl_sumo.sumo", "sumolib", "libsumo", "traci"))}
     assert "SumoNetwork" not in Path(core.__file__).read_text()

@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pgmarl_sumo.observation import N_STATES, sign_actions, state_index
+from pgmarl_sumo.core.observation import N_STATES, sign_actions, state_index
+from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.sumo.env import SumoFleetEnv
-from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig
 from sumo_nets import scenario_path
 
 SCRIPT = Path(__file__).resolve().parent.parent / "examples" / "congestion_bit.py"

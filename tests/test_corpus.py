@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 from scenario_factory import SPECS
 
-from pgmarl_sumo.sumo.plan import RunConfig
+from pgmarl_sumo.runs.sumo_run import run_scenario
+from pgmarl_sumo.sumo.config import RunConfig
 from pgmarl_sumo.sumo.preflight import check_scenario
-from pgmarl_sumo.sumo.run import run_scenario
 
 pytestmark = pytest.mark.slow
 

@@ -17,9 +17,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pgmarl_sumo import executor
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import load_result, open_work, run_jobs, save_result, scratch_dir
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.jobkeys import scratch_dir
+from pgmarl_sumo.runs import executor
+from pgmarl_sumo.runs.executor import load_result, open_work, run_jobs, save_result
 
 HERE = Path(__file__).parent
 
@@ -113,7 +114,7 @@ def test_a_worker_runs_job_after_job_until_one_fails(tmp_path):
 def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
     """JobRunner (a Ray actor's unit): job after job in one worker, a fresh one after a failure or a
     death, and no result left in its own folder (the driver saves them)."""
-    from pgmarl_sumo.executor import JobRunner
+    from pgmarl_sumo.runs.executor import JobRunner
 
     log = tmp_path / "log"
     runner = JobRunner()
@@ -132,7 +133,7 @@ def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
 def test_a_job_runner_removes_its_folder_before_it_waits_for_its_worker_to_end(tmp_path, monkeypatch):
     """A Ray driver kills actors whose close takes longer than its grace period (a loaded machine
     ending a worker slowly); the folder must be gone by then."""
-    from pgmarl_sumo.executor import JobRunner
+    from pgmarl_sumo.runs.executor import JobRunner
 
     runner = JobRunner()
     runner.run((toy_job.__module__, toy_job.__qualname__), ("a", 0.0, str(tmp_path / "log")), "a")
@@ -172,7 +173,7 @@ def test_a_stop_while_a_finished_worker_is_collected_leaves_no_scratch_folder(tm
 
 @pytest.mark.slow
 def test_a_stop_while_a_ray_result_is_collected_leaves_no_scratch_folder(tmp_path, monkeypatch, local_ray):
-    from pgmarl_sumo.ray_executor import ray_backend
+    from pgmarl_sumo.runs.ray_executor import ray_backend
 
     get = local_ray.get
 
@@ -218,8 +219,8 @@ def test_resume_runs_only_the_missing_jobs(tmp_path):
 SCRIPT = """
 import sys
 sys.path.insert(0, {here!r})
-from pgmarl_sumo.cli import Terminated, _on_sigterm
-from pgmarl_sumo.executor import open_work, run_jobs
+from pgmarl_sumo.cli.main import Terminated, _on_sigterm
+from pgmarl_sumo.runs.executor import open_work, run_jobs
 from test_executor import toy_job
 import signal
 signal.signal(signal.SIGTERM, _on_sigterm)
@@ -280,7 +281,7 @@ def test_a_script_without_main_guard_runs_once(tmp_path):
         import sys
         sys.path.insert(0, {str(HERE)!r})
         from pathlib import Path
-        from pgmarl_sumo.executor import open_work, run_jobs
+        from pgmarl_sumo.runs.executor import open_work, run_jobs
         from test_executor import toy_job
         out = run_jobs(toy_job, [("a", 0.0, {str(log)!r}), ("b", 0.0, {str(log)!r})], ["a", "b"],
                        open_work(Path({str(tmp_path / "w")!r}), resume=False), workers=2)
@@ -299,7 +300,7 @@ def test_a_spawned_child_re_importing_an_unguarded_caller_stops_with_one_line(tm
         import sys
         sys.path.insert(0, {str(HERE)!r})
         from pathlib import Path
-        from pgmarl_sumo.executor import open_work, run_jobs
+        from pgmarl_sumo.runs.executor import open_work, run_jobs
         from test_executor import toy_job
         run_jobs(toy_job, [("a", 0.0, {str(tmp_path / "log")!r})], ["a"],
                  open_work(Path({str(tmp_path / "w")!r}), resume=True))
@@ -325,7 +326,7 @@ def test_work_folder_of_someone_else_is_refused(tmp_path):
 
 @pytest.mark.slow
 def test_ablation_seeds_in_worker_processes_give_the_same_records():
-    from pgmarl_sumo.ablation import StudyConfig, run_study
+    from pgmarl_sumo.runs.ablation import StudyConfig, run_study
 
     cfg = StudyConfig(variants=("paper", "shield"), references=("greedy",), seeds=2, seed=4, episodes=30,
                       tests=2)
@@ -341,8 +342,8 @@ def test_an_option_added_later_changes_no_key_until_it_is_set():
     """Results saved before an option existed keep their keys; setting it gives new ones."""
     import dataclasses
 
-    from pgmarl_sumo.closures import Closure
-    from pgmarl_sumo.executor import job_key
+    from pgmarl_sumo.core.closures import Closure
+    from pgmarl_sumo.core.jobkeys import job_key
     from pgmarl_sumo.sumo.job import Job
     from pgmarl_sumo.sumo.tasks import Task
 
@@ -359,7 +360,7 @@ def test_an_option_whose_default_changed_the_rule_keys_the_new_rule_and_keeps_th
     new default ``held`` gets keys of its own, so ``--resume`` never mixes the two rules."""
     import dataclasses
 
-    from pgmarl_sumo.executor import job_key
+    from pgmarl_sumo.core.jobkeys import job_key
     from pgmarl_sumo.sumo.job import Job
     from pgmarl_sumo.sumo.tasks import Task
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pgmarl_sumo.sumo.run import TIMING_COLUMNS
+from pgmarl_sumo.runs.sumo_run import TIMING_COLUMNS
 
 pytestmark = pytest.mark.slow
 

@@ -12,11 +12,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pgmarl_sumo.closures import parse_close_option
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.grid import load_scenarios
-from pgmarl_sumo.policy_file import load_policy
-from pgmarl_sumo.sumo.closures import load_closures
+from pgmarl_sumo.core.closures import parse_close_option
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.policy_file import load_policy
+from pgmarl_sumo.grid.maps import load_scenarios
+from pgmarl_sumo.sumo.rerouters import load_closures
 from pgmarl_sumo.sumo.tasks import read_tasks
 
 FUZZ = settings(max_examples=150, deadline=5000, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from fake_sim import lattice_network
 
-from pgmarl_sumo.observation import N_STATES
-from pgmarl_sumo.policies import QPolicy
-from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.core.observation import N_STATES
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.grid.strategies import QPolicy
 from pgmarl_sumo.sumo.adapter import load_network
 from pgmarl_sumo.sumo.controllers import QController, make_controller
 from pgmarl_sumo.sumo.routes import TurnRouter

@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from pgmarl_sumo import kernel
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, random_map, sample_scenario
-from pgmarl_sumo.qlearning import PoolSampler, QConfig, train, train_python
-from pgmarl_sumo.rewards import RewardConfig
-from pgmarl_sumo.topology import Topology
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.core.topology import Topology
+from pgmarl_sumo.grid import kernel
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, random_map, sample_scenario
+from pgmarl_sumo.grid.training import PoolSampler, train, train_python
 
 PAPER = GridMap(PAPER_MAP)
 

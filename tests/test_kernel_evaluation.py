@@ -4,15 +4,16 @@ import numpy as np
 import pytest
 
 from allocation.routing import distances_to
-from pgmarl_sumo.ablation import LearnedPolicy
-from pgmarl_sumo.episode import EpisodeRecord, run_episode, run_episode_python
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, random_map, sample_scenario
-from pgmarl_sumo.observation import N_STATES, sign_actions
-from pgmarl_sumo.policies import QPolicy, make_strategy
-from pgmarl_sumo.qlearning import PoolSampler, QConfig, train
-from pgmarl_sumo.rewards import RewardConfig
-from pgmarl_sumo.shield import Shielded
-from pgmarl_sumo.topology import N_ACTIONS, Topology
+from pgmarl_sumo.core.observation import N_STATES, sign_actions
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.core.topology import N_ACTIONS, Topology
+from pgmarl_sumo.grid.episode import EpisodeRecord, run_episode, run_episode_python
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, random_map, sample_scenario
+from pgmarl_sumo.grid.shield import Shielded
+from pgmarl_sumo.grid.strategies import QPolicy, make_strategy
+from pgmarl_sumo.grid.training import PoolSampler, train
+from pgmarl_sumo.runs.ablation import LearnedPolicy
 
 FIELDS = ("total_steps", "static_collisions", "agent_collisions", "makespan", "success", "decisions")
 

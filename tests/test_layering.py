@@ -1,4 +1,10 @@
-"""The package's import structure: layers point one way and nothing imports in a cycle."""
+"""The package's rooms and the one direction of their imports.
+
+``core`` ← ``grid``, ``sumo`` ← ``runs`` ← ``cli``; ``grid`` and ``sumo`` never import
+each other; the algorithm libraries import nothing of the project. Checked on the
+source (every import, at module level or inside functions) and, for the SUMO
+worker, on what a fresh interpreter actually loads.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +18,20 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("pgmarl_sumo", "allocation", "analysis", "sumo_nets")
+#: room -> the rooms it may import (itself included)
+ALLOWED = {
+    "allocation": {"allocation"},
+    "analysis": {"analysis"},
+    "core": {"core", "allocation"},
+    "grid": {"core", "grid", "allocation"},
+    "sumo": {"core", "sumo", "allocation", "sumo_nets"},
+    "sumo_nets": {"core"},
+    "runs": {"core", "grid", "sumo", "runs", "allocation", "analysis", "sumo_nets"},
+    "cli": {"core", "grid", "sumo", "runs", "cli", "allocation", "analysis", "sumo_nets"},
+}
+#: scripts, not library modules: what they may import besides their room's
+SCRIPTS = {"sumo_nets.generate": {"grid"}}
+TOP_LEVEL_MODULES = {"pgmarl_sumo", "pgmarl_sumo.__main__"}
 
 
 def module_name(path: Path) -> str:
@@ -19,11 +39,20 @@ def module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+def room(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if parts[0] == "pgmarl_sumo" else parts[0]
+
+
+def modules() -> dict[str, Path]:
+    return {module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+
+
 def import_graph() -> nx.DiGraph:
     """Every import between project modules, at module level or inside functions."""
+    mods = modules()
     graph = nx.DiGraph()
-    modules = {module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
-    for name, path in modules.items():
+    for name, path in mods.items():
         graph.add_node(name)
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -33,28 +62,51 @@ def import_graph() -> nx.DiGraph:
             else:
                 continue
             for t in targets:
-                if t in modules and t != name and not modules[t].name == "__init__.py":
+                if t in mods and t != name and mods[t].name != "__init__.py":
                     graph.add_edge(name, t)
     return graph
 
 
 def test_no_module_imports_in_a_cycle():
-    cycles = list(nx.simple_cycles(import_graph()))
-    assert cycles == []
+    assert list(nx.simple_cycles(import_graph())) == []
 
 
-@pytest.mark.parametrize(("layer", "forbidden"), [
-    ("allocation", ("pgmarl_sumo", "analysis")),
-    ("analysis", ("pgmarl_sumo.sumo",)),
-    ("pgmarl_sumo.", ("pgmarl_sumo.sumo",)),
+def test_every_module_lives_in_a_room():
+    loose = sorted(m for m in modules() if m.startswith("pgmarl_sumo") and m not in TOP_LEVEL_MODULES
+                   and room(m) not in ALLOWED)
+    assert loose == []
+    top = [p.name for p in (ROOT / "pgmarl_sumo").glob("*.py")]
+    assert len(top) <= 3, top
+
+
+def violations(graph: nx.DiGraph) -> list[tuple[str, str]]:
+    """The imports of ``graph`` against the rooms' direction."""
+    return [(a, b) for a, b in graph.edges if a not in TOP_LEVEL_MODULES
+            and room(b) not in ALLOWED[room(a)] | SCRIPTS.get(a, set())]
+
+
+def test_imports_point_one_way():
+    assert violations(import_graph()) == []
+
+
+@pytest.mark.parametrize(("a", "b"), [
+    ("pgmarl_sumo.sumo.env", "pgmarl_sumo.grid.fleet"), ("pgmarl_sumo.grid.kernel", "pgmarl_sumo.sumo.sim"),
+    ("pgmarl_sumo.core.policy_file", "pgmarl_sumo.runs.outputs"),
+    ("pgmarl_sumo.sumo.job", "pgmarl_sumo.runs.executor"),
+    ("pgmarl_sumo.runs.sweep", "pgmarl_sumo.cli.common"), ("allocation.cbs", "pgmarl_sumo.core.topology"),
 ])
-def test_layers_point_one_way(layer, forbidden):
+def test_an_import_against_the_direction_is_caught(a, b):
     graph = import_graph()
-    cli = {"pgmarl_sumo.cli", "pgmarl_sumo.replay_cli"}
-    edge_modules = cli | {n for n in graph if n.startswith("pgmarl_sumo.sumo")}
-    bad = [(a, b) for a, b in graph.edges if a.startswith(layer) and a not in edge_modules
-           and b.startswith(forbidden)]
-    assert bad == []
+    graph.add_edge(a, b)
+    assert violations(graph) == [(a, b)]
+
+
+def test_a_sumo_worker_loads_nothing_of_the_grid():
+    code = ("import sys, pgmarl_sumo.runs.executor, pgmarl_sumo.sumo.worker; "
+            "print(sorted(m for m in sys.modules if m.startswith(('pgmarl_sumo.grid', 'allocation.cbs', "
+            "'allocation.prioritized', 'pgmarl_sumo.runs.paper', 'pgmarl_sumo.runs.ablation'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]"
 
 
 def test_importing_the_package_loads_neither_sumo_nor_pandas_nor_matplotlib():

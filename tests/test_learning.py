@@ -5,14 +5,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pgmarl_sumo.episode import run_episode
-from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, sample_scenario
-from pgmarl_sumo.observation import encode, encode_one
-from pgmarl_sumo.policies import QPolicy, make_strategy
-from pgmarl_sumo.qlearning import PoolSampler, QConfig, greedy_action, greedy_actions, q_update, train
-from pgmarl_sumo.rewards import RewardConfig, reward_terms, total_reward
-from pgmarl_sumo.topology import LEFT, RIGHT, UP
+from pgmarl_sumo.core.observation import encode, encode_one
+from pgmarl_sumo.core.qtable import QConfig, greedy_action, greedy_actions, q_update
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.core.topology import LEFT, RIGHT, UP
+from pgmarl_sumo.grid.episode import run_episode
+from pgmarl_sumo.grid.fleet import FleetEnv
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, sample_scenario
+from pgmarl_sumo.grid.rewards import reward_terms, total_reward
+from pgmarl_sumo.grid.strategies import QPolicy, make_strategy
+from pgmarl_sumo.grid.training import PoolSampler, train
 
 LINE = GridMap((".....",))
 

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.grid import GridMap
-from pgmarl_sumo.moves import resolve
-from pgmarl_sumo.topology import DOWN, LEFT, RIGHT, STAY, UP
+from pgmarl_sumo.core.topology import DOWN, LEFT, RIGHT, STAY, UP
+from pgmarl_sumo.grid.fleet import FleetEnv
+from pgmarl_sumo.grid.maps import GridMap
+from pgmarl_sumo.grid.moves import resolve
 
 CORRIDOR = GridMap(("....", ".#..", "...."))
 

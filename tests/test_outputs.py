@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pgmarl_sumo.cli import main
-from pgmarl_sumo.outputs import OutputError, atomic_dir, check_output, manifest_of
+from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.runs.outputs import OutputError, atomic_dir, check_output, manifest_of
 
 
 def ours(path: Path) -> Path:
@@ -163,7 +163,7 @@ def test_no_command_writes_into_the_working_directory(tmp_path, monkeypatch, cap
 
 @pytest.mark.parametrize("name", ["a.json", "KEY.frame.parquet", "policy.npz"])
 def test_the_temporary_sibling_of_an_atomic_write_is_told_apart(tmp_path, name):
-    from pgmarl_sumo.outputs import is_temporary_sibling, write_bytes_atomic
+    from pgmarl_sumo.core.files import is_temporary_sibling, write_bytes_atomic
 
     seen = []
     write_bytes_atomic(tmp_path / name, writer=lambda tmp: seen.append(tmp.name) or tmp.write_bytes(b"x"))

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pandas as pd
 
-from pgmarl_sumo.experiment import run_paper
-from pgmarl_sumo.fleet import FleetEnv
-from pgmarl_sumo.grid import GridMap, load_scenarios
-from pgmarl_sumo.topology import ACTIONS
+from pgmarl_sumo.core.topology import ACTIONS
+from pgmarl_sumo.grid.fleet import FleetEnv
+from pgmarl_sumo.grid.maps import GridMap, load_scenarios
+from pgmarl_sumo.runs.paper import run_paper
 
 FILES = ["train_log.csv", "eval.csv", "timing.csv", "trajectories.csv", "scenarios.json",
          "summary.md", "policy.npz", "fig2_training_steps.png", "fig3_training_collisions.png",

@@ -5,11 +5,11 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from pgmarl_sumo.ablation import PAPER_SETTING, StudyConfig, run_study, scaled_setting
-from pgmarl_sumo.backends import run_all
-from pgmarl_sumo.cli import main
-from pgmarl_sumo.executor import JobFailed
-from pgmarl_sumo.experiment import run_paper
+from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.core.jobkeys import JobFailed
+from pgmarl_sumo.runs.ablation import PAPER_SETTING, StudyConfig, run_study, scaled_setting
+from pgmarl_sumo.runs.backends import run_all
+from pgmarl_sumo.runs.paper import run_paper
 
 #: Columns that hold measured times, not results.
 TIMING = ["exec_s", "plan_s", "seconds", "train_s"]

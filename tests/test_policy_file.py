@@ -3,11 +3,11 @@ import json
 import numpy as np
 import pytest
 
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.policies import QPolicy
-from pgmarl_sumo.policy_file import load_policy, save_policy
-from pgmarl_sumo.qlearning import QConfig
-from pgmarl_sumo.rewards import RewardConfig
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.policy_file import load_policy, save_policy
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.grid.strategies import QPolicy
 
 
 def test_roundtrip_keeps_tables_and_config(tmp_path):

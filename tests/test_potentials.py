@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import sumo_nets
-from pgmarl_sumo.grid import PAPER_MAP, GridMap
-from pgmarl_sumo.potentials import Potentials
+from pgmarl_sumo.core.potentials import Potentials
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
 from pgmarl_sumo.sumo.adapter import load_network
-from pgmarl_sumo.sumo.closures import sumocfg_closures
+from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 
 
 def _topology(kind: str):

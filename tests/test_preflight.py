@@ -10,9 +10,9 @@ import time
 import pytest
 
 import sumo_nets
-from pgmarl_sumo.cli import main
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.sumo import run
+from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.runs import sumo_run
 from pgmarl_sumo.sumo.preflight import ScenarioInfo, check_scenario, sumo_error
 
 NET = sumo_nets.scenario_dir("district10") / "district10.net.xml"
@@ -67,7 +67,7 @@ def test_run_fails_fast_before_training_with_exit_2_and_no_output(tmp_path, caps
     def no_training(*args, **kwargs):
         raise AssertionError("training started before the pre-flight refused the scenario")
 
-    monkeypatch.setattr(run, "train_policy", no_training)
+    monkeypatch.setattr(sumo_run, "train_policy", no_training)
     make, match = BAD[case]
     path, out = make(tmp_path), tmp_path / "out"
     start = time.perf_counter()

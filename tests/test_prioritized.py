@@ -5,10 +5,10 @@ import pytest
 
 from allocation.prioritized import Reservations, plan_prioritized, space_time_path
 from allocation.routing import distances_to
-from pgmarl_sumo.episode import run_episode
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, random_map, sample_scenario
-from pgmarl_sumo.moves import resolve
-from pgmarl_sumo.policies import ALL_STRATEGIES, STRATEGY_NAMES, make_strategy
+from pgmarl_sumo.grid.episode import run_episode
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, random_map, sample_scenario
+from pgmarl_sumo.grid.moves import resolve
+from pgmarl_sumo.grid.strategies import ALL_STRATEGIES, STRATEGY_NAMES, make_strategy
 
 
 def execute(moves, paths):

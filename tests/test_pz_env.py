@@ -7,8 +7,8 @@ import pytest
 import supersuit as ss
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, Scenario
-from pgmarl_sumo.pz_env import GridFleetParallelEnv, env, parallel_env
+from pgmarl_sumo.grid.env import GridFleetParallelEnv, env, parallel_env
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, Scenario
 
 pytestmark = pytest.mark.filterwarnings("error")
 

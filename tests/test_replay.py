@@ -11,7 +11,7 @@ import pytest
 from PIL import Image
 
 from analysis.replay import point_on_edges, write_replay
-from pgmarl_sumo.cli import main
+from pgmarl_sumo.cli.main import main
 from sumo_nets import scenario_path
 
 EDGES = pd.DataFrame({"edge": ["a", "a", "b"], "x0": [0.0, 10, 10], "y0": [0.0, 0, 0],
@@ -68,8 +68,8 @@ def test_replay_rejects_what_it_cannot_draw(tmp_path) -> None:
 
 def _folder(tmp_path: Path) -> Path:
     """A run folder on district10 whose vehicle drives along one real edge."""
+    from pgmarl_sumo.runs.sumo_run import edge_segments
     from pgmarl_sumo.sumo.adapter import net_file_of
-    from pgmarl_sumo.sumo.run import edge_segments
 
     scenario = scenario_path("district10")
     edge = edge_segments(net_file_of(scenario)).iloc[0]

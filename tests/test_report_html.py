@@ -58,8 +58,8 @@ def _check_page(driver, report: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def paper_folder(tmp_path_factory) -> Path:
-    from pgmarl_sumo.experiment import PaperConfig, run_paper
-    from pgmarl_sumo.qlearning import QConfig
+    from pgmarl_sumo.core.qtable import QConfig
+    from pgmarl_sumo.runs.paper import PaperConfig, run_paper
 
     report = run_paper(PaperConfig(tests=3, q=QConfig(episodes=60)), progress=False)
     return report.save(tmp_path_factory.mktemp("report") / "paper")
@@ -87,7 +87,7 @@ def test_report_is_self_contained(paper_folder, tmp_path) -> None:
 
 @pytest.mark.slow
 def test_sumo_report_with_replay_opens_in_chromium(browser, tmp_path) -> None:
-    from pgmarl_sumo.cli import main
+    from pgmarl_sumo.cli.main import main
 
     out = tmp_path / "run"
     assert main(["run", "--episodes", "1", "--strategies", "hungarian-bfs-replan,greedy",

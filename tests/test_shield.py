@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from allocation.routing import distances_to
-from pgmarl_sumo.episode import run_episode
-from pgmarl_sumo.grid import PAPER_MAP, GridMap, random_map, sample_scenario
-from pgmarl_sumo.moves import resolve
-from pgmarl_sumo.policies import HungarianBFS, make_strategy
-from pgmarl_sumo.shield import Shielded, shield_step
-from pgmarl_sumo.strategy import Strategy
-from pgmarl_sumo.topology import STAY
+from pgmarl_sumo.core.topology import STAY
+from pgmarl_sumo.grid.episode import run_episode
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, random_map, sample_scenario
+from pgmarl_sumo.grid.moves import resolve
+from pgmarl_sumo.grid.shield import Shielded, shield_step
+from pgmarl_sumo.grid.strategies import HungarianBFS, make_strategy
+from pgmarl_sumo.grid.strategy import Strategy
 
 
 def assert_conflict_free(moves, pos, actions):

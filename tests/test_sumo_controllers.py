@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from fake_sim import FakeSim, lattice_network
 
-from pgmarl_sumo.closures import Closure
-from pgmarl_sumo.policies import QPolicy
-from pgmarl_sumo.policy_file import save_policy
-from pgmarl_sumo.qlearning import QConfig
-from pgmarl_sumo.rewards import RewardConfig
+from pgmarl_sumo.core.closures import Closure
+from pgmarl_sumo.core.policy_file import save_policy
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.grid.strategies import QPolicy
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
@@ -26,7 +26,7 @@ def arc(net, src, dst):
 
 def hop_policy(path, state_kind="next-hop-sign"):
     """A table that always takes the move the next-hop sign points at (no learning)."""
-    from pgmarl_sumo.observation import N_STATES
+    from pgmarl_sumo.core.observation import N_STATES
 
     q = np.zeros((1, N_STATES, 5))
     for s in range(N_STATES):
@@ -321,8 +321,8 @@ def test_among_equally_good_assignments_the_dispatch_keeps_the_held_tasks():
 
 
 def test_every_episode_kind_gives_its_controller_the_truth_and_the_dispatch_rule(tmp_path):
+    from pgmarl_sumo.sumo.config import RunConfig
     from pgmarl_sumo.sumo.env import _EnvEpisode
-    from pgmarl_sumo.sumo.plan import RunConfig
 
     net = lattice_network(OPEN_4X4)
     job = Job(strategy="nexthop", episode=0, seed=1, sumocfg="fake", tasks=tuple(TASKS), depots=tuple(DEPOTS),

@@ -8,11 +8,11 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from pgmarl_sumo import SumoFleetEnv
-from pgmarl_sumo.rewards import RewardConfig
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.core.topology import STAY
+from pgmarl_sumo.sumo.config import RunConfig
 from pgmarl_sumo.sumo.env import OBS_NVEC
-from pgmarl_sumo.sumo.plan import RunConfig
 from pgmarl_sumo.sumo.routes import TurnRouter
-from pgmarl_sumo.topology import STAY
 from sumo_nets import scenario_path
 
 pytestmark = pytest.mark.filterwarnings("error")

@@ -1,7 +1,7 @@
 """Pieces of the SUMO worker that need no simulation."""
 
 from pgmarl_sumo.sumo.job import Job, sumo_command
-from pgmarl_sumo.sumo.outputs import count_ssm_conflicts
+from pgmarl_sumo.sumo.sim_outputs import count_ssm_conflicts
 
 
 def test_ssm_conflicts_are_counted_from_the_ssm_file(tmp_path):

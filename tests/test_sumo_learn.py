@@ -6,13 +6,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pgmarl_sumo.cli import main
-from pgmarl_sumo.executor import JobFailed
-from pgmarl_sumo.policy_file import load_policy
-from pgmarl_sumo.qlearning import QConfig
+from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.core.jobkeys import JobFailed
+from pgmarl_sumo.core.policy_file import load_policy
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.runs.sumo_training import train_in_sumo
+from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.sumo.env import SumoFleetEnv
-from pgmarl_sumo.sumo.learn import learn, rollout, train_in_sumo
-from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig
+from pgmarl_sumo.sumo.learn import learn, rollout
 from sumo_nets import scenario_path
 
 SMALL = RunConfig(scenario=scenario_path("district10"), fleet=3, tasks=4, horizon_s=400.0,
@@ -69,8 +70,8 @@ def test_a_worker_that_dies_ends_the_training_instead_of_hanging(tmp_path):
 
 
 def test_a_run_trained_in_sumo_gives_each_learned_strategy_its_own_table(tmp_path):
-    from pgmarl_sumo.sumo.plan import prepare
-    from pgmarl_sumo.sumo.run import plan_jobs
+    from pgmarl_sumo.runs.sumo_run import plan_jobs
+    from pgmarl_sumo.sumo.config import prepare
 
     cfg = replace(SMALL, training="sumo", strategies=("pgmarl", "pgmarl-learned-yield", "nexthop"),
                   episodes=1, workers=1)
@@ -115,7 +116,7 @@ def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed
 
 
 def test_a_shaped_training_gets_its_own_policy_file_and_says_so(tmp_path):
-    from pgmarl_sumo.sumo.run import _policy_file
+    from pgmarl_sumo.runs.sumo_run import _policy_file
 
     cfg = replace(SMALL, training="sumo")
     plain = _policy_file(cfg, "pgmarl", tmp_path)

@@ -11,10 +11,10 @@ import pytest
 import sumolib
 
 import sumo_nets
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.grid import PAPER_MAP, GridMap
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
 from pgmarl_sumo.sumo.adapter import config_files, load_network
-from pgmarl_sumo.sumo.closures import sumocfg_closures
+from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 from sumo_nets.generate import junction_of_cell, wall_junctions
 
 

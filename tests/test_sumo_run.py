@@ -13,12 +13,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pgmarl_sumo.closures import Closure
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.registry import default_names
-from pgmarl_sumo.sumo.outputs import FILES as SUMO_FILES
-from pgmarl_sumo.sumo.plan import SUMO_TRAINING, RunConfig
-from pgmarl_sumo.sumo.run import EPISODE_COLUMNS, run_scenario
+from pgmarl_sumo.core.closures import Closure
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.registry import default_names
+from pgmarl_sumo.runs.sumo_run import EPISODE_COLUMNS, run_scenario
+from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
+from pgmarl_sumo.sumo.sim_outputs import FILES as SUMO_FILES
 from pgmarl_sumo.sumo.worker import run_job
 from sumo_nets import scenario_path
 
@@ -80,7 +80,7 @@ def test_reachable_tasks_are_done_by_the_planners(district_run):
 def cut_edge() -> str:
     """An edge halfway along the planner's route from A0B0 to J9J8 (district10's walls applied)."""
     from pgmarl_sumo.sumo.adapter import load_network
-    from pgmarl_sumo.sumo.closures import sumocfg_closures
+    from pgmarl_sumo.sumo.rerouters import sumocfg_closures
     from pgmarl_sumo.sumo.routes import TurnRouter
 
     net = load_network(scenario_path())
@@ -128,7 +128,7 @@ def test_a_failing_episode_is_reported_not_raised(tmp_path):
 
 def test_an_output_folder_with_a_colon_in_its_path_gets_sumo_s_own_files(tmp_path):
     # SUMO reads an output name holding ':' as host:port
-    from pgmarl_sumo.cli import main
+    from pgmarl_sumo.cli.main import main
 
     out = tmp_path / "delayed:60" / "run"
     assert main(["run", "district10", "--episodes", "1", "--strategies", "nexthop", "--fleet", "2",
@@ -174,7 +174,7 @@ def test_a_task_cut_off_waits_for_the_reopening_while_the_vehicle_serves_another
 def test_a_manifest_from_before_the_tie_rule_repeats_the_solvers_pick(tmp_path):
     """``--from-manifest`` repeats a run: a manifest written before ``ties`` existed ran under the
     solver's pick, one written since names its rule."""
-    from pgmarl_sumo.sumo.run import config_from_manifest, config_record
+    from pgmarl_sumo.runs.sumo_run import config_from_manifest, config_record
 
     config = config_record(RunConfig(scenario=tmp_path / "x"))
     assert config.pop("ties") == "held"

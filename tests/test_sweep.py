@@ -17,11 +17,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pgmarl_sumo.cli import main
-from pgmarl_sumo.errors import InputError
-from pgmarl_sumo.executor import open_work, run_jobs
-from pgmarl_sumo.ray_executor import ray_backend
-from pgmarl_sumo.sumo.sweep import SweepReport, cell_folder, load_sweep, run_sweep
+from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.runs.executor import open_work, run_jobs
+from pgmarl_sumo.runs.ray_executor import ray_backend
+from pgmarl_sumo.runs.sweep import SweepReport, cell_folder, load_sweep, run_sweep
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

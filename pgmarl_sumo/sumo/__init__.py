@@ -1,5 +1,4 @@
-"""SUMO side of pgmarl-sumo: the network adapter (:mod:`pgmarl_sumo.sumo.adapter`).
+"""The SUMO world: the network adapter, the simulator seam, controllers, episodes and the SUMO env.
 
-Kept light on purpose: nothing here imports libsumo or reads ``SUMO_HOME``;
-import the submodules you need.
+Imports only :mod:`pgmarl_sumo.core` and the allocation algorithms, never :mod:`pgmarl_sumo.grid`.
 """

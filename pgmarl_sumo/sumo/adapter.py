@@ -1,4 +1,4 @@
-"""SUMO network → :class:`~pgmarl_sumo.topology.Topology` (the graph adapter).
+"""SUMO network → :class:`~pgmarl_sumo.core.topology.Topology` (the graph adapter).
 
 :func:`load_network` reads a ``.net.xml`` (or the net-file of a ``.sumocfg``)
 with :func:`sumolib.net.readNet` and keeps what the fleet can drive:
@@ -9,7 +9,7 @@ with :func:`sumolib.net.readNet` and keeps what the fleet can drive:
 - **Nodes** are the junctions those edges touch, at their SUMO coordinates
   (x east, y north, metres).
 - **Compass directions.** Each node's outgoing arcs are matched to the four
-  directions N, S, W, E (:data:`~pgmarl_sumo.topology.DIRECTION_VECTORS`) by
+  directions N, S, W, E (:data:`~pgmarl_sumo.core.topology.DIRECTION_VECTORS`) by
   the angle of the vector from the edge's from-junction to its to-junction.
   Clash rule: the matching assigns each direction at most one arc and each arc
   at most one direction, an arc only to a direction less than 90° away; among
@@ -47,9 +47,9 @@ import sumolib
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 
-from pgmarl_sumo.closures import LaneMap
-from pgmarl_sumo.errors import InputError, read_xml
-from pgmarl_sumo.topology import Topology
+from pgmarl_sumo.core.closures import LaneMap
+from pgmarl_sumo.core.errors import InputError, read_xml
+from pgmarl_sumo.core.topology import Topology
 
 #: vClass of the inspection fleet: arcs need a lane allowing it.
 FLEET_VCLASS = "delivery"

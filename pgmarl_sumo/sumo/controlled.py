@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pgmarl_sumo.policy_file import load_policy
+from pgmarl_sumo.core.policy_file import load_policy
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.controllers import Controller, make_controller
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route

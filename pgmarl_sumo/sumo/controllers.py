@@ -30,7 +30,7 @@ which happens on the edge before the task edge. Then:
   edge (a vehicle cannot stand still at a junction, so ``stay`` is never
   chosen while a move exists). At the task edge's from-junction the vehicle
   takes the task edge. ``pgmarl`` picks the move with the highest Q-value for
-  its PG-MARL observation (:func:`pgmarl_sumo.observation.encode`: targets
+  its PG-MARL observation (:func:`pgmarl_sumo.core.observation.encode`: targets
   broadcast by the platform; live closures in O_local; with teammate sensing a
   fleet vehicle on or heading into the adjacent edge sets the bit). The
   broadcast potential is the route cost from each edge to the task edge on
@@ -82,16 +82,15 @@ import numba
 import numpy as np
 
 from allocation.assignment import hungarian
-from pgmarl_sumo.loops import LoopMemory
-from pgmarl_sumo.observation import N_STATES, STATE_KINDS, encode_one
-from pgmarl_sumo.policies import QPolicy
-from pgmarl_sumo.qlearning import QConfig, greedy_action
+from pgmarl_sumo.core.loops import LoopMemory
+from pgmarl_sumo.core.observation import STATE_KINDS, encode_one
+from pgmarl_sumo.core.qtable import QConfig, QTable, greedy_action
+from pgmarl_sumo.core.topology import Topology
 from pgmarl_sumo.sumo import hop_kernel
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.state import FleetState
-from pgmarl_sumo.topology import N_ACTIONS, Topology
 
 #: when a vehicle keeps its task: from dispatch, or from the moment its service stop is set
 Commit = Literal["late", "dispatch"]
@@ -366,7 +365,7 @@ class QController(EdgeController):
     #: the kernel repeats: these Python methods)
     compiled = True
 
-    def __init__(self, network: SumoNetwork, router: TurnRouter, policy: QPolicy,
+    def __init__(self, network: SumoNetwork, router: TurnRouter, policy: QTable,
                  rng: np.random.Generator, commit: Commit = "late") -> None:
         super().__init__(network, router, commit)
         self.policy = policy
@@ -511,7 +510,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
                         LearnedYieldController, NextHopController)}
 
 
-def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QPolicy | None,
+def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QTable | None,
                     rng: np.random.Generator, commit: Commit = "late") -> Controller:
     """The controller of strategy ``name``; ``KeyError`` lists the valid names.
 
@@ -521,8 +520,7 @@ def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy:
     if issubclass(CONTROLLERS.get(name, Controller), QController):
         if policy is None and name != NextHopController.name:
             raise ValueError(f"the {name} strategy needs a policy")
-        policy = policy or QPolicy(np.zeros((1, N_STATES, N_ACTIONS)),
-                                   QConfig(state_kind="next-hop-sign", sensing="static+teammates"))
+        policy = policy or QTable.zeros(1, QConfig(state_kind="next-hop-sign", sensing="static+teammates"))
         return CONTROLLERS[name](network, router, policy, rng, commit)
     try:
         return CONTROLLERS[name](network, router, commit)

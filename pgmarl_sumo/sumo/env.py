@@ -14,7 +14,7 @@ executor is ``pgmarl-learned-yield`` (no hand-written yielding); with
 Observation (``MultiDiscrete``, ``int64``, 15 values) of a deciding agent at
 junction u: ``[state, sx+1, sy+1, closed×4, teammate×4, congested×4]`` —
 ``state`` is the PG-MARL state index the tabular learner uses
-(:func:`pgmarl_sumo.observation.encode` with the run's state kind and
+(:func:`pgmarl_sumo.core.observation.encode` with the run's state kind and
 sensing), ``sx, sy`` the next-hop signs, and per compass direction (up, down,
 left, right) whether the adjacent edge is closed now, whether a teammate is on
 or heading into it, and whether it is congested: a halting vehicle on it, or
@@ -56,18 +56,18 @@ import numpy as np
 from gymnasium.spaces import Discrete, MultiDiscrete
 from pettingzoo import ParallelEnv
 
-from pgmarl_sumo.observation import N_STATES
-from pgmarl_sumo.policies import QPolicy
+from pgmarl_sumo.core.observation import N_STATES
+from pgmarl_sumo.core.qtable import QTable
+from pgmarl_sumo.core.topology import ACTIONS, N_ACTIONS, STAY
+from pgmarl_sumo.sumo.config import RunConfig, episode_jobs, plan_episodes, prepare
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.controllers import LearnedYieldController, QController
 from pgmarl_sumo.sumo.fleet_def import check_depots
 from pgmarl_sumo.sumo.job import Job
-from pgmarl_sumo.sumo.plan import RunConfig, episode_jobs, plan_episodes, prepare
 from pgmarl_sumo.sumo.recorder import Recorder
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.sim import Simulator
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
-from pgmarl_sumo.topology import ACTIONS, N_ACTIONS, STAY
 
 #: observation layout: state index, next-hop signs + 1, closed, teammate, congested bits (×4 each)
 OBS_NVEC = np.array([N_STATES, 3, 3, *[2] * 12], dtype=np.int64)
@@ -162,7 +162,7 @@ class _EnvEpisode(ControlledEpisode):
     def make_controller(self, job: Job) -> _EnvController:
         """The executor whose junction choices wait for the agents' actions."""
         cls = _RuleYield if self.yielding else _LearnedYield
-        return cls(self.network, self.router, QPolicy(np.zeros((1, N_STATES, N_ACTIONS)), self.cfg.q),
+        return cls(self.network, self.router, QTable.zeros(1, self.cfg.q),
                    np.random.default_rng(job.seed), job.commit)
 
     def setup(self) -> None:

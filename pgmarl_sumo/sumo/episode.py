@@ -22,7 +22,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from pgmarl_sumo.closures import ClosureSchedule
+from pgmarl_sumo.core.closures import ClosureSchedule
 from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
 from pgmarl_sumo.sumo.job import Job, sumo_command
 from pgmarl_sumo.sumo.knowledge import ClosureInfo

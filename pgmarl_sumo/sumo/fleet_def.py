@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pgmarl_sumo.errors import InputError, read_xml
+from pgmarl_sumo.core.errors import InputError, read_xml
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 
 

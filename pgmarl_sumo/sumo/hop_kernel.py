@@ -12,7 +12,7 @@ overrides them) or :func:`decide` here, which repeats them step by step:
 - the claims of teammates: the arc a moving (not parked) fleet vehicle is on
   and the last arc of its route, read from the fleet state's arrays;
 - the loop memory: the arcs chosen since the target last changed, as an
-  epoch stamp per vehicle and arc (:class:`~pgmarl_sumo.loops.LoopMemory`
+  epoch stamp per vehicle and arc (:class:`~pgmarl_sumo.core.loops.LoopMemory`
   with ``window=None``);
 - the random stream: five draws per Q choice (``rng.random(5)``, the table's
   ties), taken in order from ``draws``, a block the caller drew from the same
@@ -30,8 +30,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from pgmarl_sumo.observation import STATE_KINDS
-from pgmarl_sumo.topology import DIRECTION_VECTORS
+from pgmarl_sumo.core.observation import STATE_KINDS
+from pgmarl_sumo.core.topology import DIRECTION_VECTORS
 
 #: the kernel's ``kind`` argument: the state kind's index in ``STATE_KINDS``
 TARGET_SIGN = STATE_KINDS.index("target-sign")

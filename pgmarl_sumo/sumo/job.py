@@ -7,9 +7,9 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pgmarl_sumo.closures import Closure
-from pgmarl_sumo.executor import KEYED_WHEN_SET, keyed_unless
-from pgmarl_sumo.sumo.outputs import output_args
+from pgmarl_sumo.core.closures import Closure
+from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, keyed_unless
+from pgmarl_sumo.sumo.sim_outputs import output_args
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
 from pgmarl_sumo.sumo.tasks import Task
 
@@ -68,7 +68,7 @@ class Job:
 
     @property
     def sumo_dir(self) -> Path:
-        """Where SUMO writes this job's own outputs (:mod:`pgmarl_sumo.sumo.outputs`).
+        """Where SUMO writes this job's own outputs (:mod:`pgmarl_sumo.sumo.sim_outputs`).
 
         SUMO reads an output name holding ``:`` as ``host:port``, so a folder whose path holds one
         (a user's ``--out``) is reached through a link without one in the temporary folder, which

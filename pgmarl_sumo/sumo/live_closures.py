@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from pgmarl_sumo.closures import ClosureSchedule
+from pgmarl_sumo.core.closures import ClosureSchedule
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.knowledge import GLOBAL, ClosureInfo, ClosureKnowledge
 from pgmarl_sumo.sumo.sim import Simulator

@@ -14,7 +14,7 @@ twice, with the options the runner will add (``extra_args``):
    (``--ignore-route-errors``).
 
 SUMO's first error becomes one line, ``SCENARIO: SUMO: <message>``, raised
-as :class:`~pgmarl_sumo.errors.InputError` (exit 2 at the CLI, before any
+as :class:`~pgmarl_sumo.core.errors.InputError` (exit 2 at the CLI, before any
 output folder exists). The binary was chosen over libsumo in a spawned
 process (libsumo holds one simulation per process; the parent must stay
 clean) because it is about 4× faster: no interpreter start, no import
@@ -41,7 +41,7 @@ import sumo
 import sumolib
 from sumolib.miscutils import parseTime
 
-from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.sumo.adapter import config_files, stamp
 
 #: SUMO's defaults for the options :class:`ScenarioInfo` reports (``sumo --help``).

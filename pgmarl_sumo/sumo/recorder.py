@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pgmarl_sumo.sumo.outputs import background_time_loss, count_ssm_conflicts
 from pgmarl_sumo.sumo.sim import StepEvents, VehicleReading
+from pgmarl_sumo.sumo.sim_outputs import background_time_loss, count_ssm_conflicts
 from pgmarl_sumo.sumo.state import FLEET_PREFIX, FleetState, TaskStatus
 
 TRAJECTORY_COLUMNS = ("time_s", "vehicle", "state", "edge", "pos", "x", "y", "speed", "odometer_m")

@@ -22,8 +22,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from pgmarl_sumo.core.topology import Topology
 from pgmarl_sumo.sumo.tasks import Task
-from pgmarl_sumo.topology import Topology
 
 
 class TaskStatus(IntEnum):

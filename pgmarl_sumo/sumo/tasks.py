@@ -18,7 +18,7 @@ import numpy as np
 import sumolib
 from scipy.sparse.csgraph import connected_components
 
-from pgmarl_sumo.errors import InputError
+from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.sumo.adapter import SumoNetwork, vclass_advice
 
 TASK_FIELDS: tuple[str, ...] = ("task_id", "edge", "pos", "service_s")

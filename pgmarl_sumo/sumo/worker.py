@@ -1,6 +1,6 @@
 """The worker's entry point: run one job in this process, never raise.
 
-A worker process runs job after job (:mod:`pgmarl_sumo.executor`); the
+A worker process runs job after job (:mod:`pgmarl_sumo.runs.executor`); the
 network of a scenario is read once per process
 (:func:`~pgmarl_sumo.sumo.adapter.load_network`) and each job drives a copy.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.job import Job
-from pgmarl_sumo.sumo.outputs import read_outputs
+from pgmarl_sumo.sumo.sim_outputs import read_outputs
 from pgmarl_sumo.sumo.taxi import TaxiEpisode
 
 #: strategies SUMO drives itself, by the episode class that runs them

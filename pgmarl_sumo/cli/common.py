@@ -1,0 +1,74 @@
+"""What the commands share: one-line usage errors, the output and learning options, the backends."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pgmarl_sumo.core.errors import InputError
+
+#: Options of the Q-learning and reward configs shared by ``paper``, ``run`` and ``train``.
+LEARNING = [("q.state_kind", "--state"), "q.sensing", "q.alpha", "q.alpha_end", "q.gamma", "q.eps_start",
+            "q.eps_end", "q.shared_table", "rewards.shaping", "rewards.eta",
+            ("rewards.task", "--reward-task"), ("rewards.collision", "--reward-collision"),
+            ("rewards.step", "--reward-step")]
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def synced(args: argparse.Namespace, *, steps: str | None = None) -> argparse.Namespace:
+    """γ has one option: the rewards' ng shaping uses the Q-learning γ; ``steps`` names the step cap."""
+    args.rewards__gamma = args.q__gamma
+    if steps:
+        args.q__max_steps = getattr(args, steps)
+    return args
+
+
+def add_output_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, default: str,
+                       what: str = "output folder") -> None:
+    """``--out``, ``--overwrite`` and ``--quiet``."""
+    p.add_argument("--out", default=default, help=f"{what} (default: {default})")
+    p.add_argument("--overwrite", action="store_true",
+                   help=f"replace an existing {what} this tool wrote (others are never replaced)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def scenario_path(arg: str | None) -> Path:
+    """A ``.sumocfg`` path, or a bundled scenario name, or the default district."""
+    from sumo_nets import BUNDLED
+    from sumo_nets import scenario_path as bundled_path
+
+    if arg is None or arg in BUNDLED:
+        return bundled_path(*(() if arg is None else (arg,)))
+    path = Path(arg)
+    if not path.exists():
+        raise InputError(f"{path}: scenario file not found (bundled: {', '.join(BUNDLED)})")
+    return path
+
+
+def add_backend_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, jobs: str) -> None:
+    """``--workers N``, ``--backend local|ray`` and ``--address A`` of a command that runs ``jobs``."""
+    p.add_argument("--workers", type=int, default=1,
+                   help=f"{jobs} run in N parallel worker processes (default: 1, in this process)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local worker processes (default) or Ray tasks (pip install \"pgmarl-sumo[ray]\")")
+    p.add_argument("--address", help="a running Ray cluster's address (ray start --head prints it)")
+
+
+def backend_options(args: argparse.Namespace, least: int = 1) -> dict:
+    """The checked ``workers`` (at least ``least``), ``backend`` and ``address`` of
+    :func:`add_backend_options`."""
+    if args.workers < least:
+        raise InputError(f"--workers: must be at least {least}, got {args.workers}")
+    if args.address and args.backend != "ray":
+        raise InputError("--address: only with --backend ray")
+    if args.backend == "ray":
+        from pgmarl_sumo.runs.ray_executor import require_ray
+
+        require_ray()
+    return {"workers": args.workers, "backend": args.backend, "address": args.address}

@@ -1,0 +1,40 @@
+"""``pgmarl-sumo paper``: the paper's grid experiment (Figures 2-6)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pgmarl_sumo.cli.common import LEARNING, add_backend_options, add_output_options, backend_options, synced
+from pgmarl_sumo.cli.options import add_options, values
+from pgmarl_sumo.runs.outputs import check_output
+
+PAPER = ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_steps", "strategies",
+         "variant", ("q.episodes", "--episodes"), *LEARNING]
+
+
+def _paper(args: argparse.Namespace) -> None:
+    from pgmarl_sumo.grid.maps import load_scenarios
+    from pgmarl_sumo.runs.paper import PaperConfig, run_paper
+
+    out = check_output(args.out, overwrite=args.overwrite)
+    run = backend_options(args)
+    cfg = PaperConfig(**values(PaperConfig, synced(args, steps="max_steps"),
+                               [*PAPER, "q.max_steps", "rewards.gamma"]))
+    scenarios = load_scenarios(args.scenarios) if args.scenarios else None
+    report = run_paper(cfg, scenarios, progress=not args.quiet, **run)
+    print(f"wrote {report.save(out, overwrite=args.overwrite)}")
+
+
+def register(sub) -> None:
+    """Add the ``paper`` command."""
+    from pgmarl_sumo.grid.strategies import ALL_STRATEGIES
+    from pgmarl_sumo.runs.ablation import VARIANTS
+    from pgmarl_sumo.runs.paper import PaperConfig
+
+    p = sub.add_parser("paper", help="the paper's grid experiment (Figures 2-6)")
+    add_options(p, PaperConfig, PAPER, listing={"strategies": ALL_STRATEGIES, "variant": tuple(VARIANTS)})
+    p.add_argument("--scenarios", type=Path, help="evaluate on the scenarios of this JSON file")
+    add_backend_options(p, "the strategies' evaluations")
+    add_output_options(p, "runs/paper")
+    p.set_defaults(func=_paper)

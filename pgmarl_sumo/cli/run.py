@@ -1,0 +1,110 @@
+"""``pgmarl-sumo run``: the inspection fleet in a SUMO scenario, every strategy on the same episodes."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from pgmarl_sumo.cli.common import LEARNING, add_output_options, scenario_path, synced
+from pgmarl_sumo.cli.options import add_options, values
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.runs.outputs import check_output
+
+#: ``run``'s config options by help group, in the order ``--help`` shows them.
+GROUPS: dict[str, list] = {
+    "scenario": [("begin_s", "--begin"), "demand", "vclass", "vtype_file", "gui"],
+    "fleet and tasks": ["fleet", "tasks", "tasks_file", ("service_s", "--service"),
+                        ("horizon_s", "--horizon"), ("stall_s", "--stall")],
+    "closures and information": ["closure_info", "weight"],
+    "strategies": ["strategies", "policy", "episodes", "seed", "commit", "switch_margin", "ties",
+                   "taxi_dispatch"],
+    "output": ["workers"],
+    "training (when no --policy is given)": ["training", "sumo_shaping", ("q.episodes", "--train-episodes"),
+                                             ("q.max_steps", "--train-max-steps"), *LEARNING],
+}
+RUN = [spec for specs in GROUPS.values() for spec in specs]
+
+
+def partial_dir(out: Path) -> Path:
+    """The work folder of ``run --out OUT``: ``OUT.partial`` next to it."""
+    return out.parent / f"{out.name}.partial"
+
+
+def _run(args: argparse.Namespace) -> int:
+    from pgmarl_sumo.core.closures import parse_close_option
+    from pgmarl_sumo.core.validation import MAX_TABLE_BYTES, check_file_size
+    from pgmarl_sumo.runs.executor import remove_work
+    from pgmarl_sumo.runs.sumo_run import config_from_manifest, default_closures, run_scenario
+    from pgmarl_sumo.sumo.config import RunConfig
+    from pgmarl_sumo.sumo.fleet_def import split_depots
+    from pgmarl_sumo.sumo.rerouters import load_closures
+    from sumo_nets import BUNDLED
+
+    out = check_output(args.out, overwrite=args.overwrite)
+    if args.retries < 0:
+        raise InputError(f"--retries: must be at least 0, got {args.retries}")
+    scenario = scenario_path(args.scenario)
+    for path, what in ((args.closures, "closures file"), (args.tasks_file, "tasks file")):
+        if path is not None:
+            check_file_size(path, what, MAX_TABLE_BYTES)
+    closures = tuple(load_closures(args.closures)) if args.closures else ()
+    closures += tuple(parse_close_option(c) for c in args.close)
+    if (args.scenario is None or args.scenario in BUNDLED) and not args.closures and not args.close:
+        closures = default_closures(scenario)
+    cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=tuple(shlex.split(args.sumo_args)),
+                    depots=split_depots(args.depots) if args.depots else (),
+                    **values(RunConfig, synced(args), [*RUN, "rewards.gamma"]))
+    if args.from_manifest:
+        cfg = config_from_manifest(args.from_manifest)
+    work = partial_dir(out)
+    report = run_scenario(cfg, progress=not args.quiet, work=work, resume=args.resume, retries=args.retries)
+    report.save(out, overwrite=args.overwrite)
+    remove_work(work)
+    for line in report.errors:
+        print(f"pgmarl-sumo: episode failed: {line}", file=sys.stderr)
+    print(f"wrote {out}")
+    failed = report.episodes.groupby("strategy").error.apply(lambda e: (e.fillna("") != "").all())
+    if failed.any():
+        print(f"pgmarl-sumo: every episode of {', '.join(failed.index[failed])} failed", file=sys.stderr)
+        return 1
+    return 0
+
+
+def register(sub) -> None:
+    """Add the ``run`` command, its options in help groups."""
+    from pgmarl_sumo.sumo.config import SUMO_STRATEGIES, RunConfig
+
+    p = sub.add_parser("run", help="the inspection fleet in a SUMO scenario",
+                       epilog="A bundled scenario (or none: district10) runs with its example closure "
+                       "schedule sumo_nets/NAME/closures.csv unless --closures or --close is given; a "
+                       ".sumocfg path runs with its own rerouters only. An edge id starting with '-' is "
+                       "given as --close=-EDGE@BEGIN:END (or --close -EDGE@BEGIN:END).")
+    p.add_argument("scenario", nargs="?", help="a .sumocfg, or a bundled name (default: district10)")
+    groups = {name: p.add_argument_group(name) for name in GROUPS}
+    for name, specs in GROUPS.items():
+        add_options(groups[name], RunConfig, specs, listing={"strategies": SUMO_STRATEGIES})
+    groups["scenario"].add_argument(
+        "--sumo-args", default="", metavar='"OPTIONS"',
+        help='extra SUMO options, passed through and checked by the pre-flight, e.g. '
+        '--sumo-args "--time-to-teleport -1"')
+    groups["fleet and tasks"].add_argument(
+        "--depots", metavar="EDGE[:POS],...", help="fixed start points, one per vehicle (POS default: "
+        "mid-edge; default: drawn per episode); ids starting with '-': --depots=-123#0,...")
+    closures = groups["closures and information"]
+    closures.add_argument("--closures", type=Path,
+                          help="closure schedule: CSV (target,begin_s,end_s) or rerouter XML")
+    closures.add_argument("--close", action="append", default=[], metavar="EDGE@BEGIN:END",
+                          help="close an edge or lane during [BEGIN, END) s (repeatable; END empty: to the "
+                          "end)")
+    output = groups["output"]
+    add_output_options(output, "runs/sumo")
+    output.add_argument("--resume", action="store_true",
+                        help="continue an interrupted run from OUT.partial/, computing only missing episodes")
+    output.add_argument("--retries", type=int, default=0,
+                        help="run an episode whose worker process died again, up to N times (default: 0)")
+    output.add_argument("--from-manifest", type=Path, metavar="MANIFEST",
+                        help="repeat the run a manifest.json records (its configuration; other run options "
+                        "are ignored, --out/--overwrite/--quiet/--resume/--retries apply)")
+    p.set_defaults(func=_run)

@@ -1,0 +1,48 @@
+"""``pgmarl-sumo sweep FILE.toml``: a grid of SUMO runs, resumable, on local processes or Ray."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pgmarl_sumo.cli.common import backend_options
+from pgmarl_sumo.runs.sweep import NOT_RUN, load_sweep, run_sweep
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    backend_options(args, least=0)  # 0: options.workers, else one per core
+    sweep = load_sweep(args.file, args.out)
+    report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
+                       resume=args.resume, report_only=args.report, progress=not args.quiet)
+    out = report.save(sweep.out / "report")
+    for line in report.errors:
+        if not line.endswith(NOT_RUN):
+            print(f"pgmarl-sumo: job failed: {line}", file=sys.stderr)
+    jobs = report.manifest["jobs"]
+    print(f"wrote {out} ({jobs['total']} jobs: {jobs['run']} run, {jobs['resumed']} resumed, "
+          f"{jobs['missing']} missing)")
+    failed = len(report.errors) - jobs["missing"]
+    return 1 if failed else 0
+
+
+def register(sub) -> None:
+    """Add the ``sweep`` command."""
+    p = sub.add_parser("sweep", help="a scenario x strategy x seed x closures grid, resumable",
+                              epilog="OUT/results/ holds one result per finished job; OUT/report/ the "
+                              "merged report. See the README's Sweeps section for the file's schema.")
+    p.add_argument("file", type=Path, help="the sweep's TOML file")
+    p.add_argument("--report", action="store_true",
+                   help="only (re)build OUT/report/ from the results saved so far")
+    p.add_argument("--resume", action="store_true",
+                   help="continue in an existing OUT, skipping finished jobs")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local worker processes (default) or Ray tasks (pip install \"pgmarl-sumo[ray]\")")
+    p.add_argument("--address", help="a running Ray cluster's address (ray start --head prints it)")
+    p.add_argument("--workers", type=int, default=0,
+                   help="jobs at a time (default: options.workers, else one per core; Ray: the "
+                   "cluster's CPUs)")
+    p.add_argument("--out", type=Path, help="output folder (default: the file's out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_sweep)
+

@@ -1,0 +1,63 @@
+"""Every strategy name the project knows: which worlds it runs in, and what it is.
+
+The one list the command line, the grid runners and the SUMO runner read;
+the factories live with the implementations (:func:`pgmarl_sumo.grid.strategies.make_strategy`
+for the grid, :func:`pgmarl_sumo.sumo.controllers.make_controller` and
+:mod:`pgmarl_sumo.sumo.worker` for SUMO). On the grid, any strategy also runs
+behind the safety shield as ``<name>+shield``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+World = Literal["grid", "sumo"]
+
+
+@dataclass(frozen=True)
+class StrategyInfo:
+    name: str
+    worlds: tuple[World, ...]
+    summary: str
+    learned: bool = False
+    """Needs a trained policy."""
+    default: bool = True
+    """Run when no strategies are named."""
+
+
+STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
+    StrategyInfo("pgmarl", ("grid", "sumo"), "the learned Q-tables on the PG-MARL observation", learned=True),
+    StrategyInfo("pgmarl-learned-yield", ("sumo",), "the pgmarl executor without the hand-written "
+                 "yielding rule: the table decides when to give way (train it with train --in-sumo)",
+                 learned=True, default=False),
+    StrategyInfo("nexthop", ("sumo",), "the pgmarl executor with the Q choice replaced by the shortest-path "
+                 "next hop (the no-learning control)"),
+    StrategyInfo("hungarian-bfs", ("grid", "sumo"), "Hungarian assignment + shortest routes (the paper's "
+                 "Auction+BFS); in SUMO blind to later closures"),
+    StrategyInfo("hungarian-bfs-replan", ("sumo",), "hungarian-bfs re-planning routes a closure cuts"),
+    StrategyInfo("hungarian-pp", ("grid",), "Hungarian assignment + prioritized space-time planning"),
+    StrategyInfo("hungarian-cbs", ("grid",), "Hungarian assignment + conflict-based search per leg "
+                 "(collision-free, optimal or bounded)"),
+    StrategyInfo("greedy", ("grid", "sumo"), "each vehicle heads for its Manhattan-nearest task"),
+    StrategyInfo("sumo-taxi", ("sumo",), "SUMO's own device.taxi dispatch (tasks as ride requests)"),
+)}
+SHIELD_SUFFIX = "+shield"
+#: a learned row's no-learning control: the same executor, the table replaced by "move where the
+#: direction signs point" (:func:`pgmarl_sumo.core.observation.sign_actions`)
+NO_LEARNING_SUFFIX = ":no-learning"
+
+
+def strategy_names(world: World) -> tuple[str, ...]:
+    """Names of the strategies that run in ``world``, in registry order."""
+    return tuple(s.name for s in STRATEGIES.values() if world in s.worlds)
+
+
+def default_names(world: World) -> tuple[str, ...]:
+    """The strategies of ``world`` run when none are named."""
+    return tuple(s.name for s in STRATEGIES.values() if world in s.worlds and s.default)
+
+
+def describe(world: World) -> str:
+    """One line per strategy of ``world`` (for ``--help``)."""
+    return "; ".join(f"{s.name}: {s.summary}" for s in STRATEGIES.values() if world in s.worlds)

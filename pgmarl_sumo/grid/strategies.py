@@ -1,0 +1,115 @@
+"""The grid strategies and their factory :func:`make_strategy` (names: :mod:`pgmarl_sumo.core.registry`).
+
+Each is a :class:`~pgmarl_sumo.grid.strategy.Strategy`. Agents without a target stay.
+
+- ``greedy``: each agent independently heads for its Manhattan-nearest task
+  (re-chosen every step) and takes the move that reduces that distance: the
+  larger axis first, the other reducing axis if its proximity sensor reports
+  the first blocked. It knows nothing of walls beyond the adjacent cell.
+- ``hungarian-bfs``: Hungarian assignment over BFS distances, recomputed on
+  task completion; each agent follows a BFS shortest path (a uniformly random
+  one among equals, drawn step by step), blind to teammates.
+- ``pgmarl``: the learned Q-tables, greedy in their own observation (ties at
+  random), Hungarian targets as for ``hungarian-bfs``.
+- ``hungarian-pp``: Hungarian targets, prioritized space-time planning
+  (:mod:`pgmarl_sumo.grid.planned`).
+- ``hungarian-cbs``: Hungarian targets, each leg planned jointly by
+  conflict-based search (:mod:`pgmarl_sumo.grid.planned`).
+- ``<name>+shield``: any of the above behind the PIBT safety shield
+  (:mod:`pgmarl_sumo.grid.shield`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from pgmarl_sumo.core.observation import descent_moves
+from pgmarl_sumo.core.qtable import QTable, greedy_actions
+from pgmarl_sumo.core.registry import SHIELD_SUFFIX, strategy_names
+from pgmarl_sumo.core.topology import DOWN, LEFT, RIGHT, STAY, UP
+from pgmarl_sumo.grid.fleet import FleetEnv
+from pgmarl_sumo.grid.planned import HungarianCBS, HungarianPP
+from pgmarl_sumo.grid.shield import Shielded
+from pgmarl_sumo.grid.strategy import Strategy
+from pgmarl_sumo.grid.training import observe
+
+
+class Greedy(Strategy):
+    name = "greedy"
+    allocator = "greedy"
+    metric = "manhattan"
+    reassign = "every-step"
+
+    def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
+        topo = env.topology
+        targets = env.target_nodes()
+        delta = topo.xy[np.where(targets >= 0, targets, env.pos)] - topo.xy[env.pos]
+        dx, dy = delta[:, 0], delta[:, 1]
+        vertical = np.where(dy > 0, UP, DOWN)
+        horizontal = np.where(dx > 0, RIGHT, LEFT)
+        prefer_v = np.abs(dy) >= np.abs(dx)
+        first = np.where(prefer_v, vertical, horizontal)
+        second = np.where(prefer_v, horizontal, vertical)
+        second_useful = np.where(prefer_v, dx != 0, dy != 0)
+        moves = topo.move_table()[env.pos]
+        rows = np.arange(env.pos.size)
+        use_second = (moves[rows, first] < 0) & second_useful & (moves[rows, second] >= 0)
+        acts = np.where(use_second, second, first)
+        return np.where((targets >= 0) & ((dx != 0) | (dy != 0)), acts, STAY)
+
+    def kernel_args(self) -> dict | None:
+        return {"kind": "greedy"}
+
+
+class HungarianBFS(Strategy):
+    name = "hungarian-bfs"
+
+    def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
+        return descent_moves(env.topology, env.pos, env.target_fields(), rng)
+
+    def kernel_args(self) -> dict | None:
+        return {"kind": "hungarian-bfs"}
+
+
+@dataclass(eq=False)
+class QPolicy(QTable, Strategy):
+    """The ``pgmarl`` strategy: a :class:`~pgmarl_sumo.core.qtable.QTable` that acts greedily on the grid."""
+
+    name: ClassVar[str] = "pgmarl"
+
+    def act(self, env: FleetEnv, rng: np.random.Generator) -> np.ndarray:
+        acts = greedy_actions(self.rows(np.arange(env.pos.size), observe(env, self.cfg)), rng)
+        return np.where(env.targets >= 0, acts, STAY)
+
+    def kernel_args(self) -> dict | None:
+        return {"kind": "q-table", "q": self.q, "state_kind": self.cfg.state_kind,
+                "sensing": self.cfg.sensing}
+
+
+BASELINES: dict[str, Callable[[], Strategy]] = {
+    "greedy": Greedy, "hungarian-bfs": HungarianBFS, "hungarian-pp": HungarianPP,
+    "hungarian-cbs": HungarianCBS,
+}
+#: the paper's three strategies (the ``paper`` command's default)
+STRATEGY_NAMES: tuple[str, ...] = ("greedy", "hungarian-bfs", "pgmarl")
+#: every name :func:`make_strategy` knows
+ALL_STRATEGIES: tuple[str, ...] = (
+    strategy_names("grid") + tuple(f"{n}{SHIELD_SUFFIX}" for n in strategy_names("grid")))
+
+
+def make_strategy(name: str, policy: QPolicy | None = None) -> Strategy:
+    """The strategy called ``name`` (one of :data:`ALL_STRATEGIES`); ``pgmarl`` needs ``policy``."""
+    if name.endswith(SHIELD_SUFFIX):
+        return Shielded(make_strategy(name.removesuffix(SHIELD_SUFFIX), policy))
+    if name == "pgmarl":
+        if policy is None:
+            raise ValueError("the pgmarl strategy needs a trained policy")
+        return policy
+    try:
+        return BASELINES[name]()
+    except KeyError:
+        raise KeyError(f"unknown strategy {name!r}; valid: {', '.join(ALL_STRATEGIES)}") from None

@@ -1,0 +1,367 @@
+"""Run jobs in worker processes: deaths detected, results persisted per job, resumable.
+
+A job is plain picklable data with a stable key (see :func:`job_key`); the job
+function is a module-level ``fn(job) -> dict`` returning JSON scalars and
+pandas DataFrames. :func:`run_jobs` runs the jobs in at most ``workers``
+worker interpreters (``python -c``, so the caller's ``__main__`` is never
+re-imported and a script without a main guard is safe), one job at a time each
+(libsumo: one simulation per process). A worker takes job after job, so its
+imports and caches serve many jobs; one whose job failed or died is retired
+and the next job gets a fresh one. Each result is persisted as it completes in the
+work folder: ``results/KEY.json`` (scalars) and ``results/KEY.NAME.parquet``
+(frames), never pickle, each through a temporary file and a rename. With
+``resume`` the jobs whose result is there are not run again, and the temporary
+file of a save that a stop cut short is removed.
+
+Faults: a worker that dies (a signal, an exit, a crash of the simulator)
+before its job's result is saved is noticed when its process ends; its job
+is retried up to ``retries`` times and then reported as ``{"error": "worker killed by SIGKILL
+…"}``; the other jobs go on. Workers ignore SIGINT, and exit when their
+parent does (their stdin pipe closes); on any exception in the parent
+(Ctrl-C, SIGTERM turned into an exception by the CLI) running workers are
+stopped and their scratch folders removed, while the finished results stay.
+Each job gets an empty scratch folder, :func:`scratch_dir`, removed when it ends.
+Another backend (``run_jobs(backend=...)``, e.g. Ray) runs the same jobs elsewhere,
+each on a :class:`JobRunner`, and hands the results back to be saved here.
+
+Size: the worker pool, its fault handling and the per-job result files are one
+protocol (parent and child halves of the same pipe).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import multiprocessing as mp
+import os
+import pickle
+import queue
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from urllib.parse import quote
+
+import pandas as pd
+from tqdm.auto import tqdm
+
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.files import TOOL, is_temporary_sibling, normal_mode, write_bytes_atomic
+from pgmarl_sumo.core.jobkeys import scratch_dir
+
+_KEY = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+=-]{0,150}")
+_MARKER = "work.json"
+_CHILD = "from pgmarl_sumo.runs.executor import _child; _child()"
+#: Seconds a stopped worker gets between SIGTERM and SIGKILL.
+STOP_GRACE_S = 3.0
+#: A temporary result file older than this is left over from a stopped save, not one being written.
+STRAY_AGE_S = 600.0
+
+
+def open_work(work: Path, *, resume: bool) -> Path:
+    """Create (or, with ``resume``, reopen) the work folder; refuse to mix runs silently."""
+    work = Path(work)
+    results = work / "results"
+    if work.exists() and not resume and results.exists() and any(results.iterdir()):
+        raise InputError(f"{work}: holds results of an interrupted run; --resume continues it "
+                         "(or remove the folder)")
+    if work.exists() and not (work / _MARKER).exists() and any(work.iterdir()):
+        raise InputError(f"{work}: exists and was not made by {TOOL}; refusing to use it")
+    for sub in (work, results):
+        if not sub.exists():
+            sub.mkdir(parents=True)
+            normal_mode(sub, folder=True)
+    # the temporary file of a save a stop cut short before its rename; a fresh one may be another
+    # process's save in flight (a --report while the run goes on)
+    for stray in results.glob(".*"):
+        try:
+            if is_temporary_sibling(stray.name) and time.time() - stray.stat().st_mtime > STRAY_AGE_S:
+                stray.unlink()
+        except FileNotFoundError:  # renamed or removed meanwhile by the process that wrote it
+            pass
+    (work / _MARKER).write_text(json.dumps({"tool": TOOL, "kind": "work folder"}))
+    return work
+
+
+def remove_work(work: Path) -> None:
+    """Delete a work folder this module made (and nothing else)."""
+    if (Path(work) / _MARKER).exists():
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _frame_file(folder: Path, key: str, name: str) -> Path:
+    """Where frame ``name`` of result ``key`` is kept: the name percent-encoded, so that a ``:`` (as in
+    ``sumo:fcd.parquet``) or a separator never reaches the file system."""
+    return folder / f"{key}.{quote(name, safe='._-')}.parquet"
+
+
+def save_result(folder: Path, key: str, result: dict) -> None:
+    """Persist one result: frames as Parquet first, then the JSON of scalars (its presence marks done)."""
+    scalars, frames = {}, []
+    for name, value in result.items():
+        if isinstance(value, pd.DataFrame):
+            write_bytes_atomic(_frame_file(folder, key, name),
+                               writer=lambda tmp, v=value: v.to_parquet(tmp, index=False))
+            frames.append(name)
+        else:
+            scalars[name] = value
+    text = json.dumps({"key": key, "frames": frames, "scalars": scalars},
+                      default=lambda o: o.item() if hasattr(o, "item") else str(o))
+    write_bytes_atomic(folder / f"{key}.json", text.encode())
+
+
+def load_result(folder: Path, key: str) -> dict | None:
+    """A persisted result, or None if the job has none (or a damaged one)."""
+    try:
+        data = json.loads((folder / f"{key}.json").read_text())
+        out = dict(data["scalars"])
+        for name in data["frames"]:
+            path = _frame_file(folder, key, name)
+            # results saved before the names were encoded keep the name as it was
+            out[name] = pd.read_parquet(path if path.exists() else folder / f"{key}.{name}.parquet")
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return out
+
+
+def finished(work: Path, keys: Sequence[str]) -> list[str]:
+    """The keys whose result is already in the work folder (what a resumed run will not recompute)."""
+    return [k for k in keys if (Path(work) / "results" / f"{k}.json").exists()]
+
+
+def _refuse_while_bootstrapping() -> None:
+    if getattr(mp.current_process(), "_inheriting", False):
+        sys.exit(f"{TOOL}: called while a spawned process re-imports its parent's main module; "
+                 "put the calling code under `if __name__ == \"__main__\":`")
+
+
+class _Worker:
+    """A worker process and the job it runs now (``index``, ``attempt``, ``key``, ``log``; index −1: idle)."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc = proc
+        self.index, self.attempt, self.key, self.log = -1, 0, "", Path()
+
+    @property
+    def busy(self) -> bool:
+        return self.index >= 0
+
+    def give(self, target: tuple[str, str], job: object, key: str, work: Path, log: Path, index: int,
+             attempt: int) -> None:
+        """Send the worker its next job (its output goes to ``log``)."""
+        self.index, self.attempt, self.key, self.log = index, attempt, key, log
+        log.write_bytes(b"")
+        _send(self.proc, pickle.dumps({"target": target, "job": job, "key": key, "work": str(work),
+                                       "log": str(log)}))
+
+    def done(self, results_dir: Path) -> bool:
+        """Whether the job's result is saved, or the worker died without saving it."""
+        return (results_dir / f"{self.key}.json").exists() or self.proc.poll() is not None
+
+    def collect(self, results_dir: Path) -> tuple[dict | None, str]:
+        """The done job's result, or ``(None, why the worker died)``. The worker is idle again, or ended
+        where its job failed or it died: what a failed job leaves behind serves no other."""
+        self.index = -1
+        result = load_result(results_dir, self.key)
+        if result is None or result.get("error"):
+            self.retire()
+        return result, "" if result is not None else _death(self.proc.returncode, self.log)
+
+    def retire(self) -> None:
+        """End the worker (it has no job left)."""
+        _stop([self.proc])
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+
+
+def _death(rc: int, log: Path) -> str:
+    if rc < 0:
+        what = f"killed by {signal.Signals(-rc).name}" if -rc in signal.valid_signals() else f"signal {-rc}"
+    else:
+        what = f"exited with code {rc}" if rc else "exited without a result"
+    try:
+        lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        lines = []
+    return f"worker {what}" + (f" ({lines[-1].strip()[:200]})" if lines else "")
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for p in procs:
+        try:
+            p.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
+             workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs",
+             backend: Callable[..., None] | None = None) -> list[dict]:
+    """Run ``fn`` on every job not yet done in ``work`` (see the module docstring).
+
+    Returns one result per job, in the order of ``jobs``; ``work`` must come
+    from :func:`open_work`. ``backend`` replaces the local worker processes,
+    e.g. :func:`pgmarl_sumo.runs.ray_executor.ray_backend`: it is called as
+    ``backend(target, jobs, keys, pending, out, results_dir, workers=,
+    retries=, bar=)`` to run the ``pending`` ``(index, attempt)`` jobs, saving
+    each result in ``results_dir`` and setting ``out[index]``.
+    """
+    _refuse_while_bootstrapping()
+    if len(keys) != len(jobs) or len(set(keys)) != len(keys):
+        raise ValueError("keys must be unique, one per job")
+    bad = [k for k in keys if not _KEY.fullmatch(k)]
+    if bad:
+        raise ValueError(f"job key {bad[0]!r} is not a safe file name")
+    work = Path(work).resolve()
+    results_dir, logs = work / "results", work / "logs"
+    logs.mkdir(exist_ok=True)
+    target = (fn.__module__, fn.__qualname__)
+    out: list[dict | None] = [load_result(results_dir, k) for k in keys]
+    pending = deque((i, 0) for i, r in enumerate(out) if r is None)
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
+               leave=False)
+    if backend is not None:
+        with bar:
+            backend(target, jobs, keys, pending, out, results_dir, workers=workers, retries=retries, bar=bar)
+        return out  # type: ignore[return-value]
+    pool: list[_Worker] = []
+    try:
+        while pending or any(w.busy for w in pool):
+            for w in [w for w in pool if not w.busy and w.proc.poll() is not None]:
+                pool.remove(w)  # ended after its job, or gone while idle
+                w.retire()
+            idle = [w for w in pool if not w.busy]
+            while pending and (idle or len(pool) < max(1, workers)):
+                i, attempt = pending.popleft()
+                if idle:
+                    w = idle.pop()
+                else:
+                    w = _spawn(logs / f"{keys[i]}.log")
+                    pool.append(w)
+                w.give(target, jobs[i], keys[i], work, logs / f"{keys[i]}.log", i, attempt)
+            time.sleep(0.02)
+            for w in [w for w in pool if w.busy and w.done(results_dir)]:
+                # the scratch folder first: a stop landing once the job has left the worker leaves none
+                shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
+                index, attempt, log = w.index, w.attempt, w.log
+                result, death = w.collect(results_dir)
+                if result is None and attempt < retries:
+                    pending.append((index, attempt + 1))
+                    continue
+                if result is None:
+                    result = {"error": death + (f" after {attempt + 1} attempts" if attempt else "")}
+                else:
+                    log.unlink(missing_ok=True)
+                out[index] = result
+                bar.update()
+    finally:
+        _stop([w.proc for w in pool])  # all at once, one grace period
+        for w in pool:
+            if w.busy:
+                shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
+            w.retire()
+        bar.close()
+    return out  # type: ignore[return-value]
+
+
+def _spawn(log: Path) -> _Worker:
+    """A new worker process (its start-up output goes to ``log``)."""
+    with log.open("wb") as fh:
+        proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE, stdout=fh,
+                                stderr=subprocess.STDOUT)
+    _send(proc, json.dumps(sys.path).encode())
+    return _Worker(proc)
+
+
+def _send(proc: subprocess.Popen, block: bytes) -> None:
+    try:
+        proc.stdin.write(len(block).to_bytes(8, "big") + block)
+        proc.stdin.flush()
+    except (BrokenPipeError, ValueError):
+        pass  # the worker died; noticed by poll()
+
+
+class JobRunner:
+    """Runs jobs one after the other in a worker process of its own with a private work folder, as
+    :func:`run_jobs` would (a remote backend's unit, e.g. a Ray actor). A worker whose job failed or
+    died is ended, and the next job gets a fresh one. The folder is made in ``base`` (default: the
+    system's temporary folder), so a driver that had to kill the runner can remove it."""
+
+    def __init__(self, base: str | Path | None = None) -> None:
+        self._folder = tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-", dir=base)
+        self.work = Path(self._folder.name)
+        self._worker: _Worker | None = None
+
+    def run(self, target: tuple[str, str], job: object, key: str) -> tuple[dict | None, str]:
+        """``(result, "")``, or ``(None, why)`` when the worker died; nothing of it stays here."""
+        results, log = self.work / "results", self.work / f"{key}.log"
+        results.mkdir(exist_ok=True)
+        if self._worker is None or self._worker.proc.poll() is not None:
+            self._worker = _spawn(log)
+        w = self._worker
+        w.give(target, job, key, self.work, log, 0, 0)
+        while not w.done(results):
+            time.sleep(0.02)
+        result, why = w.collect(results)  # an ended worker is replaced at the next job
+        shutil.rmtree(results)
+        log.unlink(missing_ok=True)
+        return result, why
+
+    def close(self) -> None:
+        """Remove the folder, then end the worker: a driver that stops waiting for a slow worker to
+        end (a remote backend kills its actors after a grace period) leaves no folder behind."""
+        self._folder.cleanup()
+        if self._worker is not None:
+            self._worker.retire()
+
+
+def _read_jobs(stdin, jobs: queue.SimpleQueue) -> None:
+    """Queue each job the parent sends; exit as soon as the parent's end of our stdin closes (it died,
+    stopped us or let us go), whether a job runs or not."""
+    while True:
+        size = stdin.read(8)
+        if len(size) < 8:
+            os._exit(1)
+        jobs.put(stdin.read(int.from_bytes(size, "big")))
+
+
+def _child() -> None:
+    """Worker entry point: run the jobs the parent sends, one after the other, persisting each result."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    stdin = sys.stdin.buffer
+    sys.path[:] = json.loads(stdin.read(int.from_bytes(stdin.read(8), "big")))
+    jobs: queue.SimpleQueue = queue.SimpleQueue()
+    threading.Thread(target=_read_jobs, args=(stdin, jobs), daemon=True).start()
+    while True:
+        msg = pickle.loads(jobs.get())
+        fd = os.open(msg["log"], os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
+        module, qualname = msg["target"]
+        fn = importlib.import_module(module)
+        for part in qualname.split("."):
+            fn = getattr(fn, part)
+        try:
+            result = fn(msg["job"])
+        except Exception as exc:
+            traceback.print_exc()
+            result = {"error": f"{type(exc).__name__}: {exc}"}
+        sys.stdout.flush()
+        sys.stderr.flush()
+        save_result(Path(msg["work"]) / "results", msg["key"], result)

@@ -1,0 +1,449 @@
+"""``pgmarl-sumo run``: every strategy on the same tasks, depots and closures in SUMO.
+
+:func:`run_scenario` loads the scenario's network, draws tasks and depots per
+episode from the seed (or reads a tasks CSV), trains a PG-MARL policy on the
+scenario's Topology when none is given, then runs every (strategy, episode)
+as a job of :mod:`pgmarl_sumo.runs.executor` — its own worker process, since
+libsumo holds one simulation per process — in parallel on the machine's
+cores. A failed episode (an error, or a worker that died) is reported with
+its error; the others are kept. The returned :class:`SumoReport` holds the
+DataFrames and writes the output folder atomically; wall-clock figures go to
+``timing.csv`` so the result files are byte-identical for the same seed.
+Its steps are callable one by one (``sweep`` runs many configs' jobs in one
+executor run): :func:`~pgmarl_sumo.sumo.config.prepare` checks a config
+(:class:`~pgmarl_sumo.sumo.config.RunConfig` lives in :mod:`pgmarl_sumo.sumo.config`
+with the planning steps), :func:`plan_jobs` trains the policies it needs and
+makes its jobs, :meth:`JobPlan.report` turns their results into the report.
+
+Size: the run's configuration, its report and the orchestration that ties the
+two (planning episodes, training, jobs, collection).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pgmarl_sumo.core.closures import Closure, ClosureSchedule
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.jobkeys import former_value, job_key, key_data
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.core.registry import STRATEGIES
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.runs.executor import finished, open_work, remove_work, run_jobs
+from pgmarl_sumo.runs.manifest import reproduction
+from pgmarl_sumo.runs.outputs import atomic_dir
+from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
+from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
+from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
+from pgmarl_sumo.sumo.sim_outputs import PREFIX as SUMO_PREFIX
+from pgmarl_sumo.sumo.sim_outputs import write_outputs
+from pgmarl_sumo.sumo.worker import run_job
+
+EPISODE_COLUMNS: tuple[str, ...] = (
+    "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
+    "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
+    "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
+    "fleet_lost", "missed_stops", "stalls", "background_teleports", "background_time_loss_s", "error",
+)
+#: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
+TIMING_COLUMNS: tuple[str, ...] = (
+    "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s")
+
+
+@dataclass
+class SumoReport:
+    """Everything one ``run`` measured."""
+
+    config: RunConfig
+    episodes: pd.DataFrame
+    tasks: pd.DataFrame
+    trajectories: pd.DataFrame
+    closures: pd.DataFrame
+    manifest: dict
+    edges: pd.DataFrame
+    depots: pd.DataFrame
+    task_points: pd.DataFrame
+    policies: dict[str, bytes] = field(default_factory=dict)
+    """The policy file each learned strategy used, as written (``policy.npz`` for pgmarl,
+    ``policy-STRATEGY.npz`` for the others)."""
+    errors: list[str] = field(default_factory=list)
+    sumo_outputs: dict[str, dict] = field(default_factory=dict)
+    """SUMO's own outputs per job ``STRATEGY-EPISODE`` (:mod:`pgmarl_sumo.sumo.sim_outputs`)."""
+    timing: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(TIMING_COLUMNS)))
+    """Per (strategy, episode): controller and SUMO seconds (``timing.csv``)."""
+
+    def summary(self) -> str:
+        """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
+        from analysis.markdown import strategy_table
+
+        cfg = self.config
+        ok = self.episodes[self.episodes.error.fillna("") == ""]
+        timed = self.episodes.merge(self.timing, on=["strategy", "episode"], how="left")
+        lines = [
+            f"# Inspection fleet in SUMO: {cfg.scenario.name}",
+            "",
+            f"{cfg.fleet} vehicles, {int(self.episodes.n_tasks.max())} tasks, "
+            f"{cfg.episodes} episode(s) per strategy, horizon {cfg.horizon_s:g} s, seed {cfg.seed}; "
+            f"{len(self.closures)} closure(s) injected at run time. Collisions: SUMO collisions "
+            "involving fleet vehicles (`--collision.action warn --collision.check-junctions`); "
+            "near misses: SSM conflicts of fleet vehicles; conflicts: two fleet vehicles entering "
+            f"the same edge within {cfg.decision_window_s:g} s.",
+            "",
+            strategy_table(timed, ["makespan_s", "distance_m", "conflicts", "collisions",
+                                   "near_misses", "teleports"], label=str),
+            "",
+        ]
+        for reference in ("hungarian-bfs-replan", "nexthop"):
+            if len(ok) and reference in set(ok.strategy):
+                lines += [self.paired(ok, reference), ""]
+        if self.errors:
+            lines += ["## Failed episodes", ""] + [f"- {e}" for e in self.errors] + [""]
+        timing = self.manifest["timing"]
+        lines.append(f"Wall time {timing['wall_s']:.1f} s: inside SUMO {timing['sumo_s']:.1f} s, inside the "
+                     f"controllers {timing['controller_s']:.2f} s (summed over workers), training "
+                     f"{timing['train_s']:.1f} s.")
+        return "\n".join(lines) + "\n"
+
+    def paired(self, ok: pd.DataFrame, reference: str) -> str:
+        """Every strategy against ``reference`` on the same episodes (see :mod:`analysis.paired`)."""
+        from analysis.paired import paired_comparison, paired_markdown
+
+        table = paired_comparison(ok, "makespan_s", reference, seed=self.config.seed)
+        lost = ok.groupby("strategy").fleet_lost.mean().rename("fleet lost / episode")
+        controller = self.timing.groupby("strategy").compute_s.mean().rename("controller s / episode")
+        per_episode = pd.concat([lost, controller], axis=1).reindex(table.index)
+        return "\n".join([
+            f"### Paired against `{reference}` (commitment rule: {self.config.commit}; closure info: "
+            f"{self.config.closure_info}; weight: {self.config.weight})", "",
+            "Makespan ratios per episode on the episodes both strategies finished (failed episodes are "
+            "censored; n paired says how many); success over all episodes with Wilson intervals; a tie is "
+            "within 1%.", "",
+            paired_markdown(table, reference, per_episode),
+        ])
+
+    def all_closures(self) -> pd.DataFrame:
+        """Runtime closures and the scenario's own rerouter closures (target, begin_s, end_s, source)."""
+        bundled = pd.DataFrame(sumocfg_closures(self.config.scenario).records(),
+                               columns=["target", "begin_s", "end_s", "source"])
+        frames = [f for f in (self.closures, bundled) if len(f)]
+        return (pd.concat(frames, ignore_index=True).drop_duplicates(ignore_index=True) if frames
+                else bundled)
+
+    def figures(self) -> dict:
+        from analysis import figures
+
+        closures = self.all_closures()
+        stem = self.config.scenario.stem
+        ok = self.episodes[self.episodes.error == ""]
+        first = self.trajectories[self.trajectories.episode == 0] if len(self.trajectories) else None
+        routes = {
+            f"routes_{s}": figures.routes_map(self.edges, part, closures, self.depots, self.task_points,
+                                              title=f"{stem}: routes of {s}, episode 0")
+            for s, part in (first.groupby("strategy", sort=False) if first is not None else ())
+        }
+        return {
+            **({"boxes": figures.episode_boxes(ok)} if len(ok) else {}),
+            "map": figures.network_map(self.edges, closures, self.depots, self.task_points,
+                                       title=f"{stem}: closures, depots, tasks"),
+            "closures": figures.closure_timeline(closures, self.config.horizon_s,
+                                                 title=f"{stem}: closures over time"),
+            **routes,
+        }
+
+    def save(self, out: str | Path, *, overwrite: bool = True) -> Path:
+        """Write the output folder atomically (the contract of :mod:`pgmarl_sumo.runs.outputs`;
+        ``report.html`` last); returns it."""
+        from analysis.html import write_report
+
+        out = Path(out)
+        with atomic_dir(out, self.manifest, overwrite=overwrite) as tmp:
+            write_records(self, tmp)
+            for strategy, policy in self.policies.items():
+                name = "policy.npz" if strategy == "pgmarl" else f"policy-{strategy}.npz"
+                (tmp / name).write_bytes(policy)
+            for job, entries in self.sumo_outputs.items():
+                write_outputs(entries, tmp / "sumo" / job)
+            for stem, fig in self.figures().items():
+                fig.savefig(tmp / f"{stem}.png", dpi=120)
+            (tmp / "summary.md").write_text(self.summary())
+            write_report(tmp)
+        return out
+
+
+def write_records(report, folder: Path) -> None:
+    """The record files of a run or sweep report: episodes (CSV and Parquet), timing, tasks,
+    trajectories, closures."""
+    report.episodes.to_csv(folder / "episodes.csv", index=False)
+    report.episodes.to_parquet(folder / "episodes.parquet", index=False)
+    report.timing.to_csv(folder / "timing.csv", index=False)
+    report.tasks.to_csv(folder / "tasks.csv", index=False)
+    report.trajectories.to_parquet(folder / "trajectories.parquet", index=False)
+    report.closures.to_csv(folder / "closures.csv", index=False)
+
+
+def versions() -> dict[str, str]:
+    """Installed versions of the packages a run depends on."""
+    out = {"python": platform.python_version()}
+    for name in ("pgmarl-sumo", "eclipse-sumo", "libsumo", "sumolib", "numpy", "scipy", "pandas",
+                 "networkx", "pyarrow"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def edge_segments(net_file: Path) -> pd.DataFrame:
+    """One row per straight piece of every non-internal edge's shape (for the map)."""
+    return _edge_segments(Path(net_file), stamp(net_file)).copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _edge_segments(net_file: Path, file_stamp: tuple) -> pd.DataFrame:
+    import sumolib
+
+    rows = []
+    for e in sumolib.net.readNet(str(net_file), withFoes=False).getEdges(withInternal=False):
+        shape = e.getShape()
+        rows += [(e.getID(), *a, *b) for a, b in zip(shape[:-1], shape[1:], strict=True)]
+    return pd.DataFrame(rows, columns=["edge", "x0", "y0", "x1", "y1"])
+
+
+def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress: bool) -> float:
+    """Train PG-MARL on the scenario's Topology (closures at t = 0); returns seconds."""
+    from pgmarl_sumo.core.policy_file import save_policy
+    from pgmarl_sumo.grid.strategies import QPolicy
+    from pgmarl_sumo.grid.training import train
+
+    topo = network.topology
+    pool = topo.largest_component()
+    n_tasks = cfg.tasks if cfg.tasks_file is None else max(cfg.tasks, 1)
+    if pool.size < cfg.fleet + n_tasks:
+        raise InputError(f"{cfg.scenario}: {pool.size} connected junctions are too few to train on")
+
+    def sampler(rng: np.random.Generator):
+        pick = rng.choice(pool, size=cfg.fleet + n_tasks, replace=False)
+        return topo, pick[: cfg.fleet], pick[cfg.fleet :]
+
+    start = time.perf_counter()
+    seq = np.random.SeedSequence([cfg.seed, 1])
+    q, _ = train(sampler, cfg.fleet, cfg.q, cfg.rewards, np.random.default_rng(seq), progress=progress)
+    save_policy(out_file, QPolicy(q, cfg.q), cfg.rewards, str(cfg.scenario))
+    return time.perf_counter() - start
+
+
+def _xy(network: SumoNetwork, points: list[tuple[str, float]]) -> np.ndarray:
+    """Approximate coordinates of (edge, pos) points along their edge's chord."""
+    topo = network.topology
+    arcs = np.array([topo.arc_index(e) for e, _ in points])
+    frac = np.array([p for _, p in points]) / topo.arc_length[arcs]
+    a, b = topo.xy[topo.arc_src[arcs]], topo.xy[topo.arc_dst[arcs]]
+    return a + (b - a) * frac[:, None]
+
+
+@dataclass
+class JobPlan:
+    """The executor jobs of one :class:`RunConfig` and what turning their results into a report needs."""
+
+    prepared: Prepared
+    jobs: list[Job]
+    keys: list[str]
+    policies: dict[str, Path]
+    """The policy file of each learned strategy."""
+    train_s: float
+
+    def report(self, results: list[dict]) -> SumoReport:
+        """The :class:`SumoReport` of these jobs' results (in the order of ``jobs``)."""
+        p = self.prepared
+        report = collect(p.cfg, p.network, self.jobs, results, p.runtime, p.static)
+        report.policies = {s: f.read_bytes() for s, f in self.policies.items()}
+        report.manifest["timing"]["train_s"] = self.train_s
+        return report
+
+
+def plan_jobs(prepared: Prepared, work: Path, files: Path | None = None, *, resume: bool = False,
+              progress: bool = False, train: bool = True) -> JobPlan:
+    """One job per (strategy, episode), scratch folders in ``work``; a trained policy goes to ``files``
+    (default ``work``), trained here unless ``resume`` finds it. With ``train`` False nothing is
+    trained: a learned strategy whose policy is not there yet keeps no policy, and no result of a
+    finished job matches its keys (they hold the policy file's hash)."""
+    from pgmarl_sumo.core.policy_file import load_policy
+
+    cfg, network = prepared.cfg, prepared.network
+    files = Path(work) if files is None else Path(files)
+    files.mkdir(parents=True, exist_ok=True)
+
+    policies: dict[str, Path] = {}
+    train_s = 0.0
+    for s in (s for s in cfg.strategies if STRATEGIES[s].learned):
+        if cfg.policy is None:
+            if not train and not _policy_file(cfg, s, files).exists():
+                continue
+            policies[s], secs = _trained_policy(cfg, s, network, files, resume, progress)
+            train_s += secs
+        else:
+            policies[s] = Path(cfg.policy)
+        load_policy(policies[s])  # refuse a bad file before any worker starts
+    jobs, keys = episode_jobs(prepared, work, policies)
+    return JobPlan(prepared, jobs, keys, policies, train_s)
+
+
+def _policy_file(cfg: RunConfig, strategy: str, files: Path) -> Path:
+    """Where the policy ``strategy`` drives with is kept in ``files``: named by what trains it."""
+    trained_by = {k: getattr(cfg, k) for k in ("scenario", "fleet", "tasks", "seed", "q", "rewards")}
+    if cfg.training == "sumo":  # rollouts of this very setting, with or without the yielding rule
+        trained_by |= {k: getattr(cfg, k) for k in ("training", "horizon_s", "service_s", "closures",
+                                                    "commit", "demand", "closure_info", "weight",
+                                                    "decision_window_s")}
+        trained_by["yielding"] = strategy == "pgmarl"
+        trained_by |= {k: v for k, v in key_data(cfg).items()
+                       if k in ("switch_margin", "ties", "sumo_shaping")}
+    return files / f"{job_key('policy', trained_by)}.npz"
+
+
+def _trained_policy(cfg: RunConfig, strategy: str, network: SumoNetwork, files: Path, resume: bool,
+                    progress: bool) -> tuple[Path, float]:
+    """The policy file ``strategy`` drives with, trained as ``cfg.training`` says unless ``resume`` finds
+    it; returns it and the seconds spent training."""
+    out = _policy_file(cfg, strategy, files)
+    if resume and out.exists():
+        return out, 0.0
+    if cfg.training == "sumo":
+        from pgmarl_sumo.runs.sumo_training import train_policy_in_sumo
+
+        return out, train_policy_in_sumo(cfg, out, yielding=strategy == "pgmarl",
+                                         progress=progress).attrs["train_s"]
+    return out, train_policy(cfg, network, out, progress)
+
+
+def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | None = None,
+                 resume: bool = False, retries: int = 0) -> SumoReport:
+    """Run every strategy for every episode; see the module docstring.
+
+    Jobs run through :func:`pgmarl_sumo.runs.executor.run_jobs`: each finished one
+    is kept in ``work`` (a temporary folder, removed at the end, when None), so
+    with ``resume`` an interrupted run recomputes only the missing jobs (and
+    reuses a policy it trained); a worker that dies is retried ``retries``
+    times, then reported as a failed episode.
+    """
+    wall = time.perf_counter()
+    prepared = prepare(cfg)
+    own = work is None
+    work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-sumo-")) if own else Path(work), resume=resume)
+    try:
+        plan = plan_jobs(prepared, work, resume=resume, progress=progress)
+        resumed = len(finished(work, plan.keys))
+        workers = 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1)
+        results = run_jobs(run_job, plan.jobs, plan.keys, work, workers=workers, retries=retries,
+                           progress=progress, desc="episodes")
+        report = plan.report(results)
+    finally:
+        if own:
+            remove_work(work)
+    n = len(plan.jobs)
+    report.manifest["jobs"] = {"total": n, "resumed": resumed, "run": n - resumed}
+    report.manifest["timing"]["wall_s"] = time.perf_counter() - wall
+    return report
+
+
+def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list[dict],
+            runtime: ClosureSchedule, static: ClosureSchedule) -> SumoReport:
+    """Turn the workers' results into the report's DataFrames."""
+    rows, tasks, trajs, errors, times = [], [], [], [], []
+    for job, r in zip(jobs, results, strict=True):
+        keys = {"strategy": job.strategy, "episode": job.episode}
+        row = {c: r.get(c, math.nan) for c in EPISODE_COLUMNS}
+        row.update(keys, seed=job.seed, scenario=cfg.scenario.name, n_vehicles=cfg.fleet,
+                   n_tasks=len(job.tasks), error=r["error"])
+        rows.append(row)
+        times.append({**keys, **{c: r.get(c, math.nan) for c in TIMING_COLUMNS[2:]}})
+        if r["error"]:
+            errors.append(f"{job.strategy} episode {job.episode}: {r['error']}")
+            continue
+        tasks.append(r["tasks"].assign(**keys))
+        trajs.append(r["trajectories"].assign(**keys))
+    sumo_outputs = {f"{j.strategy}-{j.episode}": {k: v for k, v in r.items() if k.startswith(SUMO_PREFIX)}
+                    for j, r in zip(jobs, results, strict=True) if not r["error"]}
+    episodes = pd.DataFrame(rows, columns=list(EPISODE_COLUMNS))
+    timing = pd.DataFrame(times, columns=list(TIMING_COLUMNS))
+    plans = {j.episode: j for j in jobs}
+    depots = pd.DataFrame([
+        {"episode": e, "label": f"depot {i}", "edge": edge, "x": x, "y": y}
+        for e, j in plans.items()
+        for i, ((edge, _), (x, y)) in enumerate(zip(j.depots, _xy(network, list(j.depots)), strict=True))
+    ])
+    task_points = pd.DataFrame([
+        {"episode": e, "label": t.task_id, "edge": t.edge, "x": x, "y": y}
+        for e, j in plans.items()
+        for t, (x, y) in zip(j.tasks, _xy(network, [(t.edge, t.pos) for t in j.tasks]), strict=True)
+    ])
+    closures = pd.DataFrame(runtime.records(), columns=["target", "begin_s", "end_s", "source"])
+    static_closed = sorted({c.target for c in static.active(0.0)})
+    ok = timing[episodes.error == ""]
+    manifest = {
+        "config": config_record(cfg),
+        **reproduction(cfg, jobs, runtime, static),
+        "versions": versions(),
+        "static_closed_edges": static_closed,
+        "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())},
+        "errors": errors,
+    }
+    first = plans[0]
+    return SumoReport(
+        config=cfg, episodes=episodes,
+        tasks=pd.concat(tasks, ignore_index=True) if tasks else pd.DataFrame(),
+        trajectories=pd.concat(trajs, ignore_index=True) if trajs else pd.DataFrame(),
+        closures=closures, manifest=manifest, edges=edge_segments(network.net_file),
+        depots=depots[depots.episode == first.episode], task_points=task_points[task_points.episode == 0],
+        errors=errors, timing=timing, sumo_outputs=sumo_outputs,
+    )
+
+
+def default_closures(scenario: Path) -> tuple[Closure, ...]:
+    """The example runtime schedule ``closures.csv`` next to a bundled scenario (none if absent)."""
+    path = scenario.parent / "closures.csv"
+    return tuple(load_closures(path)) if path.exists() else ()
+
+
+def config_record(cfg: RunConfig) -> dict:
+    """``cfg`` as ``manifest.json`` records it (paths as strings); :func:`config_from_manifest` reads it
+    back."""
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()}
+
+
+def config_from_manifest(path: str | Path):
+    """The ``RunConfig`` a run's ``manifest.json`` recorded; one-line errors name the file."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())["config"]
+        known = {f.name for f in fields(RunConfig)}
+        unknown = set(data) - known
+        if unknown:
+            raise InputError(f"{path}: config: unknown field {sorted(unknown)[0]!r}")
+        for f in fields(RunConfig):  # a manifest from before a keyed_unless field: the value it ran under
+            if f.name not in data and (old := former_value(f)) is not MISSING:
+                data[f.name] = old
+        data["q"] = QConfig(**data["q"])
+        data["rewards"] = RewardConfig(**data["rewards"])
+        data["closures"] = tuple(Closure(**c) for c in data["closures"])
+        data["depots"] = tuple(tuple(d) for d in data["depots"])
+        for key in ("strategies", "sumo_args"):
+            data[key] = tuple(data[key])
+        return RunConfig(**data)
+    except FileNotFoundError:
+        raise InputError(f"{path}: manifest not found") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{path}: not a run manifest ({type(exc).__name__}: {exc})") from None

@@ -1,0 +1,236 @@
+"""A run's configuration and what it draws: :class:`RunConfig`, the checks before anything runs
+(:func:`prepare`), the episodes every strategy shares (:func:`plan_episodes`) and their jobs
+(:func:`episode_jobs`).
+
+It sits below :mod:`pgmarl_sumo.runs.sumo_run` (which trains policies and reports) so that what runs SUMO
+episodes of its own — the PettingZoo env, training in SUMO — can build on the same configuration.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from pgmarl_sumo.core.closures import Closure, ClosureSchedule
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, job_key, keyed_unless, scratch_dir
+from pgmarl_sumo.core.qtable import QConfig
+from pgmarl_sumo.core.registry import default_names, strategy_names
+from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.core.validation import (
+    NON_NEGATIVE_TIME,
+    POSITIVE_TIME,
+    SEED,
+    Range,
+    check_fields,
+    check_names,
+    coerce,
+    fail,
+)
+from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
+from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
+from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.knowledge import ClosureInfo
+from pgmarl_sumo.sumo.preflight import check_scenario
+from pgmarl_sumo.sumo.rerouters import sumocfg_closures
+from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
+
+SUMO_STRATEGIES: tuple[str, ...] = strategy_names("sumo")
+
+
+#: How ``run`` and ``train`` learn a SUMO policy: the ablation's best variant (next-hop-sign,
+#: teammate sensing, α decaying from 0.1 to 0.01).
+SUMO_TRAINING = QConfig(state_kind="next-hop-sign", sensing="static+teammates", alpha_end=0.01)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One ``run``: the scenario, the fleet, the strategies, the closures."""
+
+    scenario: Path
+    """The ``.sumocfg`` (its own background traffic and static closures are used)."""
+    fleet: int = 3
+    """Inspection vehicles N."""
+    tasks: int = 6
+    """Tasks M drawn per episode (ignored with ``tasks_file``)."""
+    tasks_file: Path | None = None
+    """A tasks CSV ``task_id,edge,pos,service_s`` used in every episode."""
+    strategies: tuple[str, ...] = default_names("sumo")
+    """Strategies to run, each on the same tasks, depots and closures."""
+    closures: tuple[Closure, ...] = ()
+    """Temporary closures injected at run time."""
+    depots: tuple[tuple[str, float | None], ...] = ()
+    """Fixed (edge, pos) start points, one per vehicle (pos None: mid-edge; default: drawn per episode)."""
+    policy: Path | None = None
+    """A trained policy file; without one a policy is trained on the scenario first."""
+    training: Literal["grid", "sumo"] = "grid"
+    """Where a policy is trained when none is given: on the scenario's Topology in the grid world
+    (``grid``, seconds), or on SUMO rollouts of the scenario (``sumo``, ``train --in-sumo``: one
+    SUMO episode per training episode, so set ``--train-episodes`` to a few hundred); ``pgmarl`` learns
+    beside the yielding rule, ``pgmarl-learned-yield`` without it."""
+    episodes: int = 5
+    """Episodes per strategy."""
+    seed: int = 0
+    """Master seed: tasks, depots, SUMO ``--seed`` and tie-breaking derive from it."""
+    horizon_s: float = 1800.0
+    """Simulated seconds after the scenario's begin before remaining tasks time out."""
+    begin_s: float | None = None
+    """SUMO time to start at instead of the scenario's ``begin``."""
+    sumo_args: tuple[str, ...] = ()
+    """Extra SUMO options, passed through (the pre-flight checks them)."""
+    service_s: float = 30.0
+    """Inspection time at a sampled task (s)."""
+    q: QConfig = field(default_factory=lambda: SUMO_TRAINING)
+    """Q-learning of the policy trained when none is given."""
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    """Rewards of the policy trained when none is given."""
+    workers: int = 0
+    """Worker processes (0: one per core)."""
+    decision_window_s: float = 10.0
+    """Two fleet vehicles entering one edge within this window is a conflict."""
+    gui: bool = False
+    """Open sumo-gui through traci (needs a display; runs one job at a time)."""
+    taxi_dispatch: Literal["greedy", "greedyClosest", "greedyShared", "routeExtension"] = "greedy"
+    """``device.taxi.dispatch-algorithm`` of the ``sumo-taxi`` strategy."""
+    vclass: str = FLEET_VCLASS
+    """vClass of the fleet (a ``vtype_file``'s own vClass replaces it)."""
+    vtype_file: Path | None = None
+    """A SUMO additional file defining the fleet's one vType (default: SUMO's default car)."""
+    commit: Literal["late", "dispatch"] = "late"
+    """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
+    until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
+    demand: float = 1.0
+    """Scale of the scenario's background traffic: SUMO's ``--scale`` (3: three times the vehicles)."""
+    stall_s: float = 300.0
+    """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
+    closure_info: str = "global"
+    """What the platform knows of closures: ``global`` (every change at once), ``delayed:SECONDS`` (each
+    start and end that long after it) or ``local[:SECONDS]`` (a start once a fleet vehicle reaches the
+    junction before the closed edge, broadcast SECONDS later; an end SECONDS after it)."""
+    weight: Literal["length", "traveltime"] = "length"
+    """Routing weight of dispatch, the planners and the broadcast potential: edge ``length``, or
+    ``traveltime`` from live edge speeds in SUMO (free-flow where no vehicle is; updated every minute)."""
+    # out of the repr, which names a sweep's cell folders (the policy files in one are keyed with it)
+    switch_margin: float = field(default=0.0, repr=False, metadata=KEYED_WHEN_SET)
+    """A switching cost for the Hungarian dispatch under late commitment: a vehicle's route cost to the
+    task it holds counts (1 - margin) times, so it keeps the task unless another assignment saves more
+    (0: no switching cost)."""
+    ties: Literal["held", "solver"] = field(default="held", repr=False, metadata=keyed_unless("solver"))
+    """What the Hungarian dispatch does among equally good assignments: keep the tasks vehicles hold
+    (``held``), or take whatever the solver returns (``solver``: the rule of the results before
+    2026-12-18, under which tasks swap back and forth between vehicles at every dispatch)."""
+    sumo_shaping: Literal["none", "paper", "ng"] = field(default="none", repr=False, metadata=KEYED_WHEN_SET)
+    """Potential-based reward shaping of training in SUMO (``training = "sumo"``, ``train --in-sumo``):
+    per decision ``paper`` pays η·(d − d′), ``ng`` η·(d − γ·d′), with d the free-flow travel time (s)
+    from the vehicle's edge to its target under the true closures (0 once the leg ends), η
+    ``rewards.eta`` and γ ``q.gamma``; ``none`` pays no shaping (the grid's is ``rewards.shaping``)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),
+                     seed=SEED, horizon_s=POSITIVE_TIME, service_s=NON_NEGATIVE_TIME,
+                     workers=Range(0, 1024), decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
+                     demand=Range(0.0, 100.0), switch_margin=Range(0.0, 0.99))
+        check_names(self, "strategies", SUMO_STRATEGIES)
+        try:
+            ClosureInfo.parse(self.closure_info)
+        except ValueError as exc:
+            fail(self, "closure_info", str(exc))
+        if not all(isinstance(c, Closure) for c in self.closures):
+            fail(self, "closures", "must be Closure objects")
+        try:
+            depots = tuple((str(e), None if p is None else coerce(p, float, NON_NEGATIVE_TIME))
+                           for e, p in self.depots)
+        except (TypeError, ValueError):
+            fail(self, "depots", "must be (edge, pos) pairs with pos a finite number ≥ 0")
+        object.__setattr__(self, "depots", depots)
+        if depots and len(depots) != self.fleet:
+            fail(self, "depots", f"{len(depots)} given for a fleet of {self.fleet}")
+        if self.rewards.gamma != self.q.gamma:
+            fail(self, "rewards", f"gamma {self.rewards.gamma:g} differs from q.gamma {self.q.gamma:g}")
+
+
+def resolve_closures(cfg: RunConfig, network: SumoNetwork) -> tuple[ClosureSchedule, ClosureSchedule]:
+    """(runtime, static) closure schedules, validated against the network."""
+    runtime = ClosureSchedule.from_objects(cfg.closures).validate(network)
+    static = sumocfg_closures(cfg.scenario).validate(network)
+    return runtime, static
+
+
+def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
+                  depots: tuple[tuple[str, float], ...] = ()):
+    """Per episode: (SUMO seed, tasks, depots), the same for every strategy."""
+    static.apply(network, 0.0)
+    fixed = read_tasks(cfg.tasks_file, network) if cfg.tasks_file else None
+    out = []
+    for child in np.random.SeedSequence(cfg.seed).spawn(cfg.episodes):
+        rng = np.random.default_rng(child)
+        sumo_seed = int(rng.integers(0, 2**31 - 1))
+        tasks = fixed or sample_tasks(network, cfg.tasks, rng, cfg.service_s)
+        starts = depots or sample_points(network, cfg.fleet, rng, exclude={t.edge for t in tasks})
+        out.append((sumo_seed, tuple(tasks), tuple(starts)))
+    return out
+
+
+@dataclass
+class Prepared:
+    """A checked :class:`RunConfig`: its network, closures and per-episode plans (nothing written yet)."""
+
+    cfg: RunConfig
+    network: SumoNetwork
+    begin_s: float
+    vtype: str | None
+    vclass: str
+    own_additional: tuple[str, ...]
+    fleet_files: tuple[str, ...]
+    runtime: ClosureSchedule
+    static: ClosureSchedule
+    plans: list
+
+
+def prepare(cfg: RunConfig) -> Prepared:
+    """Load and check the scenario (SUMO pre-flight included), closures and depots; draw the episodes."""
+    if cfg.gui and not os.environ.get("DISPLAY"):
+        raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
+    vtype, vclass = read_vtype(cfg.vtype_file) if cfg.vtype_file else (None, cfg.vclass)
+    network = load_network(cfg.scenario, vclass=vclass)
+    own_additional = tuple(str(p.resolve()) for p in config_files(cfg.scenario, "additional-files"))
+    fleet_files = (str(Path(cfg.vtype_file).resolve()),) if cfg.vtype_file else ()
+    begin = ("--begin", f"{cfg.begin_s:g}") if cfg.begin_s is not None else ()
+    # SUMO must load it (with the fleet's vType) before any training or worker starts
+    scale = ("--scale", f"{cfg.demand:g}") if cfg.demand != 1.0 else ()
+    info = check_scenario(cfg.scenario, (*cfg.sumo_args, *begin, *scale, *(
+        ("--additional-files", ",".join(own_additional + fleet_files)) if fleet_files else ())))
+    depots = check_depots(cfg.depots, network)
+    runtime, static = resolve_closures(cfg, network)
+    plans = plan_episodes(cfg, network, static, depots)
+    return Prepared(cfg, network, info.begin_s, vtype, vclass, own_additional, fleet_files, runtime, static,
+                    plans)
+
+
+def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> tuple[list[Job], list[str]]:
+    """One job per (strategy, episode) with its key, scratch folders in ``work``; each learned strategy
+    drives with its file of ``policies``."""
+    cfg, runtime = prepared.cfg, prepared.runtime
+    additional = prepared.own_additional + prepared.fleet_files if prepared.fleet_files else ()
+    shas = {s: hashlib.sha256(p.read_bytes()).hexdigest() for s, p in policies.items()}
+    jobs, keys = [], []
+    for e, (seed, tasks, depots) in enumerate(prepared.plans):
+        for s in cfg.strategies:
+            job = Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
+                      depots=depots, closures=tuple(runtime), static_closures=tuple(prepared.static),
+                      horizon_s=cfg.horizon_s, begin_s=prepared.begin_s, extra_args=cfg.sumo_args,
+                      additional_files=additional, vclass=prepared.vclass, vtype=prepared.vtype,
+                      decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
+                      taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s,
+                      demand=cfg.demand, closure_info=cfg.closure_info, weight=cfg.weight,
+                      switch_margin=cfg.switch_margin, ties=cfg.ties)
+            key = job_key(f"{s}-{e}", job, shas.get(s))
+            jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
+                                policy_file=str(policies[s].resolve()) if s in policies else None))
+            keys.append(key)
+    return jobs, keys

@@ -1,0 +1,106 @@
+"""SUMO's closure formats: rerouter additional files and a ``.sumocfg``'s rerouters.
+
+:func:`read_rerouters` returns a :class:`~pgmarl_sumo.core.closures.Closure` for
+every ``<closingReroute id=EDGE>`` / ``<closingLaneReroute id=LANE>`` inside a
+``<rerouter><interval begin=.. end=..>``, as SUMO reads them
+(``docs/Simulation/Rerouter``):
+
+- times in any format SUMO accepts (``30``, ``30.5``, ``0:00:30``,
+  ``1:02:03:04`` = d:h:m:s; :func:`sumolib.miscutils.parseTime`); begin
+  defaults to 0, end to ∞;
+- intervals given inline or in the rerouter's ``file=`` definition file
+  (resolved relative to the additional file; its root element is arbitrary);
+- ``allow`` / ``disallow`` kept on the closure (a partial closure).
+  ``closingLaneReroute`` without either closes the lane to all but
+  ``authority`` in SUMO; here, as for edges, it closes the lane to the fleet.
+
+Other rerouter actions (``destProbReroute``, ``routeProbReroute``,
+``parkingAreaReroute``) are not closures and are skipped. The rerouter's own
+``vTypes``, ``probability``, ``timeThreshold`` and ``off`` are not modelled:
+its closures close their targets to the fleet as if it were always on.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import sumolib
+from sumolib.miscutils import parseTime
+
+from pgmarl_sumo.core.closures import Closure, ClosureSchedule, read_csv
+from pgmarl_sumo.core.errors import InputError, read_xml
+from pgmarl_sumo.sumo.adapter import config_files
+
+CLOSING_TAGS: tuple[str, ...] = ("closingReroute", "closingLaneReroute")
+
+
+def _time(value: str | None, default: float, where: str, field: str) -> float:
+    """A SUMO time attribute in seconds; ``default`` when absent or blank."""
+    if value is None or not value.strip():
+        return default
+    try:
+        return float(parseTime(value.strip()))
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: {field}: not a time: {value!r}") from None
+
+
+def _classes(el: ET.Element, attr: str, where: str) -> frozenset[str] | None:
+    """The vehicle classes of ``allow``/``disallow``; unknown classes are errors."""
+    value = el.get(attr)
+    if value is None:
+        return None
+    classes = frozenset(value.split())
+    bad = sorted(c for c in classes if c != "all" and not sumolib.net.lane.is_vehicle_class(c))
+    if bad:
+        raise InputError(f"{where}: {el.tag} {el.get('id')!r}: {attr}: unknown vehicle class {bad[0]!r}")
+    return classes
+
+
+def _intervals(rerouter: ET.Element, path: Path, where: str) -> list[ET.Element]:
+    """The rerouter's inline intervals, then those of its ``file=`` definition file."""
+    out = list(rerouter.iter("interval"))
+    name = rerouter.get("file")
+    if name:
+        defs = Path(name) if Path(name).is_absolute() else path.parent / name
+        if not defs.is_file():
+            raise InputError(f"{where}: file: {defs} not found")
+        out += list(read_xml(defs).iter("interval"))
+    return out
+
+
+def read_rerouters(path: str | Path) -> list[Closure]:
+    """Closures of every rerouter interval in a SUMO additional file (others: none)."""
+    path = Path(path)
+    out = []
+    for rerouter in read_xml(path).iter("rerouter"):
+        where = f"{path}: rerouter {rerouter.get('id', '?')!r}"
+        for interval in _intervals(rerouter, path, where):
+            begin = _time(interval.get("begin"), 0.0, where, "interval begin")
+            end = _time(interval.get("end"), math.inf, where, "interval end")
+            for el in interval:
+                if el.tag not in CLOSING_TAGS:
+                    continue
+                target = el.get("id")
+                if not target:
+                    raise InputError(f"{where}: {el.tag} without id")
+                out.append(Closure(target, begin, end, str(path), allow=_classes(el, "allow", where),
+                                   disallow=_classes(el, "disallow", where)))
+    return out
+
+
+def load_closures(path: str | Path) -> ClosureSchedule:
+    """A schedule from a ``.csv`` schedule or a ``.xml`` rerouter file."""
+    path = Path(path)
+    if path.suffix == ".csv":
+        return ClosureSchedule(tuple(read_csv(path)))
+    if path.suffix == ".xml":
+        return ClosureSchedule(tuple(read_rerouters(path)))
+    raise InputError(f"{path}: closures must be a .csv schedule or a .xml rerouter file")
+
+
+def sumocfg_closures(cfg: str | Path) -> ClosureSchedule:
+    """The rerouter closures of a ``.sumocfg``'s additional files."""
+    files = config_files(cfg, "additional-files")
+    return ClosureSchedule(tuple(c for f in files for c in read_rerouters(f)))
