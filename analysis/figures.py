@@ -421,11 +421,11 @@ def ablation_bars(
     title: str | None = None,
     stat: str = "mean",
 ) -> Figure:
-    """``stat`` ("mean", or "iqm" for a :func:`~analysis.stats.seed_level` table) of
+    """``stat`` ("mean", or "iqm" for a :func:`~pgmarl_sumo.analysis.stats.seed_level` table) of
     ``metric`` per variant with its confidence interval as error bars.
 
-    ``table`` is a :func:`~analysis.stats.describe` or
-    :func:`~analysis.stats.seed_level` result grouped by ``variant_col``; rows
+    ``table`` is a :func:`~pgmarl_sumo.analysis.stats.describe` or
+    :func:`~pgmarl_sumo.analysis.stats.seed_level` result grouped by ``variant_col``; rows
     are filtered to ``metric`` and must then be one per variant. Each bar is
     labelled with its n (seeds, for ``seed_level``); a bar without an interval
     (n = 1) has no error bar.

@@ -2,7 +2,7 @@
 
 :func:`write_report` reads what a ``paper``, ``run`` or ``ablate`` folder
 holds — ``summary.md`` (headings, paragraphs, bullets and pipe tables, as
-:mod:`analysis.markdown` writes them), the per-episode CSV records, every PNG
+:mod:`pgmarl_sumo.analysis.markdown` writes them), the per-episode CSV records, every PNG
 figure and GIF replay, and ``manifest.json`` or ``config.json`` — and writes
 them into one HTML file with the images embedded as base64, so the page
 opens anywhere without the folder.

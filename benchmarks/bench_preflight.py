@@ -46,7 +46,7 @@ def libsumo_preflight(cfg: Path) -> tuple[float, float]:
 
 
 def main() -> int:
-    from sumo_nets import scenario_path
+    from pgmarl_sumo.sumo_nets import scenario_path
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("scenario", nargs="?", type=Path, default=None, help="a .sumocfg (default: district10)")

@@ -4,7 +4,7 @@ Each scenario is a folder ``sumo_nets/<name>/`` holding ``<name>.net.xml``,
 ``<name>.rou.xml`` (seeded background traffic), ``<name>.closures.xml`` (a
 SUMO rerouter) and ``<name>.sumocfg`` referencing them by relative path, plus
 ``closures.csv`` (an example ``target,begin_s,end_s`` schedule for
-``--closures``). ``python -m sumo_nets.generate`` rebuilds them; see that
+``--closures``). ``python -m pgmarl_sumo.sumo_nets.generate`` rebuilds them; see that
 module for what each contains and how district10's junctions map to
 :data:`pgmarl_sumo.grid.maps.PAPER_MAP` cells.
 

@@ -12,7 +12,7 @@ import pytest
 import sumolib
 from scenario_factory import SPECS, build_net, plain_net
 
-import sumo_nets
+from pgmarl_sumo import sumo_nets
 from pgmarl_sumo.core.closures import ClosureSchedule, parse_close_option
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.observation import encode, signs

@@ -11,10 +11,7 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PathCollection, PolyCollection
 from matplotlib.figure import Figure
-from scipy import stats as sps
-
-import analysis
-from analysis import (
+from pgmarl_sumo.analysis import (
     ablation_bars,
     as_bool,
     check_claims,
@@ -37,7 +34,10 @@ from analysis import (
     training_curve,
     training_steps,
 )
-from analysis.labels import duration
+from pgmarl_sumo.analysis.labels import duration
+from scipy import stats as sps
+
+from pgmarl_sumo import analysis
 
 N = 20
 
@@ -483,7 +483,7 @@ def test_public_names_are_exported() -> None:
 
 
 def test_paired_comparison_censors_failures_and_counts_wins():
-    from analysis.paired import paired_comparison
+    from pgmarl_sumo.analysis.paired import paired_comparison
 
     df = pd.DataFrame({
         "strategy": ["ref"] * 4 + ["s"] * 4, "episode": [0, 1, 2, 3] * 2,
@@ -499,7 +499,7 @@ def test_paired_comparison_censors_failures_and_counts_wins():
 
 
 def test_paired_comparison_counts_an_episode_not_run_nowhere():
-    from analysis.paired import paired_comparison
+    from pgmarl_sumo.analysis.paired import paired_comparison
 
     df = pd.DataFrame({"strategy": ["ref", "ref", "s", "s"], "episode": [0, 1, 0, 1],
                        "makespan_s": [100.0, np.nan, 110.0, np.nan], "success": [True, np.nan, True, np.nan]})
@@ -511,7 +511,7 @@ def test_paired_comparison_counts_an_episode_not_run_nowhere():
 
 @pytest.mark.parametrize("values", [[1.0], [2.0, 2.0], [0.5, 3.0], [1.0, 1.0, 1.0]])
 def test_paired_intervals_stay_positive_and_say_n_a_for_one_pair(values):
-    from analysis.paired import paired_comparison, paired_markdown
+    from pgmarl_sumo.analysis.paired import paired_comparison, paired_markdown
 
     n = len(values)
     df = pd.DataFrame({"strategy": ["ref"] * n + ["s"] * n, "episode": list(range(n)) * 2,

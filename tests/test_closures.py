@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sumo_nets
+from pgmarl_sumo import sumo_nets
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule, parse_close_option, read_csv
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.potentials import Potentials

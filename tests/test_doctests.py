@@ -10,7 +10,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 MODULES = sorted(
-    ".".join(p.relative_to(ROOT).with_suffix("").parts)
+    ".".join(("pgmarl_sumo", *p.relative_to(ROOT).with_suffix("").parts) if pkg != "pgmarl_sumo"
+             else p.relative_to(ROOT).with_suffix("").parts)
     for pkg in ("pgmarl_sumo", "allocation", "analysis")
     for p in (ROOT / pkg).rglob("*.py")
     if ">>>" in p.read_text()

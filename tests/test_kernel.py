@@ -159,7 +159,7 @@ def test_large_topologies_take_fields_per_episode(monkeypatch):
 @pytest.mark.parametrize("state_kind", ["target-sign", "next-hop-sign"])
 def test_compiled_equals_reference_on_a_sumo_network(state_kind):
     """The irregular district: one-way streets, arcs without a compass direction, sign tolerance."""
-    import sumo_nets
+    from pgmarl_sumo import sumo_nets
     from pgmarl_sumo.sumo.adapter import load_network
 
     topo = load_network(sumo_nets.scenario_path("irregular")).topology

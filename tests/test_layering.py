@@ -30,18 +30,19 @@ ALLOWED = {
     "cli": {"core", "grid", "sumo", "runs", "cli", "allocation", "analysis", "sumo_nets"},
 }
 #: scripts, not library modules: what they may import besides their room's
-SCRIPTS = {"sumo_nets.generate": {"grid"}}
+SCRIPTS = {"pgmarl_sumo.sumo_nets.generate": {"grid"}}
 TOP_LEVEL_MODULES = {"pgmarl_sumo", "pgmarl_sumo.__main__"}
 
 
 def module_name(path: Path) -> str:
+    """The import name of a source file; the top-level library folders install inside the package."""
     parts = path.relative_to(ROOT).with_suffix("").parts
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+    parts = parts[:-1] if parts[-1] == "__init__" else parts
+    return ".".join(parts if parts[0] == "pgmarl_sumo" else ("pgmarl_sumo", *parts))
 
 
 def room(module: str) -> str:
-    parts = module.split(".")
-    return parts[1] if parts[0] == "pgmarl_sumo" else parts[0]
+    return module.split(".")[1]
 
 
 def modules() -> dict[str, Path]:
@@ -72,8 +73,7 @@ def test_no_module_imports_in_a_cycle():
 
 
 def test_every_module_lives_in_a_room():
-    loose = sorted(m for m in modules() if m.startswith("pgmarl_sumo") and m not in TOP_LEVEL_MODULES
-                   and room(m) not in ALLOWED)
+    loose = sorted(m for m in modules() if m not in TOP_LEVEL_MODULES and room(m) not in ALLOWED)
     assert loose == []
     top = [p.name for p in (ROOT / "pgmarl_sumo").glob("*.py")]
     assert len(top) <= 3, top
@@ -93,7 +93,8 @@ def test_imports_point_one_way():
     ("pgmarl_sumo.sumo.env", "pgmarl_sumo.grid.fleet"), ("pgmarl_sumo.grid.kernel", "pgmarl_sumo.sumo.sim"),
     ("pgmarl_sumo.core.policy_file", "pgmarl_sumo.runs.outputs"),
     ("pgmarl_sumo.sumo.job", "pgmarl_sumo.runs.executor"),
-    ("pgmarl_sumo.runs.sweep", "pgmarl_sumo.cli.common"), ("allocation.cbs", "pgmarl_sumo.core.topology"),
+    ("pgmarl_sumo.runs.sweep", "pgmarl_sumo.cli.common"),
+    ("pgmarl_sumo.allocation.cbs", "pgmarl_sumo.core.topology"),
 ])
 def test_an_import_against_the_direction_is_caught(a, b):
     graph = import_graph()
@@ -102,9 +103,10 @@ def test_an_import_against_the_direction_is_caught(a, b):
 
 
 def test_a_sumo_worker_loads_nothing_of_the_grid():
+    unwanted = ("pgmarl_sumo.grid", "pgmarl_sumo.allocation.cbs", "pgmarl_sumo.allocation.prioritized",
+                "pgmarl_sumo.runs.paper", "pgmarl_sumo.runs.ablation")
     code = ("import sys, pgmarl_sumo.runs.executor, pgmarl_sumo.sumo.worker; "
-            "print(sorted(m for m in sys.modules if m.startswith(('pgmarl_sumo.grid', 'allocation.cbs', "
-            "'allocation.prioritized', 'pgmarl_sumo.runs.paper', 'pgmarl_sumo.runs.ablation'))))")
+            f"print(sorted(m for m in sys.modules if m.startswith({unwanted!r})))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "[]"
 
@@ -121,3 +123,17 @@ def test_every_public_name_resolves():
 
     for name in pgmarl_sumo.__all__:
         assert getattr(pgmarl_sumo, name) is not None
+
+
+def test_a_users_analysis_py_shadows_nothing(tmp_path):
+    """A notebook folder holding analysis.py, allocation.py and sumo_nets.py: the package's own run."""
+    for name in ("analysis", "allocation", "sumo_nets"):
+        (tmp_path / f"{name}.py").write_text("raise ImportError('the user\\'s own module was imported')\n")
+    code = ("from pgmarl_sumo.analysis.stats import wilson; "
+            "from pgmarl_sumo.allocation.routing import next_hops; "
+            "from pgmarl_sumo import sumo_nets; print(sumo_nets.scenario_path().name)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert (out.returncode, out.stdout.strip()) == (0, "district10.sumocfg"), out.stderr
+    cli = subprocess.run([sys.executable, "-m", "pgmarl_sumo", "run", "--help"], capture_output=True,
+                         text=True, cwd=tmp_path)
+    assert cli.returncode == 0 and "--close" in cli.stdout, cli.stderr

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import sumo_nets
+from pgmarl_sumo import sumo_nets
 from pgmarl_sumo.core.potentials import Potentials
 from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
 from pgmarl_sumo.sumo.adapter import load_network

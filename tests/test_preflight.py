@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-import sumo_nets
+from pgmarl_sumo import sumo_nets
 from pgmarl_sumo.cli.main import main
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs import sumo_run

@@ -7,8 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-
-from analysis.html import markdown_html, write_report
+from pgmarl_sumo.analysis.html import markdown_html, write_report
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")

@@ -9,13 +9,13 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import sumolib
+from pgmarl_sumo.sumo_nets.generate import junction_of_cell, wall_junctions
 
-import sumo_nets
+from pgmarl_sumo import sumo_nets
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
 from pgmarl_sumo.sumo.adapter import config_files, load_network
 from pgmarl_sumo.sumo.rerouters import sumocfg_closures
-from sumo_nets.generate import junction_of_cell, wall_junctions
 
 
 def _cell_of_junction(junction: str) -> str:
@@ -119,7 +119,7 @@ def test_irregular_has_one_way_multilane_tls_and_gui_only_section():
 
 @pytest.mark.slow
 def test_generate_reproduces_bundled_files_byte_for_byte(tmp_path):
-    from sumo_nets.generate import main
+    from pgmarl_sumo.sumo_nets.generate import main
 
     main(["--out", str(tmp_path)])
     for name in sumo_nets.BUNDLED:
@@ -145,7 +145,7 @@ def test_sumo_runs_bundled_scenario(name):
 
 def test_generate_city_into_a_relative_folder(tmp_path, monkeypatch):
     """SUMO's tools run in other folders: a relative ``--out`` must still name the net they read."""
-    from sumo_nets.generate import main
+    from pgmarl_sumo.sumo_nets.generate import main
 
     monkeypatch.chdir(tmp_path)
     main(["--city", "30", "--out", "examples"])

@@ -329,7 +329,7 @@ def test_on_ray_a_killed_worker_fails_its_job_only_and_is_tried_again_on_resume(
 
 
 def test_default_closures_of_a_scenario_path_are_the_closures_csv_beside_it(tmp_path):
-    from sumo_nets import scenario_dir
+    from pgmarl_sumo.sumo_nets import scenario_dir
 
     copy = tmp_path / "copy"
     shutil.copytree(scenario_dir("district10"), copy)
@@ -347,7 +347,7 @@ ROW_OPTIONS = ("strategies", "training", "q", "rewards", "commit")
 
 def _shipped_study(tmp_path: Path, name: str):
     """``examples/NAME`` loaded beside a copy of district10 that stands in for the generated city."""
-    from sumo_nets import scenario_dir
+    from pgmarl_sumo.sumo_nets import scenario_dir
 
     if not (tmp_path / "city").exists():
         shutil.copytree(scenario_dir("district10"), tmp_path / "city")

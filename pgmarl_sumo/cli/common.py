@@ -40,8 +40,8 @@ def add_output_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, def
 
 def scenario_path(arg: str | None) -> Path:
     """A ``.sumocfg`` path, or a bundled scenario name, or the default district."""
-    from sumo_nets import BUNDLED
-    from sumo_nets import scenario_path as bundled_path
+    from pgmarl_sumo.sumo_nets import BUNDLED
+    from pgmarl_sumo.sumo_nets import scenario_path as bundled_path
 
     if arg is None or arg in BUNDLED:
         return bundled_path(*(() if arg is None else (arg,)))

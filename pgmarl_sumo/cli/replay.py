@@ -3,7 +3,7 @@
 Reads a ``run`` output folder (``episodes.csv``, ``tasks.csv``,
 ``trajectories.parquet``, ``closures.csv``, ``manifest.json`` and the
 scenario's network named there) and writes a GIF (or MP4 with ffmpeg) with
-:func:`analysis.replay.write_replay`. The scenario's own rerouter closures are
+:func:`pgmarl_sumo.analysis.replay.write_replay`. The scenario's own rerouter closures are
 shown beside the run-time ones. A GIF written into the folder is added to its
 ``report.html``.
 """
@@ -51,7 +51,7 @@ def load_folder(out: Path) -> dict:
 
 
 def _replay(args: argparse.Namespace) -> None:
-    from analysis.replay import write_replay
+    from pgmarl_sumo.analysis.replay import write_replay
 
     data = load_folder(args.out)
     episodes = data["episodes"]
@@ -73,7 +73,7 @@ def _replay(args: argparse.Namespace) -> None:
     except ValueError as exc:
         raise InputError(str(exc)) from None
     if path.resolve().parent == args.out.resolve() and (args.out / "report.html").is_file():
-        from analysis.html import write_report
+        from pgmarl_sumo.analysis.html import write_report
 
         write_report(args.out)  # the page embeds the folder's replays
     print(f"wrote {path}")

@@ -40,7 +40,7 @@ def _run(args: argparse.Namespace) -> int:
     from pgmarl_sumo.sumo.config import RunConfig
     from pgmarl_sumo.sumo.fleet_def import split_depots
     from pgmarl_sumo.sumo.rerouters import load_closures
-    from sumo_nets import BUNDLED
+    from pgmarl_sumo.sumo_nets import BUNDLED
 
     out = check_output(args.out, overwrite=args.overwrite)
     if args.retries < 0:

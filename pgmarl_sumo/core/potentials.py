@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from allocation.routing import distances_to
+from pgmarl_sumo.allocation.routing import distances_to
 from pgmarl_sumo.core.topology import Topology
 
 

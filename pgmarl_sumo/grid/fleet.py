@@ -19,7 +19,7 @@ from typing import Literal
 
 import numpy as np
 
-from allocation.assignment import ALLOCATORS
+from pgmarl_sumo.allocation.assignment import ALLOCATORS
 from pgmarl_sumo.core.potentials import Potentials
 from pgmarl_sumo.core.topology import Topology
 from pgmarl_sumo.grid.moves import resolve

@@ -17,7 +17,7 @@ because this module repeats every step exactly:
   numpy's pairwise summation, and the Q increments are all computed from the
   old values before they are added in agent order (as ``np.add.at`` does);
 - the reassignment on task completion: :func:`_assign` is
-  :func:`allocation.assignment.hungarian`, with scipy's solver ported
+  :func:`pgmarl_sumo.allocation.assignment.hungarian`, with scipy's solver ported
   (tall matrices transposed, as scipy does).
 
 The ports (numpy's pairwise sum, scipy's assignment solver, numpy's
@@ -48,7 +48,7 @@ import weakref
 import numpy as np
 from numba import njit, objmode
 
-from allocation.routing import distances_to
+from pgmarl_sumo.allocation.routing import distances_to
 from pgmarl_sumo.core.observation import SENSINGS, STATE_KINDS
 from pgmarl_sumo.core.rewards import SHAPINGS, RewardConfig
 from pgmarl_sumo.core.topology import DOWN, LEFT, RIGHT, STAY, UP, Topology

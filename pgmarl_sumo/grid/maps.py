@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from allocation.routing import distances_to
+from pgmarl_sumo.allocation.routing import distances_to
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.topology import DIRECTION_VECTORS, Topology
 from pgmarl_sumo.core.validation import MAX_MAP_SIDE, check_file_size, json_depth
@@ -115,8 +115,8 @@ class Scenario:
 
     def bounds(self) -> tuple[float, float]:
         """``(total moves, makespan)`` no execution can beat
-        (:func:`allocation.bounds.fleet_bounds`; NaN past its task limit)."""
-        from allocation.bounds import MAX_TASKS, fleet_bounds
+        (:func:`pgmarl_sumo.allocation.bounds.fleet_bounds`; NaN past its task limit)."""
+        from pgmarl_sumo.allocation.bounds import MAX_TASKS, fleet_bounds
 
         if len(self.tasks) > MAX_TASKS:
             return math.nan, math.nan

@@ -9,14 +9,14 @@ obstacles for the others. The horizon is ``horizon_factor × (largest target
 distance + number of agents)``, at least ``min_horizon`` steps.
 
 - ``hungarian-pp`` (:class:`HungarianPP`): prioritized planning
-  (:func:`allocation.prioritized.plan_prioritized`); the agent farthest from
+  (:func:`pgmarl_sumo.allocation.prioritized.plan_prioritized`); the agent farthest from
   its target plans first (ties by index). Incomplete: an agent that finds no
   path waits, and while one does the plan is recomputed at every step.
 - ``hungarian-cbs`` (:class:`HungarianCBS`): conflict-based search
-  (:func:`allocation.cbs.conflict_based_search`): minimum sum of costs for the
+  (:func:`pgmarl_sumo.allocation.cbs.conflict_based_search`): minimum sum of costs for the
   leg, vertex and swap conflicts excluded. An agent that visited its task may
   move on, and one without a target may be asked to step aside, each at the
-  price of its moves (the cost model of :mod:`allocation.cbs`); while open
+  price of its moves (the cost model of :mod:`pgmarl_sumo.allocation.cbs`); while open
   tasks wait for an agent, one that reaches its target is planned as gone
   (it is handed a task at once). Among equally cheap plans the search
   prefers paths through open tasks (a visit completes one) and near the
@@ -41,8 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from allocation.cbs import conflict_based_search
-from allocation.prioritized import Plan, plan_prioritized
+from pgmarl_sumo.allocation.cbs import conflict_based_search
+from pgmarl_sumo.allocation.prioritized import Plan, plan_prioritized
 from pgmarl_sumo.core.topology import STAY
 from pgmarl_sumo.grid.fleet import FleetEnv
 from pgmarl_sumo.grid.strategy import Strategy

@@ -22,7 +22,7 @@ Protocol: for each training seed ``s`` the Q-tables are trained with a
 generator derived from ``s``, and ``tests`` held-out scenarios are drawn from
 another; every variant and reference strategy (:data:`REFERENCES`) runs on
 the same scenarios with the same tie-breaking stream per scenario. Statistics
-across seeds use :func:`analysis.stats.seed_level` (per-seed means first).
+across seeds use :func:`pgmarl_sumo.analysis.stats.seed_level` (per-seed means first).
 
 Generalisation (:func:`run_generalisation`): Q-tables trained on a fresh
 random 10×10 map per episode (3 walls, 3 agents, 6 tasks), evaluated on the
@@ -398,9 +398,9 @@ class StudyReport:
     _seed_level: list | None = field(default=None, init=False, repr=False, compare=False)
 
     def seed_level(self) -> list[tuple[str, pd.DataFrame, pd.DataFrame]]:
-        """Per setting: its records and :func:`analysis.stats.seed_level` of success, total steps
+        """Per setting: its records and :func:`pgmarl_sumo.analysis.stats.seed_level` of success, total steps
         and collisions by variant (computed once per report: the table and the figures share it)."""
-        from analysis.stats import seed_level
+        from pgmarl_sumo.analysis.stats import seed_level
 
         if self._seed_level is None:
             metrics = ["success", "total_steps", "collisions"]
@@ -410,7 +410,7 @@ class StudyReport:
 
     def table(self) -> pd.DataFrame:
         """Per setting and variant: success, total steps, collisions across seeds, and ratios."""
-        from analysis.stats import ratio_to
+        from pgmarl_sumo.analysis.stats import ratio_to
 
         out = []
         for setting, df, stats in self.seed_level():
@@ -446,7 +446,7 @@ class StudyReport:
     def shield_cost(self) -> pd.DataFrame:
         """Each strategy run with and without the shield: paired total-steps ratio and both
         collision and success means (all episodes and seeds pooled)."""
-        from analysis.stats import ratio_to
+        from pgmarl_sumo.analysis.stats import ratio_to
 
         names = list(self.records["variant"].drop_duplicates())
         pairs = [(n, n.removesuffix("+shield")) for n in names
@@ -473,7 +473,7 @@ class StudyReport:
 
     def summary(self) -> str:
         """``summary.md``: the design, the variant table and the shield's cost."""
-        from analysis.markdown import table as md_table
+        from pgmarl_sumo.analysis.markdown import table as md_table
 
         cfg = self.config
         tab = self.table()
@@ -503,7 +503,7 @@ class StudyReport:
             f"(the same scenarios for every variant), {cfg.episodes} training episodes on "
             f"`{cfg.train_setting.name}`. Success: mean of the per-seed success rates; IQM: "
             "interquartile mean over every (seed, scenario) episode; both with a 95% percentile "
-            "bootstrap CI resampling whole seeds (`analysis.stats.seed_level`; n/a with one "
+            "bootstrap CI resampling whole seeds (`pgmarl_sumo.analysis.stats.seed_level`; n/a with one "
             "seed). `steps ÷ X`: mean total steps "
             "over the mean of X on the same (seed, scenario) pairs (failed episodes count "
             "their steps up to the cap); `median steps ÷ X` the same with medians. "
@@ -515,9 +515,9 @@ class StudyReport:
             "planned jointly by conflict-based search (minimum sum of costs per leg, collision-free), "
             "beside the ratios to `hungarian-bfs`. `÷ lower-bound` divides by what no execution of the "
             "scenario can beat, collisions ignored (the best split of the tasks among the agents and "
-            "visiting order, `allocation.bounds`; n/a past 12 tasks): an upper bound on the distance "
-            "from the optimum. Sum of costs: agent-steps spent holding a target — moving, waiting or "
-            "blocked (the `decisions` column).",
+            "visiting order, `pgmarl_sumo.allocation.bounds`; n/a past 12 tasks): an upper bound on the "
+            "distance from the optimum. Sum of costs: agent-steps spent holding a target — moving, waiting "
+            "or blocked (the `decisions` column).",
             "",
             "## Planners (per episode)", "",
             planners, "",
@@ -532,7 +532,7 @@ class StudyReport:
 
     def figures(self) -> dict:
         """Bar charts (CI across seeds) of success (mean), total steps and collisions (IQM) per setting."""
-        from analysis.figures import ablation_bars
+        from pgmarl_sumo.analysis.figures import ablation_bars
 
         figs = {}
         for setting, _, stats in self.seed_level():
@@ -549,7 +549,7 @@ class StudyReport:
         (atomically)."""
         import json
 
-        from analysis.html import write_report
+        from pgmarl_sumo.analysis.html import write_report
 
         out = Path(out)
         with atomic_dir(out, manifest_of("ablate", title=self.title), overwrite=overwrite) as tmp:
@@ -565,7 +565,7 @@ class StudyReport:
 
 
 def _ci(row, metric: str, fmt: str, stat: str = "iqm") -> str:
-    from analysis.markdown import interval
+    from pgmarl_sumo.analysis.markdown import interval
 
     cols = ("mean", "ci_low", "ci_high") if stat == "mean" else ("iqm", "iqm_ci_low", "iqm_ci_high")
     value, low, high = (getattr(row, f"{metric}_{s}") for s in cols)

@@ -114,7 +114,7 @@ class PaperReport:
     def gap(self) -> pd.DataFrame:
         """Per strategy (and the reference): mean steps and makespan and their paired ratios to
         the reference (the optimality gap) and to ``hungarian-bfs``, same test scenarios."""
-        from analysis.stats import ratio_to
+        from pgmarl_sumo.analysis.stats import ratio_to
 
         df = pd.concat([self.eval, self.reference], ignore_index=True)
         names = list(df["strategy"].drop_duplicates())
@@ -134,9 +134,9 @@ class PaperReport:
 
     def summary(self) -> str:
         """``summary.md``: per-strategy table and the check of the paper's claims."""
-        from analysis.claims import paper_claims
-        from analysis.markdown import strategy_table
-        from analysis.markdown import table as md_table
+        from pgmarl_sumo.analysis.claims import paper_claims
+        from pgmarl_sumo.analysis.markdown import strategy_table
+        from pgmarl_sumo.analysis.markdown import table as md_table
 
         cfg = self.config
         lines = [
@@ -176,7 +176,7 @@ class PaperReport:
 
     def figures(self) -> dict:
         """The paper's Figures 2–6 as matplotlib figures, keyed by file stem."""
-        from analysis import figures
+        from pgmarl_sumo.analysis import figures
 
         return {
             "fig2_training_steps": figures.training_steps(self.train_log),
@@ -189,7 +189,7 @@ class PaperReport:
     def save(self, out: str | Path, *, overwrite: bool = True) -> Path:
         """Write the output folder atomically (the contract of :mod:`pgmarl_sumo.runs.outputs`;
         ``report.html`` last); returns it."""
-        from analysis.html import write_report
+        from pgmarl_sumo.analysis.html import write_report
 
         out = Path(out)
         with atomic_dir(out, manifest_of("paper", config=asdict(self.config)), overwrite=overwrite) as tmp:

@@ -87,7 +87,7 @@ class SumoReport:
 
     def summary(self) -> str:
         """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
-        from analysis.markdown import strategy_table
+        from pgmarl_sumo.analysis.markdown import strategy_table
 
         cfg = self.config
         ok = self.episodes[self.episodes.error.fillna("") == ""]
@@ -118,8 +118,8 @@ class SumoReport:
         return "\n".join(lines) + "\n"
 
     def paired(self, ok: pd.DataFrame, reference: str) -> str:
-        """Every strategy against ``reference`` on the same episodes (see :mod:`analysis.paired`)."""
-        from analysis.paired import paired_comparison, paired_markdown
+        """Every strategy against ``reference`` on the same episodes (:mod:`pgmarl_sumo.analysis.paired`)."""
+        from pgmarl_sumo.analysis.paired import paired_comparison, paired_markdown
 
         table = paired_comparison(ok, "makespan_s", reference, seed=self.config.seed)
         lost = ok.groupby("strategy").fleet_lost.mean().rename("fleet lost / episode")
@@ -143,7 +143,7 @@ class SumoReport:
                 else bundled)
 
     def figures(self) -> dict:
-        from analysis import figures
+        from pgmarl_sumo.analysis import figures
 
         closures = self.all_closures()
         stem = self.config.scenario.stem
@@ -166,7 +166,7 @@ class SumoReport:
     def save(self, out: str | Path, *, overwrite: bool = True) -> Path:
         """Write the output folder atomically (the contract of :mod:`pgmarl_sumo.runs.outputs`;
         ``report.html`` last); returns it."""
-        from analysis.html import write_report
+        from pgmarl_sumo.analysis.html import write_report
 
         out = Path(out)
         with atomic_dir(out, self.manifest, overwrite=overwrite) as tmp:

@@ -109,7 +109,7 @@ def _list(path: Path, key: str, value: object, kind: type | tuple[type, ...]) ->
 
 
 def _scenario(path: Path, name: str) -> Path:
-    from sumo_nets import BUNDLED, scenario_path
+    from pgmarl_sumo.sumo_nets import BUNDLED, scenario_path
 
     if name in BUNDLED:
         return scenario_path(name)
@@ -395,7 +395,7 @@ class SweepReport:
 
     def summary(self) -> str:
         """``summary.md``: per setting, the rows' table; the learned rows' verdicts; the failed jobs."""
-        from analysis.markdown import strategy_table
+        from pgmarl_sumo.analysis.markdown import strategy_table
 
         jobs = self.manifest["jobs"]
         lines = [f"# Sweep {Path(self.manifest['sweep_file']).name}", "",
@@ -423,7 +423,7 @@ class SweepReport:
 
     def overview(self) -> list[str]:
         """The ``summary.md`` section of mean makespans, per scenario: rows × settings."""
-        from analysis.markdown import table
+        from pgmarl_sumo.analysis.markdown import table
 
         ran = self.episodes[self.episodes.error.fillna("") != NOT_RUN]
         if ran.empty:
@@ -448,7 +448,7 @@ class SweepReport:
     def verdict_table(self) -> pd.DataFrame:
         """Per setting and learned row: its paired makespan ratio to every other non-learned row, and
         the toughest of them (the highest geometric-mean ratio) with its verdict."""
-        from analysis.paired import paired_comparison
+        from pgmarl_sumo.analysis.paired import paired_comparison
 
         ok = self.episodes[self.episodes.error.fillna("") == ""]
         ok = ok.assign(pair=ok.run_seed.astype(str) + ":" + ok.episode.astype(str))

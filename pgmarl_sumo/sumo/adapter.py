@@ -143,7 +143,7 @@ def load_network(
     """Read a ``.net.xml`` or ``.sumocfg`` into a :class:`SumoNetwork` (a copy of the one read first in
     this process while the net file stays as it was).
 
-    >>> import sumo_nets
+    >>> from pgmarl_sumo import sumo_nets
     >>> net = load_network(sumo_nets.scenario_path("district10"))
     >>> net.topology.n_nodes, net.topology.n_arcs
     (100, 360)

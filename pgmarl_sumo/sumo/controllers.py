@@ -81,7 +81,7 @@ from typing import Literal
 import numba
 import numpy as np
 
-from allocation.assignment import hungarian
+from pgmarl_sumo.allocation.assignment import hungarian
 from pgmarl_sumo.core.loops import LoopMemory
 from pgmarl_sumo.core.observation import STATE_KINDS, encode_one
 from pgmarl_sumo.core.qtable import QConfig, QTable, greedy_action

@@ -246,7 +246,7 @@ class SumoFleetEnv(ParallelEnv):
         if render_mode not in (None, "ansi"):
             raise ValueError(f"render_mode must be None or 'ansi', not {render_mode!r}")
         if not isinstance(config, RunConfig):
-            from sumo_nets import BUNDLED, scenario_path
+            from pgmarl_sumo.sumo_nets import BUNDLED, scenario_path
 
             config = RunConfig(scenario=scenario_path(config) if config in BUNDLED else Path(config))
         self.cfg = replace(config, strategies=("nexthop",), episodes=1, policy=None)
