@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -24,10 +25,12 @@ def short_paper_run(short_paper_cfg, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def local_ray():
-    """A local Ray instance with 2 CPUs whose workers can import this folder's modules."""
+    """A local Ray instance with 2 CPUs whose workers can import the test modules and their helpers."""
     ray = pytest.importorskip("ray")
+    here = Path(__file__).parent
+    path = os.pathsep.join(str(d) for d in (here, *sorted(p for p in here.iterdir() if p.is_dir())))
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
-             runtime_env={"env_vars": {"PYTHONPATH": str(Path(__file__).parent)}})
+             runtime_env={"env_vars": {"PYTHONPATH": path}})
     yield ray
     ray.shutdown()
 

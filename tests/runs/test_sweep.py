@@ -24,7 +24,7 @@ from pgmarl_sumo.runs.ray_executor import ray_backend
 from pgmarl_sumo.runs.sweep import SweepReport, cell_folder, load_sweep, run_sweep
 
 EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 SMALL = """
 [axes]
 scenarios = ["district10", "irregular"]
@@ -382,7 +382,7 @@ def test_the_shaping_file_adds_one_row_to_the_study_and_shares_its_cells(tmp_pat
 
 
 def test_the_readme_pairing_snippet_runs_on_a_sweep_report(tmp_path, monkeypatch, capsys):
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     code = re.search(r"Any row against any reference.*?```python\n(.*?)```", readme, re.S).group(1)
     report = _verdict_report({"learned": 0.9}).episodes.replace({"strategy": {"planner": "nexthop"}})
     (tmp_path / "runs" / "study" / "report").mkdir(parents=True)

@@ -13,7 +13,7 @@ from pgmarl_sumo.core.observation import N_STATES, sign_actions, state_index
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.sumo.env import SumoFleetEnv
 
-SCRIPT = Path(__file__).resolve().parent.parent / "examples" / "congestion_bit.py"
+SCRIPT = Path(__file__).resolve().parents[2] / "examples" / "congestion_bit.py"
 spec = importlib.util.spec_from_file_location("congestion_bit", SCRIPT)
 congestion_bit = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(congestion_bit)

@@ -22,7 +22,7 @@ EXE = str(Path(sys.executable).with_name("pgmarl-sumo"))
 ARGS = ["run", "--strategies", "hungarian-bfs-replan,greedy", "--episodes", "4", "--horizon", "300",
         "--workers", "1", "--quiet"]  # 8 jobs: a stop after the first result lands amid the rest
 RESULTS = ["episodes.csv", "episodes.parquet", "tasks.csv", "trajectories.parquet", "closures.csv"]
-README = Path(__file__).parents[1] / "README.md"
+README = Path(__file__).parents[2] / "README.md"
 
 
 def _wait_for(cond, timeout: float = 240.0) -> None:
