@@ -31,10 +31,10 @@ def _input(routes: str | None = None) -> str:
 
 
 def _truncated_routes(folder):
-    """The bundled routes cut at 60 %: the break lies ~2000 s after the begin."""
+    """The bundled routes cut at the first line end after 60 %: the break lies ~2000 s after the begin."""
     text = ROUTES.read_text()
     path = folder / "cut.rou.xml"
-    path.write_text(text[: int(len(text) * 0.6)])
+    path.write_text(text[: text.index("\n", int(len(text) * 0.6)) + 1])
     return path
 
 
@@ -96,7 +96,7 @@ def test_a_scenario_that_passed_is_checked_again_once_a_file_it_names_changes(tm
     path = _cfg(tmp_path, _input(str(routes)))
     check_scenario(path)
     check_scenario(path)  # the kept answer
-    routes.write_text(ROUTES.read_text()[: int(ROUTES.stat().st_size * 0.6)])
+    routes.write_text(_truncated_routes(tmp_path).read_text())
     with pytest.raises(InputError, match="end of input|input ended"):
         check_scenario(path)
     with pytest.raises(InputError, match="No option"):  # other options: another check
