@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from pgmarl_sumo.analysis.stats import wilson
 from scipy import stats
+
+from pgmarl_sumo.analysis.stats import wilson
 
 
 def geometric_mean_ci(

@@ -26,7 +26,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pgmarl_sumo.sumo_nets import BUNDLED, scenario_path
 
 from pgmarl_sumo.core.topology import STAY
 from pgmarl_sumo.sumo.config import RunConfig
@@ -34,6 +33,7 @@ from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.env import SumoFleetEnv
 from pgmarl_sumo.sumo.job import sumo_command
 from pgmarl_sumo.sumo.sim import Simulator
+from pgmarl_sumo.sumo_nets import BUNDLED, scenario_path
 
 
 def env_episode(env: SumoFleetEnv, seed: int) -> tuple[float, int, int, float]:

@@ -65,11 +65,10 @@ def command(args: argparse.Namespace) -> list[str]:
 
 def fleet_plan(n: int) -> list[tuple[str, float, str, float]]:
     """(depot edge, pos, destination edge, pos) per fleet vehicle; seeded."""
-    from pgmarl_sumo.sumo_nets import scenario_path
-
     from pgmarl_sumo.sumo.adapter import load_network
     from pgmarl_sumo.sumo.rerouters import sumocfg_closures
     from pgmarl_sumo.sumo.tasks import sample_points
+    from pgmarl_sumo.sumo_nets import scenario_path
 
     network = load_network(scenario_path())
     sumocfg_closures(scenario_path()).validate(network).apply(network, 0.0)  # the scenario's walls

@@ -28,10 +28,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from pgmarl_sumo.analysis.paired import paired_comparison
-from pgmarl_sumo.sumo_nets import BUNDLED, scenario_path
 
 from pgmarl_sumo import SumoFleetEnv
+from pgmarl_sumo.analysis.paired import paired_comparison
 from pgmarl_sumo.core.closures import read_csv
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.files import write_bytes_atomic
@@ -39,6 +38,7 @@ from pgmarl_sumo.core.observation import N_STATES, sign_actions
 from pgmarl_sumo.core.topology import N_ACTIONS, STAY
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.sumo.learn import episode_seeds, learn, rollout
+from pgmarl_sumo.sumo_nets import BUNDLED, scenario_path
 
 HOP = sign_actions()
 CONGESTED = 11  # where the observation's congested bits start (up, down, left, right; see SumoFleetEnv)

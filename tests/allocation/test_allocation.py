@@ -3,9 +3,9 @@ import itertools
 import networkx as nx
 import numpy as np
 import pytest
+
 from pgmarl_sumo.allocation.assignment import greedy_nearest, hungarian
 from pgmarl_sumo.allocation.routing import distances_to
-
 from pgmarl_sumo.grid.maps import GridMap, random_map
 
 

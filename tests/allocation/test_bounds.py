@@ -4,8 +4,8 @@ import itertools
 
 import numpy as np
 import pytest
-from pgmarl_sumo.allocation.bounds import MAX_TASKS, fleet_bounds, walk_costs
 
+from pgmarl_sumo.allocation.bounds import MAX_TASKS, fleet_bounds, walk_costs
 from pgmarl_sumo.grid.episode import run_episode
 from pgmarl_sumo.grid.maps import GridMap
 from pgmarl_sumo.grid.strategies import make_strategy

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from pgmarl_sumo.allocation.cbs import (
     _Constraints,
     _space_time_search,
@@ -14,7 +15,6 @@ from pgmarl_sumo.allocation.cbs import (
     goal_distances,
     path_cost,
 )
-
 from pgmarl_sumo.grid.episode import run_episode
 from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, load_scenarios, random_map, sample_scenario
 from pgmarl_sumo.grid.moves import resolve

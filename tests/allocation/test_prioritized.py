@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+
 from pgmarl_sumo.allocation.prioritized import Reservations, plan_prioritized, space_time_path
 from pgmarl_sumo.allocation.routing import distances_to
-
 from pgmarl_sumo.grid.episode import run_episode
 from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, random_map, sample_scenario
 from pgmarl_sumo.grid.moves import resolve

@@ -11,6 +11,9 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PathCollection, PolyCollection
 from matplotlib.figure import Figure
+from scipy import stats as sps
+
+from pgmarl_sumo import analysis
 from pgmarl_sumo.analysis import (
     ablation_bars,
     as_bool,
@@ -35,9 +38,6 @@ from pgmarl_sumo.analysis import (
     training_steps,
 )
 from pgmarl_sumo.analysis.labels import duration
-from scipy import stats as sps
-
-from pgmarl_sumo import analysis
 
 N = 20
 

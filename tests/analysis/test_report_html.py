@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+
 from pgmarl_sumo.analysis.html import markdown_html, write_report
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -247,9 +247,8 @@ def test_help_shows_defaults_strategy_names_and_version(capsys, monkeypatch):
 
 @pytest.mark.parametrize("scenario", [[], ["district10"]])
 def test_run_and_run_district10_use_the_same_default_closures(tmp_path, monkeypatch, scenario):
-    from pgmarl_sumo.sumo_nets import scenario_path
-
     import pgmarl_sumo.runs.sumo_run as run_module
+    from pgmarl_sumo.sumo_nets import scenario_path
 
     seen = {}
 
@@ -291,6 +290,7 @@ def test_oversized_closure_and_tasks_files_are_refused(tmp_path, capsys, option)
 
 def test_a_scenario_whose_rerouters_close_every_edge_is_refused(tmp_path, capsys):
     import sumolib
+
     from pgmarl_sumo.sumo_nets import scenario_path
 
     src = scenario_path().parent

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from pgmarl_sumo.analysis.replay import point_on_edges, write_replay
-from pgmarl_sumo.sumo_nets import scenario_path
 from PIL import Image
 
+from pgmarl_sumo.analysis.replay import point_on_edges, write_replay
 from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.sumo_nets import scenario_path
 
 EDGES = pd.DataFrame({"edge": ["a", "a", "b"], "x0": [0.0, 10, 10], "y0": [0.0, 0, 0],
                       "x1": [10.0, 10, 10], "y1": [0.0, 10, -10]})

@@ -108,9 +108,8 @@ def test_close_option(text):
 
 @pytest.fixture(scope="module")
 def network():
-    from pgmarl_sumo.sumo_nets import scenario_path
-
     from pgmarl_sumo.sumo.adapter import load_network
+    from pgmarl_sumo.sumo_nets import scenario_path
 
     return load_network(scenario_path())
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from pgmarl_sumo.allocation.routing import distances_to
 
+from pgmarl_sumo.allocation.routing import distances_to
 from pgmarl_sumo.core.observation import N_STATES, sign_actions
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.rewards import RewardConfig

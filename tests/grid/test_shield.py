@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from pgmarl_sumo.allocation.routing import distances_to
 
+from pgmarl_sumo.allocation.routing import distances_to
 from pgmarl_sumo.core.topology import STAY
 from pgmarl_sumo.grid.episode import run_episode
 from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, random_map, sample_scenario

@@ -5,7 +5,6 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 import pytest
-from pgmarl_sumo.sumo_nets import scenario_path
 
 from pgmarl_sumo.cli.main import main
 from pgmarl_sumo.core.jobkeys import JobFailed
@@ -15,6 +14,7 @@ from pgmarl_sumo.runs.sumo_training import train_in_sumo
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.sumo.env import SumoFleetEnv
 from pgmarl_sumo.sumo.learn import learn, rollout
+from pgmarl_sumo.sumo_nets import scenario_path
 
 SMALL = RunConfig(scenario=scenario_path("district10"), fleet=3, tasks=4, horizon_s=400.0,
                   q=replace(SUMO_TRAINING, episodes=4))

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from pgmarl_sumo.sumo_nets import scenario_path
 
 from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.core.errors import InputError
@@ -21,6 +20,7 @@ from pgmarl_sumo.runs.sumo_run import EPISODE_COLUMNS, run_scenario
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.sumo.sim_outputs import FILES as SUMO_FILES
 from pgmarl_sumo.sumo.worker import run_job
+from pgmarl_sumo.sumo_nets import scenario_path
 
 pytestmark = pytest.mark.slow
 

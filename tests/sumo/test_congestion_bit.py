@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from pgmarl_sumo.sumo_nets import scenario_path
 
 from pgmarl_sumo.core.observation import N_STATES, sign_actions, state_index
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig
 from pgmarl_sumo.sumo.env import SumoFleetEnv
+from pgmarl_sumo.sumo_nets import scenario_path
 
 SCRIPT = Path(__file__).resolve().parents[2] / "examples" / "congestion_bit.py"
 spec = importlib.util.spec_from_file_location("congestion_bit", SCRIPT)

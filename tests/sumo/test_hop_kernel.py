@@ -7,7 +7,6 @@ import copy
 import numpy as np
 import pytest
 from fake_sim import lattice_network
-from pgmarl_sumo.sumo_nets import scenario_path
 
 from pgmarl_sumo.core.observation import N_STATES
 from pgmarl_sumo.core.qtable import QConfig
@@ -17,6 +16,7 @@ from pgmarl_sumo.sumo.controllers import QController, make_controller
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.state import FleetState
 from pgmarl_sumo.sumo.tasks import Task
+from pgmarl_sumo.sumo_nets import scenario_path
 
 NETWORKS = {"lattice": lambda: lattice_network(["....", ".#..", "....", "...."]),
             "irregular": lambda: load_network(scenario_path("irregular"))}

@@ -5,10 +5,10 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import pytest
-from pgmarl_sumo.sumo_nets import scenario_path
 
 from pgmarl_sumo.sumo.adapter import load_network
 from pgmarl_sumo.sumo.routes import TurnRouter
+from pgmarl_sumo.sumo_nets import scenario_path
 
 
 @pytest.fixture(scope="module")

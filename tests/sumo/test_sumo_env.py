@@ -6,7 +6,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
-from pgmarl_sumo.sumo_nets import scenario_path
 
 from pgmarl_sumo import SumoFleetEnv
 from pgmarl_sumo.core.rewards import RewardConfig
@@ -14,6 +13,7 @@ from pgmarl_sumo.core.topology import STAY
 from pgmarl_sumo.sumo.config import RunConfig
 from pgmarl_sumo.sumo.env import OBS_NVEC
 from pgmarl_sumo.sumo.routes import TurnRouter
+from pgmarl_sumo.sumo_nets import scenario_path
 
 pytestmark = pytest.mark.filterwarnings("error")
 

@@ -9,13 +9,13 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import sumolib
-from pgmarl_sumo.sumo_nets.generate import junction_of_cell, wall_junctions
 
 from pgmarl_sumo import sumo_nets
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
 from pgmarl_sumo.sumo.adapter import config_files, load_network
 from pgmarl_sumo.sumo.rerouters import sumocfg_closures
+from pgmarl_sumo.sumo_nets.generate import junction_of_cell, wall_junctions
 
 
 def _cell_of_junction(junction: str) -> str:
