@@ -18,13 +18,12 @@ import numpy as np
 
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule
 from pgmarl_sumo.core.errors import InputError
-from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, job_key, keyed_unless, scratch_dir
+from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, job_key, scratch_dir
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import default_names, strategy_names
 from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.core.validation import (
     NON_NEGATIVE_TIME,
-    POSITIVE_TIME,
     SEED,
     Range,
     check_fields,
@@ -34,8 +33,7 @@ from pgmarl_sumo.core.validation import (
 )
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
-from pgmarl_sumo.sumo.job import Job
-from pgmarl_sumo.sumo.knowledge import ClosureInfo
+from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
@@ -49,8 +47,9 @@ SUMO_TRAINING = QConfig(state_kind="next-hop-sign", sensing="static+teammates", 
 
 
 @dataclass(frozen=True)
-class RunConfig:
-    """One ``run``: the scenario, the fleet, the strategies, the closures."""
+class RunConfig(EpisodeSettings):
+    """One ``run``: the scenario, the fleet, the strategies, the closures, and how its episodes are played
+    (:class:`~pgmarl_sumo.sumo.job.EpisodeSettings`)."""
 
     scenario: Path
     """The ``.sumocfg`` (its own background traffic and static closures are used)."""
@@ -77,8 +76,6 @@ class RunConfig:
     """Episodes per strategy."""
     seed: int = 0
     """Master seed: tasks, depots, SUMO ``--seed`` and tie-breaking derive from it."""
-    horizon_s: float = 1800.0
-    """Simulated seconds after the scenario's begin before remaining tasks time out."""
     begin_s: float | None = None
     """SUMO time to start at instead of the scenario's ``begin``."""
     sumo_args: tuple[str, ...] = ()
@@ -91,39 +88,10 @@ class RunConfig:
     """Rewards of the policy trained when none is given."""
     workers: int = 0
     """Worker processes (0: one per core)."""
-    decision_window_s: float = 10.0
-    """Two fleet vehicles entering one edge within this window is a conflict."""
-    gui: bool = False
-    """Open sumo-gui through traci (needs a display; runs one job at a time)."""
-    taxi_dispatch: Literal["greedy", "greedyClosest", "greedyShared", "routeExtension"] = "greedy"
-    """``device.taxi.dispatch-algorithm`` of the ``sumo-taxi`` strategy."""
     vclass: str = FLEET_VCLASS
     """vClass of the fleet (a ``vtype_file``'s own vClass replaces it)."""
     vtype_file: Path | None = None
     """A SUMO additional file defining the fleet's one vType (default: SUMO's default car)."""
-    commit: Literal["late", "dispatch"] = "late"
-    """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
-    until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
-    demand: float = 1.0
-    """Scale of the scenario's background traffic: SUMO's ``--scale`` (3: three times the vehicles)."""
-    stall_s: float = 300.0
-    """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
-    closure_info: str = "global"
-    """What the platform knows of closures: ``global`` (every change at once), ``delayed:SECONDS`` (each
-    start and end that long after it) or ``local[:SECONDS]`` (a start once a fleet vehicle reaches the
-    junction before the closed edge, broadcast SECONDS later; an end SECONDS after it)."""
-    weight: Literal["length", "traveltime"] = "length"
-    """Routing weight of dispatch, the planners and the broadcast potential: edge ``length``, or
-    ``traveltime`` from live edge speeds in SUMO (free-flow where no vehicle is; updated every minute)."""
-    # out of the repr, which names a sweep's cell folders (the policy files in one are keyed with it)
-    switch_margin: float = field(default=0.0, repr=False, metadata=KEYED_WHEN_SET)
-    """A switching cost for the Hungarian dispatch under late commitment: a vehicle's route cost to the
-    task it holds counts (1 - margin) times, so it keeps the task unless another assignment saves more
-    (0: no switching cost)."""
-    ties: Literal["held", "solver"] = field(default="held", repr=False, metadata=keyed_unless("solver"))
-    """What the Hungarian dispatch does among equally good assignments: keep the tasks vehicles hold
-    (``held``), or take whatever the solver returns (``solver``: the rule of the results before
-    2026-12-18, under which tasks swap back and forth between vehicles at every dispatch)."""
     sumo_shaping: Literal["none", "paper", "ng"] = field(default="none", repr=False, metadata=KEYED_WHEN_SET)
     """Potential-based reward shaping of training in SUMO (``training = "sumo"``, ``train --in-sumo``):
     per decision ``paper`` pays η·(d − d′), ``ng`` η·(d − γ·d′), with d the free-flow travel time (s)
@@ -132,14 +100,9 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         check_fields(self, fleet=Range(1, 200), tasks=Range(1, 10_000), episodes=Range(1, 100_000),
-                     seed=SEED, horizon_s=POSITIVE_TIME, service_s=NON_NEGATIVE_TIME,
-                     workers=Range(0, 1024), decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
-                     demand=Range(0.0, 100.0), switch_margin=Range(0.0, 0.99))
+                     seed=SEED, service_s=NON_NEGATIVE_TIME, workers=Range(0, 1024))
+        super().__post_init__()
         check_names(self, "strategies", SUMO_STRATEGIES)
-        try:
-            ClosureInfo.parse(self.closure_info)
-        except ValueError as exc:
-            fail(self, "closure_info", str(exc))
         if not all(isinstance(c, Closure) for c in self.closures):
             fail(self, "closures", "must be Closure objects")
         try:
@@ -218,17 +181,14 @@ def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> t
     cfg, runtime = prepared.cfg, prepared.runtime
     additional = prepared.own_additional + prepared.fleet_files if prepared.fleet_files else ()
     shas = {s: hashlib.sha256(p.read_bytes()).hexdigest() for s, p in policies.items()}
+    settings = vars(cfg.settings())
     jobs, keys = [], []
     for e, (seed, tasks, depots) in enumerate(prepared.plans):
         for s in cfg.strategies:
-            job = Job(strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
+            job = Job(**settings, strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
                       depots=depots, closures=tuple(runtime), static_closures=tuple(prepared.static),
-                      horizon_s=cfg.horizon_s, begin_s=prepared.begin_s, extra_args=cfg.sumo_args,
-                      additional_files=additional, vclass=prepared.vclass, vtype=prepared.vtype,
-                      decision_window_s=cfg.decision_window_s, out_dir="", gui=cfg.gui,
-                      taxi_dispatch=cfg.taxi_dispatch, commit=cfg.commit, stall_s=cfg.stall_s,
-                      demand=cfg.demand, closure_info=cfg.closure_info, weight=cfg.weight,
-                      switch_margin=cfg.switch_margin, ties=cfg.ties)
+                      begin_s=prepared.begin_s, extra_args=cfg.sumo_args, additional_files=additional,
+                      vclass=prepared.vclass, vtype=prepared.vtype, out_dir="")
             key = job_key(f"{s}-{e}", job, shas.get(s))
             jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                 policy_file=str(policies[s].resolve()) if s in policies else None))

@@ -1,21 +1,75 @@
-"""One (strategy, episode) of a SUMO run as plain data, and the SUMO command line it runs."""
+"""One (strategy, episode) of a SUMO run as plain data, the settings it shares with its run, and the SUMO
+command line it runs."""
 
 from __future__ import annotations
 
 import hashlib
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Literal
 
 from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, keyed_unless
+from pgmarl_sumo.core.validation import POSITIVE_TIME, Range, check_fields, fail
+from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.sim_outputs import output_args
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
 from pgmarl_sumo.sumo.tasks import Task
 
 
-@dataclass(frozen=True)
-class Job:
+@dataclass(frozen=True, kw_only=True)
+class EpisodeSettings:
+    """How every episode of a run is played: the settings :class:`~pgmarl_sumo.sumo.config.RunConfig`
+    and each :class:`Job` share (each field is defined here once)."""
+
+    horizon_s: float = 1800.0
+    """Simulated seconds after the scenario's begin before remaining tasks time out."""
+    decision_window_s: float = 10.0
+    """Two fleet vehicles entering one edge within this window is a conflict."""
+    gui: bool = False
+    """Open sumo-gui through traci (needs a display; runs one job at a time)."""
+    taxi_dispatch: Literal["greedy", "greedyClosest", "greedyShared", "routeExtension"] = "greedy"
+    """``device.taxi.dispatch-algorithm`` of the ``sumo-taxi`` strategy."""
+    commit: Literal["late", "dispatch"] = "late"
+    """When a vehicle keeps its task, the same for every strategy: ``late`` (it may be re-assigned
+    until its service stop is set, on the edge before the task edge) or ``dispatch`` (once assigned)."""
+    stall_s: float = 300.0
+    """A fleet vehicle on its way that stands still this long (s) gives its task back to the dispatcher."""
+    demand: float = 1.0
+    """Scale of the scenario's background traffic: SUMO's ``--scale`` (3: three times the vehicles)."""
+    closure_info: str = "global"
+    """What the platform knows of closures: ``global`` (every change at once), ``delayed:SECONDS`` (each
+    start and end that long after it) or ``local[:SECONDS]`` (a start once a fleet vehicle reaches the
+    junction before the closed edge, broadcast SECONDS later; an end SECONDS after it)."""
+    weight: Literal["length", "traveltime"] = "length"
+    """Routing weight of dispatch, the planners and the broadcast potential: edge ``length``, or
+    ``traveltime`` from live edge speeds in SUMO (free-flow where no vehicle is; updated every minute)."""
+    # out of the repr, which names a sweep's cell folders (the policy files in one are keyed with it)
+    switch_margin: float = field(default=0.0, repr=False, metadata=KEYED_WHEN_SET)
+    """A switching cost for the Hungarian dispatch under late commitment: a vehicle's route cost to the
+    task it holds counts (1 - margin) times, so it keeps the task unless another assignment saves more
+    (0: no switching cost)."""
+    ties: Literal["held", "solver"] = field(default="held", repr=False, metadata=keyed_unless("solver"))
+    """What the Hungarian dispatch does among equally good assignments: keep the tasks vehicles hold
+    (``held``), or take whatever the solver returns (``solver``, under which tasks swap back and forth
+    between vehicles at every dispatch)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, horizon_s=POSITIVE_TIME, decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
+                     demand=Range(0.0, 100.0), switch_margin=Range(0.0, 0.99))
+        try:
+            ClosureInfo.parse(self.closure_info)
+        except ValueError as exc:
+            fail(self, "closure_info", str(exc))
+
+    def settings(self) -> EpisodeSettings:
+        """These settings alone (of a RunConfig or a Job)."""
+        return EpisodeSettings(**{f.name: getattr(self, f.name) for f in fields(EpisodeSettings)})
+
+
+@dataclass(frozen=True, kw_only=True)
+class Job(EpisodeSettings):
     """Everything one worker needs; plain data so it crosses a spawn boundary."""
 
     strategy: str
@@ -26,32 +80,14 @@ class Job:
     depots: tuple[tuple[str, float], ...]
     closures: tuple[Closure, ...]
     static_closures: tuple[Closure, ...]
-    horizon_s: float
-    """Simulated seconds after ``begin_s`` before remaining tasks time out."""
     begin_s: float = 0.0
     """SUMO time the episode starts at (the scenario's ``begin``, or ``--begin``)."""
     policy_file: str | None = None
     vclass: str = "delivery"
     vtype: str | None = None
     """The fleet's vType id when a vType file defines it (default: SUMO's default car of ``vclass``)."""
-    decision_window_s: float = 10.0
     sample_s: float = 1.0
     out_dir: str = "."
-    gui: bool = False
-    taxi_dispatch: str = "greedy"
-    commit: str = "late"
-    stall_s: float = 300.0
-    """A vehicle on its way standing still this long gives its task back."""
-    demand: float = 1.0
-    """Scale of the scenario's background traffic (SUMO's ``--scale``)."""
-    closure_info: str = "global"
-    """What the platform knows of closures (:class:`~pgmarl_sumo.sumo.knowledge.ClosureInfo`)."""
-    weight: str = "length"
-    """Routing weight of dispatch, planners and the broadcast potential: ``length`` or ``traveltime``."""
-    switch_margin: float = field(default=0.0, metadata=KEYED_WHEN_SET)
-    """Dispatch keeps a vehicle on its task unless another assignment saves more than this fraction."""
-    ties: str = field(default="held", metadata=keyed_unless("solver"))
-    """Among equally good assignments dispatch keeps the held tasks (``held``) or takes the solver's pick."""
     extra_args: tuple[str, ...] = field(default=())
     additional_files: tuple[str, ...] = ()
     """Replaces the scenario's additional files when given (its own plus the closure rerouters)."""
