@@ -209,6 +209,14 @@ def _stop(procs: list[subprocess.Popen]) -> None:
             p.wait()
 
 
+def _check_keys(jobs: Sequence[object], keys: Sequence[str]) -> None:
+    if len(keys) != len(jobs) or len(set(keys)) != len(keys):
+        raise ValueError("keys must be unique, one per job")
+    bad = [k for k in keys if not _KEY.fullmatch(k)]
+    if bad:
+        raise ValueError(f"job key {bad[0]!r} is not a safe file name")
+
+
 def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
              workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs",
              backend: Callable[..., None] | None = None) -> list[dict]:
@@ -221,62 +229,99 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
     retries=, bar=)`` to run the ``pending`` ``(index, attempt)`` jobs, saving
     each result in ``results_dir`` and setting ``out[index]``.
     """
+    if backend is None:
+        with WorkerPool(workers) as pool:
+            return pool.run(fn, jobs, keys, work, retries=retries, progress=progress, desc=desc)
     _refuse_while_bootstrapping()
-    if len(keys) != len(jobs) or len(set(keys)) != len(keys):
-        raise ValueError("keys must be unique, one per job")
-    bad = [k for k in keys if not _KEY.fullmatch(k)]
-    if bad:
-        raise ValueError(f"job key {bad[0]!r} is not a safe file name")
-    work = Path(work).resolve()
-    results_dir, logs = work / "results", work / "logs"
-    logs.mkdir(exist_ok=True)
-    target = (fn.__module__, fn.__qualname__)
+    _check_keys(jobs, keys)
+    results_dir = Path(work).resolve() / "results"
     out: list[dict | None] = [load_result(results_dir, k) for k in keys]
     pending = deque((i, 0) for i, r in enumerate(out) if r is None)
-    bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
-               leave=False)
-    if backend is not None:
-        with bar:
-            backend(target, jobs, keys, pending, out, results_dir, workers=workers, retries=retries, bar=bar)
-        return out  # type: ignore[return-value]
-    pool: list[_Worker] = []
-    try:
-        while pending or any(w.busy for w in pool):
-            for w in [w for w in pool if not w.busy and w.proc.poll() is not None]:
-                pool.remove(w)  # ended after its job, or gone while idle
-                w.retire()
-            idle = [w for w in pool if not w.busy]
-            while pending and (idle or len(pool) < max(1, workers)):
-                i, attempt = pending.popleft()
-                if idle:
-                    w = idle.pop()
-                else:
-                    w = _spawn(logs / f"{keys[i]}.log")
-                    pool.append(w)
-                w.give(target, jobs[i], keys[i], work, logs / f"{keys[i]}.log", i, attempt)
-            time.sleep(0.02)
-            for w in [w for w in pool if w.busy and w.done(results_dir)]:
-                # the scratch folder first: a stop landing once the job has left the worker leaves none
-                shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
-                index, attempt, log = w.index, w.attempt, w.log
-                result, death = w.collect(results_dir)
-                if result is None and attempt < retries:
-                    pending.append((index, attempt + 1))
-                    continue
-                if result is None:
-                    result = {"error": death + (f" after {attempt + 1} attempts" if attempt else "")}
-                else:
-                    log.unlink(missing_ok=True)
-                out[index] = result
-                bar.update()
-    finally:
-        _stop([w.proc for w in pool])  # all at once, one grace period
-        for w in pool:
-            if w.busy:
-                shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
-            w.retire()
-        bar.close()
+    with tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
+              leave=False) as bar:
+        backend((fn.__module__, fn.__qualname__), jobs, keys, pending, out, results_dir, workers=workers,
+                retries=retries, bar=bar)
     return out  # type: ignore[return-value]
+
+
+class WorkerPool:
+    """At most ``workers`` worker processes, kept from one :meth:`run` to the next.
+
+    What a job function keeps at module level (a simulator it started, a network it read) serves the
+    jobs of later calls too: the stateful-worker mode that training in SUMO rolls out on. A context
+    manager: leaving it, or an exception in :meth:`run`, ends every worker; :func:`run_jobs` is one
+    call on a fresh pool.
+    """
+
+    def __init__(self, workers: int = 1) -> None:
+        self.size = max(1, workers)
+        self._workers: list[_Worker] = []
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def run(self, fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
+            retries: int = 0, progress: bool = False, desc: str = "jobs") -> list[dict]:
+        """:func:`run_jobs` on this pool's workers (local processes only)."""
+        _refuse_while_bootstrapping()
+        _check_keys(jobs, keys)
+        work = Path(work).resolve()
+        results_dir, logs = work / "results", work / "logs"
+        logs.mkdir(exist_ok=True)
+        target = (fn.__module__, fn.__qualname__)
+        out: list[dict | None] = [load_result(results_dir, k) for k in keys]
+        pending = deque((i, 0) for i, r in enumerate(out) if r is None)
+        pool = self._workers
+        bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
+                   leave=False)
+        try:
+            while pending or any(w.busy for w in pool):
+                for w in [w for w in pool if not w.busy and w.proc.poll() is not None]:
+                    pool.remove(w)  # ended after its job, or gone while idle
+                    w.retire()
+                idle = [w for w in pool if not w.busy]
+                while pending and (idle or len(pool) < self.size):
+                    i, attempt = pending.popleft()
+                    if idle:
+                        w = idle.pop()
+                    else:
+                        w = _spawn(logs / f"{keys[i]}.log")
+                        pool.append(w)
+                    w.give(target, jobs[i], keys[i], work, logs / f"{keys[i]}.log", i, attempt)
+                time.sleep(0.02)
+                for w in [w for w in pool if w.busy and w.done(results_dir)]:
+                    # the scratch folder first: a stop landing once the job has left the worker leaves none
+                    shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
+                    index, attempt, log = w.index, w.attempt, w.log
+                    result, death = w.collect(results_dir)
+                    if result is None and attempt < retries:
+                        pending.append((index, attempt + 1))
+                        continue
+                    if result is None:
+                        result = {"error": death + (f" after {attempt + 1} attempts" if attempt else "")}
+                    else:
+                        log.unlink(missing_ok=True)
+                    out[index] = result
+                    bar.update()
+        except BaseException:
+            busy = [w.key for w in pool if w.busy]
+            self.close()
+            for key in busy:
+                shutil.rmtree(scratch_dir(work, key), ignore_errors=True)
+            raise
+        finally:
+            bar.close()
+        return out  # type: ignore[return-value]
+
+    def close(self) -> None:
+        """End every worker, all at once (one grace period)."""
+        _stop([w.proc for w in self._workers])
+        for w in self._workers:
+            w.retire()
+        self._workers.clear()
 
 
 def _spawn(log: Path) -> _Worker:

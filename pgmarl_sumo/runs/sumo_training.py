@@ -1,15 +1,24 @@
-"""Training in SUMO: rounds of rollouts in worker processes, learned from in episode order."""
+"""Training in SUMO: rounds of rollouts on the executor's workers, learned from in episode order.
+
+Episodes go in rounds of ``batch``: every episode of a round acts on the table as
+it was at the round's start, and their transitions update it in episode order, so
+a seed gives the same table with any number of workers. Rollouts run on one
+:class:`~pgmarl_sumo.runs.executor.WorkerPool` for the whole training, each worker
+keeping one :class:`~pgmarl_sumo.sumo.env.SumoFleetEnv` that every reset restarts.
+A rollout whose worker dies (libsumo can crash) runs once more in a fresh worker
+from the same snapshot and seed, so the table is the one an undisturbed run gives;
+an episode that fails again is left out and logged (``error``), and only a round
+that loses every episode ends the training with
+:class:`~pgmarl_sumo.core.jobkeys.JobFailed`.
+"""
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 import sys
-import threading
+import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -18,96 +27,78 @@ from tqdm.auto import tqdm
 
 from pgmarl_sumo.core.jobkeys import JobFailed
 from pgmarl_sumo.core.qtable import QTable
+from pgmarl_sumo.runs.executor import WorkerPool, open_work, remove_work
 from pgmarl_sumo.sumo.config import RunConfig
 from pgmarl_sumo.sumo.learn import BATCH, LOG_COLUMNS, Transitions, episode_seeds, learn, rollout
 
-_ENV = None
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    """One training episode as a job: the env's settings, the table snapshot it acts on, ε and its seed."""
+
+    cfg: RunConfig
+    yielding: bool
+    q: np.ndarray
+    tables: np.ndarray
+    eps: float
+    seed: int
 
 
-def _init_worker(cfg: RunConfig, yielding: bool, parent: int) -> None:
+#: this worker's env and the settings it was made with (libsumo: one simulation per process)
+_ENV: tuple[RunConfig, bool, object] | None = None
+
+
+def run_rollout(job: Rollout) -> dict:
+    """The job function: one rollout on this worker's env, made on its first job and kept."""
     global _ENV
     from pgmarl_sumo.sumo.env import SumoFleetEnv
 
-    threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
-    _ENV = SumoFleetEnv(cfg, yielding=yielding)
-
-
-def _exit_with(parent: int) -> None:
-    """End this worker once the process that started it is gone (killed, or stopped by a signal sent to it
-    alone), so no rollout outlives its training."""
-    while os.getppid() == parent:
-        time.sleep(0.5)
-    os._exit(1)
-
-
-def _rollout_job(q: np.ndarray, tables: np.ndarray, eps: float, seed: int) -> Transitions:
-    return rollout(_ENV, q, tables, eps, seed)
+    if _ENV is None or _ENV[:2] != (job.cfg, job.yielding):
+        if _ENV is not None:
+            _ENV[2].close()
+        _ENV = None
+        _ENV = (job.cfg, job.yielding, SumoFleetEnv(job.cfg, yielding=job.yielding))
+    return rollout(_ENV[2], job.q, job.tables, job.eps, job.seed).result()
 
 
 def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, progress: bool = True,
                   batch: int = BATCH) -> tuple[np.ndarray, pd.DataFrame]:
     """Train ``cfg.q`` on SUMO rollouts of ``cfg``'s scenario; returns ``(q, train_log)`` (one row per
-    episode: :data:`LOG_COLUMNS`)."""
+    episode: :data:`~pgmarl_sumo.sumo.learn.LOG_COLUMNS`)."""
     qc = cfg.q
     table = QTable.zeros(cfg.fleet, qc)
     q, tables = table.q, table.agent_tables(cfg.fleet)
     seeds = episode_seeds(cfg.seed, qc.episodes)
-    n_workers = max(1, min(workers or os.cpu_count() or 1, batch, qc.episodes))
     log = []
-
-    def new_pool(n: int) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_init_worker,
-                                   initargs=(cfg, yielding, os.getpid()))
-
-    def record(i: int, tr: Transitions | None) -> None:
-        """Learn from episode i (in episode order) and log it; None: its worker died."""
-        if tr is None:
-            log.append((i, qc.epsilon(i), 0, 0, 0, np.nan, np.nan, False, "rollout worker died"))
-            return
-        learn(q, tables, tr, qc.learning_rate(i), qc.gamma)
-        log.append((i, qc.epsilon(i), int(tr.agents.size), tr.record["tasks_done"], tr.record["conflicts"],
-                    tr.record["makespan_s"], float(tr.rewards.sum()), bool(tr.record["success"]), ""))
-
-    pool = new_pool(n_workers)
+    work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-sumo-training-")), resume=False)
     try:
-        with tqdm(total=qc.episodes, desc="training in SUMO", disable=not progress, leave=False) as bar:
+        with WorkerPool(min(workers or os.cpu_count() or 1, batch, qc.episodes)) as pool, \
+                tqdm(total=qc.episodes, desc="training in SUMO", disable=not progress, leave=False) as bar:
             for lo in range(0, qc.episodes, batch):
                 round_ = range(lo, min(lo + batch, qc.episodes))
-                snapshot, done = q.copy(), lo
-                args = {i: (snapshot, tables, qc.epsilon(i), seeds[i]) for i in round_}
-                futures = [pool.submit(_rollout_job, *args[i]) for i in round_]
-                try:
-                    for fut in futures:
-                        record(done, fut.result())
-                        done += 1
-                        bar.update()
-                except BrokenProcessPool:
-                    # a worker died (libsumo can crash): the round's other episodes one at a time, each in
-                    # a fresh worker, from the same snapshot, so only an episode that kills its worker
-                    # again is lost
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    lost = []
-                    for i in range(done, round_.stop):
-                        alone = new_pool(1)
-                        try:
-                            tr = alone.submit(_rollout_job, *args[i]).result()
-                        except BrokenProcessPool:
-                            tr = None
-                            lost.append(i)
-                        finally:
-                            alone.shutdown(wait=False, cancel_futures=True)
-                        record(i, tr)
-                        bar.update()
-                    if len(lost) == len(round_):
-                        raise JobFailed(f"training in SUMO: a rollout worker died in every episode of "
-                                        f"{lo}-{round_.stop - 1}") from None
-                    if lost:
-                        print(f"pgmarl-sumo: training in SUMO: episode(s) {', '.join(map(str, lost))} "
-                              "killed their worker (a SUMO crash) twice; trained without them",
-                              file=sys.stderr)
-                    pool = new_pool(n_workers)
+                snapshot = q.copy()
+                jobs = [Rollout(cfg, yielding, snapshot, tables, qc.epsilon(i), seeds[i]) for i in round_]
+                results = pool.run(run_rollout, jobs, [f"rollout-{i}" for i in round_], work, retries=1)
+                lost = []
+                for i, result in zip(round_, results, strict=True):
+                    if result.get("error"):
+                        lost.append(i)
+                        log.append((i, qc.epsilon(i), 0, 0, 0, np.nan, np.nan, False, result["error"]))
+                        continue
+                    tr = Transitions.from_result(result)
+                    learn(q, tables, tr, qc.learning_rate(i), qc.gamma)
+                    log.append((i, qc.epsilon(i), int(tr.agents.size), tr.record["tasks_done"],
+                                tr.record["conflicts"], tr.record["makespan_s"], float(tr.rewards.sum()),
+                                bool(tr.record["success"]), ""))
+                bar.update(len(round_))
+                if len(lost) == len(round_):
+                    raise JobFailed(f"training in SUMO: every rollout of episodes {lo}-{round_.stop - 1} "
+                                    f"failed (episode {lo}: {log[-len(round_)][-1]})")
+                if lost:
+                    print(f"pgmarl-sumo: training in SUMO: episode(s) {', '.join(map(str, lost))} failed "
+                          "twice (a SUMO crash, or an error); trained without them", file=sys.stderr)
     finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+        remove_work(work)
     return q, pd.DataFrame(log, columns=list(LOG_COLUMNS))
 
 

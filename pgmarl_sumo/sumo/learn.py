@@ -1,7 +1,8 @@
-"""Tabular Q-learning on :class:`~pgmarl_sumo.sumo.env.SumoFleetEnv` rollouts (``train --in-sumo``).
+"""Tabular Q-learning on :class:`~pgmarl_sumo.sumo.env.SumoFleetEnv` rollouts: one rollout, and learning
+from it (``train --in-sumo``; the rounds of rollouts are :mod:`pgmarl_sumo.runs.sumo_training`'s).
 
-The learner is the grid's (:func:`pgmarl_sumo.grid.training.q_update`, the same
-:class:`~pgmarl_sumo.grid.training.QConfig` schedules and table layout): one
+The learner is the core one (:func:`pgmarl_sumo.core.qtable.q_update`, the same
+:class:`~pgmarl_sumo.core.qtable.QConfig` schedules and table layout): one
 transition per agent decision, from the PG-MARL state index at one junction
 to the next, its reward every term paid in between, γ applied per decision.
 A service ending cuts the bootstrap (the agent's sub-task is over), as does
@@ -9,19 +10,6 @@ the episode ending before the horizon or the vehicle leaving the simulation;
 a decision still open at the horizon is not learned from. Actions are
 ε-greedy over all five, as on the grid: a move that cannot be driven means
 the broadcast hop, in training as when the table drives ``run``.
-
-Rollouts run in worker processes (libsumo: one simulation per process), each
-worker keeping one env that every reset restarts. Episodes go in rounds of
-``batch``: all episodes of a round act on the table as it was at the round's
-start, and their transitions update it in episode order, so a seed gives the
-same table with any number of workers. When a worker dies (libsumo can
-crash), the round's missing episodes run again one at a time, each in a fresh
-worker, from the same table snapshot and seeds: the table is the one an
-undisturbed run gives, unless an episode kills its worker again — then it is
-left out and logged (``error``), and only a round that loses every episode
-ends the training with :class:`~pgmarl_sumo.runs.executor.JobFailed` (the pool
-never hangs on it). A worker ends itself within a second once the process
-that trains is gone, however it was stopped.
 """
 
 from __future__ import annotations
@@ -29,12 +17,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 
 from pgmarl_sumo.core.qtable import greedy_action, q_update
 from pgmarl_sumo.core.topology import N_ACTIONS
 
 #: episodes per round (they act on the same table); fixed, so results do not depend on the workers
 BATCH = 4
+#: the columns of a rollout's transitions as a job result holds them
+TRANSITION_COLUMNS = ("agent", "state", "action", "reward", "next_state", "terminal")
 LOG_COLUMNS = ("episode", "epsilon", "decisions", "tasks_done", "conflicts", "makespan_s", "return",
                "success", "error")
 
@@ -50,6 +41,19 @@ class Transitions:
     next_states: np.ndarray
     terminal: np.ndarray
     record: dict
+
+    def result(self) -> dict:
+        """As a job result: the transitions as one frame, the record as scalars."""
+        arrays = (self.agents, self.states, self.actions, self.rewards, self.next_states, self.terminal)
+        frame = pd.DataFrame(dict(zip(TRANSITION_COLUMNS, arrays, strict=True)))
+        return {"transitions": frame, **self.record}
+
+    @classmethod
+    def from_result(cls, result: dict) -> Transitions:
+        """The transitions a job result holds (the inverse of :meth:`result`)."""
+        frame = result["transitions"]
+        return cls(*(frame[c].to_numpy() for c in TRANSITION_COLUMNS),
+                   record={k: v for k, v in result.items() if k != "transitions"})
 
 
 def rollout(env, q: np.ndarray, tables: np.ndarray, eps: float, seed: int) -> Transitions:

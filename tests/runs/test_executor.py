@@ -111,6 +111,23 @@ def test_a_worker_runs_job_after_job_until_one_fails(tmp_path):
     assert sorted(p.name for p in (work / "logs").iterdir()) == ["die-loud.log"]  # kept where it died
 
 
+def test_a_worker_pool_keeps_its_workers_from_one_run_to_the_next(tmp_path):
+    """The stateful-worker mode: the second run's jobs land on the first run's workers (what a job keeps
+    at module level serves them); a worker whose job failed is replaced; leaving the pool ends them."""
+    from pgmarl_sumo.runs.executor import WorkerPool
+
+    log = tmp_path / "log"
+    work = open_work(tmp_path / "w", resume=False)
+    with WorkerPool(1) as pool:
+        pool.run(toy_job, [("a", 0.0, str(log))], ["a"], work)
+        pool.run(toy_job, [("b", 0.0, str(log)), ("raise", 0.0, str(log))], ["b", "raise"], work)
+        pool.run(toy_job, [("c", 0.0, str(log))], ["c"], work)
+        procs = [w.proc for w in pool._workers]
+    pid = pids(log)
+    assert pid["a"] == pid["b"] == pid["raise"] != pid["c"]
+    assert len(procs) == 1 and procs[0].poll() is not None
+
+
 def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
     """JobRunner (a Ray actor's unit): job after job in one worker, a fresh one after a failure or a
     death, and no result left in its own folder (the driver saves them)."""

@@ -158,7 +158,7 @@ def test_a_training_stopped_by_a_signal_to_it_alone_leaves_no_rollout_worker(tmp
     def rollout_workers() -> list[int]:
         try:
             kids = Path(f"/proc/{train.pid}/task/{train.pid}/children").read_text().split()
-            return [int(k) for k in kids if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes()]
+            return [int(k) for k in kids if b"_child" in Path(f"/proc/{k}/cmdline").read_bytes()]
         except OSError:
             return []
 

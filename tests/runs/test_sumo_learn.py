@@ -65,7 +65,7 @@ def test_in_sumo_needs_a_scenario(tmp_path, capsys):
 def test_a_worker_that_dies_ends_the_training_instead_of_hanging(tmp_path):
     # the worker's env cannot load its scenario: the worker process exits, the pool breaks
     cfg = replace(SMALL, scenario=tmp_path / "missing.sumocfg")
-    with pytest.raises(JobFailed, match="rollout worker died in every episode"):
+    with pytest.raises(JobFailed, match="every rollout of episodes 0-3 failed.*missing.sumocfg"):
         train_in_sumo(cfg, workers=1, progress=False)
 
 
@@ -88,11 +88,11 @@ def test_a_run_trained_in_sumo_gives_each_learned_strategy_its_own_table(tmp_pat
 
 @pytest.mark.slow
 def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed_one():
-    import multiprocessing
     import os
     import signal
     import threading
     import time
+    from pathlib import Path
 
     cfg = replace(SMALL, q=replace(SUMO_TRAINING, episodes=8))
     undisturbed, _ = train_in_sumo(cfg, workers=2, progress=False)
@@ -101,13 +101,19 @@ def test_a_rollout_worker_killed_once_costs_nothing_the_table_is_the_undisturbed
     def train() -> None:
         out["q"], out["log"] = train_in_sumo(cfg, workers=2, progress=False)
 
+    def workers() -> list[int]:
+        """The executor's workers among this process's children (of any thread)."""
+        tasks = Path(f"/proc/{os.getpid()}/task").iterdir()
+        kids = [k for t in tasks for k in (t / "children").read_text().split()]
+        return [int(k) for k in kids if b"_child" in Path(f"/proc/{k}/cmdline").read_bytes()]
+
     thread = threading.Thread(target=train)
     thread.start()
     end = time.monotonic() + 120
-    while not multiprocessing.active_children() and time.monotonic() < end:
+    while not workers() and time.monotonic() < end:
         time.sleep(0.05)
     time.sleep(1.0)  # inside a rollout
-    os.kill(multiprocessing.active_children()[0].pid, signal.SIGKILL)
+    os.kill(workers()[0], signal.SIGKILL)
     thread.join(300)
     assert not thread.is_alive()
     np.testing.assert_array_equal(out["q"], undisturbed)
