@@ -40,15 +40,9 @@ def add_output_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, def
 
 def scenario_path(arg: str | None) -> Path:
     """A ``.sumocfg`` path, or a bundled scenario name, or the default district."""
-    from pgmarl_sumo.sumo_nets import BUNDLED
-    from pgmarl_sumo.sumo_nets import scenario_path as bundled_path
+    from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, resolve_scenario
 
-    if arg is None or arg in BUNDLED:
-        return bundled_path(*(() if arg is None else (arg,)))
-    path = Path(arg)
-    if not path.exists():
-        raise InputError(f"{path}: scenario file not found (bundled: {', '.join(BUNDLED)})")
-    return path
+    return resolve_scenario(arg or DEFAULT_SCENARIO)
 
 
 def add_backend_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, jobs: str) -> None:

@@ -33,26 +33,23 @@ def partial_dir(out: Path) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from pgmarl_sumo.core.closures import parse_close_option
     from pgmarl_sumo.core.validation import MAX_TABLE_BYTES, check_file_size
     from pgmarl_sumo.runs.executor import remove_work
-    from pgmarl_sumo.runs.sumo_run import config_from_manifest, default_closures, run_scenario
+    from pgmarl_sumo.runs.sumo_run import config_from_manifest, run_scenario
     from pgmarl_sumo.sumo.config import RunConfig
     from pgmarl_sumo.sumo.fleet_def import split_depots
-    from pgmarl_sumo.sumo.rerouters import load_closures
-    from pgmarl_sumo.sumo_nets import BUNDLED
+    from pgmarl_sumo.sumo.rerouters import closure_source
 
     out = check_output(args.out, overwrite=args.overwrite)
     if args.retries < 0:
         raise InputError(f"--retries: must be at least 0, got {args.retries}")
     scenario = scenario_path(args.scenario)
     for path, what in ((args.closures, "closures file"), (args.tasks_file, "tasks file")):
-        if path is not None:
+        if path not in (None, "none", "default"):
             check_file_size(path, what, MAX_TABLE_BYTES)
-    closures = tuple(load_closures(args.closures)) if args.closures else ()
-    closures += tuple(parse_close_option(c) for c in args.close)
-    if (args.scenario is None or args.scenario in BUNDLED) and not args.closures and not args.close:
-        closures = default_closures(scenario)
+    closures = None  # the scenario's example schedule
+    if args.closures or args.close:
+        closures = (closure_source(args.closures) or () if args.closures else ()) + closure_source(args.close)
     cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=tuple(shlex.split(args.sumo_args)),
                     depots=split_depots(args.depots) if args.depots else (),
                     **values(RunConfig, synced(args), [*RUN, "rewards.gamma"]))
@@ -77,10 +74,10 @@ def register(sub) -> None:
     from pgmarl_sumo.sumo.config import SUMO_STRATEGIES, RunConfig
 
     p = sub.add_parser("run", help="the inspection fleet in a SUMO scenario",
-                       epilog="A bundled scenario (or none: district10) runs with its example closure "
-                       "schedule sumo_nets/NAME/closures.csv unless --closures or --close is given; a "
-                       ".sumocfg path runs with its own rerouters only. An edge id starting with '-' is "
-                       "given as --close=-EDGE@BEGIN:END (or --close -EDGE@BEGIN:END).")
+                       epilog="A scenario runs with its example closure schedule, the closures.csv beside "
+                       "its .sumocfg (the bundled ones have one), unless --closures or --close is given. "
+                       "An edge id starting with '-' is given as --close=-EDGE@BEGIN:END (or --close "
+                       "-EDGE@BEGIN:END).")
     p.add_argument("scenario", nargs="?", help="a .sumocfg, or a bundled name (default: district10)")
     groups = {name: p.add_argument_group(name) for name in GROUPS}
     for name, specs in GROUPS.items():
@@ -93,8 +90,9 @@ def register(sub) -> None:
         "--depots", metavar="EDGE[:POS],...", help="fixed start points, one per vehicle (POS default: "
         "mid-edge; default: drawn per episode); ids starting with '-': --depots=-123#0,...")
     closures = groups["closures and information"]
-    closures.add_argument("--closures", type=Path,
-                          help="closure schedule: CSV (target,begin_s,end_s) or rerouter XML")
+    closures.add_argument("--closures", metavar="FILE|none",
+                          help="closure schedule: CSV (target,begin_s,end_s) or rerouter XML; none: no "
+                          "runtime closures (default: the closures.csv beside the scenario, if any)")
     closures.add_argument("--close", action="append", default=[], metavar="EDGE@BEGIN:END",
                           help="close an edge or lane during [BEGIN, END) s (repeatable; END empty: to the "
                           "end)")

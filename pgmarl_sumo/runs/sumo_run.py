@@ -47,7 +47,7 @@ from pgmarl_sumo.runs.outputs import atomic_dir
 from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
 from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
 from pgmarl_sumo.sumo.job import Job
-from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
+from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 from pgmarl_sumo.sumo.sim_outputs import PREFIX as SUMO_PREFIX
 from pgmarl_sumo.sumo.sim_outputs import write_outputs
 from pgmarl_sumo.sumo.worker import run_job
@@ -410,12 +410,6 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         depots=depots[depots.episode == first.episode], task_points=task_points[task_points.episode == 0],
         errors=errors, timing=timing, sumo_outputs=sumo_outputs,
     )
-
-
-def default_closures(scenario: Path) -> tuple[Closure, ...]:
-    """The example runtime schedule ``closures.csv`` next to a bundled scenario (none if absent)."""
-    path = scenario.parent / "closures.csv"
-    return tuple(load_closures(path)) if path.exists() else ()
 
 
 def config_record(cfg: RunConfig) -> dict:

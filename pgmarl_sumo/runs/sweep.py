@@ -38,7 +38,7 @@ from typing import NoReturn
 import numpy as np
 import pandas as pd
 
-from pgmarl_sumo.core.closures import Closure, parse_close_option
+from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.jobkeys import job_key
 from pgmarl_sumo.core.qtable import QConfig
@@ -49,6 +49,7 @@ from pgmarl_sumo.runs.executor import finished, load_result, open_work, run_jobs
 from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.runs.sumo_run import JobPlan, plan_jobs, versions, write_records
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig, prepare
+from pgmarl_sumo.sumo.rerouters import closure_source
 from pgmarl_sumo.sumo.worker import run_job
 
 #: ``[axes]`` keys of one value or a list of them, each the RunConfig field of the same name.
@@ -120,24 +121,17 @@ def _scenario(path: Path, name: str) -> Path:
     return file
 
 
-def _closures(path: Path, entry: object, scenario: Path) -> tuple[str, tuple[Closure, ...]]:
-    """(label, closures) of one ``axes.closures`` entry."""
-    from pgmarl_sumo.runs.sumo_run import default_closures
-    from pgmarl_sumo.sumo.rerouters import load_closures
-
-    if isinstance(entry, list) and all(isinstance(c, str) for c in entry):
-        return ",".join(entry) or "none", tuple(parse_close_option(c) for c in entry)
-    if entry == "none":
-        return "none", ()
-    if entry == "default":  # the closures.csv beside the scenario, as the bundled ones have
-        return "default", default_closures(scenario)
-    if isinstance(entry, str):
-        file = (path.parent / entry).resolve()
-        if not file.is_file():
-            _fail(path, "axes.closures", f"{entry!r}: closures file not found")
-        return entry, tuple(load_closures(file))
-    _fail(path, "axes.closures", f"an entry must be \"default\", \"none\", a file or a list of "
-          f"EDGE@BEGIN:END strings, got {entry!r}")
+def _closures(path: Path, entry: object) -> tuple[str, tuple[Closure, ...] | None]:
+    """(label, closures) of one ``axes.closures`` entry: ``run``'s closure sources (None: each scenario's
+    example schedule), files relative to the sweep file."""
+    if not (isinstance(entry, str) or isinstance(entry, list) and all(isinstance(c, str) for c in entry)):
+        _fail(path, "axes.closures", f"an entry must be \"default\", \"none\", a file or a list of "
+              f"EDGE@BEGIN:END strings, got {entry!r}")
+    label = entry if isinstance(entry, str) else ",".join(entry) or "none"
+    try:
+        return label, closure_source(entry, base=path.parent.resolve())
+    except InputError as exc:
+        _fail(path, "axes.closures", str(exc))
 
 
 def _options(path: Path, table: dict, axes: dict, where: str = "options") -> dict:
@@ -236,7 +230,7 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     if not isinstance(data.get("options", {}), dict):
         _fail(path, "options", "must be a table")
     options = _options(path, data.get("options", {}), axes)
-    default = RunConfig(scenario=Path("x"))
+    default = RunConfig()
     names = _list(path, "axes.scenarios", axes["scenarios"], str)
     seeds = axes.get("seeds", [default.seed])
     if isinstance(seeds, int) and not isinstance(seeds, bool):
@@ -259,15 +253,10 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     scalars = {a: [options[a]] if a in options else _axis_values(path, axes, a, default) for a in SCALAR_AXES}
     shown = [a for a in SCALAR_AXES if a in axes and a not in ("fleet", "tasks")]
 
+    sets = [_closures(path, e) for e in closure_entries]
     cells = []
     for name in names:
         scenario = _scenario(path, name)
-        try:
-            sets = [_closures(path, e, scenario) for e in closure_entries]
-        except InputError as exc:
-            if str(exc).startswith(str(path)):
-                raise
-            _fail(path, "axes.closures", str(exc))
         for seed, (label, closures), *values in itertools.product(seeds, sets, *scalars.values()):
             point = dict(zip(scalars, values, strict=True))
             extra = "".join(f" {a}={_shown(point[a])}" for a in shown)

@@ -35,8 +35,9 @@ from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, lo
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
-from pgmarl_sumo.sumo.rerouters import sumocfg_closures
+from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
+from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, example_schedule, resolve_scenario
 
 SUMO_STRATEGIES: tuple[str, ...] = strategy_names("sumo")
 
@@ -51,8 +52,9 @@ class RunConfig(EpisodeSettings):
     """One ``run``: the scenario, the fleet, the strategies, the closures, and how its episodes are played
     (:class:`~pgmarl_sumo.sumo.job.EpisodeSettings`)."""
 
-    scenario: Path
-    """The ``.sumocfg`` (its own background traffic and static closures are used)."""
+    scenario: str | Path = DEFAULT_SCENARIO
+    """The ``.sumocfg``, or a bundled scenario's name (its own background traffic and static closures are
+    used)."""
     fleet: int = 3
     """Inspection vehicles N."""
     tasks: int = 6
@@ -61,8 +63,9 @@ class RunConfig(EpisodeSettings):
     """A tasks CSV ``task_id,edge,pos,service_s`` used in every episode."""
     strategies: tuple[str, ...] = default_names("sumo")
     """Strategies to run, each on the same tasks, depots and closures."""
-    closures: tuple[Closure, ...] = ()
-    """Temporary closures injected at run time."""
+    closures: tuple[Closure, ...] | None = None
+    """Temporary closures injected at run time; None: the scenario's example schedule, the
+    ``closures.csv`` beside its ``.sumocfg`` (the bundled scenarios have one), or none without one."""
     depots: tuple[tuple[str, float | None], ...] = ()
     """Fixed (edge, pos) start points, one per vehicle (pos None: mid-edge; default: drawn per episode)."""
     policy: Path | None = None
@@ -103,6 +106,14 @@ class RunConfig(EpisodeSettings):
                      seed=SEED, service_s=NON_NEGATIVE_TIME, workers=Range(0, 1024))
         super().__post_init__()
         check_names(self, "strategies", SUMO_STRATEGIES)
+        try:
+            scenario = resolve_scenario(self.scenario)
+        except InputError as exc:
+            fail(self, "scenario", str(exc))
+        object.__setattr__(self, "scenario", scenario)
+        if self.closures is None:
+            example = example_schedule(scenario)
+            object.__setattr__(self, "closures", tuple(load_closures(example)) if example else ())
         if not all(isinstance(c, Closure) for c in self.closures):
             fail(self, "closures", "must be Closure objects")
         try:

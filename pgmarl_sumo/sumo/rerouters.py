@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from pathlib import Path
 
 import sumolib
 from sumolib.miscutils import parseTime
 
-from pgmarl_sumo.core.closures import Closure, ClosureSchedule, read_csv
+from pgmarl_sumo.core.closures import Closure, ClosureSchedule, parse_close_option, read_csv
 from pgmarl_sumo.core.errors import InputError, read_xml
 from pgmarl_sumo.sumo.adapter import config_files
 
@@ -104,3 +105,19 @@ def sumocfg_closures(cfg: str | Path) -> ClosureSchedule:
     """The rerouter closures of a ``.sumocfg``'s additional files."""
     files = config_files(cfg, "additional-files")
     return ClosureSchedule(tuple(c for f in files for c in read_rerouters(f)))
+
+
+def closure_source(entry: str | Path | Sequence[str], base: Path = Path(".")) -> tuple[Closure, ...] | None:
+    """One source of runtime closures as ``run`` and ``sweep`` name it: ``"default"`` (None: the scenario's
+    example schedule, see :class:`~pgmarl_sumo.sumo.config.RunConfig`), ``"none"``, a ``.csv`` schedule or
+    ``.xml`` rerouter file (relative to ``base``), or a list of ``EDGE@BEGIN:END`` options."""
+    if not isinstance(entry, str | Path):
+        return tuple(parse_close_option(c) for c in entry)
+    if entry == "default":
+        return None
+    if entry == "none":
+        return ()
+    file = base / entry
+    if not file.is_file():
+        raise InputError(f"{entry}: closures file not found")
+    return tuple(load_closures(file))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -558,7 +557,7 @@ def _sumo_report(n: int, kind: str):
             rows.append(row)
     timing = {"wall_s": 1.0, "sumo_s": 0.5, "controller_s": 0.1, "train_s": 0.0}
     empty = pd.DataFrame()
-    return SumoReport(RunConfig(scenario=Path("district10.sumocfg"), episodes=n),
+    return SumoReport(RunConfig(scenario="district10", episodes=n),
                       pd.DataFrame(rows), empty, empty, pd.DataFrame(columns=["target"]),
                       {"timing": timing}, empty, empty, empty)
 

@@ -10,6 +10,8 @@ import pytest
 
 from pgmarl_sumo.cli.main import main
 from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.sumo.rerouters import load_closures
+from pgmarl_sumo.sumo_nets import scenario_path
 
 GOOD = {"map": ["....", ".#..", "...."], "agents": [[0, 0]], "tasks": [[2, 3]]}
 
@@ -209,10 +211,10 @@ def test_every_option_default_is_the_config_default():
 
     parser = build_parser()
     run = values(RunConfig, parser.parse_args(["run"]), RUN)
-    assert RunConfig(scenario="x", **run) == RunConfig(scenario="x")
+    assert RunConfig(**run) == RunConfig()
     assert PaperConfig(**values(PaperConfig, parser.parse_args(["paper"]), PAPER)) == PaperConfig()
     train = values(RunConfig, parser.parse_args(["train"]), TRAIN)
-    assert train["q"] == RunConfig(scenario="x").q and train["fleet"] == 3
+    assert train["q"] == RunConfig().q and train["fleet"] == 3
 
 
 def test_learning_options_reach_the_config(tmp_path):
@@ -259,19 +261,40 @@ def test_run_and_run_district10_use_the_same_default_closures(tmp_path, monkeypa
     monkeypatch.setattr(run_module, "run_scenario", fake)
     assert main(["run", *scenario, "--quiet", "--out", str(tmp_path / "out")]) == 2
     assert [c.target for c in seen["closures"]] == [
-        c.target for c in run_module.default_closures(scenario_path())]
+        c.target for c in load_closures(scenario_path().parent / "closures.csv")]
     assert seen["closures"]
+
+
+@pytest.mark.parametrize(("options", "targets"), [
+    (["--closures", "none"], []), (["--closures", "none", "--close", "E4F4@30:60"], ["E4F4"]),
+    (["--close", "E4F4@30:60", "--close", "D5D6_0@0:"], ["E4F4", "D5D6_0"])])
+def test_given_closures_replace_the_scenarios_own(tmp_path, monkeypatch, options, targets):
+    import pgmarl_sumo.runs.sumo_run as run_module
+
+    seen = {}
+
+    def fake(cfg, **kw):
+        seen["closures"] = cfg.closures
+        raise InputError("stop")
+
+    monkeypatch.setattr(run_module, "run_scenario", fake)
+    assert main(["run", *options, "--quiet", "--out", str(tmp_path / "out")]) == 2
+    assert [c.target for c in seen["closures"]] == targets
 
 
 def test_configs_validate_in_python_too():
     from pgmarl_sumo.core.qtable import QConfig
     from pgmarl_sumo.sumo.config import RunConfig
 
-    cfg = RunConfig(scenario="x.sumocfg", strategies="greedy")
-    assert cfg.scenario == Path("x.sumocfg") and cfg.strategies == ("greedy",)
-    for bad in ({"fleet": 2.5}, {"fleet": True}, {"seed": -1}, {"horizon_s": math.inf}):
+    cfg = RunConfig(scenario="irregular", strategies="greedy")
+    assert cfg.scenario == scenario_path("irregular") and cfg.strategies == ("greedy",)
+    assert cfg.closures == tuple(load_closures(scenario_path("irregular").parent / "closures.csv"))
+    for bad in ({"fleet": 2.5}, {"fleet": True}, {"seed": -1}, {"horizon_s": math.inf},
+                {"scenario": "district1"}):
         with pytest.raises(InputError):
-            RunConfig(scenario="x", **bad)
+            RunConfig(**{"scenario": "district10", **bad})
+    with pytest.raises(InputError, match="RunConfig.scenario: district1: scenario file not found"):
+        RunConfig(scenario="district1")
     with pytest.raises(ValueError, match="alpha_end"):
         QConfig(alpha_end=math.nan)
     from pgmarl_sumo.runs.paper import PaperConfig

@@ -62,10 +62,12 @@ def test_in_sumo_needs_a_scenario(tmp_path, capsys):
     assert "--in-sumo: name the SUMO scenario" in capsys.readouterr().err
 
 
-def test_a_worker_that_dies_ends_the_training_instead_of_hanging(tmp_path):
-    # the worker's env cannot load its scenario: the worker process exits, the pool breaks
-    cfg = replace(SMALL, scenario=tmp_path / "missing.sumocfg")
-    with pytest.raises(JobFailed, match="every rollout of episodes 0-3 failed.*missing.sumocfg"):
+def test_a_training_whose_every_rollout_fails_ends_with_the_error_instead_of_hanging(tmp_path):
+    # each worker's env cannot load the scenario's network: every rollout of the first round fails
+    broken = tmp_path / "broken.sumocfg"
+    broken.write_text('<configuration><input><net-file value="missing.net.xml"/></input></configuration>')
+    cfg = replace(SMALL, scenario=broken)
+    with pytest.raises(JobFailed, match="every rollout of episodes 0-3 failed.*missing.net.xml"):
         train_in_sumo(cfg, workers=1, progress=False)
 
 

@@ -176,7 +176,7 @@ def test_a_manifest_from_before_the_tie_rule_repeats_the_solvers_pick(tmp_path):
     solver's pick, one written since names its rule."""
     from pgmarl_sumo.runs.sumo_run import config_from_manifest, config_record
 
-    config = config_record(RunConfig(scenario=tmp_path / "x"))
+    config = config_record(RunConfig())
     assert config.pop("ties") == "held"
     for extra, rule in (({}, "solver"), ({"ties": "held"}, "held")):
         path = tmp_path / "manifest.json"

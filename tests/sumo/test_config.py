@@ -27,3 +27,38 @@ def test_every_episode_setting_reaches_every_job(tmp_path):
     assert len(jobs) == len(set(keys)) == 4
     assert all(job.settings() == cfg.settings() for job in jobs)
     assert cfg.settings() != EpisodeSettings()
+
+
+def test_a_scenario_names_a_bundled_one_or_a_file_and_is_checked_when_built(tmp_path):
+    from pgmarl_sumo.core.errors import InputError
+
+    assert RunConfig(scenario="irregular").scenario == scenario_path("irregular")
+    assert RunConfig().scenario == scenario_path("district10")
+    for bad in ("district1", tmp_path / "missing.sumocfg"):
+        try:
+            RunConfig(scenario=bad)
+        except InputError as exc:
+            assert str(exc).startswith(f"RunConfig.scenario: {bad}: scenario file not found")
+        else:
+            raise AssertionError(f"{bad} was accepted")
+
+
+def test_one_rule_for_a_scenarios_own_closures(tmp_path):
+    """None: the closures.csv beside the .sumocfg, for a bundled scenario and a user's alike; () none."""
+    import shutil
+
+    from pgmarl_sumo.core.closures import Closure
+    from pgmarl_sumo.sumo.rerouters import load_closures
+
+    bundled = RunConfig(scenario="district10")
+    assert bundled.closures == tuple(load_closures(scenario_path("district10").parent / "closures.csv"))
+    assert RunConfig(scenario="district10", closures=()).closures == ()
+    mine = tmp_path / "mine"
+    shutil.copytree(scenario_path("district10").parent, mine)
+    (mine / "closures.csv").unlink()
+    assert RunConfig(scenario=mine / "district10.sumocfg").closures == ()
+    (mine / "closures.csv").write_text("target,begin_s,end_s\nE4F4,30,600\n")
+    closures = RunConfig(scenario=mine / "district10.sumocfg").closures
+    assert [(c.target, c.begin_s, c.end_s) for c in closures] == [("E4F4", 30.0, 600.0)]
+    given = (Closure("E4F4", 10, 20),)
+    assert RunConfig(scenario=mine / "district10.sumocfg", closures=given).closures == given

@@ -328,7 +328,7 @@ def test_every_episode_kind_gives_its_controller_the_truth_and_the_dispatch_rule
     job = Job(strategy="nexthop", episode=0, seed=1, sumocfg="fake", tasks=tuple(TASKS), depots=tuple(DEPOTS),
               closures=(), static_closures=(), horizon_s=900, out_dir=str(tmp_path), switch_margin=0.3,
               closure_info="delayed:60", ties="solver")
-    cfg = RunConfig(scenario=tmp_path / "x.sumocfg")
+    cfg = RunConfig()
     for ep in (ControlledEpisode(job, sim=FakeSim(net), network=net),
                _EnvEpisode(job, FakeSim(net), net, cfg, yielding=False)):
         assert ep.controller.truth is ep.closures.truth.topology
