@@ -1,41 +1,14 @@
 """Conflict-based search (Sharon et al. 2015) and its bounded-suboptimal form, ECBS (Barer et al. 2014).
 
-The problem is one *leg* of a task-visiting fleet: agent i starts at
-``starts[i]`` and must visit ``goals[i]`` (``-1``: no goal, the agent is
-*parked*). Moves are synchronous over a move table ``moves[node, action]``
-(next node, ``-1`` blocked; action 4, stay, maps a node to itself); two agents
-may neither occupy one node (vertex conflict) nor swap nodes (edge conflict).
-Following and rotations are allowed, as in the project's collision model.
-
-Cost (sum of costs, integral): until an agent has visited its goal every
-time step costs 1 (its arrival time); after that — and for a parked agent
-from the start — each move costs 1 and waiting is free. A visited goal does
-not hold the agent: it may move on to let others pass, and a parked agent may
-be asked to step aside, each at the price of its moves. Paths cover
-``t = 0…horizon``; an agent stays where its path ends. With
-``leave_at_goal`` an agent with a goal is instead gone the step after it
-arrives (node ``-1``: nowhere, no cost), the model of a fleet whose agent is
-handed its next task at once; the caller replans at the first arrival.
-Optional ``tie_cost`` per node breaks ties between equally cheap paths.
-
-:func:`conflict_based_search` with ``weight = 1`` returns a minimum-cost
-conflict-free plan (CBS: best-first over the constraint tree, each agent's
-path an optimal space-time A* under its constraints, ties broken towards
-fewer conflicts, with the bypass of Boyarski et al. 2015: a child as cheap as
-its parent with fewer conflicts replaces the parent's paths instead of
-branching). With ``weight = w > 1`` the low level is a focal search (as in
-ECBS): among states whose f is within ``w`` of the smallest, the one with
-fewest conflicts against the other agents' paths is expanded, so each path
-costs at most ``w`` times its optimum under its constraints; the high level
-stays best-first on cost, so the plan costs at most ``w`` times the optimum
-(BCBS(1, w) in Barer et al. 2014; ECBS's high-level focal list, which picks
-the node of fewest conflicts within the bound, chases conflicts that shift
-one step later at every split in corridors and was dropped). ``max_nodes``
-(expanded constraint-tree nodes) and ``max_seconds`` bound the effort; a search that runs out returns status
-``"budget"`` and no paths. The node budget is deterministic; the time budget
-(off by default) is not.
-
-Pure functions over numpy inputs; nothing here imports :mod:`pgmarl_sumo`.
+One *leg* of a task-visiting fleet: agent i starts at ``starts[i]`` and must visit
+``goals[i]`` (``-1``: parked). Moves are synchronous over a move table
+``moves[node, action]`` (next node, ``-1`` blocked; action 4 stays); no two agents
+share a node or swap. Sum of costs: a step costs 1 until the agent has visited its
+goal, then each move costs 1 and waiting is free (a parked agent may be asked to
+step aside). With ``weight = 1`` the plan is optimal (CBS with the bypass of
+Boyarski et al. 2015); with ``w > 1`` the low level is a focal search and the plan
+costs at most w times the optimum (BCBS(1, w)). ``max_nodes`` and ``max_seconds``
+bound the effort (status ``"budget"``). Pure functions; ``docs/grid.md`` has more.
 
 A T junction: nodes 0-1-2 in a row, node 3 below 1. Agent 0 goes from 0 to
 2 while the parked agent 1 steps down out of its way (cost 2 + 1):
@@ -44,9 +17,6 @@ A T junction: nodes 0-1-2 in a row, node 3 below 1. Agent 0 goes from 0 to
 >>> r = conflict_based_search(moves, np.array([0, 1]), np.array([2, -1]), horizon=4)
 >>> r.status, r.cost, r.paths.tolist()
 ('optimal', 3, [[0, 1, 2, 2, 2], [1, 3, 3, 3, 3]])
-
-Size: the high-level constraint tree and the space-time low level are one
-algorithm.
 """
 
 from __future__ import annotations

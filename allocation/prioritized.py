@@ -1,21 +1,11 @@
 """Prioritized planning with a space-time reservation table (Silver 2005, CA*).
 
-Agents plan one after another, in priority order, a shortest path in
-(node, time) that avoids every earlier agent's reservations: a *vertex*
-reservation (node, t) and, through the table of where each reserving agent
-goes next, the *edge* (swap) reservation u→v at t for whoever would move v→u.
-An agent that reaches its goal at time T reserves it from T to the horizon, so
-it may arrive only once no earlier agent needs the goal any more. Agents
-without a goal (``-1``) reserve their start for the whole horizon.
-
-Fallback (the planner is incomplete): an agent that finds no path within the
-horizon becomes *stationary* — it reserves its start for the whole horizon
-like an idle agent — and planning restarts with it; callers wait and replan
-(:attr:`Plan.stuck` says who). The result is always conflict-free.
-
-Pure functions over numpy inputs: a move table ``moves[node, action]`` of
-next nodes (``-1`` blocked; action 4, stay, maps a node to itself). Nothing
-here imports :mod:`pgmarl_sumo`.
+Agents plan one after another, in priority order, a shortest path in (node, time)
+that avoids every earlier agent's vertex and swap reservations; an agent at its
+goal at T reserves it to the horizon, one without a goal reserves its start.
+Incomplete: an agent that finds no path becomes stationary and planning restarts
+with it (:attr:`Plan.stuck` says who); the result is always conflict-free. Pure
+functions over a move table ``moves[node, action]`` (``-1`` blocked; action 4 stays).
 
 >>> moves = np.array([[-1, -1, -1, 1, 0], [-1, -1, 0, 2, 1], [-1, -1, 1, -1, 2]])
 >>> plan_prioritized(moves, np.array([0]), np.array([2]), horizon=4).paths.tolist()

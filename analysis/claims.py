@@ -1,35 +1,12 @@
 """Check the paper's claims (Sections 3.2–3.4) against a run's records.
 
-Every verdict is computed from the data; when a strategy a claim needs is
-missing, the claim is reported as not checked. Only the paper's strategies
-(``greedy``, ``hungarian-bfs``, ``pgmarl``) take part in comparisons; other
-strategies in the records are ignored. Failed runs (non-empty ``error``) are
-excluded; unsuccessful test episodes (step cap reached) are kept, as in the
-paper's box plots.
-
-How the paper's words are made measurable:
-
-- (a) "lowest total steps": Auction+BFS has the lowest mean total steps.
-- (b) "median slightly higher": 1 ≤ median(PG-MARL) / median(Auction+BFS) ≤
-  ``steps_tolerance`` (1.15); the paired ratio of means is reported too.
-- (c) "more concentrated box": PG-MARL's interquartile range is smaller than
-  Greedy's.
-- (d) execution time: summed ``exec`` seconds of ``timing`` are lowest for Greedy
-  and highest for PG-MARL.
-- (e) "highest collision frequency": Greedy's mean collisions exceed every
-  other strategy's.
-- (f) Auction+BFS's mean collisions are below Greedy's, and its box plot shows
-  at least two outliers (above q3 + 1.5·IQR), all with 3 to 10 collisions.
-- (g) "near-zero collisions": PG-MARL's mean is at most ``near_zero`` (0.5) per
-  test episode.
-- (h) training, on trailing rolling means over ``window`` episodes (averaged
-  across seeds): total steps at 40% of training (episode 1000 of 2500) are
-  within ``low_range`` (1.25×) of the final level and at least that factor
-  below the first window's level; collisions are below 10 at
-  40% and stay below 10 from 60% (episode 1500) on.
-
-Size: one small verdict function per claim of the paper, kept side by side
-with the claim's text.
+Every verdict is computed from the data; a claim whose strategy is missing is
+reported as not checked. Only the paper's strategies (``greedy``,
+``hungarian-bfs``, ``pgmarl``) take part; failed runs (non-empty ``error``) are left
+out, unsuccessful test episodes kept, as in the paper's box plots. How each of the
+paper's words is made measurable — (a) lowest total steps … (h) training
+convergence — is the claims table below (``_CLAIMS``) with the thresholds its verdict
+functions apply, and ``docs/grid.md`` in words.
 """
 
 from __future__ import annotations

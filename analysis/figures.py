@@ -4,8 +4,6 @@ Each function returns a :class:`matplotlib.figure.Figure` built without pyplot,
 so nothing touches global state or needs a display; the caller saves it
 (``fig.savefig(path)``). Failed runs (non-empty ``error``) are left out of
 every plot.
-
-Size: one function per figure sharing the labels and colours; each is short.
 """
 
 from __future__ import annotations

@@ -1,23 +1,12 @@
 """Descriptive statistics over record DataFrames, with intervals that respect each metric's range.
 
-Every function takes a DataFrame and returns a new one; nothing is modified in
-place. Groups keep the order in which they first appear in the input, so a
-report lists strategies in the order they were run.
-
-Intervals: proportions get Wilson score intervals
-(:func:`scipy.stats.binomtest`); means, interquartile means and ratios get
-percentile bootstrap intervals (:func:`scipy.stats.bootstrap`, seeded, paired
-where the data are paired). Every interval is clipped to its metric's domain
-(:func:`metric_domain`: proportions in [0, 1], counts, distances and times
-≥ 0), and is NaN where fewer than two values exist — a single value has no
-spread to estimate.
-
-Rows whose ``error`` column holds a non-empty string are *failed runs* (the
-episode crashed rather than merely missing tasks): they are left out of every
-statistic and counted in an ``n_failed`` column instead.
-
-Size: the interval machinery every report uses (domains, bootstrap, Wilson,
-seed-level IQM), kept together so every table computes intervals the same way.
+Every function takes a DataFrame and returns a new one; groups keep the order in
+which they first appear. Proportions get Wilson score intervals, means,
+interquartile means and ratios percentile bootstrap intervals (seeded, paired where
+the data are); every interval is clipped to its metric's domain
+(:func:`metric_domain`) and is NaN where fewer than two values exist. Rows with a
+non-empty ``error`` are failed runs: left out of every statistic and counted in
+``n_failed``. ``docs/metrics.md`` states the rules every report shares.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Mutation check: break the learning core one way at a time and see whether the fast tests notice.
 
 Each mutation replaces one exact snippet of a core module (the pure-Python
-reference in ``qlearning``, ``rewards``, ``moves``, ``observation``, the SUMO env's shaping,
+reference in ``core.qtable``, ``grid.rewards``, ``moves``, ``observation``, the SUMO env's shaping,
 the SUMO dispatch's tie rule, and the compiled kernel's training and evaluation) in a copy of
 the project; the fast suite then runs on the copy (``pytest -x -m "not slow"``, stopping at
 the first failure). A mutation is *killed* when a test fails; the line names that test. The

@@ -1,28 +1,13 @@
 """Regenerate the bundled scenarios: ``python -m pgmarl_sumo.sumo_nets.generate [--out DIR]``.
 
-Everything is built with the ``netgenerate``, ``netconvert`` and
-``randomTrips.py``/``generateRerouters.py`` shipped in the eclipse-sumo wheel,
-with fixed seeds; SUMO's "generated on <date>" header comments are replaced
-by a fixed line, so two runs give byte-identical files.
-
-``district10``
-    A 10×10 ``netgenerate --grid`` (100 m blocks, 2 lanes, priority
-    junctions, ids ``A0``..``J9``). Its static closures are the walls of
-    :data:`pgmarl_sumo.grid.maps.PAPER_MAP`: map cell ``(row r, col c)`` is the
-    junction named by column letter ``"ABCDEFGHIJ"[c]`` and row digit
-    ``9 - r`` (netgenerate's y grows north, map rows grow south), so cell
-    (0, 0) is ``A9`` and (9, 9) is ``J0``. Every edge touching a ``#``
-    junction is closed in ``district10.closures.xml`` (a rerouter, 0–86400 s),
-    and background traffic is routed on a copy of the net without those
-    edges, so no background route crosses a wall.
-``irregular``
-    A seeded ``netgenerate --rand`` district: one-way streets (bidi
-    probability 0.6), 1–3 lanes, sidewalks (so edges carry lanes the fleet
-    may not use), guessed traffic lights; a rerouter closes two streets from
-    600 s to 1800 s. Its ``.sumocfg`` has a ``<gui_only>`` section.
-
-``python -m pgmarl_sumo.sumo_nets.generate --city JUNCTIONS --out DIR`` builds a larger
-random city in ``DIR/city`` on demand (:func:`city`; not bundled).
+Everything is built with the ``netgenerate``, ``netconvert``, ``randomTrips.py`` and
+``generateRerouters.py`` of the eclipse-sumo wheel, with fixed seeds; SUMO's
+"generated on <date>" headers are replaced by a fixed line, so two runs give
+byte-identical files. ``district10`` is a 10×10 grid whose rerouter closes the
+walls of :data:`pgmarl_sumo.grid.maps.PAPER_MAP` (cell (r, c) is the junction of
+column letter c and row digit 9 − r), ``irregular`` a seeded random district with
+one-way streets, sidewalks and a timed closure; ``--city JUNCTIONS`` builds a larger
+random city on demand (:func:`city`). ``docs/scenarios.md`` describes each.
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ def register(sub) -> None:
     """Add the ``sweep`` command."""
     p = sub.add_parser("sweep", help="a scenario x strategy x seed x closures grid, resumable",
                               epilog="OUT/results/ holds one result per finished job; OUT/report/ the "
-                              "merged report. See the README's Sweeps section for the file's schema.")
+                              "merged report. docs/sweeps.md is the file's schema.")
     p.add_argument("file", type=Path, help="the sweep's TOML file")
     p.add_argument("--report", action="store_true",
                    help="only (re)build OUT/report/ from the results saved so far")

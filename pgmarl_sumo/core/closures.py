@@ -1,38 +1,16 @@
 """Scheduled road closures: the schedule, its readers and the closure mask at time t.
 
-A :class:`Closure` closes one *target* — an edge id (a SUMO edge, or a grid
-arc ``"r,c>r,c"``) or a SUMO lane id (``edge_0``) — during ``[begin_s,
-end_s)`` seconds. It may be *partial*: ``allow`` lists the vehicle classes
-still allowed through (all others are closed out), ``disallow`` the classes
-closed out (all others pass); at most one of the two, as in SUMO's rerouters.
-A partial closure closes the target for the fleet only when it closes out
-the fleet's vClass. Sources:
-
-- CSV schedules (:func:`read_csv`) with header ``target,begin_s,end_s``
-  (an empty ``end_s`` is ∞);
-- Python objects (:meth:`ClosureSchedule.from_objects`) and the CLI's
-  ``--close EDGE@BEGIN:END`` (:func:`parse_close_option`);
-- SUMO rerouter files and a ``.sumocfg``'s additional files
-  (:mod:`pgmarl_sumo.sumo.rerouters`).
-
-On a network an edge counts as closed while a closure names it, or while
-every fleet-usable lane of it is closed by lane closures. Closures of edges or
-lanes the fleet cannot use are valid and change nothing.
-:meth:`ClosureSchedule.apply` makes the topology's mask *equal* the schedule's
-at t, so :class:`~pgmarl_sumo.core.potentials.Potentials` follows it.
-
-**Time.** Times are seconds and may be fractional (30.5). A runner that steps
-a clock applies the schedule at the first step at or after each change time
-(:meth:`ClosureSchedule.change_times`): it compares with ``>=``, never ``==``,
-and :meth:`ClosureSchedule.active` at that step is what holds then.
-
-This module is simulator-independent: a network that has lanes (a SUMO
-network) describes them through a ``lane_map()`` method returning a
-:class:`LaneMap`; a bare :class:`~pgmarl_sumo.core.topology.Topology` has none.
-
-Size: one data type with its three text formats (CSV, ``--close``, schedules)
-and their one-line errors; the SUMO-specific readers live in
-:mod:`pgmarl_sumo.sumo.rerouters`.
+A :class:`Closure` closes one *target* — an edge id (a SUMO edge, or a grid arc
+``"r,c>r,c"``) or a lane id (``edge_0``) — during ``[begin_s, end_s)`` seconds,
+for every vehicle or, with ``allow`` / ``disallow``, partially. Sources here: CSV
+schedules (:func:`read_csv`), Python objects (:meth:`ClosureSchedule.from_objects`)
+and ``--close`` (:func:`parse_close_option`); SUMO's rerouter files are read by
+:mod:`pgmarl_sumo.sumo.rerouters`. :meth:`ClosureSchedule.apply` makes a topology's
+mask *equal* the schedule's at t (an edge is closed while a closure names it or all
+its fleet lanes are closed); a runner applies it at the first step at or after each
+change time (compare with ``>=``, never ``==``). Simulator-independent: a network
+with lanes describes them through ``lane_map()`` (:class:`LaneMap`).
+``docs/closures.md`` states the semantics.
 """
 
 from __future__ import annotations

@@ -1,19 +1,11 @@
 """PG-MARL reward weights and the shaping form: one config for both worlds.
 
 Defaults are the paper's (Section 3.1): task +200, collision −15, step −0.5,
-shaping weight η = 1.5 with Φ the BFS distance to the agent's target.
-
-Shaping forms:
-
-- ``paper``: ``η·(d(s) − d(s′))`` (Equation 3; drops γ);
-- ``ng``: ``η·(d(s) − γ·d(s′))``, the Ng–Harada–Russell form ``γΦ′(s′) − Φ′(s)``
-  with ``Φ′ = −η·d``, which leaves optimal policies unchanged;
-- ``none``.
-
-When an agent reaches its target the terminal potential is 0 (``d(s′) = 0``);
-when the target changes because a task was completed, the shaping of that
-step still uses the old target, so the distance jump is never charged.
-Agents without a target get no reward at all.
+shaping weight η = 1.5 with Φ the BFS distance to the agent's target. Shaping forms:
+``paper`` pays ``η·(d(s) − d(s′))`` (Equation 3; drops γ), ``ng`` ``η·(d(s) − γ·d(s′))``
+(the Ng–Harada–Russell form, which leaves optimal policies unchanged), ``none``
+nothing. The terminal potential is 0, and a step whose target changed because a task
+was completed is shaped with the old target, so the jump is never charged.
 """
 
 from __future__ import annotations

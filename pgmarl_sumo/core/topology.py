@@ -1,25 +1,12 @@
 """The one discrete abstraction shared by the grid world and SUMO networks.
 
-A :class:`Topology` is a directed graph of nodes with planar coordinates (y
-points up, "north") whose arcs carry an id (a SUMO edge id where there is one)
-and a length. Each node has at most one outgoing arc per compass direction;
-the direction index equals the PG-MARL action index:
-
-====== ========= ======
-action direction vector
-====== ========= ======
-0 up   north     (0, +1)
-1 down south     (0, -1)
-2 left west      (-1, 0)
-3 right east     (+1, 0)
-4 stay           (0, 0)
-====== ========= ======
-
-Closures are a boolean mask over arcs that may change at run time; every
-change bumps :attr:`Topology.version` so caches (potentials, move tables)
-know when to refresh. Arcs that exist in the network but are not assigned a
-compass direction (sector clashes on irregular SUMO networks) still count for
-shortest paths.
+A :class:`Topology` is a directed graph of nodes with planar coordinates (y up,
+"north") whose arcs carry an id (a SUMO edge id where there is one) and a length.
+Each node has at most one outgoing arc per compass direction, and the direction
+index is the PG-MARL action index: 0 up (north), 1 down (south), 2 left (west),
+3 right (east), 4 stay. Closures are a boolean mask over arcs that may change at
+run time; every change bumps :attr:`Topology.version`, so caches know when to
+refresh. Arcs without a compass direction still count for shortest paths.
 """
 
 from __future__ import annotations

@@ -1,25 +1,13 @@
 """The grid world as a PettingZoo environment: ``parallel_env()`` and, through PettingZoo's
 conversion wrapper, the AEC ``env()``.
 
-Observations are the PG-MARL state index as a 0-d numpy ``int64`` array
-(``Discrete(144)``, whose dtype is ``int64``), actions ``Discrete(5)`` in the order up, down, left,
-right, stay. Targets follow the Hungarian allocation over BFS distances,
-recomputed on task completion. Rewards are :mod:`pgmarl_sumo.core.rewards`' terms;
-``infos[agent]["reward_terms"]`` holds them by name and
-``infos[agent]["action_mask"]`` (``int8``, one per action) marks the actions
-the static world does not block — a masked move is still legal and counts a
-static collision. Every agent terminates when all tasks are done and is
-truncated at the step cap; ``agents`` is then empty.
-
-``state()`` is the global view, ``int8`` planes of shape ``(2 + agents, rows,
-cols)``: barriers, remaining tasks, then one plane per agent marking its cell.
-``render_mode`` ``"ansi"`` renders the map as text (``#`` barrier, ``*``
-remaining task, agent digits), ``"rgb_array"`` as an image of
-``cell_px`` pixels per cell.
-
-An action must be an integer 0–4 (Python or numpy; not a bool) given for every
-live agent; anything else — ``-1``, ``5``, ``1.0``, ``"up"``, an unknown or a
-missing agent — raises ``ValueError`` naming the agent.
+Observations are the PG-MARL state index (``Discrete(144)``, a 0-d ``int64`` array),
+actions ``Discrete(5)`` (up, down, left, right, stay); targets follow the Hungarian
+allocation, recomputed on task completion. ``infos[agent]`` holds the
+``reward_terms`` by name and an ``action_mask`` (a masked move is legal and counts
+a static collision). ``state()`` is the global ``int8`` view (barriers, remaining
+tasks, one plane per agent); render modes ``ansi`` and ``rgb_array``. A bad action
+raises ``ValueError`` naming the agent. ``docs/grid.md`` documents the env.
 """
 
 from __future__ import annotations

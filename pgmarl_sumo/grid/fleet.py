@@ -3,7 +3,7 @@
 One step follows a fixed skeleton: read the targets → apply the agents'
 actions through :func:`pgmarl_sumo.grid.moves.resolve` → mark tasks visited →
 measure distances to the old targets → reassign targets (the allocation
-layer, only when a task was completed) → report. Counting follows DESIGN.md:
+layer, only when a task was completed) → report. Counting (``docs/paper.md``):
 ``total_steps`` counts node moves of the whole fleet, ``makespan`` time steps
 until every task is done, ``collisions`` blocked moves (static plus agent).
 

@@ -1,43 +1,15 @@
 """Compiled training and evaluation episodes (numba): the computation of the pure-Python paths, bit for bit.
 
-:func:`pgmarl_sumo.grid.training.train` runs one training episode either through
-:class:`~pgmarl_sumo.grid.fleet.FleetEnv` and the numpy helpers of
-:mod:`~pgmarl_sumo.grid.training` (the readable reference) or through
-:func:`episode` here; with a :class:`~pgmarl_sumo.grid.training.PoolSampler`,
-:func:`train_pool` runs many episodes, the sampler's draws included, in one
-call. Both paths give the same Q-tables and train log for the same generator,
-because this module repeats every step exactly:
-
-- the random stream: per step ``rng.random((agents, 5))`` (greedy ties),
-  ``rng.random(agents)`` (exploration) and ``rng.integers(0, 5, agents)``
-  (random actions), drawn through numba's ``np.random.Generator`` support on the
-  same bit generator;
-- the floating-point order: the reward terms are added in
-  :func:`~pgmarl_sumo.core.rewards.total_reward`'s order, the per-step return with
-  numpy's pairwise summation, and the Q increments are all computed from the
-  old values before they are added in agent order (as ``np.add.at`` does);
-- the reassignment on task completion: :func:`_assign` is
-  :func:`pgmarl_sumo.allocation.assignment.hungarian`, with scipy's solver ported
-  (tall matrices transposed, as scipy does).
-
-The ports (numpy's pairwise sum, scipy's assignment solver, numpy's
-``Generator.choice`` without replacement) and the mirrors of ``FleetEnv.step``,
-``moves.resolve``, ``observation.encode``, the reward terms and the Q update
-share this one file, hence its length: numba invalidates its on-disk cache per
-source file, so a compiled function calling into another file would keep a
-stale copy of it after that file changed. Distance fields come from one table per topology and
-closure state (:func:`distance_table`), filled lazily with the BFS rows of
-the nodes that have been targets. Compiled code is cached on disk
-(``cache=True``), so only the first run on a machine pays the compilation.
-
-:func:`evaluate` runs one recorded episode of ``greedy``, ``hungarian-bfs`` or
-Q-tables (with the ablation's tie, stay and reassignment rules) as
-:func:`pgmarl_sumo.grid.episode.run_episode_python` runs it, the same draws
-(``rng.random((agents, 4))`` per step for the BFS descent's ties,
-``rng.random((agents, 5))`` for the tables') and the same records.
-
-Size: numba's cache is per source file, so every compiled function lives here
-(a second file kept running stale code after edits).
+:func:`episode` and :func:`train_pool` train (a whole training on a
+:class:`~pgmarl_sumo.grid.training.PoolSampler` in one call), :func:`evaluate` runs
+one recorded episode of ``greedy``, ``hungarian-bfs`` or Q-tables; both repeat the
+reference (:class:`~pgmarl_sumo.grid.fleet.FleetEnv` and
+:func:`~pgmarl_sumo.grid.episode.run_episode_python`) exactly: the same random
+draws, the same floating-point order, scipy's assignment solver ported. Every
+compiled function lives in this one file because numba's on-disk cache is per
+source file: a call into another file would keep a stale copy of it. Distance
+fields come from one lazily filled table per topology and closure state
+(:func:`distance_table`). ``docs/grid.md`` lists what is repeated and how.
 """
 
 from __future__ import annotations

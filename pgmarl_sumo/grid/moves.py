@@ -1,22 +1,12 @@
 """Synchronous two-phase moves: collect intents, resolve conflicts, commit.
 
-The collision model of the project (DESIGN.md, "Collision model"):
-
-1. A move into a barrier, a closed edge or the boundary leaves the agent in
-   place and counts one *static* collision for it.
-2. Then moves that would put two or more agents in one node (vertex conflict)
-   or make two agents swap nodes (edge conflict) are blocked: those agents
-   stay, and blocking repeats until no conflict remains (a blocked agent can
-   block the agent that wanted its node: cascades, like POGEMA's
-   ``block_both``). Each agent whose move was blocked this way counts one
-   *agent* collision.
-3. An agent that stays, or whose move succeeds, counts none.
-
-Invariants (each has a test): after :func:`resolve` no two agents share a
-node, no two agents swapped, the outcome does not depend on agent order, and
-an agent only ever ends at its intended node or its start node. Following
-(moving into a node its occupant leaves in the same step) and rotations of
-three or more agents are allowed.
+The project's collision model: a move into a barrier, a closed edge or the
+boundary is a *static* collision (the agent stays); then moves into one node or
+swapping two agents are blocked, repeatedly until none remains (cascades, like
+POGEMA's ``block_both``), one *agent* collision per blocked agent. Invariants,
+each tested: no shared node, no swap, no dependence on agent order, an agent ends
+at its intended node or its start. Following and rotations are allowed.
+``docs/grid.md`` states the model in full.
 """
 
 from __future__ import annotations

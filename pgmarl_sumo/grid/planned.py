@@ -1,37 +1,13 @@
 """Centralised planners over the Hungarian targets, executed open loop: references, not policies.
 
-Both strategies take the targets of ``hungarian-bfs`` (Hungarian assignment
-over BFS distances, re-solved on task completion) and plan every agent's
-path jointly in space-time; the plan is followed step by step and recomputed
-when any target changes (a task was completed), when the plan runs out and
-when an agent is not where the plan says. Agents without a target are
-obstacles for the others. The horizon is ``horizon_factor × (largest target
-distance + number of agents)``, at least ``min_horizon`` steps.
-
-- ``hungarian-pp`` (:class:`HungarianPP`): prioritized planning
-  (:func:`pgmarl_sumo.allocation.prioritized.plan_prioritized`); the agent farthest from
-  its target plans first (ties by index). Incomplete: an agent that finds no
-  path waits, and while one does the plan is recomputed at every step.
-- ``hungarian-cbs`` (:class:`HungarianCBS`): conflict-based search
-  (:func:`pgmarl_sumo.allocation.cbs.conflict_based_search`): minimum sum of costs for the
-  leg, vertex and swap conflicts excluded. An agent that visited its task may
-  move on, and one without a target may be asked to step aside, each at the
-  price of its moves (the cost model of :mod:`pgmarl_sumo.allocation.cbs`); while open
-  tasks wait for an agent, one that reaches its target is planned as gone
-  (it is handed a task at once). Among equally cheap plans the search
-  prefers paths through open tasks (a visit completes one) and near the
-  tasks still to hand out (:meth:`HungarianCBS.tie_cost`). The searches
-  of ``weights`` are tried in turn, each within ``max_nodes`` constraint-tree
-  nodes (and ``max_seconds``, if set): by default optimal CBS, then the
-  bounded search with w = 1.5 (each leg ≤ 1.5 × its optimum). When every one
-  runs out (or the leg has no plan within the horizon, e.g. two agents that
-  must cross in a dead end), the leg is a *partial* one: only the agent
-  nearest to its target heads for it, the others make room (optimal CBS), so
-  a task is still completed; only when that fails too the leg is planned by
-  prioritized planning. :meth:`HungarianCBS.stats` reports, per episode, the
-  ``legs`` planned, ``bounded_legs`` (solved with w > 1), ``partial_legs``,
-  ``fallback_legs`` (prioritized planning) and ``plan_s``, the seconds spent
-  planning.
+Both take the targets of ``hungarian-bfs`` and plan every agent's path jointly in
+space-time; the plan is followed step by step and recomputed when a target
+changes, when it runs out and when an agent is not where it says.
+``hungarian-pp`` (:class:`HungarianPP`) is prioritized planning, the agent farthest
+from its target first; ``hungarian-cbs`` (:class:`HungarianCBS`) conflict-based
+search per leg, optimal then bounded (w = 1.5) within a node budget, then a
+partial leg, then prioritized planning. :meth:`HungarianCBS.stats` counts how each
+leg was solved. ``docs/grid.md`` states the horizon, costs and tie rules.
 """
 
 from __future__ import annotations

@@ -1,47 +1,15 @@
 """An execution-time safety shield: PIBT-style yielding over any strategy's intents.
 
-:class:`Shielded` wraps a :class:`~pgmarl_sumo.grid.strategies.Strategy`. Each step
-the base proposes one action per agent (its *wish*); :func:`shield_step` turns
-the wishes into a joint move with
-
-- **no static collision**: a wish into a barrier, closure or the boundary
-  (known from the agent's own O_local) is *vetoed* and becomes a stay;
-- **no vertex and no swap conflict**, whatever the base chose: moves are
-  granted one agent at a time in priority order with priority inheritance and
-  backtracking (PIBT, Okumura et al. 2019). An agent that wants a node held
-  by a lower-priority agent that has not moved yet reserves it and asks that
-  agent to move first; the asked agent may go anywhere free except the
-  asker's node, preferring, in order, a smaller distance on its own broadcast
-  potential field, a side-step (a move perpendicular to the push) over a
-  retreat along the pusher's line, then a random order (drawn per node and
-  action, so the outcome does not depend on agent order). If it cannot move,
-  the asker tries its next candidate. An agent is *yielded* when its final
-  move differs from its (unvetoed) wish.
-
-Candidates of an agent: its wish first, then its other free neighbours and
-staying, ordered as above (staying ranks by its own distance, so a descent
-comes before a stay and a stay before a climb).
-
-Agents without a target wait (DESIGN.md) and are never pushed: to the others
-they are obstacles.
-
-Priorities (deadlock-freedom): an agent's priority is the number of steps
-since its target last changed (PIBT's elapsed time; agents without a target
-rank lowest), ties broken by a per-episode random order. An agent that
-planned on its own (was not pushed), wished to move and had to stay drops to
-priority 0: in dead ends and single-lane
-corridors with a bay, where PIBT's biconnectivity assumption does not hold,
-the agent it could not push then gets to push it back to a place where they
-can pass, instead of both waiting forever.
-
-Decentralised in spirit, as PIBT: an agent only exchanges its intention and
-priority with the agents it asks to move (adjacent ones) and is asked by;
-each exchange spans at most 2 hops (asker, asked, the asked one's
-candidates). Nothing here reads another agent's observation or target.
-
-Invariants (tested): after :func:`shield_step` no two agents share a node,
-no two swap, every move follows an open arc, and executing it through
-:func:`pgmarl_sumo.grid.moves.resolve` gives zero collisions.
+:class:`Shielded` wraps a strategy. Each step the base proposes one action per agent
+(its *wish*); :func:`shield_step` vetoes wishes into barriers, closures or the
+boundary (from the agent's own O_local), then grants moves one agent at a time in
+priority order with priority inheritance and backtracking (PIBT, Okumura et al.
+2019), so no two agents share a node or swap, whatever the base chose. Priorities
+are the steps since an agent's target changed; an agent that had to stay drops to
+0, so dead ends resolve. Agents without a target are never pushed. Each exchange
+spans at most two hops. Invariants (tested): no shared node, no swap, every move on
+an open arc, zero collisions through :func:`pgmarl_sumo.grid.moves.resolve`.
+``docs/grid.md`` gives the candidate order and the tie rules.
 """
 
 from __future__ import annotations
@@ -86,7 +54,7 @@ def shield_step(
         priority: ``(k,)`` distinct priorities, higher plans first.
         rng: breaks ties among equally good fallback candidates.
         movable: ``(k,)`` agents that may be pushed aside (default all); the
-            others only ever stay (idle agents wait, DESIGN.md).
+            others only ever stay (agents without a target wait).
     """
     k = pos.size
     n = moves.shape[0]

@@ -1,22 +1,10 @@
 """The grid strategies and their factory :func:`make_strategy` (names: :mod:`pgmarl_sumo.core.registry`).
 
-Each is a :class:`~pgmarl_sumo.grid.strategy.Strategy`. Agents without a target stay.
-
-- ``greedy``: each agent independently heads for its Manhattan-nearest task
-  (re-chosen every step) and takes the move that reduces that distance: the
-  larger axis first, the other reducing axis if its proximity sensor reports
-  the first blocked. It knows nothing of walls beyond the adjacent cell.
-- ``hungarian-bfs``: Hungarian assignment over BFS distances, recomputed on
-  task completion; each agent follows a BFS shortest path (a uniformly random
-  one among equals, drawn step by step), blind to teammates.
-- ``pgmarl``: the learned Q-tables, greedy in their own observation (ties at
-  random), Hungarian targets as for ``hungarian-bfs``.
-- ``hungarian-pp``: Hungarian targets, prioritized space-time planning
-  (:mod:`pgmarl_sumo.grid.planned`).
-- ``hungarian-cbs``: Hungarian targets, each leg planned jointly by
-  conflict-based search (:mod:`pgmarl_sumo.grid.planned`).
-- ``<name>+shield``: any of the above behind the PIBT safety shield
-  (:mod:`pgmarl_sumo.grid.shield`).
+``greedy`` (Manhattan-nearest task, re-chosen every step), ``hungarian-bfs``
+(Hungarian targets over BFS distances, a random shortest path), ``pgmarl`` (the
+learned Q-tables, :class:`QPolicy`), the planners ``hungarian-pp`` and
+``hungarian-cbs`` (:mod:`pgmarl_sumo.grid.planned`) and ``NAME+shield`` (any of them
+behind :mod:`pgmarl_sumo.grid.shield`). Agents without a target stay.
 """
 
 from __future__ import annotations

@@ -1,39 +1,14 @@
 """Ablation and generalisation studies of PG-MARL: what makes the learned policy earn its place.
 
-Design: one factor at a time from the paper's setup (``paper``), plus
-combinations of the best settings. Factors (:class:`Variant` fields): the
-direction signal of the state, O_local sensing, reward shaping, one Q-table
-per agent or one shared, a constant or decaying learning rate, when targets
-are reassigned at execution, how execution breaks ties, loops and stays, a
-message-free back-off for stand-offs, and the safety shield
-(:mod:`pgmarl_sumo.grid.shield`). Variants that differ only in
-execution share the Q-tables trained for their training key
-(:meth:`Variant.training_key`), so execution factors are compared on the very
-same tables.
-
-Every variant is decentralised at execution: an agent acts on its own
-observation (state signs and O_local; the wary back-off adds a range-2
-proximity reading), its own memory (recent nodes for the loop-breaker; its
-last move and best distance for the back-off), and what a
-platform broadcasts (the potential field, its assigned target); the shield
-exchanges intentions with neighbours only.
-
-Protocol: for each training seed ``s`` the Q-tables are trained with a
-generator derived from ``s``, and ``tests`` held-out scenarios are drawn from
-another; every variant and reference strategy (:data:`REFERENCES`) runs on
-the same scenarios with the same tie-breaking stream per scenario. Statistics
-across seeds use :func:`pgmarl_sumo.analysis.stats.seed_level` (per-seed means first).
-
-Generalisation (:func:`run_generalisation`): Q-tables trained on a fresh
-random 10×10 map per episode (3 walls, 3 agents, 6 tasks), evaluated on the
-paper map and on held-out random maps of 10×10, 20×20 and 40×40
-(:func:`scaled_setting`: walls, agents and wall length grow with the side,
-tasks are twice the agents, step cap 20 × side), so wall density and fleet
-density per row stay about constant.
-
-Size: the variant registry, their execution rules and the study report share
-one vocabulary (the :class:`Variant` fields); splitting them would scatter
-each factor over three modules.
+One factor at a time from the paper's setup, plus combinations of the best
+(:class:`Variant` fields: state signal, sensing, shaping, shared table, learning-rate
+decay, reassignment, tie, loop and stay rules, a back-off, the shield). Variants that
+differ only in execution share the tables of their training key
+(:meth:`Variant.training_key`). Per training seed, every variant and reference
+strategy (:data:`REFERENCES`) runs on the same held-out scenarios with the same tie
+stream; statistics across seeds take per-seed means first. The generalisation
+study trains on random 10×10 maps and tests on the paper map and random 10×10,
+20×20 and 40×40 ones (:func:`scaled_setting`). ``docs/grid.md`` gives the protocol.
 """
 
 from __future__ import annotations

@@ -1,31 +1,17 @@
 """Run jobs in worker processes: deaths detected, results persisted per job, resumable.
 
-A job is plain picklable data with a stable key (see :func:`job_key`); the job
-function is a module-level ``fn(job) -> dict`` returning JSON scalars and
-pandas DataFrames. :func:`run_jobs` runs the jobs in at most ``workers``
-worker interpreters (``python -c``, so the caller's ``__main__`` is never
-re-imported and a script without a main guard is safe), one job at a time each
-(libsumo: one simulation per process). A worker takes job after job, so its
-imports and caches serve many jobs; one whose job failed or died is retired
-and the next job gets a fresh one. Each result is persisted as it completes in the
-work folder: ``results/KEY.json`` (scalars) and ``results/KEY.NAME.parquet``
-(frames), never pickle, each through a temporary file and a rename. With
-``resume`` the jobs whose result is there are not run again, and the temporary
-file of a save that a stop cut short is removed.
-
-Faults: a worker that dies (a signal, an exit, a crash of the simulator)
-before its job's result is saved is noticed when its process ends; its job
-is retried up to ``retries`` times and then reported as ``{"error": "worker killed by SIGKILL
-…"}``; the other jobs go on. Workers ignore SIGINT, and exit when their
-parent does (their stdin pipe closes); on any exception in the parent
-(Ctrl-C, SIGTERM turned into an exception by the CLI) running workers are
-stopped and their scratch folders removed, while the finished results stay.
-Each job gets an empty scratch folder, :func:`scratch_dir`, removed when it ends.
-Another backend (``run_jobs(backend=...)``, e.g. Ray) runs the same jobs elsewhere,
-each on a :class:`JobRunner`, and hands the results back to be saved here.
-
-Size: the worker pool, its fault handling and the per-job result files are one
-protocol (parent and child halves of the same pipe).
+A job is plain picklable data with a stable key (:mod:`pgmarl_sumo.core.jobkeys`);
+the job function is a module-level ``fn(job) -> dict`` of JSON scalars and
+DataFrames. :func:`run_jobs` runs the jobs in at most ``workers`` worker
+interpreters (``python -c``: the caller's ``__main__`` is never re-imported), one
+job at a time each; a :class:`WorkerPool` keeps its workers from one run to the
+next. Each result is saved as it completes (``results/KEY.json`` and
+``results/KEY.NAME.parquet``, never pickle); with ``resume`` the jobs whose result
+is there are not run again. A worker that dies before its result is saved is
+noticed when its process ends and its job retried up to ``retries`` times, then
+reported as an error; workers exit when their parent does, and an exception in the
+parent stops them. Another backend (Ray) runs each job on a :class:`JobRunner` and
+hands the results back. ``docs/reliability.md`` states the guarantees.
 """
 
 from __future__ import annotations

@@ -1,12 +1,10 @@
 """The paper's grid experiment: train PG-MARL, evaluate three strategies, report.
 
-:func:`run_paper` trains the Q-tables on scenarios sampled on the map,
-evaluates every strategy on the same test scenarios (the same tie-breaking
-random stream per iteration for each strategy) and returns a
-:class:`PaperReport` whose :meth:`~PaperReport.save` writes the output folder
-of DESIGN.md.
-
-Size: the configuration, the run and its report of one experiment.
+:func:`run_paper` trains the Q-tables on scenarios sampled on the map, evaluates
+every strategy on the same test scenarios (the same tie-breaking random stream per
+iteration for each strategy) and returns a :class:`PaperReport` whose
+:meth:`~PaperReport.save` writes the output folder (``docs/outputs.md``): the
+records, the paper's Figures 2–6, the check of its claims and ``report.html``.
 """
 
 from __future__ import annotations

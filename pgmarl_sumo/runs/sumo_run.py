@@ -1,22 +1,15 @@
 """``pgmarl-sumo run``: every strategy on the same tasks, depots and closures in SUMO.
 
-:func:`run_scenario` loads the scenario's network, draws tasks and depots per
-episode from the seed (or reads a tasks CSV), trains a PG-MARL policy on the
-scenario's Topology when none is given, then runs every (strategy, episode)
-as a job of :mod:`pgmarl_sumo.runs.executor` — its own worker process, since
-libsumo holds one simulation per process — in parallel on the machine's
-cores. A failed episode (an error, or a worker that died) is reported with
-its error; the others are kept. The returned :class:`SumoReport` holds the
-DataFrames and writes the output folder atomically; wall-clock figures go to
-``timing.csv`` so the result files are byte-identical for the same seed.
-Its steps are callable one by one (``sweep`` runs many configs' jobs in one
-executor run): :func:`~pgmarl_sumo.sumo.config.prepare` checks a config
-(:class:`~pgmarl_sumo.sumo.config.RunConfig` lives in :mod:`pgmarl_sumo.sumo.config`
-with the planning steps), :func:`plan_jobs` trains the policies it needs and
-makes its jobs, :meth:`JobPlan.report` turns their results into the report.
-
-Size: the run's configuration, its report and the orchestration that ties the
-two (planning episodes, training, jobs, collection).
+:func:`run_scenario` checks the configuration
+(:func:`~pgmarl_sumo.sumo.config.prepare`), trains a PG-MARL policy on the
+scenario's Topology when none is given, then runs every (strategy, episode) as a
+job of :mod:`pgmarl_sumo.runs.executor` (libsumo: one simulation per process). A
+failed episode is reported with its error and the others kept. The returned
+:class:`SumoReport` holds the DataFrames and writes the output folder atomically;
+wall-clock figures go to ``timing.csv``, so the result files are byte-identical for
+the same seed. The steps are callable one by one (``sweep`` runs many configs' jobs
+in one executor run): :func:`plan_jobs` trains and makes the jobs,
+:meth:`JobPlan.report` turns their results into the report.
 """
 
 from __future__ import annotations

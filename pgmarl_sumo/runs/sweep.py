@@ -1,26 +1,16 @@
 """``pgmarl-sumo sweep SWEEP.toml``: a grid of SUMO runs, one executor job per (strategy, episode).
 
-The TOML file names the axes (``[axes]``: scenarios, strategies, seeds,
-closures, and any of :data:`SCALAR_AXES`), fixed
-:class:`~pgmarl_sumo.runs.sumo_run.RunConfig` fields (``[options]``, with
-``[options.q]`` / ``[options.rewards]`` sub-tables), optionally ``[[rows]]``
-(labelled strategies with options of their own, e.g. one strategy under two
-commitment rules or two policies) and the output folder (``out``); the
-README's "Sweeps" section is the schema. Every combination of scenario, seed,
-closure set and scalar axis values is a *setting* at one seed; its strategies
-(or rows with the same options) form a *cell* — one ``RunConfig`` — whose
-jobs come from :func:`~pgmarl_sumo.runs.sumo_run.plan_jobs`. Rows of one setting
-run on the same episodes (tasks, depots, SUMO seeds), so the summary compares
-them pairwise per setting (:meth:`SweepReport.verdict_table`). The jobs of all
-cells run in one :func:`~pgmarl_sumo.runs.executor.run_jobs` call (local processes
-or Ray), the output folder being its work folder: each result is saved in
-``OUT/results/`` as it finishes, and ``--resume`` skips the finished ones.
-The merged report (``OUT/report/``: the files of ``run`` with the axes as
-columns) is built from the saved results at the end, or at any time with
-``--report``.
-
-Size: the sweep file's schema, its grid of runs and the merged report are one
-contract.
+The TOML file names the axes (``[axes]``: scenarios, strategies, seeds, closures and
+:data:`SCALAR_AXES`), fixed :class:`~pgmarl_sumo.sumo.config.RunConfig` fields
+(``[options]``), optional ``[[rows]]`` (labelled strategies with options of their
+own) and ``out``; ``docs/sweeps.md`` is the schema. Every combination of scenario,
+closure set and scalar axes is a *setting*; at one seed its rows with the same
+options form a *cell* (one ``RunConfig``) whose jobs come from
+:func:`~pgmarl_sumo.runs.sumo_run.plan_jobs`. Rows of one setting run on the same
+episodes and are compared pairwise. All cells' jobs run in one
+:func:`~pgmarl_sumo.runs.executor.run_jobs` call, the output folder its work folder,
+so ``--resume`` skips finished jobs; the merged report is built from the saved
+results at the end, or at any time with ``--report``.
 """
 
 from __future__ import annotations

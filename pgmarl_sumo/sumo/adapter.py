@@ -1,37 +1,15 @@
 """SUMO network → :class:`~pgmarl_sumo.core.topology.Topology` (the graph adapter).
 
-:func:`load_network` reads a ``.net.xml`` (or the net-file of a ``.sumocfg``)
-with :func:`sumolib.net.readNet` and keeps what the fleet can drive:
-
-- **Arcs** are the SUMO edges (internal ``:`` edges excluded) with at least one
-  lane allowing the fleet's vClass (:data:`FLEET_VCLASS` unless told); arc id =
-  edge id, arc length = edge length (m).
-- **Nodes** are the junctions those edges touch, at their SUMO coordinates
-  (x east, y north, metres).
-- **Compass directions.** Each node's outgoing arcs are matched to the four
-  directions N, S, W, E (:data:`~pgmarl_sumo.core.topology.DIRECTION_VECTORS`) by
-  the angle of the vector from the edge's from-junction to its to-junction.
-  Clash rule: the matching assigns each direction at most one arc and each arc
-  at most one direction, an arc only to a direction less than 90° away; among
-  those matchings it takes one with the most arcs, then the least total angular
-  deviation (:func:`scipy.optimize.linear_sum_assignment`). Exact ties go to
-  the lower direction indices (N, S, W, E: a 1e-9 rad bias per index), then to
-  scipy's deterministic choice over the node's arcs sorted by edge id, so a
-  network always gets the same sectors. When no two arcs of a node share their
-  nearest direction this is simply "nearest direction"; only clashing nodes
-  are solved one by one. Arcs left over (more than four, parallel, or loops)
-  get no direction but still count for shortest paths; a direction without an
-  arc stays -1.
-- **Signs.** ``Topology.sign_tol`` = :data:`SIGN_TOL_FRACTION` × the median
-  arc length, so junctions offset by less than a quarter block count as
-  aligned. On a netgenerate grid junctions sit on exact multiples of the
-  block length, so signs there are exact.
-- **Turns.** :attr:`SumoNetwork.successors` holds, per arc, the arcs reachable
-  through a connection whose lanes and permissions allow the vClass
-  (:meth:`sumolib.net.edge.Edge.getAllowedOutgoing`); :attr:`SumoNetwork.turn_ok`
-  says which compass moves at an arc's end are connected from it.
-
-Size: reading the network and the compass matching it needs are one job.
+:func:`load_network` reads a ``.net.xml`` (or the net-file of a ``.sumocfg``) with
+:func:`sumolib.net.readNet` and keeps what the fleet can drive: arcs are the
+non-internal edges with a lane for the fleet's vClass (:data:`FLEET_VCLASS` unless
+told), nodes the junctions they touch at their SUMO coordinates. Each junction's
+outgoing arcs are matched to N, S, W, E by angle (:func:`assign_directions`: at
+most one arc per direction, each within 90°, the most arcs then the least
+deviation, deterministic ties); arcs left over get no direction but still count
+for shortest paths. Signs treat offsets under :data:`SIGN_TOL_FRACTION` of the
+median edge length as 0; :attr:`SumoNetwork.successors` keeps the turn connections.
+``docs/adapter.md`` states the rules.
 """
 
 from __future__ import annotations

@@ -1,75 +1,15 @@
 """How our strategies drive the fleet in SUMO: pure deciders over the fleet state.
 
-A controller reads the :class:`~pgmarl_sumo.sumo.state.FleetState`, the
-network and the router and yields :mod:`~pgmarl_sumo.sumo.decisions`; the
-episode loop applies each one before the controller goes on, so a later
-choice sees the earlier ones. Controllers never touch the simulator.
-
-Targets come from the platform's dispatch (:meth:`Controller.assign`):
-Hungarian assignment of free vehicles to open tasks over route lengths on the
-turn graph, at the start and whenever a service ends or a task is released
-(``greedy`` picks its own nearest task instead); with a switching margin m a
-vehicle's cost to the task it already holds counts (1 − m) times. Among equally good
-assignments the dispatch keeps the tasks vehicles hold (``ties="held"``): route costs tie
-often — two vehicles whose routes to two tasks meet at a junction cost the same either way
-round — and the solver's arbitrary pick among them would swap tasks back and forth at every
-dispatch (``ties="solver"``, the rule before 2026-12-18). The run's commitment rule is
-the same for every strategy: with ``dispatch`` a vehicle keeps its task once
-assigned; with ``late`` it may be re-assigned until its service stop is set,
-which happens on the edge before the task edge. Then:
-
-- **route strategies** fix a whole shortest route at dispatch and set the service
-  stop at once. ``hungarian-bfs`` (the paper's baseline) is then blind to later
-  closures: a vehicle whose route is cut waits at the closure (SUMO may
-  teleport it after ``time-to-teleport``). ``hungarian-bfs-replan`` re-plans
-  the routes that a closure change cuts, and re-dispatches a vehicle whose
-  task it cut off.
-- **edge-by-edge strategies** decide at every edge entry which edge to take at
-  the junction ahead, keeping the SUMO route one edge ahead. Moves are the
-  compass arcs of the Topology that are open and connected from the current
-  edge (a vehicle cannot stand still at a junction, so ``stay`` is never
-  chosen while a move exists). At the task edge's from-junction the vehicle
-  takes the task edge. ``pgmarl`` picks the move with the highest Q-value for
-  its PG-MARL observation (:func:`pgmarl_sumo.core.observation.encode`: targets
-  broadcast by the platform; live closures in O_local; with teammate sensing a
-  fleet vehicle on or heading into the adjacent edge sets the bit). The
-  broadcast potential is the route cost from each edge to the task edge on
-  the turn graph, so the ``next-hop-sign`` points along the best *drivable*
-  move (turn restrictions and closures included). When the policy's best
-  action is ``stay`` or a move that is closed or not connected — neither can
-  be driven at a junction — or one that re-enters an edge it already drove
-  towards this target (a loop of any length), the vehicle takes that best
-  drivable move instead. Yielding (the SUMO counterpart of the grid's
-  shield): a move onto an edge another moving fleet vehicle is on or has
-  chosen next — intentions the fleet broadcasts; a parked vehicle claims
-  nothing — gives way to the best drivable move onto a free edge that closes
-  no loop, where one exists. ``nexthop`` is the same executor with the
-  Q-table's choice replaced by the best drivable move: the no-learning
-  control, so what the table adds is the difference between the two.
-  ``pgmarl-learned-yield`` is the same executor without the yielding rule: its
-  table, trained in SUMO itself (:class:`pgmarl_sumo.sumo.env.SumoFleetEnv`,
-  teammate bits and a conflict penalty), decides when to give way.
-  ``greedy`` heads for the Manhattan-nearest open task and takes the move that
-  brings it closest.
-
-Closures are taken as the platform knows them (the Topology's mask,
-:mod:`pgmarl_sumo.sumo.knowledge`), except at the junction a vehicle is
-heading into, whose exits it sees as they are (:meth:`Controller.closures_at`):
-there an edge-by-edge vehicle's moves, fallback and observation use the truth.
-
-An edge-by-edge vehicle takes the connected open edge nearest its target
-along the turn graph when that edge has no compass direction (irregular
-junctions with more than four exits) or no compass move is open; with no
-connected open edge at all it parks. ``greedy`` keeps to compass moves.
-
-The pgmarl executors (``pgmarl``, ``pgmarl-learned-yield``, ``nexthop``) make
-each edge-by-edge decision in :mod:`~pgmarl_sumo.sumo.hop_kernel`, compiled; the
-Python methods below are the readable reference the kernel repeats choice for
-choice (a test compares them), and they run wherever a subclass overrides one
-of them (:class:`~pgmarl_sumo.sumo.env.SumoFleetEnv`'s executors do).
-
-Size: the strategies share the dispatch base and the edge-by-edge machinery,
-and this docstring states their driving rules next to the code.
+A controller reads the :class:`~pgmarl_sumo.sumo.state.FleetState`, the network and
+the router and yields :mod:`~pgmarl_sumo.sumo.decisions`; the episode loop applies
+each one before the controller goes on, so a later choice sees the earlier ones.
+Controllers never touch the simulator. Targets come from one dispatch for every
+strategy (:meth:`Controller.assign`: Hungarian over turn-graph route costs, under
+the run's commitment and tie rules); route strategies fix a route at dispatch,
+edge-by-edge ones choose the edge after each junction (``pgmarl`` with its Q-table,
+``nexthop`` the best drivable move: the no-learning control). The pgmarl executors
+decide in :mod:`~pgmarl_sumo.sumo.hop_kernel`; the methods here are the reference it
+repeats. ``docs/strategies.md`` states every driving rule.
 """
 
 from __future__ import annotations

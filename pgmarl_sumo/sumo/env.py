@@ -1,45 +1,15 @@
 """The fleet in SUMO as a PettingZoo ``ParallelEnv``: one agent per fleet vehicle, learning in SUMO itself.
 
-An agent acts when its vehicle must choose the edge after a junction (the
-choice the ``pgmarl`` executor makes with its Q-table); :meth:`SumoFleetEnv.step`
-applies the deciding agents' actions and advances SUMO until some agent must
-decide again, or the episode ends. Everything else is the platform's, as in
-``run``: the same episode loop (:meth:`~pgmarl_sumo.sumo.episode.Episode.steps`),
-Hungarian dispatch, the commitment rule, closures, the task-edge rule at the
-task's junction and the fall-back to the broadcast hop where the chosen move
-cannot be driven (``stay``, a blocked move, or one that closes a loop). The
-executor is ``pgmarl-learned-yield`` (no hand-written yielding); with
-``yielding=True`` that of ``pgmarl``.
-
-Observation (``MultiDiscrete``, ``int64``, 15 values) of a deciding agent at
-junction u: ``[state, sx+1, sy+1, closed×4, teammate×4, congested×4]`` —
-``state`` is the PG-MARL state index the tabular learner uses
-(:func:`pgmarl_sumo.core.observation.encode` with the run's state kind and
-sensing), ``sx, sy`` the next-hop signs, and per compass direction (up, down,
-left, right) whether the adjacent edge is closed now, whether a teammate is on
-or heading into it, and whether it is congested: a halting vehicle on it, or
-a mean speed under ``congested_fraction`` of its limit in the last step (read
-from SUMO for those exits only, when the agent decides). An agent that is not deciding observes zeros.
-
-Actions are ``Discrete(5)`` (up, down, left, right, stay);
-``infos[agent]["action_mask"]`` (``int8``) marks the moves that can be driven
-and close no loop. A masked action is legal and means the broadcast hop; a
-waiting agent's mask allows only stay, and its action (which may be left out)
-is ignored. ``infos[agent]`` also holds ``acting``, ``subtask_done`` (its
-service ended since its last decision: cut the bootstrap there) and
-``reward_terms``.
-
-Reward per step and agent: ``rewards.step`` per simulated second while it has
-a target (``travel``), ``rewards.task`` when its service ends (``task``),
-``rewards.collision`` when it enters an edge a teammate entered less than
-``decision_window_s`` before (``conflict``), and with ``sumo_shaping`` set the
-potential-based term of :meth:`_EnvEpisode.shape` at each decision (``shaping``).
-
-Episodes: each :meth:`reset` draws tasks, depots and a SUMO seed from the
-env's generator (seeded by ``reset(seed=...)``) as ``run`` draws an episode,
-and restarts SUMO. libsumo holds one simulation per process: one env per
-process, or ``own_process=True`` (traci; SUMO in a child process, slower) to
-hold several, e.g. to compare two envs step by step.
+An agent acts when its vehicle must choose the edge after a junction (the choice the
+``pgmarl`` executor makes with its Q-table); :meth:`SumoFleetEnv.step` applies the
+deciding agents' actions and advances SUMO until some agent must decide again.
+Everything else is the platform's, as in ``run`` (episode loop, dispatch,
+commitment, closures, the fall-back to the broadcast hop). Observations are
+``MultiDiscrete`` (the PG-MARL state, the next-hop signs, and per direction closed,
+teammate and congested bits), actions ``Discrete(5)`` with an ``action_mask`` in
+``infos``, rewards returned by term. libsumo holds one simulation per process: one
+env per process, or ``own_process=True`` (traci). ``docs/envs.md`` documents the
+spaces, rewards and episodes.
 """
 
 from __future__ import annotations

@@ -1,28 +1,15 @@
 """The pgmarl executors' edge-by-edge decision, compiled (numba): the same choices as the Python path.
 
-:meth:`QController.decide <pgmarl_sumo.sumo.controllers.QController.decide>`
-runs either the readable Python methods of
-:class:`~pgmarl_sumo.sumo.controllers.EdgeController` and
-:class:`~pgmarl_sumo.sumo.controllers.QController` (``step``, ``fallback``,
+:meth:`QController.decide <pgmarl_sumo.sumo.controllers.QController.decide>` runs
+either the readable Python methods of the controllers (``step``, ``fallback``,
 ``choose``, ``sense``, ``wish``; :class:`~pgmarl_sumo.sumo.env.SumoFleetEnv`
-overrides them) or :func:`decide` here, which repeats them step by step:
-
-- the closures a vehicle goes by: the truth at the junction it is heading
-  into, elsewhere the platform's mask;
-- the claims of teammates: the arc a moving (not parked) fleet vehicle is on
-  and the last arc of its route, read from the fleet state's arrays;
-- the loop memory: the arcs chosen since the target last changed, as an
-  epoch stamp per vehicle and arc (:class:`~pgmarl_sumo.core.loops.LoopMemory`
-  with ``window=None``);
-- the random stream: five draws per Q choice (``rng.random(5)``, the table's
-  ties), taken in order from ``draws``, a block the caller drew from the same
-  generator (``Generator.random`` fills a block with the draws it would give
-  one at a time; handing numba the generator itself costs more than the
-  decision); ``nexthop`` draws nothing.
-
-A test runs both paths on random fleet states and compares every decision and
-the draws used. Compiled code is cached on disk (``cache=True``); numba freezes
-the imported ``DIRECTION_VECTORS`` and ``TARGET_SIGN`` into it as constants.
+overrides them) or :func:`decide` here, which repeats them step by step: the
+closures a vehicle goes by (the truth at the junction ahead, elsewhere the
+platform's mask), the teammates' claims, the loop memory (an epoch stamp per
+vehicle and arc) and the random stream (five draws per Q choice, taken in order
+from a block the caller drew from the same generator). A test runs both paths on
+random fleet states and compares every decision and the draws used. Compiled code
+is cached on disk; numba freezes the imported constants into it.
 """
 
 from __future__ import annotations
@@ -122,7 +109,7 @@ def _step(v, a, t_arc, net, seen_closed, fleet, policy, memory, draws, cursor):
         if teammates and dir_arc[u, d] >= 0 and _claimed(dir_arc[u, d], v, arc, route_end, parked):
             bits |= 1 << d
     s = ((sx + 1) * 3 + (sy + 1)) * 16 + bits
-    # QController.wish: the table's best move, ties at random (qlearning.greedy_action)
+    # QController.wish: the table's best move, ties at random (core.qtable.greedy_action)
     wish = hop
     if use_table:
         row = q[v % q.shape[0], s]

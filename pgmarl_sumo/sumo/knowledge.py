@@ -1,23 +1,12 @@
 """What the platform knows of the closures, apart from what holds (``--closure-info``).
 
-SUMO's lane permissions always follow the real schedule, and so does the
-closure mask of :attr:`ClosureKnowledge.truth` (a network of its own). The
-platform — dispatch, the planners, the broadcast potential — reads the run's
-network, whose Topology mask is what it *knows*:
-
-- ``global``: every change is known at once (the two networks are one);
-- ``delayed:S``: a closure's start and its end become known S seconds after
-  they happen;
-- ``local`` or ``local:S``: a closure's start becomes known only once a fleet
-  vehicle reaches the junction before the closed edge (enters an edge ending
-  there), and is broadcast S seconds later (at once with plain ``local``);
-  its end becomes known S seconds after it happens — a reopening is
-  announced, a closure appears suddenly.
-
-The closures in force when the episode starts are known in every setting (the
-platform's map). Whatever the setting, a vehicle sees the exits of the
-junction it is heading into as they are: the edge-by-edge controllers read
-:attr:`truth` there (:meth:`pgmarl_sumo.sumo.controllers.Controller.closures_at`).
+SUMO's permissions and the mask of :attr:`ClosureKnowledge.truth` follow the real
+schedule; the run's own network, which dispatch, the planners and the broadcast
+potential read, holds what the platform *knows*: ``global`` (every change at once),
+``delayed:S`` (starts and ends S seconds late) or ``local[:S]`` (a start once a
+fleet vehicle reaches the junction before the closed edge, broadcast S seconds
+later; an end S seconds after it). Closures in force at the start are always known,
+and a vehicle always sees the exits of the junction it is heading into as they are.
 """
 
 from __future__ import annotations

@@ -1,28 +1,13 @@
 """Pre-flight: load a scenario in SUMO once, before any training or worker.
 
-:func:`check_scenario` runs the ``sumo`` binary of the installed eclipse-sumo
-twice, with the options the runner will add (``extra_args``):
-
-1. ``sumo -c SCENARIO EXTRA… --save-configuration FULL`` — SUMO parses the
-   cfg and the options (an option it does not know, a bad value, a missing
-   file named by an option) and writes the resolved configuration, from
-   which the scenario's times are read (:class:`ScenarioInfo`);
-2. ``sumo -c FULL --end BEGIN+2 steps --route-steps 0`` — SUMO loads the
-   network, the additional files and *every* route file in full (so a
-   truncated route file fails here, not an hour into an episode) and runs
-   two steps. Route errors are ignored as the runner ignores them
-   (``--ignore-route-errors``).
-
-SUMO's first error becomes one line, ``SCENARIO: SUMO: <message>``, raised
-as :class:`~pgmarl_sumo.core.errors.InputError` (exit 2 at the CLI, before any
-output folder exists). The binary was chosen over libsumo in a spawned
-process (libsumo holds one simulation per process; the parent must stay
-clean) because it is about 4× faster: no interpreter start, no import
-(``benchmarks/bench_preflight.py``: 0.42 s against 1.64 s on district10).
-
-A ``.net.xml`` given as SCENARIO is refused: a scenario is a ``.sumocfg``
-naming the network and, for background traffic, route files; the message
-says how to write one.
+:func:`check_scenario` runs the installed ``sumo`` binary twice with the options the
+runner will add: ``--save-configuration`` (SUMO parses the cfg and the options; the
+scenario's times are read from the result, :class:`ScenarioInfo`), then two steps
+with every route file loaded in full (a truncated file fails here, not an hour
+into an episode). SUMO's first error becomes one line, ``SCENARIO: SUMO:
+<message>``, raised as :class:`~pgmarl_sumo.core.errors.InputError`. The binary is
+about 4× faster than libsumo in a spawned process (``benchmarks/bench_preflight.py``).
+A ``.net.xml`` given as the scenario is refused with how to write a ``.sumocfg``.
 """
 
 from __future__ import annotations

@@ -1,23 +1,12 @@
-"""SUMO's closure formats: rerouter additional files and a ``.sumocfg``'s rerouters.
+"""SUMO's closure formats: rerouter additional files and a ``.sumocfg``'s rerouters, and the closure
+sources of ``run`` and ``sweep``.
 
-:func:`read_rerouters` returns a :class:`~pgmarl_sumo.core.closures.Closure` for
-every ``<closingReroute id=EDGE>`` / ``<closingLaneReroute id=LANE>`` inside a
-``<rerouter><interval begin=.. end=..>``, as SUMO reads them
-(``docs/Simulation/Rerouter``):
-
-- times in any format SUMO accepts (``30``, ``30.5``, ``0:00:30``,
-  ``1:02:03:04`` = d:h:m:s; :func:`sumolib.miscutils.parseTime`); begin
-  defaults to 0, end to ∞;
-- intervals given inline or in the rerouter's ``file=`` definition file
-  (resolved relative to the additional file; its root element is arbitrary);
-- ``allow`` / ``disallow`` kept on the closure (a partial closure).
-  ``closingLaneReroute`` without either closes the lane to all but
-  ``authority`` in SUMO; here, as for edges, it closes the lane to the fleet.
-
-Other rerouter actions (``destProbReroute``, ``routeProbReroute``,
-``parkingAreaReroute``) are not closures and are skipped. The rerouter's own
-``vTypes``, ``probability``, ``timeThreshold`` and ``off`` are not modelled:
-its closures close their targets to the fleet as if it were always on.
+:func:`read_rerouters` returns a :class:`~pgmarl_sumo.core.closures.Closure` for every
+``closingReroute`` / ``closingLaneReroute`` inside a rerouter interval, as SUMO
+reads them: times in any form SUMO accepts, intervals inline or in the rerouter's
+``file=``, ``allow`` / ``disallow`` kept. Other rerouter actions are skipped, and
+the rerouter's ``vTypes``, ``probability``, ``timeThreshold`` and ``off`` are not
+modelled. ``docs/closures.md`` states the details.
 """
 
 from __future__ import annotations

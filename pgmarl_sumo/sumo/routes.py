@@ -1,23 +1,12 @@
 """Shortest routes on a SUMO network's turn graph, following live closures.
 
-Vehicles move from edge to edge through connections, so routes are searched
-on the *line graph*: nodes are the fleet's arcs (SUMO edges), arcs the
-connections allowed for its vClass (:attr:`SumoNetwork.successors`). A closed
-edge cannot be entered; a vehicle already on it may leave. A step costs the
-length of the edge entered (``weight="length"``, the default: on a road
-network the paper's BFS routing becomes shortest-distance routing), 1
-(``weight="hops"``, BFS proper) or its travel time (``weight="traveltime"``:
-free-flow, length over speed limit, until :meth:`TurnRouter.set_step_cost`
-gives live ones, see :mod:`pgmarl_sumo.sumo.traveltimes`).
-
-Everything is answered from one cached field per target, ``costs_to``
-(a single-target Dijkstra on the reversed graph): dispatch cost matrices,
-routes (walked down the field) and the next-hop potential. The fields are the
-columns of one array, so a dispatch's cost matrix is two gathers: the source
-rows, then the target columns. A closure change
-drops only the fields it can alter: closing an arc that lies on a shortest
-path to the target, or opening one that gives a shorter path. New step
-costs drop every field.
+Routes are searched on the *line graph*: nodes are the fleet's arcs (SUMO edges),
+arcs the connections its vClass may take. A closed edge cannot be entered; a
+vehicle already on it may leave. A step costs the length of the edge entered
+(``length``), 1 (``hops``) or its travel time (``traveltime``, see
+:mod:`pgmarl_sumo.sumo.traveltimes`). Dispatch costs, routes and the next-hop
+potential all come from one cached single-target field per target
+(:meth:`TurnRouter.costs_to`); a closure change drops only the fields it can alter.
 """
 
 from __future__ import annotations
