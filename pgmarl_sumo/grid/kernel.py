@@ -18,9 +18,10 @@ import time
 import weakref
 
 import numpy as np
-from numba import njit, objmode
+from numba import objmode
 
 from pgmarl_sumo.allocation.routing import distances_to
+from pgmarl_sumo.core.jit import cached_njit
 from pgmarl_sumo.core.observation import SENSINGS, STATE_KINDS
 from pgmarl_sumo.core.rewards import SHAPINGS, RewardConfig
 from pgmarl_sumo.core.topology import DOWN, LEFT, RIGHT, STAY, UP, Topology
@@ -63,7 +64,7 @@ def distance_table(topology: Topology, nodes: np.ndarray) -> np.ndarray:
 # --- exact ports of library routines (each tested against the library) ----------------------
 
 
-@njit(cache=True)
+@cached_njit
 def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
     """numpy's summation of ``a[lo:lo + n]`` for ``n <= 128``: eight running sums."""
     if n < 8:
@@ -84,7 +85,7 @@ def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
     return res
 
 
-@njit(cache=True)
+@cached_njit
 def _pairwise_sum(a: np.ndarray) -> float:
     """``a.sum()`` as numpy computes it: blocks of up to 128 added pairwise.
 
@@ -121,7 +122,7 @@ def _pairwise_sum(a: np.ndarray) -> float:
             val = left[sp] + val
 
 
-@njit(cache=True)
+@cached_njit
 def _lsa(c, col4row, u, v, spc, path, row4col, sr, sc, remaining) -> None:
     """scipy's ``linear_sum_assignment`` of finite ``c`` (rows ≤ columns) into ``col4row``.
 
@@ -181,7 +182,7 @@ def _lsa(c, col4row, u, v, spc, path, row4col, sr, sc, remaining) -> None:
                 break
 
 
-@njit(cache=True)
+@cached_njit
 def _choice(rng, pop, idx, hash_set) -> None:
     """``rng.choice(pop, idx.size, replace=False)`` into ``idx``, as numpy draws it.
 
@@ -215,7 +216,7 @@ def _choice(rng, pop, idx, hash_set) -> None:
 # --- the episode -------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@cached_njit
 def _start(agents, task_nodes, n_nodes):
     """An episode's start: positions, remaining tasks, the task index at each node (-1 none), targets
     (none yet) and :func:`_assign`'s work arrays."""
@@ -229,14 +230,14 @@ def _start(agents, task_nodes, n_nodes):
             np.empty(2 * size, dtype=np.bool_))
 
 
-@njit(cache=True)
+@cached_njit
 def _move_work(k):
     """:func:`_resolve`'s arrays for ``k`` agents: intended, next, moving, static, blocked, work."""
     return (np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64), np.empty(k, dtype=np.bool_),
             np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_), np.empty(k, dtype=np.bool_))
 
 
-@njit(cache=True)
+@cached_njit
 def _assign(field, remaining, pos, targets, work_f, work_i, work_b) -> None:
     """``FleetEnv.assign_targets`` with the ``hungarian`` allocator on BFS costs, in place.
 
@@ -290,7 +291,7 @@ def _assign(field, remaining, pos, targets, work_f, work_i, work_b) -> None:
             targets[i] = left[t]
 
 
-@njit(cache=True)
+@cached_njit
 def _resolve(pos, intended, nxt, moving, static, blocked, block) -> None:
     """:func:`pgmarl_sumo.grid.moves.resolve` into the given output arrays (``block``: work)."""
     k = pos.size
@@ -321,7 +322,7 @@ def _resolve(pos, intended, nxt, moving, static, blocked, block) -> None:
                 blocked[i] = True
 
 
-@njit(cache=True)
+@cached_njit
 def _sign(delta: float, tol: float) -> int:
     if delta > tol:
         return 1
@@ -330,7 +331,7 @@ def _sign(delta: float, tol: float) -> int:
     return 0
 
 
-@njit(cache=True)
+@cached_njit
 def _observe(moves, bits, xy, sign_tol, field, task_nodes, pos, targets, next_hop, teammates,
              out) -> None:
     """:func:`pgmarl_sumo.core.observation.encode` of every agent into ``out``."""
@@ -364,7 +365,7 @@ def _observe(moves, bits, xy, sign_tol, field, task_nodes, pos, targets, next_ho
         out[i] = ((sx + 1) * 3 + (sy + 1)) * 16 + b
 
 
-@njit(cache=True)
+@cached_njit
 def _q_acts(q, tables, states, rng, first_ties, no_stay, acts) -> None:
     """``QPolicy.act``: each agent's table row at its state, greedy with random ties (the draws
     of ``rng.random((agents, 5))``) or, with ``first_ties``, the first best action (no draws);
@@ -393,7 +394,7 @@ def _q_acts(q, tables, states, rng, first_ties, no_stay, acts) -> None:
         acts[i] = best_a
 
 
-@njit(cache=True)
+@cached_njit
 def _episode(q, tables, moves, bits, xy, sign_tol, task_nodes, field, agents, rng, eps, alpha,
              gamma, max_steps, next_hop, teammates, r_task, r_collision, r_step, eta, shaping,
              r_gamma):
@@ -482,7 +483,7 @@ def _episode(q, tables, moves, bits, xy, sign_tol, task_nodes, field, agents, rn
     return total_steps, collisions, makespan if finished else t, ret, finished
 
 
-@njit(cache=True)
+@cached_njit
 def _train_pool(q, tables, moves, bits, xy, sign_tol, pool, pool_field, n_tasks, rng, eps, alpha,
                 gamma, max_steps, next_hop, teammates, r_task, r_collision, r_step, eta, shaping,
                 r_gamma, hash_set, log):
@@ -583,7 +584,7 @@ EVAL_KINDS = ("greedy", "hungarian-bfs", "q-table")
 _GREEDY, _DESCENT = 0, 1  # EVAL_KINDS' first two; any other kind is the q-table
 
 
-@njit(cache=True)
+@cached_njit
 def _nearest(xy, task_nodes, remaining, pos, targets) -> None:
     """``FleetEnv.assign_targets`` with the ``greedy`` allocator on Manhattan costs, in place."""
     for i in range(pos.size):
@@ -597,7 +598,7 @@ def _nearest(xy, task_nodes, remaining, pos, targets) -> None:
         targets[i] = best
 
 
-@njit(cache=True)
+@cached_njit
 def _greedy_acts(moves, xy, task_nodes, pos, targets, acts) -> None:
     """``Greedy.act``: the larger axis first, the other reducing axis if the sensor reports it blocked."""
     for i in range(pos.size):
@@ -615,7 +616,7 @@ def _greedy_acts(moves, xy, task_nodes, pos, targets, acts) -> None:
         acts[i] = act if targets[i] >= 0 and (dx != 0 or dy != 0) else STAY
 
 
-@njit(cache=True)
+@cached_njit
 def _descent_acts(moves, field, pos, targets, rng, acts) -> None:
     """``observation.descent_moves`` with random ties (the draws of ``rng.random((agents, 4))``)."""
     k = pos.size
@@ -644,7 +645,7 @@ def _descent_acts(moves, field, pos, targets, rng, acts) -> None:
             acts[i] = pick
 
 
-@njit(cache=True)
+@cached_njit
 def _clock() -> float:
     """``time.perf_counter()`` from compiled code."""
     with objmode(now="float64"):
@@ -652,7 +653,7 @@ def _clock() -> float:
     return now
 
 
-@njit(cache=True)
+@cached_njit
 def _evaluate(kind, q, tables, moves, bits, xy, sign_tol, task_nodes, field, agents, rng, max_steps,
               next_hop, teammates, first_ties, no_stay, every_step, positions, actions, target_nodes):
     start = _clock()

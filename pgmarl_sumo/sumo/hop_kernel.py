@@ -15,8 +15,8 @@ is cached on disk; numba freezes the imported constants into it.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from pgmarl_sumo.core.jit import cached_njit
 from pgmarl_sumo.core.observation import STATE_KINDS
 from pgmarl_sumo.core.topology import DIRECTION_VECTORS
 
@@ -26,7 +26,7 @@ TARGET_SIGN = STATE_KINDS.index("target-sign")
 MAX_DRAWS = 20
 
 
-@njit(cache=True)
+@cached_njit
 def _claimed(b, v, arc, route_end, parked):
     """Whether a fleet vehicle other than v, moving, is on arc b or has it as its route's last arc."""
     if b < 0:
@@ -37,7 +37,7 @@ def _claimed(b, v, arc, route_end, parked):
     return False
 
 
-@njit(cache=True)
+@cached_njit
 def _fallback(a, avoid, closed, indptr, indices, to_task):
     """The open exit of arc a nearest the target (first of equals; ``avoid`` left out where a has
     more than one exit), else its first exit, else -1."""
@@ -54,14 +54,14 @@ def _fallback(a, avoid, closed, indptr, indices, to_task):
     return first if best < 0 else best
 
 
-@njit(cache=True)
+@cached_njit
 def _sign(delta, tol):
     if abs(delta) <= tol:
         return 0
     return 1 if delta > 0 else -1
 
 
-@njit(cache=True)
+@cached_njit
 def _step(v, a, t_arc, net, seen_closed, fleet, policy, memory, draws, cursor):
     """The arc vehicle v takes after arc a (``EdgeController.step`` with ``QController.choose``)."""
     dst, src, indptr, indices, compass, dir_arc, xy, sign_tol, step_cost, to_task = net
@@ -141,7 +141,7 @@ def _step(v, a, t_arc, net, seen_closed, fleet, policy, memory, draws, cursor):
     return arcs[pick]
 
 
-@njit(cache=True)
+@cached_njit
 def decide(v, lookahead_m, length, net, seen_closed, fleet, policy, memory, draws, cursor, task_arc):
     """``EdgeController.decide`` for vehicle v: ``(route, detour, choices)`` as arc arrays (an empty
     route parks the vehicle; an empty detour: none). A Q choice takes the next five of ``draws``
