@@ -45,7 +45,10 @@ from pgmarl_sumo.core.jobkeys import scratch_dir
 
 _KEY = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+=-]{0,150}")
 _MARKER = "work.json"
-_CHILD = "from pgmarl_sumo.runs.executor import _child; _child()"
+#: A worker's program: take the parent's import path (the first block on stdin) before importing anything,
+#: so it runs the modules the parent runs whatever its working folder holds (``-P``: none prepended).
+_CHILD = ("import json, sys; b = sys.stdin.buffer; sys.path[:] = json.loads(b.read(int.from_bytes(b.read(8), "
+          "'big'))); from pgmarl_sumo.runs.executor import _child; _child()")
 #: Seconds a stopped worker gets between SIGTERM and SIGKILL.
 STOP_GRACE_S = 3.0
 #: A temporary result file older than this is left over from a stopped save, not one being written.
@@ -313,7 +316,7 @@ class WorkerPool:
 def _spawn(log: Path) -> _Worker:
     """A new worker process (its start-up output goes to ``log``)."""
     with log.open("wb") as fh:
-        proc = subprocess.Popen([sys.executable, "-c", _CHILD], stdin=subprocess.PIPE, stdout=fh,
+        proc = subprocess.Popen([sys.executable, "-P", "-c", _CHILD], stdin=subprocess.PIPE, stdout=fh,
                                 stderr=subprocess.STDOUT)
     _send(proc, json.dumps(sys.path).encode())
     return _Worker(proc)
@@ -375,7 +378,6 @@ def _child() -> None:
     """Worker entry point: run the jobs the parent sends, one after the other, persisting each result."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     stdin = sys.stdin.buffer
-    sys.path[:] = json.loads(stdin.read(int.from_bytes(stdin.read(8), "big")))
     jobs: queue.SimpleQueue = queue.SimpleQueue()
     threading.Thread(target=_read_jobs, args=(stdin, jobs), daemon=True).start()
     while True:
@@ -385,10 +387,10 @@ def _child() -> None:
         os.dup2(fd, 2)
         os.close(fd)
         module, qualname = msg["target"]
-        fn = importlib.import_module(module)
-        for part in qualname.split("."):
-            fn = getattr(fn, part)
-        try:
+        try:  # a target that cannot be imported fails its job, as one that raises does
+            fn = importlib.import_module(module)
+            for part in qualname.split("."):
+                fn = getattr(fn, part)
             result = fn(msg["job"])
         except Exception as exc:
             traceback.print_exc()

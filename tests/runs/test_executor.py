@@ -388,3 +388,33 @@ def test_an_option_whose_default_changed_the_rule_keys_the_new_rule_and_keeps_th
     before = {k: v for k, v in dataclasses.asdict(old).items() if k not in ("switch_margin", "ties")}
     assert job_key("x", old) == job_key("x", before)
     assert job_key("x", job) != job_key("x", old)
+
+
+def test_a_worker_imports_what_its_parent_imports_whatever_its_working_folder_holds(tmp_path):
+    """Run from a folder holding a package of the same name (a source checkout, say), a worker still runs
+    the parent's modules; a job whose function cannot be imported fails with the error, not an abort."""
+    shadow = tmp_path / "pgmarl_sumo"
+    shadow.mkdir()
+    (shadow / "__init__.py").write_text("raise ImportError('the working folder was imported')\n")
+    driver = tmp_path / "driver" / "driver.py"
+    driver.parent.mkdir()
+    driver.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(HERE)!r})
+        from pgmarl_sumo.runs.executor import open_work, run_jobs
+        from test_executor import toy_job
+
+        def lost(job):
+            return {{}}
+
+        lost.__module__ = "no_such_module_anywhere"
+        work = open_work({str(tmp_path / "w")!r}, resume=False)
+        out = run_jobs(toy_job, [("a", 0.0, {str(tmp_path / "log")!r})], ["a"], work)
+        print(out[0]["name"])
+        out = run_jobs(lost, [None], ["lost"], work)
+        print(out[0]["error"])
+    """))
+    run = subprocess.run([sys.executable, str(driver)], capture_output=True, text=True, cwd=tmp_path,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines() == ["a", "ModuleNotFoundError: No module named 'no_such_module_anywhere'"]
