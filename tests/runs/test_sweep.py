@@ -381,14 +381,14 @@ def test_the_shaping_file_adds_one_row_to_the_study_and_shares_its_cells(tmp_pat
     assert [c.cfg.strategies for c in new] == [("pgmarl",)] * 6
 
 
-def test_the_readme_pairing_snippet_runs_on_a_sweep_report(tmp_path, monkeypatch, capsys):
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    code = re.search(r"Any row against any reference.*?```python\n(.*?)```", readme, re.S).group(1)
+def test_the_documented_pairing_snippet_runs_on_a_sweep_report(tmp_path, monkeypatch, capsys):
+    page = (Path(__file__).resolve().parents[2] / "docs" / "sweeps.md").read_text()
+    code = re.search(r"## Pairing rows of a report.*?```python\n(.*?)```", page, re.S).group(1)
     report = _verdict_report({"learned": 0.9}).episodes.replace({"strategy": {"planner": "nexthop"}})
     (tmp_path / "runs" / "study" / "report").mkdir(parents=True)
     report.to_csv(tmp_path / "runs" / "study" / "report" / "episodes.csv", index=False)
     monkeypatch.chdir(tmp_path)
-    exec(compile(code, "README", "exec"), {})
+    exec(compile(code, "docs/sweeps.md", "exec"), {})
     out = capsys.readouterr().out
     learned = next(line for line in out.splitlines() if line.startswith("learned"))
     assert 0.85 < float(learned.split()[1]) < 0.95 and learned.split()[-1] == "20"  # 20 (seed, episode) pairs
