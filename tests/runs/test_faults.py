@@ -131,11 +131,13 @@ def test_a_killed_worker_fails_its_episode_and_the_run_goes_on(tmp_path):
 
 def _readme_example() -> str:
     text = README.read_text()
-    return re.search(r"From Python, closures are objects:\n\n```python\n(.*?)```", text, re.S).group(1)
+    return re.search(r"\*\*From Python, in a notebook\.\*\*.*?```python\n(.*?)```", text, re.S).group(1)
 
 
-def test_the_readme_example_runs_as_a_script_without_main_guard(tmp_path):
+def test_the_readme_example_runs_as_a_script_without_main_guard_beside_an_analysis_module(tmp_path):
+    """The folder's own ``analysis.py`` comes first on the script's path and must shadow nothing."""
     (tmp_path / "example.py").write_text(_readme_example())
+    (tmp_path / "analysis.py").write_text("raise ImportError('the folder analysis.py was imported')\n")
     done = subprocess.run([sys.executable, "example.py"], cwd=tmp_path, capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
