@@ -11,6 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
+CI = (ROOT / ".ci" / "run").read_text()
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 PAGES = sorted((ROOT / "docs").rglob("*.md"))
 
@@ -39,6 +40,23 @@ def test_the_readme_links_point_at_files_that_exist():
     targets = [t.split("#")[0] for t in re.findall(r"\]\(([^)\s]+)\)", README) if "://" not in t]
     missing = [t for t in targets if t and not (ROOT / t).exists()]
     assert targets and not missing, missing
+
+
+def test_the_quickstart_is_the_two_commands_ci_runs_in_order():
+    first, second = blocks(section(README, "Quickstart"), "bash")  # exactly two
+    first, second = first.strip(), second.strip()
+    assert second.endswith(" && .venv/bin/pytest -q")
+    install_first = first[:first.index(" && .venv/bin/pgmarl-sumo run")]
+    install_second = second.removesuffix(" && .venv/bin/pytest -q")
+    assert install_first == "python3 -m venv .venv && .venv/bin/pip install ."
+    lines = CI.splitlines()
+    run = f"{install_first} && .venv/bin/pgmarl-sumo run "
+    run_line = next(i for i, line in enumerate(lines) if line.startswith(run))
+    install_line = lines.index(install_second)
+    test_line = lines.index(".venv/bin/pytest -q")
+    assert run_line < install_line < test_line  # the order a fresh machine runs them in
+    assert lines.index(".venv/bin/ruff check .") < test_line
+    assert any(line.startswith(".venv/bin/mkdocs build --strict") for line in lines)
 
 
 @pytest.mark.parametrize("path", [ROOT / "README.md", *PAGES], ids=lambda p: str(p.relative_to(ROOT)))
