@@ -8,9 +8,13 @@ import numpy as np
 import pandas as pd
 
 from .labels import strategy_label
-from .stats import N_RESAMPLES, describe, is_failed, success_rate
+from .stats import MIN_N, N_RESAMPLES, describe, is_failed, success_rate
 
-__all__ = ["interval", "strategy_table", "table"]
+__all__ = ["INTERVAL_NOTE", "interval", "strategy_table", "table"]
+
+INTERVAL_NOTE = (f"`[too few]`: fewer than {MIN_N} values, no interval is claimed; `[no spread]`: every "
+                 "value equal and no exact interval exists for the metric.")
+"""What the two interval labels of :func:`interval` mean, for a note under a table."""
 
 
 def _cell(value: object, floatfmt: str) -> str:
@@ -44,13 +48,13 @@ def table(df: pd.DataFrame, floatfmt: str = ".2f") -> str:
     return "\n".join([header, align, *rows])
 
 
-def interval(value: float, low: float, high: float, n: int, fmt: str) -> str:
-    """``value [low, high]``; ``value [n/a (n = 1)]`` where a single value leaves no
-    interval, and ``n/a`` without a value."""
+def interval(value: float, low: float, high: float, n: int, fmt: str, *, min_n: int = MIN_N) -> str:
+    """``value [low, high]``; without an interval ``value [too few]`` below ``min_n`` values and
+    ``value [no spread]`` otherwise (see :data:`INTERVAL_NOTE`); ``n/a`` without a value."""
     if n == 0 or np.isnan(value):
         return "n/a"
     if np.isnan(low) or np.isnan(high):
-        return f"{value:{fmt}} [n/a (n = {int(n)})]"
+        return f"{value:{fmt}} [{'too few' if n < min_n else 'no spread'}]"
     return f"{value:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
 
 
@@ -109,7 +113,9 @@ def strategy_table(
     out["ms / decision"] = [ms.get(s, np.nan) for s in names]
     text = table(out, floatfmt=".3g")
     text += (f"\n\nn: episodes per strategy. Intervals: {pct} percentile bootstrap of the mean "
-             f"({N_RESAMPLES} resamples, seeded), Wilson score for success.")
+             f"({N_RESAMPLES} resamples, seeded), Wilson score for success (Clopper–Pearson when every "
+             "episode succeeded or none did); a count equal in every episode gets the exact Poisson "
+             f"interval (the rule of three when zero). {INTERVAL_NOTE}")
     n_failed = int(is_failed(df).sum())
     if n_failed:
         text += f"\n\n{n_failed} run(s) ended with an error and are excluded from the table."

@@ -3,10 +3,12 @@
 Every function takes a DataFrame and returns a new one; groups keep the order in
 which they first appear. Proportions get Wilson score intervals, means,
 interquartile means and ratios percentile bootstrap intervals (seeded, paired where
-the data are); every interval is clipped to its metric's domain
-(:func:`metric_domain`) and is NaN where fewer than two values exist. Rows with a
-non-empty ``error`` are failed runs: left out of every statistic and counted in
-``n_failed``. ``docs/metrics.md`` states the rules every report shares.
+the data are); data without spread get an exact interval where one exists
+(Clopper–Pearson for 0/n and n/n, the rule of three or the exact Poisson interval
+for counts), else none, never a zero-width one. Every interval is clipped to its
+metric's domain (:func:`metric_domain`) and is NaN below :data:`MIN_N` values. Rows
+with a non-empty ``error`` are failed runs: left out of every statistic and counted
+in ``n_failed``. ``docs/metrics.md`` states the rules every report shares.
 """
 
 from __future__ import annotations
@@ -18,8 +20,9 @@ import pandas as pd
 from scipy import stats
 
 __all__ = [
-    "as_bool", "bootstrap_ci", "describe", "is_failed", "iqm", "metric_domain", "ratio_to",
-    "seed_level", "success_rate", "training_curve",
+    "MIN_N", "as_bool", "bootstrap_ci", "count_interval", "describe", "is_count", "is_failed", "iqm",
+    "metric_domain",
+    "rate_interval", "ratio_to", "seed_level", "success_rate", "training_curve",
 ]
 
 DESCRIBE_COLUMNS = [
@@ -30,6 +33,8 @@ SEED_COLUMNS = ["iqm", "iqm_ci_low", "iqm_ci_high"]
 
 N_RESAMPLES = 9999
 """Bootstrap resamples per interval."""
+MIN_N = 5
+"""Fewer values than this get no interval: a report says "too few"."""
 
 PROPORTIONS = frozenset({"success", "rate", "last100_success"})
 """Metrics that are proportions (domain [0, 1])."""
@@ -43,6 +48,41 @@ def wilson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, flo
         return (np.nan, np.nan)
     ci = stats.binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
     return _clip(float(ci.low), float(ci.high), (0.0, 1.0))
+
+
+def rate_interval(successes: int, n: int, confidence: float = 0.95, *,
+                  min_n: int = MIN_N) -> tuple[float, float]:
+    """Interval of a proportion: Wilson score, or the exact Clopper–Pearson interval when every
+    trial succeeded or every one failed (10/10 → [0.69, 1]); NaN below ``min_n`` trials.
+
+    >>> [round(b, 3) for b in rate_interval(10, 10)]
+    [0.692, 1.0]
+    """
+    if n < max(min_n, 1):
+        return (np.nan, np.nan)
+    if 0 < successes < n:
+        return wilson(successes, n, confidence)
+    ci = stats.binomtest(successes, n).proportion_ci(confidence_level=confidence, method="exact")
+    return _clip(float(ci.low), float(ci.high), (0.0, 1.0))
+
+
+def count_interval(total: int, n: int, confidence: float = 0.95, *,
+                   min_n: int = MIN_N) -> tuple[float, float]:
+    """Exact interval of the mean of ``n`` counts summing to ``total``, for counts equal in every
+    episode: the rule of three (``[0, 3/n]``) when none occurred, else the exact Poisson
+    (Garwood) interval of the rate per episode; NaN below ``min_n`` episodes.
+
+    >>> count_interval(0, 10)
+    (0.0, 0.3)
+    """
+    if n < max(min_n, 1):
+        return (np.nan, np.nan)
+    if total == 0:
+        return (0.0, 3.0 / n)
+    alpha = 1 - confidence
+    low = stats.chi2.ppf(alpha / 2, 2 * total) / 2
+    high = stats.chi2.ppf(1 - alpha / 2, 2 * total + 2) / 2
+    return float(low / n), float(high / n)
 
 
 def metric_domain(metric: str, values: np.ndarray | None = None) -> tuple[float, float]:
@@ -82,17 +122,14 @@ def bootstrap_ci(
     clipped to ``domain``.
 
     ``paired`` resamples the samples' positions together (they must be equally
-    long). NaN when any sample has fewer than two values; a sample without
-    spread gives the statistic itself at both ends. ``rng`` defaults to a
-    generator seeded with 0, so a report's intervals are reproducible.
+    long). NaN when any sample has fewer than two values or no sample has
+    spread (a zero-width interval would claim a certainty the data do not
+    give). ``rng`` defaults to a generator seeded with 0, so a report's
+    intervals are reproducible.
     """
     samples = [np.asarray(s, dtype=float) for s in samples]
-    if min(s.size for s in samples) < 2:
+    if min(s.size for s in samples) < 2 or all(np.ptp(s) == 0 for s in samples):
         return np.nan, np.nan
-    if all(np.ptp(s) == 0 for s in samples):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            value = float(statistic(*samples, axis=-1))
-        return _clip(value, value, domain) if np.isfinite(value) else (np.nan, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
         res = stats.bootstrap(
             samples, statistic, n_resamples=N_RESAMPLES, confidence_level=confidence,
@@ -138,13 +175,39 @@ def _mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
     return np.mean(x, axis=axis)
 
 
+def is_count(metric: str, values: np.ndarray) -> bool:
+    """Whether a metric is a count: whole non-negative values and no unit in its name (``_s``,
+    ``_m``: times and distances are measured, not counted)."""
+    values = np.asarray(values, dtype=float)
+    return (not metric.endswith(("_s", "_m")) and bool(np.all(values >= 0))
+            and bool(np.all(np.mod(values, 1) == 0)))
+
+
+def _no_spread_interval(metric: str, x: np.ndarray, domain: tuple[float, float], confidence: float,
+                        min_n: int) -> tuple[float, float]:
+    """The exact interval of values that are all equal: Clopper–Pearson for a 0/1 proportion,
+    :func:`count_interval` for a count (:func:`is_count`), none (NaN) for anything else."""
+    value = x[0]
+    if domain == (0.0, 1.0) and value in (0.0, 1.0):
+        return rate_interval(int(value) * x.size, x.size, confidence, min_n=min_n)
+    if domain != (0.0, 1.0) and is_count(metric, x):
+        return count_interval(int(value) * x.size, x.size, confidence, min_n=min_n)
+    return np.nan, np.nan
+
+
 def _summary(
-    x: np.ndarray, domain: tuple[float, float], confidence: float, rng: np.random.Generator | None
+    metric: str, x: np.ndarray, domain: tuple[float, float], confidence: float,
+    rng: np.random.Generator | None, min_n: int,
 ) -> dict[str, float]:
     if x.size == 0:
         return {k: np.nan for k in DESCRIBE_COLUMNS[3:]}
     q1, median, q3 = np.percentile(x, [25, 50, 75])
-    ci_low, ci_high = bootstrap_ci([x], _mean, domain, confidence=confidence, rng=rng)
+    if x.size < min_n:
+        ci_low, ci_high = np.nan, np.nan
+    elif np.ptp(x) == 0:
+        ci_low, ci_high = _no_spread_interval(metric, x, domain, confidence, min_n)
+    else:
+        ci_low, ci_high = bootstrap_ci([x], _mean, domain, confidence=confidence, rng=rng)
     return {
         "mean": float(np.mean(x)),
         "std": float(np.std(x, ddof=1)) if x.size > 1 else np.nan,
@@ -182,13 +245,16 @@ def describe(
     confidence: float = 0.95,
     *,
     rng: np.random.Generator | None = None,
+    min_n: int = MIN_N,
 ) -> pd.DataFrame:
     """One row per group and metric: n, n_failed, mean, std, median, q1, q3, iqr, min, max,
     ci_low, ci_high.
 
     The interval is the percentile bootstrap interval of the mean
-    (:func:`bootstrap_ci`, clipped to :func:`metric_domain`); NaN for a single
-    observation, the mean itself when every value is equal. ``std`` is the sample
+    (:func:`bootstrap_ci`, clipped to :func:`metric_domain`); NaN below ``min_n``
+    observations; when every value is equal, the exact interval of a 0/1 proportion
+    (:func:`rate_interval`) or a count (:func:`count_interval`), NaN for other
+    metrics. ``std`` is the sample
     std (``ddof=1``, NaN for one value). Quartiles use linear interpolation, as
     matplotlib's box plots do. NaN values of a metric are dropped; failed runs
     (see :func:`is_failed`) are excluded and counted.
@@ -206,7 +272,7 @@ def describe(
             rows.append(
                 dict(zip(by, key, strict=True))
                 | {"metric": metric, "n": int(x.size), "n_failed": n_failed}
-                | _summary(x, domain, confidence, rng)
+                | _summary(metric, x, domain, confidence, rng, min_n)
             )
     return pd.DataFrame(rows, columns=by + DESCRIBE_COLUMNS)
 
@@ -216,8 +282,11 @@ def success_rate(
     by: str | Sequence[str],
     success: str = "success",
     confidence: float = 0.95,
+    *,
+    min_n: int = MIN_N,
 ) -> pd.DataFrame:
-    """Per group: n, n_failed, successes, rate and its Wilson score interval (ci_low, ci_high).
+    """Per group: n, n_failed, successes, rate and its interval (ci_low, ci_high,
+    :func:`rate_interval`: Wilson, exact for 0/n and n/n, NaN below ``min_n``).
 
     Failed runs (see :func:`is_failed`) are excluded from ``n`` and counted in
     ``n_failed``; an empty group has a NaN rate and interval.
@@ -230,7 +299,7 @@ def success_rate(
         group_failed = failed.loc[group.index]
         ok = as_bool(group.loc[~group_failed, success])
         n, k = int(ok.size), int(ok.sum())
-        low, high = wilson(k, n, confidence)
+        low, high = rate_interval(k, n, confidence, min_n=min_n)
         rows.append(
             dict(zip(by, key, strict=True))
             | {
@@ -325,7 +394,7 @@ def ratio_to(
 
 
 def _seed_iqm(
-    per_seed: list[np.ndarray], domain: tuple[float, float], confidence: float,
+    metric: str, per_seed: list[np.ndarray], domain: tuple[float, float], confidence: float,
     rng: np.random.Generator | None,
 ) -> tuple[float, float, float]:
     """IQM over all values of all seeds, and its bootstrap interval resampling whole seeds."""
@@ -336,7 +405,7 @@ def _seed_iqm(
     if len(per_seed) < 2:
         return value, np.nan, np.nan
     if np.ptp(values) == 0:
-        return value, *_clip(value, value, domain)
+        return value, *_no_spread_interval(metric, values, domain, confidence, 2)
 
     def statistic(idx: np.ndarray, axis: int = -1) -> np.ndarray:
         # The IQM depends only on which seeds were drawn (a multiset): compute it once each.
@@ -381,7 +450,7 @@ def seed_level(
         .mean()
         .reset_index()
     )
-    out = describe(per_seed, by, metrics, confidence, rng=rng)
+    out = describe(per_seed, by, metrics, confidence, rng=rng, min_n=2)
     out["n_failed"] = [
         int(failed.loc[_select(df, by, key).index].sum())
         for key in out[by].itertuples(index=False, name=None)
@@ -393,7 +462,7 @@ def seed_level(
         seeds = [_values(g, metric) for _, g in group.groupby(seed_col, sort=False)]
         seeds = [s for s in seeds if s.size]
         domain = metric_domain(metric, _values(df, metric))
-        extra.append(_seed_iqm(seeds, domain, confidence, rng))
+        extra.append(_seed_iqm(metric, seeds, domain, confidence, rng))
     return pd.concat([out, pd.DataFrame(extra, columns=SEED_COLUMNS, index=out.index)], axis=1)
 
 

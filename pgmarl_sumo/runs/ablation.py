@@ -544,7 +544,7 @@ def _ci(row, metric: str, fmt: str, stat: str = "iqm") -> str:
 
     cols = ("mean", "ci_low", "ci_high") if stat == "mean" else ("iqm", "iqm_ci_low", "iqm_ci_high")
     value, low, high = (getattr(row, f"{metric}_{s}") for s in cols)
-    return interval(value, low, high, row.n_seeds, fmt)
+    return interval(value, low, high, row.n_seeds, fmt, min_n=2)  # seed_level's rule: n/a for one seed
 
 
 def _describe(v: Variant) -> str:

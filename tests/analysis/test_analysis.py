@@ -160,13 +160,29 @@ def test_describe_zero_variance_and_failed_rows() -> None:
         "error": ["", np.nan, "", "libsumo crashed"],
     })
     row = describe(df, ["s"], ["v"]).iloc[0]
-    assert row["n"] == 3 and row["n_failed"] == 1
-    assert row["ci_low"] == row["ci_high"] == row["mean"] == 2.0
+    assert row["n"] == 3 and row["n_failed"] == 1 and row["mean"] == 2.0
+    assert np.isnan(row["ci_low"]) and np.isnan(row["ci_high"])  # too few for an interval
     assert describe(df, "s", ["v"]).equals(describe(df, "s", ["v"]))  # deterministic
 
 
+def test_values_without_spread_get_an_exact_interval_or_none() -> None:
+    df = pd.DataFrame({"s": "x", "success": [1.0] * 10, "collisions": 0, "conflicts": 2,
+                       "makespan_s": 1800.0})
+    out = describe(df, "s", ["success", "collisions", "conflicts", "makespan_s"]).set_index("metric")
+    assert (out.at["success", "ci_low"], out.at["success", "ci_high"]) == pytest.approx(
+        (0.025 ** (1 / 10), 1.0))  # Clopper–Pearson of 10/10
+    assert (out.at["collisions", "ci_low"], out.at["collisions", "ci_high"]) == (0.0, 0.3)  # rule of three
+    low, high = sps.chi2.ppf([0.025, 0.975], [40, 42]) / 2 / 10  # exact Poisson of 20 in 10 episodes
+    assert (out.at["conflicts", "ci_low"], out.at["conflicts", "ci_high"]) == pytest.approx((low, high))
+    assert np.isnan(out.at["makespan_s", "ci_low"])  # a time without spread has no exact interval
+    assert all(out["ci_low"].fillna(-1) < out["ci_high"].fillna(0))  # never zero-width
+    rates = success_rate(pd.DataFrame({"s": ["a"] * 10 + ["b"] * 4, "success": [True] * 14}), "s")
+    assert rates.set_index("s").at["a", "ci_low"] == pytest.approx(0.6915, abs=1e-4)
+    assert np.isnan(rates.set_index("s").at["b", "ci_low"])  # 4 episodes: too few
+
+
 def test_intervals_stay_in_the_metric_domain() -> None:
-    df = pd.DataFrame({"s": "x", "collisions": [0.0, 0.0, 9.0], "success": [0.0, 0.0, 1.0]})
+    df = pd.DataFrame({"s": "x", "collisions": [0.0] * 5 + [9.0], "success": [0.0] * 5 + [1.0]})
     out = describe(df, "s", ["collisions", "success"]).set_index("metric")
     assert out.at["collisions", "ci_low"] >= 0 and out.at["success", "ci_high"] <= 1
     assert metric_domain("success") == (0.0, 1.0) and metric_domain("distance_m") == (0, np.inf)
@@ -175,13 +191,13 @@ def test_intervals_stay_in_the_metric_domain() -> None:
 
 
 def test_wilson_interval_matches_scipy() -> None:
-    df = pd.DataFrame({"s": ["a"] * 10 + ["b"], "success": [True] * 9 + [False, True]})
+    df = pd.DataFrame({"s": ["a"] * 10 + ["b"] * 6, "success": [True] * 9 + [False] + [True, False] * 3})
     rows = success_rate(df, "s").set_index("s")
     assert (rows.at["a", "n"], rows.at["a", "successes"], rows.at["a", "rate"]) == (10, 9, 0.9)
     assert rows.at["a", "ci_low"] == pytest.approx(0.5958, abs=1e-4)
     assert rows.at["a", "ci_high"] == pytest.approx(0.9821, abs=1e-4)
-    ci = sps.binomtest(1, 1).proportion_ci(method="wilson")
-    assert (rows.at["b", "ci_low"], rows.at["b", "ci_high"]) == pytest.approx((ci.low, 1.0))
+    ci = sps.binomtest(3, 6).proportion_ci(method="wilson")
+    assert (rows.at["b", "ci_low"], rows.at["b", "ci_high"]) == pytest.approx((ci.low, ci.high))
 
 
 def test_as_bool_reads_csv_text() -> None:
@@ -284,16 +300,16 @@ def test_strategy_table_formats_each_strategy(agreeing) -> None:
     pg = next(line for line in lines if line.startswith("| PG-MARL "))
     x = (28 + np.arange(N) % 2).astype(float)
     low, high = _percentile_bootstrap(x)
-    assert f"| {x.mean():.1f} [{low:.1f}, {high:.1f}] | 28.5 (1.0) | 100% [84%, 100%] |" in pg
+    assert f"| {x.mean():.1f} [{low:.1f}, {high:.1f}] | 28.5 (1.0) | 100% [83%, 100%] |" in pg
     assert pg.endswith("| 0.0333 |")  # 20 × 1 ms over 20 × 30 decisions
     assert "1 run(s) ended with an error" in text
-    episodes = pd.DataFrame({"strategy": ["s"] * 2, "makespan_s": [10.0, 20.0],
-                             "success": [True, False], "compute_s": [0.5, 1.5],
-                             "decisions": [100, 100]})
+    episodes = pd.DataFrame({"strategy": ["s"] * 6, "makespan_s": [10.0, 20.0] * 3,
+                             "success": [True, False] * 3, "compute_s": [0.5, 1.5] * 3,
+                             "decisions": [100, 100] * 3})
     row = strategy_table(episodes, ["makespan_s"]).splitlines()[2]
-    assert row.endswith("| 50% [9%, 91%] | 10 |")
-    single = strategy_table(episodes.iloc[:1], ["makespan_s"]).splitlines()[2]
-    assert "| 10.0 [n/a (n = 1)] |" in single
+    assert row.endswith("| 50% [19%, 81%] | 10 |")
+    two = strategy_table(episodes.iloc[:2], ["makespan_s"]).splitlines()[2]
+    assert "| 15.0 [too few] |" in two and "| 50% [too few] |" in two  # not the min–max of two values
 
 
 # ---------------------------------------------------------------- claims
@@ -603,7 +619,7 @@ def _study_report(n: int, kind: str):
 
 @pytest.mark.parametrize("build", [_sumo_report, _paper_report, _study_report])
 @pytest.mark.parametrize("kind", ["varied", "equal", "zero", "failed"])
-@pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.parametrize("n", [1, 2, 6])
 def test_report_intervals_stay_in_their_domain(build, kind: str, n: int) -> None:
     text = build(n, kind).summary()
     found = INTERVAL.findall(text)
@@ -613,7 +629,9 @@ def test_report_intervals_stay_in_their_domain(build, kind: str, n: int) -> None
         if pct:
             assert high <= 100
     if n == 1 and kind != "failed":
-        assert "[n/a (n = 1)]" in text
-    if n >= 2 and kind == "varied":
+        assert "[too few]" in text
+    if n >= 5 and kind == "varied":
         assert found
+    if n >= 5 and kind == "zero":
+        assert " [0, 0]" not in text and " [0.0, 0.0]" not in text  # never zero-width
     assert "−" not in text and " [-" not in text
