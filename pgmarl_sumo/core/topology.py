@@ -13,10 +13,12 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
 
 ACTIONS: tuple[str, ...] = ("up", "down", "left", "right", "stay")
 UP, DOWN, LEFT, RIGHT, STAY = range(5)
@@ -168,6 +170,8 @@ class Topology:
             raise ValueError(f"weight must be 'hops' or 'length', not {weight!r}")
 
         def build() -> csr_matrix:
+            from scipy.sparse import csr_matrix  # scipy loads on first use, not with the package
+
             open_ = ~self.closed
             src, dst = self.arc_src[open_], self.arc_dst[open_]
             w = np.ones(src.size) if weight == "hops" else self.arc_length[open_]
@@ -182,5 +186,7 @@ class Topology:
 
     def largest_component(self) -> np.ndarray:
         """Nodes of the largest strongly connected part under the current closures."""
+        from scipy.sparse.csgraph import connected_components
+
         _, label = connected_components(self.graph(), directed=True, connection="strong")
         return np.flatnonzero(label == np.bincount(label).argmax())

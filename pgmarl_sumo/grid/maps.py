@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pgmarl_sumo.allocation.routing import distances_to
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.topology import DIRECTION_VECTORS, Topology
 from pgmarl_sumo.core.validation import MAX_MAP_SIDE, check_file_size, json_depth
@@ -120,6 +119,8 @@ class Scenario:
 
         if len(self.tasks) > MAX_TASKS:
             return math.nan, math.nan
+        from pgmarl_sumo.allocation.routing import distances_to  # scipy loads where it is used
+
         grid = GridMap(self.map)
         dist = distances_to(grid.topology.graph(), grid.nodes(self.tasks), unweighted=True)
         return fleet_bounds(dist[:, grid.nodes(self.agents)].T, dist[:, grid.nodes(self.tasks)].T)
@@ -145,6 +146,8 @@ def check_scenario(scenario: Scenario, grid: GridMap) -> None:
         if cell in seen:
             raise ScenarioError(f"{label}: cell {cell} duplicates {seen[cell]}")
         seen[cell] = label
+    from pgmarl_sumo.allocation.routing import distances_to
+
     dist = distances_to(grid.topology.graph(), grid.nodes(scenario.tasks), unweighted=True)
     starts = grid.nodes(scenario.agents)
     for k in range(len(scenario.tasks)):

@@ -18,16 +18,18 @@ import copy
 import functools
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.sax import SAXException
 
 import numpy as np
-import sumolib
-from scipy.optimize import linear_sum_assignment
-from scipy.sparse import csr_matrix
 
 from pgmarl_sumo.core.closures import LaneMap
 from pgmarl_sumo.core.errors import InputError, read_xml
 from pgmarl_sumo.core.topology import Topology
+
+if TYPE_CHECKING:  # sumolib and scipy load where they are used, so a parser builds without them
+    import sumolib
+    from scipy.sparse import csr_matrix
 
 #: vClass of the inspection fleet: arcs need a lane allowing it.
 FLEET_VCLASS = "delivery"
@@ -129,6 +131,8 @@ def load_network(
     >>> [net.topology.arc_ids[a] for a in net.topology.dir_arc[a0] if a >= 0]
     ['A0A1', 'A0B0']
     """
+    import sumolib
+
     if not sumolib.net.lane.is_vehicle_class(vclass):
         raise InputError(f"vclass: unknown SUMO vehicle class {vclass!r}")
     net_file = net_file_of(path)
@@ -147,6 +151,9 @@ def stamp(*paths: Path) -> tuple[tuple[str, int, int], ...]:
 def _read_network(net_file: Path, file_stamp: tuple, vclass: str, sign_tol_fraction: float) -> SumoNetwork:
     """:func:`load_network`'s reading, once per net file (as it is) and filter in a process; callers get
     copies, since an episode or a closure schedule alters the Topology's mask."""
+    import sumolib
+    from scipy.sparse import csr_matrix
+
     try:
         net = sumolib.net.readNet(str(net_file), withFoes=False)
     except (SAXException, ValueError, KeyError, AttributeError, TypeError) as exc:
@@ -218,6 +225,8 @@ def _read_network(net_file: Path, file_stamp: tuple, vclass: str, sign_tol_fract
 
 def vclass_census(net: sumolib.net.Net) -> dict[str, int]:
     """Per road vehicle class, the non-internal edges with a lane allowing it."""
+    import sumolib
+
     edges = net.getEdges(withInternal=False)
     return {c: sum(any(lane.allows(c) for lane in e.getLanes()) for e in edges)
             for c in sorted(sumolib.net.lane.SUMO_ROAD_MOTOR_CLASSES)}
@@ -253,6 +262,8 @@ def assign_directions(
     dir_arc[src[easy], nearest[easy]] = np.flatnonzero(easy)
     hard = np.flatnonzero(ok & clash[src])
     if hard.size:
+        from scipy.optimize import linear_sum_assignment
+
         order = hard[np.lexsort((np.array([arc_ids[a] for a in hard]), src[hard]))]
         bounds = np.flatnonzero(np.diff(src[order])) + 1
         for group in np.split(order, bounds):

@@ -22,10 +22,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import sumo
-import sumolib
-from sumolib.miscutils import parseTime
-
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.sumo.adapter import config_files, stamp
 
@@ -62,6 +58,8 @@ class ScenarioInfo:
 
 def sumo_binary() -> Path:
     """The ``sumo`` binary of the installed eclipse-sumo wheel."""
+    import sumo
+
     return Path(sumo.SUMO_HOME) / "bin" / "sumo"
 
 
@@ -98,6 +96,8 @@ def _root_tag(path: Path) -> str:
 
 def _sumo(scenario: Path, args: Sequence[str]) -> None:
     """Run SUMO; its error becomes an :class:`InputError` naming the scenario."""
+    import sumo
+
     env = {**os.environ, "SUMO_HOME": os.environ.get("SUMO_HOME", sumo.SUMO_HOME)}
     try:
         done = subprocess.run([str(sumo_binary()), *args], capture_output=True, text=True,
@@ -110,6 +110,9 @@ def _sumo(scenario: Path, args: Sequence[str]) -> None:
 
 def _info(scenario: Path, full: Path) -> ScenarioInfo:
     """The :class:`ScenarioInfo` of the configuration SUMO wrote for ``scenario``."""
+    import sumolib
+    from sumolib.miscutils import parseTime
+
     values = {**SUMO_DEFAULTS, **{o.name: o.value for o in sumolib.options.readOptions(str(full))}}
     times = {}
     for name in SUMO_DEFAULTS:

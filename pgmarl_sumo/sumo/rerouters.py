@@ -16,9 +16,6 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 
-import sumolib
-from sumolib.miscutils import parseTime
-
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule, parse_close_option, read_csv
 from pgmarl_sumo.core.errors import InputError, read_xml
 from pgmarl_sumo.sumo.adapter import config_files
@@ -30,6 +27,8 @@ def _time(value: str | None, default: float, where: str, field: str) -> float:
     """A SUMO time attribute in seconds; ``default`` when absent or blank."""
     if value is None or not value.strip():
         return default
+    from sumolib.miscutils import parseTime  # sumolib loads where it is used
+
     try:
         return float(parseTime(value.strip()))
     except (TypeError, ValueError):
@@ -42,6 +41,8 @@ def _classes(el: ET.Element, attr: str, where: str) -> frozenset[str] | None:
     if value is None:
         return None
     classes = frozenset(value.split())
+    import sumolib
+
     bad = sorted(c for c in classes if c != "all" and not sumolib.net.lane.is_vehicle_class(c))
     if bad:
         raise InputError(f"{where}: {el.tag} {el.get('id')!r}: {attr}: unknown vehicle class {bad[0]!r}")

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
+if TYPE_CHECKING:  # pandas loads where it is used, so a parser builds without it
+    import pandas as pd
 
 FILES: tuple[str, ...] = ("tripinfo.xml", "fcd.parquet", "ssm.xml", "statistics.xml")
 #: result keys of SUMO's files (see :func:`read_outputs`)
@@ -39,6 +41,8 @@ def output_args(out_dir: Path, fleet: tuple[str, ...]) -> list[str]:
 def read_outputs(out_dir: Path) -> dict[str, pd.DataFrame | str]:
     """The files of :data:`FILES` that SUMO wrote, as ``{"sumo:NAME": frame or text}`` (result entries
     a job can return: Parquet files as DataFrames, XML as text)."""
+    import pandas as pd
+
     out = {}
     for name in FILES:
         path = out_dir / name
@@ -49,6 +53,8 @@ def read_outputs(out_dir: Path) -> dict[str, pd.DataFrame | str]:
 
 def write_outputs(entries: dict[str, pd.DataFrame | str], folder: Path) -> None:
     """Write :func:`read_outputs` entries back as files into ``folder``."""
+    import pandas as pd
+
     folder.mkdir(parents=True, exist_ok=True)
     for key, value in entries.items():
         path = folder / key.removeprefix(PREFIX)

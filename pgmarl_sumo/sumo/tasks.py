@@ -15,8 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import sumolib
-from scipy.sparse.csgraph import connected_components
 
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.sumo.adapter import SumoNetwork, vclass_advice
@@ -38,6 +36,8 @@ class Task:
 
 def _usable_arcs(network: SumoNetwork) -> np.ndarray:
     """Open arcs of the largest strongly connected component (line graph of turns)."""
+    from scipy.sparse.csgraph import connected_components
+
     topo = network.topology
     open_ = ~topo.closed
     succ = network.successors.multiply(open_[None, :]).multiply(open_[:, None]).tocsr()
@@ -51,6 +51,8 @@ def _usable_arcs(network: SumoNetwork) -> np.ndarray:
 
 def _census(network: SumoNetwork, n_strong: int) -> str:
     """Why few edges are usable: the counts at each filter, and a vClass hint."""
+    import sumolib
+
     net = sumolib.net.readNet(str(network.net_file), withFoes=False)
     return (f"of its {len(net.getEdges(withInternal=False))} edges, {network.topology.n_arcs} allow "
             f"vClass {network.vclass!r}, {n_strong} of those lie in the largest strongly connected part "
