@@ -48,6 +48,16 @@ SHIELD_SUFFIX = "+shield"
 NO_LEARNING_SUFFIX = ":no-learning"
 
 
+#: the paper's three strategies (the ``paper`` command's default)
+PAPER_STRATEGIES: tuple[str, ...] = ("greedy", "hungarian-bfs", "pgmarl")
+
+
+def grid_strategy_names() -> tuple[str, ...]:
+    """Every name the grid's strategy factory knows: the grid's strategies, then each behind the shield."""
+    names = strategy_names("grid")
+    return names + tuple(f"{n}{SHIELD_SUFFIX}" for n in names)
+
+
 def strategy_names(world: World) -> tuple[str, ...]:
     """Names of the strategies that run in ``world``, in registry order."""
     return tuple(s.name for s in STRATEGIES.values() if world in s.worlds)

@@ -17,7 +17,7 @@ import numpy as np
 
 from pgmarl_sumo.core.observation import descent_moves
 from pgmarl_sumo.core.qtable import QTable, greedy_actions
-from pgmarl_sumo.core.registry import SHIELD_SUFFIX, strategy_names
+from pgmarl_sumo.core.registry import PAPER_STRATEGIES, SHIELD_SUFFIX, grid_strategy_names
 from pgmarl_sumo.core.topology import DOWN, LEFT, RIGHT, STAY, UP
 from pgmarl_sumo.grid.fleet import FleetEnv
 from pgmarl_sumo.grid.planned import HungarianCBS, HungarianPP
@@ -83,10 +83,9 @@ BASELINES: dict[str, Callable[[], Strategy]] = {
     "hungarian-cbs": HungarianCBS,
 }
 #: the paper's three strategies (the ``paper`` command's default)
-STRATEGY_NAMES: tuple[str, ...] = ("greedy", "hungarian-bfs", "pgmarl")
+STRATEGY_NAMES: tuple[str, ...] = PAPER_STRATEGIES
 #: every name :func:`make_strategy` knows
-ALL_STRATEGIES: tuple[str, ...] = (
-    strategy_names("grid") + tuple(f"{n}{SHIELD_SUFFIX}" for n in strategy_names("grid")))
+ALL_STRATEGIES: tuple[str, ...] = grid_strategy_names()
 
 
 def make_strategy(name: str, policy: QPolicy | None = None) -> Strategy:

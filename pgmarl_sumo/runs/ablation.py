@@ -1,8 +1,8 @@
 """Ablation and generalisation studies of PG-MARL: what makes the learned policy earn its place.
 
 One factor at a time from the paper's setup, plus combinations of the best
-(:class:`Variant` fields: state signal, sensing, shaping, shared table, learning-rate
-decay, reassignment, tie, loop and stay rules, a back-off, the shield). Variants that
+(:class:`~pgmarl_sumo.runs.grid_configs.Variant` fields: state signal, sensing, shaping, shared
+table, learning-rate decay, reassignment, tie, loop and stay rules, a back-off, the shield). Variants that
 differ only in execution share the tables of their training key
 (:meth:`Variant.training_key`). Per training seed, every variant and reference
 strategy (:data:`REFERENCES`) runs on the same held-out scenarios with the same tie
@@ -16,31 +16,39 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import pandas as pd
 
 from pgmarl_sumo.core.loops import LoopMemory
-from pgmarl_sumo.core.observation import Sensing, StateKind, sign_actions
+from pgmarl_sumo.core.observation import sign_actions
 from pgmarl_sumo.core.qtable import QConfig, greedy_actions
 from pgmarl_sumo.core.registry import NO_LEARNING_SUFFIX
-from pgmarl_sumo.core.rewards import RewardConfig, Shaping
+from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.core.topology import STAY
-from pgmarl_sumo.core.validation import COUNT, SEED, Range, check_fields, check_names
 from pgmarl_sumo.grid.episode import run_episode
-from pgmarl_sumo.grid.fleet import FleetEnv, Reassign
-from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, Scenario, random_map, sample_scenario
+from pgmarl_sumo.grid.fleet import FleetEnv
+from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, Scenario
 from pgmarl_sumo.grid.shield import Shielded
-from pgmarl_sumo.grid.strategies import ALL_STRATEGIES, QPolicy, make_strategy
+from pgmarl_sumo.grid.strategies import QPolicy, make_strategy
 from pgmarl_sumo.grid.strategy import Strategy
 from pgmarl_sumo.grid.training import PoolSampler, observe, train
+from pgmarl_sumo.runs.grid_configs import (  # noqa: F401 (the study's configuration, exported here too)
+    ABLATION_VARIANTS,
+    GENERALISATION_VARIANTS,
+    PAPER_SETTING,
+    REFERENCES,
+    VARIANTS,
+    Setting,
+    StudyConfig,
+    TieBreak,
+    Variant,
+    generalisation_config,
+    scaled_setting,
+    variant,
+)
 from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
 
-TieBreak = Literal["random", "first"]
-#: centralised or baseline strategies run on the same scenarios as every variant
-REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "hungarian-cbs",
-                               "greedy")
 #: the pseudo-row of each scenario's lower bounds (:meth:`pgmarl_sumo.grid.maps.Scenario.bounds`)
 BOUND = "lower-bound"
 #: (metric, reference) ratios of the summary table; hungarian-cbs and the lower bound give the
@@ -50,108 +58,6 @@ GAPS: tuple[tuple[str, str], ...] = (
     ("total_steps", BOUND), ("decisions", "hungarian-cbs"), ("decisions", BOUND),
     ("makespan", "hungarian-bfs"), ("makespan", "hungarian-cbs"), ("makespan", BOUND),
 )
-
-
-@dataclass(frozen=True)
-class Variant:
-    """One PG-MARL configuration; defaults are the paper's."""
-
-    state_kind: StateKind = "target-sign"
-    """Direction signal: sign to the target (paper) or sign of the BFS next hop."""
-    sensing: Sensing = "static"
-    """O_local: static obstacles only (paper) or teammates in adjacent nodes too."""
-    shaping: Shaping = "paper"
-    """Shaping form used in training: paper, ng or none."""
-    shared_table: bool = False
-    """Train one Q-table shared by all agents (parameter sharing) instead of one per agent."""
-    alpha_end: float | None = None
-    """Final learning rate of a linear α decay from 0.1 (``None``: constant α, paper)."""
-    reassign: Reassign = "on-completion"
-    """When targets are recomputed at execution (training always on completion)."""
-    tie_break: TieBreak = "random"
-    """Ties of the greedy Q action: uniformly random (paper) or the first action."""
-    loop_breaker: int = 0
-    """Window W: skip actions leading to a node visited in the last W steps (0: off)."""
-    no_stay: bool = False
-    """An agent with a target never picks Stay: the greedy choice is over the four moves
-    (waiting is then the shield's decision, or a blocked move without it)."""
-    back_off: bool = False
-    """Never move into a teammate the proximity sensor reports; an agent whose last move was
-    blocked waits or takes another free move (uniformly at random), and one whose distance to
-    its target has not improved for two steps takes a random free move with probability 1/2
-    (breaks stand-offs and dances without messages)."""
-    wary: bool = False
-    """With the back-off: also avoid a free cell another agent is next to (a range-2
-    proximity reading, wider than the paper's O_local), taking the best safe move or
-    waiting instead; the no-progress rule may still enter it."""
-    shield: bool = False
-    """Execute behind the PIBT safety shield."""
-
-    def training_key(self) -> tuple:
-        """The settings that need their own training run."""
-        return (self.state_kind, self.sensing, self.shaping, self.shared_table, self.alpha_end)
-
-
-_NH = Variant(state_kind="next-hop-sign")
-_NH_TM = replace(_NH, sensing="static+teammates")
-_NH_SH = replace(_NH, shared_table=True)
-_BEST = replace(_NH, alpha_end=0.01)
-#: registry of named variants: one factor at a time from ``paper``, then combinations
-VARIANTS: dict[str, Variant] = {
-    "paper": Variant(),
-    "state=next-hop": _NH,
-    "sensing=teammates": Variant(sensing="static+teammates"),
-    "shaping=ng": Variant(shaping="ng"),
-    "shaping=none": Variant(shaping="none"),
-    "shared-table": Variant(shared_table=True),
-    "alpha-decay": Variant(alpha_end=0.01),
-    "reassign=every-step": Variant(reassign="every-step"),
-    "tie=first": Variant(tie_break="first"),
-    "loop-breaker": Variant(loop_breaker=4),
-    "no-stay": Variant(no_stay=True),
-    "shield": Variant(shield=True),
-    "next-hop+teammates": _NH_TM,
-    "next-hop+shield": replace(_NH, shield=True),
-    "next-hop+loop+shield": replace(_NH, loop_breaker=4, shield=True),
-    "next-hop+shared": _NH_SH,
-    "next-hop+shared+shield": replace(_NH_SH, shield=True),
-    "next-hop+decay": _BEST,
-    "next-hop+decay+loop": replace(_BEST, loop_breaker=4),
-    "next-hop+decay+shield": replace(_BEST, shield=True),
-    "next-hop+decay+loop+shield": replace(_BEST, loop_breaker=4, shield=True),
-    "next-hop+teammates+decay": replace(_BEST, sensing="static+teammates"),
-    "next-hop+teammates+decay+loop": replace(_BEST, sensing="static+teammates", loop_breaker=4),
-    "next-hop+teammates+decay+shield": replace(_BEST, sensing="static+teammates", shield=True),
-    "next-hop+teammates+decay+back-off": replace(_BEST, sensing="static+teammates", back_off=True),
-    "next-hop+teammates+decay+wary-back-off": replace(_BEST, sensing="static+teammates", back_off=True,
-                                                      wary=True),
-    "next-hop+teammates+decay+wary-back-off+shield": replace(_BEST, sensing="static+teammates",
-                                                             back_off=True, wary=True, shield=True),
-    "next-hop+shared+decay+shield": replace(_BEST, shared_table=True, shield=True),
-}
-#: the default ablation (one training run per seed and distinct training key: 10 here)
-ABLATION_VARIANTS: tuple[str, ...] = (
-    "paper", "state=next-hop", "sensing=teammates", "shaping=ng", "shaping=none",
-    "shared-table", "alpha-decay", "reassign=every-step", "tie=first", "loop-breaker",
-    "no-stay", "shield", "next-hop+teammates", "next-hop+shield", "next-hop+decay",
-    "next-hop+decay+shield", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
-    "next-hop+teammates+decay+back-off", "next-hop+teammates+decay+wary-back-off",
-    "next-hop+teammates+decay+wary-back-off+shield",
-)
-#: the default generalisation study: the paper's setup and the best variant, ± shield
-GENERALISATION_VARIANTS: tuple[str, ...] = (
-    "paper", "next-hop+teammates+decay", "next-hop+teammates+decay+shield",
-    "next-hop+teammates+decay+back-off", "next-hop+teammates+decay+wary-back-off",
-    "next-hop+teammates+decay+wary-back-off+shield",
-)
-
-
-def variant(name: str) -> Variant:
-    """The variant called ``name``; ``KeyError`` lists the valid names."""
-    try:
-        return VARIANTS[name]
-    except KeyError:
-        raise KeyError(f"unknown variant {name!r}; valid: {', '.join(VARIANTS)}") from None
 
 
 @dataclass
@@ -251,75 +157,6 @@ def make_variant_strategy(v: Variant, q: np.ndarray, cfg: QConfig) -> Strategy:
     """The executable strategy of variant ``v`` over trained ``q``."""
     base = LearnedPolicy(q, cfg, v.tie_break, v.loop_breaker, v.reassign, v.no_stay, v.back_off, v.wary)
     return Shielded(base) if v.shield else base
-
-
-@dataclass(frozen=True)
-class Setting:
-    """Where scenarios come from: the paper map (``side`` 0) or fresh random maps."""
-
-    name: str
-    """Label in the outputs."""
-    side: int = 0
-    """Side of a random square map; 0 uses the paper map."""
-    n_walls: int = 3
-    """Random walls per map."""
-    n_agents: int = 3
-    """Fleet size."""
-    n_tasks: int = 6
-    """Tasks per scenario."""
-    max_steps: int = 200
-    """Step cap."""
-
-    def sample(self, rng: np.random.Generator) -> Scenario:
-        """One scenario (with a fresh map for random settings)."""
-        if self.side:
-            rows = random_map((self.side, self.side), self.n_walls, rng)
-        else:
-            rows = PAPER_MAP
-        return sample_scenario(GridMap(rows), self.n_agents, self.n_tasks, rng)
-
-
-PAPER_SETTING = Setting("paper-map")
-
-
-def scaled_setting(side: int) -> Setting:
-    """Random ``side``×``side`` maps scaled from the paper's 10×10 (3 walls, 3 agents, 6 tasks)."""
-    f = side / 10
-    return Setting(f"random-{side}x{side}", side=side, n_walls=round(3 * f),
-                   n_agents=round(3 * f), n_tasks=round(6 * f), max_steps=20 * side)
-
-
-@dataclass(frozen=True)
-class StudyConfig:
-    """One ablation or generalisation study."""
-
-    variants: tuple[str, ...] = ABLATION_VARIANTS
-    """PG-MARL variants (names in :data:`VARIANTS`)."""
-    references: tuple[str, ...] = REFERENCES
-    """Reference strategies run on the same scenarios."""
-    seeds: int = 3
-    """Training seeds (``seed``, ``seed`` + 1, …)."""
-    seed: int = 0
-    """First training seed."""
-    episodes: int = 2500
-    """Training episodes per seed."""
-    tests: int = 50
-    """Held-out test scenarios per seed and setting."""
-    train_setting: Setting = PAPER_SETTING
-    """Where training scenarios come from."""
-    test_settings: tuple[Setting, ...] = (PAPER_SETTING,)
-    """Where test scenarios come from."""
-    q: QConfig = field(default_factory=QConfig)
-    """Q-learning settings (state and sensing are overridden per variant)."""
-    controls: bool = True
-    """Beside every next-hop-sign variant, its no-learning control (``NAME:no-learning``): the same
-    execution rules with the table replaced by "move where the next-hop sign points"."""
-
-    def __post_init__(self) -> None:
-        check_fields(self, seeds=Range(1, 1000), seed=SEED, episodes=COUNT, tests=COUNT)
-        check_names(self, "variants", VARIANTS)
-        if self.references:
-            check_names(self, "references", ALL_STRATEGIES)
 
 
 def _qconfig(cfg: StudyConfig, key: tuple) -> QConfig:
@@ -638,9 +475,3 @@ def run_study(cfg: StudyConfig, title: str = "PG-MARL ablation", *, progress: bo
     return StudyReport(cfg, records, training, title)
 
 
-def generalisation_config(seeds: int = 3, episodes: int = 2500, tests: int = 50,
-                          variants: tuple[str, ...] = GENERALISATION_VARIANTS) -> StudyConfig:
-    """Train on random 10×10 maps; test on the paper map and random 10×10, 20×20, 40×40."""
-    return StudyConfig(variants=variants, seeds=seeds, episodes=episodes, tests=tests,
-                       train_setting=scaled_setting(10),
-                       test_settings=(PAPER_SETTING, *(scaled_setting(s) for s in (10, 20, 40))))

@@ -11,87 +11,28 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.observation import sign_actions
 from pgmarl_sumo.core.policy_file import save_policy
-from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import NO_LEARNING_SUFFIX
-from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.core.topology import ACTIONS
-from pgmarl_sumo.core.validation import COUNT, MAX_MAP_SIDE, SEED, Range, check_fields, check_names, fail
 from pgmarl_sumo.grid.episode import EpisodeRecord, run_episode
-from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, Scenario, sample_scenario, scenarios_json, validate_map
+from pgmarl_sumo.grid.maps import GridMap, Scenario, sample_scenario, scenarios_json
 from pgmarl_sumo.grid.shield import Shielded
 from pgmarl_sumo.grid.strategies import (
-    ALL_STRATEGIES,
     SHIELD_SUFFIX,
-    STRATEGY_NAMES,
     QPolicy,
     Strategy,
     make_strategy,
 )
 from pgmarl_sumo.grid.training import PoolSampler, train
+from pgmarl_sumo.runs.grid_configs import PaperConfig
 from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
-
-
-@dataclass(frozen=True)
-class PaperConfig:
-    """The grid experiment; defaults are the paper's (Sections 2–3)."""
-
-    map: tuple[str, ...] = PAPER_MAP
-    """Training map (rows top to bottom, ``#`` barrier)."""
-    n_agents: int = 3
-    """Fleet size N."""
-    n_tasks: int = 6
-    """Tasks per scenario M."""
-    tests: int = 50
-    """Test scenarios (ignored when scenarios are given)."""
-    max_steps: int = 200
-    """Step cap of every episode."""
-    seed: int = 0
-    """Master seed: training, scenario sampling and tie-breaking derive from it."""
-    strategies: tuple[str, ...] = STRATEGY_NAMES
-    """Strategies to evaluate."""
-    reference: str | None = "hungarian-cbs"
-    """Collision-free planner run on the same test scenarios for the optimality gap
-    (``reference.csv``; not in ``eval.csv``, the figures or the claims); None: none."""
-    q: QConfig = field(default_factory=QConfig)
-    """Q-learning settings."""
-    rewards: RewardConfig = field(default_factory=RewardConfig)
-    """Reward weights and shaping form."""
-    variant: str | None = None
-    """An ablation variant (``pgmarl-sumo ablate``) run as pgmarl: its state, sensing, shaping, table
-    sharing and α decay replace those of q and rewards, and its execution rules (tie-breaking, loop
-    breaker, back-off, shield) apply."""
-
-    def __post_init__(self) -> None:
-        check_fields(self, n_agents=Range(1, 1000), n_tasks=Range(1, 1000), tests=COUNT, max_steps=COUNT,
-                     seed=SEED)
-        object.__setattr__(self, "map", tuple(self.map))
-        try:
-            validate_map(self.map)
-        except InputError as exc:
-            fail(self, "map", str(exc).removeprefix("map: "))
-        if max(len(self.map), len(self.map[0])) > MAX_MAP_SIDE:
-            fail(self, "map", f"sides over {MAX_MAP_SIDE} are not supported")
-        check_names(self, "strategies", ALL_STRATEGIES)
-        if self.rewards.gamma != self.q.gamma:
-            fail(self, "rewards", f"gamma {self.rewards.gamma:g} differs from q.gamma {self.q.gamma:g}")
-        if self.variant is not None:
-            from pgmarl_sumo.runs.ablation import VARIANTS
-
-            if self.variant not in VARIANTS:
-                fail(self, "variant", f"unknown {self.variant!r}; valid: {', '.join(VARIANTS)}")
-            v = VARIANTS[self.variant]
-            object.__setattr__(self, "q", replace(self.q, state_kind=v.state_kind, sensing=v.sensing,
-                                                  shared_table=v.shared_table, alpha_end=v.alpha_end))
-            object.__setattr__(self, "rewards", replace(self.rewards, shaping=v.shaping))
 
 
 @dataclass
@@ -286,7 +227,7 @@ def evaluate_strategies(job: EvalJob) -> dict:
 
 
 def run_paper(
-    cfg: PaperConfig = PaperConfig(),
+    cfg: PaperConfig = PaperConfig(),  # noqa: B008 (frozen: one shared default is safe)
     scenarios: list[Scenario] | None = None,
     *,
     progress: bool = True,
