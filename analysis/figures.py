@@ -18,6 +18,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
 
 from .labels import duration, metric_label, strategy_colors, strategy_label
 from .stats import is_failed, training_curve
@@ -25,6 +26,7 @@ from .stats import is_failed, training_curve
 __all__ = [
     "ablation_bars",
     "closure_frame",
+    "closure_style",
     "closure_timeline",
     "collisions_box",
     "compute_time",
@@ -91,19 +93,23 @@ def training_collisions(train_log: pd.DataFrame, window: int = 100) -> Figure:
     )
 
 
-def _strategy_boxes(ax: Axes, df: pd.DataFrame, metric: str) -> None:
-    """Box per strategy (order of appearance), mean as a white diamond, Tukey outliers."""
+def _strategy_boxes(ax: Axes, df: pd.DataFrame, metric: str, *, label=strategy_label,
+                    horizontal: bool = False) -> None:
+    """Box per strategy (order of appearance), mean as a white diamond, Tukey outliers; ``label``
+    names the boxes, ``horizontal`` lays them out as rows (names on the y axis, never overlapping)."""
     ok = df[~is_failed(df)]
     names = list(ok["strategy"].drop_duplicates())
     data = [ok.loc[ok["strategy"] == s, metric].dropna().to_numpy(dtype=float) for s in names]
+    gap = " " if horizontal else "\n"
+    labels = [f"{label(s)}{gap}(n={x.size})" for s, x in zip(names, data, strict=True)]
     parts = ax.boxplot(
         data,
         patch_artist=True,
         showmeans=True,
         widths=0.6,
-        tick_labels=[
-            f"{strategy_label(s)}\n(n={x.size})" for s, x in zip(names, data, strict=True)
-        ],
+        orientation="horizontal" if horizontal else "vertical",
+        tick_labels=None if horizontal else labels,
+        manage_ticks=not horizontal,
         medianprops={"color": "black"},
         meanprops={"marker": "D", "markerfacecolor": "white", "markeredgecolor": "black"},
     )
@@ -111,8 +117,14 @@ def _strategy_boxes(ax: Axes, df: pd.DataFrame, metric: str) -> None:
     for box, name in zip(parts["boxes"], names, strict=True):
         box.set_facecolor(colors[name])
         box.set_alpha(0.6)
-    ax.set_ylabel(metric_label(metric))
-    ax.grid(axis="y", alpha=0.3)
+    if horizontal:  # ticks set once, not once per panel of a shared axis
+        ax.set_yticks(range(1, len(names) + 1), labels)
+        ax.set_ylim(len(names) + 0.5, 0.5)  # first strategy on top, as in the tables
+        ax.set_xlabel(metric_label(metric))
+        ax.grid(axis="x", alpha=0.3)
+    else:
+        ax.set_ylabel(metric_label(metric))
+        ax.grid(axis="y", alpha=0.3)
 
 
 def _box_figure(df: pd.DataFrame, metric: str, title: str) -> Figure:
@@ -138,16 +150,22 @@ def episode_boxes(
     episodes: pd.DataFrame,
     metrics: Sequence[str] = ("makespan_s", "distance_m", "conflicts"),
 ) -> Figure:
-    """SUMO episodes: one panel per metric, one box per strategy; failed episodes excluded
-    (their number is given in the title)."""
+    """SUMO episodes: one panel per metric, one row of boxes per strategy, named as the tables name
+    them; crashed episodes excluded (their number is given in the title), failed ones at the horizon."""
     n_failed = int(is_failed(episodes).sum())
-    fig = Figure(figsize=(4.2 * len(metrics), 4.5), layout="constrained")
-    axes = fig.subplots(1, len(metrics), squeeze=False)[0]
+    n_names = episodes.loc[~is_failed(episodes), "strategy"].nunique()
+    fig = Figure(figsize=(4.0 * len(metrics) + 1.6, 0.45 * n_names + 1.6), layout="constrained")
+    fig.get_layout_engine().set(wspace=0.06)  # room between panels for their end tick labels
+    axes = fig.subplots(1, len(metrics), squeeze=False, sharey=True)[0]
     for ax, metric in zip(axes, metrics, strict=True):
-        _strategy_boxes(ax, episodes, metric)
-        ax.set_title(metric_label(metric))
-    suffix = f" ({n_failed} failed episode(s) excluded)" if n_failed else ""
-    fig.suptitle("SUMO episodes per strategy" + suffix)
+        _strategy_boxes(ax, episodes, metric, label=str, horizontal=True)
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
+        ax.set_title(metric_label(metric) + (" (failed at the horizon)" if metric == "makespan_s" else ""),
+                     fontsize="medium")
+        ax.set_xlabel("")
+    suffix = f" ({n_failed} crashed episode(s) excluded)" if n_failed else ""
+    fig.suptitle("SUMO episodes per strategy (box: quartiles, line: median, diamond: mean)" + suffix,
+                 fontsize="medium")
     return fig
 
 
@@ -193,12 +211,13 @@ def compute_time(timing: pd.DataFrame) -> Figure:
     return fig
 
 
-CLOSURE_COLUMNS = ["target", "begin_s", "end_s", "source"]
+CLOSURE_COLUMNS = ["target", "begin_s", "end_s", "source", "permanent"]
 
 
 def closure_frame(closed: Iterable[str] | pd.DataFrame) -> pd.DataFrame:
-    """Closures as a DataFrame (target, begin_s, end_s, source); bare ids are closed for
-    the whole run."""
+    """Closures as a DataFrame (target, begin_s, end_s, source, permanent); bare ids are closed for
+    the whole run. ``permanent`` — the network's own closure for the whole simulated time, drawn apart
+    from the closures of the run — defaults to closed from 0 s to ∞."""
     if isinstance(closed, pd.DataFrame):
         out = closed.copy()
     else:
@@ -209,6 +228,9 @@ def closure_frame(closed: Iterable[str] | pd.DataFrame) -> pd.DataFrame:
     out["target"] = out["target"].astype(str)
     out["begin_s"] = out["begin_s"].astype(float)
     out["end_s"] = out["end_s"].astype(float)
+    if "permanent" not in out.columns:
+        out["permanent"] = (out["begin_s"] <= 0) & ~np.isfinite(out["end_s"])
+    out["permanent"] = out["permanent"].astype(bool)
     return out[CLOSURE_COLUMNS].reset_index(drop=True)
 
 
@@ -216,8 +238,7 @@ def closure_edges(closures: pd.DataFrame, edge_ids: Iterable[str]) -> pd.DataFra
     """The closures with the edge each concerns and whether it is a lane closure.
 
     A target naming an edge closes it; ``EDGE_i`` of a known edge closes lane i; other
-    targets are dropped. Adds columns ``edge``, ``lane`` (bool) and ``timed`` (the
-    closure starts after 0 s or ends before ∞).
+    targets are dropped. Adds columns ``edge`` and ``lane`` (bool).
     """
     known = set(edge_ids)
     out = closure_frame(closures)
@@ -226,13 +247,21 @@ def closure_edges(closures: pd.DataFrame, edge_ids: Iterable[str]) -> pd.DataFra
     lane = ~out["target"].isin(known) & head.isin(known) & tail.str.isdigit()
     out["edge"] = np.where(lane, head, out["target"])
     out["lane"] = lane.to_numpy()
-    out["timed"] = ((out["begin_s"] > 0) | np.isfinite(out["end_s"])).to_numpy()
     return out[out["edge"].isin(known)].reset_index(drop=True)
 
 
-# Closure styles: (colour, line width) by lane/edge; timed closures are dashed.
-_EDGE_CLOSED = ("red", 3.5)
-_LANE_CLOSED = ("darkorange", 2.5)
+# Closure styles (colour, line width): the network's own permanent closures dark and solid, the
+# run's closures red (edges) or orange (lanes) and dashed.
+PERMANENT = ("0.2", 3.0)
+EDGE_CLOSED = ("red", 3.5)
+LANE_CLOSED = ("darkorange", 2.5)
+
+
+def closure_style(lane: bool, permanent: bool) -> tuple[str, float, str]:
+    """(colour, width, line style) of a closed edge or lane on a map."""
+    if permanent:
+        return PERMANENT[0], PERMANENT[1] * (0.6 if lane else 1.0), "-"
+    return (*(LANE_CLOSED if lane else EDGE_CLOSED), "--")
 
 
 def _draw_network(ax: Axes, edges: pd.DataFrame, closures: pd.DataFrame) -> list[Line2D]:
@@ -241,16 +270,16 @@ def _draw_network(ax: Axes, edges: pd.DataFrame, closures: pd.DataFrame) -> list
     ax.add_collection(LineCollection(segments, colors="0.6", linewidths=1.0, zorder=1))
     found = closure_edges(closures, edges["edge"])
     handles = [Line2D([], [], color="0.6", lw=1.0, label="road")]
-    for (lane, timed), group in found.groupby(["lane", "timed"], sort=True):
-        color, width = _LANE_CLOSED if lane else _EDGE_CLOSED
+    for (permanent, lane), group in found.groupby(["permanent", "lane"], sort=True):
+        color, width, style = closure_style(lane, permanent)
         mask = edges["edge"].isin(set(group["edge"])).to_numpy()
-        style = "--" if timed else "-"
         ax.add_collection(LineCollection(segments[mask], colors=color, linewidths=width,
-                                         linestyles=style, zorder=3))
+                                         linestyles=style, zorder=3 if permanent else 3.5))
         what = "lane" if lane else "edge"
-        when = "timed (see the closure timeline)" if timed else "whole run"
+        when = ("by the network, the whole run" if permanent
+                else "during the run (see the closure timeline)")
         handles.append(Line2D([], [], color=color, lw=width, ls=style,
-                              label=f"closed {what}, {when} ({len(group)})"))
+                              label=f"{what} closed {when} ({len(group)})"))
     return handles
 
 
@@ -330,9 +359,10 @@ def network_map(
 
     ``edges`` has one row per straight segment (edge, x0, y0, x1, y1; several
     rows per edge allowed). ``closed`` is either edge/lane ids closed for the
-    whole run or a closures DataFrame (target, begin_s, end_s, source): closed
-    edges are drawn red, closed lanes (``EDGE_i``) orange, timed closures
-    dashed. ``depots`` and ``tasks`` have x, y and optionally a ``label``,
+    whole run or a closures DataFrame (target, begin_s, end_s, source and
+    optionally permanent, see :func:`closure_frame`): the network's permanent
+    closures are drawn dark and solid, the run's closures dashed, edges red and
+    lanes (``EDGE_i``) orange. ``depots`` and ``tasks`` have x, y and optionally a ``label``,
     written next to each marker where it overlaps no other label. Axes keep
     equal aspect.
     """
@@ -378,32 +408,48 @@ def routes_map(
 
 
 def closure_timeline(
-    closures: pd.DataFrame, horizon_s: float | None = None, title: str = "Closures over time"
+    closures: pd.DataFrame, horizon_s: float | None = None, title: str = "Closures over time", *,
+    begin_s: float = 0.0,
 ) -> Figure:
-    """One bar per closure target from begin_s to end_s (open-ended ones to the horizon,
-    marked ▶), coloured by ``source``; a dotted line marks the horizon."""
-    found = closure_frame(closures)
-    fig = Figure(figsize=(8, max(2.2, 0.4 * len(found) + 1.4)), layout="constrained")
+    """One bar per closure of the run (``permanent`` ones are counted in the title, not drawn) from
+    begin_s to end_s (open-ended ones to the horizon, marked ▶), coloured by ``source``, over the
+    simulated time ``begin_s`` to ``begin_s + horizon_s`` (a dotted line marks its end); closures
+    outside it are counted as never applied."""
+    frame = closure_frame(closures)
+    right = begin_s + horizon_s if horizon_s else None
+    shown = frame[~frame["permanent"]]
+    outside = ((shown["begin_s"] >= right) | (shown["end_s"] <= begin_s) if right is not None
+               else pd.Series(False, index=shown.index))
+    found = shown[~outside].reset_index(drop=True)
+    fig = Figure(figsize=(8, max(2.2, 0.4 * len(found) + 1.6)), layout="constrained")
     ax = fig.add_subplot()
-    finite = found["end_s"][np.isfinite(found["end_s"])]
-    right = horizon_s or float(max(finite.max() if len(finite) else 0.0,
-                                   found["begin_s"].max() if len(found) else 0.0, 1.0))
+    if right is None:
+        finite = found["end_s"][np.isfinite(found["end_s"])]
+        right = float(max(finite.max() if len(finite) else 0.0,
+                          found["begin_s"].max() if len(found) else 0.0, begin_s + 1.0))
     sources = list(found["source"].drop_duplicates())
     colors = {src: f"C{i % 10}" for i, src in enumerate(sources)}
     for i, row in enumerate(found.itertuples(index=False)):
+        start = max(row.begin_s, begin_s)
         end = min(row.end_s, right) if np.isfinite(row.end_s) else right
-        ax.barh(i, max(end - row.begin_s, 0.0), left=row.begin_s, height=0.6,
+        ax.barh(i, max(end - start, 0.0), left=start, height=0.6,
                 color=colors[row.source], edgecolor="black")
         if not np.isfinite(row.end_s) or row.end_s > right:
             ax.plot(right, i, ">", color="black", ms=6)
     if horizon_s:
-        ax.axvline(horizon_s, color="black", ls=":", lw=1)
+        ax.axvline(right, color="black", ls=":", lw=1)
     ax.set_yticks(range(len(found)), list(found["target"]))
     ax.invert_yaxis()
-    ax.set_xlim(0, right * 1.03)
+    ax.set_xlim(begin_s, begin_s + (right - begin_s) * 1.03)
     ax.set_xlabel("Simulated time (s)")
     ax.set_ylabel("Closed edge or lane")
-    ax.set_title(title if len(found) else f"{title}: none")
+    notes = []
+    if frame["permanent"].any():
+        notes.append(f"{int(frame['permanent'].sum())} permanent closure(s) of the network not shown")
+    if outside.any():
+        notes.append(f"{int(outside.sum())} outside the simulated time, never applied")
+    ax.set_title((title if len(found) else f"{title}: none during the run")
+                 + (f"\n({'; '.join(notes)})" if notes else ""), fontsize="medium")
     if sources:
         ax.legend(handles=[Patch(facecolor=colors[s], edgecolor="black",
                                  label=Path(s).name or "unnamed") for s in sources],

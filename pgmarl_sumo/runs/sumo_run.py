@@ -78,6 +78,11 @@ class SumoReport:
     timing: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(TIMING_COLUMNS)))
     """Per (strategy, episode): controller and SUMO seconds (``timing.csv``)."""
 
+    def simulated_s(self) -> tuple[float, float]:
+        """The simulated time of every episode: (begin, end) in SUMO seconds."""
+        begin = self.manifest.get("simulated_s", [0.0])[0]
+        return float(begin), float(begin) + self.config.horizon_s
+
     def summary(self) -> str:
         """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
         from pgmarl_sumo.analysis.markdown import strategy_table
@@ -128,12 +133,10 @@ class SumoReport:
         ])
 
     def all_closures(self) -> pd.DataFrame:
-        """Runtime closures and the scenario's own rerouter closures (target, begin_s, end_s, source)."""
-        bundled = pd.DataFrame(sumocfg_closures(self.config.scenario).records(),
-                               columns=["target", "begin_s", "end_s", "source"])
-        frames = [f for f in (self.closures, bundled) if len(f)]
-        return (pd.concat(frames, ignore_index=True).drop_duplicates(ignore_index=True) if frames
-                else bundled)
+        """Runtime closures and the scenario's own rerouter closures (target, begin_s, end_s, source),
+        with ``network`` (the scenario's own), ``permanent`` (the network's own, closed the whole
+        simulated time) and ``applied`` (in force at some simulated time)."""
+        return closure_kinds(self.closures, sumocfg_closures(self.config.scenario), self.simulated_s())
 
     def figures(self) -> dict:
         from pgmarl_sumo.analysis import figures
@@ -152,7 +155,8 @@ class SumoReport:
             "map": figures.network_map(self.edges, closures, self.depots, self.task_points,
                                        title=f"{stem}: closures, depots, tasks"),
             "closures": figures.closure_timeline(closures, self.config.horizon_s,
-                                                 title=f"{stem}: closures over time"),
+                                                 title=f"{stem}: closures during the run",
+                                                 begin_s=self.simulated_s()[0]),
             **routes,
         }
 
@@ -174,6 +178,22 @@ class SumoReport:
             (tmp / "summary.md").write_text(self.summary())
             write_report(tmp)
         return out
+
+
+def closure_kinds(runtime: pd.DataFrame, own: ClosureSchedule,
+                  simulated_s: tuple[float, float]) -> pd.DataFrame:
+    """The runtime closures (a ``closures.csv`` frame) and the network's ``own``, with ``network``,
+    ``permanent`` and ``applied`` (see :meth:`SumoReport.all_closures`)."""
+    columns = ["target", "begin_s", "end_s", "source"]
+    bundled = pd.DataFrame(own.records(), columns=columns).assign(network=True)
+    frames = [f for f in (runtime.reindex(columns=columns).assign(network=False), bundled) if len(f)]
+    out = (pd.concat(frames, ignore_index=True).drop_duplicates(ignore_index=True) if frames
+           else bundled)
+    begin, end = simulated_s
+    out["network"] = out["network"].astype(bool)
+    out["permanent"] = out["network"] & (out["begin_s"] <= begin) & (out["end_s"] >= end)
+    out["applied"] = (out["begin_s"] < end) & (out["end_s"] > begin)
+    return out
 
 
 def write_records(report, folder: Path) -> None:
@@ -391,6 +411,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         **reproduction(cfg, jobs, runtime, static),
         "versions": versions(),
         "static_closed_edges": static_closed,
+        "simulated_s": [jobs[0].begin_s, jobs[0].begin_s + cfg.horizon_s],
         "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())},
         "errors": errors,
     }

@@ -385,17 +385,46 @@ def test_durations_read_in_their_own_unit() -> None:
     assert [duration(x) for x in (3.2, 0.0451, 2.06e-7, 1e-3)] == ["3.2 s", "45.1 ms", "0.206 µs", "1 ms"]
 
 
+def _drawn_texts(fig: Figure) -> list:
+    """The texts a figure draws: tick labels within each axis's view, titles, axis labels, legends."""
+    out = [t for t in (fig._suptitle,) if t is not None]
+    for ax in fig.axes:
+        out += [ax.title, ax.xaxis.label, ax.yaxis.label]
+        for axis, (low, high) in ((ax.xaxis, sorted(ax.get_xlim())), (ax.yaxis, sorted(ax.get_ylim()))):
+            out += [t.label1 for t in axis.get_major_ticks()
+                    if t.label1.get_visible() and low <= t.get_loc() <= high]
+    out += [t for legend in fig.legends for t in legend.get_texts()]
+    return [t for t in out if t.get_visible() and t.get_text().strip()]
+
+
+def _texts_overlap(fig: Figure) -> list[tuple[str, str]]:
+    """Pairs of drawn texts whose boxes overlap."""
+    fig.canvas = FigureCanvasAgg(fig)
+    renderer = fig.canvas.get_renderer()
+    fig.draw(renderer)
+    boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in _drawn_texts(fig)]
+    return [(a, b) for i, (a, box_a) in enumerate(boxes) for b, box_b in boxes[i + 1:]
+            if box_a.overlaps(box_b)]
+
+
 def test_episode_boxes(tmp_path) -> None:
+    names = ["hungarian-bfs-replan", "hungarian-bfs", "pgmarl-learned-yield", "nexthop", "sumo-taxi",
+             "greedy"]
     episodes = pd.DataFrame({
-        "strategy": ["greedy", "pgmarl"] * 3,
-        "makespan_s": [100.0, 120, 110, 130, 90, 125],
-        "distance_m": [900.0, 1000, 950, 1100, 800, 1050],
-        "conflicts": [2, 0, 3, 1, 4, 0],
-        "error": ["", "", "", "", "", "timeout in libsumo"],
+        "strategy": names * 3,
+        "makespan_s": np.arange(18) * 10.0 + 100,
+        "distance_m": np.arange(18) * 50.0 + 900,
+        "conflicts": np.arange(18) % 4,
+        "error": [""] * 17 + ["timeout in libsumo"],
     })
     fig = episode_boxes(episodes)
-    assert len(fig.axes) == 3 and all(len(ax.patches) == 2 for ax in fig.axes)
-    assert "1 failed" in fig.get_suptitle()
+    assert len(fig.axes) == 3 and all(len(ax.patches) == 6 for ax in fig.axes)
+    assert "1 crashed" in fig.get_suptitle()
+    labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
+    assert labels[0] == "hungarian-bfs-replan (n=3)" and "greedy (n=2)" in labels  # the tables' names
+    titles = " ".join(ax.get_title() for ax in fig.axes)
+    assert "Fleet conflicts" in titles and "Cell-sharing" not in titles and "Auction" not in " ".join(labels)
+    assert _texts_overlap(fig) == []
     _saves(fig, tmp_path, "episodes")
 
 
@@ -429,9 +458,9 @@ def test_network_map_draws_lane_and_timed_closures(tmp_path) -> None:
     fig = network_map(edges, closures, pd.DataFrame(columns=["x", "y"]),
                       pd.DataFrame(columns=["x", "y"]))
     texts = _legend_texts(fig)
-    assert "closed edge, whole run (1)" in texts
-    assert "closed edge, timed (see the closure timeline) (1)" in texts  # c_x: an edge id with _
-    assert "closed lane, timed (see the closure timeline) (1)" in texts  # b_1; zz_0 unknown
+    assert "edge closed by the network, the whole run (1)" in texts
+    assert "edge closed during the run (see the closure timeline) (1)" in texts  # c_x: an edge id with _
+    assert "lane closed during the run (see the closure timeline) (1)" in texts  # b_1; zz_0 unknown
     dashed = [c for c in fig.axes[0].collections
               if isinstance(c, LineCollection) and c.get_linestyle()[0][1] is not None]
     assert len(dashed) == 2
@@ -463,14 +492,30 @@ def test_routes_map_and_closure_timeline(tmp_path) -> None:
     _saves(fig, tmp_path, "routes")
     closures = pd.DataFrame({"target": ["a", "b_0"], "begin_s": [0.0, 300.0],
                              "end_s": [np.inf, 900.0], "source": ["--close", "x.xml"]})
-    fig = closure_timeline(closures, horizon_s=600)
+    fig = closure_timeline(closures.assign(permanent=False), horizon_s=600)
     (ax,) = fig.axes
     bars = ax.patches
     assert [(b.get_x(), b.get_width()) for b in bars] == [(0.0, 600.0), (300.0, 300.0)]
     assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b_0"]
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["--close", "x.xml"]
     _saves(fig, tmp_path, "timeline")
-    assert closure_timeline(closures.iloc[:0]).axes[0].get_title().endswith("none")
+    assert closure_timeline(closures.iloc[:0]).axes[0].get_title().endswith("none during the run")
+
+
+def test_closure_timeline_shows_the_runs_closures_only() -> None:
+    walls = pd.DataFrame({"target": [f"w{i}" for i in range(98)], "begin_s": 0.0, "end_s": 86400.0,
+                          "source": "walls.xml", "permanent": True})
+    run = pd.DataFrame({"target": ["a", "b", "late"], "begin_s": [30.0, 100.0, 5000.0],
+                        "end_s": [600.0, np.inf, 6000.0], "source": "closures.csv", "permanent": False})
+    fig = closure_timeline(pd.concat([walls, run]), horizon_s=1800, begin_s=0.0)
+    (ax,) = fig.axes
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b"]
+    assert "98 permanent closure(s) of the network not shown" in ax.get_title()
+    assert "1 outside the simulated time, never applied" in ax.get_title()
+    assert fig.get_size_inches()[1] < 4  # two bars, not a hundred
+    shifted = closure_timeline(run.assign(begin_s=run.begin_s + 25200, end_s=run.end_s + 25200),
+                               horizon_s=1800, begin_s=25200.0)
+    assert shifted.axes[0].get_xlim()[0] == 25200.0 and len(shifted.axes[0].patches) == 2
 
 
 def test_ablation_bars(tmp_path) -> None:

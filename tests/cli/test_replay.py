@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from pgmarl_sumo.analysis.replay import point_on_edges, write_replay
+from pgmarl_sumo.analysis.replay import point_on_edges, replay_figure, write_replay
 from pgmarl_sumo.cli.main import main
 from pgmarl_sumo.sumo_nets import scenario_path
 
@@ -54,6 +54,25 @@ def test_replay_gif_has_a_frame_per_time_and_shows_progress(tmp_path) -> None:
                        episode=0, max_frames=2, dpi=40)
     with Image.open(few) as gif:
         assert gif.n_frames == 2
+
+
+def test_replay_has_a_legend_a_clock_and_counts_the_runs_closures_only() -> None:
+    traj, tasks, closures = _records()
+    wall = pd.DataFrame({"target": ["a"], "begin_s": [0.0], "end_s": [86400.0], "source": ["walls.xml"],
+                         "permanent": [True]})
+    fig, draw, times = replay_figure(EDGES, pd.concat([closures.assign(permanent=False), wall]), traj, tasks,
+                                     strategy="greedy", episode=0, simulated_s=(0.0, 10.0))
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "v0" in legend and "edge closed by the network (1)" in legend  # vehicle colours, the walls
+    assert "lane closed during the run" in legend
+    draw(1.0)
+    title = fig.axes[0].get_title()
+    assert "0:00:01 (1 s)" in title and "0 of the run's 1 closure(s) in force" in title  # walls not counted
+    draw(3.0)
+    assert "1 of the run's 1 closure(s) in force" in fig.axes[0].get_title()
+    strip = fig.axes[1]
+    assert strip.get_xlim() == (0.0, 10.0) and [t.get_text() for t in strip.get_yticklabels()] == ["b_0"]
+    assert strip.lines[-1].get_xdata()[0] == 3.0  # the clock's cursor
 
 
 def test_replay_rejects_what_it_cannot_draw(tmp_path) -> None:
