@@ -3,9 +3,10 @@
 :func:`write_report` reads what a ``paper``, ``run`` or ``ablate`` folder
 holds — ``summary.md`` (headings, paragraphs, bullets and pipe tables, as
 :mod:`pgmarl_sumo.analysis.markdown` writes them), the per-episode CSV records, every PNG
-figure and GIF replay, and ``manifest.json`` or ``config.json`` — and writes
-them into one HTML file with the images embedded as base64, so the page
-opens anywhere without the folder.
+figure and GIF replay, and ``manifest.json`` or ``config.json`` — and writes them
+into one HTML file with the images embedded as base64, so the page opens anywhere
+without the folder. A summary with a ``## Verdict`` section (a ``run``'s) opens
+with it, and the rest of its tables follow collapsed.
 """
 
 from __future__ import annotations
@@ -40,7 +41,12 @@ figcaption { font-size: 0.9rem; color: #555; }
 pre { background: #f7f7f7; padding: 0.8rem; overflow-x: auto; font-size: 0.8rem; }
 code { background: #f3f3f3; padding: 0 0.2rem; }
 .scroll { overflow-x: auto; }
+.verdict li { margin: 0.2rem 0; }
+.verdict th { white-space: normal; }
+details > summary { cursor: pointer; font-weight: 600; margin: 0.6rem 0; }
 """
+VERDICT = "## Verdict"
+"""The heading of the section a report opens with."""
 
 
 def _inline(text: str) -> str:
@@ -109,13 +115,34 @@ def _image(path: Path) -> str:
             f"<figcaption>{caption} (<code>{html.escape(path.name)}</code>)</figcaption></figure>")
 
 
+def _page(title: str, parts: list[str]) -> str:
+    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            f'<meta name="viewport" content="width=device-width, initial-scale=1">'
+            f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>\n"
+            + "\n".join(parts) + "\n</body></html>\n")
+
+
+def _summary_parts(text: str) -> list[str]:
+    """The summary as HTML: with a verdict section, the head and the verdict open and every other
+    section collapsed; else all of it."""
+    if f"\n{VERDICT}\n" not in f"\n{text}":
+        return [markdown_html(text)]
+    head, _, rest = text.partition(f"{VERDICT}\n")
+    verdict, sep, others = rest.partition("\n## ")
+    parts = [markdown_html(head), f'<section class="verdict">{markdown_html(VERDICT + chr(10) + verdict)}'
+             "</section>"]
+    if sep:
+        parts.append(f"<details><summary>All tables</summary>{markdown_html('## ' + others)}</details>")
+    return parts
+
+
 def write_report(folder: str | Path) -> Path:
     """Write ``folder/report.html`` from the folder's files; returns its path."""
     folder = Path(folder)
     summary = folder / "summary.md"
     text = summary.read_text() if summary.is_file() else f"# {folder.name}"
     title = text.splitlines()[0].lstrip("# ").strip() if text else folder.name
-    parts = [markdown_html(text)]
+    parts = _summary_parts(text)
     replays = sorted(folder.glob("*.gif"))
     if replays:
         parts += ["<h2>Replay</h2>", *(_image(p) for p in replays)]
@@ -130,12 +157,9 @@ def write_report(folder: str | Path) -> Path:
     for name in CONFIGS:
         if (folder / name).is_file():
             config = json.dumps(json.loads((folder / name).read_text()), indent=1)
-            parts += [f"<h2>Configuration (<code>{name}</code>)</h2>",
-                      f"<pre>{html.escape(config)}</pre>"]
+            parts += [f"<details><summary>Configuration (<code>{name}</code>)</summary>",
+                      f"<pre>{html.escape(config)}</pre></details>"]
             break
-    page = (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-            f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>\n"
-            + "\n".join(parts) + "\n</body></html>\n")
     out = folder / "report.html"
-    out.write_text(page, encoding="utf-8")
+    out.write_text(_page(title, parts), encoding="utf-8")
     return out

@@ -50,10 +50,11 @@ def table(df: pd.DataFrame, floatfmt: str = ".2f") -> str:
 
 def interval(value: float, low: float, high: float, n: int, fmt: str, *, min_n: int = MIN_N) -> str:
     """``value [low, high]``; without an interval ``value [too few]`` below ``min_n`` values and
-    ``value [no spread]`` otherwise (see :data:`INTERVAL_NOTE`); ``n/a`` without a value."""
+    ``value [no spread]`` otherwise (see :data:`INTERVAL_NOTE`), a zero-width one included;
+    ``n/a`` without a value."""
     if n == 0 or np.isnan(value):
         return "n/a"
-    if np.isnan(low) or np.isnan(high):
+    if np.isnan(low) or np.isnan(high) or low == high:
         return f"{value:{fmt}} [{'too few' if n < min_n else 'no spread'}]"
     return f"{value:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
 

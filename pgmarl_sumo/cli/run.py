@@ -61,7 +61,7 @@ def _run(args: argparse.Namespace) -> int:
     remove_work(work)
     for line in report.errors:
         print(f"pgmarl-sumo: episode failed: {line}", file=sys.stderr)
-    print(f"wrote {out}")
+    print("\n".join([*report.verdict().headline(), f"report: {out / 'report.html'}"]))
     failed = report.episodes.groupby("strategy").error.apply(lambda e: (e.fillna("") != "").all())
     if failed.any():
         print(f"pgmarl-sumo: every episode of {', '.join(failed.index[failed])} failed", file=sys.stderr)

@@ -78,13 +78,34 @@ class SumoReport:
     timing: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(TIMING_COLUMNS)))
     """Per (strategy, episode): controller and SUMO seconds (``timing.csv``)."""
 
+    def __repr__(self) -> str:
+        n = self.episodes.groupby("strategy", sort=False).size()
+        e = self.episodes
+        failed = int((~e["success"].astype(bool) | (e["error"].fillna("") != "")).sum())
+        most = int(n.max()) if len(n) else 0
+        return (f"SumoReport({self.config.scenario.stem}: {len(n)} strategies × {most} episodes, {failed} "
+                "failed; .episodes, .tasks, .trajectories, .closures, .timing, .manifest)")
+
+    def _repr_html_(self) -> str:
+        """The report's first screen, for notebooks: the verdict and its compact table."""
+        from pgmarl_sumo.analysis.html import markdown_html
+
+        return markdown_html(f"#### {self.config.scenario.stem}: verdict\n\n{self.verdict().markdown()}")
+
+    def verdict(self):
+        """Who is best against each reference strategy, who failed, the compact table
+        (:func:`pgmarl_sumo.analysis.verdict.verdict`)."""
+        from pgmarl_sumo.analysis.verdict import verdict
+
+        return verdict(self.episodes, horizon_s=self.config.horizon_s, seed=self.config.seed)
+
     def simulated_s(self) -> tuple[float, float]:
         """The simulated time of every episode: (begin, end) in SUMO seconds."""
         begin = self.manifest.get("simulated_s", [0.0])[0]
         return float(begin), float(begin) + self.config.horizon_s
 
     def summary(self) -> str:
-        """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
+        """``summary.md``: the verdict, then every strategy's table, the paired tables, failures, timing."""
         from pgmarl_sumo.analysis.markdown import strategy_table
 
         cfg = self.config
@@ -95,13 +116,21 @@ class SumoReport:
             "",
             f"{cfg.fleet} vehicles, {int(self.episodes.n_tasks.max())} tasks, "
             f"{cfg.episodes} episode(s) per strategy, horizon {cfg.horizon_s:g} s, seed {cfg.seed}; "
-            f"{len(self.closures)} closure(s) injected at run time. Collisions: SUMO collisions "
-            "involving fleet vehicles (`--collision.action warn --collision.check-junctions`); "
-            "near misses: SSM conflicts of fleet vehicles; conflicts: two fleet vehicles entering "
-            f"the same edge within {cfg.decision_window_s:g} s.",
+            f"{self.closure_note()}",
+            "",
+            "## Verdict",
+            "",
+            self.verdict().markdown(),
+            "",
+            "## Every strategy",
+            "",
+            "Collisions: SUMO collisions involving fleet vehicles (`--collision.action warn "
+            "--collision.check-junctions`); near misses: SSM conflicts of fleet vehicles; conflicts: two "
+            f"fleet vehicles entering the same edge within {cfg.decision_window_s:g} s. Makespan: a failed "
+            "episode counts at the horizon.",
             "",
             strategy_table(timed, ["makespan_s", "distance_m", "conflicts", "collisions",
-                                   "near_misses", "teleports"], label=str),
+                                   "near_misses", "teleports", "background_time_loss_s"], label=str),
             "",
         ]
         for reference in ("hungarian-bfs-replan", "nexthop"):
@@ -114,6 +143,21 @@ class SumoReport:
                      f"controllers {timing['controller_s']:.2f} s (summed over workers), training "
                      f"{timing['train_s']:.1f} s.")
         return "\n".join(lines) + "\n"
+
+    def closure_note(self) -> str:
+        """One sentence on the closures: runtime ones (and those never applied), the network's own."""
+        kinds = self.all_closures()
+        runtime = kinds[~kinds["network"]]
+        begin, end = self.simulated_s()
+        outside = runtime[~runtime["applied"]]
+        never = (f", {len(outside)} of them outside the simulated time {begin:g}–{end:g} s and never applied "
+                 f"({', '.join(f'{r.target} {r.begin_s:g}–{r.end_s:g} s' for r in outside.itertuples())})"
+                 if len(outside) else "")
+        own = kinds[kinds["network"]]
+        permanent = int(own["permanent"].sum())
+        timed = len(own) - permanent
+        return (f"{len(runtime)} runtime closure(s){never}; the network's own: {permanent} closed the whole "
+                f"run" + (f", {timed} timed" if timed else "") + ".")
 
     def paired(self, ok: pd.DataFrame, reference: str) -> str:
         """Every strategy against ``reference`` on the same episodes (:mod:`pgmarl_sumo.analysis.paired`)."""

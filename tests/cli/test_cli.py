@@ -340,9 +340,21 @@ def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):
         def save(self, out, overwrite):
             Path(out).mkdir()
 
+        def verdict(self):
+            from pgmarl_sumo.analysis.verdict import verdict
+
+            records = self.episodes.assign(episode=[0, 1, 0], success=False, makespan_s=1.0, tasks_done=0,
+                                           n_tasks=1, fleet_lost=0, background_time_loss_s=0.0)
+            return verdict(records, horizon_s=1.0)
+
     monkeypatch.setattr(run_module, "run_scenario", lambda cfg, **kw: Failed())
     assert main(["run", "--strategies", "greedy", "--out", str(tmp_path / "out"), "--quiet"]) == 1
-    assert capsys.readouterr().err.strip().splitlines()[-1] == "pgmarl-sumo: every episode of greedy failed"
+    out, err = capsys.readouterr()
+    assert err.strip().splitlines()[-1] == "pgmarl-sumo: every episode of greedy failed"
+    assert out.splitlines() == [  # the three-line headline
+        "against nexthop: no other strategy ran on the same episodes",
+        "Failed episodes: greedy 0/0 (+2 crashed), nexthop 1/1.",
+        f"report: {tmp_path / 'out' / 'report.html'}"]
 
 
 def test_paper_variant_trains_and_runs_the_ablation_variant():
