@@ -1,9 +1,9 @@
 """The ``pgmarl-sumo`` entry point: the parser of every command, signals and one-line errors.
 
 Bad input ends with one line on stderr naming the input (the option, for a config
-field) and exit code 2, before any compute and with no output written. Ctrl-C exits
-130 and SIGTERM 143, stopping the workers; the finished jobs of ``run`` stay in
-``OUT.partial/`` for ``--resume``.
+field) and exit code 2, before any compute and with no output written; an input
+warning is one ``warning:`` line. Ctrl-C exits 130 and SIGTERM 143, stopping the
+workers; the finished jobs of ``run`` stay in ``OUT.partial/`` for ``--resume``.
 """
 
 from __future__ import annotations
@@ -12,11 +12,12 @@ import argparse
 import signal
 import sys
 import threading
+import warnings
 from importlib import metadata
 
 from pgmarl_sumo.cli import ablate, paper, replay, run, sweep, train
 from pgmarl_sumo.cli.common import Parser
-from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.errors import InputError, InputWarning
 from pgmarl_sumo.core.jobkeys import JobFailed
 
 COMMANDS = (paper, run, train, ablate, replay, sweep)
@@ -75,6 +76,19 @@ def _message(exc: InputError, args: argparse.Namespace) -> str:
     return str(exc)
 
 
+def _warning_lines(fallback):
+    """``warnings.showwarning`` printing an :class:`InputWarning` as one line on stderr and other
+    warnings with ``fallback``."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, InputWarning):
+            print(f"pgmarl-sumo: warning: {message}", file=sys.stderr)
+        else:
+            fallback(message, category, filename, lineno, file, line)
+
+    return show
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     argv = _join_dash_values(sys.argv[1:] if argv is None else list(argv))
@@ -82,6 +96,14 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error already printed in one line
         return exc.code if isinstance(exc.code, int) else 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", InputWarning)
+        warnings.showwarning = _warning_lines(warnings.showwarning)
+        return _call(args)
+
+
+def _call(args: argparse.Namespace) -> int:
+    """Run the command's handler; bad input and failures become one line and an exit code."""
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:

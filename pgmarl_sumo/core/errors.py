@@ -1,7 +1,8 @@
-"""The one exception type for bad user input, and readers that raise it.
+"""The one exception type for bad user input, its warning, and readers that raise it.
 
 The CLI turns an :class:`InputError` into a one-line message and exit code 2;
-its message names the input (file, field, scenario index) that is wrong.
+its message names the input (file, field, scenario index) that is wrong. An
+:class:`InputWarning` becomes one ``warning:`` line and the command goes on.
 """
 
 import xml.etree.ElementTree as ET
@@ -10,6 +11,11 @@ from pathlib import Path
 
 class InputError(ValueError):
     """Bad user input: a missing or malformed file, an unknown id, an impossible request."""
+
+
+class InputWarning(UserWarning):
+    """Input that runs but deserves a line on stderr: a closure outside the simulated time, an input
+    file changed since the run a manifest records. The CLI prints it as one line."""
 
 
 def read_xml(path: Path) -> ET.Element:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -17,7 +18,7 @@ from typing import Literal
 import numpy as np
 
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule
-from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.errors import InputError, InputWarning
 from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, job_key, scratch_dir
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import default_names, strategy_names
@@ -150,6 +151,16 @@ def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
     return out
 
 
+def warn_outside(runtime: ClosureSchedule, begin_s: float, end_s: float) -> None:
+    """An :class:`~pgmarl_sumo.core.errors.InputWarning` per runtime closure outside the simulated time
+    ``[begin_s, end_s)``: it is never applied."""
+    for c in runtime:
+        if c.begin_s >= end_s or c.end_s <= begin_s:
+            warnings.warn(InputWarning(f"{c.source}: closure of {c.target!r} at {c.begin_s:g}–{c.end_s:g} s "
+                                       f"is outside the simulated time {begin_s:g}–{end_s:g} s: never "
+                                       "applied"), stacklevel=2)
+
+
 @dataclass
 class Prepared:
     """A checked :class:`RunConfig`: its network, closures and per-episode plans (nothing written yet)."""
@@ -181,6 +192,7 @@ def prepare(cfg: RunConfig) -> Prepared:
         ("--additional-files", ",".join(own_additional + fleet_files)) if fleet_files else ())))
     depots = check_depots(cfg.depots, network)
     runtime, static = resolve_closures(cfg, network)
+    warn_outside(runtime, info.begin_s, info.begin_s + cfg.horizon_s)
     plans = plan_episodes(cfg, network, static, depots)
     return Prepared(cfg, network, info.begin_s, vtype, vclass, own_additional, fleet_files, runtime, static,
                     plans)

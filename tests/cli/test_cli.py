@@ -282,6 +282,19 @@ def test_given_closures_replace_the_scenarios_own(tmp_path, monkeypatch, options
     assert [c.target for c in seen["closures"]] == targets
 
 
+@pytest.mark.slow
+def test_a_closure_outside_the_simulated_time_is_a_warning_and_never_applied(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--close", "B2C2@5000:6000", "--horizon", "120", "--episodes", "1",
+                 "--strategies", "hungarian-bfs", "--out", str(out), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert ("pgmarl-sumo: warning: --close: closure of 'B2C2' at 5000–6000 s is outside the simulated time "
+            "0–120 s: never applied") in err
+    summary = (out / "summary.md").read_text()
+    assert "1 runtime closure(s), 1 of them outside the simulated time 0–120 s and never applied" in summary
+    assert pd.read_csv(out / "episodes.csv").closures_applied.tolist() == [0]
+
+
 def test_configs_validate_in_python_too():
     from pgmarl_sumo.core.qtable import QConfig
     from pgmarl_sumo.sumo.config import RunConfig
