@@ -3,10 +3,11 @@
 :func:`write_report` reads what a ``paper``, ``run`` or ``ablate`` folder
 holds — ``summary.md`` (headings, paragraphs, bullets and pipe tables, as
 :mod:`pgmarl_sumo.analysis.markdown` writes them), the per-episode CSV records, every PNG
-figure and GIF replay, and ``manifest.json`` or ``config.json`` — and writes them
-into one HTML file with the images embedded as base64, so the page opens anywhere
-without the folder. A summary with a ``## Verdict`` section (a ``run``'s) opens
-with it, and the rest of its tables follow collapsed.
+figure, and ``manifest.json`` or ``config.json`` — and writes them into one HTML
+file with the images embedded as base64, so the page opens anywhere without the
+folder. A summary with a ``## Verdict`` section (a ``run``'s) opens with it, and
+the rest of its tables follow collapsed. :func:`write_replays` writes the page of
+a folder's replays beside it, never touching ``report.html``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-__all__ = ["markdown_html", "write_report"]
+__all__ = ["markdown_html", "write_replays", "write_report"]
 
 RECORDS = ("episodes.csv", "eval.csv", "table.csv", "ablation.csv", "closures.csv", "timing.csv")
 """Record files shown as tables, in this order, when present."""
@@ -143,14 +144,15 @@ def write_report(folder: str | Path) -> Path:
     text = summary.read_text() if summary.is_file() else f"# {folder.name}"
     title = text.splitlines()[0].lstrip("# ").strip() if text else folder.name
     parts = _summary_parts(text)
-    replays = sorted(folder.glob("*.gif"))
-    if replays:
-        parts += ["<h2>Replay</h2>", *(_image(p) for p in replays)]
     figures = sorted(folder.glob("*.png"), key=lambda p: (
         next((i for i, pre in enumerate(FIGURE_ORDER) if p.stem.startswith(pre)),
              len(FIGURE_ORDER)), p.stem))
     if figures:
         parts += ["<h2>Figures</h2>", *(_image(p) for p in figures)]
+    if (folder / "trajectories.parquet").is_file():
+        parts.append("<p>Replays: <code>pgmarl-sumo replay FOLDER --strategy S --episode K</code> writes "
+                     "<code>replay_S_K.gif</code> and <code>replays.html</code> beside this page, which it "
+                     "never rewrites.</p>")
     tables = [t for t in (_records(folder / n) for n in RECORDS if (folder / n).is_file()) if t]
     if tables:
         parts += ["<h2>Records</h2>", *tables]
@@ -162,4 +164,17 @@ def write_report(folder: str | Path) -> Path:
             break
     out = folder / "report.html"
     out.write_text(_page(title, parts), encoding="utf-8")
+    return out
+
+
+def write_replays(folder: str | Path, out: str | Path | None = None) -> Path:
+    """Write the page of every ``replay_*.gif`` in ``folder`` (default ``folder/replays.html``), each
+    embedded, with a link to the folder's ``report.html``; returns its path."""
+    folder = Path(folder)
+    out = Path(out) if out is not None else folder / "replays.html"
+    replays = sorted(folder.glob("replay_*.gif"))
+    parts = [f"<h1>Replays of {html.escape(folder.name)}</h1>",
+             '<p>The run\'s report: <a href="report.html">report.html</a>. Each replay was written by '
+             "<code>pgmarl-sumo replay</code>.</p>", *(_image(p) for p in replays)]
+    out.write_text(_page(f"Replays of {folder.name}", parts), encoding="utf-8")
     return out

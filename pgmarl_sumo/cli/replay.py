@@ -2,10 +2,12 @@
 
 Reads a ``run`` output folder (``episodes.csv``, ``tasks.csv``,
 ``trajectories.parquet``, ``closures.csv``, ``manifest.json`` and the
-scenario's network named there) and writes a GIF (or MP4 with ffmpeg) with
-:func:`pgmarl_sumo.analysis.replay.write_replay`. The scenario's own rerouter closures are
-shown beside the run-time ones. A GIF written into the folder is added to its
-``report.html``.
+scenario's network, found from wherever the folder is now) and writes a GIF
+(or MP4 with ffmpeg) with :func:`pgmarl_sumo.analysis.replay.write_replay`. The
+scenario's own rerouter closures are shown beside the run-time ones. It writes
+only new files: the replay, and beside a replay written into the folder the
+page of the folder's replays (``replays.html``); the run's own files, its
+``report.html`` included, are never rewritten.
 """
 
 from __future__ import annotations
@@ -14,16 +16,18 @@ import argparse
 import json
 from pathlib import Path
 
-import pandas as pd
-
 from pgmarl_sumo.core.errors import InputError
 
 FILES = ("episodes.csv", "tasks.csv", "trajectories.parquet", "closures.csv", "manifest.json")
 
 
 def load_folder(out: Path) -> dict:
-    """The records of a run folder, the scenario's edge segments and every closure."""
-    from pgmarl_sumo.runs.sumo_run import edge_segments
+    """The records of a run folder, the scenario's edge segments, every closure (with ``permanent``)
+    and the simulated time."""
+    import pandas as pd
+
+    from pgmarl_sumo.runs.manifest import input_path
+    from pgmarl_sumo.runs.sumo_run import closure_kinds, edge_segments
     from pgmarl_sumo.sumo.adapter import net_file_of
     from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 
@@ -32,21 +36,26 @@ def load_folder(out: Path) -> dict:
     missing = [f for f in FILES if not (out / f).is_file()]
     if missing:
         raise InputError(f"{out}: not a run output folder (missing {', '.join(missing)})")
+    manifest_file = out / "manifest.json"
     try:
-        scenario = Path(json.loads((out / "manifest.json").read_text())["config"]["scenario"])
+        manifest = json.loads(manifest_file.read_text())
+        recorded = manifest["config"]["scenario"]
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise InputError(f"{out / 'manifest.json'}: no config.scenario ({exc})") from None
+        raise InputError(f"{manifest_file}: no config.scenario ({exc})") from None
+    scenario = input_path(manifest_file, manifest, "scenario", recorded)
     if not scenario.is_file():
-        raise InputError(f"{out / 'manifest.json'}: scenario {scenario} does not exist")
-    closures = pd.read_csv(out / "closures.csv")
-    bundled = pd.DataFrame(sumocfg_closures(scenario).records(), columns=closures.columns)
+        raise InputError(f"{manifest_file}: scenario {scenario} does not exist")
+    trajectories = pd.read_parquet(out / "trajectories.parquet")
+    horizon = manifest["config"].get("horizon_s")
+    simulated = tuple(manifest.get("simulated_s") or
+                      (0.0, horizon if horizon is not None else float(trajectories["time_s"].max())))
     return {
         "episodes": pd.read_csv(out / "episodes.csv", keep_default_na=False),
         "tasks": pd.read_csv(out / "tasks.csv"),
-        "trajectories": pd.read_parquet(out / "trajectories.parquet"),
-        "closures": pd.concat([f for f in (closures, bundled) if len(f)] or [closures],
-                              ignore_index=True),
+        "trajectories": trajectories,
+        "closures": closure_kinds(pd.read_csv(out / "closures.csv"), sumocfg_closures(scenario), simulated),
         "edges": edge_segments(net_file_of(scenario)),
+        "simulated_s": simulated,
     }
 
 
@@ -69,14 +78,15 @@ def _replay(args: argparse.Namespace) -> None:
     target = args.file or args.out / f"replay_{args.strategy}_{args.episode}.gif"
     try:
         path = write_replay(data["edges"], data["closures"], data["trajectories"], data["tasks"],
-                            target, strategy=args.strategy, episode=args.episode, fps=args.fps)
+                            target, strategy=args.strategy, episode=args.episode, fps=args.fps,
+                            simulated_s=data["simulated_s"])
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    if path.resolve().parent == args.out.resolve() and (args.out / "report.html").is_file():
-        from pgmarl_sumo.analysis.html import write_report
-
-        write_report(args.out)  # the page embeds the folder's replays
     print(f"wrote {path}")
+    if path.resolve().parent == args.out.resolve() and path.suffix == ".gif":
+        from pgmarl_sumo.analysis.html import write_replays
+
+        print(f"wrote {write_replays(args.out)}")
 
 
 def _positive(text: str) -> int:

@@ -35,7 +35,7 @@ from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.runs.executor import finished, open_work, remove_work, run_jobs
-from pgmarl_sumo.runs.manifest import reproduction
+from pgmarl_sumo.runs.manifest import PATH_FIELDS, input_path, portable, reproduction
 from pgmarl_sumo.runs.outputs import atomic_dir
 from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
 from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
@@ -210,7 +210,7 @@ class SumoReport:
         from pgmarl_sumo.analysis.html import write_report
 
         out = Path(out)
-        with atomic_dir(out, self.manifest, overwrite=overwrite) as tmp:
+        with atomic_dir(out, portable(self.manifest, out), overwrite=overwrite) as tmp:
             write_records(self, tmp)
             for strategy, policy in self.policies.items():
                 name = "policy.npz" if strategy == "pgmarl" else f"policy-{strategy}.npz"
@@ -477,10 +477,15 @@ def config_record(cfg: RunConfig) -> dict:
 
 
 def config_from_manifest(path: str | Path):
-    """The ``RunConfig`` a run's ``manifest.json`` recorded; one-line errors name the file."""
+    """The ``RunConfig`` a run's ``manifest.json`` recorded, its input files found where the folder is
+    now (:func:`~pgmarl_sumo.runs.manifest.input_path`); one-line errors name the file."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())["config"]
+        manifest = json.loads(path.read_text())
+        data = manifest["config"]
+        for name in PATH_FIELDS:
+            if data.get(name) is not None:
+                data[name] = input_path(path, manifest, name, data[name])
         known = {f.name for f in fields(RunConfig)}
         unknown = set(data) - known
         if unknown:
@@ -495,6 +500,8 @@ def config_from_manifest(path: str | Path):
         for key in ("strategies", "sumo_args"):
             data[key] = tuple(data[key])
         return RunConfig(**data)
+    except InputError:
+        raise
     except FileNotFoundError:
         raise InputError(f"{path}: manifest not found") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:

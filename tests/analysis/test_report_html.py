@@ -1,5 +1,6 @@
-"""report.html of real output folders, opened in headless Chromium through Selenium: every
-image loads and every table has rows."""
+"""report.html of real output folders, opened in headless Chromium through Selenium at 1,280 px:
+nothing overflows sideways, every image loads, every table has rows, and a run's verdict fits the
+first screen."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pgmarl_sumo.analysis.html import markdown_html, write_report
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
+WIDTH, HEIGHT = 1280, 800
 
 
 def test_markdown_html_renders_the_report_subset() -> None:
@@ -36,7 +38,7 @@ def browser(tmp_path_factory):
     options.binary_location = str(CHROMIUM)
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--window-size=1200,900",
+                 "--disable-sync", f"--window-size={WIDTH},{HEIGHT}",
                  f"--user-data-dir={tmp_path_factory.mktemp('chromium-profile')}"):
         options.add_argument(flag)
     driver = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
@@ -44,16 +46,39 @@ def browser(tmp_path_factory):
     driver.quit()
 
 
-def _check_page(driver, report: Path) -> dict:
-    driver.get(report.resolve().as_uri())
+def _problems(driver, page: Path) -> list[str]:
+    """What is wrong with ``page`` as Chromium shows it: sideways overflow, images missing or broken."""
+    driver.get(page.resolve().as_uri())
+    found = []
+    wide, view = driver.execute_script(
+        "return [document.documentElement.scrollWidth, document.documentElement.clientWidth];")
+    if wide > view:
+        found.append(f"overflows sideways: {wide} px in {view} px")
     images = driver.execute_script(
         "return Array.from(document.images, i => [i.alt, i.complete, i.naturalWidth]);")
+    found += [f"image {alt!r} missing or broken" for alt, complete, width in images
+              if not (complete and width > 0)]
+    return found
+
+
+def _check_page(driver, report: Path) -> dict:
+    assert _problems(driver, report) == []
+    images = driver.execute_script("return Array.from(document.images, i => i.alt);")
     tables = driver.execute_script(
         "return Array.from(document.querySelectorAll('table'),"
         " t => t.querySelectorAll('tbody tr').length);")
-    assert images and all(complete and width > 0 for _, complete, width in images), images
-    assert tables and all(rows > 0 for rows in tables), tables
-    return {"title": driver.title, "images": [alt for alt, _, _ in images], "tables": tables}
+    assert images and tables and all(rows > 0 for rows in tables), tables
+    return {"title": driver.title, "images": images, "tables": tables}
+
+
+def test_the_checks_catch_overflow_and_a_broken_image(browser, tmp_path) -> None:
+    page = tmp_path / "bad.html"
+    page.write_text('<html><body><div style="width: 2000px">wide</div>'
+                    '<img alt="gone" src="missing.png"><img alt="broken" src="data:image/png;base64,AAAA">'
+                    "</body></html>")
+    problems = _problems(browser, page)
+    assert problems[0].startswith("overflows sideways: 20") and problems[0].endswith(f" in {WIDTH} px")
+    assert problems[1:] == ["image 'gone' missing or broken", "image 'broken' missing or broken"]
 
 
 @pytest.fixture(scope="module")
@@ -86,13 +111,23 @@ def test_report_is_self_contained(paper_folder, tmp_path) -> None:
 
 
 @pytest.mark.slow
-def test_sumo_report_with_replay_opens_in_chromium(browser, tmp_path) -> None:
+def test_sumo_report_opens_verdict_first_and_its_replay_beside_it(browser, tmp_path) -> None:
     from pgmarl_sumo.cli.main import main
 
     out = tmp_path / "run"
-    assert main(["run", "--episodes", "1", "--strategies", "hungarian-bfs-replan,greedy",
-                 "--horizon", "300", "--out", str(out), "--quiet"]) == 0
+    assert main(["run", "--episodes", "5", "--strategies", "hungarian-bfs-replan,nexthop,greedy",
+                 "--horizon", "300", "--out", str(out), "--quiet", "--workers", "2"]) == 0
+    report = (out / "report.html").read_bytes()
     assert main(["replay", str(out), "--strategy", "greedy", "--episode", "0"]) == 0
+    assert (out / "report.html").read_bytes() == report  # the run's page is never rewritten
     page = _check_page(browser, out / "report.html")
-    assert "replay greedy 0" in page["images"]
-    assert {"map", "closures", "routes greedy"} <= set(page["images"])
+    assert {"map", "closures", "routes greedy", "boxes"} <= set(page["images"])
+    first = browser.execute_script(
+        "const t = document.querySelector('.verdict table'), box = t.getBoundingClientRect();"
+        "return [box.bottom, window.innerHeight, t.parentElement.scrollWidth, t.parentElement.clientWidth,"
+        " document.querySelectorAll('.verdict li').length, document.querySelector('details').open];")
+    bottom, height, wide, view, sentences, open_ = first
+    assert bottom <= height and wide <= view  # the compact table fits the first screen, no scroll
+    assert sentences == 3 and not open_  # a sentence per reference, the failures; the rest folded
+    assert _problems(browser, out / "replays.html") == []
+    assert browser.execute_script("return Array.from(document.images, i => i.alt);") == ["replay greedy 0"]

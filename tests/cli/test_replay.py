@@ -111,10 +111,15 @@ def _folder(tmp_path: Path) -> Path:
 
 def test_replay_subcommand_writes_the_gif(tmp_path, capsys) -> None:
     out = _folder(tmp_path)
+    (out / "report.html").write_text("the run's own page")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
     assert main(["replay", str(out), "--strategy", "greedy", "--episode", "0", "--fps", "5"]) == 0
     with Image.open(out / "replay_greedy_0.gif") as gif:
         assert gif.n_frames == 3
     assert "wrote" in capsys.readouterr().out
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.name in before} == before  # nothing rewritten
+    assert sorted(set(p.name for p in out.iterdir()) - set(before)) == ["replay_greedy_0.gif", "replays.html"]
+    assert 'alt="replay greedy 0"' in (out / "replays.html").read_text()
 
 
 @pytest.mark.parametrize("args, message", [

@@ -66,7 +66,7 @@ def test_same_seed_gives_byte_identical_result_files_and_timings_apart(reference
 def test_from_manifest_repeats_a_run_byte_for_byte(reference, tmp_path):
     manifest = json.loads((reference / "manifest.json").read_text())
     assert manifest["argv"] and manifest["created_utc"] and manifest["inputs"]
-    assert all(len(h) == 64 for h in manifest["inputs"].values())
+    assert all(len(e["sha256"]) == 64 and e["path"] and e["absolute"] for e in manifest["inputs"])
     assert {"depots", "tasks", "sumo_seed"} <= set(manifest["episodes"][0])
     assert any(c["source"].endswith(".xml") for c in manifest["closures"])  # the scenario's own rerouters
     assert all(cmd[0] == "sumo" and "--seed" in cmd for cmd in manifest["sumo_commands"].values())
