@@ -51,6 +51,9 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
     "fleet_lost", "missed_stops", "stalls", "background_teleports", "background_time_loss_s", "error",
 )
+#: The files :meth:`SumoReport.load` reads (besides policies and SUMO's outputs).
+RUN_FILES: tuple[str, ...] = ("manifest.json", "episodes.parquet", "timing.csv", "tasks.csv",
+                              "trajectories.parquet", "closures.csv")
 #: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
 TIMING_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s")
@@ -77,6 +80,36 @@ class SumoReport:
     """SUMO's own outputs per job ``STRATEGY-EPISODE`` (:mod:`pgmarl_sumo.sumo.sim_outputs`)."""
     timing: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(TIMING_COLUMNS)))
     """Per (strategy, episode): controller and SUMO seconds (``timing.csv``)."""
+
+    @classmethod
+    def load(cls, folder: str | Path) -> SumoReport:
+        """Read a saved ``run`` folder back: its records, manifest, policies and SUMO's outputs, the
+        configuration and the network found where the folder is now (see
+        :func:`config_from_manifest`); :class:`InputError` names what is missing."""
+        from pgmarl_sumo.sumo.adapter import net_file_of
+        from pgmarl_sumo.sumo.sim_outputs import read_outputs
+
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise InputError(f"{folder}: no such output folder")
+        missing = [f for f in RUN_FILES if not (folder / f).is_file()]
+        if missing:
+            raise InputError(f"{folder}: not a run output folder (missing {', '.join(missing)})")
+        cfg = config_from_manifest(folder / "manifest.json")
+        manifest = json.loads((folder / "manifest.json").read_text())
+        edges = edge_segments(net_file_of(cfg.scenario))
+        depots, task_points = map_points(edges, manifest["episodes"][0])
+        policies = {("pgmarl" if p.stem == "policy" else p.stem.removeprefix("policy-")): p.read_bytes()
+                    for p in sorted(folder.glob("policy*.npz"))}
+        sumo = folder / "sumo"
+        return cls(
+            config=cfg, episodes=pd.read_parquet(folder / "episodes.parquet"),
+            tasks=pd.read_csv(folder / "tasks.csv"),
+            trajectories=pd.read_parquet(folder / "trajectories.parquet"),
+            closures=pd.read_csv(folder / "closures.csv"), manifest=manifest, edges=edges, depots=depots,
+            task_points=task_points, policies=policies, errors=list(manifest.get("errors", [])),
+            sumo_outputs={d.name: read_outputs(d) for d in sorted(sumo.iterdir())} if sumo.is_dir() else {},
+            timing=pd.read_csv(folder / "timing.csv"))
 
     def __repr__(self) -> str:
         n = self.episodes.groupby("strategy", sort=False).size()
@@ -302,15 +335,6 @@ def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress:
     return time.perf_counter() - start
 
 
-def _xy(network: SumoNetwork, points: list[tuple[str, float]]) -> np.ndarray:
-    """Approximate coordinates of (edge, pos) points along their edge's chord."""
-    topo = network.topology
-    arcs = np.array([topo.arc_index(e) for e, _ in points])
-    frac = np.array([p for _, p in points]) / topo.arc_length[arcs]
-    a, b = topo.xy[topo.arc_src[arcs]], topo.xy[topo.arc_dst[arcs]]
-    return a + (b - a) * frac[:, None]
-
-
 @dataclass
 class JobPlan:
     """The executor jobs of one :class:`RunConfig` and what turning their results into a report needs."""
@@ -436,17 +460,8 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
                     for j, r in zip(jobs, results, strict=True) if not r["error"]}
     episodes = pd.DataFrame(rows, columns=list(EPISODE_COLUMNS))
     timing = pd.DataFrame(times, columns=list(TIMING_COLUMNS))
-    plans = {j.episode: j for j in jobs}
-    depots = pd.DataFrame([
-        {"episode": e, "label": f"depot {i}", "edge": edge, "x": x, "y": y}
-        for e, j in plans.items()
-        for i, ((edge, _), (x, y)) in enumerate(zip(j.depots, _xy(network, list(j.depots)), strict=True))
-    ])
-    task_points = pd.DataFrame([
-        {"episode": e, "label": t.task_id, "edge": t.edge, "x": x, "y": y}
-        for e, j in plans.items()
-        for t, (x, y) in zip(j.tasks, _xy(network, [(t.edge, t.pos) for t in j.tasks]), strict=True)
-    ])
+    first = jobs[0]
+    edges = edge_segments(network.net_file)
     closures = pd.DataFrame(runtime.records(), columns=["target", "begin_s", "end_s", "source"])
     static_closed = sorted({c.target for c in static.active(0.0)})
     ok = timing[episodes.error == ""]
@@ -455,19 +470,32 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         **reproduction(cfg, jobs, runtime, static),
         "versions": versions(),
         "static_closed_edges": static_closed,
-        "simulated_s": [jobs[0].begin_s, jobs[0].begin_s + cfg.horizon_s],
+        "simulated_s": [first.begin_s, first.begin_s + cfg.horizon_s],
         "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())},
         "errors": errors,
     }
-    first = plans[0]
+    depots, task_points = map_points(edges, manifest["episodes"][0])
     return SumoReport(
         config=cfg, episodes=episodes,
         tasks=pd.concat(tasks, ignore_index=True) if tasks else pd.DataFrame(),
         trajectories=pd.concat(trajs, ignore_index=True) if trajs else pd.DataFrame(),
-        closures=closures, manifest=manifest, edges=edge_segments(network.net_file),
-        depots=depots[depots.episode == first.episode], task_points=task_points[task_points.episode == 0],
+        closures=closures, manifest=manifest, edges=edges, depots=depots, task_points=task_points,
         errors=errors, timing=timing, sumo_outputs=sumo_outputs,
     )
+
+
+def map_points(edges: pd.DataFrame, episode: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The depots and tasks of one of the manifest's ``episodes`` for the map (label, edge, x, y),
+    placed along the edges' shapes."""
+    from pgmarl_sumo.analysis.replay import point_on_edges
+
+    def frame(rows: list[tuple[str, str, float]]) -> pd.DataFrame:
+        out = pd.DataFrame(rows, columns=["label", "edge", "pos"])
+        xy = point_on_edges(edges, out)
+        return out.assign(x=xy[:, 0], y=xy[:, 1]).drop(columns="pos")
+
+    return (frame([(f"depot {i}", e, p) for i, (e, p) in enumerate(episode["depots"])]),
+            frame([(t["task_id"], t["edge"], t["pos"]) for t in episode["tasks"]]))
 
 
 def config_record(cfg: RunConfig) -> dict:

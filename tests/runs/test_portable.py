@@ -95,3 +95,20 @@ def test_from_manifest_of_a_moved_folder_repeats_the_run(moved_run, monkeypatch,
     assert "warning" not in capsys.readouterr().err
     for name in ("episodes.csv", "tasks.csv", "closures.csv"):
         assert (elsewhere / "again" / name).read_bytes() == (moved_run / name).read_bytes(), name
+
+
+@pytest.mark.slow
+def test_a_saved_folder_reads_back_into_the_same_report(moved_run) -> None:
+    from pgmarl_sumo.runs.sumo_run import SumoReport
+
+    report = SumoReport.load(moved_run)
+    assert report.config.scenario == moved_run / "../../city/district10.sumocfg"
+    assert len(report.episodes) == 2 and len(report.trajectories) and len(report.tasks)
+    assert report.summary() == (moved_run / "summary.md").read_text()
+    assert set(report.sumo_outputs) == {"hungarian-bfs-replan-0", "nexthop-0"}
+    text = repr(report)
+    assert len(text) < 300 and text.startswith("SumoReport(district10: 2 strategies × 1 episodes")
+    page = report._repr_html_()
+    assert "<table>" in page and "Against <code>hungarian-bfs-replan</code>" in page
+    with pytest.raises(InputError, match="not a run output folder"):
+        SumoReport.load(moved_run / "sumo")
