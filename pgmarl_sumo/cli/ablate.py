@@ -6,22 +6,23 @@ import argparse
 import time
 from dataclasses import replace
 
-from pgmarl_sumo.cli.common import add_backend_options, backend_options
+from pgmarl_sumo.cli.common import add_backend_options, add_output_options, backend_options
 from pgmarl_sumo.cli.options import add_options, values
-from pgmarl_sumo.runs.ablation import (
-    ABLATION_VARIANTS,
-    GENERALISATION_VARIANTS,
-    VARIANTS,
-    StudyConfig,
-    generalisation_config,
-    run_study,
-)
 from pgmarl_sumo.runs.outputs import check_output
 
+HELP = "PG-MARL ablation (or --generalisation) study"
 STUDY = ["seeds", "seed", "episodes", "tests"]
 
 
 def _ablate(args: argparse.Namespace) -> None:
+    from pgmarl_sumo.runs.ablation import (
+        ABLATION_VARIANTS,
+        GENERALISATION_VARIANTS,
+        StudyConfig,
+        generalisation_config,
+        run_study,
+    )
+
     out = check_output(args.out, overwrite=args.overwrite)
     run = backend_options(args)
     kw = values(StudyConfig, args, STUDY)
@@ -40,16 +41,17 @@ def _ablate(args: argparse.Namespace) -> None:
 
 def register(sub) -> None:
     """Add the ``ablate`` command."""
-    p = sub.add_parser("ablate", help="PG-MARL ablation (or --generalisation) study")
-    flags = add_options(p, StudyConfig, STUDY)
-    p.add_argument("--variants", type=lambda t: tuple(s.strip() for s in t.split(",") if s.strip()),
-                   metavar="A,B,...", help=f"comma-separated, from: {', '.join(VARIANTS)} (default: "
-                   "the ablation's, or the generalisation study's)")
-    p.add_argument("--generalisation", action="store_true",
-                   help="train on random 10x10 maps, test on 10x10/20x20/40x40 and the paper map")
-    p.add_argument("--out", default="runs/ablation", help="output folder (default: runs/ablation)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace an existing output folder this tool wrote (others are never replaced)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_backend_options(p, "training seeds (each split into parts of its evaluation)")
+    from pgmarl_sumo.runs.grid_configs import VARIANTS, StudyConfig
+
+    p = sub.add_parser("ablate", help=HELP, description=f"{HELP[0].upper()}{HELP[1:]}.")
+    study = p.add_argument_group("study")
+    flags = add_options(study, StudyConfig, STUDY)
+    study.add_argument("--variants", type=lambda t: tuple(s.strip() for s in t.split(",") if s.strip()),
+                       metavar="A,B,...", help=f"comma-separated, from: {', '.join(VARIANTS)} (default: "
+                       "the ablation's, or the generalisation study's)")
+    study.add_argument("--generalisation", action="store_true",
+                       help="train on random 10x10 maps, test on 10x10/20x20/40x40 and the paper map")
+    output = p.add_argument_group("output")
+    add_output_options(output, "runs/ablation")
+    add_backend_options(output, "training seeds (each split into parts of its evaluation)")
     p.set_defaults(func=_ablate, _flags={**flags, ("StudyConfig", "variants"): "--variants"})

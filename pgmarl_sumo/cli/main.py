@@ -4,6 +4,9 @@ Bad input ends with one line on stderr naming the input (the option, for a confi
 field) and exit code 2, before any compute and with no output written; an input
 warning is one ``warning:`` line. Ctrl-C exits 130 and SIGTERM 143, stopping the
 workers; the finished jobs of ``run`` stay in ``OUT.partial/`` for ``--resume``.
+Only the command named on the line has its options built (the others are listed
+by name and summary), so ``--help`` and start-up load no more than that command
+needs.
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ from pgmarl_sumo.cli.common import Parser
 from pgmarl_sumo.core.errors import InputError, InputWarning
 from pgmarl_sumo.core.jobkeys import JobFailed
 
-COMMANDS = (paper, run, train, ablate, replay, sweep)
+#: command name → its module (``HELP``, and ``register(sub)`` adding its parser), in --help order
+COMMANDS = {"run": run, "replay": replay, "sweep": sweep, "train": train, "paper": paper, "ablate": ablate}
 
 
 class Terminated(KeyboardInterrupt):
@@ -31,16 +35,26 @@ def _on_sigterm(signum, frame) -> None:
     raise Terminated
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every command."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of every command, or with ``command`` of that one alone (the others, and
+    with ``""`` all, are listed by name and summary, without their options)."""
     parser = Parser(
         prog="pgmarl-sumo", description="Inspection-fleet scheduling: PG-MARL versus planners, on the "
         "paper's grid and in SUMO districts with runtime closures.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
-    sub = parser.add_subparsers(dest="command", required=True)
-    for command in COMMANDS:
-        command.register(sub)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, module in COMMANDS.items():
+        if command in (None, name):
+            module.register(sub)
+        else:
+            sub.add_parser(name, help=module.HELP)
     return parser
+
+
+def _command(argv: list[str]) -> str | None:
+    """The command named on the line (its first word), if it is one."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return first if first in COMMANDS else None
 
 
 def _version() -> str:
@@ -93,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     argv = _join_dash_values(sys.argv[1:] if argv is None else list(argv))
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(_command(argv) or "").parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error already printed in one line
         return exc.code if isinstance(exc.code, int) else 2
     with warnings.catch_warnings():

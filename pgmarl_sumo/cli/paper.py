@@ -9,8 +9,14 @@ from pgmarl_sumo.cli.common import LEARNING, add_backend_options, add_output_opt
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.runs.outputs import check_output
 
-PAPER = ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_steps", "strategies",
-         "variant", ("q.episodes", "--episodes"), *LEARNING]
+HELP = "the paper's grid experiment (Figures 2-6)"
+#: ``paper``'s config options by help group, in the order ``--help`` shows them
+GROUPS: dict[str, list] = {
+    "scenarios": ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_steps"],
+    "strategies": ["strategies", "variant"],
+    "training": [("q.episodes", "--episodes"), *LEARNING],
+}
+PAPER = [spec for specs in GROUPS.values() for spec in specs]
 
 
 def _paper(args: argparse.Namespace) -> None:
@@ -28,13 +34,17 @@ def _paper(args: argparse.Namespace) -> None:
 
 def register(sub) -> None:
     """Add the ``paper`` command."""
-    from pgmarl_sumo.grid.strategies import ALL_STRATEGIES
-    from pgmarl_sumo.runs.ablation import VARIANTS
-    from pgmarl_sumo.runs.paper import PaperConfig
+    from pgmarl_sumo.runs.grid_configs import ALL_STRATEGIES, VARIANTS, PaperConfig
 
-    p = sub.add_parser("paper", help="the paper's grid experiment (Figures 2-6)")
-    add_options(p, PaperConfig, PAPER, listing={"strategies": ALL_STRATEGIES, "variant": tuple(VARIANTS)})
-    p.add_argument("--scenarios", type=Path, help="evaluate on the scenarios of this JSON file")
-    add_backend_options(p, "the strategies' evaluations")
-    add_output_options(p, "runs/paper")
+    p = sub.add_parser("paper", help=HELP, description=f"{HELP[0].upper()}{HELP[1:]}.")
+    groups = {name: p.add_argument_group(name) for name in ("scenarios", "strategies", "output", "training")}
+    flags = {}
+    for name, specs in GROUPS.items():
+        flags.update(add_options(groups[name], PaperConfig, specs,
+                                 listing={"strategies": ALL_STRATEGIES, "variant": tuple(VARIANTS)}))
+    p.set_defaults(_flags=flags)
+    groups["scenarios"].add_argument("--scenarios", type=Path,
+                                     help="evaluate on the scenarios of this JSON file")
+    add_output_options(groups["output"], "runs/paper")
+    add_backend_options(groups["output"], "the strategies' evaluations")
     p.set_defaults(func=_paper)

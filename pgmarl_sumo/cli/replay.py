@@ -18,6 +18,8 @@ from pathlib import Path
 
 from pgmarl_sumo.core.errors import InputError
 
+HELP = "animated replay (GIF) of one episode of a run folder"
+
 FILES = ("episodes.csv", "tasks.csv", "trajectories.parquet", "closures.csv", "manifest.json")
 
 
@@ -98,11 +100,14 @@ def _positive(text: str) -> int:
 
 def register(sub) -> None:
     """Add the ``replay`` command."""
-    p = sub.add_parser("replay", help="animated replay (GIF) of one episode of a run folder")
+    p = sub.add_parser("replay", help=HELP, description=f"{HELP[0].upper()}{HELP[1:]}, written beside it: "
+                       "the run's own files are never rewritten.")
     p.add_argument("out", type=Path, help="a `pgmarl-sumo run` output folder")
-    p.add_argument("--strategy", required=True, help="a strategy of the run")
-    p.add_argument("--episode", type=int, default=0, help="episode number (0)")
-    p.add_argument("--out", dest="file", type=Path,
-                   help="file to write, .gif or .mp4 (needs ffmpeg) (OUT/replay_S_K.gif)")
-    p.add_argument("--fps", type=_positive, default=8, help="frames per second (8)")
+    which = p.add_argument_group("episode")
+    which.add_argument("--strategy", required=True, help="a strategy of the run")
+    which.add_argument("--episode", type=int, default=0, help="episode number (0)")
+    output = p.add_argument_group("output")
+    output.add_argument("--out", dest="file", type=Path,
+                        help="file to write, .gif or .mp4 (needs ffmpeg) (OUT/replay_S_K.gif)")
+    output.add_argument("--fps", type=_positive, default=8, help="frames per second (8)")
     p.set_defaults(func=_replay)

@@ -12,6 +12,8 @@ from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
 
+HELP = "the inspection fleet in a SUMO scenario, every strategy on the same episodes"
+
 #: ``run``'s config options by help group, in the order ``--help`` shows them.
 GROUPS: dict[str, list] = {
     "scenario": [("begin_s", "--begin"), "demand", "vclass", "vtype_file", "gui"],
@@ -73,7 +75,7 @@ def register(sub) -> None:
     """Add the ``run`` command, its options in help groups."""
     from pgmarl_sumo.sumo.config import SUMO_STRATEGIES, RunConfig
 
-    p = sub.add_parser("run", help="the inspection fleet in a SUMO scenario",
+    p = sub.add_parser("run", help=HELP, description=f"{HELP[0].upper()}{HELP[1:]}.",
                        epilog="A scenario runs with its example closure schedule, the closures.csv beside "
                        "its .sumocfg (the bundled ones have one), unless --closures or --close is given. "
                        "An edge id starting with '-' is given as --close=-EDGE@BEGIN:END (or --close "

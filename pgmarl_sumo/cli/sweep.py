@@ -7,10 +7,13 @@ import sys
 from pathlib import Path
 
 from pgmarl_sumo.cli.common import backend_options
-from pgmarl_sumo.runs.sweep import NOT_RUN, load_sweep, run_sweep
+
+HELP = "a scenario x strategy x seed x closures grid, resumable"
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from pgmarl_sumo.runs.sweep import NOT_RUN, load_sweep, run_sweep
+
     backend_options(args, least=0)  # 0: options.workers, else one per core
     sweep = load_sweep(args.file, args.out)
     report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
@@ -28,21 +31,24 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def register(sub) -> None:
     """Add the ``sweep`` command."""
-    p = sub.add_parser("sweep", help="a scenario x strategy x seed x closures grid, resumable",
-                              epilog="OUT/results/ holds one result per finished job; OUT/report/ the "
-                              "merged report. docs/sweeps.md is the file's schema.")
+    p = sub.add_parser("sweep", help=HELP, description=f"{HELP[0].upper()}{HELP[1:]}.",
+                       epilog="OUT/results/ holds one result per finished job; OUT/report/ the "
+                       "merged report. docs/sweeps.md is the file's schema.")
     p.add_argument("file", type=Path, help="the sweep's TOML file")
-    p.add_argument("--report", action="store_true",
-                   help="only (re)build OUT/report/ from the results saved so far")
-    p.add_argument("--resume", action="store_true",
-                   help="continue in an existing OUT, skipping finished jobs")
-    p.add_argument("--backend", choices=("local", "ray"), default="local",
-                   help="local worker processes (default) or Ray tasks (pip install \"pgmarl-sumo[ray]\")")
-    p.add_argument("--address", help="a running Ray cluster's address (ray start --head prints it)")
-    p.add_argument("--workers", type=int, default=0,
-                   help="jobs at a time (default: options.workers, else one per core; Ray: the "
-                   "cluster's CPUs)")
-    p.add_argument("--out", type=Path, help="output folder (default: the file's out)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    output = p.add_argument_group("output")
+    output.add_argument("--out", type=Path, help="output folder (default: the file's out)")
+    output.add_argument("--report", action="store_true",
+                        help="only (re)build OUT/report/ from the results saved so far")
+    output.add_argument("--resume", action="store_true",
+                        help="continue in an existing OUT, skipping finished jobs")
+    output.add_argument("--quiet", action="store_true", help="no progress bar")
+    backend = p.add_argument_group("workers")
+    backend.add_argument("--backend", choices=("local", "ray"), default="local",
+                         help="local worker processes (default) or Ray tasks "
+                         "(pip install \"pgmarl-sumo[ray]\")")
+    backend.add_argument("--address", help="a running Ray cluster's address (ray start --head prints it)")
+    backend.add_argument("--workers", type=int, default=0,
+                         help="jobs at a time (default: options.workers, else one per core; Ray: the "
+                         "cluster's CPUs)")
     p.set_defaults(func=_sweep)
 

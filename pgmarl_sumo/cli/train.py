@@ -9,7 +9,10 @@ from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
 
-TRAIN = ["fleet", "tasks", "seed", ("q.episodes", "--episodes"), ("q.max_steps", "--max-steps"), *LEARNING]
+HELP = "train a PG-MARL policy file (defaults: run's training)"
+TRAIN_FLEET = ["fleet", "tasks"]
+TRAIN_Q = ["seed", ("q.episodes", "--episodes"), ("q.max_steps", "--max-steps"), *LEARNING]
+TRAIN = [*TRAIN_FLEET, *TRAIN_Q]
 #: train --in-sumo: the rollouts' episode settings
 TRAIN_SUMO = [("horizon_s", "--horizon"), ("service_s", "--service"), "workers", "commit", "switch_margin",
               "ties", "sumo_shaping", "demand", "decision_window_s"]
@@ -73,17 +76,20 @@ def register(sub) -> None:
     """Add the ``train`` command."""
     from pgmarl_sumo.sumo.config import RunConfig
 
-    p = sub.add_parser("train", help="train a PG-MARL policy file (defaults: run's training)")
+    p = sub.add_parser("train", help=HELP, description=f"{HELP[0].upper()}{HELP[1:]}.")
     p.add_argument("scenario", nargs="?", help="a .sumocfg or bundled name; without it, the paper's grid")
-    p.add_argument("--grid", action="store_true", default=None, help="train on the paper's grid")
-    flags = add_options(p, RunConfig, TRAIN)
-    p.add_argument("--in-sumo", action="store_true",
-                   help="learn from SumoFleetEnv rollouts in the scenario itself (worker processes); the "
-                   "table then drives --strategies pgmarl-learned-yield (or pgmarl with --yield-rule)")
-    p.add_argument("--yield-rule", action="store_true",
-                   help="with --in-sumo: keep the hand-written yielding rule while learning")
+    where = p.add_argument_group("where to learn")
+    where.add_argument("--grid", action="store_true", default=None, help="train on the paper's grid")
+    where.add_argument("--in-sumo", action="store_true",
+                       help="learn from SumoFleetEnv rollouts in the scenario itself (worker processes); the "
+                       "table then drives --strategies pgmarl-learned-yield (or pgmarl with --yield-rule)")
+    where.add_argument("--yield-rule", action="store_true",
+                       help="with --in-sumo: keep the hand-written yielding rule while learning")
+    flags = add_options(p.add_argument_group("fleet and tasks"), RunConfig, TRAIN_FLEET)
+    output = p.add_argument_group("output")
+    add_output_options(output, "policy.npz", "policy file")
+    flags.update(add_options(p.add_argument_group("training"), RunConfig, TRAIN_Q))
     flags.update(add_options(p.add_argument_group("--in-sumo rollouts"), RunConfig, TRAIN_SUMO))
     p.set_defaults(_flags={**flags, **{("PaperConfig", f): flags[("RunConfig", g)] for f, g in
                                        (("n_agents", "fleet"), ("n_tasks", "tasks"), ("seed", "seed"))}})
-    add_output_options(p, "policy.npz", "policy file")
     p.set_defaults(func=_train)
