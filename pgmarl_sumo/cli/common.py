@@ -29,10 +29,10 @@ def synced(args: argparse.Namespace, *, steps: str | None = None) -> argparse.Na
     return args
 
 
-def add_output_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, default: str,
-                       what: str = "output folder") -> None:
-    """``--out``, ``--overwrite`` and ``--quiet``."""
-    p.add_argument("--out", default=default, help=f"{what} (default: {default})")
+def add_output_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, default: str | None,
+                       what: str = "output folder", *, shown: str | None = None) -> None:
+    """``--out`` (``shown`` says what a None default becomes), ``--overwrite`` and ``--quiet``."""
+    p.add_argument("--out", default=default, help=f"{what} (default: {shown or default})")
     p.add_argument("--overwrite", action="store_true",
                    help=f"replace an existing {what} this tool wrote (others are never replaced)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

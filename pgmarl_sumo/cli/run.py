@@ -29,6 +29,11 @@ GROUPS: dict[str, list] = {
 RUN = [spec for specs in GROUPS.values() for spec in specs]
 
 
+def default_out(scenario: Path) -> Path:
+    """``--out`` when none is given: ``runs/`` and the scenario's name (``runs/district10``)."""
+    return Path("runs") / Path(scenario).name.removesuffix(".sumocfg").removesuffix(".cfg")
+
+
 def partial_dir(out: Path) -> Path:
     """The work folder of ``run --out OUT``: ``OUT.partial`` next to it."""
     return out.parent / f"{out.name}.partial"
@@ -42,21 +47,25 @@ def _run(args: argparse.Namespace) -> int:
     from pgmarl_sumo.sumo.fleet_def import split_depots
     from pgmarl_sumo.sumo.rerouters import closure_source
 
-    out = check_output(args.out, overwrite=args.overwrite)
+    if args.out is not None:
+        check_output(args.out, overwrite=args.overwrite)
     if args.retries < 0:
         raise InputError(f"--retries: must be at least 0, got {args.retries}")
-    scenario = scenario_path(args.scenario)
-    for path, what in ((args.closures, "closures file"), (args.tasks_file, "tasks file")):
-        if path not in (None, "none", "default"):
-            check_file_size(path, what, MAX_TABLE_BYTES)
-    closures = None  # the scenario's example schedule
-    if args.closures or args.close:
-        closures = (closure_source(args.closures) or () if args.closures else ()) + closure_source(args.close)
-    cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=tuple(shlex.split(args.sumo_args)),
-                    depots=split_depots(args.depots) if args.depots else (),
-                    **values(RunConfig, synced(args), [*RUN, "rewards.gamma"]))
     if args.from_manifest:
         cfg = config_from_manifest(args.from_manifest)
+    else:
+        scenario = scenario_path(args.scenario)
+        for path, what in ((args.closures, "closures file"), (args.tasks_file, "tasks file")):
+            if path not in (None, "none", "default"):
+                check_file_size(path, what, MAX_TABLE_BYTES)
+        closures = None  # the scenario's example schedule
+        if args.closures or args.close:
+            closures = ((closure_source(args.closures) or () if args.closures else ())
+                        + closure_source(args.close))
+        cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=tuple(shlex.split(args.sumo_args)),
+                        depots=split_depots(args.depots) if args.depots else (),
+                        **values(RunConfig, synced(args), [*RUN, "rewards.gamma"]))
+    out = check_output(args.out or default_out(cfg.scenario), overwrite=args.overwrite)
     work = partial_dir(out)
     report = run_scenario(cfg, progress=not args.quiet, work=work, resume=args.resume, retries=args.retries)
     report.save(out, overwrite=args.overwrite)
@@ -99,7 +108,7 @@ def register(sub) -> None:
                           help="close an edge or lane during [BEGIN, END) s (repeatable; END empty: to the "
                           "end)")
     output = groups["output"]
-    add_output_options(output, "runs/sumo")
+    add_output_options(output, None, shown="runs/ and the scenario's name, e.g. runs/district10")
     output.add_argument("--resume", action="store_true",
                         help="continue an interrupted run from OUT.partial/, computing only missing episodes")
     output.add_argument("--retries", type=int, default=0,

@@ -282,6 +282,24 @@ def test_given_closures_replace_the_scenarios_own(tmp_path, monkeypatch, options
     assert [c.target for c in seen["closures"]] == targets
 
 
+@pytest.mark.parametrize(("options", "out"), [
+    ([], Path("runs/district10")), (["irregular"], Path("runs/irregular")),
+    (["--out", "mine"], Path("mine"))])
+def test_out_is_named_after_the_scenario(tmp_path, monkeypatch, options, out):
+    import pgmarl_sumo.runs.sumo_run as run_module
+
+    seen = {}
+
+    def fake(cfg, work, **kw):
+        seen["out"] = work.parent / work.name.removesuffix(".partial")
+        raise InputError("stop")
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(run_module, "run_scenario", fake)
+    assert main(["run", *options, "--quiet"]) == 2
+    assert seen["out"] == out
+
+
 @pytest.mark.slow
 def test_a_closure_outside_the_simulated_time_is_a_warning_and_never_applied(tmp_path, capsys):
     out = tmp_path / "run"
