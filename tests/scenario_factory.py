@@ -100,13 +100,16 @@ def build_net(spec: Spec, net: Path) -> None:
 
 
 def plain_net(net: Path, nodes: dict[str, tuple[float, float]],
-              edges: list[tuple[str, str, str, str]]) -> Path:
-    """A network from plain nodes ``{id: (x, y)}`` and edges ``(id, from, to, allow)`` (netconvert)."""
+              edges: list[tuple[str, str, str, str]], names: dict[str, str] | None = None) -> Path:
+    """A network from plain nodes ``{id: (x, y)}`` and edges ``(id, from, to, allow)`` (netconvert),
+    edges named by ``names`` (edge id → street name)."""
     nod, edg = net.with_suffix(".nod.xml"), net.with_suffix(".edg.xml")
     nod.write_text("<nodes>" + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, (x, y) in nodes.items())
                    + "</nodes>")
+    named = names or {}
     edg.write_text("<edges>" + "".join(
-        f'<edge id="{e}" from="{a}" to="{b}" numLanes="1"' + (f' allow="{allow}"' if allow else "") + "/>"
+        f'<edge id="{e}" from="{a}" to="{b}" numLanes="1"' + (f' allow="{allow}"' if allow else "")
+        + (f' name="{named[e]}"' if e in named else "") + "/>"
         for e, a, b, allow in edges) + "</edges>")
     _tool([str(SUMO_HOME / "bin" / "netconvert"), "-n", str(nod), "-e", str(edg), "-o", str(net)])
     return net

@@ -106,7 +106,9 @@ def register(sub) -> None:
                           "runtime closures (default: the closures.csv beside the scenario, if any)")
     closures.add_argument("--close", action="append", default=[], metavar="EDGE@BEGIN:END",
                           help="close an edge or lane during [BEGIN, END) s (repeatable; END empty: to the "
-                          "end)")
+                          "end); street:NAME@BEGIN:END closes every edge of a street, both directions "
+                          "(NAME a street name of the net, or one edge id of it: pgmarl-sumo edges "
+                          "SCENARIO lists them)")
     output = groups["output"]
     add_output_options(output, None, shown="runs/ and the scenario's name, e.g. runs/district10")
     output.add_argument("--resume", action="store_true",

@@ -32,11 +32,12 @@ from pgmarl_sumo.core.validation import (
     coerce,
     fail,
 )
-from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
+from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network, net_file_of
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
+from pgmarl_sumo.sumo.streets import STREET, expand_streets
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, example_schedule, resolve_scenario
 
@@ -66,7 +67,9 @@ class RunConfig(EpisodeSettings):
     """Strategies to run, each on the same tasks, depots and closures."""
     closures: tuple[Closure, ...] | None = None
     """Temporary closures injected at run time; None: the scenario's example schedule, the
-    ``closures.csv`` beside its ``.sumocfg`` (the bundled scenarios have one), or none without one."""
+    ``closures.csv`` beside its ``.sumocfg`` (the bundled scenarios have one), or none without one. A
+    target ``street:NAME`` closes every edge of a street, both directions
+    (:mod:`pgmarl_sumo.sumo.streets`)."""
     depots: tuple[tuple[str, float | None], ...] = ()
     """Fixed (edge, pos) start points, one per vehicle (pos None: mid-edge; default: drawn per episode)."""
     policy: Path | None = None
@@ -117,6 +120,8 @@ class RunConfig(EpisodeSettings):
             object.__setattr__(self, "closures", tuple(load_closures(example)) if example else ())
         if not all(isinstance(c, Closure) for c in self.closures):
             fail(self, "closures", "must be Closure objects")
+        if any(c.target.startswith(STREET) for c in self.closures):  # both directions, every edge of it
+            object.__setattr__(self, "closures", expand_streets(self.closures, net_file_of(scenario)))
         try:
             depots = tuple((str(e), None if p is None else coerce(p, float, NON_NEGATIVE_TIME))
                            for e, p in self.depots)

@@ -284,20 +284,29 @@ def test_given_closures_replace_the_scenarios_own(tmp_path, monkeypatch, options
 
 @pytest.mark.parametrize(("options", "out"), [
     ([], Path("runs/district10")), (["irregular"], Path("runs/irregular")),
-    (["--out", "mine"], Path("mine"))])
+    (["--out", "mine"], Path("mine")), (["--close", "street:E4F4@30:60"], Path("runs/district10"))])
 def test_out_is_named_after_the_scenario(tmp_path, monkeypatch, options, out):
     import pgmarl_sumo.runs.sumo_run as run_module
 
     seen = {}
 
     def fake(cfg, work, **kw):
-        seen["out"] = work.parent / work.name.removesuffix(".partial")
+        seen["out"], seen["closures"] = work.parent / work.name.removesuffix(".partial"), cfg.closures
         raise InputError("stop")
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(run_module, "run_scenario", fake)
     assert main(["run", *options, "--quiet"]) == 2
     assert seen["out"] == out
+    if "--close" in options:  # a street is both its directions
+        assert [c.target for c in seen["closures"]] == ["E4F4", "F4E4"]
+
+
+def test_an_unknown_street_is_one_line_before_any_compute(tmp_path, capsys):
+    assert main(["run", "--close", "street:High Street@30:60", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("pgmarl-sumo: error: --close: street 'High Street': no street of that name")
+    assert len(err.splitlines()) == 1 and not (tmp_path / "o").exists()
 
 
 @pytest.mark.slow
