@@ -15,7 +15,7 @@ HEAVY = ("sumolib", "libsumo", "traci", "scipy", "pandas", "numba", "matplotlib"
 GROUPS = {
     "run": ["scenario", "fleet and tasks", "closures and information", "strategies", "output",
             "training (when no --policy is given)"],
-    "replay": ["episode", "output"], "sweep": ["output", "workers"],
+    "edges": ["which edges"], "replay": ["episode", "output"], "sweep": ["output", "workers"],
     "train": ["where to learn", "fleet and tasks", "output", "training", "--in-sumo rollouts"],
     "paper": ["scenarios", "strategies", "output", "training"], "ablate": ["study", "output"],
 }
