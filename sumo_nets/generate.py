@@ -203,6 +203,20 @@ def city(folder: Path, junctions: int = 1200, seed: int = 11, period: float = 1.
     return folder / "city.sumocfg"
 
 
+def new_scenario(folder: Path, net: list[str], stem: str, *, seed: int = 0, vehicles: int = 600) -> Path:
+    """A test scenario in ``folder``: ``stem.net.xml`` from the netgenerate arguments ``net`` (seeded),
+    ``vehicles`` seeded background trips over an hour (``randomTrips.py``) and ``stem.sumocfg`` naming
+    them (``pgmarl-sumo scenario new``); returns the ``.sumocfg``."""
+    folder = folder.resolve()
+    folder.mkdir(parents=True, exist_ok=True)
+    net_file = folder / f"{stem}.net.xml"
+    _netgenerate([*net, "--seed", str(seed)], net_file)
+    with tempfile.TemporaryDirectory() as tmp:
+        _routes(net_file, folder / f"{stem}.rou.xml", seed, 3600 / vehicles, Path(tmp))
+    _sumocfg(folder / f"{stem}.sumocfg", stem, additional=False, gui_only=False)
+    return folder / f"{stem}.sumocfg"
+
+
 BUILDERS = {"district10": district10, "irregular": irregular}
 
 

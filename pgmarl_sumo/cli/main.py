@@ -18,14 +18,14 @@ import threading
 import warnings
 from importlib import metadata
 
-from pgmarl_sumo.cli import ablate, edges, paper, replay, run, sweep, train
+from pgmarl_sumo.cli import ablate, edges, paper, replay, run, scenario, sweep, train
 from pgmarl_sumo.cli.common import Parser
 from pgmarl_sumo.core.errors import InputError, InputWarning
 from pgmarl_sumo.core.jobkeys import JobFailed
 
 #: command name → its module (``HELP``, and ``register(sub)`` adding its parser), in --help order
-COMMANDS = {"run": run, "edges": edges, "replay": replay, "sweep": sweep, "train": train, "paper": paper,
-            "ablate": ablate}
+COMMANDS = {"run": run, "edges": edges, "scenario": scenario, "replay": replay, "sweep": sweep,
+            "train": train, "paper": paper, "ablate": ablate}
 
 
 class Terminated(KeyboardInterrupt):

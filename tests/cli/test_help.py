@@ -31,6 +31,11 @@ def test_every_command_shows_its_options_in_groups(name) -> None:
     assert titles == GROUPS[name]
 
 
+def test_scenario_new_groups_its_options() -> None:
+    new = _subparser("scenario")._subparsers._group_actions[0].choices["new"]
+    assert [g.title for g in new._action_groups][2:] == ["network (one of)", "traffic"]
+
+
 @pytest.mark.parametrize("name", sorted(COMMANDS))
 def test_help_loads_neither_the_simulator_nor_the_numeric_stack(name) -> None:
     code = (f"import sys\nfrom pgmarl_sumo.cli.main import main\ntry:\n    main([{name!r}, '--help'])\n"
