@@ -3,9 +3,11 @@
 :func:`write_report` reads what a ``paper``, ``run`` or ``ablate`` folder
 holds — ``summary.md`` (headings, paragraphs, bullets and pipe tables, as
 :mod:`pgmarl_sumo.analysis.markdown` writes them), the per-episode CSV records, every PNG
-figure and GIF replay, and ``manifest.json`` or ``config.json`` — and writes
-them into one HTML file with the images embedded as base64, so the page
-opens anywhere without the folder.
+figure, and ``manifest.json`` or ``config.json`` — and writes them into one HTML
+file with the images embedded as base64, so the page opens anywhere without the
+folder. A summary with a ``## Verdict`` section (a ``run``'s) opens with it, and
+the rest of its tables follow collapsed. :func:`write_replays` writes the page of
+a folder's replays beside it, never touching ``report.html``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-__all__ = ["markdown_html", "write_report"]
+__all__ = ["markdown_html", "write_replays", "write_report"]
 
 RECORDS = ("episodes.csv", "eval.csv", "table.csv", "ablation.csv", "closures.csv", "timing.csv")
 """Record files shown as tables, in this order, when present."""
@@ -40,7 +42,12 @@ figcaption { font-size: 0.9rem; color: #555; }
 pre { background: #f7f7f7; padding: 0.8rem; overflow-x: auto; font-size: 0.8rem; }
 code { background: #f3f3f3; padding: 0 0.2rem; }
 .scroll { overflow-x: auto; }
+.verdict li { margin: 0.2rem 0; }
+.verdict th { white-space: normal; }
+details > summary { cursor: pointer; font-weight: 600; margin: 0.6rem 0; }
 """
+VERDICT = "## Verdict"
+"""The heading of the section a report opens with."""
 
 
 def _inline(text: str) -> str:
@@ -109,33 +116,65 @@ def _image(path: Path) -> str:
             f"<figcaption>{caption} (<code>{html.escape(path.name)}</code>)</figcaption></figure>")
 
 
+def _page(title: str, parts: list[str]) -> str:
+    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            f'<meta name="viewport" content="width=device-width, initial-scale=1">'
+            f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>\n"
+            + "\n".join(parts) + "\n</body></html>\n")
+
+
+def _summary_parts(text: str) -> list[str]:
+    """The summary as HTML: with a verdict section, the head and the verdict open and every other
+    section collapsed; else all of it."""
+    if f"\n{VERDICT}\n" not in f"\n{text}":
+        return [markdown_html(text)]
+    head, _, rest = text.partition(f"{VERDICT}\n")
+    verdict, sep, others = rest.partition("\n## ")
+    parts = [markdown_html(head), f'<section class="verdict">{markdown_html(VERDICT + chr(10) + verdict)}'
+             "</section>"]
+    if sep:
+        parts.append(f"<details><summary>All tables</summary>{markdown_html('## ' + others)}</details>")
+    return parts
+
+
 def write_report(folder: str | Path) -> Path:
     """Write ``folder/report.html`` from the folder's files; returns its path."""
     folder = Path(folder)
     summary = folder / "summary.md"
     text = summary.read_text() if summary.is_file() else f"# {folder.name}"
     title = text.splitlines()[0].lstrip("# ").strip() if text else folder.name
-    parts = [markdown_html(text)]
-    replays = sorted(folder.glob("*.gif"))
-    if replays:
-        parts += ["<h2>Replay</h2>", *(_image(p) for p in replays)]
+    parts = _summary_parts(text)
     figures = sorted(folder.glob("*.png"), key=lambda p: (
         next((i for i, pre in enumerate(FIGURE_ORDER) if p.stem.startswith(pre)),
              len(FIGURE_ORDER)), p.stem))
     if figures:
         parts += ["<h2>Figures</h2>", *(_image(p) for p in figures)]
+    if (folder / "trajectories.parquet").is_file():
+        parts.append("<p>Replays: <code>pgmarl-sumo replay FOLDER --strategy S --episode K</code> writes "
+                     "<code>replay_S_K.gif</code> and <code>replays.html</code> beside this page, which it "
+                     "never rewrites.</p>")
     tables = [t for t in (_records(folder / n) for n in RECORDS if (folder / n).is_file()) if t]
     if tables:
         parts += ["<h2>Records</h2>", *tables]
     for name in CONFIGS:
         if (folder / name).is_file():
             config = json.dumps(json.loads((folder / name).read_text()), indent=1)
-            parts += [f"<h2>Configuration (<code>{name}</code>)</h2>",
-                      f"<pre>{html.escape(config)}</pre>"]
+            parts += [f"<details><summary>Configuration (<code>{name}</code>)</summary>",
+                      f"<pre>{html.escape(config)}</pre></details>"]
             break
-    page = (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-            f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>\n"
-            + "\n".join(parts) + "\n</body></html>\n")
     out = folder / "report.html"
-    out.write_text(page, encoding="utf-8")
+    out.write_text(_page(title, parts), encoding="utf-8")
+    return out
+
+
+def write_replays(folder: str | Path, out: str | Path | None = None) -> Path:
+    """Write the page of every ``replay_*.gif`` in ``folder`` (default ``folder/replays.html``), each
+    embedded, with a link to the folder's ``report.html``; returns its path."""
+    folder = Path(folder)
+    out = Path(out) if out is not None else folder / "replays.html"
+    replays = sorted(folder.glob("replay_*.gif"))
+    parts = [f"<h1>Replays of {html.escape(folder.name)}</h1>",
+             '<p>The run\'s report: <a href="report.html">report.html</a>. Each replay was written by '
+             "<code>pgmarl-sumo replay</code>.</p>", *(_image(p) for p in replays)]
+    out.write_text(_page(f"Replays of {folder.name}", parts), encoding="utf-8")
     return out

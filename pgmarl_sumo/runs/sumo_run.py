@@ -35,7 +35,7 @@ from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.runs.executor import finished, open_work, remove_work, run_jobs
-from pgmarl_sumo.runs.manifest import reproduction
+from pgmarl_sumo.runs.manifest import PATH_FIELDS, input_path, portable, reproduction
 from pgmarl_sumo.runs.outputs import atomic_dir
 from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
 from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
@@ -51,6 +51,9 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
     "fleet_lost", "missed_stops", "stalls", "background_teleports", "background_time_loss_s", "error",
 )
+#: The files :meth:`SumoReport.load` reads (besides policies and SUMO's outputs).
+RUN_FILES: tuple[str, ...] = ("manifest.json", "episodes.parquet", "timing.csv", "tasks.csv",
+                              "trajectories.parquet", "closures.csv")
 #: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
 TIMING_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s")
@@ -78,8 +81,64 @@ class SumoReport:
     timing: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(TIMING_COLUMNS)))
     """Per (strategy, episode): controller and SUMO seconds (``timing.csv``)."""
 
+    @classmethod
+    def load(cls, folder: str | Path) -> SumoReport:
+        """Read a saved ``run`` folder back: its records, manifest, policies and SUMO's outputs, the
+        configuration and the network found where the folder is now (see
+        :func:`config_from_manifest`); :class:`InputError` names what is missing."""
+        from pgmarl_sumo.sumo.adapter import net_file_of
+        from pgmarl_sumo.sumo.sim_outputs import read_outputs
+
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise InputError(f"{folder}: no such output folder")
+        missing = [f for f in RUN_FILES if not (folder / f).is_file()]
+        if missing:
+            raise InputError(f"{folder}: not a run output folder (missing {', '.join(missing)})")
+        cfg = config_from_manifest(folder / "manifest.json")
+        manifest = json.loads((folder / "manifest.json").read_text())
+        edges = edge_segments(net_file_of(cfg.scenario))
+        depots, task_points = map_points(edges, manifest["episodes"][0])
+        policies = {("pgmarl" if p.stem == "policy" else p.stem.removeprefix("policy-")): p.read_bytes()
+                    for p in sorted(folder.glob("policy*.npz"))}
+        sumo = folder / "sumo"
+        return cls(
+            config=cfg, episodes=pd.read_parquet(folder / "episodes.parquet"),
+            tasks=pd.read_csv(folder / "tasks.csv"),
+            trajectories=pd.read_parquet(folder / "trajectories.parquet"),
+            closures=pd.read_csv(folder / "closures.csv"), manifest=manifest, edges=edges, depots=depots,
+            task_points=task_points, policies=policies, errors=list(manifest.get("errors", [])),
+            sumo_outputs={d.name: read_outputs(d) for d in sorted(sumo.iterdir())} if sumo.is_dir() else {},
+            timing=pd.read_csv(folder / "timing.csv"))
+
+    def __repr__(self) -> str:
+        n = self.episodes.groupby("strategy", sort=False).size()
+        e = self.episodes
+        failed = int((~e["success"].astype(bool) | (e["error"].fillna("") != "")).sum())
+        most = int(n.max()) if len(n) else 0
+        return (f"SumoReport({self.config.scenario.stem}: {len(n)} strategies × {most} episodes, {failed} "
+                "failed; .episodes, .tasks, .trajectories, .closures, .timing, .manifest)")
+
+    def _repr_html_(self) -> str:
+        """The report's first screen, for notebooks: the verdict and its compact table."""
+        from pgmarl_sumo.analysis.html import markdown_html
+
+        return markdown_html(f"#### {self.config.scenario.stem}: verdict\n\n{self.verdict().markdown()}")
+
+    def verdict(self):
+        """Who is best against each reference strategy, who failed, the compact table
+        (:func:`pgmarl_sumo.analysis.verdict.verdict`)."""
+        from pgmarl_sumo.analysis.verdict import verdict
+
+        return verdict(self.episodes, horizon_s=self.config.horizon_s, seed=self.config.seed)
+
+    def simulated_s(self) -> tuple[float, float]:
+        """The simulated time of every episode: (begin, end) in SUMO seconds."""
+        begin = self.manifest.get("simulated_s", [0.0])[0]
+        return float(begin), float(begin) + self.config.horizon_s
+
     def summary(self) -> str:
-        """``summary.md``: per-strategy table, failures, and the learned policy against the planners."""
+        """``summary.md``: the verdict, then every strategy's table, the paired tables, failures, timing."""
         from pgmarl_sumo.analysis.markdown import strategy_table
 
         cfg = self.config
@@ -90,13 +149,21 @@ class SumoReport:
             "",
             f"{cfg.fleet} vehicles, {int(self.episodes.n_tasks.max())} tasks, "
             f"{cfg.episodes} episode(s) per strategy, horizon {cfg.horizon_s:g} s, seed {cfg.seed}; "
-            f"{len(self.closures)} closure(s) injected at run time. Collisions: SUMO collisions "
-            "involving fleet vehicles (`--collision.action warn --collision.check-junctions`); "
-            "near misses: SSM conflicts of fleet vehicles; conflicts: two fleet vehicles entering "
-            f"the same edge within {cfg.decision_window_s:g} s.",
+            f"{self.closure_note()}",
+            "",
+            "## Verdict",
+            "",
+            self.verdict().markdown(),
+            "",
+            "## Every strategy",
+            "",
+            "Collisions: SUMO collisions involving fleet vehicles (`--collision.action warn "
+            "--collision.check-junctions`); near misses: SSM conflicts of fleet vehicles; conflicts: two "
+            f"fleet vehicles entering the same edge within {cfg.decision_window_s:g} s. Makespan: a failed "
+            "episode counts at the horizon.",
             "",
             strategy_table(timed, ["makespan_s", "distance_m", "conflicts", "collisions",
-                                   "near_misses", "teleports"], label=str),
+                                   "near_misses", "teleports", "background_time_loss_s"], label=str),
             "",
         ]
         for reference in ("hungarian-bfs-replan", "nexthop"):
@@ -109,6 +176,21 @@ class SumoReport:
                      f"controllers {timing['controller_s']:.2f} s (summed over workers), training "
                      f"{timing['train_s']:.1f} s.")
         return "\n".join(lines) + "\n"
+
+    def closure_note(self) -> str:
+        """One sentence on the closures: runtime ones (and those never applied), the network's own."""
+        kinds = self.all_closures()
+        runtime = kinds[~kinds["network"]]
+        begin, end = self.simulated_s()
+        outside = runtime[~runtime["applied"]]
+        never = (f", {len(outside)} of them outside the simulated time {begin:g}–{end:g} s and never applied "
+                 f"({', '.join(f'{r.target} {r.begin_s:g}–{r.end_s:g} s' for r in outside.itertuples())})"
+                 if len(outside) else "")
+        own = kinds[kinds["network"]]
+        permanent = int(own["permanent"].sum())
+        timed = len(own) - permanent
+        return (f"{len(runtime)} runtime closure(s){never}; the network's own: {permanent} closed the whole "
+                f"run" + (f", {timed} timed" if timed else "") + ".")
 
     def paired(self, ok: pd.DataFrame, reference: str) -> str:
         """Every strategy against ``reference`` on the same episodes (:mod:`pgmarl_sumo.analysis.paired`)."""
@@ -128,12 +210,10 @@ class SumoReport:
         ])
 
     def all_closures(self) -> pd.DataFrame:
-        """Runtime closures and the scenario's own rerouter closures (target, begin_s, end_s, source)."""
-        bundled = pd.DataFrame(sumocfg_closures(self.config.scenario).records(),
-                               columns=["target", "begin_s", "end_s", "source"])
-        frames = [f for f in (self.closures, bundled) if len(f)]
-        return (pd.concat(frames, ignore_index=True).drop_duplicates(ignore_index=True) if frames
-                else bundled)
+        """Runtime closures and the scenario's own rerouter closures (target, begin_s, end_s, source),
+        with ``network`` (the scenario's own), ``permanent`` (the network's own, closed the whole
+        simulated time) and ``applied`` (in force at some simulated time)."""
+        return closure_kinds(self.closures, sumocfg_closures(self.config.scenario), self.simulated_s())
 
     def figures(self) -> dict:
         from pgmarl_sumo.analysis import figures
@@ -152,7 +232,8 @@ class SumoReport:
             "map": figures.network_map(self.edges, closures, self.depots, self.task_points,
                                        title=f"{stem}: closures, depots, tasks"),
             "closures": figures.closure_timeline(closures, self.config.horizon_s,
-                                                 title=f"{stem}: closures over time"),
+                                                 title=f"{stem}: closures during the run",
+                                                 begin_s=self.simulated_s()[0]),
             **routes,
         }
 
@@ -162,7 +243,7 @@ class SumoReport:
         from pgmarl_sumo.analysis.html import write_report
 
         out = Path(out)
-        with atomic_dir(out, self.manifest, overwrite=overwrite) as tmp:
+        with atomic_dir(out, portable(self.manifest, out), overwrite=overwrite) as tmp:
             write_records(self, tmp)
             for strategy, policy in self.policies.items():
                 name = "policy.npz" if strategy == "pgmarl" else f"policy-{strategy}.npz"
@@ -174,6 +255,22 @@ class SumoReport:
             (tmp / "summary.md").write_text(self.summary())
             write_report(tmp)
         return out
+
+
+def closure_kinds(runtime: pd.DataFrame, own: ClosureSchedule,
+                  simulated_s: tuple[float, float]) -> pd.DataFrame:
+    """The runtime closures (a ``closures.csv`` frame) and the network's ``own``, with ``network``,
+    ``permanent`` and ``applied`` (see :meth:`SumoReport.all_closures`)."""
+    columns = ["target", "begin_s", "end_s", "source"]
+    bundled = pd.DataFrame(own.records(), columns=columns).assign(network=True)
+    frames = [f for f in (runtime.reindex(columns=columns).assign(network=False), bundled) if len(f)]
+    out = (pd.concat(frames, ignore_index=True).drop_duplicates(ignore_index=True) if frames
+           else bundled)
+    begin, end = simulated_s
+    out["network"] = out["network"].astype(bool)
+    out["permanent"] = out["network"] & (out["begin_s"] <= begin) & (out["end_s"] >= end)
+    out["applied"] = (out["begin_s"] < end) & (out["end_s"] > begin)
+    return out
 
 
 def write_records(report, folder: Path) -> None:
@@ -236,15 +333,6 @@ def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress:
     q, _ = train(sampler, cfg.fleet, cfg.q, cfg.rewards, np.random.default_rng(seq), progress=progress)
     save_policy(out_file, QPolicy(q, cfg.q), cfg.rewards, str(cfg.scenario))
     return time.perf_counter() - start
-
-
-def _xy(network: SumoNetwork, points: list[tuple[str, float]]) -> np.ndarray:
-    """Approximate coordinates of (edge, pos) points along their edge's chord."""
-    topo = network.topology
-    arcs = np.array([topo.arc_index(e) for e, _ in points])
-    frac = np.array([p for _, p in points]) / topo.arc_length[arcs]
-    a, b = topo.xy[topo.arc_src[arcs]], topo.xy[topo.arc_dst[arcs]]
-    return a + (b - a) * frac[:, None]
 
 
 @dataclass
@@ -372,17 +460,8 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
                     for j, r in zip(jobs, results, strict=True) if not r["error"]}
     episodes = pd.DataFrame(rows, columns=list(EPISODE_COLUMNS))
     timing = pd.DataFrame(times, columns=list(TIMING_COLUMNS))
-    plans = {j.episode: j for j in jobs}
-    depots = pd.DataFrame([
-        {"episode": e, "label": f"depot {i}", "edge": edge, "x": x, "y": y}
-        for e, j in plans.items()
-        for i, ((edge, _), (x, y)) in enumerate(zip(j.depots, _xy(network, list(j.depots)), strict=True))
-    ])
-    task_points = pd.DataFrame([
-        {"episode": e, "label": t.task_id, "edge": t.edge, "x": x, "y": y}
-        for e, j in plans.items()
-        for t, (x, y) in zip(j.tasks, _xy(network, [(t.edge, t.pos) for t in j.tasks]), strict=True)
-    ])
+    first = jobs[0]
+    edges = edge_segments(network.net_file)
     closures = pd.DataFrame(runtime.records(), columns=["target", "begin_s", "end_s", "source"])
     static_closed = sorted({c.target for c in static.active(0.0)})
     ok = timing[episodes.error == ""]
@@ -391,18 +470,32 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
         **reproduction(cfg, jobs, runtime, static),
         "versions": versions(),
         "static_closed_edges": static_closed,
+        "simulated_s": [first.begin_s, first.begin_s + cfg.horizon_s],
         "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())},
         "errors": errors,
     }
-    first = plans[0]
+    depots, task_points = map_points(edges, manifest["episodes"][0])
     return SumoReport(
         config=cfg, episodes=episodes,
         tasks=pd.concat(tasks, ignore_index=True) if tasks else pd.DataFrame(),
         trajectories=pd.concat(trajs, ignore_index=True) if trajs else pd.DataFrame(),
-        closures=closures, manifest=manifest, edges=edge_segments(network.net_file),
-        depots=depots[depots.episode == first.episode], task_points=task_points[task_points.episode == 0],
+        closures=closures, manifest=manifest, edges=edges, depots=depots, task_points=task_points,
         errors=errors, timing=timing, sumo_outputs=sumo_outputs,
     )
+
+
+def map_points(edges: pd.DataFrame, episode: dict) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The depots and tasks of one of the manifest's ``episodes`` for the map (label, edge, x, y),
+    placed along the edges' shapes."""
+    from pgmarl_sumo.analysis.replay import point_on_edges
+
+    def frame(rows: list[tuple[str, str, float]]) -> pd.DataFrame:
+        out = pd.DataFrame(rows, columns=["label", "edge", "pos"])
+        xy = point_on_edges(edges, out)
+        return out.assign(x=xy[:, 0], y=xy[:, 1]).drop(columns="pos")
+
+    return (frame([(f"depot {i}", e, p) for i, (e, p) in enumerate(episode["depots"])]),
+            frame([(t["task_id"], t["edge"], t["pos"]) for t in episode["tasks"]]))
 
 
 def config_record(cfg: RunConfig) -> dict:
@@ -412,10 +505,15 @@ def config_record(cfg: RunConfig) -> dict:
 
 
 def config_from_manifest(path: str | Path):
-    """The ``RunConfig`` a run's ``manifest.json`` recorded; one-line errors name the file."""
+    """The ``RunConfig`` a run's ``manifest.json`` recorded, its input files found where the folder is
+    now (:func:`~pgmarl_sumo.runs.manifest.input_path`); one-line errors name the file."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())["config"]
+        manifest = json.loads(path.read_text())
+        data = manifest["config"]
+        for name in PATH_FIELDS:
+            if data.get(name) is not None:
+                data[name] = input_path(path, manifest, name, data[name])
         known = {f.name for f in fields(RunConfig)}
         unknown = set(data) - known
         if unknown:
@@ -430,6 +528,8 @@ def config_from_manifest(path: str | Path):
         for key in ("strategies", "sumo_args"):
             data[key] = tuple(data[key])
         return RunConfig(**data)
+    except InputError:
+        raise
     except FileNotFoundError:
         raise InputError(f"{path}: manifest not found") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:

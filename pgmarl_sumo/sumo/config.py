@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -17,7 +18,7 @@ from typing import Literal
 import numpy as np
 
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule
-from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.errors import InputError, InputWarning
 from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, job_key, scratch_dir
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import default_names, strategy_names
@@ -31,11 +32,12 @@ from pgmarl_sumo.core.validation import (
     coerce,
     fail,
 )
-from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
+from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network, net_file_of
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
+from pgmarl_sumo.sumo.streets import STREET, expand_streets
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, example_schedule, resolve_scenario
 
@@ -65,7 +67,9 @@ class RunConfig(EpisodeSettings):
     """Strategies to run, each on the same tasks, depots and closures."""
     closures: tuple[Closure, ...] | None = None
     """Temporary closures injected at run time; None: the scenario's example schedule, the
-    ``closures.csv`` beside its ``.sumocfg`` (the bundled scenarios have one), or none without one."""
+    ``closures.csv`` beside its ``.sumocfg`` (the bundled scenarios have one), or none without one. A
+    target ``street:NAME`` closes every edge of a street, both directions
+    (:mod:`pgmarl_sumo.sumo.streets`)."""
     depots: tuple[tuple[str, float | None], ...] = ()
     """Fixed (edge, pos) start points, one per vehicle (pos None: mid-edge; default: drawn per episode)."""
     policy: Path | None = None
@@ -116,6 +120,8 @@ class RunConfig(EpisodeSettings):
             object.__setattr__(self, "closures", tuple(load_closures(example)) if example else ())
         if not all(isinstance(c, Closure) for c in self.closures):
             fail(self, "closures", "must be Closure objects")
+        if any(c.target.startswith(STREET) for c in self.closures):  # both directions, every edge of it
+            object.__setattr__(self, "closures", expand_streets(self.closures, net_file_of(scenario)))
         try:
             depots = tuple((str(e), None if p is None else coerce(p, float, NON_NEGATIVE_TIME))
                            for e, p in self.depots)
@@ -150,6 +156,16 @@ def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
     return out
 
 
+def warn_outside(runtime: ClosureSchedule, begin_s: float, end_s: float) -> None:
+    """An :class:`~pgmarl_sumo.core.errors.InputWarning` per runtime closure outside the simulated time
+    ``[begin_s, end_s)``: it is never applied."""
+    for c in runtime:
+        if c.begin_s >= end_s or c.end_s <= begin_s:
+            warnings.warn(InputWarning(f"{c.source}: closure of {c.target!r} at {c.begin_s:g}–{c.end_s:g} s "
+                                       f"is outside the simulated time {begin_s:g}–{end_s:g} s: never "
+                                       "applied"), stacklevel=2)
+
+
 @dataclass
 class Prepared:
     """A checked :class:`RunConfig`: its network, closures and per-episode plans (nothing written yet)."""
@@ -181,6 +197,7 @@ def prepare(cfg: RunConfig) -> Prepared:
         ("--additional-files", ",".join(own_additional + fleet_files)) if fleet_files else ())))
     depots = check_depots(cfg.depots, network)
     runtime, static = resolve_closures(cfg, network)
+    warn_outside(runtime, info.begin_s, info.begin_s + cfg.horizon_s)
     plans = plan_episodes(cfg, network, static, depots)
     return Prepared(cfg, network, info.begin_s, vtype, vclass, own_additional, fleet_files, runtime, static,
                     plans)

@@ -160,13 +160,29 @@ def test_describe_zero_variance_and_failed_rows() -> None:
         "error": ["", np.nan, "", "libsumo crashed"],
     })
     row = describe(df, ["s"], ["v"]).iloc[0]
-    assert row["n"] == 3 and row["n_failed"] == 1
-    assert row["ci_low"] == row["ci_high"] == row["mean"] == 2.0
+    assert row["n"] == 3 and row["n_failed"] == 1 and row["mean"] == 2.0
+    assert np.isnan(row["ci_low"]) and np.isnan(row["ci_high"])  # too few for an interval
     assert describe(df, "s", ["v"]).equals(describe(df, "s", ["v"]))  # deterministic
 
 
+def test_values_without_spread_get_an_exact_interval_or_none() -> None:
+    df = pd.DataFrame({"s": "x", "success": [1.0] * 10, "collisions": 0, "conflicts": 2,
+                       "makespan_s": 1800.0})
+    out = describe(df, "s", ["success", "collisions", "conflicts", "makespan_s"]).set_index("metric")
+    assert (out.at["success", "ci_low"], out.at["success", "ci_high"]) == pytest.approx(
+        (0.025 ** (1 / 10), 1.0))  # Clopper–Pearson of 10/10
+    assert (out.at["collisions", "ci_low"], out.at["collisions", "ci_high"]) == (0.0, 0.3)  # rule of three
+    low, high = sps.chi2.ppf([0.025, 0.975], [40, 42]) / 2 / 10  # exact Poisson of 20 in 10 episodes
+    assert (out.at["conflicts", "ci_low"], out.at["conflicts", "ci_high"]) == pytest.approx((low, high))
+    assert np.isnan(out.at["makespan_s", "ci_low"])  # a time without spread has no exact interval
+    assert all(out["ci_low"].fillna(-1) < out["ci_high"].fillna(0))  # never zero-width
+    rates = success_rate(pd.DataFrame({"s": ["a"] * 10 + ["b"] * 4, "success": [True] * 14}), "s")
+    assert rates.set_index("s").at["a", "ci_low"] == pytest.approx(0.6915, abs=1e-4)
+    assert np.isnan(rates.set_index("s").at["b", "ci_low"])  # 4 episodes: too few
+
+
 def test_intervals_stay_in_the_metric_domain() -> None:
-    df = pd.DataFrame({"s": "x", "collisions": [0.0, 0.0, 9.0], "success": [0.0, 0.0, 1.0]})
+    df = pd.DataFrame({"s": "x", "collisions": [0.0] * 5 + [9.0], "success": [0.0] * 5 + [1.0]})
     out = describe(df, "s", ["collisions", "success"]).set_index("metric")
     assert out.at["collisions", "ci_low"] >= 0 and out.at["success", "ci_high"] <= 1
     assert metric_domain("success") == (0.0, 1.0) and metric_domain("distance_m") == (0, np.inf)
@@ -175,13 +191,13 @@ def test_intervals_stay_in_the_metric_domain() -> None:
 
 
 def test_wilson_interval_matches_scipy() -> None:
-    df = pd.DataFrame({"s": ["a"] * 10 + ["b"], "success": [True] * 9 + [False, True]})
+    df = pd.DataFrame({"s": ["a"] * 10 + ["b"] * 6, "success": [True] * 9 + [False] + [True, False] * 3})
     rows = success_rate(df, "s").set_index("s")
     assert (rows.at["a", "n"], rows.at["a", "successes"], rows.at["a", "rate"]) == (10, 9, 0.9)
     assert rows.at["a", "ci_low"] == pytest.approx(0.5958, abs=1e-4)
     assert rows.at["a", "ci_high"] == pytest.approx(0.9821, abs=1e-4)
-    ci = sps.binomtest(1, 1).proportion_ci(method="wilson")
-    assert (rows.at["b", "ci_low"], rows.at["b", "ci_high"]) == pytest.approx((ci.low, 1.0))
+    ci = sps.binomtest(3, 6).proportion_ci(method="wilson")
+    assert (rows.at["b", "ci_low"], rows.at["b", "ci_high"]) == pytest.approx((ci.low, ci.high))
 
 
 def test_as_bool_reads_csv_text() -> None:
@@ -284,16 +300,16 @@ def test_strategy_table_formats_each_strategy(agreeing) -> None:
     pg = next(line for line in lines if line.startswith("| PG-MARL "))
     x = (28 + np.arange(N) % 2).astype(float)
     low, high = _percentile_bootstrap(x)
-    assert f"| {x.mean():.1f} [{low:.1f}, {high:.1f}] | 28.5 (1.0) | 100% [84%, 100%] |" in pg
+    assert f"| {x.mean():.1f} [{low:.1f}, {high:.1f}] | 28.5 (1.0) | 100% [83%, 100%] |" in pg
     assert pg.endswith("| 0.0333 |")  # 20 × 1 ms over 20 × 30 decisions
     assert "1 run(s) ended with an error" in text
-    episodes = pd.DataFrame({"strategy": ["s"] * 2, "makespan_s": [10.0, 20.0],
-                             "success": [True, False], "compute_s": [0.5, 1.5],
-                             "decisions": [100, 100]})
+    episodes = pd.DataFrame({"strategy": ["s"] * 6, "makespan_s": [10.0, 20.0] * 3,
+                             "success": [True, False] * 3, "compute_s": [0.5, 1.5] * 3,
+                             "decisions": [100, 100] * 3})
     row = strategy_table(episodes, ["makespan_s"]).splitlines()[2]
-    assert row.endswith("| 50% [9%, 91%] | 10 |")
-    single = strategy_table(episodes.iloc[:1], ["makespan_s"]).splitlines()[2]
-    assert "| 10.0 [n/a (n = 1)] |" in single
+    assert row.endswith("| 50% [19%, 81%] | 10 |")
+    two = strategy_table(episodes.iloc[:2], ["makespan_s"]).splitlines()[2]
+    assert "| 15.0 [too few] |" in two and "| 50% [too few] |" in two  # not the min–max of two values
 
 
 # ---------------------------------------------------------------- claims
@@ -369,17 +385,46 @@ def test_durations_read_in_their_own_unit() -> None:
     assert [duration(x) for x in (3.2, 0.0451, 2.06e-7, 1e-3)] == ["3.2 s", "45.1 ms", "0.206 µs", "1 ms"]
 
 
+def _drawn_texts(fig: Figure) -> list:
+    """The texts a figure draws: tick labels within each axis's view, titles, axis labels, legends."""
+    out = [t for t in (fig._suptitle,) if t is not None]
+    for ax in fig.axes:
+        out += [ax.title, ax.xaxis.label, ax.yaxis.label]
+        for axis, (low, high) in ((ax.xaxis, sorted(ax.get_xlim())), (ax.yaxis, sorted(ax.get_ylim()))):
+            out += [t.label1 for t in axis.get_major_ticks()
+                    if t.label1.get_visible() and low <= t.get_loc() <= high]
+    out += [t for legend in fig.legends for t in legend.get_texts()]
+    return [t for t in out if t.get_visible() and t.get_text().strip()]
+
+
+def _texts_overlap(fig: Figure) -> list[tuple[str, str]]:
+    """Pairs of drawn texts whose boxes overlap."""
+    fig.canvas = FigureCanvasAgg(fig)
+    renderer = fig.canvas.get_renderer()
+    fig.draw(renderer)
+    boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in _drawn_texts(fig)]
+    return [(a, b) for i, (a, box_a) in enumerate(boxes) for b, box_b in boxes[i + 1:]
+            if box_a.overlaps(box_b)]
+
+
 def test_episode_boxes(tmp_path) -> None:
+    names = ["hungarian-bfs-replan", "hungarian-bfs", "pgmarl-learned-yield", "nexthop", "sumo-taxi",
+             "greedy"]
     episodes = pd.DataFrame({
-        "strategy": ["greedy", "pgmarl"] * 3,
-        "makespan_s": [100.0, 120, 110, 130, 90, 125],
-        "distance_m": [900.0, 1000, 950, 1100, 800, 1050],
-        "conflicts": [2, 0, 3, 1, 4, 0],
-        "error": ["", "", "", "", "", "timeout in libsumo"],
+        "strategy": names * 3,
+        "makespan_s": np.arange(18) * 10.0 + 100,
+        "distance_m": np.arange(18) * 50.0 + 900,
+        "conflicts": np.arange(18) % 4,
+        "error": [""] * 17 + ["timeout in libsumo"],
     })
     fig = episode_boxes(episodes)
-    assert len(fig.axes) == 3 and all(len(ax.patches) == 2 for ax in fig.axes)
-    assert "1 failed" in fig.get_suptitle()
+    assert len(fig.axes) == 3 and all(len(ax.patches) == 6 for ax in fig.axes)
+    assert "1 crashed" in fig.get_suptitle()
+    labels = [t.get_text() for t in fig.axes[0].get_yticklabels()]
+    assert labels[0] == "hungarian-bfs-replan (n=3)" and "greedy (n=2)" in labels  # the tables' names
+    titles = " ".join(ax.get_title() for ax in fig.axes)
+    assert "Fleet conflicts" in titles and "Cell-sharing" not in titles and "Auction" not in " ".join(labels)
+    assert _texts_overlap(fig) == []
     _saves(fig, tmp_path, "episodes")
 
 
@@ -413,9 +458,9 @@ def test_network_map_draws_lane_and_timed_closures(tmp_path) -> None:
     fig = network_map(edges, closures, pd.DataFrame(columns=["x", "y"]),
                       pd.DataFrame(columns=["x", "y"]))
     texts = _legend_texts(fig)
-    assert "closed edge, whole run (1)" in texts
-    assert "closed edge, timed (see the closure timeline) (1)" in texts  # c_x: an edge id with _
-    assert "closed lane, timed (see the closure timeline) (1)" in texts  # b_1; zz_0 unknown
+    assert "edge closed by the network, the whole run (1)" in texts
+    assert "edge closed during the run (see the closure timeline) (1)" in texts  # c_x: an edge id with _
+    assert "lane closed during the run (see the closure timeline) (1)" in texts  # b_1; zz_0 unknown
     dashed = [c for c in fig.axes[0].collections
               if isinstance(c, LineCollection) and c.get_linestyle()[0][1] is not None]
     assert len(dashed) == 2
@@ -447,14 +492,30 @@ def test_routes_map_and_closure_timeline(tmp_path) -> None:
     _saves(fig, tmp_path, "routes")
     closures = pd.DataFrame({"target": ["a", "b_0"], "begin_s": [0.0, 300.0],
                              "end_s": [np.inf, 900.0], "source": ["--close", "x.xml"]})
-    fig = closure_timeline(closures, horizon_s=600)
+    fig = closure_timeline(closures.assign(permanent=False), horizon_s=600)
     (ax,) = fig.axes
     bars = ax.patches
     assert [(b.get_x(), b.get_width()) for b in bars] == [(0.0, 600.0), (300.0, 300.0)]
     assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b_0"]
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["--close", "x.xml"]
     _saves(fig, tmp_path, "timeline")
-    assert closure_timeline(closures.iloc[:0]).axes[0].get_title().endswith("none")
+    assert closure_timeline(closures.iloc[:0]).axes[0].get_title().endswith("none during the run")
+
+
+def test_closure_timeline_shows_the_runs_closures_only() -> None:
+    walls = pd.DataFrame({"target": [f"w{i}" for i in range(98)], "begin_s": 0.0, "end_s": 86400.0,
+                          "source": "walls.xml", "permanent": True})
+    run = pd.DataFrame({"target": ["a", "b", "late"], "begin_s": [30.0, 100.0, 5000.0],
+                        "end_s": [600.0, np.inf, 6000.0], "source": "closures.csv", "permanent": False})
+    fig = closure_timeline(pd.concat([walls, run]), horizon_s=1800, begin_s=0.0)
+    (ax,) = fig.axes
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b"]
+    assert "98 permanent closure(s) of the network not shown" in ax.get_title()
+    assert "1 outside the simulated time, never applied" in ax.get_title()
+    assert fig.get_size_inches()[1] < 4  # two bars, not a hundred
+    shifted = closure_timeline(run.assign(begin_s=run.begin_s + 25200, end_s=run.end_s + 25200),
+                               horizon_s=1800, begin_s=25200.0)
+    assert shifted.axes[0].get_xlim()[0] == 25200.0 and len(shifted.axes[0].patches) == 2
 
 
 def test_ablation_bars(tmp_path) -> None:
@@ -603,7 +664,7 @@ def _study_report(n: int, kind: str):
 
 @pytest.mark.parametrize("build", [_sumo_report, _paper_report, _study_report])
 @pytest.mark.parametrize("kind", ["varied", "equal", "zero", "failed"])
-@pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.parametrize("n", [1, 2, 6])
 def test_report_intervals_stay_in_their_domain(build, kind: str, n: int) -> None:
     text = build(n, kind).summary()
     found = INTERVAL.findall(text)
@@ -613,7 +674,9 @@ def test_report_intervals_stay_in_their_domain(build, kind: str, n: int) -> None
         if pct:
             assert high <= 100
     if n == 1 and kind != "failed":
-        assert "[n/a (n = 1)]" in text
-    if n >= 2 and kind == "varied":
+        assert "[too few]" in text
+    if n >= 5 and kind == "varied":
         assert found
+    if n >= 5 and kind == "zero":
+        assert " [0, 0]" not in text and " [0.0, 0.0]" not in text  # never zero-width
     assert "−" not in text and " [-" not in text

@@ -282,6 +282,46 @@ def test_given_closures_replace_the_scenarios_own(tmp_path, monkeypatch, options
     assert [c.target for c in seen["closures"]] == targets
 
 
+@pytest.mark.parametrize(("options", "out"), [
+    ([], Path("runs/district10")), (["irregular"], Path("runs/irregular")),
+    (["--out", "mine"], Path("mine")), (["--close", "street:E4F4@30:60"], Path("runs/district10"))])
+def test_out_is_named_after_the_scenario(tmp_path, monkeypatch, options, out):
+    import pgmarl_sumo.runs.sumo_run as run_module
+
+    seen = {}
+
+    def fake(cfg, work, **kw):
+        seen["out"], seen["closures"] = work.parent / work.name.removesuffix(".partial"), cfg.closures
+        raise InputError("stop")
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(run_module, "run_scenario", fake)
+    assert main(["run", *options, "--quiet"]) == 2
+    assert seen["out"] == out
+    if "--close" in options:  # a street is both its directions
+        assert [c.target for c in seen["closures"]] == ["E4F4", "F4E4"]
+
+
+def test_an_unknown_street_is_one_line_before_any_compute(tmp_path, capsys):
+    assert main(["run", "--close", "street:High Street@30:60", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("pgmarl-sumo: error: --close: street 'High Street': no street of that name")
+    assert len(err.splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_a_closure_outside_the_simulated_time_is_a_warning_and_never_applied(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--close", "B2C2@5000:6000", "--horizon", "120", "--episodes", "1",
+                 "--strategies", "hungarian-bfs", "--out", str(out), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert ("pgmarl-sumo: warning: --close: closure of 'B2C2' at 5000–6000 s is outside the simulated time "
+            "0–120 s: never applied") in err
+    summary = (out / "summary.md").read_text()
+    assert "1 runtime closure(s), 1 of them outside the simulated time 0–120 s and never applied" in summary
+    assert pd.read_csv(out / "episodes.csv").closures_applied.tolist() == [0]
+
+
 def test_configs_validate_in_python_too():
     from pgmarl_sumo.core.qtable import QConfig
     from pgmarl_sumo.sumo.config import RunConfig
@@ -340,9 +380,21 @@ def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):
         def save(self, out, overwrite):
             Path(out).mkdir()
 
+        def verdict(self):
+            from pgmarl_sumo.analysis.verdict import verdict
+
+            records = self.episodes.assign(episode=[0, 1, 0], success=False, makespan_s=1.0, tasks_done=0,
+                                           n_tasks=1, fleet_lost=0, background_time_loss_s=0.0)
+            return verdict(records, horizon_s=1.0)
+
     monkeypatch.setattr(run_module, "run_scenario", lambda cfg, **kw: Failed())
     assert main(["run", "--strategies", "greedy", "--out", str(tmp_path / "out"), "--quiet"]) == 1
-    assert capsys.readouterr().err.strip().splitlines()[-1] == "pgmarl-sumo: every episode of greedy failed"
+    out, err = capsys.readouterr()
+    assert err.strip().splitlines()[-1] == "pgmarl-sumo: every episode of greedy failed"
+    assert out.splitlines() == [  # the three-line headline
+        "against nexthop: no other strategy ran on the same episodes",
+        "Failed episodes: greedy 0/0 (+2 crashed), nexthop 1/1.",
+        f"report: {tmp_path / 'out' / 'report.html'}"]
 
 
 def test_paper_variant_trains_and_runs_the_ablation_variant():
