@@ -63,7 +63,7 @@ def test_the_site_builds_strictly(tmp_path):
                           env={**os.environ, "NO_MKDOCS_2_WARNING": "1"})
     assert done.returncode == 0, done.stderr[-3000:]
     cli = (site / "cli" / "index.html").read_text()
-    assert all(f"pgmarl-sumo {p.prog.split()[-1]}" in cli for p in _all_parsers(build_parser())[1:])
+    assert all(p.prog in cli for p in _all_parsers(build_parser())[1:])
     changelog = (site / "changelog" / "index.html").read_text()
     assert "Keep a Changelog" in changelog and "--8&lt;--" not in changelog
     assert not (site / "hooks").exists()
