@@ -1,16 +1,19 @@
 """The grid world as a PettingZoo environment: ``parallel_env()`` and, through PettingZoo's
 conversion wrapper, the AEC ``env()``.
 
-Observations are the PG-MARL state index (``Discrete(144)``, a 0-d ``int64`` array),
-actions ``Discrete(5)`` (up, down, left, right, stay); targets follow the Hungarian
-allocation, recomputed on task completion. ``infos[agent]`` holds the
-``reward_terms`` by name and an ``action_mask`` (a masked move is legal and counts
+Observations are the PG-MARL state index (``Discrete(144)``, a 0-d ``int64`` array) or,
+with ``obs="local-grid"``, an egocentric ``float32`` window of radius R (planes: obstacles,
+teammates, tasks, target direction); actions ``Discrete(5)`` (up, down, left, right, stay);
+targets follow the Hungarian allocation, recomputed on task completion. ``infos[agent]``
+holds the ``reward_terms`` by name and an ``action_mask`` (a masked move is legal and counts
 a static collision). ``state()`` is the global ``int8`` view (barriers, remaining
 tasks, one plane per agent); render modes ``ansi`` and ``rgb_array``. A bad action
 raises ``ValueError`` naming the agent. ``docs/grid.md`` documents the env.
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 import numpy as np
 from gymnasium.spaces import Box, Discrete
@@ -25,6 +28,10 @@ from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap, Scenario, check_scenario, 
 from pgmarl_sumo.grid.rewards import reward_terms, total_reward
 
 RENDER_MODES = ("ansi", "rgb_array")
+ObsKind = Literal["state-index", "local-grid"]
+OBS_KINDS: tuple[str, ...] = ("state-index", "local-grid")
+#: the planes of a ``local-grid`` observation, in order
+LOCAL_PLANES = ("obstacles", "teammates", "tasks", "target")
 #: rgb_array colours: free, barrier, remaining task, agents (cycled)
 _FREE, _BARRIER, _TASK = (235, 235, 235), (40, 40, 40), (230, 160, 20)
 _AGENT_COLOURS = ((31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (140, 86, 75))
@@ -36,7 +43,12 @@ class GridFleetParallelEnv(ParallelEnv):
     Args:
         map: the ASCII map; n_agents, n_tasks: fleet and task count.
         max_steps: step cap; rewards: reward weights and shaping form.
-        state_kind, sensing: the observation variant.
+        state_kind, sensing: the variant of the PG-MARL state index.
+        obs: ``"state-index"`` (the paper's ``Discrete(144)``) or ``"local-grid"``: per agent a
+            ``(4, 2R+1, 2R+1)`` window centred on it, planes :data:`LOCAL_PLANES` — barriers and
+            the outside of the map, the other agents, the remaining tasks, and its target's cell,
+            clipped to the window's border when farther than R (none without a target).
+        radius: R of ``local-grid``.
         render_mode: None, ``"ansi"`` or ``"rgb_array"``.
         cell_px: pixels per cell of ``rgb_array`` frames.
 
@@ -55,9 +67,15 @@ class GridFleetParallelEnv(ParallelEnv):
         rewards: RewardConfig | None = None,
         state_kind: StateKind = "target-sign",
         sensing: Sensing = "static",
+        obs: ObsKind = "state-index",
+        radius: int = 3,
         render_mode: str | None = None,
         cell_px: int = 16,
     ) -> None:
+        if obs not in OBS_KINDS:
+            raise ValueError(f"obs must be one of {', '.join(OBS_KINDS)}, not {obs!r}")
+        if isinstance(radius, bool) or not isinstance(radius, int) or radius < 1:
+            raise ValueError(f"radius must be an integer ≥ 1, not {radius!r}")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {', '.join(RENDER_MODES)}, "
                              f"not {render_mode!r}")
@@ -69,9 +87,15 @@ class GridFleetParallelEnv(ParallelEnv):
         self.cell_px = cell_px
         self.possible_agents = [f"agent_{i}" for i in range(n_agents)]
         self.agents: list[str] = []
-        self._obs_spaces = {a: Discrete(N_STATES) for a in self.possible_agents}
+        self.obs_kind, self.radius = obs, radius
+        side = 2 * radius + 1
+        self._obs_spaces = {a: Discrete(N_STATES) if obs == "state-index" else
+                            Box(0.0, 1.0, shape=(len(LOCAL_PLANES), side, side), dtype=np.float32)
+                            for a in self.possible_agents}
         self._act_spaces = {a: Discrete(N_ACTIONS) for a in self.possible_agents}
         h, w = self.grid.shape
+        self._walls = np.pad(self._barriers(), radius, constant_values=1)
+        """The barriers with the outside of the map as a border R cells wide."""
         self.state_space = Box(0, 1, shape=(2 + n_agents, h, w), dtype=np.int8)
         self.fleet = FleetEnv(self.grid.topology, max_steps=max_steps)
         self._rng = np.random.default_rng()
@@ -82,11 +106,41 @@ class GridFleetParallelEnv(ParallelEnv):
     def action_space(self, agent: str) -> Discrete:
         return self._act_spaces[agent]
 
+    def _barriers(self) -> np.ndarray:
+        return np.array([[ch == "#" for ch in row] for row in self.grid.rows], dtype=np.int8)
+
     def _observe(self) -> dict[str, np.ndarray]:
+        if self.obs_kind == "local-grid":
+            return self._local_grids()
         f = self.fleet
         s = encode(f.topology, f.pos, f.target_nodes(), f.target_fields(), self.state_kind, self.sensing)
         return {a: np.array(s[i], dtype=np.int64) for i, a in enumerate(self.possible_agents)
                 if a in self.agents}
+
+    def _local_grids(self) -> dict[str, np.ndarray]:
+        """Each live agent's egocentric window (see :class:`GridFleetParallelEnv`)."""
+        f, r = self.fleet, self.radius
+        cells = self.grid.cell_of_node
+        h, w = self.grid.shape
+        fleet, tasks = np.zeros((2, h + 2 * r, w + 2 * r), dtype=np.int8)
+        at = cells[f.pos] + r
+        np.add.at(fleet, (at[:, 0], at[:, 1]), 1)
+        left = cells[f.tasks[f.remaining]] + r
+        tasks[left[:, 0], left[:, 1]] = 1
+        targets = f.target_nodes()
+        out = {}
+        for i, a in enumerate(self.possible_agents):
+            if a not in self.agents:
+                continue
+            (y, x), window = at[i], np.s_[at[i][0] - r:at[i][0] + r + 1, at[i][1] - r:at[i][1] + r + 1]
+            o = np.zeros(self._obs_spaces[a].shape, dtype=np.float32)
+            o[0], o[1], o[2] = self._walls[window], fleet[window], tasks[window]
+            o[1, r, r] -= 1  # itself
+            if targets[i] >= 0:
+                dy, dx = np.clip(cells[targets[i]] + r - (y, x), -r, r)
+                o[3, r + dy, r + dx] = 1
+            out[a] = o
+        return out
 
     def _masks(self) -> np.ndarray:
         return (self.fleet.topology.move_table()[self.fleet.pos] >= 0).astype(np.int8)
@@ -149,7 +203,7 @@ class GridFleetParallelEnv(ParallelEnv):
         """Global state planes (see the module docstring)."""
         planes = np.zeros(self.state_space.shape, dtype=np.int8)
         cells = self.grid.cell_of_node
-        planes[0] = np.array([[ch == "#" for ch in row] for row in self.grid.rows], dtype=np.int8)
+        planes[0] = self._barriers()
         if hasattr(self.fleet, "pos"):
             task_cells = cells[self.fleet.tasks[self.fleet.remaining]]
             planes[1, task_cells[:, 0], task_cells[:, 1]] = 1

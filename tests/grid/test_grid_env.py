@@ -116,3 +116,41 @@ def test_same_seed_same_observations():
     assert a.fleet.pos.tolist() != c.fleet.pos.tolist(), "another seed must draw another scenario"
     grid = GridMap(PAPER_MAP)
     assert grid.topology.n_nodes == sum(r.count(".") for r in PAPER_MAP)
+
+
+def test_parallel_api_local_grid():
+    parallel_api_test(parallel_env(obs="local-grid", radius=2), num_cycles=300)
+
+
+def test_parallel_seed_local_grid():
+    parallel_seed_test(lambda: parallel_env(obs="local-grid"), num_cycles=100)
+
+
+def test_local_grid_planes_are_the_world_around_each_agent():
+    """Radius 1 on a 3×4 map: the outside counts as obstacle, the agent is not its own teammate, a task
+    in the window is marked where it is, and a target beyond the window is clipped to its border."""
+    e = parallel_env(map=("....", ".#..", "...."), n_agents=2, n_tasks=2, obs="local-grid", radius=1)
+    scenario = Scenario(e.grid.rows, np.array([[0, 0], [1, 0]]), np.array([[0, 1], [2, 3]]))
+    obs, _ = e.reset(options={"scenario": scenario})
+    space = e.observation_space("agent_0")
+    assert space.shape == (4, 3, 3) and space.dtype == np.float32
+    assert all(space.contains(o) for o in obs.values())
+    o0, o1 = obs["agent_0"], obs["agent_1"]
+    np.testing.assert_array_equal(o0[0], [[1, 1, 1], [1, 0, 0], [1, 0, 1]])  # border and the barrier
+    np.testing.assert_array_equal(o0[1], [[0, 0, 0], [0, 0, 0], [0, 1, 0]])  # agent_1 below, not itself
+    np.testing.assert_array_equal(o0[2], [[0, 0, 0], [0, 0, 1], [0, 0, 0]])  # the task to its right
+    targets = e.fleet.target_nodes()
+    assert e.grid.cell_of_node[targets].tolist() == [[0, 1], [2, 3]]
+    np.testing.assert_array_equal(o0[3], [[0, 0, 0], [0, 0, 1], [0, 0, 0]])  # its target: that task
+    np.testing.assert_array_equal(o1[3], [[0, 0, 0], [0, 0, 0], [0, 0, 1]])  # (2, 3) clipped to the corner
+    np.testing.assert_array_equal(o1[1], [[0, 1, 0], [0, 0, 0], [0, 0, 0]])  # agent_0 above it
+    obs, *_ = e.step({"agent_0": 3, "agent_1": 4})  # agent_0 serves its task; targets are reassigned
+    assert obs["agent_0"][2].sum() == 0 and e.fleet.remaining.tolist() == [False, True]
+    assert e.state().shape == (4, 3, 4), "state() is the same global view"
+
+
+@pytest.mark.parametrize(("kw", "match"), [({"obs": "grid"}, "obs must be"), ({"radius": 0}, "radius"),
+                                           ({"radius": 1.5}, "radius")])
+def test_bad_observation_options_are_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        parallel_env(**kw)
