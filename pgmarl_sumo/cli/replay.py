@@ -23,8 +23,7 @@ FILES = ("episodes.csv", "tasks.csv", "trajectories.parquet", "closures.csv", "m
 
 def load_folder(out: Path) -> dict:
     """The records of a run folder, the scenario's edge segments and every closure."""
-    from pgmarl_sumo.runs.sumo_run import edge_segments
-    from pgmarl_sumo.sumo.adapter import net_file_of
+    from pgmarl_sumo.sumo.adapter import edge_segments, net_file_of
     from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 
     if not out.is_dir():

@@ -14,7 +14,6 @@ in one executor run): :func:`plan_jobs` trains and makes the jobs,
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
@@ -37,7 +36,7 @@ from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.runs.executor import finished, open_work, remove_work, run_jobs
 from pgmarl_sumo.runs.manifest import reproduction
 from pgmarl_sumo.runs.outputs import atomic_dir
-from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
+from pgmarl_sumo.sumo.adapter import SumoNetwork, edge_segments
 from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.rerouters import sumocfg_closures
@@ -197,22 +196,6 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[name] = "not installed"
     return out
-
-
-def edge_segments(net_file: Path) -> pd.DataFrame:
-    """One row per straight piece of every non-internal edge's shape (for the map)."""
-    return _edge_segments(Path(net_file), stamp(net_file)).copy()
-
-
-@functools.lru_cache(maxsize=4)
-def _edge_segments(net_file: Path, file_stamp: tuple) -> pd.DataFrame:
-    import sumolib
-
-    rows = []
-    for e in sumolib.net.readNet(str(net_file), withFoes=False).getEdges(withInternal=False):
-        shape = e.getShape()
-        rows += [(e.getID(), *a, *b) for a, b in zip(shape[:-1], shape[1:], strict=True)]
-    return pd.DataFrame(rows, columns=["edge", "x0", "y0", "x1", "y1"])
 
 
 def train_policy(cfg: RunConfig, network: SumoNetwork, out_file: Path, progress: bool) -> float:

@@ -21,6 +21,7 @@ from pathlib import Path
 from xml.sax import SAXException
 
 import numpy as np
+import pandas as pd
 import sumolib
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
@@ -141,6 +142,20 @@ def stamp(*paths: Path) -> tuple[tuple[str, int, int], ...]:
     """What identifies the contents of ``paths`` cheaply: each resolved path, mtime and size."""
     stats = [(Path(p).resolve(), Path(p).stat()) for p in paths]
     return tuple((str(p), st.st_mtime_ns, st.st_size) for p, st in stats)
+
+
+def edge_segments(net_file: Path) -> pd.DataFrame:
+    """One row per straight piece of every non-internal edge's shape (for the map)."""
+    return _edge_segments(Path(net_file), stamp(net_file)).copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _edge_segments(net_file: Path, file_stamp: tuple) -> pd.DataFrame:
+    rows = []
+    for e in sumolib.net.readNet(str(net_file), withFoes=False).getEdges(withInternal=False):
+        shape = e.getShape()
+        rows += [(e.getID(), *a, *b) for a, b in zip(shape[:-1], shape[1:], strict=True)]
+    return pd.DataFrame(rows, columns=["edge", "x0", "y0", "x1", "y1"])
 
 
 @functools.lru_cache(maxsize=4)

@@ -68,8 +68,7 @@ def test_replay_rejects_what_it_cannot_draw(tmp_path) -> None:
 
 def _folder(tmp_path: Path) -> Path:
     """A run folder on district10 whose vehicle drives along one real edge."""
-    from pgmarl_sumo.runs.sumo_run import edge_segments
-    from pgmarl_sumo.sumo.adapter import net_file_of
+    from pgmarl_sumo.sumo.adapter import edge_segments, net_file_of
 
     scenario = scenario_path("district10")
     edge = edge_segments(net_file_of(scenario)).iloc[0]
