@@ -29,6 +29,7 @@ __all__ = [
     "collisions_box",
     "compute_time",
     "episode_boxes",
+    "fleet_frame",
     "network_map",
     "routes_map",
     "steps_box",
@@ -343,6 +344,33 @@ def network_map(
     _place_labels(ax, pd.concat([depots, tasks], ignore_index=True))
     fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize="small")
     _finish_map(ax, title)
+    return fig
+
+
+def fleet_frame(
+    edges: pd.DataFrame,
+    closed: Iterable[str],
+    vehicles: pd.DataFrame,
+    tasks: pd.DataFrame,
+    title: str = "",
+    size_px: int = 640,
+) -> Figure:
+    """One moment of an episode: the network with the edges ``closed`` now in red, the open
+    ``tasks`` as stars and the fleet ``vehicles`` as circles, one colour each, labelled
+    (``vehicles``: x, y, label; ``tasks``: x, y). A square of ``size_px`` pixels, no legend, for
+    an environment's ``rgb_array`` frames."""
+    fig = Figure(figsize=(size_px / 100, size_px / 100), dpi=100, layout="constrained")
+    ax = fig.add_subplot()
+    _draw_network(ax, edges, closure_frame(closed))
+    if not tasks.empty:
+        ax.scatter(tasks["x"], tasks["y"], marker="*", s=160, c="tab:orange", edgecolors="black", zorder=4)
+    colors = [f"C{(0, 2, 3, 4, 5, 6, 7, 8, 9)[i % 9]}" for i in range(len(vehicles))]  # orange is for tasks
+    if not vehicles.empty:
+        ax.scatter(vehicles["x"], vehicles["y"], marker="o", s=60, c=colors, edgecolors="black", zorder=5)
+    _place_labels(ax, vehicles)
+    _finish_map(ax, title)
+    ax.set_xlabel("")
+    ax.set_ylabel("")
     return fig
 
 

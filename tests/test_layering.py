@@ -24,7 +24,7 @@ ALLOWED = {
     "analysis": {"analysis"},
     "core": {"core", "allocation"},
     "grid": {"core", "grid", "allocation"},
-    "sumo": {"core", "sumo", "allocation", "sumo_nets"},
+    "sumo": {"core", "sumo", "allocation", "analysis", "sumo_nets"},
     "sumo_nets": {"core"},
     "runs": {"core", "grid", "sumo", "runs", "allocation", "analysis", "sumo_nets"},
     "cli": {"core", "grid", "sumo", "runs", "cli", "allocation", "analysis", "sumo_nets"},

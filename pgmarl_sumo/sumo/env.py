@@ -7,23 +7,27 @@ Everything else is the platform's, as in ``run`` (episode loop, dispatch,
 commitment, closures, the fall-back to the broadcast hop). Observations are
 ``MultiDiscrete`` (the PG-MARL state, the next-hop signs, and per direction closed,
 teammate and congested bits), actions ``Discrete(5)`` with an ``action_mask`` in
-``infos``, rewards returned by term. libsumo holds one simulation per process: one
-env per process, or ``own_process=True`` (traci). ``docs/envs.md`` documents the
-spaces, rewards and episodes.
+``infos``, rewards returned by term, ``duration_s`` the simulated time since the agent's
+last action; ``state()`` is a fixed-shape global view (vehicles, task slots, known
+closures). Render modes ``ansi``, ``rgb_array`` (a map frame) and ``human`` (sumo-gui).
+libsumo holds one simulation per process: one env per process, or ``own_process=True``
+(traci). ``docs/envs.md`` documents the spaces, rewards, state and episodes.
 """
 
 from __future__ import annotations
 
 import copy
+import os
 import shutil
 import tempfile
 from collections.abc import Iterable
 from dataclasses import replace
+from enum import IntEnum
 from functools import cache
 from pathlib import Path
 
 import numpy as np
-from gymnasium.spaces import Discrete, MultiDiscrete
+from gymnasium.spaces import Box, Discrete, MultiDiscrete
 from pettingzoo import ParallelEnv
 
 from pgmarl_sumo.core.observation import N_STATES
@@ -42,6 +46,25 @@ from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 #: observation layout: state index, next-hop signs + 1, closed, teammate, congested bits (×4 each)
 OBS_NVEC = np.array([N_STATES, 3, 3, *[2] * 12], dtype=np.int64)
 REWARD_TERMS = ("travel", "task", "conflict", "shaping")
+RENDER_MODES = ("ansi", "rgb_array", "human")
+#: ``state()``: one row of these per fleet vehicle, then one row of :data:`TASK_COLUMNS` per task slot
+VEHICLE_COLUMNS = ("arc", "junction", "fraction", "target", "status")
+TASK_COLUMNS = ("valid", "arc", "fraction", "vehicle")
+
+
+class VehicleStatus(IntEnum):
+    """A fleet vehicle's ``status`` in ``state()``."""
+
+    PENDING = 0
+    """Not in the simulation yet (its depot is held)."""
+    DRIVING = 1
+    """On its way to its target."""
+    IDLE = 2
+    """Without a target: parked, or on its way to park."""
+    SERVING = 3
+    """On its task's edge with its service stop set (approaching the stop or inspecting)."""
+    LOST = 4
+    """Left the simulation."""
 
 
 class _EnvController:
@@ -203,18 +226,29 @@ class SumoFleetEnv(ParallelEnv):
         yielding: keep the hand-written yielding rule (``pgmarl``'s executor) instead of learning it.
         congested_fraction: an edge whose mean speed is under this fraction of its limit is congested.
         own_process: run SUMO through traci in a child process instead of libsumo in this one.
-        render_mode: None or ``"ansi"``.
+        render_mode: None, ``"ansi"`` (text), ``"rgb_array"`` (a ``(size, size, 3)`` ``uint8`` map of
+            the network, its closed edges, the open tasks and the fleet) or ``"human"`` (sumo-gui
+            through traci, in a child process; needs a display).
+        frame_px: the side of ``rgb_array`` frames in pixels.
+
+    ``reset(options={"episode": k})`` plays episode k of the configuration's own seed: the tasks,
+    depots and SUMO seed ``run`` draws for its episode k, for comparisons on the same episodes.
     """
 
-    metadata = {"name": "pgmarl_sumo_v0", "render_modes": ["ansi"], "is_parallelizable": True}
+    metadata = {"name": "pgmarl_sumo_v0", "render_modes": list(RENDER_MODES), "is_parallelizable": True,
+                "render_fps": 4}
     #: the env whose episode holds this process's libsumo simulation
     _libsumo_holder: SumoFleetEnv | None = None
 
     def __init__(self, config: RunConfig | str | Path = "district10", *, yielding: bool = False,
                  congested_fraction: float = 0.5, own_process: bool = False,
-                 render_mode: str | None = None) -> None:
-        if render_mode not in (None, "ansi"):
-            raise ValueError(f"render_mode must be None or 'ansi', not {render_mode!r}")
+                 render_mode: str | None = None, frame_px: int = 640) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {', '.join(RENDER_MODES)}, "
+                             f"not {render_mode!r}")
+        if render_mode == "human" and not os.environ.get("DISPLAY"):
+            raise ValueError("render_mode 'human' opens sumo-gui, which needs a display (DISPLAY is not "
+                             "set): run under xvfb-run, or use 'rgb_array'")
         if not isinstance(config, RunConfig):
             from pgmarl_sumo.sumo_nets import BUNDLED, scenario_path
 
@@ -223,11 +257,15 @@ class SumoFleetEnv(ParallelEnv):
         self.prepared = prepare(self.cfg)
         self._depots = check_depots(self.cfg.depots, self.prepared.network)
         self.yielding, self.congested_fraction = yielding, congested_fraction
-        self.own_process, self.render_mode = own_process, render_mode
+        self.own_process, self.render_mode, self.frame_px = own_process, render_mode, frame_px
         self.possible_agents = [f"agent_{i}" for i in range(self.cfg.fleet)]
         self.agents: list[str] = []
         self._obs_space = {a: MultiDiscrete(OBS_NVEC) for a in self.possible_agents}
         self._act_space = {a: Discrete(N_ACTIONS) for a in self.possible_agents}
+        self.state_space = self._state_space()
+        self._acted_at = np.zeros(self.cfg.fleet)
+        """SUMO time of each agent's last action (the episode's begin before its first)."""
+        self._segments = None
         self._rng = np.random.default_rng()
         self._scratch = tempfile.TemporaryDirectory(prefix="pgmarl-sumo-env-")  # removed at close or exit
         self._work = Path(self._scratch.name)
@@ -244,28 +282,94 @@ class SumoFleetEnv(ParallelEnv):
     def action_space(self, agent: str) -> Discrete:
         return self._act_space[agent]
 
+    # --- the global state ---------------------------------------------------------------------------
+    def _state_space(self) -> Box:
+        """``Box`` of :meth:`state`: ``[elapsed_s, vehicles (N × 5), task slots (M × 4), closed (arcs)]``."""
+        topo = self.prepared.network.topology
+        n_tasks = len(self.prepared.plans[0][1])
+        vehicle = [(-1, topo.n_arcs - 1), (-1, topo.n_nodes - 1), (0, 1), (-1, n_tasks - 1),
+                   (0, max(VehicleStatus))]
+        task = [(0, 1), (-1, topo.n_arcs - 1), (0, 1), (-1, self.cfg.fleet - 1)]
+        bounds = np.array([(0, self.cfg.horizon_s), *vehicle * self.cfg.fleet, *task * n_tasks,
+                           *[(0, 1)] * topo.n_arcs], dtype=np.float32)
+        return Box(bounds[:, 0], bounds[:, 1], dtype=np.float32)
+
+    def state(self) -> np.ndarray:
+        """The global state (``float32``, :attr:`state_space`), for centralised critics.
+
+        ``elapsed_s`` since the episode's begin; per fleet vehicle (:data:`VEHICLE_COLUMNS`) its place —
+        the arc it is on and how far along it (``fraction`` of its length), or while it crosses a
+        junction that junction (then ``arc`` is -1) — its target task (-1: none) and its
+        :class:`VehicleStatus`; per task slot (:data:`TASK_COLUMNS`, slot k is task k of the episode)
+        ``valid`` while the task is not done, its arc, its point's fraction along it and the vehicle
+        committed to it (-1: none); a done task's slot is ``[0, -1, 0, -1]``, so the shape never
+        changes; then per arc whether the platform knows it closed. Before the first reset, zeros.
+        """
+        out = np.zeros(self.state_space.shape, dtype=np.float32)
+        ep = self.episode
+        if ep is None:
+            return out
+        st, topo = ep.state, ep.topology
+        n, m = st.n, len(st.tasks)
+        vehicles = np.full((n, len(VEHICLE_COLUMNS)), -1.0)
+        on_arc = st.arc >= 0
+        crossing = on_arc & st.on_internal
+        vehicles[:, 0] = np.where(on_arc & ~crossing, st.arc, -1)
+        vehicles[:, 1] = np.where(crossing, topo.arc_dst[np.maximum(st.arc, 0)], -1)
+        length = topo.arc_length[np.maximum(st.arc, 0)]
+        vehicles[:, 2] = np.where(on_arc & ~crossing, np.clip(st.lane_pos / length, 0.0, 1.0), 0.0)
+        vehicles[:, 3] = st.target
+        vehicles[:, 4] = self._statuses()
+        tasks = np.array([[1.0, a, t.pos / topo.arc_length[a], -1.0] for t, a in zip(st.tasks, st.task_arc,
+                                                                                         strict=True)])
+        tasks[:, 3] = st.task_vehicle
+        tasks[st.status == TaskStatus.DONE] = (0.0, -1.0, 0.0, -1.0)
+        out[0] = min(max(ep.last_t - ep.job.begin_s, 0.0), self.cfg.horizon_s)
+        out[1:1 + vehicles.size] = vehicles.ravel()
+        out[1 + vehicles.size:1 + vehicles.size + tasks.size] = tasks.ravel()
+        out[1 + vehicles.size + tasks.size:] = topo.closed
+        assert n * len(VEHICLE_COLUMNS) + m * len(TASK_COLUMNS) + topo.n_arcs + 1 == out.size
+        return out
+
+    def _statuses(self) -> np.ndarray:
+        st = self.episode.state
+        target = np.maximum(st.target, 0)
+        serving = (st.target >= 0) & st.stop_set & (st.arc == st.task_arc[target])
+        s = VehicleStatus
+        return np.select([st.lost, ~st.on_road, st.target < 0, serving],
+                         [s.LOST, s.PENDING, s.IDLE, s.SERVING], s.DRIVING)
+
     # --- episodes -------------------------------------------------------------------------------
-    def _job(self) -> Job:
+    def _job(self, episode: int | None) -> Job:
         p = self.prepared
-        seed = int(self._rng.integers(0, 2**31 - 1))
-        plans = plan_episodes(replace(self.cfg, seed=seed), p.network, p.static, self._depots)
+        if episode is None:
+            seed = int(self._rng.integers(0, 2**31 - 1))
+            plans = plan_episodes(replace(self.cfg, seed=seed), p.network, p.static, self._depots)
+        else:  # the run's episode: the k-th child of the configuration's seed
+            plans = plan_episodes(replace(self.cfg, episodes=episode + 1), p.network, p.static,
+                                  self._depots)[episode:]
         job = episode_jobs(replace(p, plans=plans), self._work, {})[0][0]
         Path(job.out_dir).mkdir(parents=True, exist_ok=True)
         return job
 
     def reset(self, seed: int | None = None, options: dict | None = None):
+        episode = (options or {}).get("episode")  # other keys are ignored, as PettingZoo's checker expects
+        if episode is not None and (isinstance(episode, bool) or not isinstance(episode, int | np.integer)
+                                    or episode < 0):
+            raise ValueError(f"options['episode']: {episode!r} is not an episode index (an integer ≥ 0)")
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         self._stop()
-        if not self.own_process:
+        if not (self.own_process or self.render_mode == "human"):
             holder = SumoFleetEnv._libsumo_holder
             if holder is not None and holder is not self and holder._steps is not None:
                 raise RuntimeError("another SumoFleetEnv's episode holds this process's libsumo simulation: "
                                    "close it first, or give own_process=True to run SUMO in a child process")
             SumoFleetEnv._libsumo_holder = self
-        job = self._job()
-        self.episode = _EnvEpisode(job, Simulator(own_process=self.own_process),
-                                   copy.deepcopy(self.prepared.network), self.cfg, self.yielding)
+        job = self._job(None if episode is None else int(episode))
+        sim = Simulator(gui=self.render_mode == "human", own_process=self.own_process)
+        self.episode = _EnvEpisode(job, sim, copy.deepcopy(self.prepared.network), self.cfg, self.yielding)
+        self._acted_at[:] = job.begin_s
         self._steps = self.episode.steps()
         self.result = None
         self.agents = list(self.possible_agents)
@@ -306,6 +410,7 @@ class SumoFleetEnv(ParallelEnv):
             ep.terms[k][:] = 0.0
         ep.served[:] = False
         ctrl.requests = {}
+        self._acted_at[list(chosen)] = ep.last_t
         for v, a in chosen.items():
             ctrl.actions[v] = a
             if st.target[v] >= 0 and not st.lost[v]:
@@ -355,6 +460,7 @@ class SumoFleetEnv(ParallelEnv):
                     mask[hop] = 1
             obs[agent] = o
             infos[agent] = {"action_mask": mask, "acting": req is not None,
+                            "duration_s": float(ep.last_t - self._acted_at[v]),
                             "subtask_done": bool(ep.served[v]),
                             "reward_terms": {k: float(ep.terms[k][v]) for k in REWARD_TERMS}}
         rewards = {a: float(sum(ep.terms[k][v] for k in REWARD_TERMS)) for v, a in live}
@@ -363,10 +469,13 @@ class SumoFleetEnv(ParallelEnv):
         self.agents = [a for v, a in live if not (ended or st.lost[v])]
         return obs, rewards, terminations, truncations, infos
 
-    def render(self) -> str | None:
-        """ansi: SUMO time and, per agent, its edge, target task and whether it decides now."""
-        if self.render_mode is None or self.episode is None:
+    def render(self) -> str | np.ndarray | None:
+        """``ansi``: SUMO time and, per agent, its edge, target task and whether it decides now;
+        ``rgb_array``: the frame (:meth:`frame`); ``human``: nothing (sumo-gui draws itself)."""
+        if self.render_mode in (None, "human") or self.episode is None:
             return None
+        if self.render_mode == "rgb_array":
+            return self.frame()
         ep = self.episode
         st, topo = ep.state, ep.topology
         lines = [f"t={ep.last_t:g}s tasks done {int((st.status == TaskStatus.DONE).sum())}/{len(st.tasks)}"]
@@ -375,6 +484,49 @@ class SumoFleetEnv(ParallelEnv):
             mark = " deciding" if v in ep.controller.requests else ""
             lines.append(f"{agent}: edge {edge} target {int(st.target[v])}{mark}")
         return "\n".join(lines)
+
+    def frame(self) -> np.ndarray:
+        """The network now as a ``(frame_px, frame_px, 3)`` ``uint8`` image: closed edges red (as they
+        are, not as the platform knows them), open tasks as stars, the fleet as labelled circles (a
+        vehicle crossing a junction at the junction; pending and lost ones left out)."""
+        import pandas as pd
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        from pgmarl_sumo.analysis.figures import fleet_frame
+        from pgmarl_sumo.sumo.adapter import edge_segments
+
+        ep = self.episode
+        st, topo = ep.state, ep.topology
+        if self._segments is None:
+            self._segments = edge_segments(self.prepared.network.net_file)
+            self._shapes = {e: np.vstack((g[["x0", "y0"]], g[["x1", "y1"]].iloc[-1:])).astype(float)
+                            for e, g in self._segments.groupby("edge", sort=False)}
+        state = self.state()
+        vehicles = state[1:1 + st.n * len(VEHICLE_COLUMNS)].reshape(st.n, -1)
+        rows = []
+        for v, (arc, junction, fraction, _, status) in enumerate(vehicles):
+            if status in (VehicleStatus.PENDING, VehicleStatus.LOST):
+                continue
+            x, y = topo.xy[int(junction)] if arc < 0 else self._point(int(arc), fraction)
+            rows.append((x, y, self.possible_agents[v]))
+        open_ = [self._point(int(st.task_arc[k]), st.tasks[k].pos / topo.arc_length[st.task_arc[k]])
+                 for k in np.flatnonzero(st.status != TaskStatus.DONE)]
+        closed = [topo.arc_ids[a] for a in np.flatnonzero(ep.closures.truth.topology.closed)]
+        done = int((st.status == TaskStatus.DONE).sum())
+        fig = fleet_frame(self._segments, closed, pd.DataFrame(rows, columns=["x", "y", "label"]),
+                          pd.DataFrame(open_, columns=["x", "y"]),
+                          f"t = {ep.last_t - ep.job.begin_s:.0f} s, tasks done {done}/{len(st.tasks)}",
+                          self.frame_px)
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    def _point(self, arc: int, fraction: float) -> tuple[float, float]:
+        """The point ``fraction`` of the way along ``arc``'s shape."""
+        shape = self._shapes[self.episode.topology.arc_ids[arc]]
+        along = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(shape, axis=0).T))))
+        at = fraction * along[-1]
+        return float(np.interp(at, along, shape[:, 0])), float(np.interp(at, along, shape[:, 1]))
 
     def close(self) -> None:
         """End the simulation and remove the env's scratch folder."""
