@@ -185,11 +185,14 @@ class ControlledEpisode(Episode):
         """A vehicle on its way that has stood still for ``stall_s`` (a jam, a blocked lane with
         teleporting off) gives its task back, parks, and is not dispatched again until it moves."""
         st = self.state
+        if speed > STILL_MPS:  # the common case, decided before reading the fleet state
+            st.still_since[v] = np.nan
+            st.stalled[v] = False
+            return
         k = st.target[v]
         on_way = k >= 0 and not st.parked[v] and not (st.stop_set[v] and st.arc[v] == st.task_arc[k])
-        if speed > STILL_MPS or not on_way:
+        if not on_way:
             st.still_since[v] = np.nan
-            st.stalled[v] &= speed <= STILL_MPS
         elif np.isnan(st.still_since[v]):
             st.still_since[v] = t
         elif t - st.still_since[v] >= self.job.stall_s:

@@ -43,6 +43,7 @@ from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.sim import Simulator
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 
+_DONE = int(TaskStatus.DONE)
 #: observation layout: state index, next-hop signs + 1, closed, teammate, congested bits (×4 each)
 OBS_NVEC = np.array([N_STATES, 3, 3, *[2] * 12], dtype=np.int64)
 REWARD_TERMS = ("travel", "task", "conflict", "shaping")
@@ -146,6 +147,8 @@ class _EnvEpisode(ControlledEpisode):
         n = self.state.n
         self.terms = {k: np.zeros(n) for k in REWARD_TERMS}
         self.served = np.zeros(n, dtype=bool)
+        self.travel_s = np.zeros(n)
+        """Simulated seconds each vehicle held a target since the last pause (``travel`` pays them)."""
         self.last_t = job.begin_s
         self.potential = None if cfg.sumo_shaping == "none" else TurnRouter(self.closures.truth, "traveltime")
         """Free-flow travel times under the true closures: the shaping potential's distances."""
@@ -164,17 +167,20 @@ class _EnvEpisode(ControlledEpisode):
 
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
         st, w = self.state, self.weights
-        self.terms["travel"][st.target >= 0] += w.step * (t - self.last_t)
+        self.travel_s += (t - self.last_t) * (st.target >= 0)
         self.last_t = t
-        open_before = st.status != TaskStatus.DONE
+        if finished:  # services end only here
+            open_before = st.status != _DONE
         super().control(t, entered, finished)
-        for k in np.flatnonzero(open_before & (st.status == TaskStatus.DONE)):
-            v = st.task_vehicle[k]
-            self.terms["task"][v] += w.task
-            self.served[v] = True
-        for v in self.recorder.conflicted:
-            self.terms["conflict"][v] += w.collision
-        self.recorder.conflicted = []
+        if finished:
+            for k in np.flatnonzero(open_before & (st.status == _DONE)):
+                v = st.task_vehicle[k]
+                self.terms["task"][v] += w.task
+                self.served[v] = True
+        if self.recorder.conflicted:
+            for v in self.recorder.conflicted:
+                self.terms["conflict"][v] += w.collision
+            self.recorder.conflicted = []
         ctrl = self.controller
         pending, ctrl.pending = list(ctrl.pending), {}
         for v in pending:
@@ -408,6 +414,7 @@ class SumoFleetEnv(ParallelEnv):
         chosen = {v: self._action(actions, self.possible_agents[v]) for v in ctrl.requests}
         for k in REWARD_TERMS:
             ep.terms[k][:] = 0.0
+        ep.travel_s[:] = 0.0
         ep.served[:] = False
         ctrl.requests = {}
         self._acted_at[list(chosen)] = ep.last_t
@@ -438,6 +445,7 @@ class SumoFleetEnv(ParallelEnv):
         ended = self._steps is None
         done = ended and ep.last_t < ep.job.end_s  # settled before the horizon: nothing left to do
         live = [(v, a) for v, a in enumerate(self.possible_agents) if a in self.agents]
+        ep.terms["travel"][:] = ep.weights.step * ep.travel_s
         ep.shape(ctrl.requests, done)
         obs, infos = {}, {}
         for v, agent in live:

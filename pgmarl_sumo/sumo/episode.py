@@ -34,6 +34,8 @@ from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 from pgmarl_sumo.sumo.traveltimes import LiveTravelTimes
 
 FLEET_TYPE = "inspector"
+#: the task states as plain ints (an IntEnum member lookup costs a microsecond in every step)
+_DONE, _ASSIGNED = int(TaskStatus.DONE), int(TaskStatus.ASSIGNED)
 
 
 class Episode:
@@ -117,27 +119,30 @@ class Episode:
                         self.lose(st.index[vid])
                 self.setup()
                 odometers = np.zeros(st.n)
-            while True:
-                with self.span("loop_s"):
-                    t = sim.time
-                    if self.travel:
-                        self.travel.on_step(t)
-                    changed = self.closures.due(t) and self.closures.apply(t)
-                if changed:
+            clock, perf = self.clock, time.perf_counter
+            t = sim.time
+            while True:  # timed by hand: a context manager per step would cost more than what it times
+                t0 = perf()
+                if self.travel:
+                    self.travel.on_step(t)
+                if self.closures.due(t) and self.closures.apply(t):
+                    clock["loop_s"] += perf() - t0
                     self.timed(self.on_closure)
-                with self.span("loop_s"):
-                    done = t >= job.end_s or (t > job.begin_s and self.settled())
-                if done:
+                    t0 = perf()
+                if t >= job.end_s or (t > job.begin_s and self.settled()):
+                    clock["loop_s"] += perf() - t0
                     break
-                with self.span("loop_s"):  # the step's reading of its events; simulationStep is sumo_s
-                    sumo_before = sim.sumo_s
-                    events = sim.step()
-                    self.clock["loop_s"] -= sim.sumo_s - sumo_before
-                    t = sim.time
+                sumo_before = sim.sumo_s  # reading the step's events is loop_s; simulationStep is sumo_s
+                events = sim.step()
+                t = sim.time
+                if events.departed:
                     self.closures.on_departed(events.departed)
-                    self.recorder.on_step(events)
-                    entered, finished = self.observe(events, t, odometers)
-                self.timed(self.control, t, entered, finished)
+                self.recorder.on_step(events)
+                entered, finished = self.observe(events, t, odometers)
+                t1 = perf()
+                clock["loop_s"] += t1 - t0 - (sim.sumo_s - sumo_before)
+                self.control(t, entered, finished)
+                clock["compute_s"] += perf() - t1
                 yield t
             with self.span("setup_s"):
                 sim.close()  # SUMO writes its output files on close
@@ -182,10 +187,14 @@ class Episode:
                         self.recorder.on_entry(v, arc, t)
             self.watch_stall(v, t, r.speed)
         finished = [index[v] for v in events.stops_ended if v in index]
-        finished += [index[v] for v in events.teleports_ended if v in index and self.missed_stop(index[v])]
-        self.recorder.sample(t, readings, [vid for v, vid in enumerate(st.vehicles)
-                                           if not st.on_road[v] and not st.lost[v]])
-        self.closures.knowledge.sighted(t, st.arc[entered])
+        if events.teleports_ended:
+            finished += [index[v] for v in events.teleports_ended
+                         if v in index and self.missed_stop(index[v])]
+        if self.recorder.sample_due(t):
+            self.recorder.sample(t, readings, [vid for v, vid in enumerate(st.vehicles)
+                                               if not st.on_road[v] and not st.lost[v]])
+        if entered:
+            self.closures.knowledge.sighted(t, st.arc[entered])
         return entered, finished
 
     def timed(self, fn, *args) -> None:
@@ -206,10 +215,10 @@ class Episode:
         return left[~np.array(reach)]
 
     def settled(self) -> bool:
-        st = self.state
-        if (st.status == TaskStatus.DONE).all():
+        status = self.state.status
+        if (status == _DONE).all():
             return True
-        if (st.status == TaskStatus.ASSIGNED).any() or math.isfinite(self.closures.next_change()):
+        if (status == _ASSIGNED).any() or math.isfinite(self.closures.next_change()):
             return False
-        left = st.open_tasks()
+        left = self.state.open_tasks()
         return left.size > 0 and left.size == self.unreachable_tasks().size

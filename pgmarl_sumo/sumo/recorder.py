@@ -34,11 +34,13 @@ class Recorder:
         self._next_sample = 0.0
 
     def on_step(self, events: StepEvents) -> None:
-        self.teleports += len(events.teleports_started)
-        self.fleet_teleports += sum(v.startswith(FLEET_PREFIX) for v in events.teleports_started)
         self.emergency_stops += events.emergency_stops
-        self.collisions += sum(a.startswith(FLEET_PREFIX) or b.startswith(FLEET_PREFIX)
-                               for a, b in events.collisions)
+        if events.teleports_started:
+            self.teleports += len(events.teleports_started)
+            self.fleet_teleports += sum(v.startswith(FLEET_PREFIX) for v in events.teleports_started)
+        if events.collisions:
+            self.collisions += sum(a.startswith(FLEET_PREFIX) or b.startswith(FLEET_PREFIX)
+                                   for a, b in events.collisions)
 
     def on_entry(self, v: int, arc: int, t: float) -> None:
         """Vehicle v entered ``arc`` at t; a teammate entering it shortly before is a conflict."""
@@ -46,6 +48,10 @@ class Recorder:
         if last is not None and last[1] != v and t - last[0] <= self.window_s:
             self.conflicts += 1
         self._last_entry[arc] = (t, v)
+
+    def sample_due(self, t: float) -> bool:
+        """Whether :meth:`sample` records at t."""
+        return t >= self._next_sample
 
     def sample(self, t: float, readings: dict[str, VehicleReading], pending: list[str]) -> None:
         """One trajectory row per fleet vehicle, every ``sample_s`` seconds: ``state`` is ``driving``,

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 #: vehicle attributes read every step through one subscription per fleet vehicle
 _VEHICLE_VARS = ("VAR_ROAD_ID", "VAR_LANEPOSITION", "VAR_SPEED", "VAR_POSITION", "VAR_DISTANCE")
@@ -41,9 +42,9 @@ class StepEvents:
     """(collider, victim) pairs."""
 
 
-@dataclass(frozen=True)
-class VehicleReading:
-    """One subscribed vehicle after a step; ``road`` is ``""`` while it teleports."""
+class VehicleReading(NamedTuple):
+    """One subscribed vehicle after a step; ``road`` is ``""`` while it teleports (a tuple: one is made
+    per vehicle and step)."""
 
     road: str
     lane_pos: float
