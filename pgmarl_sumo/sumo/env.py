@@ -17,6 +17,7 @@ libsumo holds one simulation per process: one env per process, or ``own_process=
 from __future__ import annotations
 
 import copy
+import math
 import os
 import shutil
 import tempfile
@@ -141,7 +142,7 @@ class _EnvEpisode(ControlledEpisode):
         self.cfg, self.yielding = cfg, yielding
         super().__init__(job, sim, network)
         self.controller.reset_requests()
-        self.recorder = _EnvRecorder(job.decision_window_s, job.sample_s)
+        self.recorder = _EnvRecorder(job.decision_window_s, math.inf)  # no trajectories: see state()
         self.recorder.conflicted = []
         self.weights = cfg.rewards
         n = self.state.n
@@ -278,7 +279,8 @@ class SumoFleetEnv(ParallelEnv):
         self._steps = None
         self.episode: _EnvEpisode | None = None
         self.result: dict | None = None
-        """The finished episode's ``run`` record (``episodes.csv`` metrics), else None."""
+        """The finished episode's ``run`` record (``episodes.csv`` metrics and ``tasks``; its
+        ``trajectories`` are empty: the env does not sample them), else None."""
 
     @cache  # noqa: B019  (one space object per agent, as PettingZoo asks)
     def observation_space(self, agent: str) -> MultiDiscrete:

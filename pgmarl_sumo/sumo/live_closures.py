@@ -48,6 +48,7 @@ class LiveClosures:
         self.reroutes = 0
         """Background vehicles rerouted around a closure change."""
         self._saved: dict[str, list[tuple[str, tuple[list[str], list[str]]]]] = {}
+        self._closed: set[str] | None = None
 
     def targets(self, t: float) -> set[str]:
         """Edges and lanes the runtime schedule closes at t."""
@@ -91,6 +92,7 @@ class LiveClosures:
                 else:
                     self.sim.set_lane_disallowed(lane, disallowed)
         changed = self.schedule.apply(self.truth, t)
+        self._closed = None
         if changed.size and not initial:
             self.reroutes += self.sim.reroute_vehicles_through(self._closed_edges(), skip_prefix=FLEET_PREFIX)
         return changed
@@ -102,8 +104,11 @@ class LiveClosures:
             self.reroutes += self.sim.reroute_vehicles_through(self._closed_edges(), only=background)
 
     def _closed_edges(self) -> set[str]:
-        topo = self.truth.topology
-        return {topo.arc_ids[a] for a in np.flatnonzero(topo.closed)} | set(self._saved)
+        """The edges closed now and the targets held closed (kept until the truth changes)."""
+        if self._closed is None:
+            topo = self.truth.topology
+            self._closed = {topo.arc_ids[a] for a in np.flatnonzero(topo.closed)} | set(self._saved)
+        return self._closed
 
     def _truth_due(self, t: float) -> bool:
         return self._next < len(self.change_times) and self.change_times[self._next] <= t

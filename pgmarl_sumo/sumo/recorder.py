@@ -9,6 +9,7 @@ decisions, commands SUMO refused, services a teleport jumped over, stalls
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,8 @@ class Recorder:
         self.conflicts = self.decisions = self.command_errors = self.missed_stops = self.stalls = 0
         self._last_entry: dict[int, tuple[float, int]] = {}
         self._rows: list[tuple] = []
-        self._next_sample = 0.0
+        self._next_sample = 0.0 if math.isfinite(sample_s) else math.inf
+        """SUMO time of the next trajectory sample (never with an infinite ``sample_s``)."""
 
     def on_step(self, events: StepEvents) -> None:
         self.emergency_stops += events.emergency_stops

@@ -311,6 +311,7 @@ def test_the_episode_option_plays_the_runs_own_episode(tmp_path):
     run = ControlledEpisode(job).run()
     keys = ("tasks_done", "makespan_s", "distance_m", "conflicts", "success")
     assert {k: result[k] for k in keys} == {k: run[k] for k in keys}
+    assert result["trajectories"].empty and not run["trajectories"].empty, "the env samples no trajectories"
     for options, match in (({"episode": -1}, "not an episode index"), ({"episode": True}, "episode"),
                            ({"episode": "1"}, "episode")):
         with pytest.raises(ValueError, match=match):
