@@ -173,13 +173,15 @@ class Episode:
                 self.lose(index[vid])
         readings = self.sim.readings()
         entered = []
+        find_arc = self.topology.find_arc
         for vid, r in readings.items():
             v = index[vid]
             st.lane_pos[v] = r.lane_pos
             odometers[v] = r.odometer
-            st.on_internal[v] = r.road.startswith(":")
-            if r.road and not st.on_internal[v]:
-                arc = self.topology.find_arc(r.road)
+            road = r.road
+            st.on_internal[v] = internal = road.startswith(":")
+            if road and not internal:
+                arc = find_arc(road)
                 if arc != st.arc[v]:
                     st.enter(v, arc)
                     if arc >= 0:

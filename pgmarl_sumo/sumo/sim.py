@@ -14,7 +14,6 @@ process. libsumo is imported when a simulation starts, never at import time.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
@@ -28,9 +27,8 @@ _EVENT_VARS = ("VAR_DEPARTED_VEHICLES_IDS", "VAR_ARRIVED_VEHICLES_IDS", "VAR_STO
 INVALID = -1073741824.0
 
 
-@dataclass(frozen=True)
-class StepEvents:
-    """What happened in one simulation step (vehicle ids)."""
+class StepEvents(NamedTuple):
+    """What happened in one simulation step (vehicle ids; a tuple: one is made per step)."""
 
     departed: tuple[str, ...] = ()
     arrived: tuple[str, ...] = ()
@@ -116,10 +114,10 @@ class Simulator:
         self._sim.simulationStep()
         self.sumo_s += time.perf_counter() - t0
         res = self._sim.simulation.getSubscriptionResults()
-        dep, arr, stop, tp_s, tp_e, emerg = (tuple(res[k]) for k in self._events)
-        crashes = tuple((c.collider, c.victim) for c in self._sim.simulation.getCollisions())
-        return StepEvents(departed=dep, arrived=arr, stops_ended=stop, teleports_started=tp_s,
-                          teleports_ended=tp_e, emergency_stops=len(emerg), collisions=crashes)
+        dep, arr, stop, tp_s, tp_e, emerg = (res[k] for k in self._events)
+        crashes = self._sim.simulation.getCollisions()
+        return StepEvents(tuple(dep), tuple(arr), tuple(stop), tuple(tp_s), tuple(tp_e), len(emerg),
+                          tuple((c.collider, c.victim) for c in crashes) if crashes else ())
 
     def subscribe(self, vehicle: str) -> None:
         """Read ``vehicle`` in :meth:`readings` from now on."""
