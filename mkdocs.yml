@@ -52,6 +52,7 @@ nav:
       - "SUMO: the study": results/study.md
       - "Policies across worlds": results/policies.md
       - "The grid: paper, ablation, planners": results/grid.md
+      - "PPO against the tabular learner": results/ppo.md
   - Benchmarks: benchmarks.md
   - CLI reference: cli.md
   - Changelog: changelog.md

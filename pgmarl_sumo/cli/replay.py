@@ -29,8 +29,8 @@ def load_folder(out: Path) -> dict:
     import pandas as pd
 
     from pgmarl_sumo.runs.manifest import input_path
-    from pgmarl_sumo.runs.sumo_run import closure_kinds, edge_segments
-    from pgmarl_sumo.sumo.adapter import net_file_of
+    from pgmarl_sumo.runs.sumo_run import closure_kinds
+    from pgmarl_sumo.sumo.adapter import edge_segments, net_file_of
     from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 
     if not out.is_dir():

@@ -27,7 +27,8 @@ from pgmarl_sumo.core.closures import LaneMap
 from pgmarl_sumo.core.errors import InputError, read_xml
 from pgmarl_sumo.core.topology import Topology
 
-if TYPE_CHECKING:  # sumolib and scipy load where they are used, so a parser builds without them
+if TYPE_CHECKING:  # sumolib, scipy and pandas load where they are used, so a parser builds without them
+    import pandas as pd
     import sumolib
     from scipy.sparse import csr_matrix
 
@@ -145,6 +146,23 @@ def stamp(*paths: Path) -> tuple[tuple[str, int, int], ...]:
     """What identifies the contents of ``paths`` cheaply: each resolved path, mtime and size."""
     stats = [(Path(p).resolve(), Path(p).stat()) for p in paths]
     return tuple((str(p), st.st_mtime_ns, st.st_size) for p, st in stats)
+
+
+def edge_segments(net_file: Path) -> pd.DataFrame:
+    """One row per straight piece of every non-internal edge's shape (for the map)."""
+    return _edge_segments(Path(net_file), stamp(net_file)).copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _edge_segments(net_file: Path, file_stamp: tuple) -> pd.DataFrame:
+    import pandas as pd
+    import sumolib
+
+    rows = []
+    for e in sumolib.net.readNet(str(net_file), withFoes=False).getEdges(withInternal=False):
+        shape = e.getShape()
+        rows += [(e.getID(), *a, *b) for a, b in zip(shape[:-1], shape[1:], strict=True)]
+    return pd.DataFrame(rows, columns=["edge", "x0", "y0", "x1", "y1"])
 
 
 @functools.lru_cache(maxsize=4)

@@ -9,6 +9,7 @@ decisions, commands SUMO refused, services a teleport jumped over, stalls
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -31,14 +32,17 @@ class Recorder:
         self.conflicts = self.decisions = self.command_errors = self.missed_stops = self.stalls = 0
         self._last_entry: dict[int, tuple[float, int]] = {}
         self._rows: list[tuple] = []
-        self._next_sample = 0.0
+        self._next_sample = 0.0 if math.isfinite(sample_s) else math.inf
+        """SUMO time of the next trajectory sample (never with an infinite ``sample_s``)."""
 
     def on_step(self, events: StepEvents) -> None:
-        self.teleports += len(events.teleports_started)
-        self.fleet_teleports += sum(v.startswith(FLEET_PREFIX) for v in events.teleports_started)
         self.emergency_stops += events.emergency_stops
-        self.collisions += sum(a.startswith(FLEET_PREFIX) or b.startswith(FLEET_PREFIX)
-                               for a, b in events.collisions)
+        if events.teleports_started:
+            self.teleports += len(events.teleports_started)
+            self.fleet_teleports += sum(v.startswith(FLEET_PREFIX) for v in events.teleports_started)
+        if events.collisions:
+            self.collisions += sum(a.startswith(FLEET_PREFIX) or b.startswith(FLEET_PREFIX)
+                                   for a, b in events.collisions)
 
     def on_entry(self, v: int, arc: int, t: float) -> None:
         """Vehicle v entered ``arc`` at t; a teammate entering it shortly before is a conflict."""
@@ -46,6 +50,10 @@ class Recorder:
         if last is not None and last[1] != v and t - last[0] <= self.window_s:
             self.conflicts += 1
         self._last_entry[arc] = (t, v)
+
+    def sample_due(self, t: float) -> bool:
+        """Whether :meth:`sample` records at t."""
+        return t >= self._next_sample
 
     def sample(self, t: float, readings: dict[str, VehicleReading], pending: list[str]) -> None:
         """One trajectory row per fleet vehicle, every ``sample_s`` seconds: ``state`` is ``driving``,
