@@ -41,6 +41,7 @@ def _usable_arcs(network: SumoNetwork) -> np.ndarray:
     topo = network.topology
     open_ = ~topo.closed
     succ = network.successors.multiply(open_[None, :]).multiply(open_[:, None]).tocsr()
+    succ.eliminate_zeros()  # csgraph reads a stored zero as a connection
     _, label = connected_components(succ, directed=True, connection="strong")
     label = np.where(open_, label, -1)
     if not (label >= 0).any():
