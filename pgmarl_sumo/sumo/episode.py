@@ -3,9 +3,12 @@
 :class:`Episode` is the fixed skeleton: start SUMO → insert the fleet at its
 depots → each step: apply due closures → ``simulationStep`` → read the fleet
 → finish services, lose vehicles, note edge entries → :meth:`Episode.control`
-→ record. It ends when every task is done, when the remaining tasks are
-unreachable and no closure change is pending, or at the horizon (tasks left:
-``timeout``, or ``unreachable`` if no fleet vehicle can reach them then).
+→ record. Which tasks count is fixed before it starts
+(:mod:`pgmarl_sumo.sumo.reach`: reachable from a depot under the true closures); it ends
+when every reachable task is done, when nothing the fleet could still do is left (every
+vehicle lost, or no remaining task reachable from where the fleet is, with no closure
+change pending), or at the horizon. A reachable task left open is ``timeout``: the episode
+failed.
 
 :class:`~pgmarl_sumo.sumo.controlled.ControlledEpisode` drives with one of our controllers
 (:mod:`pgmarl_sumo.sumo.controllers`) and applies their decisions through the
@@ -27,6 +30,7 @@ from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
 from pgmarl_sumo.sumo.job import Job, sumo_command
 from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.live_closures import LiveClosures
+from pgmarl_sumo.sumo.reach import reachable_tasks
 from pgmarl_sumo.sumo.recorder import Recorder
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.sim import Simulator, StepEvents
@@ -53,9 +57,13 @@ class Episode:
         self.closures = LiveClosures(self.sim, self.network, runtime, static,
                                      ClosureInfo.parse(job.closure_info))
         self.reach = self.router if self.closures.knowledge.exact else TurnRouter(self.closures.truth)
-        """Routes under the true closures: what is reachable."""
+        """Routes under the true closures as they are now: what the fleet can still reach."""
         self.state = FleetState.create(len(job.depots), job.tasks, self.topology)
         self.depot_arc = np.array([self.topology.arc_index(e) for e, _ in job.depots], dtype=np.int64)
+        self.reachable = reachable_tasks(self.network, self.closures.schedule, self.depot_arc,
+                                         self.state.task_arc, np.full(len(job.tasks), job.begin_s),
+                                         job.begin_s, job.end_s)
+        """Tasks some execution could reach: those the episode is scored on, the same for every strategy."""
         self.recorder = Recorder(job.decision_window_s, job.sample_s)
         self.clock = {"setup_s": 0.0, "loop_s": 0.0, "compute_s": 0.0}
 
@@ -142,8 +150,8 @@ class Episode:
             with self.span("setup_s"):
                 sim.close()  # SUMO writes its output files on close
         with self.span("setup_s"):
-            result = self.recorder.result(st, set(self.unreachable_tasks().tolist()), job.begin_s,
-                                          job.horizon_s, odometers, job.sumo_dir)
+            result = self.recorder.result(st, self.reachable, job.begin_s, job.horizon_s, odometers,
+                                          job.sumo_dir)
         return {**result, "closures_applied": self.closures.applied, "reroutes": self.closures.reroutes,
                 "sumo_s": sim.sumo_s, **self.clock, "wall_s": time.perf_counter() - wall}
 
@@ -193,7 +201,7 @@ class Episode:
         with self.span("compute_s"):
             fn(*args)
 
-    def unreachable_tasks(self) -> np.ndarray:
+    def stranded(self) -> np.ndarray:
         """Open tasks the network under the closures as they are admits no route to from any fleet vehicle's
         position or (for one not on the road yet) its depot (cost fields cached per closure set)."""
         st = self.state
@@ -206,10 +214,12 @@ class Episode:
         return left[~np.array(reach)]
 
     def settled(self) -> bool:
+        """Whether nothing is left to do: every reachable task done, every vehicle lost, or (no task held and
+        no closure change pending) no open reachable task the fleet can reach from where it is."""
         st = self.state
-        if (st.status == TaskStatus.DONE).all():
+        left = self.reachable & (st.status != TaskStatus.DONE)
+        if not left.any() or st.lost.all():
             return True
         if (st.status == TaskStatus.ASSIGNED).any() or math.isfinite(self.closures.next_change()):
             return False
-        left = st.open_tasks()
-        return left.size > 0 and left.size == self.unreachable_tasks().size
+        return not np.isin(np.flatnonzero(left), self.stranded(), invert=True).any()

@@ -66,15 +66,17 @@ class Recorder:
     def trajectories(self) -> pd.DataFrame:
         return pd.DataFrame(self._rows, columns=list(TRAJECTORY_COLUMNS))
 
-    def result(self, state: FleetState, unreachable: set[int], begin_s: float, horizon_s: float,
+    def result(self, state: FleetState, reachable: np.ndarray, begin_s: float, horizon_s: float,
                odometers: np.ndarray, sumo_dir: Path) -> dict:
         """The episode's record: the ``episodes.csv`` metrics plus its tasks and trajectories.
 
+        A task no execution could reach (``reachable`` False) is ``unreachable`` unless done; every other
+        task not done is ``timeout``, and the episode fails: its makespan is the horizon (as on the grid).
         ``done_at_s`` is SUMO time; the makespan counts from ``begin_s``.
         """
         done = state.status == TaskStatus.DONE
-        status = ["done" if d else "unreachable" if k in unreachable else "timeout"
-                  for k, d in enumerate(done)]
+        status = ["done" if d else "timeout" if r else "unreachable"
+                  for d, r in zip(done.tolist(), np.asarray(reachable).tolist(), strict=True)]
         tasks = pd.DataFrame({
             "task_id": [t.task_id for t in state.tasks], "edge": [t.edge for t in state.tasks],
             "pos": [t.pos for t in state.tasks],
@@ -82,7 +84,6 @@ class Recorder:
             "done_at_s": state.done_at, "status": status,
         })
         success = "timeout" not in status
-        # as on the grid: a failed episode's makespan is the horizon
         last = float(np.nanmax(state.done_at)) - begin_s if done.any() else 0.0
         makespan = last if success else horizon_s
         return {

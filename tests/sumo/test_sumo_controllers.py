@@ -13,6 +13,7 @@ from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.grid.strategies import QPolicy
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.sim import StepEvents
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 from pgmarl_sumo.sumo.tasks import Task
 
@@ -335,3 +336,34 @@ def test_every_episode_kind_gives_its_controller_the_truth_and_the_dispatch_rule
         assert ep.controller.truth is not ep.controller.topology  # delayed knowledge: two masks
         assert ep.controller.switch_margin == 0.3
         assert ep.controller.ties == "solver"
+
+
+class _FleetVanishes(FakeSim):
+    """A simulator that loses every fleet vehicle at ``at_s`` (as a mesoscopic run did: the fleet left,
+    no task done)."""
+
+    at_s = 5.0
+
+    def _step(self):
+        events = super()._step()
+        if self.time < self.at_s:
+            return events
+        gone = tuple(v for v in self.vehicles if v.startswith("insp"))
+        for v in gone:
+            del self.vehicles[v]
+            self.subscribed.discard(v)
+        return StepEvents(departed=events.departed, arrived=events.arrived + gone,
+                          stops_ended=events.stops_ended)
+
+
+@pytest.mark.parametrize("strategy", ["hungarian-bfs-replan", "nexthop"])
+def test_an_episode_that_loses_its_fleet_with_reachable_tasks_left_is_a_failure(strategy, tmp_path):
+    """Judged from the surviving vehicles (the old rule), every open task of a lost fleet was
+    'unreachable' and the episode a success with makespan 0."""
+    net = lattice_network(OPEN_4X4)
+    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=tuple(TASKS), depots=tuple(DEPOTS),
+              closures=(), static_closures=(), horizon_s=900, out_dir=str(tmp_path))
+    result = ControlledEpisode(job, sim=_FleetVanishes(net), network=net).run()
+    assert result["fleet_lost"] == len(DEPOTS) and result["tasks_done"] == 0
+    assert not result["success"] and result["makespan_s"] == 900
+    assert (result["tasks"].status == "timeout").all() and result["tasks_unreachable"] == 0
