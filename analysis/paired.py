@@ -1,12 +1,12 @@
-"""Paired comparison of strategies that ran on the same episodes.
+"""Paired comparison of strategies that ran on the same episodes, scored so that failing cannot flatter.
 
-Per strategy against a reference: the per-episode ratio ``metric / reference
-metric`` on the episodes both finished (a failed episode is censored, not
-averaged in at the horizon), summarised by its geometric mean with a seeded
-bootstrap 95% interval (``scipy.stats.bootstrap``; always positive), the
-median ratio and win/tie/loss counts (a tie is within ``tie`` of 1); plus the
-success rate over all episodes with its Wilson interval
-(``scipy.stats.binomtest``).
+Per strategy against a reference, over the episodes both ran: the *primary* per-episode ratio
+``metric / reference metric`` with each failed episode at the value its record holds (the makespan at
+the horizon), and beside it the *censored* ratio over the episodes both finished; each summarised by
+its geometric mean with a seeded bootstrap 95% interval, the primary one also by its median and
+win/tie/loss counts (a tie is within ``tie`` of 1). Success over all episodes gets a Wilson interval.
+:func:`verdict` is the one rule every report applies (``docs/metrics.md``): *beats* needs the primary
+interval wholly below the threshold and a success rate not lower on the paired episodes.
 
 >>> import pandas as pd
 >>> df = pd.DataFrame({"strategy": ["a", "a", "b", "b"], "episode": [0, 1, 0, 1],
@@ -22,6 +22,9 @@ import pandas as pd
 from scipy import stats
 
 from pgmarl_sumo.analysis.stats import wilson
+
+#: the verdicts :func:`verdict` gives
+BEATS, LOSES, EVEN, TOO_FEW = "beats it", "loses", "no clear difference", "too few paired episodes"
 
 
 def geometric_mean_ci(
@@ -41,14 +44,23 @@ def geometric_mean_ci(
     return mean, float(np.exp(res.confidence_interval.low)), float(np.exp(res.confidence_interval.high))
 
 
+def _ratios(row: pd.Series, ref: pd.Series) -> np.ndarray:
+    ratio = (row / ref).to_numpy(dtype=float)
+    return ratio[np.isfinite(ratio) & (ratio > 0)]
+
+
 def paired_comparison(
     df: pd.DataFrame, metric: str, reference: str, *, by: str = "strategy", pair_on: str = "episode",
     ok: str = "success", tie: float = 0.01, seed: int = 0,
 ) -> pd.DataFrame:
     """One row per strategy (the reference included, as 1.0) indexed by ``by``; see the module docstring.
 
-    A row whose ``ok`` is missing (an episode not run yet, as in a partial sweep report) counts
-    nowhere: not as an episode, a success or a pair.
+    Columns: ``n_episodes``, ``success`` and its interval; the primary ``n_paired``, ``ratio_gmean``,
+    ``ratio_low``, ``ratio_high``, ``ratio_median``, ``wins``, ``ties``, ``losses``; the censored
+    ``n_both_finished``, ``censored_gmean``, ``censored_low``, ``censored_high``; and, on the paired
+    episodes, ``only_it_failed`` and ``only_reference_failed``. A row whose ``ok`` is missing (an
+    episode not run yet, as in a partial sweep report) counts nowhere: not as an episode, a success or
+    a pair.
     """
     df = df[df[ok].notna()]
     ref = df[df[by] == reference].set_index(pair_on)
@@ -56,40 +68,68 @@ def paired_comparison(
     for name, g in df.groupby(by, sort=False):
         g = g.set_index(pair_on)
         both = g.index.intersection(ref.index)
-        done = both[g.loc[both, ok].astype(bool).to_numpy() & ref.loc[both, ok].astype(bool).to_numpy()]
-        ratio = (g.loc[done, metric] / ref.loc[done, metric]).to_numpy(dtype=float)
-        ratio = ratio[np.isfinite(ratio) & (ratio > 0)]
-        gm, low, high = geometric_mean_ci(ratio, seed)
+        mine, theirs = g.loc[both, ok].astype(bool).to_numpy(), ref.loc[both, ok].astype(bool).to_numpy()
+        primary = _ratios(g.loc[both, metric], ref.loc[both, metric])
+        finished = both[mine & theirs]
+        censored = _ratios(g.loc[finished, metric], ref.loc[finished, metric])
+        gm, low, high = geometric_mean_ci(primary, seed)
+        c_gm, c_low, c_high = geometric_mean_ci(censored, seed)
         k, n = int(g[ok].astype(bool).sum()), len(g)
         s_low, s_high = wilson(k, n)
         rows[name] = {
             "n_episodes": n, "success": k / n if n else np.nan, "success_low": s_low, "success_high": s_high,
-            "n_paired": int(ratio.size), "ratio_gmean": gm, "ratio_low": low, "ratio_high": high,
-            "ratio_median": float(np.median(ratio)) if ratio.size else np.nan,
-            "wins": int((ratio < 1 - tie).sum()), "ties": int((np.abs(ratio - 1) <= tie).sum()),
-            "losses": int((ratio > 1 + tie).sum()),
+            "n_paired": int(primary.size), "ratio_gmean": gm, "ratio_low": low, "ratio_high": high,
+            "ratio_median": float(np.median(primary)) if primary.size else np.nan,
+            "wins": int((primary < 1 - tie).sum()), "ties": int((np.abs(primary - 1) <= tie).sum()),
+            "losses": int((primary > 1 + tie).sum()),
+            "n_both_finished": int(censored.size), "censored_gmean": c_gm, "censored_low": c_low,
+            "censored_high": c_high,
+            "only_it_failed": int((~mine & theirs).sum()),
+            "only_reference_failed": int((mine & ~theirs).sum()),
         }
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis(by)
 
 
+def verdict(r: pd.Series, threshold: float = 1.0) -> str:
+    """The verdict of one row of :func:`paired_comparison` against its reference.
+
+    *beats it*: the primary interval lies wholly below ``threshold`` and the row's success is not lower
+    on the paired episodes — it failed no more of them than the reference did (``only_it_failed ≤
+    only_reference_failed``; a point rule, not a margin test, which at 20 episodes would refuse two
+    rows that both finish every one). *loses*: the primary interval lies wholly above 1. Otherwise
+    *no clear difference*, or *too few paired episodes* below 2.
+    """
+    if r.n_paired < 2:
+        return TOO_FEW
+    if r.ratio_high < threshold and r.only_it_failed <= r.only_reference_failed:
+        return BEATS
+    return LOSES if r.ratio_low > 1 else EVEN
+
+
+def _ratio_cell(gmean: float, low: float, high: float, n: int) -> str:
+    if n >= 2:
+        return f"{gmean:.3f} [{low:.3f}, {high:.3f}] ({n})"
+    return f"{gmean:.3f}, n/a (n = 1)" if n == 1 else "n/a (n = 0)"
+
+
 def paired_markdown(table: pd.DataFrame, reference: str, extra: pd.DataFrame | None = None) -> str:
-    """The paired table as markdown; ``extra`` adds per-strategy columns (e.g. fleet lost, controller s)."""
-    head = (f"| strategy | success [95% CI] (n) | makespan ÷ {reference}, geometric mean [95% CI] (n paired) "
-            "| median ratio | win / tie / loss |")
+    """The paired table as markdown, with each row's verdict; ``extra`` adds per-strategy columns (e.g.
+    makespan ÷ bound, fleet lost, controller s: numbers, or text shown as it is)."""
+    head = (f"| strategy | success [95% CI] (n) | makespan ÷ {reference}, failures at the horizon "
+            "[95% CI] (n) | median | win / tie / loss | censored: both finished [95% CI] (n) | verdict |")
     extra_cols = list(extra.columns) if extra is not None else []
     lines = [head + "".join(f" {c} |" for c in extra_cols),
-             "| --- " * (5 + len(extra_cols)) + "|"]
+             "| --- " * (7 + len(extra_cols)) + "|"]
     for name, r in table.iterrows():
-        n, n_paired = int(r.n_episodes), int(r.n_paired)
+        n = int(r.n_episodes)
         success = f"{r.success:.0%} [{r.success_low:.0%}, {r.success_high:.0%}] ({n})"
-        if n_paired >= 2:
-            ratio = f"{r.ratio_gmean:.3f} [{r.ratio_low:.3f}, {r.ratio_high:.3f}] ({n_paired})"
-        elif n_paired == 1:
-            ratio = f"{r.ratio_gmean:.3f}, n/a (n = 1)"
-        else:
-            ratio = "n/a (n = 0)"
-        median = f"{r.ratio_median:.3f}" if n_paired else "n/a"
-        cells = [str(name), success, ratio, median, f"{int(r.wins)} / {int(r.ties)} / {int(r.losses)}"]
-        cells += [f"{extra.loc[name, c]:.3g}" for c in extra_cols]
+        cells = [str(name), success, _ratio_cell(r.ratio_gmean, r.ratio_low, r.ratio_high, int(r.n_paired)),
+                 f"{r.ratio_median:.3f}" if r.n_paired else "n/a",
+                 f"{int(r.wins)} / {int(r.ties)} / {int(r.losses)}",
+                 _ratio_cell(r.censored_gmean, r.censored_low, r.censored_high, int(r.n_both_finished)),
+                 "–" if name == reference else verdict(r)]
+        for c in extra_cols:
+            value = extra.loc[name, c]
+            cells.append(f"{value:.3g}" if isinstance(value, float | int | np.number) else str(value))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

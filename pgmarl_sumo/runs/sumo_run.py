@@ -121,9 +121,11 @@ class SumoReport:
         return "\n".join([
             f"### Paired against `{reference}` (commitment rule: {self.config.commit}; closure info: "
             f"{self.config.closure_info}; weight: {self.config.weight})", "",
-            "Makespan ratios per episode on the episodes both strategies finished (failed episodes are "
-            "censored; n paired says how many); success over all episodes with Wilson intervals; a tie is "
-            "within 1%.", "",
+            "Makespan ratios per episode, geometric means with bootstrap 95% intervals: the primary one "
+            "over every episode both strategies ran, a failed episode at the horizon (win / tie / loss "
+            "count it; a tie is within 1%), the censored one over the episodes both finished; success "
+            "over all episodes with Wilson intervals. *beats it*: the primary interval is below 1 and the "
+            "strategy failed no more of the paired episodes than the reference (see docs/metrics.md).", "",
             paired_markdown(table, reference, per_episode),
         ])
 

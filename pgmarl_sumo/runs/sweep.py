@@ -409,8 +409,8 @@ class SweepReport:
             return []
         lines = ["## Mean makespan at a glance", "",
                  "Seconds, over the episodes each row finished (finished / run). A row that fails the "
-                 "hardest episodes looks faster than it is here; the verdicts below pair episodes both "
-                 "rows finished.", ""]
+                 "hardest episodes looks faster than it is here; the verdicts below count a failed episode "
+                 "at the horizon.", ""]
         for scenario, part in ran.groupby("scenario", sort=False):
             settings = list(part.setting.drop_duplicates())
             cut = os.path.commonprefix(settings).rfind(" ") + 1 if len(settings) > 1 else 0
@@ -424,10 +424,11 @@ class SweepReport:
             lines += [f"### {scenario}", "", table(grid.rename_axis("row").reset_index()), ""]
         return lines
 
-    def verdict_table(self) -> pd.DataFrame:
-        """Per setting and learned row: its paired makespan ratio to every other non-learned row, and
-        the toughest of them (the highest geometric-mean ratio) with its verdict."""
-        from pgmarl_sumo.analysis.paired import paired_comparison
+    def verdict_table(self, threshold: float = 1.0) -> pd.DataFrame:
+        """Per setting and learned row: its paired makespan ratios to every other non-learned row, and the
+        toughest of them (the highest primary geometric-mean ratio) with the verdict of
+        :func:`~pgmarl_sumo.analysis.paired.verdict` (``threshold``: the bound "beats" needs)."""
+        from pgmarl_sumo.analysis.paired import paired_comparison, verdict
 
         ok = self.episodes[self.episodes.error.fillna("") == ""]
         ok = ok.assign(pair=ok.run_seed.astype(str) + ":" + ok.episode.astype(str))
@@ -437,32 +438,43 @@ class SweepReport:
             for row in (n for n in names if n in self.learned):
                 others = [n for n in names if n not in self.learned]
                 tables = {o: paired_comparison(part[part.strategy.isin([row, o])], "makespan_s", o,
-                                               pair_on="pair").loc[row] for o in others}
+                                               pair_on="pair") for o in others}
                 if not tables:
                     continue
-                worst = max(tables, key=lambda o: tables[o].ratio_gmean if tables[o].n_paired else np.inf)
-                r = tables[worst]
-                verdict = ("beats it" if r.ratio_high < 1 else "loses" if r.ratio_low > 1
-                           else "no clear difference") if r.n_paired >= 2 else "too few paired episodes"
+                worst = max(tables, key=lambda o: tables[o].at[row, "ratio_gmean"]
+                            if tables[o].at[row, "n_paired"] else np.inf)
+                r = tables[worst].loc[row]
                 rows.append({"setting": setting, "row": row, "toughest": worst, "n_paired": int(r.n_paired),
                              "ratio": r.ratio_gmean, "low": r.ratio_low, "high": r.ratio_high,
                              "wins": int(r.wins), "ties": int(r.ties), "losses": int(r.losses),
-                             "verdict": verdict})
+                             "n_both_finished": int(r.n_both_finished), "censored": r.censored_gmean,
+                             "censored_low": r.censored_low, "censored_high": r.censored_high,
+                             "success": r.success,
+                             "toughest_success": tables[worst].success.get(worst, np.nan),
+                             "only_it_failed": int(r.only_it_failed),
+                             "only_toughest_failed": int(r.only_reference_failed),
+                             "verdict": verdict(r, threshold)})
         return pd.DataFrame(rows)
 
     def verdicts(self) -> list[str]:
         """The ``summary.md`` section of :meth:`verdict_table`."""
         table = self.verdict_table()
         lines = ["## Learned rows against the toughest other row, per setting", "",
-                 "Per setting, each learned row's makespan over every other (non-learned) row's on the "
-                 "episodes both finished, paired on (seed, episode): geometric mean with a bootstrap 95% "
-                 "interval; the toughest row is the one with the highest ratio. *beats it*: the whole "
-                 "interval is below 1.", "",
-                 "| setting | learned row | toughest other row | ratio [95% CI] (n paired) "
-                 "| win / tie / loss | verdict |", "| --- " * 6 + "|"]
+                 "Per setting, each learned row's makespan over every other (non-learned) row's, paired on "
+                 "(seed, episode): the primary ratio counts a failed episode at the horizon (geometric mean, "
+                 "bootstrap 95% interval); the censored one, over the episodes both finished, stands beside "
+                 "it. The toughest row is the one with the highest primary ratio. *beats it*: the whole "
+                 "primary interval is below 1 and the learned row failed no more of the paired episodes "
+                 "than the toughest (see docs/metrics.md).", "",
+                 "| setting | learned row | toughest other row | ratio, failures at the horizon [95% CI] "
+                 "(n) | win / tie / loss | censored [95% CI] (n both finished) | success: it / toughest "
+                 "| verdict |", "| --- " * 8 + "|"]
         for r in table.itertuples():
+            censored = (f"{r.censored:.3f} [{r.censored_low:.3f}, {r.censored_high:.3f}] "
+                        f"({r.n_both_finished})" if r.n_both_finished >= 2 else f"n/a ({r.n_both_finished})")
             lines.append(f"| {r.setting} | {r.row} | {r.toughest} | {r.ratio:.3f} [{r.low:.3f}, "
-                         f"{r.high:.3f}] ({r.n_paired}) | {r.wins} / {r.ties} / {r.losses} | {r.verdict} |")
+                         f"{r.high:.3f}] ({r.n_paired}) | {r.wins} / {r.ties} / {r.losses} | {censored} | "
+                         f"{r.success:.0%} / {r.toughest_success:.0%} | {r.verdict} |")
         return [*lines, ""]
 
     def save(self, out: str | Path) -> Path:

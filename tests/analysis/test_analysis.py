@@ -481,49 +481,6 @@ def test_public_names_are_exported() -> None:
         assert callable(getattr(analysis, name))
 
 
-def test_paired_comparison_censors_failures_and_counts_wins():
-    from pgmarl_sumo.analysis.paired import paired_comparison
-
-    df = pd.DataFrame({
-        "strategy": ["ref"] * 4 + ["s"] * 4, "episode": [0, 1, 2, 3] * 2,
-        "makespan_s": [100.0, 100.0, 100.0, 1800.0, 80.0, 100.5, 150.0, 90.0],
-        "success": [True, True, True, False, True, True, True, True],
-    })
-    t = paired_comparison(df, "makespan_s", "ref").loc["s"]
-    assert t.n_paired == 3  # episode 3 failed for the reference: censored, not a 20x win
-    assert (t.wins, t.ties, t.losses) == (1, 1, 1)
-    assert t.success == 1.0 and t.success_low < 1.0
-    assert t.ratio_low <= t.ratio_gmean <= t.ratio_high
-    assert abs(t.ratio_gmean - (0.8 * 1.005 * 1.5) ** (1 / 3)) < 1e-12
-
-
-def test_paired_comparison_counts_an_episode_not_run_nowhere():
-    from pgmarl_sumo.analysis.paired import paired_comparison
-
-    df = pd.DataFrame({"strategy": ["ref", "ref", "s", "s"], "episode": [0, 1, 0, 1],
-                       "makespan_s": [100.0, np.nan, 110.0, np.nan], "success": [True, np.nan, True, np.nan]})
-    t = paired_comparison(df, "makespan_s", "ref").loc["s"]
-    assert (t.n_episodes, t.success, t.n_paired) == (1, 1.0, 1)
-    df.loc[3, "success"] = False  # a result: the episode failed
-    assert paired_comparison(df, "makespan_s", "ref").loc["s", "success"] == 0.5
-
-
-@pytest.mark.parametrize("values", [[1.0], [2.0, 2.0], [0.5, 3.0], [1.0, 1.0, 1.0]])
-def test_paired_intervals_stay_positive_and_say_n_a_for_one_pair(values):
-    from pgmarl_sumo.analysis.paired import paired_comparison, paired_markdown
-
-    n = len(values)
-    df = pd.DataFrame({"strategy": ["ref"] * n + ["s"] * n, "episode": list(range(n)) * 2,
-                       "makespan_s": [1.0] * n + values, "success": [True] * (2 * n)})
-    t = paired_comparison(df, "makespan_s", "ref")
-    md = paired_markdown(t, "ref")
-    if n == 1:
-        assert "n/a (n = 1)" in md
-    else:
-        assert 0 < t.loc["s", "ratio_low"] <= t.loc["s", "ratio_high"]
-    assert (t.success_high <= 1).all() and (t.success_low >= 0).all()
-
-
 # ---------------------------------------------------------------- report builders
 
 INTERVAL = re.compile(

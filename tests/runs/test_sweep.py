@@ -211,15 +211,18 @@ def test_bad_rows_are_one_line_naming_the_key(tmp_path, capsys, edit, key):
     assert err.count("\n") == 1 and key in err and not (tmp_path / "out").exists()
 
 
-def _verdict_report(learned_ratio: dict[str, float]) -> SweepReport:
+def _verdict_report(learned_ratio: dict[str, float], fails_hardest: int = 0) -> SweepReport:
+    """Rows on 20 paired episodes; each learned row fails the ``fails_hardest`` hardest (the horizon)."""
     rng = np.random.default_rng(0)
     rows = []
     for seed, episode in itertools.product((0, 1), range(10)):
-        base = 300 + 50 * rng.random()
+        base = 300 + 50 * rng.random() + 100 * (seed * 10 + episode < fails_hardest)
         for name, ratio in {"planner": 1.0, **learned_ratio}.items():
             noise = 1 + 0.01 * rng.standard_normal()
+            failed = name != "planner" and seed * 10 + episode < fails_hardest
             rows.append({"setting": "s", "run_seed": seed, "episode": episode, "strategy": name,
-                         "makespan_s": base * ratio * noise, "success": True, "error": None})
+                         "makespan_s": 1800.0 if failed else base * ratio * noise, "success": not failed,
+                         "error": None})
     return SweepReport(pd.DataFrame(rows), *[pd.DataFrame()] * 4, {}, [], learned=tuple(learned_ratio))
 
 
@@ -246,6 +249,16 @@ def test_the_verdict_compares_each_learned_row_with_its_toughest_opponent():
     assert table.at["weak", "verdict"] == "loses"
     even = _verdict_report({"learned": 1.0}).verdict_table().iloc[0]
     assert even.verdict == "no clear difference" and even.low < 1 < even.high
+
+
+def test_a_learned_row_that_fails_its_hardest_episodes_is_never_beats():
+    """20% faster on the episodes it finishes, failing the 3 hardest: censoring them (the old rule)
+    crowned it; counted at the horizon, with its lower success, it does not beat the planner."""
+    report = _verdict_report({"learned": 0.8}, fails_hardest=3)
+    r = report.verdict_table().iloc[0]
+    assert r.censored_high < 1 and r.n_both_finished == 17  # what the old rule called "beats it"
+    assert r.verdict != "beats it" and r.only_it_failed == 3 and r.success == pytest.approx(0.85)
+    assert "| 85% / 100% |" in "\n".join(report.verdicts())
 
 
 def _frames(report_dir: Path) -> dict[str, pd.DataFrame]:
