@@ -179,6 +179,10 @@ def prepare(cfg: RunConfig) -> Prepared:
     scale = ("--scale", f"{cfg.demand:g}") if cfg.demand != 1.0 else ()
     info = check_scenario(cfg.scenario, (*cfg.sumo_args, *begin, *scale, *(
         ("--additional-files", ",".join(own_additional + fleet_files)) if fleet_files else ())))
+    if info.mesosim:
+        where = "--sumo-args" if any("meso" in a for a in cfg.sumo_args) else str(cfg.scenario)
+        raise InputError(f"{where}: mesosim: the fleet's edge-by-edge routes and service stops need SUMO's "
+                         "microscopic model (a mesoscopic run loses every fleet vehicle); run without it")
     depots = check_depots(cfg.depots, network)
     runtime, static = resolve_closures(cfg, network)
     plans = plan_episodes(cfg, network, static, depots)

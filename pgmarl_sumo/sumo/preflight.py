@@ -47,12 +47,14 @@ class ScenarioInfo:
         step_length_s: seconds per simulation step (``step-length``).
         end_s: the scenario's own end (``end``; ∞ when not set).
         time_to_teleport_s: ``time-to-teleport`` (≤ 0: teleporting disabled).
+        mesosim: whether SUMO runs the mesoscopic model (``mesosim``).
     """
 
     begin_s: float
     step_length_s: float
     end_s: float
     time_to_teleport_s: float
+    mesosim: bool = False
 
     @property
     def teleporting(self) -> bool:
@@ -119,7 +121,8 @@ def _info(scenario: Path, full: Path) -> ScenarioInfo:
             raise InputError(f"{scenario}: {name}: not a time: {values[name]!r}") from None
     end = times["end"]
     return ScenarioInfo(begin_s=times["begin"], step_length_s=times["step-length"],
-                        end_s=end if end >= 0 else math.inf, time_to_teleport_s=times["time-to-teleport"])
+                        end_s=end if end >= 0 else math.inf, time_to_teleport_s=times["time-to-teleport"],
+                        mesosim=values.get("mesosim", "false").lower() in ("true", "1", "on", "yes"))
 
 
 def check_scenario(scenario: str | Path, extra_args: Sequence[str] = ()) -> ScenarioInfo:

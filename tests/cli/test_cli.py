@@ -146,6 +146,7 @@ REFUSED = [
     (["paper", "--strategies", "greedy,teleport"], "--strategies: unknown 'teleport'"),
     (["run", "--close", "-219816216#0@30:900"], "--close: unknown edge or lane '-219816216#0'"),
     (["run", "--close=-219816216#0@30:900"], "--close: unknown edge or lane '-219816216#0'"),
+    (["run", "--sumo-args=--mesosim"], "--sumo-args: mesosim: "),
 ]
 
 
