@@ -68,6 +68,10 @@ class ControlledEpisode(Episode):
             self.apply(self.controller.on_closure(self.state))
             self.dispatch()
 
+    def on_sighted(self, vehicles: list[int]) -> None:
+        if self.dispatched:
+            self.apply(self.controller.resee(self.state, vehicles))
+
     def dispatch(self) -> None:
         """Give free vehicles targets; start each newly targeted vehicle, park those without."""
         st = self.state
@@ -116,6 +120,8 @@ class ControlledEpisode(Episode):
             st.target[v] = -1
             self.park(v)
         elif isinstance(d, Hop):
+            if st.stop_set[v] and st.task_arc[st.target[v]] not in d.route:
+                self.drop_stop(v)  # a new way that leaves out the task edge (it closed ahead)
             if self.set_route(v, d.route) and d.route[-1] == st.task_arc[st.target[v]] and not self.serve(v):
                 self.set_route(v, d.detour)
 
@@ -142,6 +148,12 @@ class ControlledEpisode(Episode):
             return False
         self.state.set_stop(v)
         return True
+
+    def drop_stop(self, v: int) -> None:
+        """Cancel vehicle v's service stop; it keeps its task."""
+        if not self.sim.cancel_next_stop(self.state.vehicles[v]):
+            self.recorder.command_errors += 1
+        self.state.drop_stop(v)
 
     def release(self, v: int) -> None:
         """Drop vehicle v's target (and its service stop if one was set)."""

@@ -71,6 +71,22 @@ class Controller:
         own = self.truth is not None and state.arc[v] >= 0 and self.topology.arc_dst[state.arc[v]] == u
         return self.truth if own else self.topology
 
+    def cut(self, state: FleetState, v: int) -> bool:
+        """Whether vehicle v's route ahead enters a closed edge as v sees them: its next edge (an exit of
+        the junction it is heading into) as it is, the edges after it as the platform knows them."""
+        ahead = state.route_ahead(v)
+        if not ahead:
+            return False
+        truth = self.topology if self.truth is None else self.truth
+        return bool(truth.closed[ahead[0]] or self.topology.closed[list(ahead)].any())
+
+    def driving(self, state: FleetState, v: int) -> bool:
+        """Whether vehicle v is on its way to its target and may still choose its way (not parked, not
+        crossing a junction, not on the task edge with its stop set)."""
+        k = state.target[v]
+        return bool(k >= 0 and not state.parked[v] and not state.lost[v] and not state.on_internal[v]
+                    and not (state.stop_set[v] and state.arc[v] == state.task_arc[k]))
+
     def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
         """(vehicle, task or -1) by Hungarian over route lengths, for each free vehicle but those that
         keep driving to the target they have. The task a vehicle holds costs it less: by the switching
@@ -99,8 +115,22 @@ class Controller:
         raise NotImplementedError
 
     def on_closure(self, state: FleetState) -> Iterator[Decision]:
-        """A closure changed (the loop dispatches afterwards); the default notices nothing."""
-        return iter(())
+        """The platform learned of a closure change (the loop dispatches afterwards): re-decide every
+        vehicle whose route ahead it cuts (:meth:`cut`)."""
+        return self.resee(state, range(state.n))
+
+    def resee(self, state: FleetState, vehicles) -> Iterator[Decision]:
+        """A closure started at the junction ``vehicles`` are heading into (each sees it at once):
+        re-decide those on their way whose route ahead it cuts (none, for a strategy blind to closures)."""
+        if not self.sees_closures:
+            return
+        for v in vehicles:
+            if self.driving(state, v) and self.cut(state, v):
+                yield from self.redecide(state, v)
+
+    def redecide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        """Decisions for a vehicle on its way whose route ahead was cut."""
+        raise NotImplementedError
 
     def on_enter(self, state: FleetState, vehicles: list[int]) -> Iterator[Decision]:
         """Vehicles entered a new edge; route strategies do nothing."""
@@ -122,26 +152,45 @@ class RouteController(Controller):
         # elsewhere every route leaves its first edge, so the two options would be one
         for leave_first in (False, True) if source == target else (False,):
             route = self.router.route(source, target, leave_first=leave_first)
+            if route is not None and self.sees_closures:
+                route = self.seen_route(state, v, route)
             if route is None:
                 break
             options.append(tuple(route))
         serve = serve or self.commit == "dispatch" or (bool(options) and len(options[0]) <= 2)
         return Route(v, tuple(options), serve=serve, replace=replace)
 
+    def seen_route(self, state: FleetState, v: int, route: list[int]) -> list[int] | None:
+        """``route`` (the platform's shortest), unless its next edge is an exit of the junction v is heading
+        into that v sees closed: then the route through the open exit cheapest to the target from there."""
+        truth = self.truth
+        if truth is None or len(route) < 2 or not truth.closed[route[1]] or state.arc[v] != route[0]:
+            return route
+        to_task, step = self.router.costs_to(route[-1]), self.router.step_cost
+        exits = [int(b) for b in self.network.next_arcs(route[0])
+                 if not truth.closed[b] and np.isfinite(to_task[b])]
+        if not exits:
+            return None
+        hop = min(exits, key=lambda b: step[b] + to_task[b])
+        return [route[0], *self.router.route(hop, route[-1])]
+
     def start(self, state: FleetState, v: int) -> Iterator[Decision]:
         yield self.plan(state, v)
 
     def on_enter(self, state: FleetState, vehicles: list[int]) -> Iterator[Decision]:
-        """Late commitment: set the service stop once the task edge is next."""
+        """Late commitment: set the service stop once the task edge is next; a vehicle that sees its next
+        edge closed re-plans (:meth:`resee`)."""
+        replanned = set()
+        for d in self.resee(state, vehicles):
+            replanned.add(d.vehicle)
+            yield d
         for v in vehicles:
-            if state.target[v] >= 0 and not state.stop_set[v] and len(state.route_ahead(v)) <= 1:
+            if v not in replanned and state.target[v] >= 0 and not state.stop_set[v] \
+                    and len(state.route_ahead(v)) <= 1:
                 yield self.plan(state, v, serve=True)
 
-    def on_closure(self, state: FleetState) -> Iterator[Decision]:
-        closed = self.topology.closed
-        for v in np.flatnonzero((state.target >= 0) & ~state.parked):
-            if closed[list(state.route_ahead(v))].any():
-                yield self.plan(state, v, replace=True)
+    def redecide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        yield self.plan(state, v, replace=True)
 
 
 class ReplanController(RouteController):
@@ -191,6 +240,9 @@ class EdgeController(Controller):
     def idle(self, state: FleetState, v: int) -> Iterator[Decision]:
         """A vehicle without a target entered an edge: it parks until the next dispatch."""
         yield Park(v)
+
+    def redecide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        return self.decide(state, v)
 
     def moves(self, a: int, closures: Topology | None = None) -> tuple[int, tuple[int, ...]]:
         """(junction at arc a's end, arc of each feasible compass move from a, or -1), open under

@@ -85,6 +85,9 @@ class Episode:
     def on_closure(self) -> None:
         """After the platform learned of a closure change (it altered the Topology's mask)."""
 
+    def on_sighted(self, vehicles: list[int]) -> None:
+        """After a closure started at the junction each of ``vehicles`` is heading into (they see it)."""
+
     def missed_stop(self, v: int) -> bool:
         """After vehicle v's teleport: whether it jumped past its service stop (then it is released)."""
         return False
@@ -130,9 +133,12 @@ class Episode:
                     t = sim.time
                     if self.travel:
                         self.travel.on_step(t)
-                    changed = self.closures.due(t) and self.closures.apply(t)
+                    due = self.closures.due(t)
+                    changed = due and self.closures.apply(t, fleet_arcs=st.arc[st.arc >= 0])
                 if changed:
                     self.timed(self.on_closure)
+                if due and self.closures.started.size:
+                    self.timed(self.on_sighted, self.heading_into(self.closures.started))
                 with self.span("loop_s"):
                     done = t >= job.end_s or (t > job.begin_s and self.settled())
                 if done:
@@ -195,6 +201,12 @@ class Episode:
                                            if not st.on_road[v] and not st.lost[v]])
         self.closures.knowledge.sighted(t, st.arc[entered])
         return entered, finished
+
+    def heading_into(self, arcs: np.ndarray) -> list[int]:
+        """Fleet vehicles on the road heading into a junction that one of ``arcs`` leaves."""
+        st, topo = self.state, self.topology
+        on = np.flatnonzero((st.arc >= 0) & ~st.lost)
+        return on[np.isin(topo.arc_dst[st.arc[on]], topo.arc_src[arcs])].tolist()
 
     def timed(self, fn, *args) -> None:
         """Run a controller hook, its time counted as ``compute_s``."""

@@ -4,7 +4,8 @@ SUMO's permissions and the mask of :attr:`ClosureKnowledge.truth` follow the rea
 schedule; the run's own network, which dispatch, the planners and the broadcast
 potential read, holds what the platform *knows*: ``global`` (every change at once),
 ``delayed:S`` (starts and ends S seconds late) or ``local[:S]`` (a start once a
-fleet vehicle reaches the junction before the closed edge, broadcast S seconds
+fleet vehicle is heading into the junction before the closed edge — it enters an
+edge ending there, or is on one when the closure starts — broadcast S seconds
 later; an end S seconds after it). Closures in force at the start are always known,
 and a vehicle always sees the exits of the junction it is heading into as they are.
 """
@@ -90,8 +91,8 @@ class ClosureKnowledge:
                 self._learn(t, a, bool(closed[a]))
 
     def sighted(self, t: float, arcs: np.ndarray) -> None:
-        """Fleet vehicles entered ``arcs`` at t: under ``local`` they report the closed exits of the
-        junctions ahead that the platform does not know of."""
+        """Fleet vehicles are on ``arcs`` at t (they entered them, or a closure just started): under
+        ``local`` they report the closed exits of the junctions ahead that the platform does not know of."""
         if self.info.mode != "local" or not arcs.size:
             return
         closed, known = self.truth.topology.closed, self.network.topology.closed

@@ -48,6 +48,8 @@ class LiveClosures:
         self.reroutes = 0
         """Background vehicles rerouted around a closure change."""
         self._saved: dict[str, list[tuple[str, tuple[list[str], list[str]]]]] = {}
+        self.started = np.zeros(0, dtype=np.int64)
+        """Arcs a closure closed at the last application (what vehicles heading into their junctions see)."""
 
     def targets(self, t: float) -> set[str]:
         """Edges and lanes the runtime schedule closes at t."""
@@ -58,18 +60,23 @@ class LiveClosures:
         n = self.sim.lane_count(target)
         return [f"{target}_{i}" for i in range(n)] if n else [target]
 
-    def apply(self, t: float, initial: bool = False) -> bool:
+    def apply(self, t: float, initial: bool = False, fleet_arcs: np.ndarray | None = None) -> bool:
         """Make SUMO's permissions and the true mask match the schedules at t (when a change is due), and
         the network's mask what the platform knows then; returns whether the network's mask changed.
 
         When the true mask changes, background vehicles are rerouted (except at
-        the initial application, whose closures the platform knows at once).
+        the initial application, whose closures the platform knows at once), and
+        the fleet vehicles on ``fleet_arcs`` see at once the closed exits of the
+        junctions they are heading into (under ``local`` they report them).
         """
         changed = self._apply_truth(t, initial) if initial or self._truth_due(t) else np.zeros(0, dtype=int)
+        self.started = changed[self.truth.topology.closed[changed]]
         if initial:
             self.knowledge.start()
         else:
             self.knowledge.changed(t, changed)
+            if self.started.size and fleet_arcs is not None:
+                self.knowledge.sighted(t, fleet_arcs)
         learned = self.knowledge.update(t)
         return learned or (self.knowledge.exact and changed.size > 0)
 

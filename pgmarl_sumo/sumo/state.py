@@ -120,6 +120,10 @@ class FleetState:
         self.commit(v)
         self.stop_set[v] = True
 
+    def drop_stop(self, v: int) -> None:
+        """Vehicle v's service stop is cancelled; it keeps its (committed) target."""
+        self.stop_set[v] = False
+
     def release(self, v: int) -> None:
         """Vehicle v drops its target; a task it was committed to is open again."""
         k = self.target[v]

@@ -367,3 +367,65 @@ def test_an_episode_that_loses_its_fleet_with_reachable_tasks_left_is_a_failure(
     assert result["fleet_lost"] == len(DEPOTS) and result["tasks_done"] == 0
     assert not result["success"] and result["makespan_s"] == 900
     assert (result["tasks"].status == "timeout").all() and result["tasks_unreachable"] == 0
+
+
+#: a vehicle heading east along row 1 to the task edge down from (1,3): one shortest way, along row 1
+AHEAD_TASK = Task("down", "1,3>2,3", 50.0, 5.0)
+AHEAD_DEPOT = ("1,0>1,1", 10.0)
+#: the edge its route takes after the one it is on from about 10 s to 20 s
+AHEAD_CUT = "1,2>1,3"
+
+
+@pytest.mark.parametrize(("strategy", "info"), [
+    ("nexthop", "global"), ("pgmarl", "global"), ("hungarian-bfs-replan", "delayed:200"),
+    ("hungarian-bfs-replan", "local:200"), ("nexthop", "delayed:200"), ("greedy", "global")])
+def test_a_vehicle_whose_chosen_next_edge_closes_decides_again_at_once(strategy, info, tmp_path):
+    """The closure starts at 12 s while the vehicle is on the edge before it, its next edge chosen.
+    Only route controllers re-decided on a closure, and only once the platform knew: an edge-by-edge
+    vehicle stood at the closure until it stalled (the run's F1F2/F2F3 case), a re-planner until the
+    news came. Now each drives on at the junction; where the platform's potential still points into
+    the closure it does not know of (``nexthop`` under ``delayed``) or the strategy ignores it
+    (``greedy``), the vehicle circles the block instead of standing."""
+    policy = hop_policy(tmp_path / "p.npz") if strategy == "pgmarl" else None
+    result, sim, ep = run(strategy, [AHEAD_TASK], [AHEAD_DEPOT], closures=[Closure(AHEAD_CUT, 12.0, 800.0)],
+                          policy=policy, tmp_path=tmp_path, closure_info=info)
+    entries = [(t, edge) for t, _, edge in sim.entries]
+    on_before = next(t for t, edge in entries if edge == "1,1>1,2")
+    assert on_before < 12.0 < on_before + 10.0  # on the edge before the cut when it starts
+    assert min(t for t, _ in entries if t > on_before) <= on_before + 11.0  # drove on at the junction
+    assert all(edge != AHEAD_CUT for t, edge in entries if t < 800.0)
+    assert result["success"] and result["stalls"] == 0
+    knows = info == "global" or strategy == "hungarian-bfs-replan"  # its potential, or its own eyes
+    assert (result["makespan_s"] < 100.0) == (knows and strategy != "greedy")
+
+
+@pytest.mark.parametrize("strategy", ["nexthop", "hungarian-bfs-replan"])
+def test_under_local_knowledge_a_closure_that_starts_ahead_of_a_vehicle_is_reported_at_once(strategy,
+                                                                                        tmp_path):
+    """Reported only when a vehicle entered an edge ending at its junction, a closure that started while
+    the vehicle was already on that edge was never reported."""
+    net = lattice_network(OPEN_4X4)
+    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=(AHEAD_TASK,),
+              depots=(AHEAD_DEPOT,), closures=(Closure(AHEAD_CUT, 12.0, 800.0),), static_closures=(),
+              horizon_s=900, out_dir=str(tmp_path), closure_info="local:3")
+    ep = ControlledEpisode(job, sim=FakeSim(net), network=net)
+    learned = []
+    on_closure = ep.on_closure
+
+    def logged():
+        learned.append((ep.sim.time, bool(ep.topology.closed[net.topology.arc_index(AHEAD_CUT)])))
+        on_closure()
+
+    ep.on_closure = logged
+    assert ep.run()["success"]
+    assert learned[0] == (12.0 + 3.0, True)
+
+
+@pytest.mark.parametrize("strategy", ["nexthop", "hungarian-bfs-replan"])
+def test_a_vehicle_whose_task_edge_closes_ahead_drops_its_stop_drives_on_and_serves_it_later(strategy,
+                                                                                         tmp_path):
+    task = Task("next", AHEAD_CUT, 50.0, 5.0)
+    result, sim, ep = run(strategy, [task], [AHEAD_DEPOT], closures=[Closure(AHEAD_CUT, 12.0, 100.0)],
+                          tmp_path=tmp_path)
+    assert result["success"] and result["command_errors"] == 0 and result["stalls"] == 0
+    assert min(t for t, _, edge in sim.entries if edge == AHEAD_CUT) >= 100.0

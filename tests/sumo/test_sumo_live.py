@@ -142,3 +142,29 @@ def test_traveltime_weight_follows_the_live_edge_speeds(grid_job):
     assert result["tasks_done"] == len(job.tasks)
     assert ep.travel.updates >= 2  # free flow at the start, then live times each period
     assert (ep.router.step_cost > free_flow * 1.05).any()  # traffic slowed some edge down
+
+
+@pytest.mark.parametrize(("strategy", "info"), [("nexthop", "global"), ("hungarian-bfs-replan", "local:60")])
+def test_a_vehicle_on_the_edge_before_a_closure_that_starts_drives_round_it_in_district10(strategy, info,
+                                                                                       tmp_path):
+    """The run's F1F2/F2F3 case: a vehicle on F1F2 with F2F3 chosen next when F2F3 closes. Before, no
+    edge-by-edge vehicle was re-decided on a closure (it stood at the junction until SUMO teleported it
+    and it was lost), and a route vehicle only once the platform knew (here 60 s after its report)."""
+    from pgmarl_sumo import sumo_nets
+    from pgmarl_sumo.core.closures import Closure
+    from pgmarl_sumo.sumo.rerouters import sumocfg_closures
+    from pgmarl_sumo.sumo.tasks import Task
+
+    cfg = sumo_nets.scenario_path("district10")
+    job = Job(strategy=strategy, episode=0, seed=7, sumocfg=str(cfg), tasks=(Task("t", "F3F4", 40.0, 10.0),),
+              depots=(("F0F1", 20.0),), closures=(), static_closures=tuple(sumocfg_closures(cfg)),
+              horizon_s=400.0, out_dir=str(tmp_path / "free"), closure_info=info)
+    free = run_job(job)
+    assert free["error"] == "" and free["success"], free.get("traceback")
+    on_f1f2 = float(free["trajectories"].query("edge == 'F1F2'").time_s.min())  # heading for F2F3
+    cut = Closure("F2F3", on_f1f2 + 2.0, on_f1f2 + 300.0)
+    result = run_job(dataclasses.replace(job, closures=(cut,), out_dir=str(tmp_path / "cut")))
+    assert result["error"] == "", result.get("traceback")
+    assert result["success"] and result["fleet_lost"] == 0 and result["fleet_teleports"] == 0
+    assert result["makespan_s"] < cut.end_s - 60.0  # the detour round the walls, not the reopening
+    assert "F2F3" not in set(result["trajectories"].query(f"time_s < {cut.end_s}").edge)
