@@ -9,9 +9,10 @@ planned, colliding or not —
 - makespan ≥ min over splits of max walk(agent, S_agent) (``makespan_bound``).
 
 A row's ratio to these bounds is an upper bound on its distance from the
-optimum. Exact and exponential in the task count (``3^M`` per agent for the
-split, ``2^M · M²`` for the walks): meant for the paper's 6 tasks, refused past
-:data:`MAX_TASKS`.
+optimum. A walk may include a service time at each task and may not start a
+service before the task's release (the walk is then a time). Exact and
+exponential in the task count (``3^M`` per agent for the split, ``2^M · M²``
+for the walks): meant for the paper's 6 tasks, refused past :data:`MAX_TASKS`.
 """
 
 from __future__ import annotations
@@ -24,30 +25,40 @@ import numpy as np
 MAX_TASKS = 12
 
 
-def walk_costs(start_dist: np.ndarray, task_dist: np.ndarray) -> np.ndarray:
+def walk_costs(start_dist: np.ndarray, task_dist: np.ndarray, service: np.ndarray | None = None,
+               release: np.ndarray | None = None) -> np.ndarray:
     """``(agents, 2**M)`` shortest walk from each agent's start visiting every task of each subset.
 
     ``start_dist[i, k]`` is the distance from agent i's start to task k,
-    ``task_dist[j, k]`` from task j to task k (``inf`` where unreachable).
-    Subset ``s`` holds task k when bit k of s is set; the empty subset costs 0.
+    ``task_dist[j, k]`` from task j to task k (``inf`` where unreachable);
+    ``service[k]`` is added at each task visited, whose service starts no
+    earlier than ``release[k]`` (a walk arriving sooner waits). Subset ``s``
+    holds task k when bit k of s is set; the empty subset costs 0.
 
     >>> walk_costs(np.array([[1.0, 3.0]]), np.array([[0.0, 2.0], [2.0, 0.0]])).tolist()
     [[0.0, 1.0, 3.0, 3.0]]
+    >>> walk_costs(np.array([[1.0]]), np.zeros((1, 1)), service=np.array([5.0]),
+    ...            release=np.array([4.0])).tolist()
+    [[0.0, 9.0]]
     """
     n_agents, m = start_dist.shape
     if m > MAX_TASKS:
         raise ValueError(f"exact bounds are computed for at most {MAX_TASKS} tasks, not {m}")
+    service = np.zeros(m) if service is None else np.asarray(service, float)
+    release = np.zeros(m) if release is None else np.asarray(release, float)
     masks = np.arange(1 << m)
     size = sum((masks >> k) & 1 for k in range(m))
-    # ends[i, s, k]: cheapest walk of agent i through subset s that ends at task k (k in s)
+    # ends[i, s, k]: earliest end of a walk of agent i through subset s that ends at task k (k in s);
+    # waiting for a release never makes a later task end sooner, so the earliest end is the best one
     ends = np.full((n_agents, masks.size, m), np.inf)
     for k in range(m):
-        ends[:, 1 << k, k] = start_dist[:, k]
+        ends[:, 1 << k, k] = np.maximum(start_dist[:, k], release[k]) + service[k]
     for c in range(2, m + 1):
         layer = masks[size == c]
         for k in range(m):
             s = layer[(layer >> k) & 1 == 1]
-            ends[:, s, k] = np.min(ends[:, s ^ (1 << k), :] + task_dist[:, k], axis=2)
+            arrive = np.min(ends[:, s ^ (1 << k), :] + task_dist[:, k], axis=2)
+            ends[:, s, k] = np.maximum(arrive, release[k]) + service[k]
     walks = ends.min(axis=2)
     walks[:, 0] = 0.0
     return walks
@@ -74,13 +85,15 @@ def _split(walks: np.ndarray, combine) -> float:
     return float(best[-1])
 
 
-def fleet_bounds(start_dist: np.ndarray, task_dist: np.ndarray) -> tuple[float, float]:
-    """``(sum_bound, makespan_bound)`` of a scenario: see the module docstring.
+def fleet_bounds(start_dist: np.ndarray, task_dist: np.ndarray, service: np.ndarray | None = None,
+                 release: np.ndarray | None = None) -> tuple[float, float]:
+    """``(sum_bound, makespan_bound)`` of a scenario (walks as :func:`walk_costs` takes them): see the
+    module docstring.
 
     >>> d_start = np.array([[1.0, 5.0], [5.0, 1.0]])
     >>> d_task = np.array([[0.0, 4.0], [4.0, 0.0]])
     >>> fleet_bounds(d_start, d_task)  # each agent takes its near task
     (2.0, 1.0)
     """
-    walks = walk_costs(np.asarray(start_dist, float), np.asarray(task_dist, float))
+    walks = walk_costs(np.asarray(start_dist, float), np.asarray(task_dist, float), service, release)
     return _split(walks, np.add), _split(walks, np.maximum)

@@ -90,6 +90,24 @@ def paired_comparison(
     return pd.DataFrame.from_dict(rows, orient="index").rename_axis(by)
 
 
+def bound_ratios(df: pd.DataFrame, metric: str, bound: str, *, by: str = "strategy",
+                 seed: int = 0) -> pd.DataFrame:
+    """Per ``by``: the geometric mean of ``metric / bound`` per episode (a failed episode at the value its
+    record holds) with a bootstrap 95% interval, and n, over the episodes that have a positive bound."""
+    rows = {}
+    for name, g in df.groupby(by, sort=False):
+        ratio = _ratios(g[metric], g[bound].where(g[bound] > 0))
+        gm, low, high = geometric_mean_ci(ratio, seed)
+        rows[name] = {"bound_gmean": gm, "bound_low": low, "bound_high": high, "n_bounded": int(ratio.size)}
+    return pd.DataFrame.from_dict(rows, orient="index").rename_axis(by)
+
+
+def bound_cells(table: pd.DataFrame) -> pd.Series:
+    """:func:`bound_ratios` as table cells."""
+    return pd.Series({name: _ratio_cell(r.bound_gmean, r.bound_low, r.bound_high, int(r.n_bounded))
+                      for name, r in table.iterrows()}, dtype=object)
+
+
 def verdict(r: pd.Series, threshold: float = 1.0) -> str:
     """The verdict of one row of :func:`paired_comparison` against its reference.
 

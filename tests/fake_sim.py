@@ -171,6 +171,9 @@ class FakeSim:
     def edge_speeds(self, edges: tuple[str, ...]) -> list[float]:
         return [self.edge_speed.get(e, float(self.net.speed_limit[self.topo.arc_index(e)])) for e in edges]
 
+    def top_speed(self, type_id: str, vehicles: list[str]) -> tuple[float, float]:
+        return self.speed, 1.0
+
     def lane_count(self, edge: str) -> int:
         return 1 if edge in self.net.lanes else 0
 

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pgmarl_sumo.allocation.bounds import MAX_TASKS
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.jobkeys import former_value, job_key, key_data
@@ -47,9 +48,10 @@ from pgmarl_sumo.sumo.worker import run_job
 
 EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
-    "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
-    "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
-    "fleet_lost", "missed_stops", "stalls", "background_teleports", "background_time_loss_s", "error",
+    "success", "makespan_s", "makespan_bound_s", "distance_m", "decisions", "collisions", "conflicts",
+    "near_misses", "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes",
+    "command_errors", "fleet_lost", "missed_stops", "stalls", "background_teleports",
+    "background_time_loss_s", "error",
 )
 #: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
 TIMING_COLUMNS: tuple[str, ...] = (
@@ -112,12 +114,14 @@ class SumoReport:
 
     def paired(self, ok: pd.DataFrame, reference: str) -> str:
         """Every strategy against ``reference`` on the same episodes (:mod:`pgmarl_sumo.analysis.paired`)."""
-        from pgmarl_sumo.analysis.paired import paired_comparison, paired_markdown
+        from pgmarl_sumo.analysis.paired import bound_cells, bound_ratios, paired_comparison, paired_markdown
 
         table = paired_comparison(ok, "makespan_s", reference, seed=self.config.seed)
+        bound = bound_cells(bound_ratios(ok, "makespan_s", "makespan_bound_s", seed=self.config.seed))
         lost = ok.groupby("strategy").fleet_lost.mean().rename("fleet lost / episode")
         controller = self.timing.groupby("strategy").compute_s.mean().rename("controller s / episode")
-        per_episode = pd.concat([lost, controller], axis=1).reindex(table.index)
+        per_episode = pd.concat([bound.rename("makespan ÷ bound [95% CI] (n)"), lost, controller],
+                                axis=1).reindex(table.index)
         return "\n".join([
             f"### Paired against `{reference}` (commitment rule: {self.config.commit}; closure info: "
             f"{self.config.closure_info}; weight: {self.config.weight})", "",
@@ -125,7 +129,9 @@ class SumoReport:
             "over every episode both strategies ran, a failed episode at the horizon (win / tie / loss "
             "count it; a tie is within 1%), the censored one over the episodes both finished; success "
             "over all episodes with Wilson intervals. *beats it*: the primary interval is below 1 and the "
-            "strategy failed no more of the paired episodes than the reference (see docs/metrics.md).", "",
+            "strategy failed no more of the paired episodes than the reference (see docs/metrics.md). "
+            "makespan ÷ bound: over the free-flow bound no execution can beat (n/a past "
+            f"{MAX_TASKS} tasks).", "",
             paired_markdown(table, reference, per_episode),
         ])
 

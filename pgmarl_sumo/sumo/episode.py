@@ -27,6 +27,7 @@ import numpy as np
 
 from pgmarl_sumo.core.closures import ClosureSchedule
 from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
+from pgmarl_sumo.sumo.bound import free_flow_router, makespan_bound
 from pgmarl_sumo.sumo.job import Job, sumo_command
 from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.live_closures import LiveClosures
@@ -126,6 +127,7 @@ class Episode:
                         st.set_route(st.index[vid], (self.topology.arc_index(edge),))
                     else:  # a closure holds its depot: it never enters, and counts as lost
                         self.lose(st.index[vid])
+                bound = self.bound(fleet_type)
                 self.setup()
                 odometers = np.zeros(st.n)
             while True:
@@ -158,7 +160,8 @@ class Episode:
         with self.span("setup_s"):
             result = self.recorder.result(st, self.reachable, job.begin_s, job.horizon_s, odometers,
                                           job.sumo_dir)
-        return {**result, "closures_applied": self.closures.applied, "reroutes": self.closures.reroutes,
+        return {**result, "makespan_bound_s": bound, "closures_applied": self.closures.applied,
+                "reroutes": self.closures.reroutes,
                 "sumo_s": sim.sumo_s, **self.clock, "wall_s": time.perf_counter() - wall}
 
     @contextmanager
@@ -201,6 +204,19 @@ class Episode:
                                            if not st.on_road[v] and not st.lost[v]])
         self.closures.knowledge.sighted(t, st.arc[entered])
         return entered, finished
+
+    def bound(self, fleet_type: str) -> float:
+        """The episode's free-flow makespan bound (:mod:`pgmarl_sumo.sumo.bound`) over its reachable tasks,
+        from the depots of the vehicles that entered (NaN where it is not computed)."""
+        st, job = self.state, self.job
+        entered = [v for v in range(st.n) if not st.lost[v]]
+        if not entered or self.network.speed_limit is None:
+            return math.nan
+        top = self.sim.top_speed(fleet_type, [st.vehicles[v] for v in entered])
+        router = free_flow_router(self.network, self.closures.schedule, job.begin_s, job.end_s, *top)
+        depots = [(int(self.depot_arc[v]), job.depots[v][1]) for v in entered]
+        keep = np.flatnonzero(self.reachable)
+        return makespan_bound(router, depots, [job.tasks[k] for k in keep], st.task_arc[keep])
 
     def heading_into(self, arcs: np.ndarray) -> list[int]:
         """Fleet vehicles on the road heading into a junction that one of ``arcs`` leaves."""

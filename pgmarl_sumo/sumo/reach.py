@@ -10,6 +10,8 @@ the fleet was lost, stalled or out of time. ``docs/metrics.md`` states the scori
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 from scipy.sparse import csr_matrix, vstack
 from scipy.sparse.csgraph import breadth_first_order
@@ -35,25 +37,30 @@ def reachable_from(network: SumoNetwork, closed: np.ndarray, sources: np.ndarray
     return reached[:n]
 
 
+def closure_states(network: SumoNetwork, schedule: ClosureSchedule, begin_s: float,
+                   end_s: float) -> Iterator[tuple[float, float, np.ndarray]]:
+    """Each closure state of ``schedule`` in force in ``[begin_s, end_s)``: ``(from, until, closed arcs)``."""
+    resolved = schedule.resolve(network)
+    changes = schedule.change_times()
+    starts = np.unique(np.concatenate([[begin_s], changes[(changes > begin_s) & (changes < end_s)]]))
+    for begin, until in zip(starts.tolist(), [*starts[1:].tolist(), end_s], strict=True):
+        yield begin, until, resolved.closed_mask(begin)
+
+
 def reachable_tasks(network: SumoNetwork, schedule: ClosureSchedule, depots: np.ndarray,
                     task_arcs: np.ndarray, release_at: np.ndarray, begin_s: float,
                     end_s: float) -> np.ndarray:
     """``(tasks,)`` whether each task is reachable (see the module docstring): ``schedule`` holds every
     true closure, ``depots`` the depot arcs (the fleet enters at ``begin_s``), ``release_at`` each task's
     release in SUMO time (a task released at or after ``end_s`` is reachable under no state)."""
-    resolved = schedule.resolve(network)
     depots = np.asarray(depots, dtype=np.int64)
-    sources = depots[~resolved.closed_mask(begin_s)[depots]]
+    sources = depots[~schedule.resolve(network).closed_mask(begin_s)[depots]]
     release_at = np.asarray(release_at, dtype=np.float64)
-    changes = schedule.change_times()
-    first = float(release_at.min()) if release_at.size else end_s
-    starts = np.unique(np.concatenate([[first], changes[(changes > first) & (changes < end_s)]]))
-    ends = np.append(starts[1:], end_s)
     task_arcs = np.asarray(task_arcs, dtype=np.int64)
     out = np.zeros(task_arcs.size, dtype=bool)
-    for begin, until in zip(starts.tolist(), ends.tolist(), strict=True):
+    first = float(release_at.min()) if release_at.size else end_s
+    for _, until, closed in closure_states(network, schedule, first, end_s):
         live = (release_at < until) & (release_at < end_s) & ~out  # the state holds in these windows
         if live.any():
-            reached = reachable_from(network, resolved.closed_mask(begin), sources)
-            out[live] = reached[task_arcs[live]]
+            out[live] = reachable_from(network, closed, sources)[task_arcs[live]]
     return out

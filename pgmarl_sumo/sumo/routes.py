@@ -126,6 +126,34 @@ class TurnRouter:
             cols = [self._col[t] for t in targets]
         return self._fields[np.asarray(sources, dtype=np.int64)][:, cols]
 
+    def point_costs(self, source_arcs: np.ndarray, source_pos: np.ndarray, target_arcs: np.ndarray,
+                    target_pos: np.ndarray) -> np.ndarray:
+        """``(sources, targets)`` costs from points to points, each ``pos`` metres along its arc: the rest
+        of the source arc, the field from its end, and the target arc up to the point (a share of an
+        arc's step cost as of its length). A point behind another on the same arc is reached by
+        leaving the arc and coming back to it.
+        """
+        topo = self.network.topology
+        src, tgt = np.asarray(source_arcs, dtype=np.int64), np.asarray(target_arcs, dtype=np.int64)
+        source_pos, target_pos = np.asarray(source_pos, dtype=float), np.asarray(target_pos, dtype=float)
+        length = np.maximum(topo.arc_length, 1e-9)
+        rest = (1.0 - source_pos / length[src]) * self.step_cost[src]
+        short = (1.0 - target_pos / length[tgt]) * self.step_cost[tgt]
+        fields = self.cost_matrix(src, tgt)
+        out = rest[:, None] + fields - short[None, :]
+        same = src[:, None] == tgt[None, :]
+        if same.any():
+            g = self.graph()
+            for i, j in zip(*np.nonzero(same), strict=True):
+                if target_pos[j] >= source_pos[i]:
+                    out[i, j] = (target_pos[j] - source_pos[i]) / length[src[i]] * self.step_cost[src[i]]
+                    continue
+                a = src[i]
+                succ, cost = g.indices[g.indptr[a]:g.indptr[a + 1]], g.data[g.indptr[a]:g.indptr[a + 1]]
+                back = (cost + self.costs_to(int(a))[succ]).min() if succ.size else np.inf
+                out[i, j] = rest[i] + back - short[j]
+        return out
+
     def _lists(self) -> tuple[list[int], list[int], list[float]]:
         """The graph's CSR arrays as Python lists (route walks step through them one arc at a time)."""
         g = self.graph()

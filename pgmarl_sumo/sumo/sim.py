@@ -158,6 +158,11 @@ class Simulator:
         get = self._sim.edge
         return get.getLastStepHaltingNumber(edge), get.getLastStepMeanSpeed(edge)
 
+    def top_speed(self, type_id: str, vehicles: list[str]) -> tuple[float, float]:
+        """(``maxSpeed`` of vType ``type_id``, the highest speed factor of ``vehicles``)."""
+        v = self._sim.vehicle
+        return self._sim.vehicletype.getMaxSpeed(type_id), max(v.getSpeedFactor(x) for x in vehicles)
+
     def speed_limits(self, edges: list[str]) -> list[float]:
         """The speed limit (m/s) of each edge: its first lane's."""
         return [self._sim.lane.getMaxSpeed(f"{e}_0") for e in edges]

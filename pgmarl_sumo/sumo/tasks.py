@@ -34,6 +34,8 @@ class Task:
     edge: str
     pos: float
     service_s: float
+    release_s: float = 0.0
+    """When the task becomes known, in seconds after the episode's begin."""
 
 
 def _usable_arcs(network: SumoNetwork) -> np.ndarray:

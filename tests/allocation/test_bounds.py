@@ -69,3 +69,34 @@ def test_no_execution_beats_the_bounds(setting):
                 ratios.append(rec.total_steps / steps_bound)
     # the bounds are informative, not just below everything: planners come close to them
     assert tight > 0 and np.median(ratios) < 1.5
+
+
+def _timed_brute_force(start, between, service, release) -> float:
+    """The least makespan over every split and visiting order, each service waiting for its release."""
+    n_agents, m = start.shape
+    best = np.inf
+    for owner in itertools.product(range(n_agents), repeat=m):
+        span = 0.0
+        for i in range(n_agents):
+            mine = [k for k in range(m) if owner[k] == i]
+            walk = 0.0 if not mine else np.inf
+            for p in itertools.permutations(mine) if mine else ():
+                t = max(start[i, p[0]], release[p[0]]) + service[p[0]]
+                for a, b in itertools.pairwise(p):
+                    t = max(t + between[a, b], release[b]) + service[b]
+                walk = min(walk, t)
+            span = max(span, walk)
+        best = min(best, span)
+    return best
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_makespan_bound_with_services_and_releases_equals_brute_force(seed):
+    rng = np.random.default_rng(100 + seed)
+    n_agents, m = int(rng.integers(1, 4)), int(rng.integers(1, 6))
+    points = rng.integers(0, 9, size=(n_agents + m, 2))
+    dist = np.abs(points[:, None] - points[None]).sum(axis=2).astype(float)
+    service, release = rng.integers(0, 4, m).astype(float), rng.integers(0, 12, m).astype(float)
+    start, between = dist[:n_agents, n_agents:], dist[n_agents:, n_agents:]
+    _, span = fleet_bounds(start, between, service, release)
+    assert span == pytest.approx(_timed_brute_force(start, between, service, release))

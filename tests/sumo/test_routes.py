@@ -106,3 +106,18 @@ def test_cost_matrix_solves_each_missing_target_once_and_matches_the_fields(irre
     assert int(targets[0]) not in router._col and len(router._col) > len(more) // 2
     np.testing.assert_array_equal(handed_out, held)  # a field handed out earlier never changes
     topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))
+
+
+def test_point_costs_are_the_driven_lengths_between_points_on_a_lattice():
+    """100 m blocks: from 30 m along 0,0>0,1 to 20 m along 0,1>0,2 is 70 + 20 m; to a point behind on the
+    same edge the way leaves the edge and comes back (U-turns at both junctions: 70 + 100 + 10)."""
+    from fake_sim import lattice_network
+
+    net = lattice_network(["...."])
+    topo, router = net.topology, TurnRouter(net)
+    a, b = topo.arc_index("0,0>0,1"), topo.arc_index("0,1>0,2")
+    costs = router.point_costs([a, a], [30.0, 30.0], [b, a, a], [20.0, 80.0, 10.0])
+    assert costs.tolist()[0] == pytest.approx([90.0, 50.0, 70.0 + 100.0 + 10.0])
+    assert costs[1] == pytest.approx(costs[0])
+    traveltime = TurnRouter(net, "traveltime")  # 10 m/s everywhere: a tenth of the lengths
+    assert traveltime.point_costs([a], [30.0], [b], [20.0])[0, 0] == pytest.approx(9.0)

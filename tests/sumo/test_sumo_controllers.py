@@ -429,3 +429,15 @@ def test_a_vehicle_whose_task_edge_closes_ahead_drops_its_stop_drives_on_and_ser
                           tmp_path=tmp_path)
     assert result["success"] and result["command_errors"] == 0 and result["stalls"] == 0
     assert min(t for t, _, edge in sim.entries if edge == AHEAD_CUT) >= 100.0
+
+
+def test_the_free_flow_bound_is_the_exact_time_of_one_task_and_no_strategy_beats_it(tmp_path):
+    one = [Task("t", "0,2>0,3", 50.0, 10.0)]
+    result, _, _ = run("hungarian-bfs-replan", one, [("0,0>0,1", 20.0)], tmp_path=tmp_path / "one")
+    assert result["makespan_bound_s"] == pytest.approx((80.0 + 100.0 + 50.0) / 10.0 + 10.0)
+    for strategy in ("hungarian-bfs-replan", "nexthop", "greedy"):
+        result, _, _ = run(strategy, TASKS, DEPOTS, tmp_path=tmp_path / strategy)
+        assert 0 < result["makespan_bound_s"] <= result["makespan_s"]
+    closed = [Closure("1,3>2,3", 0.0)]  # task c cut off for the whole episode: not in the bound
+    result, _, _ = run("nexthop", TASKS, DEPOTS, closures=closed, tmp_path=tmp_path / "cut")
+    assert result["tasks_unreachable"] == 1 and 0 < result["makespan_bound_s"] <= result["makespan_s"]
