@@ -130,10 +130,11 @@ def _ratio_cell(gmean: float, low: float, high: float, n: int) -> str:
     return f"{gmean:.3f}, n/a (n = 1)" if n == 1 else "n/a (n = 0)"
 
 
-def paired_markdown(table: pd.DataFrame, reference: str, extra: pd.DataFrame | None = None) -> str:
-    """The paired table as markdown, with each row's verdict; ``extra`` adds per-strategy columns (e.g.
-    makespan ÷ bound, fleet lost, controller s: numbers, or text shown as it is)."""
-    head = (f"| strategy | success [95% CI] (n) | makespan ÷ {reference}, failures at the horizon "
+def paired_markdown(table: pd.DataFrame, reference: str, extra: pd.DataFrame | None = None,
+                    measure: str = "makespan") -> str:
+    """The paired table of ``measure`` as markdown, with each row's verdict; ``extra`` adds per-strategy
+    columns (e.g. makespan ÷ bound, fleet lost, controller s: numbers, or text shown as it is)."""
+    head = (f"| strategy | success [95% CI] (n) | {measure} ÷ {reference}, failures at the horizon "
             "[95% CI] (n) | median | win / tie / loss | censored: both finished [95% CI] (n) | verdict |")
     extra_cols = list(extra.columns) if extra is not None else []
     lines = [head + "".join(f" {c} |" for c in extra_cols),

@@ -105,7 +105,7 @@ class FakeSim:
     def _step(self) -> StepEvents:
         self.time += self.step_length
         departed, self._departing = tuple(self._departing), []
-        arrived, ended = [], []
+        arrived, ended, started = [], [], []
         for vid, veh in list(self.vehicles.items()):
             if veh.stopped:
                 stop = veh.stops[0]
@@ -123,6 +123,7 @@ class FakeSim:
                 if stop is not None and stop[0] == edge and veh.pos <= stop[1] <= veh.pos + left:
                     veh.odometer += stop[1] - veh.pos
                     veh.pos, veh.stopped, left = stop[1], True, 0.0
+                    started.append(vid)
                     break
                 room = self._length(edge) - veh.pos
                 if left < room:
@@ -145,7 +146,8 @@ class FakeSim:
         for vid in arrived:
             del self.vehicles[vid]
             self.subscribed.discard(vid)
-        return StepEvents(departed=departed, arrived=tuple(arrived), stops_ended=tuple(ended))
+        return StepEvents(departed=departed, arrived=tuple(arrived), stops_ended=tuple(ended),
+                          stops_started=tuple(started))
 
     def subscribe(self, vehicle: str) -> None:
         self.subscribed.add(vehicle)

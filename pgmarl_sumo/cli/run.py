@@ -15,7 +15,7 @@ from pgmarl_sumo.runs.outputs import check_output
 #: ``run``'s config options by help group, in the order ``--help`` shows them.
 GROUPS: dict[str, list] = {
     "scenario": [("begin_s", "--begin"), "demand", "vclass", "vtype_file", "gui"],
-    "fleet and tasks": ["fleet", "tasks", "tasks_file", ("service_s", "--service"),
+    "fleet and tasks": ["fleet", "tasks", "tasks_file", "arrivals", "hotspots", ("service_s", "--service"),
                         ("horizon_s", "--horizon"), ("stall_s", "--stall")],
     "closures and information": ["closure_info", "weight"],
     "strategies": ["strategies", "policy", "episodes", "seed", "commit", "switch_margin", "ties",

@@ -48,7 +48,8 @@ from pgmarl_sumo.sumo.worker import run_job
 
 EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
-    "success", "makespan_s", "makespan_bound_s", "distance_m", "decisions", "collisions", "conflicts",
+    "success", "makespan_s", "makespan_bound_s", "wait_mean_s", "completion_mean_s", "completion_p95_s",
+    "idle_s", "distance_m", "decisions", "collisions", "conflicts",
     "near_misses", "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes",
     "command_errors", "fleet_lost", "missed_stops", "stalls", "background_teleports",
     "background_time_loss_s", "error",
@@ -97,13 +98,15 @@ class SumoReport:
             "near misses: SSM conflicts of fleet vehicles; conflicts: two fleet vehicles entering "
             f"the same edge within {cfg.decision_window_s:g} s.",
             "",
-            strategy_table(timed, ["makespan_s", "distance_m", "conflicts", "collisions",
-                                   "near_misses", "teleports"], label=str),
+            strategy_table(timed, ["makespan_s", "completion_mean_s", "idle_s", "distance_m", "conflicts",
+                                   "collisions", "near_misses", "teleports"], label=str),
             "",
         ]
         for reference in ("hungarian-bfs-replan", "nexthop"):
             if len(ok) and reference in set(ok.strategy):
                 lines += [self.paired(ok, reference), ""]
+                if cfg.arrivals != "none":
+                    lines += [self.paired(ok, reference, "completion_mean_s"), ""]
         if self.errors:
             lines += ["## Failed episodes", ""] + [f"- {e}" for e in self.errors] + [""]
         timing = self.manifest["timing"]
@@ -112,27 +115,29 @@ class SumoReport:
                      f"{timing['train_s']:.1f} s.")
         return "\n".join(lines) + "\n"
 
-    def paired(self, ok: pd.DataFrame, reference: str) -> str:
-        """Every strategy against ``reference`` on the same episodes (:mod:`pgmarl_sumo.analysis.paired`)."""
+    def paired(self, ok: pd.DataFrame, reference: str, metric: str = "makespan_s") -> str:
+        """Every strategy against ``reference`` on the same episodes (:mod:`pgmarl_sumo.analysis.paired`),
+        by makespan or by mean completion time."""
         from pgmarl_sumo.analysis.paired import bound_cells, bound_ratios, paired_comparison, paired_markdown
 
-        table = paired_comparison(ok, "makespan_s", reference, seed=self.config.seed)
+        table = paired_comparison(ok, metric, reference, seed=self.config.seed)
         bound = bound_cells(bound_ratios(ok, "makespan_s", "makespan_bound_s", seed=self.config.seed))
         lost = ok.groupby("strategy").fleet_lost.mean().rename("fleet lost / episode")
         controller = self.timing.groupby("strategy").compute_s.mean().rename("controller s / episode")
         per_episode = pd.concat([bound.rename("makespan ÷ bound [95% CI] (n)"), lost, controller],
                                 axis=1).reindex(table.index)
+        measure = "makespan" if metric == "makespan_s" else "mean completion"
         return "\n".join([
-            f"### Paired against `{reference}` (commitment rule: {self.config.commit}; closure info: "
-            f"{self.config.closure_info}; weight: {self.config.weight})", "",
-            "Makespan ratios per episode, geometric means with bootstrap 95% intervals: the primary one "
+            f"### Paired against `{reference}` by {measure} (commitment rule: {self.config.commit}; closure "
+            f"info: {self.config.closure_info}; weight: {self.config.weight})", "",
+            f"Ratios of {measure} per episode, geometric means with bootstrap 95% intervals: the primary one "
             "over every episode both strategies ran, a failed episode at the horizon (win / tie / loss "
             "count it; a tie is within 1%), the censored one over the episodes both finished; success "
             "over all episodes with Wilson intervals. *beats it*: the primary interval is below 1 and the "
             "strategy failed no more of the paired episodes than the reference (see docs/metrics.md). "
             "makespan ÷ bound: over the free-flow bound no execution can beat (n/a past "
             f"{MAX_TASKS} tasks).", "",
-            paired_markdown(table, reference, per_episode),
+            paired_markdown(table, reference, per_episode, measure),
         ])
 
     def all_closures(self) -> pd.DataFrame:

@@ -52,7 +52,7 @@ AXES = {"scenarios": "scenario", "strategies": "strategies", "seeds": "seed", "c
 AXIS_COLUMNS = ("setting", "cell", "run_seed", "closure_set", "commit", "closure_info", "weight", "demand")
 _PATHS = ("tasks_file", "policy", "vtype_file")
 #: RunConfig fields that shape the episodes drawn: the same for every row of a setting
-_EPISODE_FIELDS = ("fleet", "tasks", "tasks_file", "depots", "service_s")
+_EPISODE_FIELDS = ("fleet", "tasks", "tasks_file", "depots", "service_s", "arrivals", "hotspots")
 _NESTED = {"q": QConfig, "rewards": RewardConfig}
 NOT_RUN = "not run yet"
 

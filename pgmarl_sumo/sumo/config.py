@@ -32,6 +32,7 @@ from pgmarl_sumo.core.validation import (
     fail,
 )
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
+from pgmarl_sumo.sumo.arrivals import Arrivals, Hotspots, sample_arrivals
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
@@ -60,7 +61,13 @@ class RunConfig(EpisodeSettings):
     tasks: int = 6
     """Tasks M drawn per episode (ignored with ``tasks_file``)."""
     tasks_file: Path | None = None
-    """A tasks CSV ``task_id,edge,pos,service_s`` used in every episode."""
+    """A tasks CSV ``task_id,edge,pos,service_s[,release_s]`` used in every episode."""
+    arrivals: str = "none"
+    """How the episode's tasks arrive: ``none`` (all known at the start) or ``poisson:RATE_PER_HOUR`` (the
+    ``tasks`` requests arrive by a Poisson process of that rate)."""
+    hotspots: str = "none"
+    """With ``arrivals``: ``K[:RADIUS_M]`` places each request within RADIUS_M (default 300) of one of K
+    centres fixed per scenario (``none``: anywhere)."""
     strategies: tuple[str, ...] = default_names("sumo")
     """Strategies to run, each on the same tasks, depots and closures."""
     closures: tuple[Closure, ...] | None = None
@@ -106,6 +113,15 @@ class RunConfig(EpisodeSettings):
                      seed=SEED, service_s=NON_NEGATIVE_TIME, workers=Range(0, 1024))
         super().__post_init__()
         check_names(self, "strategies", SUMO_STRATEGIES)
+        for name, parse in (("arrivals", Arrivals.parse), ("hotspots", Hotspots.parse)):
+            try:
+                parse(getattr(self, name))
+            except ValueError as exc:
+                fail(self, name, str(exc))
+        if self.hotspots != "none" and self.arrivals == "none":
+            fail(self, "hotspots", "places requests that arrive: give arrivals too")
+        if self.tasks_file is not None and self.arrivals != "none":
+            fail(self, "arrivals", "a tasks file gives its own release times (release_s)")
         try:
             scenario = resolve_scenario(self.scenario)
         except InputError as exc:
@@ -140,11 +156,13 @@ def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
     """Per episode: (SUMO seed, tasks, depots), the same for every strategy."""
     static.apply(network, 0.0)
     fixed = read_tasks(cfg.tasks_file, network) if cfg.tasks_file else None
+    arrivals, hotspots = Arrivals.parse(cfg.arrivals), Hotspots.parse(cfg.hotspots)
     out = []
     for child in np.random.SeedSequence(cfg.seed).spawn(cfg.episodes):
         rng = np.random.default_rng(child)
         sumo_seed = int(rng.integers(0, 2**31 - 1))
-        tasks = fixed or sample_tasks(network, cfg.tasks, rng, cfg.service_s)
+        tasks = fixed or (sample_arrivals(network, cfg.tasks, arrivals, hotspots, rng, cfg.service_s)
+                          if arrivals else sample_tasks(network, cfg.tasks, rng, cfg.service_s))
         starts = depots or sample_points(network, cfg.fleet, rng, exclude={t.edge for t in tasks})
         out.append((sumo_seed, tuple(tasks), tuple(starts)))
     return out

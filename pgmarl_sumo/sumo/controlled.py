@@ -4,8 +4,9 @@ A service is a stop of ``service_s`` on the task edge at ``pos``, off the
 lane (a parking stop) so it blocks nobody; a vehicle without a task parks on
 its edge until it gets one; a vehicle that stands still on its way for
 ``stall_s`` gives its task back (:meth:`ControlledEpisode.watch_stall`).
-Dispatch runs once the whole fleet is on the road, whenever a service ends or
-a task is released, and after a closure change the platform learns of.
+Dispatch runs once the whole fleet is on the road, whenever a service ends, a
+task is given back or a new one arrives, and after a closure change the
+platform learns of.
 """
 
 from __future__ import annotations
@@ -66,6 +67,11 @@ class ControlledEpisode(Episode):
     def on_closure(self) -> None:
         if self.dispatched and self.controller.sees_closures:
             self.apply(self.controller.on_closure(self.state))
+            self.dispatch()
+
+    def on_arrival(self, tasks) -> None:
+        """New tasks are open: dispatch (once the first dispatch has run)."""
+        if self.dispatched:
             self.dispatch()
 
     def on_sighted(self, vehicles: list[int]) -> None:

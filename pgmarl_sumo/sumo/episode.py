@@ -62,7 +62,7 @@ class Episode:
         self.state = FleetState.create(len(job.depots), job.tasks, self.topology)
         self.depot_arc = np.array([self.topology.arc_index(e) for e, _ in job.depots], dtype=np.int64)
         self.reachable = reachable_tasks(self.network, self.closures.schedule, self.depot_arc,
-                                         self.state.task_arc, np.full(len(job.tasks), job.begin_s),
+                                         self.state.task_arc, job.begin_s + self.state.release_s,
                                          job.begin_s, job.end_s)
         """Tasks some execution could reach: those the episode is scored on, the same for every strategy."""
         self.recorder = Recorder(job.decision_window_s, job.sample_s)
@@ -88,6 +88,14 @@ class Episode:
 
     def on_sighted(self, vehicles: list[int]) -> None:
         """After a closure started at the junction each of ``vehicles`` is heading into (they see it)."""
+
+    def on_arrival(self, tasks: np.ndarray) -> None:
+        """After ``tasks`` were released (they are open now)."""
+
+    def idle_vehicles(self) -> int:
+        """Fleet vehicles on the road with no task to drive to or serve."""
+        st = self.state
+        return int((st.on_road & ~st.lost & (st.target < 0)).sum())
 
     def missed_stop(self, v: int) -> bool:
         """After vehicle v's teleport: whether it jumped past its service stop (then it is released)."""
@@ -142,6 +150,10 @@ class Episode:
                 if due and self.closures.started.size:
                     self.timed(self.on_sighted, self.heading_into(self.closures.started))
                 with self.span("loop_s"):
+                    arrived = st.arrive(t - job.begin_s)
+                if arrived.size:
+                    self.timed(self.on_arrival, arrived)
+                with self.span("loop_s"):
                     done = t >= job.end_s or (t > job.begin_s and self.settled())
                 if done:
                     break
@@ -151,7 +163,7 @@ class Episode:
                     self.clock["loop_s"] -= sim.sumo_s - sumo_before
                     t = sim.time
                     self.closures.on_departed(events.departed)
-                    self.recorder.on_step(events)
+                    self.recorder.on_step(events, t, self.idle_vehicles())
                     entered, finished = self.observe(events, t, odometers)
                 self.timed(self.control, t, entered, finished)
                 yield t
@@ -198,6 +210,9 @@ class Episode:
                         entered.append(v)
                         self.recorder.on_entry(v, arc, t)
             self.watch_stall(v, t, r.speed)
+        for vid in events.stops_started:
+            if vid in index:
+                st.start_service(index[vid], t)
         finished = [index[v] for v in events.stops_ended if v in index]
         finished += [index[v] for v in events.teleports_ended if v in index and self.missed_stop(index[v])]
         self.recorder.sample(t, readings, [vid for v, vid in enumerate(st.vehicles)

@@ -4,7 +4,8 @@ Counters: collisions (SUMO collisions involving a fleet vehicle), teleports
 and emergency stops network-wide, fleet teleports, fleet conflicts (two
 fleet vehicles entering the same edge within ``window_s``), routing
 decisions, commands SUMO refused, services a teleport jumped over, stalls
-(a vehicle on its way that stood still too long and gave its task back).
+(a vehicle on its way that stood still too long and gave its task back),
+the fleet's idle seconds; and each task's waiting and completion times.
 """
 
 from __future__ import annotations
@@ -32,8 +33,15 @@ class Recorder:
         self._last_entry: dict[int, tuple[float, int]] = {}
         self._rows: list[tuple] = []
         self._next_sample = 0.0
+        self.idle_s = 0.0
+        """Vehicle-seconds the fleet spent on the road with no task."""
+        self._last_t: float | None = None
 
-    def on_step(self, events: StepEvents) -> None:
+    def on_step(self, events: StepEvents, t: float | None = None, idle: int = 0) -> None:
+        """A simulation step ended at t with ``idle`` fleet vehicles on the road without a task before it."""
+        if t is not None:
+            self.idle_s += idle * (t - self._last_t) if self._last_t is not None else 0.0
+            self._last_t = t
         self.teleports += len(events.teleports_started)
         self.fleet_teleports += sum(v.startswith(FLEET_PREFIX) for v in events.teleports_started)
         self.emergency_stops += events.emergency_stops
@@ -70,26 +78,40 @@ class Recorder:
                odometers: np.ndarray, sumo_dir: Path) -> dict:
         """The episode's record: the ``episodes.csv`` metrics plus its tasks and trajectories.
 
-        A task no execution could reach (``reachable`` False) is ``unreachable`` unless done; every other
-        task not done is ``timeout``, and the episode fails: its makespan is the horizon (as on the grid).
-        ``done_at_s`` is SUMO time; the makespan counts from ``begin_s``.
+        A task released at or after the horizon is ``unreleased``; one no execution could reach
+        (``reachable`` False) is ``unreachable`` unless done; every other task not done is ``timeout``,
+        and the episode fails: its makespan is the horizon (as on the grid). Waiting (release to service
+        start) and completion (release to service end) count each reachable task, one not done at the
+        horizon. ``done_at_s`` and ``service_start_s`` are SUMO time; the makespan counts from ``begin_s``.
         """
+        reachable = np.asarray(reachable, dtype=bool)
         done = state.status == TaskStatus.DONE
-        status = ["done" if d else "timeout" if r else "unreachable"
-                  for d, r in zip(done.tolist(), np.asarray(reachable).tolist(), strict=True)]
+        unreleased = state.release_s >= horizon_s
+        status = np.where(done, "done", np.where(unreleased, "unreleased",
+                                                 np.where(reachable, "timeout", "unreachable"))).tolist()
         tasks = pd.DataFrame({
             "task_id": [t.task_id for t in state.tasks], "edge": [t.edge for t in state.tasks],
             "pos": [t.pos for t in state.tasks],
             "vehicle": [state.vehicles[v] if v >= 0 else "" for v in state.task_vehicle],
+            "release_s": state.release_s, "service_start_s": state.service_start,
             "done_at_s": state.done_at, "status": status,
         })
         success = "timeout" not in status
         last = float(np.nanmax(state.done_at)) - begin_s if done.any() else 0.0
         makespan = last if success else horizon_s
+        scored = reachable | done
+        release = state.release_s[scored]
+        end = np.where(done, state.done_at - begin_s, horizon_s)[scored] - release
+        wait = np.where(np.isfinite(state.service_start), state.service_start - begin_s,
+                        horizon_s)[scored] - release
         return {
             "n_vehicles": state.n, "n_tasks": len(state.tasks),
             "tasks_done": int(done.sum()), "tasks_unreachable": status.count("unreachable"),
             "success": success, "makespan_s": makespan, "distance_m": float(odometers.sum()),
+            "wait_mean_s": float(wait.mean()) if wait.size else np.nan,
+            "completion_mean_s": float(end.mean()) if end.size else np.nan,
+            "completion_p95_s": float(np.percentile(end, 95)) if end.size else np.nan,
+            "idle_s": self.idle_s,
             "decisions": self.decisions, "collisions": self.collisions, "conflicts": self.conflicts,
             "near_misses": count_ssm_conflicts(sumo_dir / "ssm.xml"),
             "teleports": self.teleports, "fleet_teleports": self.fleet_teleports,

@@ -22,7 +22,7 @@ _VEHICLE_VARS = ("VAR_ROAD_ID", "VAR_LANEPOSITION", "VAR_SPEED", "VAR_POSITION",
 #: simulation-wide event lists read every step through one subscription
 _EVENT_VARS = ("VAR_DEPARTED_VEHICLES_IDS", "VAR_ARRIVED_VEHICLES_IDS", "VAR_STOP_ENDING_VEHICLES_IDS",
                "VAR_TELEPORT_STARTING_VEHICLES_IDS", "VAR_TELEPORT_ENDING_VEHICLES_IDS",
-               "VAR_EMERGENCYSTOPPING_VEHICLES_IDS")
+               "VAR_EMERGENCYSTOPPING_VEHICLES_IDS", "VAR_STOP_STARTING_VEHICLES_IDS")
 #: SUMO's value for "no valid reading" (e.g. the position of a teleporting vehicle)
 INVALID = -1073741824.0
 
@@ -39,6 +39,7 @@ class StepEvents:
     emergency_stops: int = 0
     collisions: tuple[tuple[str, str], ...] = ()
     """(collider, victim) pairs."""
+    stops_started: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -115,10 +116,11 @@ class Simulator:
         self._sim.simulationStep()
         self.sumo_s += time.perf_counter() - t0
         res = self._sim.simulation.getSubscriptionResults()
-        dep, arr, stop, tp_s, tp_e, emerg = (tuple(res[k]) for k in self._events)
+        dep, arr, stop, tp_s, tp_e, emerg, stopping = (tuple(res[k]) for k in self._events)
         crashes = tuple((c.collider, c.victim) for c in self._sim.simulation.getCollisions())
         return StepEvents(departed=dep, arrived=arr, stops_ended=stop, teleports_started=tp_s,
-                          teleports_ended=tp_e, emergency_stops=len(emerg), collisions=crashes)
+                          teleports_ended=tp_e, emergency_stops=len(emerg), collisions=crashes,
+                          stops_started=stopping)
 
     def subscribe(self, vehicle: str) -> None:
         """Read ``vehicle`` in :meth:`readings` from now on."""
@@ -240,6 +242,10 @@ class Simulator:
         self._sim.person.add(person, edge, pos, depart=self.time)
         self._sim.person.appendDrivingStage(person, dest, lines="taxi")
         self._sim.person.subscribe(person, [self._tc.VAR_VEHICLE])
+
+    def idle_taxis(self) -> int:
+        """Fleet taxis with no customer to fetch or carry."""
+        return len(self._sim.vehicle.getTaxiFleet(0))
 
     def riders(self) -> dict[str, str]:
         """Vehicle each subscribed person is in (``""``: none)."""

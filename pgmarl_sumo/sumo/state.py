@@ -2,10 +2,10 @@
 
 Vehicle ``v`` is ``vehicles[v]``; task ``k`` is ``tasks[k]``. Invariants:
 
-- a task is ``OPEN`` (no vehicle holds it), ``ASSIGNED`` (vehicle
-  ``task_vehicle[k]`` is committed to it: ``target[v] == k`` and
-  ``committed[v]``) or ``DONE`` (``done_at[k]`` is set); a task never leaves
-  ``DONE``;
+- a task is ``FUTURE`` (not released yet: nobody knows of it), ``OPEN`` (no
+  vehicle holds it), ``ASSIGNED`` (vehicle ``task_vehicle[k]`` is committed to
+  it: ``target[v] == k`` and ``committed[v]``) or ``DONE`` (``done_at[k]`` is
+  set); a task never returns to ``FUTURE`` nor leaves ``DONE``;
 - a vehicle may target an ``OPEN`` task without being committed to it; the
   commitment rule of the run says when it commits: at dispatch, or when its
   service stop is set (``stop_set[v]``, which implies ``committed[v]``);
@@ -30,14 +30,16 @@ class TaskStatus(IntEnum):
     OPEN = 0
     ASSIGNED = 1
     DONE = 2
+    FUTURE = 3
 
 
 @dataclass
 class FleetState:
     """Where the fleet is and what it is doing.
 
-    Per task (``(m,)``): ``status``, ``task_vehicle``, ``done_at`` (SUMO time)
-    and ``task_arc``. Per vehicle (``(n,)``): ``target`` (task or -1),
+    Per task (``(m,)``): ``status``, ``task_vehicle``, ``done_at`` and
+    ``service_start`` (SUMO time), ``release_s`` (after the begin) and
+    ``task_arc``. Per vehicle (``(n,)``): ``target`` (task or -1),
     ``committed`` (keeps its target: no re-dispatch), ``stop_set`` (its
     service stop is set), ``arc`` (the last non-internal arc it was on, -1
     before it departs), ``lane_pos``, ``parked``, ``on_road``, ``on_internal``,
@@ -55,9 +57,11 @@ class FleetState:
         n, m = len(self.vehicles), len(self.tasks)
         self.index = {vid: i for i, vid in enumerate(self.vehicles)}
         self.task_arc = np.asarray(self.task_arc, dtype=np.int64)
-        self.status = np.full(m, TaskStatus.OPEN, dtype=np.int64)
+        self.release_s = np.array([t.release_s for t in self.tasks], dtype=np.float64)
+        self.status = np.where(self.release_s > 0, TaskStatus.FUTURE, TaskStatus.OPEN).astype(np.int64)
         self.task_vehicle = np.full(m, -1, dtype=np.int64)
         self.done_at = np.full(m, np.nan)
+        self.service_start = np.full(m, np.nan)
         self.target, self.arc, self.route_end, self.route_pos = (np.full(n, x, dtype=np.int64)
                                                                  for x in (-1, -1, -1, 0))
         self.committed, self.stop_set, self.parked, self.on_road, self.on_internal, self.lost, \
@@ -94,6 +98,18 @@ class FleetState:
         return self.routes[v][self.route_pos[v] + 1:]
 
     # --- transitions ------------------------------------------------------------------------
+    def arrive(self, elapsed_s: float) -> np.ndarray:
+        """The tasks released by ``elapsed_s`` seconds after the begin become open; returns them."""
+        due = np.flatnonzero((self.status == TaskStatus.FUTURE) & (self.release_s <= elapsed_s))
+        self.status[due] = TaskStatus.OPEN
+        return due
+
+    def start_service(self, v: int, t: float) -> None:
+        """Vehicle v stopped at t; its service begins if the stop is the one at its target."""
+        k = self.target[v]
+        if k >= 0 and self.stop_set[v] and self.arc[v] == self.task_arc[k]:
+            self.service_start[k] = t
+
     def set_route(self, v: int, arcs: tuple[int, ...]) -> None:
         """SUMO accepted ``arcs`` (starting with the one v is on) as v's route."""
         self.routes[v] = tuple(arcs)
@@ -130,6 +146,7 @@ class FleetState:
         if k >= 0 and self.committed[v]:
             self.status[k] = TaskStatus.OPEN
             self.task_vehicle[k] = -1
+            self.service_start[k] = np.nan
         self.committed[v] = self.stop_set[v] = False
         self.target[v] = -1
 

@@ -1,10 +1,12 @@
 """Inspection tasks and depots on a SUMO network: seeded sampling or a CSV file.
 
 A task is a point on an edge (``edge``, ``pos`` metres from its start) that a
-fleet vehicle must stop at for ``service_s`` seconds. Task CSV header:
-``task_id,edge,pos,service_s``. Sampled tasks and depots lie on distinct
-fleet-usable edges of the largest strongly connected part of the network
-(closures at t = 0 applied), at 20–80 % of the edge length.
+fleet vehicle must stop at for ``service_s`` seconds, known from ``release_s``
+seconds after the episode's begin. Task CSV header:
+``task_id,edge,pos,service_s[,release_s]`` (no ``release_s``: all at 0).
+Sampled tasks and depots lie on distinct fleet-usable edges of the largest
+strongly connected part of the network (closures at t = 0 applied), at 20–80 %
+of the edge length; :mod:`pgmarl_sumo.sumo.arrivals` draws tasks that arrive.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ class Task:
     """When the task becomes known, in seconds after the episode's begin."""
 
 
-def _usable_arcs(network: SumoNetwork) -> np.ndarray:
+def usable_arcs(network: SumoNetwork) -> np.ndarray:
     """Open arcs of the largest strongly connected component (line graph of turns)."""
     topo = network.topology
     open_ = ~topo.closed
@@ -67,7 +69,7 @@ def sample_points(
 ) -> list[tuple[str, float]]:
     """``count`` (edge, pos) points on distinct usable edges, none in ``exclude``."""
     topo = network.topology
-    strong = _usable_arcs(network)
+    strong = usable_arcs(network)
     arcs = [a for a in strong if topo.arc_ids[a] not in exclude and topo.arc_length[a] > 2 * EDGE_MARGIN_M]
     if len(arcs) < count:
         raise InputError(f"{network.net_file}: only {len(arcs)} usable edges for {count} points "
@@ -116,11 +118,17 @@ def read_tasks(path: str | Path, network: SumoNetwork) -> list[Task]:
             pos, service = float(row["pos"]), float(row["service_s"])
         except (TypeError, ValueError):
             raise InputError(f"{where}: pos/service_s: not a number") from None
+        try:
+            release = float(row.get("release_s") or 0.0)
+        except ValueError:
+            raise InputError(f"{where}: release_s: not a number") from None
         length = topo.arc_length[topo.arc_index(edge)]
         if not 0 <= pos <= length:
             raise InputError(f"{where}: pos: {pos:g} is outside edge {edge!r} (length {length:.1f} m)")
         if not 0 <= service < math.inf:
             raise InputError(f"{where}: service_s: must be a finite number ≥ 0, not {service:g}")
+        if not 0 <= release < math.inf:
+            raise InputError(f"{where}: release_s: must be a finite number ≥ 0, not {release:g}")
         pos = float(np.clip(pos, min(EDGE_MARGIN_M, length / 2), max(length - EDGE_MARGIN_M, length / 2)))
-        tasks.append(Task(tid, edge, pos, service))
+        tasks.append(Task(tid, edge, pos, service, release))
     return tasks

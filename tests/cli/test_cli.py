@@ -147,6 +147,9 @@ REFUSED = [
     (["run", "--close", "-219816216#0@30:900"], "--close: unknown edge or lane '-219816216#0'"),
     (["run", "--close=-219816216#0@30:900"], "--close: unknown edge or lane '-219816216#0'"),
     (["run", "--sumo-args=--mesosim"], "--sumo-args: mesosim: "),
+    (["run", "--arrivals", "poisson:0"], "--arrivals: must be none or poisson:RATE_PER_HOUR"),
+    (["run", "--hotspots", "3"], "--hotspots: places requests that arrive: give arrivals too"),
+    (["run", "--arrivals", "poisson:60", "--hotspots", "0"], "--hotspots: must be none, K or K:RADIUS_M"),
 ]
 
 
@@ -291,7 +294,7 @@ def test_configs_validate_in_python_too():
     assert cfg.scenario == scenario_path("irregular") and cfg.strategies == ("greedy",)
     assert cfg.closures == tuple(load_closures(scenario_path("irregular").parent / "closures.csv"))
     for bad in ({"fleet": 2.5}, {"fleet": True}, {"seed": -1}, {"horizon_s": math.inf},
-                {"scenario": "district1"}):
+                {"scenario": "district1"}, {"arrivals": "poisson:60", "tasks_file": Path("t.csv")}):
         with pytest.raises(InputError):
             RunConfig(**{"scenario": "district10", **bad})
     with pytest.raises(InputError, match="RunConfig.scenario: district1: scenario file not found"):

@@ -168,3 +168,21 @@ def test_a_vehicle_on_the_edge_before_a_closure_that_starts_drives_round_it_in_d
     assert result["success"] and result["fleet_lost"] == 0 and result["fleet_teleports"] == 0
     assert result["makespan_s"] < cut.end_s - 60.0  # the detour round the walls, not the reopening
     assert "F2F3" not in set(result["trajectories"].query(f"time_s < {cut.end_s}").edge)
+
+
+@pytest.mark.parametrize("strategy", ["sumo-taxi", "hungarian-bfs-replan"])
+def test_a_request_is_served_only_after_its_release_in_sumo(strategy, grid_job, tmp_path):
+    from pgmarl_sumo.sumo.tasks import Task
+
+    job, _, _, _ = grid_job
+    first = job.tasks[0]  # the taxi's pick-up time is one for the fleet: the tasks' service time
+    late = Task("late", first.edge, first.pos, first.service_s, release_s=90.0)
+    result = run_job(dataclasses.replace(job, strategy=strategy, tasks=(late, *job.tasks[1:]),
+                                         closures=(), out_dir=str(tmp_path)))
+    assert result["error"] == "", result.get("traceback")
+    tasks = result["tasks"].set_index("task_id")
+    assert result["success"] and (tasks.status == "done").all()
+    assert tasks.at["late", "service_start_s"] >= job.begin_s + 90.0
+    served = tasks.at["late", "done_at_s"] - tasks.at["late", "service_start_s"]
+    assert served == pytest.approx(first.service_s, abs=1.0)
+    assert result["idle_s"] > 0 and result["completion_mean_s"] > 0
