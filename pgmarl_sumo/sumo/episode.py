@@ -145,12 +145,13 @@ class Episode:
                         self.travel.on_step(t)
                     due = self.closures.due(t)
                     changed = due and self.closures.apply(t, fleet_arcs=st.arc[st.arc >= 0])
+                    seen = self.heading_into(self.closures.started) if due and self.closures.started.size \
+                        else []
+                    arrived = st.arrive(t - job.begin_s)
                 if changed:
                     self.timed(self.on_closure)
-                if due and self.closures.started.size:
-                    self.timed(self.on_sighted, self.heading_into(self.closures.started))
-                with self.span("loop_s"):
-                    arrived = st.arrive(t - job.begin_s)
+                if seen:
+                    self.timed(self.on_sighted, seen)
                 if arrived.size:
                     self.timed(self.on_arrival, arrived)
                 with self.span("loop_s"):
