@@ -76,8 +76,9 @@ def _disjoint_pairs(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rest, sub, starts
 
 
-def _split(walks: np.ndarray, combine) -> float:
-    """Min over splits of the tasks among the agents of ``combine`` over the agents' walks."""
+def split_cost(walks: np.ndarray, combine) -> float:
+    """Min over splits of the tasks among the agents of ``combine`` (``np.add``, ``np.maximum``) over the
+    agents' ``(agents, 2**M)`` walks."""
     rest, sub, starts = _disjoint_pairs(int(walks.shape[1]).bit_length() - 1)
     best = walks[0]  # best[s]: the agents so far covering exactly s
     for w in walks[1:]:
@@ -96,4 +97,4 @@ def fleet_bounds(start_dist: np.ndarray, task_dist: np.ndarray, service: np.ndar
     (2.0, 1.0)
     """
     walks = walk_costs(np.asarray(start_dist, float), np.asarray(task_dist, float), service, release)
-    return _split(walks, np.add), _split(walks, np.maximum)
+    return split_cost(walks, np.add), split_cost(walks, np.maximum)

@@ -19,7 +19,7 @@ GROUPS: dict[str, list] = {
                         ("horizon_s", "--horizon"), ("stall_s", "--stall")],
     "closures and information": ["closure_info", "weight"],
     "strategies": ["strategies", "policy", "episodes", "seed", "commit", "switch_margin", "ties",
-                   "taxi_dispatch"],
+                   "taxi_dispatch", "objective", "vrp_effort", ("vrp_time_limit_s", "--vrp-time-limit")],
     "output": ["workers"],
     "training (when no --policy is given)": ["training", "sumo_shaping", ("q.episodes", "--train-episodes"),
                                              ("q.max_steps", "--train-max-steps"), *LEARNING],

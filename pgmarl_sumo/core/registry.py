@@ -2,7 +2,7 @@
 
 The one list the command line, the grid runners and the SUMO runner read;
 the factories live with the implementations (:func:`pgmarl_sumo.grid.strategies.make_strategy`
-for the grid, :func:`pgmarl_sumo.sumo.controllers.make_controller` and
+for the grid, :func:`pgmarl_sumo.sumo.strategies.make_controller` and
 :mod:`pgmarl_sumo.sumo.worker` for SUMO). On the grid, any strategy also runs
 behind the safety shield as ``<name>+shield``.
 """
@@ -36,6 +36,8 @@ STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("hungarian-bfs", ("grid", "sumo"), "Hungarian assignment + shortest routes (the paper's "
                  "Auction+BFS); in SUMO blind to later closures"),
     StrategyInfo("hungarian-bfs-replan", ("sumo",), "hungarian-bfs re-planning routes a closure cuts"),
+    StrategyInfo("vrp", ("sumo",), "rolling-horizon vehicle routing: each vehicle's sequence of open tasks "
+                 "(--objective makespan|completion), its legs driven as hungarian-bfs-replan's"),
     StrategyInfo("hungarian-pp", ("grid",), "Hungarian assignment + prioritized space-time planning"),
     StrategyInfo("hungarian-cbs", ("grid",), "Hungarian assignment + conflict-based search per leg "
                  "(collision-free, optimal or bounded)"),

@@ -52,11 +52,11 @@ EPISODE_COLUMNS: tuple[str, ...] = (
     "idle_s", "distance_m", "decisions", "collisions", "conflicts",
     "near_misses", "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes",
     "command_errors", "fleet_lost", "missed_stops", "stalls", "background_teleports",
-    "background_time_loss_s", "error",
+    "background_time_loss_s", "replans", "planner_timeouts", "error",
 )
 #: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
 TIMING_COLUMNS: tuple[str, ...] = (
-    "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s")
+    "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s", "replan_median_s")
 
 
 @dataclass

@@ -15,11 +15,12 @@ import numpy as np
 
 from pgmarl_sumo.core.policy_file import load_policy
 from pgmarl_sumo.sumo.adapter import SumoNetwork
-from pgmarl_sumo.sumo.controllers import Controller, make_controller
+from pgmarl_sumo.sumo.controllers import Controller
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.episode import Episode
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.sim import Simulator
+from pgmarl_sumo.sumo.strategies import make_controller
 
 #: a parking stop lasts "forever" (until the vehicle is dispatched)
 PARK_S = 1e7
@@ -34,8 +35,7 @@ class ControlledEpisode(Episode):
         super().__init__(job, sim, network)
         self.controller = self.make_controller(job)
         self.controller.truth = self.closures.truth.topology
-        self.controller.switch_margin = job.switch_margin
-        self.controller.ties = job.ties
+        self.controller.use(job)
         self.dispatched = False
         self.released = False
         """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""
@@ -48,6 +48,10 @@ class ControlledEpisode(Episode):
 
     def setup(self) -> None:
         self.controller.prepare(self.state)
+
+    def run(self) -> dict:
+        """The episode's record with the controller's planner figures (``replans``, …)."""
+        return {**super().run(), **self.controller.stats()}
 
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
         """Finish services, dispatch (first once the whole fleet is on the road), steer."""

@@ -24,11 +24,12 @@ import numpy as np
 from pgmarl_sumo.allocation.assignment import hungarian
 from pgmarl_sumo.core.loops import LoopMemory
 from pgmarl_sumo.core.observation import STATE_KINDS, encode_one
-from pgmarl_sumo.core.qtable import QConfig, QTable, greedy_action
+from pgmarl_sumo.core.qtable import QTable, greedy_action
 from pgmarl_sumo.core.topology import Topology
 from pgmarl_sumo.sumo import hop_kernel
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
+from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.state import FleetState
 
@@ -64,6 +65,15 @@ class Controller:
         self.topology = network.topology
         self.router = router
         self.commit = commit
+
+    def use(self, job: Job) -> None:
+        """Take the dispatch rules of the episode's job (the episode calls it)."""
+        self.switch_margin = job.switch_margin
+        self.ties = job.ties
+
+    def stats(self) -> dict:
+        """Planner figures the episode reports (none by default)."""
+        return {}
 
     def closures_at(self, state: FleetState, v: int, u: int) -> Topology:
         """The closures vehicle v goes by at junction u: as they are at the junction it is heading into
@@ -496,27 +506,3 @@ class NextHopController(QController):
 #: the methods :mod:`~pgmarl_sumo.sumo.hop_kernel` repeats (with ``wish``)
 _KERNEL_REPEATS = ("decide", "step", "fallback", "moves", "closures_at", "choose", "sense", "claimed",
                    "yields")
-
-CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c for c in (RouteController, ReplanController, GreedyController, QController,
-                        LearnedYieldController, NextHopController)}
-
-
-def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QTable | None,
-                    rng: np.random.Generator, commit: Commit = "late") -> Controller:
-    """The controller of strategy ``name``; ``KeyError`` lists the valid names.
-
-    ``nexthop`` runs the pgmarl executor: it needs ``policy`` only for the
-    observation settings, and without one uses next-hop-sign with teammates.
-    """
-    if issubclass(CONTROLLERS.get(name, Controller), QController):
-        if policy is None and name != NextHopController.name:
-            raise ValueError(f"the {name} strategy needs a policy")
-        policy = policy or QTable.zeros(1, QConfig(state_kind="next-hop-sign", sensing="static+teammates"))
-        return CONTROLLERS[name](network, router, policy, rng, commit)
-    try:
-        return CONTROLLERS[name](network, router, commit)
-    except KeyError:
-        raise KeyError(f"unknown SUMO strategy {name!r}; valid: {', '.join(CONTROLLERS)}") from None
-
-

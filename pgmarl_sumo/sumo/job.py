@@ -54,10 +54,21 @@ class EpisodeSettings:
     """What the Hungarian dispatch does among equally good assignments: keep the tasks vehicles hold
     (``held``), or take whatever the solver returns (``solver``, under which tasks swap back and forth
     between vehicles at every dispatch)."""
+    objective: Literal["makespan", "completion"] = field(default="makespan", repr=False,
+                                                         metadata=KEYED_WHEN_SET)
+    """What the ``vrp`` planner minimises: the ``makespan`` (when its last planned task ends) or the mean
+    ``completion`` time of the tasks (release to service end)."""
+    vrp_effort: int = field(default=20, repr=False, metadata=KEYED_WHEN_SET)
+    """The ``vrp`` solver's search per solve, deterministic for a seed: PyVRP iterations per bisection
+    probe (makespan) or OR-Tools solutions (completion)."""
+    vrp_time_limit_s: float = field(default=2.0, repr=False, metadata=KEYED_WHEN_SET)
+    """Wall-clock safety limit of a ``vrp`` solve (s); a solve it stops is counted in
+    ``planner_timeouts``, and its plan depends on the machine's speed."""
 
     def __post_init__(self) -> None:
         check_fields(self, horizon_s=POSITIVE_TIME, decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
-                     demand=Range(0.0, 100.0), switch_margin=Range(0.0, 0.99))
+                     demand=Range(0.0, 100.0), switch_margin=Range(0.0, 0.99), vrp_effort=Range(1, 100_000),
+                     vrp_time_limit_s=POSITIVE_TIME)
         try:
             ClosureInfo.parse(self.closure_info)
         except ValueError as exc:

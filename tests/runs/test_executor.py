@@ -366,9 +366,11 @@ def test_an_option_added_later_changes_no_key_until_it_is_set():
 
     job = Job(strategy="pgmarl", episode=0, seed=1, sumocfg="a.sumocfg", tasks=(Task("t", "e", 1.0, 2.0),),
               depots=(("e", 0.5),), closures=(Closure("e", 0.0, 9.0),), static_closures=(), horizon_s=60.0)
-    before = {k: v for k, v in dataclasses.asdict(job).items() if k != "switch_margin"}
+    later = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s")
+    before = {k: v for k, v in dataclasses.asdict(job).items() if k not in later}
     assert job_key("x", job) == job_key("x", before)
     assert job_key("x", dataclasses.replace(job, switch_margin=0.2)) != job_key("x", job)
+    assert job_key("x", dataclasses.replace(job, objective="completion")) != job_key("x", job)
     assert job_key("x", dataclasses.replace(job, seed=2)) != job_key("x", job)
 
 
@@ -385,6 +387,7 @@ def test_an_option_whose_default_changed_the_rule_keys_the_new_rule_and_keeps_th
               depots=(("e", 0.5),), closures=(), static_closures=(), horizon_s=60.0)
     assert job.ties == "held"
     old = dataclasses.replace(job, ties="solver")
-    before = {k: v for k, v in dataclasses.asdict(old).items() if k not in ("switch_margin", "ties")}
+    later = ("switch_margin", "ties", "objective", "vrp_effort", "vrp_time_limit_s")
+    before = {k: v for k, v in dataclasses.asdict(old).items() if k not in later}
     assert job_key("x", old) == job_key("x", before)
     assert job_key("x", job) != job_key("x", old)

@@ -11,11 +11,11 @@ from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.grid.strategies import QPolicy
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
-from pgmarl_sumo.sumo.controllers import make_controller
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.knowledge import ClosureInfo, ClosureKnowledge
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.state import FleetState
+from pgmarl_sumo.sumo.strategies import make_controller
 from pgmarl_sumo.sumo.tasks import Task
 from pgmarl_sumo.sumo.traveltimes import PERIOD_S, SAMPLE_S, LiveTravelTimes
 

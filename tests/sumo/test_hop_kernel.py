@@ -12,9 +12,10 @@ from pgmarl_sumo.core.observation import N_STATES
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.grid.strategies import QPolicy
 from pgmarl_sumo.sumo.adapter import load_network
-from pgmarl_sumo.sumo.controllers import QController, make_controller
+from pgmarl_sumo.sumo.controllers import QController
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.state import FleetState
+from pgmarl_sumo.sumo.strategies import make_controller
 from pgmarl_sumo.sumo.tasks import Task
 from pgmarl_sumo.sumo_nets import scenario_path
 

@@ -185,8 +185,8 @@ def test_a_policy_that_circles_is_broken_out_of_its_loop_whatever_its_length(tmp
 
 
 def test_nobody_yields_to_a_parked_teammate(tmp_path):
-    from pgmarl_sumo.sumo.controllers import make_controller
     from pgmarl_sumo.sumo.routes import TurnRouter
+    from pgmarl_sumo.sumo.strategies import make_controller
 
     net = lattice_network(OPEN_4X4)
     topo = net.topology
@@ -269,8 +269,8 @@ def test_a_route_a_rerouter_changed_is_set_again_even_with_the_edges_the_runner_
 
 
 def test_the_switching_margin_keeps_a_task_unless_another_saves_more():
-    from pgmarl_sumo.sumo.controllers import make_controller
     from pgmarl_sumo.sumo.routes import TurnRouter
+    from pgmarl_sumo.sumo.strategies import make_controller
 
     net = lattice_network(OPEN_4X4)
     topo = net.topology
@@ -294,8 +294,9 @@ def test_among_equally_good_assignments_the_dispatch_keeps_the_held_tasks():
     """Two vehicles on one edge cost the same to every task, so handing them their two tasks either way
     round costs the same: ``held`` keeps what they hold, the solver's pick swaps them, and a task that
     is better by more than the tolerance still wins."""
-    from pgmarl_sumo.sumo.controllers import TIE_TOLERANCE, make_controller
+    from pgmarl_sumo.sumo.controllers import TIE_TOLERANCE
     from pgmarl_sumo.sumo.routes import TurnRouter
+    from pgmarl_sumo.sumo.strategies import make_controller
 
     net = lattice_network(OPEN_4X4)
     topo = net.topology

@@ -1,0 +1,259 @@
+"""Vehicle routing over open tasks: each vehicle's sequence of tasks from where it is.
+
+A :class:`VrpInstance` holds costs from each vehicle's start to each task, between tasks, each task's
+service time and the time each vehicle is free at its start (routes are open: a vehicle ends at its
+last task). Two objectives: ``makespan`` (the latest end of any vehicle's sequence) and
+``completion`` (the sum of the tasks' service ends). :func:`solve` states each with the solver that
+does it well (``benchmarks/bench_vrp.py``): the makespan with PyVRP's hybrid genetic search, whose
+objective is a sum, as a bisection over a shift duration every route must keep; the completion sum
+with OR-Tools' routing library (soft bounds on the arrival times). Both start from a previous plan
+completed earliest-end first (:func:`append_greedily`) and are bounded by iterations or solutions
+(deterministic for a seed) and a wall-clock safety limit. :func:`exact_cost` is the exact dynamic
+program over subsets for small instances (the test oracle); :func:`plan_cost` evaluates sequences.
+Costs are floats (``inf``: no route); the solvers work in integers of 1/:data:`SCALE`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from pgmarl_sumo.allocation.bounds import split_cost, walk_costs
+
+Objective = Literal["makespan", "completion"]
+#: solver units per cost unit (tenths of a second or of a metre)
+SCALE = 10
+#: the integer cost of a leg without a route: never worth taking
+NO_ROUTE = 10**9
+#: OR-Tools: weight of the completion sum against the total work (driving and service), its tie-break
+PRIMARY_WEIGHT = 100
+#: PyVRP: the bisection stops when the makespan is known to within this fraction
+BISECTION_TOLERANCE = 0.005
+
+
+@dataclass(frozen=True)
+class VrpInstance:
+    """Open-route VRP data: ``start[i, k]`` from vehicle i's start to task k, ``between[j, k]`` from task j
+    to task k, ``service[k]``, ``free_at[i]`` (when vehicle i is free at its start)."""
+
+    start: np.ndarray
+    between: np.ndarray
+    service: np.ndarray
+    free_at: np.ndarray
+
+    @property
+    def n_vehicles(self) -> int:
+        return self.start.shape[0]
+
+    @property
+    def n_tasks(self) -> int:
+        return self.start.shape[1]
+
+
+def plan_cost(inst: VrpInstance, routes: list[list[int]], objective: Objective) -> float:
+    """The objective of ``routes`` (one task sequence per vehicle)."""
+    ends, completions = [], []
+    for i, route in enumerate(routes):
+        t, here = float(inst.free_at[i]), None
+        for k in route:
+            t += (inst.start[i, k] if here is None else inst.between[here, k]) + inst.service[k]
+            completions.append(t)
+            here = k
+        ends.append(t)
+    return max(ends, default=0.0) if objective == "makespan" else float(np.sum(completions))
+
+
+def _latencies(start: np.ndarray, between: np.ndarray, service: np.ndarray) -> np.ndarray:
+    """``(vehicles, 2**M)`` least sum of service ends of each vehicle serving each subset (walks built
+    backwards: the leg into a task counts once for every task served from it on)."""
+    n, m = start.shape
+    masks = np.arange(1 << m)
+    size = np.array([bin(s).count("1") for s in masks])
+    # first[s, j]: least sum over the subset s served from task j (first in s), times from j's arrival
+    first = np.full((masks.size, m), np.inf)
+    for j in range(m):
+        first[1 << j, j] = service[j]
+    for c in range(2, m + 1):
+        for s in masks[size == c]:
+            for j in np.flatnonzero((s >> np.arange(m)) & 1):
+                rest = s ^ (1 << j)
+                ks = np.flatnonzero((rest >> np.arange(m)) & 1)
+                first[s, j] = service[j] * c + np.min(between[j, ks] * (c - 1) + first[rest, ks])
+    out = np.full((n, masks.size), np.inf)
+    out[:, 0] = 0.0
+    with np.errstate(invalid="ignore"):
+        out[:, 1:] = np.min(start[:, None, :] * size[None, 1:, None] + first[None, 1:, :], axis=2)
+    return out
+
+
+def exact_cost(inst: VrpInstance, objective: Objective) -> float:
+    """The optimum of ``inst`` by dynamic programming over subsets (exponential: small instances only)."""
+    start = inst.start + inst.free_at[:, None]
+    if objective == "makespan":
+        walks = walk_costs(start, inst.between, inst.service)
+        walks[:, 0] = inst.free_at
+        return split_cost(walks, np.maximum)
+    return split_cost(_latencies(start, inst.between, inst.service), np.add)
+
+
+def append_greedily(inst: VrpInstance, routes: list[list[int]] | None = None) -> list[list[int]]:
+    """``routes`` (default: none) with every task they miss appended, one at a time, where it ends
+    soonest: the vehicle and task whose service would end first."""
+    n, m = inst.n_vehicles, inst.n_tasks
+    routes = [list(r) for r in routes] if routes else [[] for _ in range(n)]
+    left = np.ones(m, dtype=bool)
+    end = inst.free_at.astype(float).copy()
+    arrive = np.empty((n, m))
+    for i, route in enumerate(routes):
+        here = None
+        for k in route:
+            end[i] += (inst.start[i, k] if here is None else inst.between[here, k]) + inst.service[k]
+            left[k], here = False, k
+        arrive[i] = end[i] + (inst.start[i] if here is None else inst.between[here]) + inst.service
+    for _ in range(int(left.sum())):
+        pick = np.where(left[None, :], arrive, np.inf)
+        i, k = np.unravel_index(np.argmin(pick), pick.shape)
+        if not np.isfinite(pick[i, k]):  # no vehicle reaches the rest: the first task each is left
+            i, k = 0, int(np.flatnonzero(left)[0])
+        routes[i].append(int(k))
+        left[k], end[i] = False, pick[i, k]
+        arrive[i] = end[i] + inst.between[k] + inst.service
+    return routes
+
+
+def _units(x: np.ndarray) -> np.ndarray:
+    return np.where(np.isfinite(x), np.round(np.where(np.isfinite(x), x, 0.0) * SCALE), NO_ROUTE).astype(
+        np.int64)
+
+
+def _lower_bound(inst: VrpInstance) -> float:
+    """No plan ends before every task's nearest vehicle could have served it, nor before a vehicle is free."""
+    nearest = np.min(inst.start + inst.free_at[:, None], axis=0) + inst.service
+    reachable = nearest[np.isfinite(nearest)]
+    return float(max(reachable.max(initial=0.0), inst.free_at.max(initial=0.0)))
+
+
+def _pyvrp_data(inst: VrpInstance, shift_end: int):
+    """The instance for PyVRP with every route ending by ``shift_end`` (solver units): depots are the
+    vehicles' starts and one sink every route ends at (free of cost), clients the tasks."""
+    import pyvrp
+
+    n, m = inst.n_vehicles, inst.n_tasks
+    size = n + 1 + m
+    matrix = np.full((size, size), NO_ROUTE, dtype=np.int64)
+    matrix[:n, n + 1:] = _units(inst.start)
+    matrix[n + 1:, n + 1:] = _units(inst.between)
+    matrix[:n + 1 + m, n] = 0
+    np.fill_diagonal(matrix, 0)
+    free_at = _units(inst.free_at)
+    return pyvrp.ProblemData(
+        [pyvrp.Location(0, 0) for _ in range(size)],
+        [pyvrp.Client(location=n + 1 + k, service_duration=int(d))
+         for k, d in enumerate(_units(inst.service))],
+        [pyvrp.Depot(location=i) for i in range(n + 1)],
+        [pyvrp.VehicleType(1, start_depot=i, end_depot=n, tw_early=int(free_at[i]),
+                           shift_duration=max(0, shift_end - int(free_at[i])), unit_distance_cost=0,
+                           unit_duration_cost=1) for i in range(n)],
+        [matrix], [matrix])
+
+
+def _makespan(inst: VrpInstance, start: list[list[int]], iterations: int, time_limit_s: float,
+              seed: int) -> list[list[int]]:
+    """Bisection over the shift end: the least PyVRP finds every route keeping, each probe warm-started
+    from the best plan so far."""
+    import pyvrp
+    from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria
+
+    best, deadline = start, time.perf_counter() + time_limit_s
+    high = int(np.ceil(plan_cost(inst, best, "makespan") * SCALE))
+    low = int(_lower_bound(inst) * SCALE)
+    while high - low > max(1, BISECTION_TOLERANCE * high) and time.perf_counter() < deadline:
+        mid = (low + high) // 2
+        data = _pyvrp_data(inst, mid)
+        warm = pyvrp.Solution(data, [pyvrp.Route(data, r, i) for i, r in enumerate(best) if r])
+        left = max(deadline - time.perf_counter(), 0.0)
+        stop = MultipleCriteria([MaxIterations(iterations), MaxRuntime(left)])
+        found = pyvrp.solve(data, stop=stop, seed=seed, display=False, collect_stats=False,
+                            initial_solution=warm).best
+        if found.is_feasible():
+            routes = [[] for _ in range(inst.n_vehicles)]
+            for r in found.routes():
+                routes[r.vehicle_type()] = [a.idx for a in r if a.is_client()]
+            best = routes
+            high = min(mid, int(np.ceil(plan_cost(inst, best, "makespan") * SCALE)))
+        else:
+            low = mid
+    return best
+
+
+#: OR-Tools: the local search moves tried (its insertion-based LNS moves cost seconds on 250 nodes)
+MOVES = ("use_relocate", "use_exchange", "use_cross", "use_two_opt", "use_or_opt")
+
+
+def _completion(inst: VrpInstance, start: list[list[int]], solutions: int,
+                time_limit_s: float) -> list[list[int]]:
+    """Guided local search on the sum of arrival times (soft upper bounds of 0), ties by total work."""
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+    from ortools.util import optional_boolean_pb2
+
+    n, m = inst.n_vehicles, inst.n_tasks
+    sink, size = m + n, m + n + 1
+    transit = np.full((size, size), NO_ROUTE, dtype=np.int64)
+    service = _units(inst.service)
+    transit[:m, :m] = np.minimum(_units(inst.between) + service[:, None], NO_ROUTE)
+    transit[m:m + n, :m] = _units(inst.start)
+    transit[:m, sink] = service
+    transit[m:m + n, sink] = 0
+    np.fill_diagonal(transit, 0)
+    manager = pywrapcp.RoutingIndexManager(size, n, [m + i for i in range(n)], [sink] * n)
+    routing = pywrapcp.RoutingModel(manager)
+    cost = routing.RegisterTransitMatrix(transit.tolist())
+    routing.SetArcCostEvaluatorOfAllVehicles(cost)
+    free_at = _units(inst.free_at)
+    routing.AddDimension(cost, 0, int(free_at.max() + min(transit.sum(), NO_ROUTE)) + 1, False, "time")
+    clock = routing.GetDimensionOrDie("time")
+    for i in range(n):
+        clock.CumulVar(routing.Start(i)).SetValue(int(free_at[i]))
+    for k in range(m):
+        clock.SetCumulVarSoftUpperBound(manager.NodeToIndex(k), 0, PRIMARY_WEIGHT)
+    params = pywrapcp.DefaultRoutingSearchParameters()
+    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    moves = params.local_search_operators
+    for f in moves.DESCRIPTOR.fields:
+        setattr(moves, f.name, optional_boolean_pb2.BOOL_TRUE if f.name in MOVES
+                else optional_boolean_pb2.BOOL_FALSE)
+    params.solution_limit = solutions
+    params.time_limit.FromMilliseconds(max(1, int(time_limit_s * 1000)))
+    found = routing.SolveFromAssignmentWithParameters(
+        routing.ReadAssignmentFromRoutes([[manager.NodeToIndex(k) for k in r] for r in start], True), params)
+    if found is None:
+        return start
+    routes = []
+    for i in range(n):
+        route, index = [], found.Value(routing.NextVar(routing.Start(i)))
+        while not routing.IsEnd(index):
+            route.append(manager.IndexToNode(index))
+            index = found.Value(routing.NextVar(index))
+        routes.append(route)
+    return routes
+
+
+def solve(inst: VrpInstance, objective: Objective, *, effort: int = 20, time_limit_s: float = 5.0,
+          seed: int = 0, initial: list[list[int]] | None = None) -> tuple[list[list[int]], bool]:
+    """A task sequence per vehicle covering every task, and whether the wall-clock limit stopped the
+    search before its ``effort`` (PyVRP iterations per bisection probe, or OR-Tools solutions): then
+    the plan depends on the machine's speed. ``initial`` (tasks of the instance only) is completed by
+    :func:`append_greedily`. A task no vehicle can reach still gets a place; the caller leaves those
+    out."""
+    start = append_greedily(inst, initial)
+    if inst.n_tasks == 0:
+        return start, False
+    began = time.perf_counter()
+    if objective == "makespan":
+        routes = _makespan(inst, start, effort, time_limit_s, seed)
+    else:
+        routes = _completion(inst, start, effort, time_limit_s)
+    return routes, time.perf_counter() - began >= 0.98 * time_limit_s

@@ -1,0 +1,115 @@
+"""``vrp``: a rolling-horizon vehicle-routing planner over every open task the platform knows.
+
+At the platform's dispatch events it plans each vehicle's sequence of tasks
+(:func:`pgmarl_sumo.allocation.vrp.solve`) and gives each free vehicle the first task of its sequence
+as its target, under the run's commitment rule. A free vehicle starts from its position (the rest of
+its edge plus the field from the edge's end, :meth:`~pgmarl_sumo.sumo.routes.TurnRouter.point_costs`);
+a committed one from its task, once it has reached and served it. Costs are the router's fields under
+the closures the platform knows, service times converted into the router's unit. The plan is solved
+again when an event brings what it did not foresee (a task arrives or is given back, a vehicle is
+lost or stalls, the platform learns of a closure, the costs change); a service end it foresaw gives
+the vehicle the next task of its sequence. Legs are driven as ``hungarian-bfs-replan`` drives them.
+``docs/strategies.md`` states the rules.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import numpy as np
+
+from pgmarl_sumo.allocation.vrp import Objective, VrpInstance, solve
+from pgmarl_sumo.sumo.controllers import ReplanController
+from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.state import FleetState, TaskStatus
+
+
+class VrpController(ReplanController):
+    """``vrp``: targets from a vehicle-routing plan of every open task; legs as the re-planner's."""
+
+    name = "vrp"
+    #: what the plan minimises, the solver's effort and wall-clock limit per solve, and its seed (the
+    #: episode sets them from its job)
+    objective: Objective = "makespan"
+    effort = 20
+    time_limit_s = 2.0
+    seed = 0
+
+    def use(self, job: Job) -> None:
+        super().use(job)
+        self.objective, self.effort, self.time_limit_s = job.objective, job.vrp_effort, job.vrp_time_limit_s
+        self.seed = job.seed
+
+    def prepare(self, state: FleetState) -> None:
+        self.sequences: dict[int, list[int]] = {}
+        """Per vehicle, its planned tasks in order (a committed vehicle's target first)."""
+        self._facts: tuple | None = None
+        """What the plan was made for: the vehicles it plans, the closures and costs it knew."""
+        self._unplanned: set[int] = set()
+        """Open tasks no vehicle could reach when the plan was made."""
+        self.solve_s: list[float] = []
+        """Seconds of each solve."""
+        self.timeouts = 0
+        """Solves the wall-clock limit stopped (their plans depend on the machine's speed)."""
+        limits, length = self.network.speed_limit, self.topology.arc_length
+        self.cost_per_s = 1.0 if self.router.weight == "traveltime" or limits is None else \
+            float((length * limits).sum() / length.sum())
+        """Router cost of a second of service: 1 under travel times; under lengths the network's
+        length-weighted mean speed limit (m/s)."""
+
+    def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
+        """(vehicle, first task of its planned sequence or -1) for each free vehicle whose target
+        changes; the plan is solved again unless it foresaw this event."""
+        planners = np.flatnonzero((state.arc >= 0) & ~state.lost & ~state.stalled)
+        tasks = np.flatnonzero((state.status == TaskStatus.OPEN) | (state.status == TaskStatus.ASSIGNED))
+        done = state.status == TaskStatus.DONE
+        self.sequences = {v: [k for k in seq if not done[k]] for v, seq in self.sequences.items()}
+        facts = (tuple(planners.tolist()), self.topology.version, id(self.router.step_cost))
+        foreseen = {k for seq in self.sequences.values() for k in seq} | self._unplanned
+        if facts != self._facts or foreseen != set(tasks.tolist()):
+            self._solve(state, planners, tasks)
+            self._facts = facts
+        pick = np.array([(self.sequences.get(v) or [-1])[0] for v in free.tolist()], dtype=np.int64)
+        news = (pick != state.target[free]) | (pick < 0) | state.parked[free]
+        yield from zip(free[news].tolist(), pick[news].tolist(), strict=True)
+
+    def _solve(self, state: FleetState, planners: np.ndarray, tasks: np.ndarray) -> None:
+        """Plan ``tasks`` (open, or held by committed vehicles, which keep them first) over ``planners``."""
+        committed = state.committed[planners] & (state.target[planners] >= 0)
+        held = set(state.target[planners[committed]].tolist())
+        todo = np.array([k for k in tasks.tolist() if k not in held], dtype=np.int64)
+        pos = np.array([t.pos for t in state.tasks])
+        service = np.array([t.service_s for t in state.tasks]) * self.cost_per_s
+        arcs, at = state.arc[planners].copy(), state.lane_pos[planners].copy()
+        free_at = np.zeros(planners.size)
+        for i in np.flatnonzero(committed):  # a committed vehicle starts at its task, once served
+            k = int(state.target[planners[i]])
+            leg = self.router.point_costs([arcs[i]], [at[i]], [state.task_arc[k]], [pos[k]])[0, 0]
+            free_at[i] = (leg if np.isfinite(leg) else 0.0) + service[k]
+            arcs[i], at[i] = state.task_arc[k], pos[k]
+        start = self.router.point_costs(arcs, at, state.task_arc[todo], pos[todo])
+        reachable = np.isfinite(start).any(axis=0)  # a task no vehicle can reach stays open, unplanned
+        self._unplanned = set(todo[~reachable].tolist())
+        todo, start = todo[reachable], start[:, reachable]
+        between = self.router.point_costs(state.task_arc[todo], pos[todo], state.task_arc[todo], pos[todo])
+        np.fill_diagonal(between, 0.0)
+        column = {k: j for j, k in enumerate(todo.tolist())}
+        initial = [[column[k] for k in self.sequences.get(v, []) if k in column] for v in planners.tolist()]
+        began = time.perf_counter()
+        routes, stopped = solve(VrpInstance(start, between, service[todo], free_at), self.objective,
+                                effort=self.effort, time_limit_s=self.time_limit_s, seed=self.seed,
+                                initial=initial)
+        self.solve_s.append(time.perf_counter() - began)
+        self.timeouts += stopped
+        self.sequences = {}
+        for i, (v, route) in enumerate(zip(planners.tolist(), routes, strict=True)):
+            first = [int(state.target[v])] if committed[i] else []
+            # a first leg the vehicle has no route for (the solver had to place an unreachable pair)
+            legs = [int(todo[j]) for j in route] if not route or np.isfinite(start[i, route[0]]) else []
+            self.sequences[v] = first + legs
+
+    def stats(self) -> dict:
+        solves = self.solve_s
+        return {"replans": len(solves), "planner_timeouts": self.timeouts,
+                "replan_median_s": float(np.median(solves)) if solves else float("nan")}

@@ -1,0 +1,90 @@
+"""Vehicle routing over open tasks: the solvers against the exact dynamic program."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from pgmarl_sumo.allocation.vrp import (
+    BISECTION_TOLERANCE,
+    VrpInstance,
+    append_greedily,
+    exact_cost,
+    plan_cost,
+    solve,
+)
+
+
+def random_instance(rng: np.random.Generator, n: int, m: int) -> VrpInstance:
+    points = rng.uniform(0, 1000, size=(n + m, 2))
+    dist = np.linalg.norm(points[:, None] - points[None], axis=2) / 10  # 10 m/s
+    return VrpInstance(dist[:n, n:], dist[n:, n:], rng.uniform(0, 60, m), rng.uniform(0, 50, n))
+
+
+def brute_force(inst: VrpInstance, objective: str) -> float:
+    """Every split of the tasks and every order."""
+    n, m = inst.n_vehicles, inst.n_tasks
+    best = np.inf
+    for owner in itertools.product(range(n), repeat=m):
+        routes = []
+        for i in range(n):
+            mine = [k for k in range(m) if owner[k] == i]
+            routes.append(min((list(p) for p in itertools.permutations(mine)), default=[],
+                              key=lambda r, i=i: plan_cost(VrpInstance(inst.start[i:i + 1], inst.between,
+                                                                       inst.service, inst.free_at[i:i + 1]),
+                                                           [r], objective)))
+        best = min(best, plan_cost(inst, routes, objective))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("objective", ["makespan", "completion"])
+def test_the_exact_program_equals_brute_force(seed, objective):
+    rng = np.random.default_rng(seed)
+    inst = random_instance(rng, int(rng.integers(1, 4)), int(rng.integers(1, 6)))
+    assert exact_cost(inst, objective) == pytest.approx(brute_force(inst, objective))
+
+
+@pytest.mark.parametrize("objective", ["makespan", "completion"])
+def test_solve_reaches_the_exact_optimum_on_small_instances(objective):
+    """Makespan (PyVRP, bisection) within its tolerance; completion (OR-Tools) within 2% on 20 instances;
+    the earliest-end start alone is several per cent off on some."""
+    rng = np.random.default_rng(0)
+    worst, greedy_worst = 1.0, 1.0
+    for _ in range(20):
+        inst = random_instance(rng, int(rng.integers(1, 4)), int(rng.integers(1, 9)))
+        routes, stopped = solve(inst, objective, effort=50)
+        assert sorted(sum(routes, [])) == list(range(inst.n_tasks)) and not stopped
+        exact = exact_cost(inst, objective)
+        worst = max(worst, plan_cost(inst, routes, objective) / exact)
+        greedy_worst = max(greedy_worst, plan_cost(inst, append_greedily(inst), objective) / exact)
+    assert worst <= (1 + BISECTION_TOLERANCE if objective == "makespan" else 1.02) + 1e-9
+    assert greedy_worst > 1.03  # the check has something to find
+
+
+@pytest.mark.parametrize("objective", ["makespan", "completion"])
+def test_a_solve_is_deterministic_for_a_seed_and_keeps_a_warm_start_it_cannot_improve(objective):
+    inst = random_instance(np.random.default_rng(5), 4, 12)
+    first, _ = solve(inst, objective, seed=3)
+    assert solve(inst, objective, seed=3)[0] == first
+    again, _ = solve(inst, objective, seed=3, initial=first)
+    assert plan_cost(inst, again, objective) <= plan_cost(inst, first, objective) + 1e-6
+
+
+def test_vehicles_free_later_and_unreachable_pairs_are_planned_round():
+    start = np.array([[10.0, np.inf], [np.inf, 10.0]])  # each vehicle reaches one task only
+    between = np.array([[0.0, np.inf], [np.inf, 0.0]])
+    inst = VrpInstance(start, between, np.array([5.0, 5.0]), np.array([0.0, 100.0]))
+    for objective in ("makespan", "completion"):
+        routes, _ = solve(inst, objective)
+        assert routes == [[0], [1]]
+        assert plan_cost(inst, routes, "makespan") == pytest.approx(115.0)
+
+
+def test_greedy_appends_where_a_service_ends_first():
+    inst = VrpInstance(np.array([[1.0, 50.0], [40.0, 2.0]]), np.array([[0.0, 5.0], [5.0, 0.0]]),
+                       np.array([1.0, 1.0]), np.zeros(2))
+    assert append_greedily(inst) == [[0], [1]]
+    assert append_greedily(inst, [[1], []]) == [[1], [0]]  # a kept plan, completed where it ends first
