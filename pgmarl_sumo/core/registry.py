@@ -41,6 +41,8 @@ STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("hungarian-pp", ("grid",), "Hungarian assignment + prioritized space-time planning"),
     StrategyInfo("hungarian-cbs", ("grid",), "Hungarian assignment + conflict-based search per leg "
                  "(collision-free, optimal or bounded)"),
+    StrategyInfo("vrp-cbs", ("grid",), "a minimum-makespan sequence plan of every task, each leg by "
+                 "conflict-based search (hungarian-cbs's legs)"),
     StrategyInfo("greedy", ("grid", "sumo"), "each vehicle heads for its Manhattan-nearest task"),
     StrategyInfo("sumo-taxi", ("sumo",), "SUMO's own device.taxi dispatch (tasks as ride requests)"),
 )}

@@ -8,7 +8,9 @@ layer, only when a task was completed) → report. Counting (``docs/paper.md``):
 until every task is done, ``collisions`` blocked moves (static plus agent).
 
 A task is done when any agent stands on its node after a step. Targets come
-from an allocator over BFS distances to the remaining tasks; an agent left
+from an allocator over BFS distances to the remaining tasks (or, with the
+``vrp`` allocator, the first task of each agent's sequence in a plan of all of
+them, :func:`pgmarl_sumo.allocation.vrp.solve` for the makespan); an agent left
 without a task waits (target -1) instead of chasing another's.
 """
 
@@ -26,6 +28,8 @@ from pgmarl_sumo.grid.moves import resolve
 
 Reassign = Literal["on-completion", "every-step"]
 Metric = Literal["bfs", "manhattan"]
+#: the allocator that plans every agent's sequence of tasks (its first one is the target)
+SEQUENCES = "vrp"
 
 
 @dataclass(frozen=True)
@@ -58,7 +62,7 @@ class FleetEnv:
 
     Args:
         topology: the network (its closure mask is respected at every step).
-        allocator: name in :data:`allocation.ALLOCATORS`.
+        allocator: name in :data:`allocation.ALLOCATORS`, or :data:`SEQUENCES`.
         metric: the allocator's cost: ``bfs`` hop distance (closure-aware) or
             ``manhattan`` distance of the coordinates (the naive baseline's).
         reassign: ``on-completion`` (recompute targets when a task is done,
@@ -75,8 +79,8 @@ class FleetEnv:
         reassign: Reassign = "on-completion",
         max_steps: int = 200,
     ) -> None:
-        if allocator not in ALLOCATORS:
-            raise KeyError(f"unknown allocator {allocator!r}; valid: {', '.join(ALLOCATORS)}")
+        if allocator not in ALLOCATORS and allocator != SEQUENCES:
+            raise KeyError(f"unknown allocator {allocator!r}; valid: {', '.join([*ALLOCATORS, SEQUENCES])}")
         self.topology = topology
         self.allocator = allocator
         self.metric = metric
@@ -112,9 +116,23 @@ class FleetEnv:
         else:
             xy = self.topology.xy
             cost = np.abs(xy[self.pos][:, None, :] - xy[self.tasks[left]][None, :, :]).sum(axis=2)
-        pick = ALLOCATORS[self.allocator](cost)
+        pick = self._first_of_sequences(cost, left) if self.allocator == SEQUENCES else \
+            ALLOCATORS[self.allocator](cost)
         self.targets = left[pick] if left.size else pick
         self.targets[pick < 0] = -1
+
+    def _first_of_sequences(self, cost: np.ndarray, left: np.ndarray) -> np.ndarray:
+        """The first task (an index into ``left``) of each agent's sequence in a minimum-makespan plan
+        of every remaining task (a visit takes no time; seed 0), -1 for an agent the plan leaves idle."""
+        from pgmarl_sumo.allocation.vrp import VrpInstance, solve
+
+        between = self.potentials.field[left][:, self.tasks[left]].T
+        reachable = np.isfinite(cost).any(axis=0)
+        keep = np.flatnonzero(reachable)
+        inst = VrpInstance(cost[:, keep], between[np.ix_(keep, keep)], np.zeros(keep.size),
+                           np.zeros(self.pos.size))
+        routes, _ = solve(inst, "makespan")
+        return np.array([keep[r[0]] if r else -1 for r in routes], dtype=np.int64)
 
     def target_fields(self) -> np.ndarray:
         """``(agents, nodes)`` distance field of each agent's target (``inf`` rows if none)."""

@@ -1,13 +1,15 @@
-"""Centralised planners over the Hungarian targets, executed open loop: references, not policies.
+"""Centralised planners over the dispatch's targets, executed open loop: references, not policies.
 
-Both take the targets of ``hungarian-bfs`` and plan every agent's path jointly in
-space-time; the plan is followed step by step and recomputed when a target
+They take the targets of ``hungarian-bfs`` (or of a sequence plan) and plan every agent's path jointly
+in space-time; the plan is followed step by step and recomputed when a target
 changes, when it runs out and when an agent is not where it says.
 ``hungarian-pp`` (:class:`HungarianPP`) is prioritized planning, the agent farthest
 from its target first; ``hungarian-cbs`` (:class:`HungarianCBS`) conflict-based
 search per leg, optimal then bounded (w = 1.5) within a node budget, then a
-partial leg, then prioritized planning. :meth:`HungarianCBS.stats` counts how each
-leg was solved. ``docs/grid.md`` states the horizon, costs and tie rules.
+partial leg, then prioritized planning; ``vrp-cbs`` (:class:`VrpCBS`) the same legs
+to the targets of a sequence plan of every task (the ``vrp`` allocator).
+:meth:`HungarianCBS.stats` counts how each leg was solved. ``docs/grid.md`` states
+the horizon, costs and tie rules.
 """
 
 from __future__ import annotations
@@ -170,3 +172,12 @@ class HungarianCBS(_PlannedStrategy):
             return plan
         finally:
             self.plan_s += time.perf_counter() - start
+
+
+@dataclass
+class VrpCBS(HungarianCBS):
+    """A minimum-makespan sequence plan of every task (each agent's first task its target), each leg by
+    conflict-based search as ``hungarian-cbs``'s."""
+
+    name = "vrp-cbs"
+    allocator = "vrp"

@@ -20,7 +20,7 @@ from pgmarl_sumo.core.qtable import QTable, greedy_actions
 from pgmarl_sumo.core.registry import SHIELD_SUFFIX, strategy_names
 from pgmarl_sumo.core.topology import DOWN, LEFT, RIGHT, STAY, UP
 from pgmarl_sumo.grid.fleet import FleetEnv
-from pgmarl_sumo.grid.planned import HungarianCBS, HungarianPP
+from pgmarl_sumo.grid.planned import HungarianCBS, HungarianPP, VrpCBS
 from pgmarl_sumo.grid.shield import Shielded
 from pgmarl_sumo.grid.strategy import Strategy
 from pgmarl_sumo.grid.training import observe
@@ -80,7 +80,7 @@ class QPolicy(QTable, Strategy):
 
 BASELINES: dict[str, Callable[[], Strategy]] = {
     "greedy": Greedy, "hungarian-bfs": HungarianBFS, "hungarian-pp": HungarianPP,
-    "hungarian-cbs": HungarianCBS,
+    "hungarian-cbs": HungarianCBS, "vrp-cbs": VrpCBS,
 }
 #: the paper's three strategies (the ``paper`` command's default)
 STRATEGY_NAMES: tuple[str, ...] = ("greedy", "hungarian-bfs", "pgmarl")

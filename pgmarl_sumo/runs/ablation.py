@@ -40,7 +40,7 @@ from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
 TieBreak = Literal["random", "first"]
 #: centralised or baseline strategies run on the same scenarios as every variant
 REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "hungarian-cbs",
-                               "greedy")
+                               "vrp-cbs", "greedy")
 #: the pseudo-row of each scenario's lower bounds (:meth:`pgmarl_sumo.grid.maps.Scenario.bounds`)
 BOUND = "lower-bound"
 #: (metric, reference) ratios of the summary table; hungarian-cbs and the lower bound give the

@@ -59,8 +59,9 @@ class PaperConfig:
     strategies: tuple[str, ...] = STRATEGY_NAMES
     """Strategies to evaluate."""
     reference: str | None = "hungarian-cbs"
-    """Collision-free planner run on the same test scenarios for the optimality gap
-    (``reference.csv``; not in ``eval.csv``, the figures or the claims); None: none."""
+    """Collision-free planner run on the same test scenarios for the optimality gap, beside
+    ``vrp-cbs`` (its legs to a sequence plan's targets) (``reference.csv``; not in ``eval.csv``, the
+    figures or the claims); None: none."""
     q: QConfig = field(default_factory=QConfig)
     """Q-learning settings."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
@@ -157,7 +158,9 @@ class PaperReport:
                 "",
                 f"Each strategy's mean total steps and makespan over those of `{cfg.reference}` "
                 "(the same Hungarian assignments, each leg planned jointly by conflict-based search: "
-                "minimum sum of costs, no collision) and of `hungarian-bfs` on the same test scenarios. "
+                "minimum sum of costs, no collision) and of `hungarian-bfs` on the same test scenarios; "
+                f"`{SEQUENCE_PLANNER}` plans the same legs to the targets of a minimum-makespan sequence "
+                "plan of every task. "
                 f"`pgmarl{NO_LEARNING_SUFFIX}` is pgmarl's no-learning control: the same executor with "
                 "the Q-table replaced by \"move where the state's direction signs point\".",
                 "",
@@ -244,6 +247,8 @@ class EvalJob:
 #: pgmarl's no-learning control in ``reference.csv``: its executor, the table replaced by "move where
 #: the signs point".
 CONTROL = f"pgmarl{NO_LEARNING_SUFFIX}"
+#: run beside the reference: the reference's legs to the targets of a sequence plan of every task
+SEQUENCE_PLANNER = "vrp-cbs"
 
 
 def evaluate_strategies(job: EvalJob) -> dict:
@@ -317,7 +322,7 @@ def run_paper(
         rng = np.random.default_rng(seq_tests)
         scenarios = [sample_scenario(grid, cfg.n_agents, cfg.n_tasks, rng) for _ in range(cfg.tests)]
 
-    names = [*cfg.strategies, *([cfg.reference] if cfg.reference else []), CONTROL]
+    names = [*cfg.strategies, *([cfg.reference, SEQUENCE_PLANNER] if cfg.reference else []), CONTROL]
     # in this process: one job of every strategy; else one job per strategy, queued to the workers
     groups = [tuple(names)] if workers <= 1 and backend == "local" else [(n,) for n in names]
     jobs = [EvalJob(cfg, q, tuple(scenarios), g) for g in groups]

@@ -270,10 +270,28 @@ def test_ablation_and_paper_summaries_show_the_optimality_gap(tmp_path, short_pa
     assert "plan ms" in summary
     paper, out = short_paper_run
     gap = paper.gap().set_index("strategy")
-    assert set(gap.index) == {"greedy", "hungarian-bfs", "pgmarl", "hungarian-cbs", "pgmarl:no-learning"}
+    assert set(gap.index) == {"greedy", "hungarian-bfs", "pgmarl", "hungarian-cbs", "vrp-cbs",
+                              "pgmarl:no-learning"}
     ev = paper.eval[paper.eval["strategy"] == "hungarian-bfs"]
     ref = paper.reference[paper.reference["strategy"] == "hungarian-cbs"]
     want = ev["total_steps"].mean() / ref["total_steps"].mean()
     assert gap.at["hungarian-bfs", "steps ÷ hungarian-cbs"] == pytest.approx(want)
     assert "## Optimality gap" in (out / "summary.md").read_text()
     assert (out / "reference.csv").exists()
+
+
+def test_vrp_cbs_reaches_the_makespan_bound_where_hungarian_cbs_does_not():
+    """On the paper's map the sequence plan's targets give the exact makespan bound in every one of 12
+    sampled scenarios; the one-task-at-a-time Hungarian targets miss it in some."""
+    grid = GridMap(PAPER_MAP)
+    rng = np.random.default_rng(0)
+    worse = 0
+    for i in range(12):
+        s = sample_scenario(grid, 3, 6, rng)
+        bound = s.bounds()[1]
+        spans = {name: run_episode(make_strategy(name), grid.topology, grid.nodes(s.agents),
+                                   grid.nodes(s.tasks), np.random.default_rng(i), 200).metrics()["makespan"]
+                 for name in ("vrp-cbs", "hungarian-cbs")}
+        assert spans["vrp-cbs"] == bound
+        worse += spans["hungarian-cbs"] > bound
+    assert worse > 0
