@@ -8,7 +8,8 @@ and prints, per row: controller seconds ÷ SUMO seconds (both from
 decision, the loop's own share, tasks done, and the workers' peak RSS. Then
 the growth exponent of controller time in the fleet size (least squares on
 log–log) per strategy, and a workers row: the same jobs with 1 and 2 workers
-(speed-up ÷ workers). With ``--switch-margins 0,0.2`` each size runs once per
+(speed-up ÷ workers). ``vrp`` rows add the median seconds of its solves (``replan s``) and how
+many it made. With ``--switch-margins 0,0.2`` each size runs once per
 dispatch switching margin (``run --switch-margin``), and with ``--ties held,solver``
 once per tie rule (``run --ties``), in the same run. With
 ``--repeats R`` each size runs R times (the same episodes) and a row shows the
@@ -73,6 +74,7 @@ def one_run(cfg: RunConfig) -> tuple[dict, float]:
     report = run_scenario(cfg, progress=False)
     wall = time.perf_counter() - start
     t = report.timing.groupby("strategy")[["compute_s", "sumo_s", "loop_s"]].sum()
+    replan = report.timing.groupby("strategy").replan_median_s.median()
     e = report.episodes.groupby("strategy")
     rows = {}
     for s in cfg.strategies:
@@ -82,6 +84,8 @@ def one_run(cfg: RunConfig) -> tuple[dict, float]:
                    "done": int(e.get_group(s)["tasks_done"].sum()),
                    "makespan_s": float(e.get_group(s)["makespan_s"].mean()),
                    "unreachable": int(e.get_group(s)["tasks_unreachable"].sum()),
+                   "replan_s": float(replan.get(s, np.nan)),
+                   "replans": float(e.get_group(s)["replans"].sum()),
                    "error": "; ".join(x for x in errors if x)}
     return rows, wall
 
@@ -90,7 +94,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--junctions", type=int, default=1500)
     ap.add_argument("--sizes", default="5/20,20/80,50/200,100/400", help="FLEET/TASKS,...")
-    ap.add_argument("--strategies", default="pgmarl,nexthop,hungarian-bfs-replan,sumo-taxi")
+    ap.add_argument("--strategies", default="pgmarl,nexthop,hungarian-bfs-replan,vrp,sumo-taxi")
     ap.add_argument("--horizon", type=float, default=1800.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-workers-row", action="store_true")
@@ -113,7 +117,8 @@ def main() -> None:
         policy = grid_policy(folder) if "pgmarl" in strategies else None
         print(f"city: {args.junctions} junctions (built in {time.perf_counter() - t0:.1f} s)")
         print(f"{'fleet/tasks':>11} {'margin':>6} {'ties':>6} {'strategy':<22} {'ctrl/SUMO':>9} "
-              f"{'loop/SUMO':>9} {'ms/decision':>11} {'done':>9} {'makespan':>8} {'wall s':>7}")
+              f"{'loop/SUMO':>9} {'ms/decision':>11} {'done':>9} {'makespan':>8} {'wall s':>7} "
+              f"{'replan s':>8} {'replans':>7}")
         controller: dict[tuple[str, float, str], list[tuple[int, float]]] = {}
         for fleet, tasks in sizes:
             for margin, ties in rules:
@@ -135,8 +140,10 @@ def main() -> None:
                     ctrl, loop = r["controller_s"] / r["sumo_s"], r["loop_s"] / r["sumo_s"]
                     done = f"{r['done']:>4}+{r['unreachable']}u/{tasks:<3}"
                     spread = f"  ({min(ratios):.3f}–{max(ratios):.3f})" if len(ratios) > 1 else ""
+                    replan = (f" {r['replan_s']:>8.3f} {r['replans']:>7.0f}" if np.isfinite(r["replan_s"])
+                              else "")
                     print(f"{fleet:>5}/{tasks:<5} {margin:>6g} {ties:>6} {s:<22} {ctrl:>9.3f} {loop:>9.3f} "
-                          f"{per:>11.3f} {done} {r['makespan_s']:>8.0f} {wall:>7.1f}{spread}")
+                          f"{per:>11.3f} {done} {r['makespan_s']:>8.0f} {wall:>7.1f}{replan}{spread}")
         rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         print(f"peak RSS of a worker: {rss:.0f} MiB")
         for (s, margin, ties), points in controller.items():
