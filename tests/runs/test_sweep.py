@@ -374,7 +374,7 @@ def test_the_shipped_study_files_define_every_row_on_shared_episodes(tmp_path, n
     rows = {label for c in sweep.cells for label in dict(c.rows).values()} | {
         s for c in sweep.cells for s in c.cfg.strategies if s not in dict(c.rows)}
     assert {"pgmarl (grid-trained)", "pgmarl (SUMO-trained)", "learned yielding (SUMO-trained)", "nexthop",
-            "hungarian-bfs", "replan (late)", "replan (dispatch)", "sumo-taxi"} <= rows
+            "hungarian-bfs", "replan (late)", "replan (dispatch)", "vrp", "sumo-taxi"} <= rows
     for setting in {c.setting for c in sweep.cells}:
         cells = [c for c in sweep.cells if c.setting == setting]
         for seed in {c.run_seed for c in cells}:  # one seed, one episode draw for every row
