@@ -74,7 +74,7 @@ def test_hot_spots_are_fixed_per_scenario_while_each_episodes_requests_differ():
         assert [t.release_s for t in tasks] == sorted(t.release_s for t in tasks)
 
 
-@pytest.mark.parametrize("strategy", ["hungarian-bfs-replan", "nexthop"])
+@pytest.mark.parametrize("strategy", ["hungarian-bfs-replan", "nexthop", "vrp"])
 def test_no_vehicle_heads_for_a_task_before_its_release_and_dispatch_runs_on_arrival(strategy, tmp_path):
     ep = _episode(strategy, tmp_path)
     steps, seen_early, started = ep.steps(), [], {}
