@@ -17,11 +17,11 @@ HELP = "the inspection fleet in a SUMO scenario, every strategy on the same epis
 #: ``run``'s config options by help group, in the order ``--help`` shows them.
 GROUPS: dict[str, list] = {
     "scenario": [("begin_s", "--begin"), "demand", "vclass", "vtype_file", "gui"],
-    "fleet and tasks": ["fleet", "tasks", "tasks_file", ("service_s", "--service"),
+    "fleet and tasks": ["fleet", "tasks", "tasks_file", "arrivals", "hotspots", ("service_s", "--service"),
                         ("horizon_s", "--horizon"), ("stall_s", "--stall")],
     "closures and information": ["closure_info", "weight"],
     "strategies": ["strategies", "policy", "episodes", "seed", "commit", "switch_margin", "ties",
-                   "taxi_dispatch"],
+                   "taxi_dispatch", "objective", "vrp_effort", ("vrp_time_limit_s", "--vrp-time-limit")],
     "output": ["workers"],
     "training (when no --policy is given)": ["training", "sumo_shaping", ("q.episodes", "--train-episodes"),
                                              ("q.max_steps", "--train-max-steps"), *LEARNING],

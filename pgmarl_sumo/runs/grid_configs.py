@@ -33,7 +33,7 @@ ALL_STRATEGIES: tuple[str, ...] = grid_strategy_names()
 TieBreak = Literal["random", "first"]
 #: centralised or baseline strategies run on the same scenarios as every variant
 REFERENCES: tuple[str, ...] = ("hungarian-bfs", "hungarian-bfs+shield", "hungarian-pp", "hungarian-cbs",
-                               "greedy")
+                               "vrp-cbs", "greedy")
 @dataclass(frozen=True)
 class Variant:
     """One PG-MARL configuration; defaults are the paper's."""
@@ -155,8 +155,9 @@ class PaperConfig:
     strategies: tuple[str, ...] = PAPER_STRATEGIES
     """Strategies to evaluate."""
     reference: str | None = "hungarian-cbs"
-    """Collision-free planner run on the same test scenarios for the optimality gap
-    (``reference.csv``; not in ``eval.csv``, the figures or the claims); None: none."""
+    """Collision-free planner run on the same test scenarios for the optimality gap, beside
+    ``vrp-cbs`` (its legs to a sequence plan's targets) (``reference.csv``; not in ``eval.csv``, the
+    figures or the claims); None: none."""
     q: QConfig = field(default_factory=QConfig)
     """Q-learning settings."""
     rewards: RewardConfig = field(default_factory=RewardConfig)

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pgmarl_sumo.allocation.bounds import MAX_TASKS
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.jobkeys import former_value, job_key, key_data
@@ -46,16 +47,18 @@ from pgmarl_sumo.sumo.worker import run_job
 
 EPISODE_COLUMNS: tuple[str, ...] = (
     "strategy", "episode", "seed", "scenario", "n_vehicles", "n_tasks", "tasks_done", "tasks_unreachable",
-    "success", "makespan_s", "distance_m", "decisions", "collisions", "conflicts", "near_misses",
-    "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes", "command_errors",
-    "fleet_lost", "missed_stops", "stalls", "background_teleports", "background_time_loss_s", "error",
+    "success", "makespan_s", "makespan_bound_s", "wait_mean_s", "completion_mean_s", "completion_p95_s",
+    "idle_s", "distance_m", "decisions", "collisions", "conflicts",
+    "near_misses", "teleports", "fleet_teleports", "emergency_stops", "closures_applied", "reroutes",
+    "command_errors", "fleet_lost", "missed_stops", "stalls", "background_teleports",
+    "background_time_loss_s", "replans", "planner_timeouts", "error",
 )
 #: The files :meth:`SumoReport.load` reads (besides policies and SUMO's outputs).
 RUN_FILES: tuple[str, ...] = ("manifest.json", "episodes.parquet", "timing.csv", "tasks.csv",
                               "trajectories.parquet", "closures.csv")
 #: Wall-clock columns, kept apart in ``timing.csv`` so result files are byte-identical across reruns.
 TIMING_COLUMNS: tuple[str, ...] = (
-    "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s")
+    "strategy", "episode", "compute_s", "loop_s", "sumo_s", "setup_s", "wall_s", "replan_median_s")
 
 
 @dataclass
@@ -161,13 +164,16 @@ class SumoReport:
             f"fleet vehicles entering the same edge within {cfg.decision_window_s:g} s. Makespan: a failed "
             "episode counts at the horizon.",
             "",
-            strategy_table(timed, ["makespan_s", "distance_m", "conflicts", "collisions",
-                                   "near_misses", "teleports", "background_time_loss_s"], label=str),
+            strategy_table(timed, ["makespan_s", "completion_mean_s", "idle_s", "distance_m", "conflicts",
+                                   "collisions", "near_misses", "teleports", "background_time_loss_s"],
+                           label=str),
             "",
         ]
         for reference in ("hungarian-bfs-replan", "nexthop"):
             if len(ok) and reference in set(ok.strategy):
                 lines += [self.paired(ok, reference), ""]
+                if cfg.arrivals != "none":
+                    lines += [self.paired(ok, reference, "completion_mean_s"), ""]
         if self.errors:
             lines += ["## Failed episodes", ""] + [f"- {e}" for e in self.errors] + [""]
         timing = self.manifest["timing"]
@@ -191,21 +197,29 @@ class SumoReport:
         return (f"{len(runtime)} runtime closure(s){never}; the network's own: {permanent} closed the whole "
                 f"run" + (f", {timed} timed" if timed else "") + ".")
 
-    def paired(self, ok: pd.DataFrame, reference: str) -> str:
-        """Every strategy against ``reference`` on the same episodes (:mod:`pgmarl_sumo.analysis.paired`)."""
-        from pgmarl_sumo.analysis.paired import paired_comparison, paired_markdown
+    def paired(self, ok: pd.DataFrame, reference: str, metric: str = "makespan_s") -> str:
+        """Every strategy against ``reference`` on the same episodes (:mod:`pgmarl_sumo.analysis.paired`),
+        by makespan or by mean completion time."""
+        from pgmarl_sumo.analysis.paired import bound_cells, bound_ratios, paired_comparison, paired_markdown
 
-        table = paired_comparison(ok, "makespan_s", reference, seed=self.config.seed)
+        table = paired_comparison(ok, metric, reference, seed=self.config.seed)
+        bound = bound_cells(bound_ratios(ok, "makespan_s", "makespan_bound_s", seed=self.config.seed))
         lost = ok.groupby("strategy").fleet_lost.mean().rename("fleet lost / episode")
         controller = self.timing.groupby("strategy").compute_s.mean().rename("controller s / episode")
-        per_episode = pd.concat([lost, controller], axis=1).reindex(table.index)
+        per_episode = pd.concat([bound.rename("makespan ÷ bound [95% CI] (n)"), lost, controller],
+                                axis=1).reindex(table.index)
+        measure = "makespan" if metric == "makespan_s" else "mean completion"
         return "\n".join([
-            f"### Paired against `{reference}` (commitment rule: {self.config.commit}; closure info: "
-            f"{self.config.closure_info}; weight: {self.config.weight})", "",
-            "Makespan ratios per episode on the episodes both strategies finished (failed episodes are "
-            "censored; n paired says how many); success over all episodes with Wilson intervals; a tie is "
-            "within 1%.", "",
-            paired_markdown(table, reference, per_episode),
+            f"### Paired against `{reference}` by {measure} (commitment rule: {self.config.commit}; closure "
+            f"info: {self.config.closure_info}; weight: {self.config.weight})", "",
+            f"Ratios of {measure} per episode, geometric means with bootstrap 95% intervals: the primary one "
+            "over every episode both strategies ran, a failed episode at the horizon (win / tie / loss "
+            "count it; a tie is within 1%), the censored one over the episodes both finished; success "
+            "over all episodes with Wilson intervals. *beats it*: the primary interval is below 1 and the "
+            "strategy failed no more of the paired episodes than the reference (see docs/metrics.md). "
+            "makespan ÷ bound: over the free-flow bound no execution can beat (n/a past "
+            f"{MAX_TASKS} tasks).", "",
+            paired_markdown(table, reference, per_episode, measure),
         ])
 
     def all_closures(self) -> pd.DataFrame:

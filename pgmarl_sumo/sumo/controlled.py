@@ -4,8 +4,9 @@ A service is a stop of ``service_s`` on the task edge at ``pos``, off the
 lane (a parking stop) so it blocks nobody; a vehicle without a task parks on
 its edge until it gets one; a vehicle that stands still on its way for
 ``stall_s`` gives its task back (:meth:`ControlledEpisode.watch_stall`).
-Dispatch runs once the whole fleet is on the road, whenever a service ends or
-a task is released, and after a closure change the platform learns of.
+Dispatch runs once the whole fleet is on the road, whenever a service ends, a
+task is given back or a new one arrives, and after a closure change the
+platform learns of.
 """
 
 from __future__ import annotations
@@ -14,11 +15,12 @@ import numpy as np
 
 from pgmarl_sumo.core.policy_file import load_policy
 from pgmarl_sumo.sumo.adapter import SumoNetwork
-from pgmarl_sumo.sumo.controllers import Controller, make_controller
+from pgmarl_sumo.sumo.controllers import Controller
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
 from pgmarl_sumo.sumo.episode import Episode
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.sim import Simulator
+from pgmarl_sumo.sumo.strategies import make_controller
 
 #: a parking stop lasts "forever" (until the vehicle is dispatched)
 PARK_S = 1e7
@@ -33,8 +35,7 @@ class ControlledEpisode(Episode):
         super().__init__(job, sim, network)
         self.controller = self.make_controller(job)
         self.controller.truth = self.closures.truth.topology
-        self.controller.switch_margin = job.switch_margin
-        self.controller.ties = job.ties
+        self.controller.use(job)
         self.dispatched = False
         self.released = False
         """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""
@@ -47,6 +48,10 @@ class ControlledEpisode(Episode):
 
     def setup(self) -> None:
         self.controller.prepare(self.state)
+
+    def run(self) -> dict:
+        """The episode's record with the controller's planner figures (``replans``, …)."""
+        return {**super().run(), **self.controller.stats()}
 
     def control(self, t: float, entered: list[int], finished: list[int]) -> None:
         """Finish services, dispatch (first once the whole fleet is on the road), steer."""
@@ -67,6 +72,15 @@ class ControlledEpisode(Episode):
         if self.dispatched and self.controller.sees_closures:
             self.apply(self.controller.on_closure(self.state))
             self.dispatch()
+
+    def on_arrival(self, tasks) -> None:
+        """New tasks are open: dispatch (once the first dispatch has run)."""
+        if self.dispatched:
+            self.dispatch()
+
+    def on_sighted(self, vehicles: list[int]) -> None:
+        if self.dispatched:
+            self.apply(self.controller.resee(self.state, vehicles))
 
     def dispatch(self) -> None:
         """Give free vehicles targets; start each newly targeted vehicle, park those without."""
@@ -116,6 +130,8 @@ class ControlledEpisode(Episode):
             st.target[v] = -1
             self.park(v)
         elif isinstance(d, Hop):
+            if st.stop_set[v] and st.task_arc[st.target[v]] not in d.route:
+                self.drop_stop(v)  # a new way that leaves out the task edge (it closed ahead)
             if self.set_route(v, d.route) and d.route[-1] == st.task_arc[st.target[v]] and not self.serve(v):
                 self.set_route(v, d.detour)
 
@@ -142,6 +158,12 @@ class ControlledEpisode(Episode):
             return False
         self.state.set_stop(v)
         return True
+
+    def drop_stop(self, v: int) -> None:
+        """Cancel vehicle v's service stop; it keeps its task."""
+        if not self.sim.cancel_next_stop(self.state.vehicles[v]):
+            self.recorder.command_errors += 1
+        self.state.drop_stop(v)
 
     def release(self, v: int) -> None:
         """Drop vehicle v's target (and its service stop if one was set)."""

@@ -24,11 +24,12 @@ import numpy as np
 from pgmarl_sumo.allocation.assignment import hungarian
 from pgmarl_sumo.core.loops import LoopMemory
 from pgmarl_sumo.core.observation import STATE_KINDS, encode_one
-from pgmarl_sumo.core.qtable import QConfig, QTable, greedy_action
+from pgmarl_sumo.core.qtable import QTable, greedy_action
 from pgmarl_sumo.core.topology import Topology
 from pgmarl_sumo.sumo import hop_kernel
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.decisions import Assign, Decision, Hop, Park, Route
+from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.state import FleetState
 
@@ -65,11 +66,36 @@ class Controller:
         self.router = router
         self.commit = commit
 
+    def use(self, job: Job) -> None:
+        """Take the dispatch rules of the episode's job (the episode calls it)."""
+        self.switch_margin = job.switch_margin
+        self.ties = job.ties
+
+    def stats(self) -> dict:
+        """Planner figures the episode reports (none by default)."""
+        return {}
+
     def closures_at(self, state: FleetState, v: int, u: int) -> Topology:
         """The closures vehicle v goes by at junction u: as they are at the junction it is heading into
         (it sees its exits), elsewhere as the platform knows them."""
         own = self.truth is not None and state.arc[v] >= 0 and self.topology.arc_dst[state.arc[v]] == u
         return self.truth if own else self.topology
+
+    def cut(self, state: FleetState, v: int) -> bool:
+        """Whether vehicle v's route ahead enters a closed edge as v sees them: its next edge (an exit of
+        the junction it is heading into) as it is, the edges after it as the platform knows them."""
+        ahead = state.route_ahead(v)
+        if not ahead:
+            return False
+        truth = self.topology if self.truth is None else self.truth
+        return bool(truth.closed[ahead[0]] or self.topology.closed[list(ahead)].any())
+
+    def driving(self, state: FleetState, v: int) -> bool:
+        """Whether vehicle v is on its way to its target and may still choose its way (not parked, not
+        crossing a junction, not on the task edge with its stop set)."""
+        k = state.target[v]
+        return bool(k >= 0 and not state.parked[v] and not state.lost[v] and not state.on_internal[v]
+                    and not (state.stop_set[v] and state.arc[v] == state.task_arc[k]))
 
     def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
         """(vehicle, task or -1) by Hungarian over route lengths, for each free vehicle but those that
@@ -99,8 +125,22 @@ class Controller:
         raise NotImplementedError
 
     def on_closure(self, state: FleetState) -> Iterator[Decision]:
-        """A closure changed (the loop dispatches afterwards); the default notices nothing."""
-        return iter(())
+        """The platform learned of a closure change (the loop dispatches afterwards): re-decide every
+        vehicle whose route ahead it cuts (:meth:`cut`)."""
+        return self.resee(state, range(state.n))
+
+    def resee(self, state: FleetState, vehicles) -> Iterator[Decision]:
+        """A closure started at the junction ``vehicles`` are heading into (each sees it at once):
+        re-decide those on their way whose route ahead it cuts (none, for a strategy blind to closures)."""
+        if not self.sees_closures:
+            return
+        for v in vehicles:
+            if self.driving(state, v) and self.cut(state, v):
+                yield from self.redecide(state, v)
+
+    def redecide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        """Decisions for a vehicle on its way whose route ahead was cut."""
+        raise NotImplementedError
 
     def on_enter(self, state: FleetState, vehicles: list[int]) -> Iterator[Decision]:
         """Vehicles entered a new edge; route strategies do nothing."""
@@ -122,26 +162,45 @@ class RouteController(Controller):
         # elsewhere every route leaves its first edge, so the two options would be one
         for leave_first in (False, True) if source == target else (False,):
             route = self.router.route(source, target, leave_first=leave_first)
+            if route is not None and self.sees_closures:
+                route = self.seen_route(state, v, route)
             if route is None:
                 break
             options.append(tuple(route))
         serve = serve or self.commit == "dispatch" or (bool(options) and len(options[0]) <= 2)
         return Route(v, tuple(options), serve=serve, replace=replace)
 
+    def seen_route(self, state: FleetState, v: int, route: list[int]) -> list[int] | None:
+        """``route`` (the platform's shortest), unless its next edge is an exit of the junction v is heading
+        into that v sees closed: then the route through the open exit cheapest to the target from there."""
+        truth = self.truth
+        if truth is None or len(route) < 2 or not truth.closed[route[1]] or state.arc[v] != route[0]:
+            return route
+        to_task, step = self.router.costs_to(route[-1]), self.router.step_cost
+        exits = [int(b) for b in self.network.next_arcs(route[0])
+                 if not truth.closed[b] and np.isfinite(to_task[b])]
+        if not exits:
+            return None
+        hop = min(exits, key=lambda b: step[b] + to_task[b])
+        return [route[0], *self.router.route(hop, route[-1])]
+
     def start(self, state: FleetState, v: int) -> Iterator[Decision]:
         yield self.plan(state, v)
 
     def on_enter(self, state: FleetState, vehicles: list[int]) -> Iterator[Decision]:
-        """Late commitment: set the service stop once the task edge is next."""
+        """Late commitment: set the service stop once the task edge is next; a vehicle that sees its next
+        edge closed re-plans (:meth:`resee`)."""
+        replanned = set()
+        for d in self.resee(state, vehicles):
+            replanned.add(d.vehicle)
+            yield d
         for v in vehicles:
-            if state.target[v] >= 0 and not state.stop_set[v] and len(state.route_ahead(v)) <= 1:
+            if v not in replanned and state.target[v] >= 0 and not state.stop_set[v] \
+                    and len(state.route_ahead(v)) <= 1:
                 yield self.plan(state, v, serve=True)
 
-    def on_closure(self, state: FleetState) -> Iterator[Decision]:
-        closed = self.topology.closed
-        for v in np.flatnonzero((state.target >= 0) & ~state.parked):
-            if closed[list(state.route_ahead(v))].any():
-                yield self.plan(state, v, replace=True)
+    def redecide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        yield self.plan(state, v, replace=True)
 
 
 class ReplanController(RouteController):
@@ -191,6 +250,9 @@ class EdgeController(Controller):
     def idle(self, state: FleetState, v: int) -> Iterator[Decision]:
         """A vehicle without a target entered an edge: it parks until the next dispatch."""
         yield Park(v)
+
+    def redecide(self, state: FleetState, v: int) -> Iterator[Decision]:
+        return self.decide(state, v)
 
     def moves(self, a: int, closures: Topology | None = None) -> tuple[int, tuple[int, ...]]:
         """(junction at arc a's end, arc of each feasible compass move from a, or -1), open under
@@ -444,27 +506,3 @@ class NextHopController(QController):
 #: the methods :mod:`~pgmarl_sumo.sumo.hop_kernel` repeats (with ``wish``)
 _KERNEL_REPEATS = ("decide", "step", "fallback", "moves", "closures_at", "choose", "sense", "claimed",
                    "yields")
-
-CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c for c in (RouteController, ReplanController, GreedyController, QController,
-                        LearnedYieldController, NextHopController)}
-
-
-def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QTable | None,
-                    rng: np.random.Generator, commit: Commit = "late") -> Controller:
-    """The controller of strategy ``name``; ``KeyError`` lists the valid names.
-
-    ``nexthop`` runs the pgmarl executor: it needs ``policy`` only for the
-    observation settings, and without one uses next-hop-sign with teammates.
-    """
-    if issubclass(CONTROLLERS.get(name, Controller), QController):
-        if policy is None and name != NextHopController.name:
-            raise ValueError(f"the {name} strategy needs a policy")
-        policy = policy or QTable.zeros(1, QConfig(state_kind="next-hop-sign", sensing="static+teammates"))
-        return CONTROLLERS[name](network, router, policy, rng, commit)
-    try:
-        return CONTROLLERS[name](network, router, commit)
-    except KeyError:
-        raise KeyError(f"unknown SUMO strategy {name!r}; valid: {', '.join(CONTROLLERS)}") from None
-
-

@@ -3,9 +3,12 @@
 :class:`Episode` is the fixed skeleton: start SUMO → insert the fleet at its
 depots → each step: apply due closures → ``simulationStep`` → read the fleet
 → finish services, lose vehicles, note edge entries → :meth:`Episode.control`
-→ record. It ends when every task is done, when the remaining tasks are
-unreachable and no closure change is pending, or at the horizon (tasks left:
-``timeout``, or ``unreachable`` if no fleet vehicle can reach them then).
+→ record. Which tasks count is fixed before it starts
+(:mod:`pgmarl_sumo.sumo.reach`: reachable from a depot under the true closures); it ends
+when every reachable task is done, when nothing the fleet could still do is left (every
+vehicle lost, or no remaining task reachable from where the fleet is, with no closure
+change pending), or at the horizon. A reachable task left open is ``timeout``: the episode
+failed.
 
 :class:`~pgmarl_sumo.sumo.controlled.ControlledEpisode` drives with one of our controllers
 (:mod:`pgmarl_sumo.sumo.controllers`) and applies their decisions through the
@@ -24,9 +27,11 @@ import numpy as np
 
 from pgmarl_sumo.core.closures import ClosureSchedule
 from pgmarl_sumo.sumo.adapter import SumoNetwork, load_network
+from pgmarl_sumo.sumo.bound import free_flow_router, makespan_bound
 from pgmarl_sumo.sumo.job import Job, sumo_command
 from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.live_closures import LiveClosures
+from pgmarl_sumo.sumo.reach import reachable_tasks
 from pgmarl_sumo.sumo.recorder import Recorder
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.sim import Simulator, StepEvents
@@ -55,9 +60,13 @@ class Episode:
         self.closures = LiveClosures(self.sim, self.network, runtime, static,
                                      ClosureInfo.parse(job.closure_info))
         self.reach = self.router if self.closures.knowledge.exact else TurnRouter(self.closures.truth)
-        """Routes under the true closures: what is reachable."""
+        """Routes under the true closures as they are now: what the fleet can still reach."""
         self.state = FleetState.create(len(job.depots), job.tasks, self.topology)
         self.depot_arc = np.array([self.topology.arc_index(e) for e, _ in job.depots], dtype=np.int64)
+        self.reachable = reachable_tasks(self.network, self.closures.schedule, self.depot_arc,
+                                         self.state.task_arc, job.begin_s + self.state.release_s,
+                                         job.begin_s, job.end_s)
+        """Tasks some execution could reach: those the episode is scored on, the same for every strategy."""
         self.recorder = Recorder(job.decision_window_s, job.sample_s)
         self.clock = {"setup_s": 0.0, "loop_s": 0.0, "compute_s": 0.0}
 
@@ -78,6 +87,17 @@ class Episode:
 
     def on_closure(self) -> None:
         """After the platform learned of a closure change (it altered the Topology's mask)."""
+
+    def on_sighted(self, vehicles: list[int]) -> None:
+        """After a closure started at the junction each of ``vehicles`` is heading into (they see it)."""
+
+    def on_arrival(self, tasks: np.ndarray) -> None:
+        """After ``tasks`` were released (they are open now)."""
+
+    def idle_vehicles(self) -> int:
+        """Fleet vehicles on the road with no task to drive to or serve."""
+        st = self.state
+        return int((st.on_road & ~st.lost & (st.target < 0)).sum())
 
     def missed_stop(self, v: int) -> bool:
         """After vehicle v's teleport: whether it jumped past its service stop (then it is released)."""
@@ -117,6 +137,7 @@ class Episode:
                         st.set_route(st.index[vid], (self.topology.arc_index(edge),))
                     else:  # a closure holds its depot: it never enters, and counts as lost
                         self.lose(st.index[vid])
+                bound = self.bound(fleet_type)
                 self.setup()
                 odometers = np.zeros(st.n)
             clock, perf = self.clock, time.perf_counter
@@ -125,9 +146,18 @@ class Episode:
                 t0 = perf()
                 if self.travel:
                     self.travel.on_step(t)
-                if self.closures.due(t) and self.closures.apply(t):
+                due = self.closures.due(t)
+                changed = due and self.closures.apply(t, fleet_arcs=st.arc[st.arc >= 0])
+                seen = self.heading_into(self.closures.started) if due and self.closures.started.size else []
+                arrived = st.arrive(t - job.begin_s)
+                if changed or seen or arrived.size:
                     clock["loop_s"] += perf() - t0
-                    self.timed(self.on_closure)
+                    if changed:
+                        self.timed(self.on_closure)
+                    if seen:
+                        self.timed(self.on_sighted, seen)
+                    if arrived.size:
+                        self.timed(self.on_arrival, arrived)
                     t0 = perf()
                 if t >= job.end_s or (t > job.begin_s and self.settled()):
                     clock["loop_s"] += perf() - t0
@@ -137,7 +167,7 @@ class Episode:
                 t = sim.time
                 if events.departed:
                     self.closures.on_departed(events.departed)
-                self.recorder.on_step(events)
+                self.recorder.on_step(events, t, self.idle_vehicles())
                 entered, finished = self.observe(events, t, odometers)
                 t1 = perf()
                 clock["loop_s"] += t1 - t0 - (sim.sumo_s - sumo_before)
@@ -147,9 +177,10 @@ class Episode:
             with self.span("setup_s"):
                 sim.close()  # SUMO writes its output files on close
         with self.span("setup_s"):
-            result = self.recorder.result(st, set(self.unreachable_tasks().tolist()), job.begin_s,
-                                          job.horizon_s, odometers, job.sumo_dir)
-        return {**result, "closures_applied": self.closures.applied, "reroutes": self.closures.reroutes,
+            result = self.recorder.result(st, self.reachable, job.begin_s, job.horizon_s, odometers,
+                                          job.sumo_dir)
+        return {**result, "makespan_bound_s": bound, "closures_applied": self.closures.applied,
+                "reroutes": self.closures.reroutes,
                 "sumo_s": sim.sumo_s, **self.clock, "wall_s": time.perf_counter() - wall}
 
     @contextmanager
@@ -188,6 +219,9 @@ class Episode:
                         entered.append(v)
                         self.recorder.on_entry(v, arc, t)
             self.watch_stall(v, t, r.speed)
+        for vid in events.stops_started:
+            if vid in index:
+                st.start_service(index[vid], t)
         finished = [index[v] for v in events.stops_ended if v in index]
         if events.teleports_ended:
             finished += [index[v] for v in events.teleports_ended
@@ -199,12 +233,31 @@ class Episode:
             self.closures.knowledge.sighted(t, st.arc[entered])
         return entered, finished
 
+    def bound(self, fleet_type: str) -> float:
+        """The episode's free-flow makespan bound (:mod:`pgmarl_sumo.sumo.bound`) over its reachable tasks,
+        from the depots of the vehicles that entered (NaN where it is not computed)."""
+        st, job = self.state, self.job
+        entered = [v for v in range(st.n) if not st.lost[v]]
+        if not entered or self.network.speed_limit is None:
+            return math.nan
+        top = self.sim.top_speed(fleet_type, [st.vehicles[v] for v in entered])
+        router = free_flow_router(self.network, self.closures.schedule, job.begin_s, job.end_s, *top)
+        depots = [(int(self.depot_arc[v]), job.depots[v][1]) for v in entered]
+        keep = np.flatnonzero(self.reachable)
+        return makespan_bound(router, depots, [job.tasks[k] for k in keep], st.task_arc[keep])
+
+    def heading_into(self, arcs: np.ndarray) -> list[int]:
+        """Fleet vehicles on the road heading into a junction that one of ``arcs`` leaves."""
+        st, topo = self.state, self.topology
+        on = np.flatnonzero((st.arc >= 0) & ~st.lost)
+        return on[np.isin(topo.arc_dst[st.arc[on]], topo.arc_src[arcs])].tolist()
+
     def timed(self, fn, *args) -> None:
         """Run a controller hook, its time counted as ``compute_s``."""
         with self.span("compute_s"):
             fn(*args)
 
-    def unreachable_tasks(self) -> np.ndarray:
+    def stranded(self) -> np.ndarray:
         """Open tasks the network under the closures as they are admits no route to from any fleet vehicle's
         position or (for one not on the road yet) its depot (cost fields cached per closure set)."""
         st = self.state
@@ -217,10 +270,13 @@ class Episode:
         return left[~np.array(reach)]
 
     def settled(self) -> bool:
-        status = self.state.status
-        if (status == _DONE).all():
+        """Whether nothing is left to do: every reachable task done, every vehicle lost, or (no task held and
+        no closure change pending) no open reachable task the fleet can reach from where it is."""
+        st = self.state
+        status = st.status
+        left = self.reachable & (status != _DONE)
+        if not left.any() or st.lost.all():
             return True
         if (status == _ASSIGNED).any() or math.isfinite(self.closures.next_change()):
             return False
-        left = self.state.open_tasks()
-        return left.size > 0 and left.size == self.unreachable_tasks().size
+        return not np.isin(np.flatnonzero(left), self.stranded(), invert=True).any()

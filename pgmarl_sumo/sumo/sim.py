@@ -22,7 +22,7 @@ _VEHICLE_VARS = ("VAR_ROAD_ID", "VAR_LANEPOSITION", "VAR_SPEED", "VAR_POSITION",
 #: simulation-wide event lists read every step through one subscription
 _EVENT_VARS = ("VAR_DEPARTED_VEHICLES_IDS", "VAR_ARRIVED_VEHICLES_IDS", "VAR_STOP_ENDING_VEHICLES_IDS",
                "VAR_TELEPORT_STARTING_VEHICLES_IDS", "VAR_TELEPORT_ENDING_VEHICLES_IDS",
-               "VAR_EMERGENCYSTOPPING_VEHICLES_IDS")
+               "VAR_EMERGENCYSTOPPING_VEHICLES_IDS", "VAR_STOP_STARTING_VEHICLES_IDS")
 #: SUMO's value for "no valid reading" (e.g. the position of a teleporting vehicle)
 INVALID = -1073741824.0
 
@@ -38,6 +38,7 @@ class StepEvents(NamedTuple):
     emergency_stops: int = 0
     collisions: tuple[tuple[str, str], ...] = ()
     """(collider, victim) pairs."""
+    stops_started: tuple[str, ...] = ()
 
 
 class VehicleReading(NamedTuple):
@@ -114,10 +115,10 @@ class Simulator:
         self._sim.simulationStep()
         self.sumo_s += time.perf_counter() - t0
         res = self._sim.simulation.getSubscriptionResults()
-        dep, arr, stop, tp_s, tp_e, emerg = (res[k] for k in self._events)
+        dep, arr, stop, tp_s, tp_e, emerg, stopping = (res[k] for k in self._events)
         crashes = self._sim.simulation.getCollisions()
         return StepEvents(tuple(dep), tuple(arr), tuple(stop), tuple(tp_s), tuple(tp_e), len(emerg),
-                          tuple((c.collider, c.victim) for c in crashes) if crashes else ())
+                          tuple((c.collider, c.victim) for c in crashes) if crashes else (), tuple(stopping))
 
     def subscribe(self, vehicle: str) -> None:
         """Read ``vehicle`` in :meth:`readings` from now on."""
@@ -156,6 +157,11 @@ class Simulator:
         """(halting vehicles, mean speed m/s) on ``edge`` in the last step; its speed limit where none was."""
         get = self._sim.edge
         return get.getLastStepHaltingNumber(edge), get.getLastStepMeanSpeed(edge)
+
+    def top_speed(self, type_id: str, vehicles: list[str]) -> tuple[float, float]:
+        """(``maxSpeed`` of vType ``type_id``, the highest speed factor of ``vehicles``)."""
+        v = self._sim.vehicle
+        return self._sim.vehicletype.getMaxSpeed(type_id), max(v.getSpeedFactor(x) for x in vehicles)
 
     def speed_limits(self, edges: list[str]) -> list[float]:
         """The speed limit (m/s) of each edge: its first lane's."""
@@ -234,6 +240,10 @@ class Simulator:
         self._sim.person.add(person, edge, pos, depart=self.time)
         self._sim.person.appendDrivingStage(person, dest, lines="taxi")
         self._sim.person.subscribe(person, [self._tc.VAR_VEHICLE])
+
+    def idle_taxis(self) -> int:
+        """Fleet taxis with no customer to fetch or carry."""
+        return len(self._sim.vehicle.getTaxiFleet(0))
 
     def riders(self) -> dict[str, str]:
         """Vehicle each subscribed person is in (``""``: none)."""

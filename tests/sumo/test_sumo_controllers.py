@@ -13,6 +13,7 @@ from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.grid.strategies import QPolicy
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.sim import StepEvents
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 from pgmarl_sumo.sumo.tasks import Task
 
@@ -184,8 +185,8 @@ def test_a_policy_that_circles_is_broken_out_of_its_loop_whatever_its_length(tmp
 
 
 def test_nobody_yields_to_a_parked_teammate(tmp_path):
-    from pgmarl_sumo.sumo.controllers import make_controller
     from pgmarl_sumo.sumo.routes import TurnRouter
+    from pgmarl_sumo.sumo.strategies import make_controller
 
     net = lattice_network(OPEN_4X4)
     topo = net.topology
@@ -268,8 +269,8 @@ def test_a_route_a_rerouter_changed_is_set_again_even_with_the_edges_the_runner_
 
 
 def test_the_switching_margin_keeps_a_task_unless_another_saves_more():
-    from pgmarl_sumo.sumo.controllers import make_controller
     from pgmarl_sumo.sumo.routes import TurnRouter
+    from pgmarl_sumo.sumo.strategies import make_controller
 
     net = lattice_network(OPEN_4X4)
     topo = net.topology
@@ -293,8 +294,9 @@ def test_among_equally_good_assignments_the_dispatch_keeps_the_held_tasks():
     """Two vehicles on one edge cost the same to every task, so handing them their two tasks either way
     round costs the same: ``held`` keeps what they hold, the solver's pick swaps them, and a task that
     is better by more than the tolerance still wins."""
-    from pgmarl_sumo.sumo.controllers import TIE_TOLERANCE, make_controller
+    from pgmarl_sumo.sumo.controllers import TIE_TOLERANCE
     from pgmarl_sumo.sumo.routes import TurnRouter
+    from pgmarl_sumo.sumo.strategies import make_controller
 
     net = lattice_network(OPEN_4X4)
     topo = net.topology
@@ -335,3 +337,108 @@ def test_every_episode_kind_gives_its_controller_the_truth_and_the_dispatch_rule
         assert ep.controller.truth is not ep.controller.topology  # delayed knowledge: two masks
         assert ep.controller.switch_margin == 0.3
         assert ep.controller.ties == "solver"
+
+
+class _FleetVanishes(FakeSim):
+    """A simulator that loses every fleet vehicle at ``at_s`` (as a mesoscopic run did: the fleet left,
+    no task done)."""
+
+    at_s = 5.0
+
+    def _step(self):
+        events = super()._step()
+        if self.time < self.at_s:
+            return events
+        gone = tuple(v for v in self.vehicles if v.startswith("insp"))
+        for v in gone:
+            del self.vehicles[v]
+            self.subscribed.discard(v)
+        return StepEvents(departed=events.departed, arrived=events.arrived + gone,
+                          stops_ended=events.stops_ended)
+
+
+@pytest.mark.parametrize("strategy", ["hungarian-bfs-replan", "nexthop"])
+def test_an_episode_that_loses_its_fleet_with_reachable_tasks_left_is_a_failure(strategy, tmp_path):
+    """Judged from the surviving vehicles (the old rule), every open task of a lost fleet was
+    'unreachable' and the episode a success with makespan 0."""
+    net = lattice_network(OPEN_4X4)
+    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=tuple(TASKS), depots=tuple(DEPOTS),
+              closures=(), static_closures=(), horizon_s=900, out_dir=str(tmp_path))
+    result = ControlledEpisode(job, sim=_FleetVanishes(net), network=net).run()
+    assert result["fleet_lost"] == len(DEPOTS) and result["tasks_done"] == 0
+    assert not result["success"] and result["makespan_s"] == 900
+    assert (result["tasks"].status == "timeout").all() and result["tasks_unreachable"] == 0
+
+
+#: a vehicle heading east along row 1 to the task edge down from (1,3): one shortest way, along row 1
+AHEAD_TASK = Task("down", "1,3>2,3", 50.0, 5.0)
+AHEAD_DEPOT = ("1,0>1,1", 10.0)
+#: the edge its route takes after the one it is on from about 10 s to 20 s
+AHEAD_CUT = "1,2>1,3"
+
+
+@pytest.mark.parametrize(("strategy", "info"), [
+    ("nexthop", "global"), ("pgmarl", "global"), ("hungarian-bfs-replan", "delayed:200"),
+    ("hungarian-bfs-replan", "local:200"), ("nexthop", "delayed:200"), ("greedy", "global")])
+def test_a_vehicle_whose_chosen_next_edge_closes_decides_again_at_once(strategy, info, tmp_path):
+    """The closure starts at 12 s while the vehicle is on the edge before it, its next edge chosen.
+    Only route controllers re-decided on a closure, and only once the platform knew: an edge-by-edge
+    vehicle stood at the closure until it stalled (the run's F1F2/F2F3 case), a re-planner until the
+    news came. Now each drives on at the junction; where the platform's potential still points into
+    the closure it does not know of (``nexthop`` under ``delayed``) or the strategy ignores it
+    (``greedy``), the vehicle circles the block instead of standing."""
+    policy = hop_policy(tmp_path / "p.npz") if strategy == "pgmarl" else None
+    result, sim, ep = run(strategy, [AHEAD_TASK], [AHEAD_DEPOT], closures=[Closure(AHEAD_CUT, 12.0, 800.0)],
+                          policy=policy, tmp_path=tmp_path, closure_info=info)
+    entries = [(t, edge) for t, _, edge in sim.entries]
+    on_before = next(t for t, edge in entries if edge == "1,1>1,2")
+    assert on_before < 12.0 < on_before + 10.0  # on the edge before the cut when it starts
+    assert min(t for t, _ in entries if t > on_before) <= on_before + 11.0  # drove on at the junction
+    assert all(edge != AHEAD_CUT for t, edge in entries if t < 800.0)
+    assert result["success"] and result["stalls"] == 0
+    knows = info == "global" or strategy == "hungarian-bfs-replan"  # its potential, or its own eyes
+    assert (result["makespan_s"] < 100.0) == (knows and strategy != "greedy")
+
+
+@pytest.mark.parametrize("strategy", ["nexthop", "hungarian-bfs-replan"])
+def test_under_local_knowledge_a_closure_that_starts_ahead_of_a_vehicle_is_reported_at_once(strategy,
+                                                                                        tmp_path):
+    """Reported only when a vehicle entered an edge ending at its junction, a closure that started while
+    the vehicle was already on that edge was never reported."""
+    net = lattice_network(OPEN_4X4)
+    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=(AHEAD_TASK,),
+              depots=(AHEAD_DEPOT,), closures=(Closure(AHEAD_CUT, 12.0, 800.0),), static_closures=(),
+              horizon_s=900, out_dir=str(tmp_path), closure_info="local:3")
+    ep = ControlledEpisode(job, sim=FakeSim(net), network=net)
+    learned = []
+    on_closure = ep.on_closure
+
+    def logged():
+        learned.append((ep.sim.time, bool(ep.topology.closed[net.topology.arc_index(AHEAD_CUT)])))
+        on_closure()
+
+    ep.on_closure = logged
+    assert ep.run()["success"]
+    assert learned[0] == (12.0 + 3.0, True)
+
+
+@pytest.mark.parametrize("strategy", ["nexthop", "hungarian-bfs-replan"])
+def test_a_vehicle_whose_task_edge_closes_ahead_drops_its_stop_drives_on_and_serves_it_later(strategy,
+                                                                                         tmp_path):
+    task = Task("next", AHEAD_CUT, 50.0, 5.0)
+    result, sim, ep = run(strategy, [task], [AHEAD_DEPOT], closures=[Closure(AHEAD_CUT, 12.0, 100.0)],
+                          tmp_path=tmp_path)
+    assert result["success"] and result["command_errors"] == 0 and result["stalls"] == 0
+    assert min(t for t, _, edge in sim.entries if edge == AHEAD_CUT) >= 100.0
+
+
+def test_the_free_flow_bound_is_the_exact_time_of_one_task_and_no_strategy_beats_it(tmp_path):
+    one = [Task("t", "0,2>0,3", 50.0, 10.0)]
+    result, _, _ = run("hungarian-bfs-replan", one, [("0,0>0,1", 20.0)], tmp_path=tmp_path / "one")
+    assert result["makespan_bound_s"] == pytest.approx((80.0 + 100.0 + 50.0) / 10.0 + 10.0)
+    for strategy in ("hungarian-bfs-replan", "nexthop", "greedy"):
+        result, _, _ = run(strategy, TASKS, DEPOTS, tmp_path=tmp_path / strategy)
+        assert 0 < result["makespan_bound_s"] <= result["makespan_s"]
+    closed = [Closure("1,3>2,3", 0.0)]  # task c cut off for the whole episode: not in the bound
+    result, _, _ = run("nexthop", TASKS, DEPOTS, closures=closed, tmp_path=tmp_path / "cut")
+    assert result["tasks_unreachable"] == 1 and 0 < result["makespan_bound_s"] <= result["makespan_s"]
