@@ -1,8 +1,9 @@
 """Vehicle routing over open tasks: each vehicle's sequence of tasks from where it is.
 
 A :class:`VrpInstance` holds costs from each vehicle's start to each task, between tasks, each task's
-service time and the time each vehicle is free at its start (routes are open: a vehicle ends at its
-last task). Two objectives: ``makespan`` (the latest end of any vehicle's sequence) and
+service time, the time each vehicle is free at its start and, optionally, each task's release (the
+earliest start of its service: a vehicle that comes sooner waits; routes are open: a vehicle ends at
+its last task). Two objectives: ``makespan`` (the latest end of any vehicle's sequence) and
 ``completion`` (the sum of the tasks' service ends). :func:`solve` states each with the solver that
 does it well (``benchmarks/bench_vrp.py``): the makespan with PyVRP's hybrid genetic search, whose
 objective is a sum, as a bisection over a shift duration every route must keep; the completion sum
@@ -37,12 +38,23 @@ BISECTION_TOLERANCE = 0.005
 @dataclass(frozen=True)
 class VrpInstance:
     """Open-route VRP data: ``start[i, k]`` from vehicle i's start to task k, ``between[j, k]`` from task j
-    to task k, ``service[k]``, ``free_at[i]`` (when vehicle i is free at its start)."""
+    to task k, ``service[k]``, ``free_at[i]`` (when vehicle i is free at its start), ``release[k]`` (no
+    service of task k starts before it; None: every task is released)."""
 
     start: np.ndarray
     between: np.ndarray
     service: np.ndarray
     free_at: np.ndarray
+    release: np.ndarray | None = None
+
+    @property
+    def released(self) -> bool:
+        """Whether every task may be served at once (no release lies ahead)."""
+        return self.release is None or not (self.release > 0).any()
+
+    def ready(self) -> np.ndarray:
+        """``(tasks,)`` each task's release (zeros when there are none)."""
+        return np.zeros(self.n_tasks) if self.release is None else np.asarray(self.release, dtype=float)
 
     @property
     def n_vehicles(self) -> int:
@@ -55,11 +67,12 @@ class VrpInstance:
 
 def plan_cost(inst: VrpInstance, routes: list[list[int]], objective: Objective) -> float:
     """The objective of ``routes`` (one task sequence per vehicle)."""
-    ends, completions = [], []
+    ends, completions, ready = [], [], inst.ready()
     for i, route in enumerate(routes):
         t, here = float(inst.free_at[i]), None
         for k in route:
-            t += (inst.start[i, k] if here is None else inst.between[here, k]) + inst.service[k]
+            leg = inst.start[i, k] if here is None else inst.between[here, k]
+            t = max(t + leg, ready[k]) + inst.service[k]
             completions.append(t)
             here = k
         ends.append(t)
@@ -90,7 +103,10 @@ def _latencies(start: np.ndarray, between: np.ndarray, service: np.ndarray) -> n
 
 
 def exact_cost(inst: VrpInstance, objective: Objective) -> float:
-    """The optimum of ``inst`` by dynamic programming over subsets (exponential: small instances only)."""
+    """The optimum of ``inst`` by dynamic programming over subsets (exponential: small instances only;
+    ``ValueError`` for an instance with releases ahead, whose waits the program does not model)."""
+    if not inst.released:
+        raise ValueError("exact_cost: the dynamic program does not model release times")
     start = inst.start + inst.free_at[:, None]
     if objective == "makespan":
         walks = walk_costs(start, inst.between, inst.service)
@@ -102,7 +118,7 @@ def exact_cost(inst: VrpInstance, objective: Objective) -> float:
 def append_greedily(inst: VrpInstance, routes: list[list[int]] | None = None) -> list[list[int]]:
     """``routes`` (default: none) with every task they miss appended, one at a time, where it ends
     soonest: the vehicle and task whose service would end first."""
-    n, m = inst.n_vehicles, inst.n_tasks
+    n, m, ready = inst.n_vehicles, inst.n_tasks, inst.ready()
     routes = [list(r) for r in routes] if routes else [[] for _ in range(n)]
     left = np.ones(m, dtype=bool)
     end = inst.free_at.astype(float).copy()
@@ -110,9 +126,11 @@ def append_greedily(inst: VrpInstance, routes: list[list[int]] | None = None) ->
     for i, route in enumerate(routes):
         here = None
         for k in route:
-            end[i] += (inst.start[i, k] if here is None else inst.between[here, k]) + inst.service[k]
+            end[i] = max(end[i] + (inst.start[i, k] if here is None else inst.between[here, k]),
+                         ready[k]) + inst.service[k]
             left[k], here = False, k
-        arrive[i] = end[i] + (inst.start[i] if here is None else inst.between[here]) + inst.service
+        arrive[i] = np.maximum(end[i] + (inst.start[i] if here is None else inst.between[here]), ready) \
+            + inst.service
     for _ in range(int(left.sum())):
         pick = np.where(left[None, :], arrive, np.inf)
         i, k = np.unravel_index(np.argmin(pick), pick.shape)
@@ -120,7 +138,7 @@ def append_greedily(inst: VrpInstance, routes: list[list[int]] | None = None) ->
             i, k = 0, int(np.flatnonzero(left)[0])
         routes[i].append(int(k))
         left[k], end[i] = False, pick[i, k]
-        arrive[i] = end[i] + inst.between[k] + inst.service
+        arrive[i] = np.maximum(end[i] + inst.between[k], ready) + inst.service
     return routes
 
 
@@ -131,14 +149,15 @@ def _units(x: np.ndarray) -> np.ndarray:
 
 def _lower_bound(inst: VrpInstance) -> float:
     """No plan ends before every task's nearest vehicle could have served it, nor before a vehicle is free."""
-    nearest = np.min(inst.start + inst.free_at[:, None], axis=0) + inst.service
+    nearest = np.maximum(np.min(inst.start + inst.free_at[:, None], axis=0), inst.ready()) + inst.service
     reachable = nearest[np.isfinite(nearest)]
     return float(max(reachable.max(initial=0.0), inst.free_at.max(initial=0.0)))
 
 
 def _pyvrp_data(inst: VrpInstance, shift_end: int):
     """The instance for PyVRP with every route ending by ``shift_end`` (solver units): depots are the
-    vehicles' starts and one sink every route ends at (free of cost), clients the tasks."""
+    vehicles' starts and one sink every route ends at (free of cost), clients the tasks; a route starts
+    when its vehicle is free (a later start would let a wait for a release escape the shift)."""
     import pyvrp
 
     n, m = inst.n_vehicles, inst.n_tasks
@@ -148,15 +167,15 @@ def _pyvrp_data(inst: VrpInstance, shift_end: int):
     matrix[n + 1:, n + 1:] = _units(inst.between)
     matrix[:n + 1 + m, n] = 0
     np.fill_diagonal(matrix, 0)
-    free_at = _units(inst.free_at)
+    free_at, ready = _units(inst.free_at), _units(inst.ready())
     return pyvrp.ProblemData(
         [pyvrp.Location(0, 0) for _ in range(size)],
-        [pyvrp.Client(location=n + 1 + k, service_duration=int(d))
-         for k, d in enumerate(_units(inst.service))],
+        [pyvrp.Client(location=n + 1 + k, service_duration=int(d), tw_early=int(r))
+         for k, (d, r) in enumerate(zip(_units(inst.service), ready, strict=True))],
         [pyvrp.Depot(location=i) for i in range(n + 1)],
         [pyvrp.VehicleType(1, start_depot=i, end_depot=n, tw_early=int(free_at[i]),
-                           shift_duration=max(0, shift_end - int(free_at[i])), unit_distance_cost=0,
-                           unit_duration_cost=1) for i in range(n)],
+                           start_late=int(free_at[i]), shift_duration=max(0, shift_end - int(free_at[i])),
+                           unit_distance_cost=0, unit_duration_cost=1) for i in range(n)],
         [matrix], [matrix])
 
 
@@ -212,12 +231,15 @@ def _completion(inst: VrpInstance, start: list[list[int]], solutions: int,
     routing = pywrapcp.RoutingModel(manager)
     cost = routing.RegisterTransitMatrix(transit.tolist())
     routing.SetArcCostEvaluatorOfAllVehicles(cost)
-    free_at = _units(inst.free_at)
-    routing.AddDimension(cost, 0, int(free_at.max() + min(transit.sum(), NO_ROUTE)) + 1, False, "time")
+    free_at, ready = _units(inst.free_at), _units(inst.ready())
+    horizon = int(max(free_at.max(), ready.max(initial=0)) + min(transit.sum(), NO_ROUTE)) + 1
+    # a vehicle may wait (slack) only where a release lies ahead
+    routing.AddDimension(cost, 0 if inst.released else horizon, horizon, False, "time")
     clock = routing.GetDimensionOrDie("time")
     for i in range(n):
         clock.CumulVar(routing.Start(i)).SetValue(int(free_at[i]))
     for k in range(m):
+        clock.CumulVar(manager.NodeToIndex(k)).SetMin(int(ready[k]))
         clock.SetCumulVarSoftUpperBound(manager.NodeToIndex(k), 0, PRIMARY_WEIGHT)
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
