@@ -38,6 +38,9 @@ STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("hungarian-bfs-replan", ("sumo",), "hungarian-bfs re-planning routes a closure cuts"),
     StrategyInfo("vrp", ("sumo",), "rolling-horizon vehicle routing: each vehicle's sequence of open tasks "
                  "(--objective makespan|completion), its legs driven as hungarian-bfs-replan's"),
+    StrategyInfo("vrp-oracle", ("sumo",), "vrp told every request of the episode from the start (it may "
+                 "drive for one before its release, serve it only from then): the perfect-information bound",
+                 default=False),
     StrategyInfo("hungarian-pp", ("grid",), "Hungarian assignment + prioritized space-time planning"),
     StrategyInfo("hungarian-cbs", ("grid",), "Hungarian assignment + conflict-based search per leg "
                  "(collision-free, optimal or bounded)"),

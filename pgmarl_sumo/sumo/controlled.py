@@ -2,7 +2,8 @@
 
 A service is a stop of ``service_s`` on the task edge at ``pos``, off the
 lane (a parking stop) so it blocks nobody; a vehicle without a task parks on
-its edge until it gets one; a vehicle that stands still on its way for
+its edge until it gets one (or at the end of the edge its controller names:
+:meth:`~pgmarl_sumo.sumo.controllers.Controller.station`); a vehicle that stands still on its way for
 ``stall_s`` gives its task back (:meth:`ControlledEpisode.watch_stall`).
 Dispatch runs once the whole fleet is on the road, whenever a service ends, a
 task is given back or a new one arrives, and after a closure change the
@@ -39,6 +40,8 @@ class ControlledEpisode(Episode):
         self.dispatched = False
         self.released = False
         """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""
+        self.stations = np.full(self.state.n, -1, dtype=np.int64)
+        """Per vehicle, the arc at whose end it is parked or heading to park (-1: none)."""
 
     def make_controller(self, job: Job) -> Controller:
         """The job's strategy, driving with its policy file if it has one."""
@@ -92,7 +95,7 @@ class ControlledEpisode(Episode):
         for v, k in self.controller.assign(st, free):
             if k < 0:
                 st.target[v] = -1
-                self.park(v)
+                self.park(v, self.controller.station(st, v))
             elif k != st.target[v] or st.parked[v]:
                 self.assign(v, k)
                 self.unpark(v)
@@ -171,10 +174,11 @@ class ControlledEpisode(Episode):
             self.sim.cancel_next_stop(self.state.vehicles[v])
         self.state.release(v)
 
-    def park(self, v: int) -> None:
-        """Park vehicle v at the end of its current edge, or of the next one, until it gets a task."""
+    def park(self, v: int, station: int = -1) -> None:
+        """Park vehicle v at the end of ``station`` (an arc it drives to), else of its current edge or the
+        next one, until it gets a task."""
         st = self.state
-        if st.parked[v] or st.lost[v]:
+        if st.lost[v] or (station >= 0 and self.head_for(v, station)) or st.parked[v]:
             return
         vid, topo = st.vehicles[v], self.topology
         edges, here = self.sim.route(vid)
@@ -193,6 +197,25 @@ class ControlledEpisode(Episode):
                 return
         self.recorder.command_errors += 1
 
+    def head_for(self, v: int, station: int) -> bool:
+        """Whether vehicle v is parked or on its way to park at the end of ``station``: sent there now if it
+        was not, or if its way there was cut; False where no route leaves its edge for it."""
+        st = self.state
+        if self.stations[v] == station and st.parked[v] and not self.controller.cut(st, v):
+            return True
+        route = None if st.on_internal[v] else self.router.route(int(st.arc[v]), station)
+        if route is None or len(route) < 2:  # SUMO takes no new route mid-junction
+            return False
+        self.unpark(v)
+        edge = self.topology.arc_ids[station]
+        if self.set_route(v, tuple(route)) and self.sim.set_stop(
+                st.vehicles[v], edge, max(self.topology.arc_length[station] - 1.0, 0.1), self.stop_lane(edge),
+                PARK_S, park=True):
+            st.parked[v], self.stations[v] = True, station
+            return True
+        self.recorder.command_errors += 1
+        return False
+
     def unpark(self, v: int) -> None:
         """End vehicle v's parking: resume it, or drop the parking stop it has not reached yet."""
         st = self.state
@@ -202,6 +225,7 @@ class ControlledEpisode(Episode):
             if not ok:
                 self.recorder.command_errors += 1
             st.parked[v] = False
+            self.stations[v] = -1
 
     def watch_stall(self, v: int, t: float, speed: float) -> None:
         """A vehicle on its way that has stood still for ``stall_s`` (a jam, a blocked lane with

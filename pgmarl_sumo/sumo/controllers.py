@@ -75,6 +75,10 @@ class Controller:
         """Planner figures the episode reports (none by default)."""
         return {}
 
+    def station(self, state: FleetState, v: int) -> int:
+        """The arc at whose end free vehicle v, given no task, waits (-1: where it is, the default)."""
+        return -1
+
     def closures_at(self, state: FleetState, v: int, u: int) -> Topology:
         """The closures vehicle v goes by at junction u: as they are at the junction it is heading into
         (it sees its exits), elsewhere as the platform knows them."""

@@ -46,7 +46,8 @@ class FleetState:
     ``lost``, ``stalled`` (gave its task back after standing still on its
     way; not dispatched until it moves), ``still_since``, and its SUMO route
     as the runner set it: ``routes[v]``, ``route_pos`` (index of the arc it is
-    on) and ``route_end`` (the last arc: where it is heading).
+    on) and ``route_end`` (the last arc: where it is heading). ``elapsed_s``:
+    seconds after the begin, as of the last :meth:`arrive`.
     """
 
     vehicles: tuple[str, ...]
@@ -69,6 +70,7 @@ class FleetState:
         self.lane_pos = np.zeros(n)
         self.still_since = np.full(n, np.nan)
         self.routes: list[tuple[int, ...]] = [()] * n
+        self.elapsed_s = 0.0
 
     @classmethod
     def create(cls, n_vehicles: int, tasks: tuple[Task, ...], topology: Topology) -> FleetState:
@@ -100,6 +102,7 @@ class FleetState:
     # --- transitions ------------------------------------------------------------------------
     def arrive(self, elapsed_s: float) -> np.ndarray:
         """The tasks released by ``elapsed_s`` seconds after the begin become open; returns them."""
+        self.elapsed_s = elapsed_s
         due = np.flatnonzero((self.status == TaskStatus.FUTURE) & (self.release_s <= elapsed_s))
         self.status[due] = TaskStatus.OPEN
         return due

@@ -19,12 +19,13 @@ from pgmarl_sumo.sumo.controllers import (
     ReplanController,
     RouteController,
 )
+from pgmarl_sumo.sumo.informed import VrpOracleController
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.vrp import VrpController
 
 CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c for c in (RouteController, ReplanController, VrpController, GreedyController, QController,
-                        LearnedYieldController, NextHopController)}
+    c.name: c for c in (RouteController, ReplanController, VrpController, VrpOracleController,
+                        GreedyController, QController, LearnedYieldController, NextHopController)}
 
 
 def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QTable | None,

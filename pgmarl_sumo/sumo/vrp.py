@@ -48,6 +48,8 @@ class VrpController(ReplanController):
         """What the plan was made for: the vehicles it plans, the closures and costs it knew."""
         self._unplanned: set[int] = set()
         """Open tasks no vehicle could reach when the plan was made."""
+        self.waits_for: dict[int, int] = {}
+        """Free vehicles whose first planned task is not released yet: that task."""
         self.solve_s: list[float] = []
         """Seconds of each solve."""
         self.timeouts = 0
@@ -62,7 +64,7 @@ class VrpController(ReplanController):
         """(vehicle, first task of its planned sequence or -1) for each free vehicle whose target
         changes; the plan is solved again unless it foresaw this event."""
         planners = np.flatnonzero((state.arc >= 0) & ~state.lost & ~state.stalled)
-        tasks = np.flatnonzero((state.status == TaskStatus.OPEN) | (state.status == TaskStatus.ASSIGNED))
+        tasks = self.planned_tasks(state)
         done = state.status == TaskStatus.DONE
         self.sequences = {v: [k for k in seq if not done[k]] for v, seq in self.sequences.items()}
         facts = (tuple(planners.tolist()), self.topology.version, id(self.router.step_cost))
@@ -71,8 +73,23 @@ class VrpController(ReplanController):
             self._solve(state, planners, tasks)
             self._facts = facts
         pick = np.array([(self.sequences.get(v) or [-1])[0] for v in free.tolist()], dtype=np.int64)
+        ahead = pick >= 0
+        ahead[ahead] = state.status[pick[ahead]] == TaskStatus.FUTURE  # a target only from its release
+        self.waits_for = dict(zip(free[ahead].tolist(), pick[ahead].tolist(), strict=True))
+        pick[ahead] = -1
         news = (pick != state.target[free]) | (pick < 0) | state.parked[free]
         yield from zip(free[news].tolist(), pick[news].tolist(), strict=True)
+
+    def planned_tasks(self, state: FleetState) -> np.ndarray:
+        """The tasks the plan covers: those the platform knows of, open or held."""
+        return np.flatnonzero((state.status == TaskStatus.OPEN) | (state.status == TaskStatus.ASSIGNED))
+
+    def station(self, state: FleetState, v: int) -> int:
+        """A vehicle whose first planned task is not released yet waits at the end of the edge before it
+        (on its route there); any other waits where it is."""
+        k = self.waits_for.get(v, -1)
+        route = self.router.route(int(state.arc[v]), int(state.task_arc[k])) if k >= 0 else None
+        return route[-2] if route is not None and len(route) >= 2 else -1
 
     def _solve(self, state: FleetState, planners: np.ndarray, tasks: np.ndarray) -> None:
         """Plan ``tasks`` (open, or held by committed vehicles, which keep them first) over ``planners``."""
@@ -97,7 +114,8 @@ class VrpController(ReplanController):
         column = {k: j for j, k in enumerate(todo.tolist())}
         initial = [[column[k] for k in self.sequences.get(v, []) if k in column] for v in planners.tolist()]
         began = time.perf_counter()
-        routes, stopped = solve(VrpInstance(start, between, service[todo], free_at), self.objective,
+        release = np.maximum(state.release_s[todo] - state.elapsed_s, 0.0) * self.cost_per_s
+        routes, stopped = solve(VrpInstance(start, between, service[todo], free_at, release), self.objective,
                                 effort=self.effort, time_limit_s=self.time_limit_s, seed=self.seed,
                                 initial=initial)
         self.solve_s.append(time.perf_counter() - began)
