@@ -41,6 +41,8 @@ STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
     StrategyInfo("vrp-oracle", ("sumo",), "vrp told every request of the episode from the start (it may "
                  "drive for one before its release, serve it only from then): the perfect-information bound",
                  default=False),
+    StrategyInfo("vrp-centroids", ("sumo",), "vrp; a vehicle without a task waits at a k-means centre of the "
+                 "training episodes' requests (a hand rule that uses history)", default=False),
     StrategyInfo("hungarian-pp", ("grid",), "Hungarian assignment + prioritized space-time planning"),
     StrategyInfo("hungarian-cbs", ("grid",), "Hungarian assignment + conflict-based search per leg "
                  "(collision-free, optimal or bounded)"),

@@ -34,10 +34,12 @@ from pgmarl_sumo.core.validation import (
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network
 from pgmarl_sumo.sumo.arrivals import Arrivals, Hotspots, sample_arrivals
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
+from pgmarl_sumo.sumo.history import HISTORY_EPISODES, history_seeds
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
-from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
+from pgmarl_sumo.sumo.strategies import uses_history
+from pgmarl_sumo.sumo.tasks import Task, read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, example_schedule, resolve_scenario
 
 SUMO_STRATEGIES: tuple[str, ...] = strategy_names("sumo")
@@ -152,13 +154,14 @@ def resolve_closures(cfg: RunConfig, network: SumoNetwork) -> tuple[ClosureSched
 
 
 def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
-                  depots: tuple[tuple[str, float], ...] = ()):
-    """Per episode: (SUMO seed, tasks, depots), the same for every strategy."""
+                  depots: tuple[tuple[str, float], ...] = (), seeds: np.random.SeedSequence | None = None):
+    """Per episode: (SUMO seed, tasks, depots), the same for every strategy; episode e is child e of
+    ``seeds`` (default: the run's seed)."""
     static.apply(network, 0.0)
     fixed = read_tasks(cfg.tasks_file, network) if cfg.tasks_file else None
     arrivals, hotspots = Arrivals.parse(cfg.arrivals), Hotspots.parse(cfg.hotspots)
     out = []
-    for child in np.random.SeedSequence(cfg.seed).spawn(cfg.episodes):
+    for child in (seeds or np.random.SeedSequence(cfg.seed)).spawn(cfg.episodes):
         rng = np.random.default_rng(child)
         sumo_seed = int(rng.integers(0, 2**31 - 1))
         tasks = fixed or (sample_arrivals(network, cfg.tasks, arrivals, hotspots, rng, cfg.service_s)
@@ -208,6 +211,13 @@ def prepare(cfg: RunConfig) -> Prepared:
                     plans)
 
 
+def request_history(prepared: Prepared) -> tuple[Task, ...]:
+    """Every request of the run's training episodes (:mod:`pgmarl_sumo.sumo.history`)."""
+    cfg = replace(prepared.cfg, episodes=HISTORY_EPISODES)
+    plans = plan_episodes(cfg, prepared.network, prepared.static, seeds=history_seeds(cfg.seed))
+    return tuple(task for _, tasks, _ in plans for task in tasks)
+
+
 def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> tuple[list[Job], list[str]]:
     """One job per (strategy, episode) with its key, scratch folders in ``work``; each learned strategy
     drives with its file of ``policies``."""
@@ -215,13 +225,16 @@ def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> t
     additional = prepared.own_additional + prepared.fleet_files if prepared.fleet_files else ()
     shas = {s: hashlib.sha256(p.read_bytes()).hexdigest() for s, p in policies.items()}
     settings = vars(cfg.settings())
+    users = {s for s in cfg.strategies if uses_history(s)}
+    history = request_history(prepared) if users else ()
     jobs, keys = [], []
     for e, (seed, tasks, depots) in enumerate(prepared.plans):
         for s in cfg.strategies:
             job = Job(**settings, strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
                       depots=depots, closures=tuple(runtime), static_closures=tuple(prepared.static),
                       begin_s=prepared.begin_s, extra_args=cfg.sumo_args, additional_files=additional,
-                      vclass=prepared.vclass, vtype=prepared.vtype, out_dir="")
+                      vclass=prepared.vclass, vtype=prepared.vtype, out_dir="",
+                      history=history if s in users else ())
             key = job_key(f"{s}-{e}", job, shas.get(s))
             jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                 policy_file=str(policies[s].resolve()) if s in policies else None))

@@ -59,6 +59,8 @@ class Controller:
     switch_margin = 0.0
     #: among equally good assignments, keep the held tasks or take the solver's pick (the episode sets it)
     ties: Ties = "held"
+    #: whether its jobs carry the training episodes' requests (``Job.history``)
+    uses_history = False
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
         self.network = network

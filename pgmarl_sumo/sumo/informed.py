@@ -1,9 +1,12 @@
-"""``vrp`` told more than the platform knows: the episode's future requests.
+"""``vrp`` told more than the platform knows: the episode's future requests, or where requests came from.
 
 ``vrp-oracle`` plans every request of the episode from the start, each with its release as the
 earliest start of its service: a vehicle whose first planned request is not released yet drives to
 the edge before it and waits there; it is given the request only at its release (the perfect-
-information bound of a run with arrivals). It learns nothing.
+information bound of a run with arrivals). ``vrp-centroids`` is ``vrp`` over the known tasks whose
+vehicles without a task wait at the k-means centres (k = fleet size) of the training episodes'
+requests (:mod:`pgmarl_sumo.sumo.history`), one vehicle per centre, matched by route cost: a hand rule
+that uses history. Neither learns anything.
 """
 
 from __future__ import annotations
@@ -12,7 +15,11 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from pgmarl_sumo.allocation.assignment import hungarian
+from pgmarl_sumo.sumo.history import centroids, task_xy
+from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
+from pgmarl_sumo.sumo.tasks import usable_arcs
 from pgmarl_sumo.sumo.vrp import VrpController
 
 
@@ -34,3 +41,40 @@ class VrpOracleController(VrpController):
         if released != self._released:
             self._facts, self._released = None, released
         yield from super().assign(state, free)
+
+
+class VrpCentroidsController(VrpController):
+    """``vrp-centroids``: ``vrp``; a vehicle without a task waits at a centre of past requests."""
+
+    name = "vrp-centroids"
+    uses_history = True
+
+    def use(self, job: Job) -> None:
+        super().use(job)
+        self.centres = centroids(task_xy(self.topology, job.history), len(job.depots), job.seed) \
+            if job.history else np.zeros((0, 2))
+        """The k-means centres of the history's requests."""
+
+    def prepare(self, state: FleetState) -> None:
+        super().prepare(state)
+        topo = self.topology
+        arcs = usable_arcs(self.network)
+        mid = (topo.xy[topo.arc_src[arcs]] + topo.xy[topo.arc_dst[arcs]]) / 2
+        self.centre_arcs = np.array([arcs[np.argmin(np.linalg.norm(mid - c, axis=1))] for c in self.centres],
+                                    dtype=np.int64)
+        """The usable arc whose midpoint is nearest each centre: where a vehicle waits for it."""
+        self.posts: dict[int, int] = {}
+        """Free vehicles without a task: the arc each waits at."""
+
+    def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
+        picks = list(super().assign(state, free))
+        idle = np.array([v for v in free.tolist() if not self.sequences.get(v)], dtype=np.int64)
+        self.posts = {}
+        if idle.size and self.centre_arcs.size:
+            cost = self.router.cost_matrix(state.arc[idle], self.centre_arcs)
+            pick = hungarian(cost)
+            self.posts = {int(v): int(self.centre_arcs[c]) for v, c in zip(idle, pick, strict=True) if c >= 0}
+        yield from picks
+
+    def station(self, state: FleetState, v: int) -> int:
+        return self.posts.get(v, -1)

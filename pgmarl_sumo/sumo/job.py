@@ -102,6 +102,9 @@ class Job(EpisodeSettings):
     extra_args: tuple[str, ...] = field(default=())
     additional_files: tuple[str, ...] = ()
     """Replaces the scenario's additional files when given (its own plus the closure rerouters)."""
+    history: tuple[Task, ...] = field(default=(), repr=False, metadata=KEYED_WHEN_SET)
+    """The training episodes' requests (:mod:`pgmarl_sumo.sumo.history`) for a strategy that uses history
+    (``vrp-centroids``); empty for every other."""
 
     @property
     def fleet(self) -> tuple[str, ...]:

@@ -19,13 +19,19 @@ from pgmarl_sumo.sumo.controllers import (
     ReplanController,
     RouteController,
 )
-from pgmarl_sumo.sumo.informed import VrpOracleController
+from pgmarl_sumo.sumo.informed import VrpCentroidsController, VrpOracleController
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.vrp import VrpController
 
 CONTROLLERS: dict[str, type[Controller]] = {
     c.name: c for c in (RouteController, ReplanController, VrpController, VrpOracleController,
-                        GreedyController, QController, LearnedYieldController, NextHopController)}
+                        VrpCentroidsController, GreedyController, QController, LearnedYieldController,
+                        NextHopController)}
+
+
+def uses_history(name: str) -> bool:
+    """Whether strategy ``name``'s jobs carry the training episodes' requests (``Job.history``)."""
+    return CONTROLLERS.get(name, Controller).uses_history
 
 
 def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QTable | None,

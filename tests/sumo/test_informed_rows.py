@@ -1,14 +1,19 @@
-"""``vrp-oracle`` in the episode loop: served only from the release, waiting where the plan says."""
+"""``vrp-oracle`` and ``vrp-centroids`` in the episode loop: served only from the release, waiting where
+the plan or the history says."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from fake_sim import FakeSim, lattice_network
 
+from pgmarl_sumo.sumo.config import RunConfig, episode_jobs, prepare, request_history
 from pgmarl_sumo.sumo.controlled import ControlledEpisode
+from pgmarl_sumo.sumo.history import task_xy
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.state import TaskStatus
 from pgmarl_sumo.sumo.tasks import Task
+from pgmarl_sumo.sumo_nets import scenario_path
 
 OPEN_4X4 = ["....", "....", "....", "...."]
 DEPOTS = (("1,0>1,1", 10.0), ("2,0>2,1", 10.0))
@@ -18,11 +23,11 @@ STREAM = (Task("now", "1,1>1,2", 50.0, 10.0), Task("east", "0,3>1,3", 50.0, 10.0
           Task("south-east", "2,3>3,3", 50.0, 10.0, release_s=150.0))
 
 
-def episode(strategy, tmp_path, tasks=STREAM, **options) -> ControlledEpisode:
+def episode(strategy, tmp_path, tasks=STREAM, history=(), **options) -> ControlledEpisode:
     net = lattice_network(OPEN_4X4)
     job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=tuple(tasks), depots=DEPOTS,
               closures=(), static_closures=(), horizon_s=900, out_dir=str(tmp_path), objective="completion",
-              **options)
+              history=tuple(history), **options)
     return ControlledEpisode(job, sim=FakeSim(net), network=net)
 
 
@@ -64,3 +69,37 @@ def test_without_future_requests_the_oracle_is_vrp(tmp_path):
     oracle = drive(episode("vrp-oracle", tmp_path / "oracle", known))
     vrp = drive(episode("vrp", tmp_path / "vrp", known))
     assert oracle["tasks"].done_at_s.tolist() == vrp["tasks"].done_at_s.tolist()
+
+
+def test_vehicles_without_a_task_wait_at_the_centres_of_past_requests(tmp_path):
+    """History around the south-east corner: the idle vehicle drives there and waits; the request
+    released there later is served sooner than by ``vrp``, whose vehicle waits where it was."""
+    history = [Task(f"h{i}", edge, 50.0, 10.0) for i, edge in enumerate(["2,3>3,3", "3,3>3,2"] * 5)]
+    tasks = (STREAM[0], STREAM[2])
+
+    def at_centre(ep, t):
+        if t == 100.0:
+            ctl, seen = ep.controller, task_xy(ep.topology, tuple(history))
+            assert np.linalg.norm(ctl.centres[:, None] - seen[None], axis=2).min(axis=1).max() < 1.0
+            assert any(s in ctl.centre_arcs for s in ep.stations)  # a vehicle waits at a centre
+
+    centroids = drive(episode("vrp-centroids", tmp_path / "c", tasks, history), at_centre)
+    vrp = drive(episode("vrp", tmp_path / "vrp", tasks))
+    assert centroids["success"]
+    assert centroids["completion_mean_s"] < vrp["completion_mean_s"]
+    blind = drive(episode("vrp-centroids", tmp_path / "none", tasks))  # no history: vrp's waits
+    assert blind["tasks"].done_at_s.tolist() == vrp["tasks"].done_at_s.tolist()
+
+
+def test_the_history_is_drawn_from_training_episodes_only(tmp_path):
+    cfg = RunConfig(scenario=scenario_path("district10"), episodes=3, tasks=4, arrivals="poisson:30",
+                    hotspots="2", strategies=("vrp", "vrp-centroids"))
+    prepared = prepare(cfg)
+    history = request_history(prepared)
+    assert history == request_history(prepare(cfg)) and len(history) == 50 * 4
+    tested = {(t.edge, t.pos, t.release_s) for _, tasks, _ in prepared.plans for t in tasks}
+    assert not tested & {(t.edge, t.pos, t.release_s) for t in history}
+    jobs, _ = episode_jobs(prepared, tmp_path, {})
+    assert {j.strategy: bool(j.history) for j in jobs} == {"vrp": False, "vrp-centroids": True}
+    more, _ = episode_jobs(prepare(RunConfig(**{**vars(cfg), "episodes": 6})), tmp_path, {})
+    assert {j.history for j in more if j.history} == {history}  # the same whatever the test episodes
