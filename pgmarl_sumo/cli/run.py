@@ -17,7 +17,7 @@ GROUPS: dict[str, list] = {
     "scenario": [("begin_s", "--begin"), "demand", "vclass", "vtype_file", "gui"],
     "fleet and tasks": ["fleet", "tasks", "tasks_file", "arrivals", "hotspots", ("service_s", "--service"),
                         ("horizon_s", "--horizon"), ("stall_s", "--stall")],
-    "closures and information": ["closure_info", "weight"],
+    "closures and information": ["worksites", "closure_info", "weight"],
     "strategies": ["strategies", "policy", "episodes", "seed", "commit", "switch_margin", "ties",
                    "taxi_dispatch", "objective", "vrp_effort", ("vrp_time_limit_s", "--vrp-time-limit")],
     "output": ["workers"],

@@ -40,6 +40,7 @@ from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.strategies import uses_history
 from pgmarl_sumo.sumo.tasks import Task, read_tasks, sample_points, sample_tasks
+from pgmarl_sumo.sumo.worksites import Worksites
 from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, example_schedule, resolve_scenario
 
 SUMO_STRATEGIES: tuple[str, ...] = strategy_names("sumo")
@@ -70,6 +71,10 @@ class RunConfig(EpisodeSettings):
     hotspots: str = "none"
     """With ``arrivals``: ``K[:RADIUS_M]`` places each request within RADIUS_M (default 300) of one of K
     centres fixed per scenario (``none``: anywhere)."""
+    worksites: str = "none"
+    """Works at recurring sites: ``K:P:START-END`` closes each of K sites chosen from the network (the
+    streets whose closure lengthens shortest paths most) with probability P per episode from START to END
+    s after the begin, on top of the runtime closures (``none``: no works)."""
     strategies: tuple[str, ...] = default_names("sumo")
     """Strategies to run, each on the same tasks, depots and closures."""
     closures: tuple[Closure, ...] | None = None
@@ -115,7 +120,8 @@ class RunConfig(EpisodeSettings):
                      seed=SEED, service_s=NON_NEGATIVE_TIME, workers=Range(0, 1024))
         super().__post_init__()
         check_names(self, "strategies", SUMO_STRATEGIES)
-        for name, parse in (("arrivals", Arrivals.parse), ("hotspots", Hotspots.parse)):
+        for name, parse in (("arrivals", Arrivals.parse), ("hotspots", Hotspots.parse),
+                            ("worksites", Worksites.parse)):
             try:
                 parse(getattr(self, name))
             except ValueError as exc:
@@ -227,11 +233,14 @@ def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> t
     settings = vars(cfg.settings())
     users = {s for s in cfg.strategies if uses_history(s)}
     history = request_history(prepared) if users else ()
+    works = Worksites.parse(cfg.worksites)
+    sites = works.sites(prepared.network) if works else []
     jobs, keys = [], []
     for e, (seed, tasks, depots) in enumerate(prepared.plans):
+        closures = tuple(runtime) + (works.draw(sites, cfg.seed, e, prepared.begin_s) if works else ())
         for s in cfg.strategies:
             job = Job(**settings, strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
-                      depots=depots, closures=tuple(runtime), static_closures=tuple(prepared.static),
+                      depots=depots, closures=closures, static_closures=tuple(prepared.static),
                       begin_s=prepared.begin_s, extra_args=cfg.sumo_args, additional_files=additional,
                       vclass=prepared.vclass, vtype=prepared.vtype, out_dir="",
                       history=history if s in users else ())
