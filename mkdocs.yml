@@ -53,6 +53,7 @@ nav:
       - "Policies across worlds": results/policies.md
       - "The grid: paper, ablation, planners": results/grid.md
       - "PPO against the tabular learner": results/ppo.md
+      - "Learning experiments (pre-registered)": results/learning.md
   - Benchmarks: benchmarks.md
   - CLI reference: cli.md
   - Changelog: changelog.md

@@ -35,11 +35,14 @@ from pgmarl_sumo.core.validation import (
 from pgmarl_sumo.sumo.adapter import FLEET_VCLASS, SumoNetwork, config_files, load_network, net_file_of
 from pgmarl_sumo.sumo.arrivals import Arrivals, Hotspots, sample_arrivals
 from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
+from pgmarl_sumo.sumo.history import HISTORY_EPISODES, history_seeds
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
+from pgmarl_sumo.sumo.strategies import uses_history
 from pgmarl_sumo.sumo.streets import STREET, expand_streets
-from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
+from pgmarl_sumo.sumo.tasks import Task, read_tasks, sample_points, sample_tasks
+from pgmarl_sumo.sumo.worksites import Worksites
 from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, example_schedule, resolve_scenario
 
 SUMO_STRATEGIES: tuple[str, ...] = strategy_names("sumo")
@@ -70,6 +73,10 @@ class RunConfig(EpisodeSettings):
     hotspots: str = "none"
     """With ``arrivals``: ``K[:RADIUS_M]`` places each request within RADIUS_M (default 300) of one of K
     centres fixed per scenario (``none``: anywhere)."""
+    worksites: str = "none"
+    """Works at recurring sites: ``K:P:START-END`` closes each of K sites chosen from the network (the
+    streets whose closure lengthens shortest paths most) with probability P per episode from START to END
+    s after the begin, on top of the runtime closures (``none``: no works)."""
     strategies: tuple[str, ...] = default_names("sumo")
     """Strategies to run, each on the same tasks, depots and closures."""
     closures: tuple[Closure, ...] | None = None
@@ -117,7 +124,8 @@ class RunConfig(EpisodeSettings):
                      seed=SEED, service_s=NON_NEGATIVE_TIME, workers=Range(0, 1024))
         super().__post_init__()
         check_names(self, "strategies", SUMO_STRATEGIES)
-        for name, parse in (("arrivals", Arrivals.parse), ("hotspots", Hotspots.parse)):
+        for name, parse in (("arrivals", Arrivals.parse), ("hotspots", Hotspots.parse),
+                            ("worksites", Worksites.parse)):
             try:
                 parse(getattr(self, name))
             except ValueError as exc:
@@ -158,13 +166,14 @@ def resolve_closures(cfg: RunConfig, network: SumoNetwork) -> tuple[ClosureSched
 
 
 def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
-                  depots: tuple[tuple[str, float], ...] = ()):
-    """Per episode: (SUMO seed, tasks, depots), the same for every strategy."""
+                  depots: tuple[tuple[str, float], ...] = (), seeds: np.random.SeedSequence | None = None):
+    """Per episode: (SUMO seed, tasks, depots), the same for every strategy; episode e is child e of
+    ``seeds`` (default: the run's seed)."""
     static.apply(network, 0.0)
     fixed = read_tasks(cfg.tasks_file, network) if cfg.tasks_file else None
     arrivals, hotspots = Arrivals.parse(cfg.arrivals), Hotspots.parse(cfg.hotspots)
     out = []
-    for child in np.random.SeedSequence(cfg.seed).spawn(cfg.episodes):
+    for child in (seeds or np.random.SeedSequence(cfg.seed)).spawn(cfg.episodes):
         rng = np.random.default_rng(child)
         sumo_seed = int(rng.integers(0, 2**31 - 1))
         tasks = fixed or (sample_arrivals(network, cfg.tasks, arrivals, hotspots, rng, cfg.service_s)
@@ -225,6 +234,13 @@ def prepare(cfg: RunConfig) -> Prepared:
                     plans)
 
 
+def request_history(prepared: Prepared) -> tuple[Task, ...]:
+    """Every request of the run's training episodes (:mod:`pgmarl_sumo.sumo.history`)."""
+    cfg = replace(prepared.cfg, episodes=HISTORY_EPISODES)
+    plans = plan_episodes(cfg, prepared.network, prepared.static, seeds=history_seeds(cfg.seed))
+    return tuple(task for _, tasks, _ in plans for task in tasks)
+
+
 def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> tuple[list[Job], list[str]]:
     """One job per (strategy, episode) with its key, scratch folders in ``work``; each learned strategy
     drives with its file of ``policies``."""
@@ -232,13 +248,19 @@ def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> t
     additional = prepared.own_additional + prepared.fleet_files if prepared.fleet_files else ()
     shas = {s: hashlib.sha256(p.read_bytes()).hexdigest() for s, p in policies.items()}
     settings = vars(cfg.settings())
+    users = {s for s in cfg.strategies if uses_history(s)}
+    history = request_history(prepared) if users else ()
+    works = Worksites.parse(cfg.worksites)
+    sites = works.sites(prepared.network) if works else []
     jobs, keys = [], []
     for e, (seed, tasks, depots) in enumerate(prepared.plans):
+        closures = tuple(runtime) + (works.draw(sites, cfg.seed, e, prepared.begin_s) if works else ())
         for s in cfg.strategies:
             job = Job(**settings, strategy=s, episode=e, seed=seed, sumocfg=str(cfg.scenario), tasks=tasks,
-                      depots=depots, closures=tuple(runtime), static_closures=tuple(prepared.static),
+                      depots=depots, closures=closures, static_closures=tuple(prepared.static),
                       begin_s=prepared.begin_s, extra_args=cfg.sumo_args, additional_files=additional,
-                      vclass=prepared.vclass, vtype=prepared.vtype, out_dir="")
+                      vclass=prepared.vclass, vtype=prepared.vtype, out_dir="",
+                      history=history if s in users else ())
             key = job_key(f"{s}-{e}", job, shas.get(s))
             jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                 policy_file=str(policies[s].resolve()) if s in policies else None))

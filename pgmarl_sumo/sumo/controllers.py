@@ -59,6 +59,8 @@ class Controller:
     switch_margin = 0.0
     #: among equally good assignments, keep the held tasks or take the solver's pick (the episode sets it)
     ties: Ties = "held"
+    #: whether its jobs carry the training episodes' requests (``Job.history``)
+    uses_history = False
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
         self.network = network
@@ -74,6 +76,10 @@ class Controller:
     def stats(self) -> dict:
         """Planner figures the episode reports (none by default)."""
         return {}
+
+    def station(self, state: FleetState, v: int) -> int:
+        """The arc at whose end free vehicle v, given no task, waits (-1: where it is, the default)."""
+        return -1
 
     def closures_at(self, state: FleetState, v: int, u: int) -> Topology:
         """The closures vehicle v goes by at junction u: as they are at the junction it is heading into
