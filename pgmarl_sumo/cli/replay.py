@@ -11,14 +11,25 @@ shown beside the run-time ones. A GIF written into the folder is added to its
 from __future__ import annotations
 
 import argparse
-import json
+import io
 from pathlib import Path
 
 import pandas as pd
 
 from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.validation import MAX_MANIFEST_BYTES, MAX_RECORD_BYTES, read_json, read_limited
 
 FILES = ("episodes.csv", "tasks.csv", "trajectories.parquet", "closures.csv", "manifest.json")
+
+
+def _table(path: Path, **read) -> pd.DataFrame:
+    """A record file of the folder, read through the bounded reader; a damaged one is an InputError."""
+    data = io.BytesIO(read_limited(path, "record file", MAX_RECORD_BYTES))
+    try:
+        return pd.read_parquet(data) if path.suffix == ".parquet" else pd.read_csv(data, **read)
+    except Exception as exc:  # pandas and pyarrow raise many kinds for damaged bytes
+        why = f"{type(exc).__name__}: {exc}".splitlines()[0][:200]
+        raise InputError(f"{path}: damaged or not a record file ({why})") from None
 
 
 def load_folder(out: Path) -> dict:
@@ -32,18 +43,19 @@ def load_folder(out: Path) -> dict:
     missing = [f for f in FILES if not (out / f).is_file()]
     if missing:
         raise InputError(f"{out}: not a run output folder (missing {', '.join(missing)})")
+    manifest = read_json(out / "manifest.json", "manifest", MAX_MANIFEST_BYTES, depth=64)
     try:
-        scenario = Path(json.loads((out / "manifest.json").read_text())["config"]["scenario"])
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        scenario = Path(manifest["config"]["scenario"])
+    except (KeyError, TypeError) as exc:
         raise InputError(f"{out / 'manifest.json'}: no config.scenario ({exc})") from None
     if not scenario.is_file():
         raise InputError(f"{out / 'manifest.json'}: scenario {scenario} does not exist")
-    closures = pd.read_csv(out / "closures.csv")
+    closures = _table(out / "closures.csv")
     bundled = pd.DataFrame(sumocfg_closures(scenario).records(), columns=closures.columns)
     return {
-        "episodes": pd.read_csv(out / "episodes.csv", keep_default_na=False),
-        "tasks": pd.read_csv(out / "tasks.csv"),
-        "trajectories": pd.read_parquet(out / "trajectories.parquet"),
+        "episodes": _table(out / "episodes.csv", keep_default_na=False),
+        "tasks": _table(out / "tasks.csv"),
+        "trajectories": _table(out / "trajectories.parquet"),
         "closures": pd.concat([f for f in (closures, bundled) if len(f)] or [closures],
                               ignore_index=True),
         "edges": edge_segments(net_file_of(scenario)),

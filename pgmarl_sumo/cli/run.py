@@ -33,7 +33,6 @@ def partial_dir(out: Path) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from pgmarl_sumo.core.validation import MAX_TABLE_BYTES, check_file_size
     from pgmarl_sumo.runs.executor import remove_work
     from pgmarl_sumo.runs.sumo_run import config_from_manifest, run_scenario
     from pgmarl_sumo.sumo.config import RunConfig
@@ -44,9 +43,6 @@ def _run(args: argparse.Namespace) -> int:
     if args.retries < 0:
         raise InputError(f"--retries: must be at least 0, got {args.retries}")
     scenario = scenario_path(args.scenario)
-    for path, what in ((args.closures, "closures file"), (args.tasks_file, "tasks file")):
-        if path not in (None, "none", "default"):
-            check_file_size(path, what, MAX_TABLE_BYTES)
     closures = None  # the scenario's example schedule
     if args.closures or args.close:
         closures = (closure_source(args.closures) or () if args.closures else ()) + closure_source(args.close)

@@ -16,6 +16,7 @@ with lanes describes them through ``lane_map()`` (:class:`LaneMap`).
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ import numpy as np
 
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.topology import Topology
+from pgmarl_sumo.core.validation import MAX_TABLE_BYTES, read_text
 
 CSV_FIELDS: tuple[str, ...] = ("target", "begin_s", "end_s")
 _EDGE, _LANE, _IGNORED = 0, 1, 2
@@ -104,14 +106,13 @@ def _number(value: object, default: float, where: str, field: str) -> float:
 
 
 def read_csv(path: str | Path) -> list[Closure]:
-    """Closures from a CSV with header ``target,begin_s,end_s`` (empty end_s: ∞)."""
+    """Closures from a CSV with header ``target,begin_s,end_s`` (empty end_s: ∞), at most
+    :data:`~pgmarl_sumo.core.validation.MAX_TABLE_BYTES` long."""
     path = Path(path)
+    text = read_text(path, "closures file", MAX_TABLE_BYTES)
     try:
-        with path.open(newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
         raise InputError(f"{path}: unreadable CSV ({exc})") from None
     header = [h.strip() for h in rows[0]] if rows else []
     if tuple(header) != CSV_FIELDS:

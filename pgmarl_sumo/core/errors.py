@@ -1,22 +1,10 @@
-"""The one exception type for bad user input, and readers that raise it.
+"""The one exception type for bad user input.
 
 The CLI turns an :class:`InputError` into a one-line message and exit code 2;
-its message names the input (file, field, scenario index) that is wrong.
+its message names the input (file, field, scenario index) that is wrong. The
+readers that raise it are in :mod:`pgmarl_sumo.core.validation`.
 """
-
-import xml.etree.ElementTree as ET
-from pathlib import Path
 
 
 class InputError(ValueError):
     """Bad user input: a missing or malformed file, an unknown id, an impossible request."""
-
-
-def read_xml(path: Path) -> ET.Element:
-    """The root of an XML file; :class:`InputError` names the file if it is missing or malformed."""
-    try:
-        return ET.parse(path).getroot()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except (ET.ParseError, OSError) as exc:
-        raise InputError(f"{path}: malformed XML ({exc})") from None

@@ -3,13 +3,16 @@
 The file holds ``q`` (``agents × 144 × 5`` float64, finite, at least one
 agent) and ``meta`` (a JSON object): format version, the Q-learning and
 reward configs, and where the policy was trained. It is read with
-``allow_pickle=False``; the stored size of ``q`` is checked against its
-shape before anything is expanded, so a small file cannot claim gigabytes.
+``allow_pickle=False``, at most :data:`MAX_POLICY_BYTES` of it; each member's
+expanded size and each array header's shape are checked before anything is
+expanded, so a small file cannot claim gigabytes.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import math
 import zipfile
 from pathlib import Path
 
@@ -21,6 +24,7 @@ from pgmarl_sumo.core.observation import N_STATES
 from pgmarl_sumo.core.qtable import QConfig, QTable, config_dict
 from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.core.topology import N_ACTIONS
+from pgmarl_sumo.core.validation import read_limited
 
 FORMAT_VERSION = 1
 #: Most agents (Q-tables) a policy file may hold.
@@ -28,6 +32,8 @@ MAX_AGENTS = 1000
 _TABLE_BYTES = N_STATES * N_ACTIONS * 8
 #: Largest expanded member of a policy file (``q`` of MAX_AGENTS tables plus headers).
 MAX_MEMBER_BYTES = MAX_AGENTS * _TABLE_BYTES + 2**16
+#: Largest policy file read (its members are stored uncompressed).
+MAX_POLICY_BYTES = 2 * MAX_MEMBER_BYTES
 
 
 def save_policy(path: str | Path, policy: QTable, rewards: RewardConfig, trained_on: str) -> None:
@@ -37,15 +43,37 @@ def save_policy(path: str | Path, policy: QTable, rewards: RewardConfig, trained
     write_bytes_atomic(path, writer=lambda tmp: np.savez(tmp, q=policy.q, meta=np.array(json.dumps(meta))))
 
 
+def _check_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> None:
+    """Refuse a member that expands past :data:`MAX_MEMBER_BYTES`, or an array whose header claims more
+    bytes than the member holds, before numpy allocates it."""
+    if info.file_size > MAX_MEMBER_BYTES:
+        raise InputError(f"{path}: member {info.filename} expands to {info.file_size} bytes "
+                         f"(a policy of {MAX_AGENTS} agents is at most {MAX_MEMBER_BYTES})")
+    if not info.filename.endswith(".npy"):
+        return
+    with z.open(info) as fh:
+        version = np.lib.format.read_magic(fh)
+        header = np.lib.format.read_array_header_2_0 if version >= (2, 0) else \
+            np.lib.format.read_array_header_1_0
+        shape, _, dtype = header(fh)
+        if dtype.hasobject:
+            raise InputError(f"{path}: not a pgmarl-sumo policy file (member {info.filename} holds pickled "
+                             "objects, which are never loaded)")
+        claimed = math.prod(shape) * dtype.itemsize
+        if claimed > info.file_size - fh.tell():
+            raise InputError(f"{path}: member {info.filename}: its header claims {claimed} bytes of "
+                             f"{dtype}, the member holds {info.file_size - fh.tell()}")
+
+
 def _read(path: Path) -> tuple[np.ndarray, object]:
-    with zipfile.ZipFile(path) as z:
+    data = io.BytesIO(read_limited(path, "policy file", MAX_POLICY_BYTES))
+    with zipfile.ZipFile(data) as z:
         for info in z.infolist():
-            if info.file_size > MAX_MEMBER_BYTES:
-                raise InputError(f"{path}: member {info.filename} expands to {info.file_size} bytes "
-                                 f"(a policy of {MAX_AGENTS} agents is at most {MAX_MEMBER_BYTES})")
-    with np.load(path, allow_pickle=False) as data:
-        q = np.array(data["q"], dtype=np.float64)
-        meta = json.loads(str(data["meta"][()]))
+            _check_member(z, info, path)
+    data.seek(0)
+    with np.load(data, allow_pickle=False) as arrays:
+        q = np.array(arrays["q"], dtype=np.float64)
+        meta = json.loads(str(arrays["meta"][()]))
     return q, meta
 
 
@@ -56,8 +84,6 @@ def load_policy(path: str | Path) -> tuple[QTable, dict]:
     not a policy file, of another format version, or inconsistent.
     """
     path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: policy file not found")
     try:
         q, meta = _read(path)
     except InputError:

@@ -7,16 +7,21 @@ numbers, ``Literal`` its choices, ``Path`` a path or string, ``tuple[str,
 ...]`` a sequence of strings (a single string is one item, never its
 characters) — and against the ranges the caller names. Errors are
 :class:`ConfigError`: one line naming the class and field; the CLI swaps the
-field for its option name.
+field for its option name. Every reader of a user's file reads it through
+:func:`read_limited` (or :func:`read_json`), which stops at the limit while reading,
+so a file that is endless (``/dev/zero``) or a pipe costs no more than the limit.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import numbers
+import os
 import types
 import typing
+import xml.etree.ElementTree as ET
 from functools import cache
 from pathlib import Path
 
@@ -28,6 +33,12 @@ MAX_MAP_SIDE = 256
 MAX_INPUT_BYTES = 16 * 2**20
 #: Largest closure schedule or tasks file, bytes (about 100,000 rows).
 MAX_TABLE_BYTES = 2 * 2**20
+#: Largest file of a scenario's own that the tool reads itself (its rerouter additional files), bytes.
+MAX_SCENARIO_BYTES = 256 * 2**20
+#: Largest manifest read back (``--from-manifest``, ``--overwrite``'s check); a run's records every closure.
+MAX_MANIFEST_BYTES = 64 * 2**20
+#: Largest record file of an output folder read back (``replay``), bytes.
+MAX_RECORD_BYTES = 512 * 2**20
 #: Largest JSON nesting accepted in a scenario file.
 MAX_JSON_DEPTH = 16
 
@@ -175,14 +186,71 @@ def check_names(obj: object, field: str, valid: typing.Iterable[str]) -> None:
         fail(obj, field, f"names {twice[0]!r} twice")
 
 
-def check_file_size(path: str | Path, what: str, limit: int = MAX_INPUT_BYTES) -> None:
-    """:class:`InputError` if ``path`` is larger than ``limit`` bytes (missing files pass)."""
+def _mib(n: int) -> str:
+    return f"{n / 2**20:g} MiB"
+
+
+def read_limited(path: str | Path, what: str, limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of ``path``, read up to ``limit``; :class:`InputError` naming the file (and ``what`` it
+    is) when it is missing, unreadable or longer. Pipes and devices are read the same way (a FIFO
+    without a writer reads as empty instead of blocking)."""
     try:
-        size = Path(path).stat().st_size
-    except OSError:
-        return
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        raise InputError(f"{path}: {what} not found") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    chunks, size = [], 0
+    try:
+        while size <= limit:
+            try:
+                chunk = os.read(fd, min(limit + 1 - size, 2**20))
+            except BlockingIOError:
+                break
+            except OSError as exc:
+                raise InputError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    finally:
+        os.close(fd)
     if size > limit:
-        raise InputError(f"{path}: {what} of {size / 2**20:.1f} MiB is over the {limit / 2**20:g} MiB limit")
+        raise InputError(f"{path}: {what} is over the {_mib(limit)} limit")
+    return b"".join(chunks)
+
+
+def read_xml(path: str | Path, what: str = "file", limit: int = MAX_INPUT_BYTES) -> ET.Element:
+    """The root of a user's XML file, read through :func:`read_limited`; :class:`InputError` names the file
+    if it is missing, too long or malformed."""
+    data = read_limited(path, what, limit)
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError as exc:
+        raise InputError(f"{path}: malformed XML ({exc})") from None
+
+
+def read_text(path: str | Path, what: str, limit: int = MAX_INPUT_BYTES) -> str:
+    """:func:`read_limited` decoded as UTF-8 (a byte-order mark dropped); :class:`InputError` otherwise."""
+    try:
+        return read_limited(path, what, limit).decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: {what} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+
+def read_json(path: str | Path, what: str, limit: int = MAX_INPUT_BYTES, depth: int = MAX_JSON_DEPTH,
+              **loads) -> object:
+    """A user's JSON file, bounded by ``limit`` bytes and ``depth`` levels of nesting; ``loads`` go to
+    :func:`json.loads`. Errors are one :class:`InputError` naming the file."""
+    text = read_text(path, what, limit)
+    try:
+        data = json.loads(text, **loads)
+        json_depth(data, depth)
+    except RecursionError:
+        raise InputError(f"{path}: {what} is not valid JSON (nested deeper than {depth} levels)") from None
+    except ValueError as exc:
+        raise InputError(f"{path}: {what} is not valid JSON ({exc})") from None
+    return data
 
 
 def json_depth(value: object, limit: int = MAX_JSON_DEPTH) -> int:

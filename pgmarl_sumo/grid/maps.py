@@ -19,7 +19,7 @@ import numpy as np
 from pgmarl_sumo.allocation.routing import distances_to
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.topology import DIRECTION_VECTORS, Topology
-from pgmarl_sumo.core.validation import MAX_MAP_SIDE, check_file_size, json_depth
+from pgmarl_sumo.core.validation import MAX_MAP_SIDE, read_json
 
 #: The default district: 10×10 with three continuous walls (the paper's Figure 1 style).
 PAPER_MAP: tuple[str, ...] = (
@@ -212,16 +212,10 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
     and cells that are not plain integers are refused.
     """
     path = Path(path)
-    check_file_size(path, "scenario file")
     try:
-        data = json.loads(path.read_bytes(), parse_constant=_reject_constant)
-        json_depth(data)
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: file not found") from None
-    except RecursionError:
-        raise ScenarioError(f"{path}: not valid JSON (nested too deeply)") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ScenarioError(f"{path}: not valid JSON ({exc})") from None
+        data = read_json(path, "scenario file", parse_constant=_reject_constant)
+    except InputError as exc:
+        raise ScenarioError(str(exc)) from None
     items = data.get("scenarios") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:
         raise ScenarioError(f"{path}: 'scenarios' must be a non-empty list")

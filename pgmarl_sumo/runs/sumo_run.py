@@ -15,7 +15,6 @@ in one executor run): :func:`plan_jobs` trains and makes the jobs,
 from __future__ import annotations
 
 import functools
-import json
 import math
 import os
 import platform
@@ -34,6 +33,7 @@ from pgmarl_sumo.core.jobkeys import former_value, job_key, key_data
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.core.validation import MAX_MANIFEST_BYTES, read_json
 from pgmarl_sumo.runs.executor import finished, open_work, remove_work, run_jobs
 from pgmarl_sumo.runs.manifest import reproduction
 from pgmarl_sumo.runs.outputs import atomic_dir
@@ -414,8 +414,9 @@ def config_record(cfg: RunConfig) -> dict:
 def config_from_manifest(path: str | Path):
     """The ``RunConfig`` a run's ``manifest.json`` recorded; one-line errors name the file."""
     path = Path(path)
+    manifest = read_json(path, "manifest", MAX_MANIFEST_BYTES)
     try:
-        data = json.loads(path.read_text())["config"]
+        data = manifest["config"]
         known = {f.name for f in fields(RunConfig)}
         unknown = set(data) - known
         if unknown:
@@ -430,7 +431,5 @@ def config_from_manifest(path: str | Path):
         for key in ("strategies", "sumo_args"):
             data[key] = tuple(data[key])
         return RunConfig(**data)
-    except FileNotFoundError:
-        raise InputError(f"{path}: manifest not found") from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise InputError(f"{path}: not a run manifest ({type(exc).__name__}: {exc})") from None

@@ -34,7 +34,7 @@ from pgmarl_sumo.core.jobkeys import job_key
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
-from pgmarl_sumo.core.validation import ConfigError
+from pgmarl_sumo.core.validation import ConfigError, read_limited
 from pgmarl_sumo.runs.executor import finished, load_result, open_work, run_jobs
 from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.runs.sumo_run import JobPlan, plan_jobs, versions, write_records
@@ -197,11 +197,11 @@ def _rows(path: Path, data: dict, axes: dict) -> list[tuple[str, str, dict]]:
 def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     """Parse and check a sweep file (every cell's RunConfig built); ``out`` overrides its ``out``."""
     path = Path(path)
+    raw = read_limited(path, "sweep file")
     try:
-        raw = path.read_bytes()
         data = tomllib.loads(raw.decode())
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the sweep file ({exc.strerror})") from None
+    except RecursionError:
+        raise InputError(f"{path}: not valid TOML (nested too deeply)") from None
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
     for key in data:

@@ -26,8 +26,9 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 
 from pgmarl_sumo.core.closures import LaneMap
-from pgmarl_sumo.core.errors import InputError, read_xml
+from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.topology import Topology
+from pgmarl_sumo.core.validation import read_xml
 
 #: vClass of the inspection fleet: arcs need a lane allowing it.
 FLEET_VCLASS = "delivery"

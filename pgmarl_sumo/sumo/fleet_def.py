@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pgmarl_sumo.core.errors import InputError, read_xml
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.validation import read_xml
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 
 
@@ -38,7 +39,7 @@ def check_depots(depots, network: SumoNetwork) -> tuple[tuple[str, float], ...]:
 def read_vtype(path: str | Path) -> tuple[str, str]:
     """(id, vClass) of the one ``<vType>`` in a SUMO additional file."""
     path = Path(path)
-    vtypes = [el for el in read_xml(path).iter("vType")]
+    vtypes = list(read_xml(path, "vType file").iter("vType"))
     if len(vtypes) != 1:
         raise InputError(f"{path}: vType: the file must define exactly one vType, found {len(vtypes)}")
     vtype = vtypes[0]

@@ -20,7 +20,8 @@ import sumolib
 from sumolib.miscutils import parseTime
 
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule, parse_close_option, read_csv
-from pgmarl_sumo.core.errors import InputError, read_xml
+from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.validation import MAX_SCENARIO_BYTES, MAX_TABLE_BYTES, read_xml
 from pgmarl_sumo.sumo.adapter import config_files
 
 CLOSING_TAGS: tuple[str, ...] = ("closingReroute", "closingLaneReroute")
@@ -48,7 +49,7 @@ def _classes(el: ET.Element, attr: str, where: str) -> frozenset[str] | None:
     return classes
 
 
-def _intervals(rerouter: ET.Element, path: Path, where: str) -> list[ET.Element]:
+def _intervals(rerouter: ET.Element, path: Path, where: str, limit: int) -> list[ET.Element]:
     """The rerouter's inline intervals, then those of its ``file=`` definition file."""
     out = list(rerouter.iter("interval"))
     name = rerouter.get("file")
@@ -56,17 +57,24 @@ def _intervals(rerouter: ET.Element, path: Path, where: str) -> list[ET.Element]
         defs = Path(name) if Path(name).is_absolute() else path.parent / name
         if not defs.is_file():
             raise InputError(f"{where}: file: {defs} not found")
-        out += list(read_xml(defs).iter("interval"))
+        out += list(read_xml(defs, "rerouter definition file", limit).iter("interval"))
     return out
 
 
 def read_rerouters(path: str | Path) -> list[Closure]:
-    """Closures of every rerouter interval in a SUMO additional file (others: none)."""
+    """Closures of every rerouter interval in a user's rerouter file (an additional file of at most
+    :data:`~pgmarl_sumo.core.validation.MAX_TABLE_BYTES`)."""
+
     path = Path(path)
+    return _closures(read_xml(path, "closures file", MAX_TABLE_BYTES), path, MAX_TABLE_BYTES)
+
+
+def _closures(root: ET.Element, path: Path, limit: int) -> list[Closure]:
+    """Closures of every rerouter interval under ``root``, the XML of additional file ``path``."""
     out = []
-    for rerouter in read_xml(path).iter("rerouter"):
+    for rerouter in root.iter("rerouter"):
         where = f"{path}: rerouter {rerouter.get('id', '?')!r}"
-        for interval in _intervals(rerouter, path, where):
+        for interval in _intervals(rerouter, path, where, limit):
             begin = _time(interval.get("begin"), 0.0, where, "interval begin")
             end = _time(interval.get("end"), math.inf, where, "interval end")
             for el in interval:
@@ -93,7 +101,8 @@ def load_closures(path: str | Path) -> ClosureSchedule:
 def sumocfg_closures(cfg: str | Path) -> ClosureSchedule:
     """The rerouter closures of a ``.sumocfg``'s additional files."""
     files = config_files(cfg, "additional-files")
-    return ClosureSchedule(tuple(c for f in files for c in read_rerouters(f)))
+    return ClosureSchedule(tuple(c for f in files for c in _closures(
+        read_xml(f, "additional file", MAX_SCENARIO_BYTES), f, MAX_SCENARIO_BYTES)))
 
 
 def closure_source(entry: str | Path | Sequence[str], base: Path = Path(".")) -> tuple[Closure, ...] | None:

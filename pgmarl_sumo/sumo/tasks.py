@@ -10,6 +10,7 @@ fleet-usable edges of the largest strongly connected part of the network
 from __future__ import annotations
 
 import csv
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,7 @@ import sumolib
 from scipy.sparse.csgraph import connected_components
 
 from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.validation import MAX_TABLE_BYTES, read_text
 from pgmarl_sumo.sumo.adapter import SumoNetwork, vclass_advice
 
 TASK_FIELDS: tuple[str, ...] = ("task_id", "edge", "pos", "service_s")
@@ -85,18 +87,17 @@ def sample_tasks(
 
 
 def read_tasks(path: str | Path, network: SumoNetwork) -> list[Task]:
-    """Read a tasks CSV; errors name the file, row and field."""
+    """Read a tasks CSV (at most :data:`~pgmarl_sumo.core.validation.MAX_TABLE_BYTES`); errors name the
+    file, row and field."""
     path = Path(path)
+    text = read_text(path, "tasks file", MAX_TABLE_BYTES)
     try:
-        with path.open(newline="") as fh:
-            reader = csv.DictReader(fh)
-            missing = set(TASK_FIELDS) - set(reader.fieldnames or [])
-            if missing:
-                raise InputError(f"{path}: header: missing column {sorted(missing)[0]!r}")
-            rows = list(reader)
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        reader = csv.DictReader(io.StringIO(text, newline=""))
+        missing = set(TASK_FIELDS) - set(reader.fieldnames or [])
+        if missing:
+            raise InputError(f"{path}: header: missing column {sorted(missing)[0]!r}")
+        rows = list(reader)
+    except csv.Error as exc:
         raise InputError(f"{path}: unreadable CSV ({exc})") from None
     if not rows:
         raise InputError(f"{path}: no tasks")

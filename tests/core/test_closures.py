@@ -81,9 +81,9 @@ def test_read_csv_rejects_bad_rows(tmp_path, text, match):
 
 
 def test_bad_closure_files(tmp_path):
-    with pytest.raises(InputError, match="nope.csv: file not found"):
+    with pytest.raises(InputError, match="nope.csv: closures file not found"):
         load_closures(tmp_path / "nope.csv")
-    with pytest.raises(InputError, match="nope.xml: file not found"):
+    with pytest.raises(InputError, match="nope.xml: closures file not found"):
         load_closures(tmp_path / "nope.xml")
     (tmp_path / "c.json").write_text("{}")
     with pytest.raises(InputError, match="c.json: closures must be"):
