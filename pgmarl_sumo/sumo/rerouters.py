@@ -25,6 +25,8 @@ from pgmarl_sumo.core.validation import MAX_SCENARIO_BYTES, MAX_TABLE_BYTES, rea
 from pgmarl_sumo.sumo.adapter import config_files
 
 CLOSING_TAGS: tuple[str, ...] = ("closingReroute", "closingLaneReroute")
+#: Root elements of a SUMO additional file that holds rerouters.
+ADDITIONAL_ROOTS: tuple[str, ...] = ("additional", "add")
 
 
 def _time(value: str | None, default: float, where: str, field: str) -> float:
@@ -62,11 +64,13 @@ def _intervals(rerouter: ET.Element, path: Path, where: str, limit: int) -> list
 
 
 def read_rerouters(path: str | Path) -> list[Closure]:
-    """Closures of every rerouter interval in a user's rerouter file (an additional file of at most
-    :data:`~pgmarl_sumo.core.validation.MAX_TABLE_BYTES`)."""
-
+    """Closures of every rerouter interval in a user's rerouter file, an additional file (root
+    ``<additional>``) of at most :data:`~pgmarl_sumo.core.validation.MAX_TABLE_BYTES`."""
     path = Path(path)
-    return _closures(read_xml(path, "closures file", MAX_TABLE_BYTES), path, MAX_TABLE_BYTES)
+    root = read_xml(path, "closures file", MAX_TABLE_BYTES)
+    if root.tag not in ADDITIONAL_ROOTS:
+        raise InputError(f"{path}: not a rerouter file (root element <{root.tag}>, expected <additional>)")
+    return _closures(root, path, MAX_TABLE_BYTES)
 
 
 def _closures(root: ET.Element, path: Path, limit: int) -> list[Closure]:

@@ -97,6 +97,14 @@ def test_bad_closure_files(tmp_path):
         load_closures(tmp_path / "t.xml")
 
 
+def test_a_network_given_as_closures_is_refused_by_its_root_element():
+    from pgmarl_sumo.sumo_nets import scenario_path
+
+    net = scenario_path().with_suffix("").with_suffix(".net.xml")
+    with pytest.raises(InputError, match=r"not a rerouter file \(root element <net>, expected <additional"):
+        load_closures(net)
+
+
 @pytest.mark.parametrize("suffix", [".xml", ".csv"])
 def test_unknown_edge_or_lane_names_file_and_id(tmp_path, district10, suffix):
     for bad in ("Z9Z8", "E4F4_7"):
