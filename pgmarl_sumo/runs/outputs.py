@@ -3,7 +3,7 @@
 - :func:`check_output` runs before any compute: the location must be writable
   with :data:`MIN_FREE_BYTES` free, and an existing non-empty ``--out`` is
   refused unless ``overwrite`` — and even then only a folder carrying this
-  tool's manifest (``manifest.json`` with ``"tool": "pgmarl-sumo"``), or a
+  tool's manifest (:func:`is_tool_folder`: more than its ``"tool"``), or a
   file that is a policy file, is replaced. ``.``, the working directory or an
   ancestor of it and ``''`` are always refused.
 - :func:`atomic_dir` writes the folder as a temporary sibling with the
@@ -17,15 +17,18 @@ import json
 import os
 import shutil
 import tempfile
-import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.files import TOOL, normal_mode
+from pgmarl_sumo.core.policy_file import load_policy
+from pgmarl_sumo.core.validation import MAX_MANIFEST_BYTES, read_json
 
 MANIFEST = "manifest.json"
+#: The commands that write an output folder, as its manifest names them.
+COMMANDS: tuple[str, ...] = ("paper", "run", "ablate", "sweep")
 #: Free space required at the output location before a command starts (bytes).
 MIN_FREE_BYTES = 16 * 2**20
 
@@ -35,20 +38,29 @@ class OutputError(InputError):
 
 
 def is_tool_folder(path: Path) -> bool:
-    """Whether ``path`` holds a manifest this tool wrote."""
+    """Whether ``path`` holds a manifest this tool wrote in full: ``tool``, one of :data:`COMMANDS` and
+    a ``version`` (a ``run`` folder from before its manifest named them: ``config`` and the ``versions``
+    of the packages, this one's among them)."""
     try:
-        return json.loads((path / MANIFEST).read_text()).get("tool") == TOOL
-    except (OSError, ValueError, AttributeError):
+        manifest = read_json(path / MANIFEST, "manifest", MAX_MANIFEST_BYTES, depth=64)
+    except InputError:
         return False
+    if not isinstance(manifest, dict) or manifest.get("tool") != TOOL:
+        return False
+    if manifest.get("command") in COMMANDS and isinstance(manifest.get("version"), str):
+        return True
+    versions = manifest.get("versions")
+    return isinstance(manifest.get("config"), dict) and isinstance(versions, dict) and TOOL in versions
 
 
 def is_policy_file(path: Path) -> bool:
-    """Whether ``path`` looks like a policy file this tool wrote (an npz with ``q`` and ``meta``)."""
+    """Whether ``path`` is a policy file this tool wrote (:func:`~pgmarl_sumo.core.policy_file.load_policy`
+    reads it)."""
     try:
-        with zipfile.ZipFile(path) as z:
-            return {"q.npy", "meta.npy"} <= set(z.namelist())
-    except (OSError, zipfile.BadZipFile):
+        load_policy(path)
+    except InputError:
         return False
+    return True
 
 
 def _existing_ancestor(path: Path) -> Path:

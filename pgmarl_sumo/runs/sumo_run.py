@@ -36,7 +36,7 @@ from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.core.validation import MAX_MANIFEST_BYTES, read_json
 from pgmarl_sumo.runs.executor import finished, open_work, remove_work, run_jobs
 from pgmarl_sumo.runs.manifest import reproduction
-from pgmarl_sumo.runs.outputs import atomic_dir
+from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
 from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
 from pgmarl_sumo.sumo.job import Job
@@ -386,14 +386,10 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
     closures = pd.DataFrame(runtime.records(), columns=["target", "begin_s", "end_s", "source"])
     static_closed = sorted({c.target for c in static.active(0.0)})
     ok = timing[episodes.error == ""]
-    manifest = {
-        "config": config_record(cfg),
-        **reproduction(cfg, jobs, runtime, static),
-        "versions": versions(),
-        "static_closed_edges": static_closed,
-        "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())},
-        "errors": errors,
-    }
+    manifest = manifest_of(
+        "run", config=config_record(cfg), **reproduction(cfg, jobs, runtime, static), versions=versions(),
+        static_closed_edges=static_closed,
+        timing={"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())}, errors=errors)
     first = plans[0]
     return SumoReport(
         config=cfg, episodes=episodes,

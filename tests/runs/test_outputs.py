@@ -13,13 +13,24 @@ import numpy as np
 import pytest
 
 from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.core.policy_file import save_policy
+from pgmarl_sumo.core.qtable import QConfig, QTable
+from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.runs.outputs import OutputError, atomic_dir, check_output, manifest_of
 
 
 def ours(path: Path) -> Path:
     path.mkdir(parents=True)
-    (path / "manifest.json").write_text(json.dumps({"tool": "pgmarl-sumo"}))
+    (path / "manifest.json").write_text(json.dumps(manifest_of("paper")))
     (path / "eval.csv").write_text("x\n")
+    return path
+
+
+def tool_field_only(path: Path) -> Path:
+    """A user's folder whose manifest names the tool and nothing else this tool writes."""
+    path.mkdir(parents=True)
+    (path / "manifest.json").write_text(json.dumps({"tool": "pgmarl-sumo"}))
+    (path / "notes.txt").write_text("keep me\n")
     return path
 
 
@@ -32,6 +43,7 @@ def foreign(path: Path) -> Path:
 @pytest.mark.parametrize(("make", "overwrite", "needle"), [
     (foreign, False, "exists and is not empty"),
     (foreign, True, "not written by pgmarl-sumo"),
+    (tool_field_only, True, "not written by pgmarl-sumo"),
     (ours, False, "exists and is not empty"),
     (lambda p: (p.write_text("x"), p)[1], False, "not a folder"),
     (lambda p: (p.write_text("x"), p)[1], True, "not a folder"),
@@ -60,7 +72,7 @@ def test_the_working_directory_and_its_ancestors_are_never_outputs(tmp_path, mon
 
 def test_file_outputs(tmp_path):
     policy = tmp_path / "p.npz"
-    np.savez(policy, q=np.zeros(1), meta=np.array("{}"))
+    save_policy(policy, QTable.zeros(2, QConfig()), RewardConfig(), "grid")
     with pytest.raises(OutputError, match="exists"):
         check_output(policy, kind="file")
     check_output(policy, kind="file", overwrite=True)
@@ -68,6 +80,9 @@ def test_file_outputs(tmp_path):
     other.write_text("keep")
     with pytest.raises(OutputError, match="not a policy file"):
         check_output(other, kind="file", overwrite=True)
+    np.savez(other.with_suffix(".npz"), q=np.zeros(1), meta=np.array("{}"))  # npz members, no policy
+    with pytest.raises(OutputError, match="not a policy file"):
+        check_output(other.with_suffix(".npz"), kind="file", overwrite=True)
     with pytest.raises(OutputError, match="is a folder"):
         check_output(tmp_path, kind="file", overwrite=True)
 
