@@ -79,7 +79,10 @@ def check_output(out: str | Path, *, overwrite: bool = False, kind: str = "dir",
     if str(out).strip() == "":
         raise OutputError(f"{option}: empty path")
     path = Path(out)
-    full = path.resolve()
+    try:
+        full = path.resolve()
+    except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
+        raise OutputError(f"{option} {out}: cannot be resolved ({exc})") from None
     cwd = Path.cwd().resolve()
     if full == cwd or cwd.is_relative_to(full):
         raise OutputError(f"{option} {out}: is the working directory or holds it; name a new folder")

@@ -70,6 +70,14 @@ def test_the_working_directory_and_its_ancestors_are_never_outputs(tmp_path, mon
         check_output(out.replace("CWD", str(work)), overwrite=True)
 
 
+@pytest.mark.parametrize("kind", ["dir", "file"])
+def test_a_symlink_loop_is_one_line(tmp_path, kind):
+    (tmp_path / "loop").symlink_to("loop")
+    for out in (tmp_path / "loop", tmp_path / "loop" / "below"):
+        with pytest.raises(OutputError, match="cannot be resolved.*[Ss]ymlink loop|too many levels"):
+            check_output(out, kind=kind)
+
+
 def test_file_outputs(tmp_path):
     policy = tmp_path / "p.npz"
     save_policy(policy, QTable.zeros(2, QConfig()), RewardConfig(), "grid")
