@@ -17,7 +17,9 @@ from pathlib import Path
 import pandas as pd
 
 from pgmarl_sumo.core.errors import InputError
+from pgmarl_sumo.core.files import write_bytes_atomic
 from pgmarl_sumo.core.validation import MAX_MANIFEST_BYTES, MAX_RECORD_BYTES, read_json, read_limited
+from pgmarl_sumo.runs.outputs import check_output, is_tool_folder
 
 FILES = ("episodes.csv", "tasks.csv", "trajectories.parquet", "closures.csv", "manifest.json")
 
@@ -79,16 +81,24 @@ def _replay(args: argparse.Namespace) -> None:
     if error:
         raise InputError(f"--episode: {args.strategy} episode {args.episode} failed ({error})")
     target = args.file or args.out / f"replay_{args.strategy}_{args.episode}.gif"
+    check_output(target, overwrite=args.overwrite, kind="file", ours=(is_replay, "a replay in a run folder"))
     try:
-        path = write_replay(data["edges"], data["closures"], data["trajectories"], data["tasks"],
-                            target, strategy=args.strategy, episode=args.episode, fps=args.fps)
+        write_bytes_atomic(target, writer=lambda tmp: write_replay(
+            data["edges"], data["closures"], data["trajectories"], data["tasks"], tmp,
+            strategy=args.strategy, episode=args.episode, fps=args.fps))
     except ValueError as exc:
         raise InputError(str(exc)) from None
+    path = Path(target)
     if path.resolve().parent == args.out.resolve() and (args.out / "report.html").is_file():
         from pgmarl_sumo.analysis.html import write_report
 
         write_report(args.out)  # the page embeds the folder's replays
     print(f"wrote {path}")
+
+
+def is_replay(path: Path) -> bool:
+    """Whether ``path`` is a replay this command wrote: ``replay_*.gif`` or ``.mp4`` in a run folder."""
+    return path.name.startswith("replay_") and path.suffix in (".gif", ".mp4") and is_tool_folder(path.parent)
 
 
 def _positive(text: str) -> int:
@@ -107,4 +117,6 @@ def register(sub) -> None:
     p.add_argument("--out", dest="file", type=Path,
                    help="file to write, .gif or .mp4 (needs ffmpeg) (OUT/replay_S_K.gif)")
     p.add_argument("--fps", type=_positive, default=8, help="frames per second (8)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing replay file in a run folder (other files are never replaced)")
     p.set_defaults(func=_replay)

@@ -17,7 +17,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -71,10 +71,12 @@ def _existing_ancestor(path: Path) -> Path:
 
 
 def check_output(out: str | Path, *, overwrite: bool = False, kind: str = "dir",
-                 option: str = "--out", need_bytes: int = MIN_FREE_BYTES) -> Path:
+                 option: str = "--out", need_bytes: int = MIN_FREE_BYTES,
+                 ours: tuple[Callable[[Path], bool], str] = (is_policy_file, "a policy file")) -> Path:
     """Refuse an output location before any compute (see the module docstring); returns the path.
 
-    ``kind`` is ``"dir"`` (a folder the command writes) or ``"file"``.
+    ``kind`` is ``"dir"`` (a folder the command writes) or ``"file"``; an existing file is replaced only
+    with ``overwrite`` and when ``ours`` (a test, and what it accepts) says this tool wrote it.
     """
     if str(out).strip() == "":
         raise OutputError(f"{option}: empty path")
@@ -100,10 +102,11 @@ def check_output(out: str | Path, *, overwrite: bool = False, kind: str = "dir",
         else:
             if path.is_dir():
                 raise OutputError(f"{option} {out}: is a folder; name a file")
+            test, what = ours
             if not overwrite:
-                raise OutputError(f"{option} {out}: exists (--overwrite replaces a policy file)")
-            if not is_policy_file(path):
-                raise OutputError(f"{option} {out}: not a policy file of ours; refusing to replace it")
+                raise OutputError(f"{option} {out}: exists (--overwrite replaces {what} of ours)")
+            if not test(path):
+                raise OutputError(f"{option} {out}: not {what} of ours; refusing to replace it")
     base = _existing_ancestor(full.parent)
     if not base.is_dir():
         raise OutputError(f"{option} {out}: {base} is not a folder")

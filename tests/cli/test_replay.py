@@ -12,6 +12,7 @@ from PIL import Image
 
 from pgmarl_sumo.analysis.replay import point_on_edges, write_replay
 from pgmarl_sumo.cli.main import main
+from pgmarl_sumo.runs.outputs import manifest_of
 from pgmarl_sumo.sumo_nets import scenario_path
 
 EDGES = pd.DataFrame({"edge": ["a", "a", "b"], "x0": [0.0, 10, 10], "y0": [0.0, 0, 0],
@@ -86,7 +87,7 @@ def _folder(tmp_path: Path) -> Path:
                   "episode": 0}).to_csv(out / "tasks.csv", index=False)
     pd.DataFrame(columns=["target", "begin_s", "end_s", "source"]).to_csv(
         out / "closures.csv", index=False)
-    (out / "manifest.json").write_text(json.dumps({"config": {"scenario": str(scenario)}}))
+    (out / "manifest.json").write_text(json.dumps(manifest_of("run", config={"scenario": str(scenario)})))
     return out
 
 
@@ -116,6 +117,22 @@ def test_replay_subcommand_errors_are_one_line(tmp_path, capsys, args, message) 
     assert message in err and len(err.splitlines()) == 1
 
 
+def test_replay_replaces_only_its_own_replays(tmp_path, capsys) -> None:
+    out = _folder(tmp_path)
+    run = ["replay", str(out), "--strategy", "greedy", "--fps", "5"]
+    assert main(run) == 0
+    assert main(run) == 2 and "exists (--overwrite replaces a replay" in capsys.readouterr().err
+    assert main([*run, "--overwrite"]) == 0
+    notes = tmp_path / "notes.gif"
+    notes.write_text("the user's own file")
+    for extra in ([], ["--overwrite"]):
+        assert main([*run, "--out", str(notes), *extra]) == 2
+        assert notes.read_text() == "the user's own file"
+    assert "not a replay in a run folder of ours" in capsys.readouterr().err
+    left = sorted(p.name for p in out.iterdir() if p.name.startswith((".", "replay")))
+    assert left == ["replay_greedy_0.gif"]
+
+
 def test_replay_subcommand_rejects_a_folder_that_is_not_a_run(tmp_path, capsys) -> None:
     assert main(["replay", str(tmp_path / "missing"), "--strategy", "greedy"]) == 2
     assert "no such output folder" in capsys.readouterr().err
@@ -123,3 +140,8 @@ def test_replay_subcommand_rejects_a_folder_that_is_not_a_run(tmp_path, capsys) 
     (out / "tasks.csv").unlink()
     assert main(["replay", str(out), "--strategy", "greedy"]) == 2
     assert "missing tasks.csv" in capsys.readouterr().err
+    (out / "tasks.csv").write_text("task_id\n")
+    (out / "trajectories.parquet").write_bytes((out / "trajectories.parquet").read_bytes()[:40])
+    assert main(["replay", str(out), "--strategy", "greedy"]) == 2
+    err = capsys.readouterr().err
+    assert "trajectories.parquet: damaged or not a record file" in err and len(err.splitlines()) == 1
