@@ -137,7 +137,7 @@ def check_scenario(scenario: Scenario, grid: GridMap) -> None:
                 raise ScenarioError(f"{name}[{k}]: cell ({r}, {c}) is off the {h}x{w} map")
             if grid.node_of_cell[r, c] < 0:
                 raise ScenarioError(f"{name}[{k}]: cell ({r}, {c}) is a barrier")
-    all_cells = [tuple(c) for c in np.vstack([scenario.agents, scenario.tasks])]
+    all_cells = [tuple(c) for c in np.vstack([scenario.agents, scenario.tasks]).tolist()]
     seen: dict[tuple[int, int], str] = {}
     labels = [f"agents[{i}]" for i in range(len(scenario.agents))]
     labels += [f"tasks[{i}]" for i in range(len(scenario.tasks))]
@@ -149,7 +149,7 @@ def check_scenario(scenario: Scenario, grid: GridMap) -> None:
     starts = grid.nodes(scenario.agents)
     for k in range(len(scenario.tasks)):
         if not np.isfinite(dist[k, starts]).any():
-            raise ScenarioError(f"tasks[{k}]: cell {tuple(scenario.tasks[k])} is unreachable")
+            raise ScenarioError(f"tasks[{k}]: cell {tuple(scenario.tasks[k].tolist())} is unreachable")
 
 
 def sample_scenario(

@@ -184,6 +184,10 @@ def test_bad_policy_files_are_refused_before_any_episode(tmp_path, capsys, kind,
     ("[" * 100_000 + "]" * 100_000, "not valid JSON"),
     ('{"scenarios": ' + "[" * 30 + "]" * 30 + "}", "nested deeper"),
     (json.dumps({"scenarios": [{"map": ["." * 300], "agents": [[0, 0]], "tasks": [[0, 1]]}]}), "sides over"),
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, 1]], "tasks": [[0, 1]]}]}',
+     "tasks[0]: cell (0, 1) duplicates agents[0]"),
+    ('{"scenarios": [{"map": [".#.."], "agents": [[0, 0]], "tasks": [[0, 3]]}]}',
+     "tasks[0]: cell (0, 3) is unreachable"),
 ])
 def test_hostile_scenario_json(tmp_path, capsys, text, needle):
     path = _scenario_file(tmp_path, text)
