@@ -40,7 +40,12 @@ def save_policy(path: str | Path, policy: QTable, rewards: RewardConfig, trained
     """Write ``policy`` atomically to ``path`` (a ``.npz``)."""
     meta = {"format_version": FORMAT_VERSION, "trained_on": trained_on,
             **config_dict(policy.cfg, rewards)}
-    write_bytes_atomic(path, writer=lambda tmp: np.savez(tmp, q=policy.q, meta=np.array(json.dumps(meta))))
+
+    def write(tmp: Path) -> None:
+        with tmp.open("wb") as fh:  # a file object: np.savez appends ".npz" to a name that lacks it
+            np.savez(fh, q=policy.q, meta=np.array(json.dumps(meta)))
+
+    write_bytes_atomic(path, writer=write)
 
 
 def _check_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> None:

@@ -33,3 +33,10 @@ def test_refuses_wrong_version_shape_and_pickles(tmp_path):
         load_policy(tmp_path / "o.npz")
     with pytest.raises(InputError, match="not found"):
         load_policy(tmp_path / "missing.npz")
+
+
+def test_a_policy_file_named_without_npz_holds_the_policy(tmp_path):
+    """np.savez appends .npz to a name without it: the table went to a stray file, the name stayed empty."""
+    save_policy(tmp_path / "policy", QPolicy(np.ones((2, 144, 5)), QConfig()), RewardConfig(), "grid")
+    assert [p.name for p in tmp_path.iterdir()] == ["policy"]
+    np.testing.assert_array_equal(load_policy(tmp_path / "policy")[0].q, np.ones((2, 144, 5)))
