@@ -50,6 +50,11 @@ def write_bytes_atomic(path: str | Path, data: bytes | None = None, *, writer=No
             Path(tmp).write_bytes(data or b"")
         normal_mode(Path(tmp), folder=False)
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if exc.filename is None:  # a write that found the disk full says which file it was
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

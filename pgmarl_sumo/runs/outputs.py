@@ -152,6 +152,11 @@ def atomic_dir(path: str | Path, manifest: dict, *, overwrite: bool = True) -> I
         (tmp / MANIFEST).write_text(json.dumps({**manifest, "tool": TOOL}, indent=1, default=str))
         yield tmp
         check_output(path, overwrite=overwrite, option="output folder", need_bytes=0)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if exc.filename is None:  # a write that found the disk full says which output it was
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import stat
@@ -10,6 +11,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pgmarl_sumo.cli.main import main
@@ -192,3 +194,14 @@ def test_the_temporary_sibling_of_an_atomic_write_is_told_apart(tmp_path, name):
     write_bytes_atomic(tmp_path / name, writer=lambda tmp: seen.append(tmp.name) or tmp.write_bytes(b"x"))
     assert is_temporary_sibling(seen[0]) and not is_temporary_sibling(name)
     assert not is_temporary_sibling(".notes") and not is_temporary_sibling(f".{name}")
+
+
+def test_a_full_disk_names_the_output_it_was_writing(tmp_path, capsys, monkeypatch):
+    def full(self, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(pd.DataFrame, "to_csv", full)
+    out = tmp_path / "paper"
+    assert main(["paper", "--episodes", "2", "--tests", "1", "--out", str(out), "--quiet"]) == 1
+    assert capsys.readouterr().err.strip() == f"pgmarl-sumo: error: {out}: No space left on device"
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
