@@ -6,7 +6,7 @@ import argparse
 import time
 from dataclasses import replace
 
-from pgmarl_sumo.cli.common import add_backend_options, backend_options
+from pgmarl_sumo.cli.common import add_backend_options, backend_options, owning_out
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.runs.ablation import (
     ABLATION_VARIANTS,
@@ -21,6 +21,7 @@ from pgmarl_sumo.runs.outputs import check_output
 STUDY = ["seeds", "seed", "episodes", "tests"]
 
 
+@owning_out()
 def _ablate(args: argparse.Namespace) -> None:
     out = check_output(args.out, overwrite=args.overwrite)
     run = backend_options(args)

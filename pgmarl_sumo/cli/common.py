@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import functools
+from collections.abc import Callable
 from pathlib import Path
 
 from pgmarl_sumo.core.errors import InputError
@@ -36,6 +38,24 @@ def add_output_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, def
     p.add_argument("--overwrite", action="store_true",
                    help=f"replace an existing {what} this tool wrote (others are never replaced)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+Command = Callable[[argparse.Namespace], int | None]
+
+
+def owning_out(kind: str = "dir") -> Callable[[Command], Command]:
+    """A command that writes ``args.out`` runs as its owner (:func:`~pgmarl_sumo.runs.outputs.output_lock`,
+    taken once the location passes :func:`~pgmarl_sumo.runs.outputs.check_output`): a second run into it
+    is refused at once. The command checks the location again, under the lock."""
+    def wrap(command: Command) -> Command:
+        @functools.wraps(command)
+        def owned(args: argparse.Namespace) -> int | None:
+            from pgmarl_sumo.runs.outputs import check_output, output_lock
+
+            with output_lock(check_output(args.out, overwrite=args.overwrite, kind=kind)):
+                return command(args)
+        return owned
+    return wrap
 
 
 def scenario_path(arg: str | None) -> Path:

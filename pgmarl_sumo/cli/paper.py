@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pgmarl_sumo.cli.common import LEARNING, add_backend_options, add_output_options, backend_options, synced
+from pgmarl_sumo.cli.common import (
+    LEARNING,
+    add_backend_options,
+    add_output_options,
+    backend_options,
+    owning_out,
+    synced,
+)
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.runs.outputs import check_output
 
@@ -13,6 +20,7 @@ PAPER = ["tests", "seed", ("n_agents", "--fleet"), ("n_tasks", "--tasks"), "max_
          "variant", ("q.episodes", "--episodes"), *LEARNING]
 
 
+@owning_out()
 def _paper(args: argparse.Namespace) -> None:
     from pgmarl_sumo.grid.maps import load_scenarios
     from pgmarl_sumo.runs.paper import PaperConfig, run_paper

@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from pgmarl_sumo.cli.common import LEARNING, add_output_options, scenario_path, synced
+from pgmarl_sumo.cli.common import LEARNING, add_output_options, owning_out, scenario_path, synced
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
@@ -32,6 +32,7 @@ def partial_dir(out: Path) -> Path:
     return out.parent / f"{out.name}.partial"
 
 
+@owning_out()  # OUT and OUT.partial are this run's until it ends
 def _run(args: argparse.Namespace) -> int:
     from pgmarl_sumo.runs.executor import remove_work
     from pgmarl_sumo.runs.sumo_run import config_from_manifest, run_scenario

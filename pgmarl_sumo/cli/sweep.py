@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
 from pgmarl_sumo.cli.common import backend_options
+from pgmarl_sumo.runs.outputs import output_lock
 from pgmarl_sumo.runs.sweep import NOT_RUN, load_sweep, run_sweep
 
 
 def _sweep(args: argparse.Namespace) -> int:
     backend_options(args, least=0)  # 0: options.workers, else one per core
     sweep = load_sweep(args.file, args.out)
-    report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
-                       resume=args.resume, report_only=args.report, progress=not args.quiet)
-    out = report.save(sweep.out / "report")
+    # a second sweep into OUT is refused before any compute; a report alone may be built meanwhile
+    with contextlib.nullcontext() if args.report else output_lock(sweep.out):
+        report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
+                           resume=args.resume, report_only=args.report, progress=not args.quiet)
+        out = report.save(sweep.out / "report")
     for line in report.errors:
         if not line.endswith(NOT_RUN):
             print(f"pgmarl-sumo: job failed: {line}", file=sys.stderr)

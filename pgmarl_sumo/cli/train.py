@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from pgmarl_sumo.cli.common import LEARNING, add_output_options, scenario_path, synced
+from pgmarl_sumo.cli.common import LEARNING, add_output_options, owning_out, scenario_path, synced
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
@@ -15,6 +15,7 @@ TRAIN_SUMO = [("horizon_s", "--horizon"), ("service_s", "--service"), "workers",
               "ties", "sumo_shaping", "demand", "decision_window_s"]
 
 
+@owning_out("file")
 def _train(args: argparse.Namespace) -> None:
     import numpy as np
 

@@ -55,6 +55,12 @@ STRAY_AGE_S = 600.0
 def open_work(work: Path, *, resume: bool) -> Path:
     """Create (or, with ``resume``, reopen) the work folder; refuse to mix runs silently."""
     work = Path(work)
+    try:
+        work.resolve()
+    except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
+        raise InputError(f"{work}: cannot be resolved ({exc})") from None
+    if (work.exists() or work.is_symlink()) and not work.is_dir():
+        raise InputError(f"{work}: exists and is not a folder")
     results = work / "results"
     if work.exists() and not resume and results.exists() and any(results.iterdir()):
         raise InputError(f"{work}: holds results of an interrupted run; --resume continues it "

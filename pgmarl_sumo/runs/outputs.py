@@ -6,15 +6,24 @@
   tool's manifest (:func:`is_tool_folder`: more than its ``"tool"``), or a
   file that is a policy file, is replaced. ``.``, the working directory or an
   ancestor of it and ``''`` are always refused.
+- :func:`output_lock` makes one process the owner of an output location
+  before any compute: a lock file beside it, taken with ``flock`` (the kernel
+  releases it when the process dies), so a second run into it is refused at
+  once, naming the pid that holds it; the owner removes what a killed write
+  into the location left behind.
 - :func:`atomic_dir` writes the folder as a temporary sibling with the
   manifest in it and swaps it in at the end; :func:`write_bytes_atomic` does
-  the same for one file. Both leave the usual permissions (the umask's).
+  the same for one file. Both leave the usual permissions (the umask's); a
+  write that fails names the location (a full disk says where).
 """
 
 from __future__ import annotations
 
+import fcntl
+import glob
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator
@@ -22,7 +31,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from pgmarl_sumo.core.errors import InputError
-from pgmarl_sumo.core.files import TOOL, normal_mode
+from pgmarl_sumo.core.files import TOOL, is_temporary_sibling, normal_mode
 from pgmarl_sumo.core.policy_file import load_policy
 from pgmarl_sumo.core.validation import MAX_MANIFEST_BYTES, read_json
 
@@ -121,6 +130,95 @@ def check_output(out: str | Path, *, overwrite: bool = False, kind: str = "dir",
         raise OutputError(f"{option} {out}: only {free / 2**20:.1f} MiB free in {base} "
                           f"(at least {need_bytes / 2**20:g} MiB needed)")
     return path
+
+
+#: The output locations whose lock this process holds, and how many claims of each are open.
+_HELD: dict[str, int] = {}
+#: The name :func:`tempfile.mkdtemp` gives :func:`atomic_dir`'s folder after ``.NAME.``, and its ``.old``.
+_TEMPORARY_FOLDER = re.compile(r"[a-z0-9_]{8}(\.old)?")
+
+
+def lock_file(out: str | Path) -> Path:
+    """The lock file of output location ``out``: ``.NAME.lock`` beside it."""
+    out = Path(out)
+    return out.parent / f".{out.name}.lock"
+
+
+def _holder(fd: int) -> str:
+    """Who holds the lock, as its file says (``pid N``)."""
+    try:
+        text = os.pread(fd, 200, 0).decode(errors="replace").split()
+    except OSError:
+        text = []
+    return f"pid {text[-1]}" if len(text) >= 2 and text[-2] == "pid" else "another process"
+
+
+@contextmanager
+def output_lock(out: str | Path, option: str = "--out") -> Iterator[Path]:
+    """Own output location ``out`` for the block (see the module docstring); a nested claim of the same
+    location in this process is the same claim. Folders made for the lock file are removed with it."""
+    out = Path(out)
+    key = os.path.abspath(out)
+    if key in _HELD:
+        _HELD[key] += 1
+        try:
+            yield out
+        finally:
+            _HELD[key] -= 1
+        return
+    made = [p for p in (out.parent, *out.parent.parents) if not p.exists()]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lock = lock_file(out)
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _holder(fd)
+            os.close(fd)
+            for folder in made:
+                _remove_empty(folder)
+            raise OutputError(f"{option} {out}: in use by another run ({holder}, lock {lock}); wait for it "
+                              "to end or choose another location") from None
+        try:  # its last owner may have removed the file between our open and our lock
+            if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{TOOL} pid {os.getpid()}\n".encode())
+        _HELD[key] = 1
+        remove_stale_temporaries(out)
+        yield out
+    finally:
+        _HELD.pop(key, None)
+        lock.unlink(missing_ok=True)  # still ours: we hold its lock
+        os.close(fd)
+        for folder in made:
+            _remove_empty(folder)
+
+
+def _remove_empty(folder: Path) -> None:
+    try:
+        folder.rmdir()
+    except OSError:  # not empty (the command wrote into it), or gone
+        pass
+
+
+def remove_stale_temporaries(out: str | Path) -> None:
+    """Remove the temporary siblings of ``out`` that a killed write left: :func:`atomic_dir`'s folders
+    (empty, or holding a manifest of ours) and :func:`write_bytes_atomic`'s files. Only the owner of the
+    location (:func:`output_lock`) may call this: nobody else can be writing them."""
+    out = Path(out)
+    for sibling in out.parent.glob(f".{glob.escape(out.name)}.*"):
+        rest = sibling.name[len(out.name) + 2:]
+        if sibling.is_dir() and not sibling.is_symlink() and _TEMPORARY_FOLDER.fullmatch(rest) and (
+                is_tool_folder(sibling) or not any(sibling.iterdir())):
+            shutil.rmtree(sibling)
+        elif sibling.is_file() and is_temporary_sibling(sibling.name):
+            sibling.unlink()
 
 
 def manifest_of(command: str, **extra) -> dict:

@@ -15,6 +15,7 @@ results at the end, or at any time with ``--report``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import os
@@ -36,7 +37,7 @@ from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.core.validation import ConfigError, read_limited
 from pgmarl_sumo.runs.executor import finished, load_result, open_work, run_jobs
-from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
+from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of, output_lock, remove_stale_temporaries
 from pgmarl_sumo.runs.sumo_run import JobPlan, plan_jobs, versions, write_records
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig, prepare
 from pgmarl_sumo.sumo.rerouters import closure_source
@@ -286,41 +287,46 @@ def cell_folder(cell: Cell) -> str:
 
 def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = None, workers: int = 0,
               resume: bool = False, report_only: bool = False, progress: bool = True) -> SweepReport:
-    """Run the sweep's missing jobs (none with ``report_only``) and merge every saved result."""
-    wall = time.perf_counter()
-    results_dir = sweep.out / "results"
-    if report_only and not results_dir.is_dir():
-        raise InputError(f"{sweep.out}: no results to report yet; run the sweep first")
-    if not (resume or report_only) and results_dir.is_dir() and any(results_dir.iterdir()):
-        raise InputError(f"{sweep.out}: holds results of this or another sweep; --resume runs only the "
-                         "missing jobs, --report rebuilds the report (or remove the folder)")
-    prepared = [prepare(c.cfg) for c in sweep.cells]  # every check before anything is written
-    work = open_work(sweep.out, resume=resume or report_only)
-    plans = [plan_jobs(p, work, work / "cells" / cell_folder(c), resume=True, progress=progress,
-                       train=not report_only) for c, p in zip(sweep.cells, prepared, strict=True)]
-    jobs = [j for p in plans for j in p.jobs]
-    keys = [k for p in plans for k in p.keys]
-    done = len(finished(work, keys))
-    if report_only:
-        results = [load_result(work / "results", k) or {"error": NOT_RUN} for k in keys]
-    else:
-        workers = workers or sweep.cells[0].cfg.workers
-        if backend == "local":
-            workers = workers or os.cpu_count() or 1
-        runner = None
-        if backend == "ray":
-            from pgmarl_sumo.runs.ray_executor import ray_backend
+    """Run the sweep's missing jobs (none with ``report_only``) and merge every saved result. The sweep owns
+    its output folder while it runs (:func:`~pgmarl_sumo.runs.outputs.output_lock`); a report alone may be
+    built while another process runs the sweep."""
+    with contextlib.nullcontext() if report_only else output_lock(sweep.out):
+        if not report_only:
+            remove_stale_temporaries(sweep.out / "report")
+        wall = time.perf_counter()
+        results_dir = sweep.out / "results"
+        if report_only and not results_dir.is_dir():
+            raise InputError(f"{sweep.out}: no results to report yet; run the sweep first")
+        if not (resume or report_only) and results_dir.is_dir() and any(results_dir.iterdir()):
+            raise InputError(f"{sweep.out}: holds results of this or another sweep; --resume runs only the "
+                             "missing jobs, --report rebuilds the report (or remove the folder)")
+        prepared = [prepare(c.cfg) for c in sweep.cells]  # every check before anything is written
+        work = open_work(sweep.out, resume=resume or report_only)
+        plans = [plan_jobs(p, work, work / "cells" / cell_folder(c), resume=True, progress=progress,
+                           train=not report_only) for c, p in zip(sweep.cells, prepared, strict=True)]
+        jobs = [j for p in plans for j in p.jobs]
+        keys = [k for p in plans for k in p.keys]
+        done = len(finished(work, keys))
+        if report_only:
+            results = [load_result(work / "results", k) or {"error": NOT_RUN} for k in keys]
+        else:
+            workers = workers or sweep.cells[0].cfg.workers
+            if backend == "local":
+                workers = workers or os.cpu_count() or 1
+            runner = None
+            if backend == "ray":
+                from pgmarl_sumo.runs.ray_executor import ray_backend
 
-            runner = ray_backend(address)
-        results = run_jobs(run_job, jobs, keys, work, workers=workers, progress=progress, desc="sweep",
-                           backend=runner)
-    missing = sum(r.get("error") == NOT_RUN for r in results)
-    report = SweepReport.merge(sweep, plans, results)
-    report.manifest["jobs"] = {"total": len(keys), "resumed": done, "run": len(keys) - done - missing,
-                               "missing": missing}
-    report.manifest["backend"] = None if report_only else backend
-    report.manifest["timing"]["wall_s"] = time.perf_counter() - wall
-    return report
+                runner = ray_backend(address)
+            results = run_jobs(run_job, jobs, keys, work, workers=workers, progress=progress, desc="sweep",
+                               backend=runner)
+        missing = sum(r.get("error") == NOT_RUN for r in results)
+        report = SweepReport.merge(sweep, plans, results)
+        report.manifest["jobs"] = {"total": len(keys), "resumed": done, "run": len(keys) - done - missing,
+                                   "missing": missing}
+        report.manifest["backend"] = None if report_only else backend
+        report.manifest["timing"]["wall_s"] = time.perf_counter() - wall
+        return report
 
 
 @dataclass

@@ -5,8 +5,11 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 import stat
 import subprocess
+import sys
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -18,7 +21,14 @@ from pgmarl_sumo.cli.main import main
 from pgmarl_sumo.core.policy_file import save_policy
 from pgmarl_sumo.core.qtable import QConfig, QTable
 from pgmarl_sumo.core.rewards import RewardConfig
-from pgmarl_sumo.runs.outputs import OutputError, atomic_dir, check_output, manifest_of
+from pgmarl_sumo.runs.outputs import (
+    OutputError,
+    atomic_dir,
+    check_output,
+    lock_file,
+    manifest_of,
+    output_lock,
+)
 
 
 def ours(path: Path) -> Path:
@@ -194,6 +204,79 @@ def test_the_temporary_sibling_of_an_atomic_write_is_told_apart(tmp_path, name):
     write_bytes_atomic(tmp_path / name, writer=lambda tmp: seen.append(tmp.name) or tmp.write_bytes(b"x"))
     assert is_temporary_sibling(seen[0]) and not is_temporary_sibling(name)
     assert not is_temporary_sibling(".notes") and not is_temporary_sibling(f".{name}")
+
+
+HOLD = """
+import sys, time
+from pgmarl_sumo.runs.outputs import output_lock
+with output_lock(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+
+
+@contextmanager
+def held_by_another_process(out: Path):
+    proc = subprocess.Popen([sys.executable, "-c", HOLD, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "held"
+        yield proc.pid
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.mark.parametrize("command", [
+    ["paper", "--episodes", "5", "--tests", "1"],
+    ["train", "--grid", "--episodes", "5"],
+    ["run", "--episodes", "1", "--strategies", "greedy"],
+])
+def test_a_second_run_into_a_busy_out_is_refused_at_once_naming_the_holder(tmp_path, capsys, command):
+    out = tmp_path / "out"
+    with held_by_another_process(out) as pid:
+        start = time.monotonic()
+        assert main([*command, "--out", str(out), "--quiet"]) == 2
+        assert time.monotonic() - start < 5  # before any pre-flight, training or episode
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and f"in use by another run (pid {pid}" in err
+        assert not out.exists() and not (tmp_path / "out.partial").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock"]  # the holder was killed: stale
+    assert main(["train", "--grid", "--episodes", "5", "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # the stale lock went with the run
+
+
+def test_the_lock_is_released_by_the_kernel_when_its_holder_dies(tmp_path):
+    out = tmp_path / "out"
+    with held_by_another_process(out):
+        with pytest.raises(OutputError, match="in use"):
+            with output_lock(out):
+                pass
+    with output_lock(out), output_lock(out):  # nested claims of one process are one claim
+        assert lock_file(out).read_text() == f"pgmarl-sumo pid {os.getpid()}\n"
+    assert not lock_file(out).exists()
+
+
+def test_a_refused_input_leaves_no_lock_and_no_folder(tmp_path, capsys):
+    out = tmp_path / "new" / "deeper" / "out"
+    assert main(["run", "--fleet", "0", "--out", str(out), "--quiet"]) == 2
+    assert "--fleet: must be at least 1" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+
+
+def test_the_owner_removes_what_a_killed_final_write_left(tmp_path):
+    out = tmp_path / "out"
+    with atomic_dir(out, manifest_of("paper")) as tmp:
+        (tmp / "eval.csv").write_text("x\n")
+    left = [tmp_path / ".out.k2j4x7qz", tmp_path / ".out.9xq2p0ab.old", tmp_path / ".out.abcdefgh"]
+    for folder in left[:2]:
+        shutil.copytree(out, folder)  # a final write killed before its swap, or during its clean-up
+    left[2].mkdir()  # killed before its manifest was written
+    (tmp_path / ".out.notes").mkdir()  # not a name atomic_dir gives
+    (tmp_path / ".out.zzzzzzzz").mkdir()
+    (tmp_path / ".out.zzzzzzzz" / "thesis.tex").write_text("mine")  # that name, but not ours
+    with output_lock(out):
+        pass
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.notes", ".out.zzzzzzzz", "out"]
 
 
 def test_a_full_disk_names_the_output_it_was_writing(tmp_path, capsys, monkeypatch):
