@@ -7,11 +7,12 @@ interpreters (``python -c``: the caller's ``__main__`` is never re-imported), on
 job at a time each; a :class:`WorkerPool` keeps its workers from one run to the
 next. Each result is saved as it completes (``results/KEY.json`` and
 ``results/KEY.NAME.parquet``, never pickle); with ``resume`` the jobs whose result
-is there are not run again. A worker that dies before its result is saved is
-noticed when its process ends and its job retried up to ``retries`` times, then
-reported as an error; workers exit when their parent does, and an exception in the
-parent stops them. Another backend (Ray) runs each job on a :class:`JobRunner` and
-hands the results back. ``docs/reliability.md`` states the guarantees.
+is there are not run again, and a damaged one is computed again. A worker that dies
+before its result is saved is noticed when its process ends and its job retried up
+to ``retries`` times, then reported as an error; workers exit when their parent does,
+and an exception in the parent stops them. Another backend (Ray) runs each job on a
+:class:`JobRunner` and hands the results back. ``docs/reliability.md`` states the
+guarantees.
 """
 
 from __future__ import annotations
@@ -32,11 +33,13 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from urllib.parse import quote
 
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 from tqdm.auto import tqdm
 
 from pgmarl_sumo.core.errors import InputError
@@ -52,8 +55,45 @@ STOP_GRACE_S = 3.0
 STRAY_AGE_S = 600.0
 
 
-def open_work(work: Path, *, resume: bool) -> Path:
-    """Create (or, with ``resume``, reopen) the work folder; refuse to mix runs silently."""
+class WorkMismatch(InputError):
+    """A work folder that another configuration wrote: resuming it would mix, or lose, its jobs."""
+
+    def __init__(self, work: Path, fields: Sequence[str]) -> None:
+        super().__init__(f"{work}: holds the finished jobs of another configuration (it differs in "
+                         f"{', '.join(fields)}); --resume continues only the run that wrote it: give that "
+                         "run's options, or another --out")
+        self.work, self.fields = work, tuple(fields)
+
+
+def _marker(work: Path) -> dict | None:
+    """The work folder's record of who made it (None: not a work folder of ours)."""
+    try:
+        data = json.loads((work / _MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("tool") == TOOL else None
+
+
+def _holds_work(work: Path) -> bool:
+    """Whether ``work`` holds anything a run finished (a result, a trained policy, a cell's files), not
+    only its marker, logs, scratch folders and the temporary files of stopped saves."""
+    for path in work.rglob("*"):
+        rel = path.relative_to(work)
+        if rel.parts[0] in ("logs", "scratch") or rel == Path(_MARKER) or path.is_dir() \
+                or is_temporary_sibling(path.name):
+            continue
+        return True
+    return False
+
+
+def open_work(work: Path, *, resume: bool, fingerprint: Mapping[str, str] | None = None) -> Path:
+    """Create (or, with ``resume``, reopen) the work folder; refuse to mix runs silently.
+
+    A folder holding finished work opens only with ``resume``, and then, when ``fingerprint`` (a digest
+    per setting of the configuration) is given, only for the configuration that wrote it: another one
+    raises :class:`WorkMismatch` naming the settings that differ, before anything in the folder changes.
+    With ``fingerprint`` None (a sweep, whose job keys tell its jobs apart) nothing is compared.
+    """
     work = Path(work)
     try:
         work.resolve()
@@ -62,11 +102,21 @@ def open_work(work: Path, *, resume: bool) -> Path:
     if (work.exists() or work.is_symlink()) and not work.is_dir():
         raise InputError(f"{work}: exists and is not a folder")
     results = work / "results"
-    if work.exists() and not resume and results.exists() and any(results.iterdir()):
-        raise InputError(f"{work}: holds results of an interrupted run; --resume continues it "
-                         "(or remove the folder)")
-    if work.exists() and not (work / _MARKER).exists() and any(work.iterdir()):
+    marker = _marker(work)
+    if work.exists() and marker is None and any(work.iterdir()):
         raise InputError(f"{work}: exists and was not made by {TOOL}; refusing to use it")
+    if work.exists() and _holds_work(work):
+        if not resume:
+            raise InputError(f"{work}: holds results of an interrupted run; --resume continues it "
+                             "(or remove the folder)")
+        if fingerprint is not None:
+            before = (marker or {}).get("fingerprint")
+            if not isinstance(before, dict):
+                raise WorkMismatch(work, ["its configuration, which it does not record (written by an "
+                                          "earlier version)"])
+            differ = sorted(k for k in {*before, *fingerprint} if before.get(k) != fingerprint.get(k))
+            if differ:
+                raise WorkMismatch(work, differ)
     for sub in (work, results):
         if not sub.exists():
             sub.mkdir(parents=True)
@@ -79,7 +129,10 @@ def open_work(work: Path, *, resume: bool) -> Path:
                 stray.unlink()
         except FileNotFoundError:  # renamed or removed meanwhile by the process that wrote it
             pass
-    (work / _MARKER).write_text(json.dumps({"tool": TOOL, "kind": "work folder"}))
+    record = {"tool": TOOL, "kind": "work folder"}
+    if fingerprint is not None:
+        record["fingerprint"] = dict(fingerprint)
+    (work / _MARKER).write_text(json.dumps(record, indent=1, sort_keys=True))
     return work
 
 
@@ -110,23 +163,54 @@ def save_result(folder: Path, key: str, result: dict) -> None:
     write_bytes_atomic(folder / f"{key}.json", text.encode())
 
 
+def _frames_of(folder: Path, key: str, data: dict) -> list[Path]:
+    """The frame files of result ``key`` (results saved before the names were encoded keep theirs)."""
+    out = []
+    for name in data["frames"]:
+        path = _frame_file(folder, key, name)
+        out.append(path if path.exists() else folder / f"{key}.{name}.parquet")
+    return out
+
+
 def load_result(folder: Path, key: str) -> dict | None:
     """A persisted result, or None if the job has none (or a damaged one)."""
     try:
         data = json.loads((folder / f"{key}.json").read_text())
         out = dict(data["scalars"])
-        for name in data["frames"]:
-            path = _frame_file(folder, key, name)
-            # results saved before the names were encoded keep the name as it was
-            out[name] = pd.read_parquet(path if path.exists() else folder / f"{key}.{name}.parquet")
+        for name, path in zip(data["frames"], _frames_of(folder, key, data), strict=True):
+            out[name] = pd.read_parquet(path)
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return out
 
 
+def _intact(folder: Path, key: str) -> bool:
+    """Whether result ``key`` is whole, as far as can be told without reading its frames: its JSON
+    parses and every frame file has a Parquet footer."""
+    try:
+        data = json.loads((folder / f"{key}.json").read_text())
+        for path in _frames_of(folder, key, data):
+            pq.read_metadata(path)
+    except (OSError, ValueError, KeyError, TypeError, pa.ArrowException):
+        return False
+    return True
+
+
 def finished(work: Path, keys: Sequence[str]) -> list[str]:
-    """The keys whose result is already in the work folder (what a resumed run will not recompute)."""
-    return [k for k in keys if (Path(work) / "results" / f"{k}.json").exists()]
+    """The keys whose result is already in the work folder, whole (what a resumed run will not
+    recompute)."""
+    results = Path(work) / "results"
+    return [k for k in keys if (results / f"{k}.json").exists() and _intact(results, k)]
+
+
+def _discard_damaged(results_dir: Path, keys: Sequence[str], out: Sequence[dict | None]) -> None:
+    """Remove every result that is there but cannot be read, so that its job runs again (its frames are
+    written anew before its JSON), and say so on stderr; the files are this module's own."""
+    for key, result in zip(keys, out, strict=True):
+        done = results_dir / f"{key}.json"
+        if result is None and done.exists():
+            done.unlink()
+            print(f"{TOOL}: {done}: damaged result, computed again", file=sys.stderr)
 
 
 def _refuse_while_bootstrapping() -> None:
@@ -228,6 +312,7 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
     _check_keys(jobs, keys)
     results_dir = Path(work).resolve() / "results"
     out: list[dict | None] = [load_result(results_dir, k) for k in keys]
+    _discard_damaged(results_dir, keys, out)
     pending = deque((i, 0) for i, r in enumerate(out) if r is None)
     with tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
               leave=False) as bar:
@@ -265,6 +350,7 @@ class WorkerPool:
         logs.mkdir(exist_ok=True)
         target = (fn.__module__, fn.__qualname__)
         out: list[dict | None] = [load_result(results_dir, k) for k in keys]
+        _discard_damaged(results_dir, keys, out)
         pending = deque((i, 0) for i, r in enumerate(out) if r is None)
         pool = self._workers
         bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,

@@ -15,6 +15,8 @@ in one executor run): :func:`plan_jobs` trains and makes the jobs,
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
 import math
 import os
 import platform
@@ -35,7 +37,7 @@ from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.core.validation import MAX_MANIFEST_BYTES, read_json
 from pgmarl_sumo.runs.executor import finished, open_work, remove_work, run_jobs
-from pgmarl_sumo.runs.manifest import reproduction
+from pgmarl_sumo.runs.manifest import input_files, reproduction, sha256
 from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
 from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
@@ -322,6 +324,23 @@ def _trained_policy(cfg: RunConfig, strategy: str, network: SumoNetwork, files: 
     return out, train_policy(cfg, network, out, progress)
 
 
+def fingerprint(cfg: RunConfig) -> dict[str, str]:
+    """A digest of each setting of ``cfg`` that shapes its results (all but ``workers``; nested configs
+    field by field) and of each input file's content: what a resumed run must share with the run it
+    continues (:func:`~pgmarl_sumo.runs.executor.open_work`)."""
+    def digest(value: object) -> str:
+        return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    out = {}
+    for name, value in config_record(cfg).items():
+        if name == "workers":
+            continue
+        items = value.items() if isinstance(value, dict) else [(None, value)]
+        out.update({name if sub is None else f"{name}.{sub}": digest(v) for sub, v in items})
+    out.update({f"the content of {p}": sha256(p) for p in input_files(cfg) if Path(p).is_file()})
+    return out
+
+
 def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | None = None,
                  resume: bool = False, retries: int = 0) -> SumoReport:
     """Run every strategy for every episode; see the module docstring.
@@ -329,13 +348,17 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | No
     Jobs run through :func:`pgmarl_sumo.runs.executor.run_jobs`: each finished one
     is kept in ``work`` (a temporary folder, removed at the end, when None), so
     with ``resume`` an interrupted run recomputes only the missing jobs (and
-    reuses a policy it trained); a worker that dies is retried ``retries``
-    times, then reported as a failed episode.
+    reuses a policy it trained) — when ``work`` was written by the same
+    configuration (:func:`fingerprint`); a worker that dies is retried
+    ``retries`` times, then reported as a failed episode. A ``work`` folder this call made
+    is removed again if the input is refused.
     """
     wall = time.perf_counter()
     prepared = prepare(cfg)
     own = work is None
-    work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-sumo-")) if own else Path(work), resume=resume)
+    path = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-")) if own else Path(work)
+    made = own or not path.exists()
+    work = open_work(path, resume=resume, fingerprint=fingerprint(cfg))
     try:
         plan = plan_jobs(prepared, work, resume=resume, progress=progress)
         resumed = len(finished(work, plan.keys))
@@ -343,6 +366,10 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | No
         results = run_jobs(run_job, plan.jobs, plan.keys, work, workers=workers, retries=retries,
                            progress=progress, desc="episodes")
         report = plan.report(results)
+    except InputError:
+        if made:  # refused before any episode ran: nothing of it stays
+            remove_work(work)
+        raise
     finally:
         if own:
             remove_work(work)

@@ -20,7 +20,7 @@ import pytest
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.jobkeys import scratch_dir
 from pgmarl_sumo.runs import executor
-from pgmarl_sumo.runs.executor import load_result, open_work, run_jobs, save_result
+from pgmarl_sumo.runs.executor import WorkMismatch, finished, load_result, open_work, run_jobs, save_result
 
 HERE = Path(__file__).parent
 
@@ -331,6 +331,48 @@ def test_a_spawned_child_re_importing_an_unguarded_caller_stops_with_one_line(tm
     assert done.stderr.strip().splitlines() == [
         'pgmarl-sumo: called while a spawned process re-imports its parent\'s main module; put the '
         'calling code under `if __name__ == "__main__":`']
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_resume_by_another_configuration_is_refused_and_the_folder_left_as_it_was(tmp_path):
+    work = open_work(tmp_path / "w", resume=False, fingerprint={"fleet": "a1", "seed": "b1", "q.alpha": "c"})
+    save_result(work / "results", "greedy-0-k", {"n": 1})
+    before = _tree(work)
+    for other, differ in (({"fleet": "a2", "seed": "b1", "q.alpha": "c"}, "fleet"),
+                          ({"fleet": "a1", "seed": "b2"}, "q.alpha, seed")):
+        with pytest.raises(WorkMismatch, match=f"another configuration \\(it differs in {differ}\\)"):
+            open_work(work, resume=True, fingerprint=other)
+        assert _tree(work) == before
+    assert open_work(work, resume=True, fingerprint={"fleet": "a1", "seed": "b1", "q.alpha": "c"}) == work
+    (work / "work.json").write_text(json.dumps({"tool": "pgmarl-sumo", "kind": "work folder"}))
+    with pytest.raises(WorkMismatch, match="which it does not record"):
+        open_work(work, resume=True, fingerprint={"fleet": "a1"})
+
+
+def test_a_trained_policy_alone_is_finished_work_too(tmp_path):
+    work = open_work(tmp_path / "w", resume=False, fingerprint={"fleet": "a1"})
+    (work / "policy-x.npz").write_bytes(b"trained")
+    with pytest.raises(InputError, match="--resume continues it"):
+        open_work(work, resume=False, fingerprint={"fleet": "a1"})
+    with pytest.raises(WorkMismatch):
+        open_work(work, resume=True, fingerprint={"fleet": "a2"})
+
+
+@pytest.mark.slow
+def test_a_damaged_result_is_computed_again_and_said_so(tmp_path, capsys):
+    log = tmp_path / "log"
+    jobs = [(n, 0.0, str(log)) for n in ("a", "bb")]
+    work = open_work(tmp_path / "w", resume=False)
+    run_jobs(toy_job, jobs, ["a", "bb"], work)
+    frame = work / "results" / "bb.frame.parquet"
+    frame.write_bytes(frame.read_bytes()[:20])  # cut short: a disk that filled up, a copy that stopped
+    assert finished(work, ["a", "bb"]) == ["a"]
+    out = run_jobs(toy_job, jobs, ["a", "bb"], open_work(work, resume=True))
+    assert [len(r["frame"]) for r in out] == [1, 2] and runs(log) == ["a", "bb", "bb"]
+    assert f"{work / 'results' / 'bb.json'}: damaged result, computed again" in capsys.readouterr().err
 
 
 def test_work_folder_of_someone_else_is_refused(tmp_path):
