@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -56,6 +57,22 @@ def owning_out(kind: str = "dir") -> Callable[[Command], Command]:
                 return command(args)
         return owned
     return wrap
+
+
+def add_job_timeout(p: argparse.ArgumentParser | argparse._ArgumentGroup, what: str = "an episode") -> None:
+    """``--job-timeout SECONDS``."""
+    p.add_argument("--job-timeout", type=float, metavar="SECONDS",
+                   help=f"{what} whose simulation makes no progress (no simulated step) for this long is "
+                   "killed and counted as a dead worker, retried like one (default: the larger of 600 s and "
+                   "the horizon in simulated seconds)")
+
+
+def job_timeout(args: argparse.Namespace) -> float | None:
+    """The checked ``--job-timeout`` (None: the default)."""
+    value = args.job_timeout
+    if value is not None and not 0 < value < math.inf:
+        raise InputError(f"--job-timeout: must be a number of seconds greater than 0, got {value:g}")
+    return value
 
 
 def scenario_path(arg: str | None) -> Path:

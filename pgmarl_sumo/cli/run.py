@@ -7,7 +7,15 @@ import shlex
 import sys
 from pathlib import Path
 
-from pgmarl_sumo.cli.common import LEARNING, add_output_options, owning_out, scenario_path, synced
+from pgmarl_sumo.cli.common import (
+    LEARNING,
+    add_job_timeout,
+    add_output_options,
+    job_timeout,
+    owning_out,
+    scenario_path,
+    synced,
+)
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
@@ -43,6 +51,7 @@ def _run(args: argparse.Namespace) -> int:
     out = check_output(args.out, overwrite=args.overwrite)
     if args.retries < 0:
         raise InputError(f"--retries: must be at least 0, got {args.retries}")
+    timeout = job_timeout(args)
     scenario = scenario_path(args.scenario)
     closures = None  # the scenario's example schedule
     if args.closures or args.close:
@@ -53,7 +62,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.from_manifest:
         cfg = config_from_manifest(args.from_manifest)
     work = partial_dir(out)
-    report = run_scenario(cfg, progress=not args.quiet, work=work, resume=args.resume, retries=args.retries)
+    report = run_scenario(cfg, progress=not args.quiet, work=work, resume=args.resume, retries=args.retries,
+                          job_timeout=timeout)
     report.save(out, overwrite=args.overwrite)
     remove_work(work)
     for line in report.errors:
@@ -99,6 +109,7 @@ def register(sub) -> None:
                         help="continue an interrupted run from OUT.partial/, computing only missing episodes")
     output.add_argument("--retries", type=int, default=0,
                         help="run an episode whose worker process died again, up to N times (default: 0)")
+    add_job_timeout(output)
     output.add_argument("--from-manifest", type=Path, metavar="MANIFEST",
                         help="repeat the run a manifest.json records (its configuration; other run options "
                         "are ignored, --out/--overwrite/--quiet/--resume/--retries apply)")

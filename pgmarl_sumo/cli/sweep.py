@@ -7,18 +7,20 @@ import contextlib
 import sys
 from pathlib import Path
 
-from pgmarl_sumo.cli.common import backend_options
+from pgmarl_sumo.cli.common import add_job_timeout, backend_options, job_timeout
 from pgmarl_sumo.runs.outputs import output_lock
 from pgmarl_sumo.runs.sweep import NOT_RUN, load_sweep, run_sweep
 
 
 def _sweep(args: argparse.Namespace) -> int:
     backend_options(args, least=0)  # 0: options.workers, else one per core
+    timeout = job_timeout(args)
     sweep = load_sweep(args.file, args.out)
     # a second sweep into OUT is refused before any compute; a report alone may be built meanwhile
     with contextlib.nullcontext() if args.report else output_lock(sweep.out):
         report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
-                           resume=args.resume, report_only=args.report, progress=not args.quiet)
+                           resume=args.resume, report_only=args.report, progress=not args.quiet,
+                           job_timeout=timeout)
         out = report.save(sweep.out / "report")
     for line in report.errors:
         if not line.endswith(NOT_RUN):
@@ -47,6 +49,7 @@ def register(sub) -> None:
                    help="jobs at a time (default: options.workers, else one per core; Ray: the "
                    "cluster's CPUs)")
     p.add_argument("--out", type=Path, help="output folder (default: the file's out)")
+    add_job_timeout(p, "a job")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
 

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from pgmarl_sumo.cli.common import LEARNING, add_output_options, owning_out, scenario_path, synced
+from pgmarl_sumo.cli.common import (
+    LEARNING,
+    add_job_timeout,
+    add_output_options,
+    job_timeout,
+    owning_out,
+    scenario_path,
+    synced,
+)
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
@@ -34,7 +42,8 @@ def _train(args: argparse.Namespace) -> None:
         if args.grid or args.scenario is None:
             raise InputError("--in-sumo: name the SUMO scenario to train in")
         cfg = RunConfig(scenario=scenario_path(args.scenario), **kw)
-        log = train_policy_in_sumo(cfg, out, yielding=args.yield_rule, progress=not args.quiet)
+        log = train_policy_in_sumo(cfg, out, yielding=args.yield_rule, progress=not args.quiet,
+                                   job_timeout=job_timeout(args))
         last = log.tail(max(1, len(log) // 10))
         print(f"wrote {out} ({len(log)} SUMO episodes in {log.attrs['train_s']:.0f} s; last {len(last)}: "
               f"tasks done {last.tasks_done.mean():.1f}, conflicts {last.conflicts.mean():.1f}, "
@@ -83,7 +92,9 @@ def register(sub) -> None:
                    "table then drives --strategies pgmarl-learned-yield (or pgmarl with --yield-rule)")
     p.add_argument("--yield-rule", action="store_true",
                    help="with --in-sumo: keep the hand-written yielding rule while learning")
-    flags.update(add_options(p.add_argument_group("--in-sumo rollouts"), RunConfig, TRAIN_SUMO))
+    rollouts = p.add_argument_group("--in-sumo rollouts")
+    flags.update(add_options(rollouts, RunConfig, TRAIN_SUMO))
+    add_job_timeout(rollouts, "a rollout")
     p.set_defaults(_flags={**flags, **{("PaperConfig", f): flags[("RunConfig", g)] for f, g in
                                        (("n_agents", "fleet"), ("n_tasks", "tasks"), ("seed", "seed"))}})
     add_output_options(p, "policy.npz", "policy file")

@@ -8,11 +8,11 @@ job at a time each; a :class:`WorkerPool` keeps its workers from one run to the
 next. Each result is saved as it completes (``results/KEY.json`` and
 ``results/KEY.NAME.parquet``, never pickle); with ``resume`` the jobs whose result
 is there are not run again, and a damaged one is computed again. A worker that dies
-before its result is saved is noticed when its process ends and its job retried up
-to ``retries`` times, then reported as an error; workers exit when their parent does,
-and an exception in the parent stops them. Another backend (Ray) runs each job on a
-:class:`JobRunner` and hands the results back. ``docs/reliability.md`` states the
-guarantees.
+before its result is saved, or whose job makes no progress (:mod:`~pgmarl_sumo.core.heartbeat`)
+for ``job_timeout`` seconds, is noticed and its job retried up to ``retries`` times,
+then reported as an error; workers exit when their parent does, and an exception in
+the parent stops them. Another backend (Ray) runs each job on a :class:`JobRunner`
+and hands the results back. ``docs/reliability.md`` states the guarantees.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from tqdm.auto import tqdm
 
+from pgmarl_sumo.core import heartbeat
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.files import TOOL, is_temporary_sibling, normal_mode, write_bytes_atomic
 from pgmarl_sumo.core.jobkeys import scratch_dir
@@ -220,11 +221,15 @@ def _refuse_while_bootstrapping() -> None:
 
 
 class _Worker:
-    """A worker process and the job it runs now (``index``, ``attempt``, ``key``, ``log``; index −1: idle)."""
+    """A worker process and the job it runs now (``index``, ``attempt``, ``key``, ``log``; index −1: idle).
+
+    The job beats into ``beat`` (:mod:`pgmarl_sumo.core.heartbeat`); ``timed_out`` is the timeout the
+    worker was killed after for making no progress (0: it was not)."""
 
     def __init__(self, proc: subprocess.Popen):
         self.proc = proc
         self.index, self.attempt, self.key, self.log = -1, 0, "", Path()
+        self.beat, self.given, self.timed_out = Path(), 0.0, 0.0
 
     @property
     def busy(self) -> bool:
@@ -232,24 +237,48 @@ class _Worker:
 
     def give(self, target: tuple[str, str], job: object, key: str, work: Path, log: Path, index: int,
              attempt: int) -> None:
-        """Send the worker its next job (its output goes to ``log``)."""
+        """Send the worker its next job (its output goes to ``log``, its heartbeat beside it)."""
         self.index, self.attempt, self.key, self.log = index, attempt, key, log
+        self.beat = log.with_suffix(".beat")
         log.write_bytes(b"")
+        self.beat.write_bytes(b"")
+        self.given, self.timed_out = time.time(), 0.0
         _send(self.proc, pickle.dumps({"target": target, "job": job, "key": key, "work": str(work),
-                                       "log": str(log)}))
+                                       "log": str(log), "beat": str(self.beat)}))
 
     def done(self, results_dir: Path) -> bool:
         """Whether the job's result is saved, or the worker died without saving it."""
         return (results_dir / f"{self.key}.json").exists() or self.proc.poll() is not None
 
+    def stalled(self, timeout: float | None) -> bool:
+        """Whether the running job made no progress for ``timeout`` seconds (None: never); if so the
+        worker is killed (SIGKILL: a stopped process takes no other signal), to be collected as dead."""
+        if timeout is None or not self.busy or self.proc.poll() is not None:
+            return False
+        try:
+            last = max(self.given, self.beat.stat().st_mtime)
+        except FileNotFoundError:
+            last = self.given
+        if time.time() - last <= timeout:
+            return False
+        self.proc.kill()
+        self.proc.wait()
+        self.timed_out = timeout
+        return True
+
     def collect(self, results_dir: Path) -> tuple[dict | None, str]:
         """The done job's result, or ``(None, why the worker died)``. The worker is idle again, or ended
         where its job failed or it died: what a failed job leaves behind serves no other."""
         self.index = -1
+        self.beat.unlink(missing_ok=True)
         result = load_result(results_dir, self.key)
         if result is None or result.get("error"):
             self.retire()
-        return result, "" if result is not None else _death(self.proc.returncode, self.log)
+        if result is not None:
+            return result, ""
+        if self.timed_out:
+            return None, f"no progress for {self.timed_out:g} s (the job timeout): worker killed"
+        return None, _death(self.proc.returncode, self.log)
 
     def retire(self) -> None:
         """End the worker (it has no job left)."""
@@ -295,19 +324,22 @@ def _check_keys(jobs: Sequence[object], keys: Sequence[str]) -> None:
 
 def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
              workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs",
-             backend: Callable[..., None] | None = None) -> list[dict]:
+             backend: Callable[..., None] | None = None, job_timeout: float | None = None) -> list[dict]:
     """Run ``fn`` on every job not yet done in ``work`` (see the module docstring).
 
     Returns one result per job, in the order of ``jobs``; ``work`` must come
-    from :func:`open_work`. ``backend`` replaces the local worker processes,
-    e.g. :func:`pgmarl_sumo.runs.ray_executor.ray_backend`: it is called as
-    ``backend(target, jobs, keys, pending, out, results_dir, workers=,
-    retries=, bar=)`` to run the ``pending`` ``(index, attempt)`` jobs, saving
-    each result in ``results_dir`` and setting ``out[index]``.
+    from :func:`open_work`. A job silent for ``job_timeout`` seconds (None: no
+    limit) is killed as a dead worker. ``backend`` replaces the local worker
+    processes, e.g. :func:`pgmarl_sumo.runs.ray_executor.ray_backend`: it is
+    called as ``backend(target, jobs, keys, pending, out, results_dir,
+    workers=, retries=, bar=, job_timeout=)`` to run the ``pending`` ``(index,
+    attempt)`` jobs, saving each result in ``results_dir`` and setting
+    ``out[index]``.
     """
     if backend is None:
         with WorkerPool(workers) as pool:
-            return pool.run(fn, jobs, keys, work, retries=retries, progress=progress, desc=desc)
+            return pool.run(fn, jobs, keys, work, retries=retries, progress=progress, desc=desc,
+                            job_timeout=job_timeout)
     _refuse_while_bootstrapping()
     _check_keys(jobs, keys)
     results_dir = Path(work).resolve() / "results"
@@ -317,7 +349,7 @@ def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequenc
     with tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
               leave=False) as bar:
         backend((fn.__module__, fn.__qualname__), jobs, keys, pending, out, results_dir, workers=workers,
-                retries=retries, bar=bar)
+                retries=retries, bar=bar, job_timeout=job_timeout)
     return out  # type: ignore[return-value]
 
 
@@ -341,7 +373,8 @@ class WorkerPool:
         self.close()
 
     def run(self, fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
-            retries: int = 0, progress: bool = False, desc: str = "jobs") -> list[dict]:
+            retries: int = 0, progress: bool = False, desc: str = "jobs",
+            job_timeout: float | None = None) -> list[dict]:
         """:func:`run_jobs` on this pool's workers (local processes only)."""
         _refuse_while_bootstrapping()
         _check_keys(jobs, keys)
@@ -370,6 +403,8 @@ class WorkerPool:
                         pool.append(w)
                     w.give(target, jobs[i], keys[i], work, logs / f"{keys[i]}.log", i, attempt)
                 time.sleep(0.02)
+                for w in pool:
+                    w.stalled(job_timeout)
                 for w in [w for w in pool if w.busy and w.done(results_dir)]:
                     # the scratch folder first: a stop landing once the job has left the worker leaves none
                     shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
@@ -430,8 +465,10 @@ class JobRunner:
         self.work = Path(self._folder.name)
         self._worker: _Worker | None = None
 
-    def run(self, target: tuple[str, str], job: object, key: str) -> tuple[dict | None, str]:
-        """``(result, "")``, or ``(None, why)`` when the worker died; nothing of it stays here."""
+    def run(self, target: tuple[str, str], job: object, key: str,
+            job_timeout: float | None = None) -> tuple[dict | None, str]:
+        """``(result, "")``, or ``(None, why)`` when the worker died or made no progress for
+        ``job_timeout`` seconds; nothing of it stays here."""
         results, log = self.work / "results", self.work / f"{key}.log"
         results.mkdir(exist_ok=True)
         if self._worker is None or self._worker.proc.poll() is not None:
@@ -439,6 +476,7 @@ class JobRunner:
         w = self._worker
         w.give(target, job, key, self.work, log, 0, 0)
         while not w.done(results):
+            w.stalled(job_timeout)
             time.sleep(0.02)
         result, why = w.collect(results)  # an ended worker is replaced at the next job
         shutil.rmtree(results)
@@ -476,6 +514,7 @@ def _child() -> None:
         os.dup2(fd, 1)
         os.dup2(fd, 2)
         os.close(fd)
+        heartbeat.start(msg["beat"])
         module, qualname = msg["target"]
         fn = importlib.import_module(module)
         for part in qualname.split("."):
@@ -485,6 +524,7 @@ def _child() -> None:
         except Exception as exc:
             traceback.print_exc()
             result = {"error": f"{type(exc).__name__}: {exc}"}
+        heartbeat.start(None)
         sys.stdout.flush()
         sys.stderr.flush()
         save_result(Path(msg["work"]) / "results", msg["key"], result)

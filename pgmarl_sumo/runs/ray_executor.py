@@ -42,7 +42,7 @@ def ray_backend(address: str | None = None) -> Callable[..., None]:
 
 def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str], pending: deque,
             out: list, results_dir: Path, *, workers: int, retries: int, bar,
-            address: str | None = None) -> None:
+            job_timeout: float | None = None, address: str | None = None) -> None:
     """Run the ``pending`` ``(index, attempt)`` jobs as Ray tasks, filling ``out`` and ``results_dir``."""
     ray = require_ray()
     started = not ray.is_initialized()
@@ -67,7 +67,7 @@ def run_ray(target: tuple[str, str], jobs: Sequence[object], keys: Sequence[str]
                     actors.append(runner.remote(str(folders)))
                     idle.append(actors[-1])
                 actor = idle.pop()
-                running[actor.run.remote(target, jobs[i], keys[i])] = (i, attempt, actor)
+                running[actor.run.remote(target, jobs[i], keys[i], job_timeout)] = (i, attempt, actor)
             done, _ = ray.wait(list(running), num_returns=1)
             for ref in done:
                 i, attempt, actor = running[ref]

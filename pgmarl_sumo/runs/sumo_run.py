@@ -41,7 +41,7 @@ from pgmarl_sumo.runs.manifest import input_files, reproduction, sha256
 from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.sumo.adapter import SumoNetwork, stamp
 from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
-from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.job import Job, default_job_timeout
 from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 from pgmarl_sumo.sumo.sim_outputs import PREFIX as SUMO_PREFIX
 from pgmarl_sumo.sumo.sim_outputs import write_outputs
@@ -342,15 +342,17 @@ def fingerprint(cfg: RunConfig) -> dict[str, str]:
 
 
 def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | None = None,
-                 resume: bool = False, retries: int = 0) -> SumoReport:
+                 resume: bool = False, retries: int = 0, job_timeout: float | None = None) -> SumoReport:
     """Run every strategy for every episode; see the module docstring.
 
     Jobs run through :func:`pgmarl_sumo.runs.executor.run_jobs`: each finished one
     is kept in ``work`` (a temporary folder, removed at the end, when None), so
     with ``resume`` an interrupted run recomputes only the missing jobs (and
     reuses a policy it trained) — when ``work`` was written by the same
-    configuration (:func:`fingerprint`); a worker that dies is retried
-    ``retries`` times, then reported as a failed episode. A ``work`` folder this call made
+    configuration (:func:`fingerprint`); a worker that dies, or an episode that
+    makes no progress for ``job_timeout`` seconds (None:
+    :func:`~pgmarl_sumo.sumo.job.default_job_timeout`), is retried ``retries``
+    times, then reported as a failed episode. A ``work`` folder this call made
     is removed again if the input is refused.
     """
     wall = time.perf_counter()
@@ -364,7 +366,8 @@ def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | No
         resumed = len(finished(work, plan.keys))
         workers = 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1)
         results = run_jobs(run_job, plan.jobs, plan.keys, work, workers=workers, retries=retries,
-                           progress=progress, desc="episodes")
+                           progress=progress, desc="episodes",
+                           job_timeout=job_timeout or default_job_timeout(cfg.horizon_s))
         report = plan.report(results)
     except InputError:
         if made:  # refused before any episode ran: nothing of it stays

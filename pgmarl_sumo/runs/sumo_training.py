@@ -29,6 +29,7 @@ from pgmarl_sumo.core.jobkeys import JobFailed
 from pgmarl_sumo.core.qtable import QTable
 from pgmarl_sumo.runs.executor import WorkerPool, open_work, remove_work
 from pgmarl_sumo.sumo.config import RunConfig
+from pgmarl_sumo.sumo.job import default_job_timeout
 from pgmarl_sumo.sumo.learn import BATCH, LOG_COLUMNS, Transitions, episode_seeds, learn, rollout
 
 
@@ -62,9 +63,11 @@ def run_rollout(job: Rollout) -> dict:
 
 
 def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, progress: bool = True,
-                  batch: int = BATCH) -> tuple[np.ndarray, pd.DataFrame]:
+                  batch: int = BATCH, job_timeout: float | None = None) -> tuple[np.ndarray, pd.DataFrame]:
     """Train ``cfg.q`` on SUMO rollouts of ``cfg``'s scenario; returns ``(q, train_log)`` (one row per
-    episode: :data:`~pgmarl_sumo.sumo.learn.LOG_COLUMNS`)."""
+    episode: :data:`~pgmarl_sumo.sumo.learn.LOG_COLUMNS`). A rollout that makes no progress for
+    ``job_timeout`` seconds (None: :func:`~pgmarl_sumo.sumo.job.default_job_timeout`) counts as one
+    whose worker died."""
     qc = cfg.q
     table = QTable.zeros(cfg.fleet, qc)
     q, tables = table.q, table.agent_tables(cfg.fleet)
@@ -78,7 +81,8 @@ def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, p
                 round_ = range(lo, min(lo + batch, qc.episodes))
                 snapshot = q.copy()
                 jobs = [Rollout(cfg, yielding, snapshot, tables, qc.epsilon(i), seeds[i]) for i in round_]
-                results = pool.run(run_rollout, jobs, [f"rollout-{i}" for i in round_], work, retries=1)
+                results = pool.run(run_rollout, jobs, [f"rollout-{i}" for i in round_], work, retries=1,
+                                   job_timeout=job_timeout or default_job_timeout(cfg.horizon_s))
                 lost = []
                 for i, result in zip(round_, results, strict=True):
                     if result.get("error"):
@@ -102,13 +106,14 @@ def train_in_sumo(cfg: RunConfig, *, yielding: bool = False, workers: int = 0, p
     return q, pd.DataFrame(log, columns=list(LOG_COLUMNS))
 
 
-def train_policy_in_sumo(cfg: RunConfig, out_file: Path, *, yielding: bool = False, progress: bool = True
-                         ) -> pd.DataFrame:
+def train_policy_in_sumo(cfg: RunConfig, out_file: Path, *, yielding: bool = False, progress: bool = True,
+                         job_timeout: float | None = None) -> pd.DataFrame:
     """Train in SUMO and write the policy file; returns the training log."""
     from pgmarl_sumo.core.policy_file import save_policy
 
     start = time.perf_counter()
-    q, log = train_in_sumo(cfg, yielding=yielding, workers=cfg.workers, progress=progress)
+    q, log = train_in_sumo(cfg, yielding=yielding, workers=cfg.workers, progress=progress,
+                           job_timeout=job_timeout)
     rule = "the yielding rule" if yielding else "learned yielding"
     # the rewards as paid in SUMO: its shaping is sumo_shaping's, not the grid's
     save_policy(out_file, QTable(q, cfg.q), replace(cfg.rewards, shaping=cfg.sumo_shaping),

@@ -40,6 +40,7 @@ from pgmarl_sumo.runs.executor import finished, load_result, open_work, run_jobs
 from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of, output_lock, remove_stale_temporaries
 from pgmarl_sumo.runs.sumo_run import JobPlan, plan_jobs, versions, write_records
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig, prepare
+from pgmarl_sumo.sumo.job import default_job_timeout
 from pgmarl_sumo.sumo.rerouters import closure_source
 from pgmarl_sumo.sumo.worker import run_job
 
@@ -286,8 +287,11 @@ def cell_folder(cell: Cell) -> str:
 
 
 def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = None, workers: int = 0,
-              resume: bool = False, report_only: bool = False, progress: bool = True) -> SweepReport:
-    """Run the sweep's missing jobs (none with ``report_only``) and merge every saved result. The sweep owns
+              resume: bool = False, report_only: bool = False, progress: bool = True,
+              job_timeout: float | None = None) -> SweepReport:
+    """Run the sweep's missing jobs (none with ``report_only``) and merge every saved result; a job that
+    makes no progress for ``job_timeout`` seconds (None: the default of the longest horizon,
+    :func:`~pgmarl_sumo.sumo.job.default_job_timeout`) counts as one whose worker died. The sweep owns
     its output folder while it runs (:func:`~pgmarl_sumo.runs.outputs.output_lock`); a report alone may be
     built while another process runs the sweep."""
     with contextlib.nullcontext() if report_only else output_lock(sweep.out):
@@ -318,8 +322,9 @@ def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = Non
                 from pgmarl_sumo.runs.ray_executor import ray_backend
 
                 runner = ray_backend(address)
+            timeout = job_timeout or default_job_timeout(max(c.cfg.horizon_s for c in sweep.cells))
             results = run_jobs(run_job, jobs, keys, work, workers=workers, progress=progress, desc="sweep",
-                               backend=runner)
+                               backend=runner, job_timeout=timeout)
         missing = sum(r.get("error") == NOT_RUN for r in results)
         report = SweepReport.merge(sweep, plans, results)
         report.manifest["jobs"] = {"total": len(keys), "resumed": done, "run": len(keys) - done - missing,

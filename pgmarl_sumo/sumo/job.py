@@ -17,6 +17,16 @@ from pgmarl_sumo.sumo.sim_outputs import output_args
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
 from pgmarl_sumo.sumo.tasks import Task
 
+#: Least seconds a SUMO job may go without progress (a simulated step) before it counts as hung: the
+#: start of SUMO on a large network and the reading of an episode's outputs take no step.
+MIN_JOB_TIMEOUT_S = 600.0
+
+
+def default_job_timeout(horizon_s: float) -> float:
+    """The default job timeout of episodes with this horizon: ``max(600, horizon_s)`` seconds without a
+    simulated step (a step of a healthy episode takes milliseconds)."""
+    return max(MIN_JOB_TIMEOUT_S, horizon_s)
+
 
 @dataclass(frozen=True, kw_only=True)
 class EpisodeSettings:

@@ -17,6 +17,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from pgmarl_sumo.core import heartbeat
+
 #: vehicle attributes read every step through one subscription per fleet vehicle
 _VEHICLE_VARS = ("VAR_ROAD_ID", "VAR_LANEPOSITION", "VAR_SPEED", "VAR_POSITION", "VAR_DISTANCE")
 #: simulation-wide event lists read every step through one subscription
@@ -114,6 +116,7 @@ class Simulator:
         t0 = time.perf_counter()
         self._sim.simulationStep()
         self.sumo_s += time.perf_counter() - t0
+        heartbeat.beat()
         res = self._sim.simulation.getSubscriptionResults()
         dep, arr, stop, tp_s, tp_e, emerg = (tuple(res[k]) for k in self._events)
         crashes = tuple((c.collider, c.victim) for c in self._sim.simulation.getCollisions())

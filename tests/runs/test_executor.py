@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pgmarl_sumo.core import heartbeat
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.jobkeys import scratch_dir
 from pgmarl_sumo.runs import executor
@@ -39,6 +40,16 @@ def toy_job(job: tuple[str, float, str]) -> dict:
         raise ValueError(name)
     time.sleep(sleep_s)
     return {"name": name, "value": len(name), "frame": pd.DataFrame({"i": range(len(name))})}
+
+
+def beating_job(job: tuple[str, float]) -> dict:
+    """``(pid_file, seconds)``: writes its pid, then works for ``seconds`` beating as it goes."""
+    Path(job[0]).write_text(str(os.getpid()))
+    end = time.monotonic() + job[1]
+    while time.monotonic() < end:
+        heartbeat.beat()
+        time.sleep(0.05)
+    return {"pid": os.getpid()}
 
 
 def scratch_job(job: tuple[str, str]) -> dict:
@@ -373,6 +384,37 @@ def test_a_damaged_result_is_computed_again_and_said_so(tmp_path, capsys):
     out = run_jobs(toy_job, jobs, ["a", "bb"], open_work(work, resume=True))
     assert [len(r["frame"]) for r in out] == [1, 2] and runs(log) == ["a", "bb", "bb"]
     assert f"{work / 'results' / 'bb.json'}: damaged result, computed again" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_stopped_worker_ends_its_job_after_the_timeout_and_the_others_finish(tmp_path):
+    """A SIGSTOPped worker holds no lock and takes no SIGTERM: only its silent heartbeat shows it hung."""
+    pid_file = tmp_path / "stopped.pid"
+
+    def stop_it() -> None:
+        _wait_for(pid_file.exists)
+        os.kill(int(pid_file.read_text()), signal.SIGSTOP)
+
+    import threading
+
+    stopper = threading.Thread(target=stop_it)
+    stopper.start()
+    jobs = [(str(pid_file), 60.0), (str(tmp_path / "a.pid"), 0.5), (str(tmp_path / "b.pid"), 0.5)]
+    start = time.monotonic()
+    out = run_jobs(beating_job, jobs, ["stopped", "a", "b"], open_work(tmp_path / "w", resume=False),
+                   workers=2, job_timeout=5.0)
+    stopper.join()
+    assert time.monotonic() - start < 40
+    assert out[0] == {"error": "no progress for 5 s (the job timeout): worker killed"}
+    assert "error" not in out[1] and "error" not in out[2]
+    assert not _alive(int(pid_file.read_text()))
+
+
+@pytest.mark.slow
+def test_a_job_that_beats_outlives_its_timeout(tmp_path):
+    work = open_work(tmp_path / "w", resume=False)
+    out = run_jobs(beating_job, [(str(tmp_path / "p"), 12.0)], ["long"], work, job_timeout=5.0)
+    assert "error" not in out[0]
 
 
 def test_work_folder_of_someone_else_is_refused(tmp_path):

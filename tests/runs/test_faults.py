@@ -129,6 +129,22 @@ def test_a_killed_worker_fails_its_episode_and_the_run_goes_on(tmp_path):
     assert "episode failed" in run.stderr.read()
 
 
+def test_a_stopped_worker_ends_its_job_after_the_timeout_and_the_run_finishes(reference, tmp_path):
+    """SIGSTOP: the worker neither dies nor answers; its silent heartbeat ends its job, which is retried."""
+    out = tmp_path / "out"
+    run = subprocess.Popen([EXE, *ARGS, "--out", str(out), "--job-timeout", "10", "--retries", "1"],
+                           stderr=subprocess.PIPE, text=True)
+    scratch, results = tmp_path / "out.partial" / "scratch", tmp_path / "out.partial" / "results"
+    _wait_for(lambda: _children(run.pid) and any((d / "tripinfo.xml").exists() and not (
+        results / f"{d.name}.json").exists() for d in scratch.glob("*")))
+    stopped = _children(run.pid)[0]
+    os.kill(stopped, signal.SIGSTOP)
+    assert run.wait(600) == 0, run.stderr.read()[-2000:]
+    assert not Path(f"/proc/{stopped}").exists()  # killed and reaped
+    for name in RESULTS:
+        assert (out / name).read_bytes() == (reference / name).read_bytes(), name
+
+
 def _readme_example() -> str:
     text = README.read_text()
     return re.search(r"From Python, closures are objects:\n\n```python\n(.*?)```", text, re.S).group(1)
