@@ -50,14 +50,15 @@ def _version() -> str:
 
 
 def _join_dash_values(argv: list[str]) -> list[str]:
-    """``--close -EDGE@…`` as ``--close=-EDGE@…`` (argparse reads a leading '-' as an option)."""
+    """``--close -EDGE@…`` as ``--close=-EDGE@…`` and ``--sumo-args --OPTION`` as ``--sumo-args=--OPTION``
+    (argparse reads a value with a leading '-' and no space as an option)."""
     out: list[str] = []
     it = iter(argv)
     for a in it:
-        if a == "--close":
+        if a in ("--close", "--sumo-args"):
             value = next(it, None)
-            if value is not None and value.startswith("-") and "@" in value:
-                out.append(f"--close={value}")
+            if value is not None and value.startswith("-") and ("@" in value or a == "--sumo-args"):
+                out.append(f"{a}={value}")
                 continue
             out += [a] if value is None else [a, value]
         else:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 from pathlib import Path
 
@@ -47,6 +46,7 @@ def _run(args: argparse.Namespace) -> int:
     from pgmarl_sumo.sumo.config import RunConfig
     from pgmarl_sumo.sumo.fleet_def import split_depots
     from pgmarl_sumo.sumo.rerouters import closure_source
+    from pgmarl_sumo.sumo.sumo_options import split_sumo_args
 
     out = check_output(args.out, overwrite=args.overwrite)
     if args.retries < 0:
@@ -56,7 +56,11 @@ def _run(args: argparse.Namespace) -> int:
     closures = None  # the scenario's example schedule
     if args.closures or args.close:
         closures = (closure_source(args.closures) or () if args.closures else ()) + closure_source(args.close)
-    cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=tuple(shlex.split(args.sumo_args)),
+    try:
+        sumo_args = split_sumo_args(args.sumo_args)
+    except ValueError as exc:
+        raise InputError(f"--sumo-args: {exc}") from None
+    cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=sumo_args,
                     depots=split_depots(args.depots) if args.depots else (),
                     **values(RunConfig, synced(args), [*RUN, "rewards.gamma"]))
     if args.from_manifest:
@@ -92,7 +96,8 @@ def register(sub) -> None:
     groups["scenario"].add_argument(
         "--sumo-args", default="", metavar='"OPTIONS"',
         help='extra SUMO options, passed through and checked by the pre-flight, e.g. '
-        '--sumo-args "--time-to-teleport -1"')
+        '--sumo-args "--time-to-teleport -1"; the options the runner sets (--seed, --begin, --end, '
+        '--scale, ...) and those that write files are refused, with the option to use instead')
     groups["fleet and tasks"].add_argument(
         "--depots", metavar="EDGE[:POS],...", help="fixed start points, one per vehicle (POS default: "
         "mid-edge; default: drawn per episode); ids starting with '-': --depots=-123#0,...")
@@ -113,4 +118,5 @@ def register(sub) -> None:
     output.add_argument("--from-manifest", type=Path, metavar="MANIFEST",
                         help="repeat the run a manifest.json records (its configuration; other run options "
                         "are ignored, --out/--overwrite/--quiet/--resume/--retries apply)")
-    p.set_defaults(func=_run)
+    flags = {**p.get_default("_flags"), ("RunConfig", "sumo_args"): "--sumo-args"}
+    p.set_defaults(func=_run, _flags=flags)

@@ -19,7 +19,6 @@ import contextlib
 import hashlib
 import itertools
 import os
-import shlex
 import time
 import tomllib
 from dataclasses import dataclass, fields, replace
@@ -42,6 +41,7 @@ from pgmarl_sumo.runs.sumo_run import JobPlan, plan_jobs, versions, write_record
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig, prepare
 from pgmarl_sumo.sumo.job import default_job_timeout
 from pgmarl_sumo.sumo.rerouters import closure_source
+from pgmarl_sumo.sumo.sumo_options import split_sumo_args
 from pgmarl_sumo.sumo.worker import run_job
 
 #: ``[axes]`` keys of one value or a list of them, each the RunConfig field of the same name.
@@ -151,7 +151,10 @@ def _options(path: Path, table: dict, axes: dict, where: str = "options") -> dic
         elif key in _PATHS and isinstance(value, str):
             value = (path.parent / value).resolve()
         elif key == "sumo_args" and isinstance(value, str):
-            value = tuple(shlex.split(value))
+            try:
+                value = split_sumo_args(value)
+            except ValueError as exc:
+                _fail(path, f"{where}.{key}", str(exc))
         elif key == "depots" and isinstance(value, list):
             value = tuple(tuple(d) if isinstance(d, list) else d for d in value)
         out[key] = value

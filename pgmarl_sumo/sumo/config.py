@@ -36,6 +36,7 @@ from pgmarl_sumo.sumo.fleet_def import check_depots, read_vtype
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
+from pgmarl_sumo.sumo.sumo_options import owned_problem
 from pgmarl_sumo.sumo.tasks import read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, example_schedule, resolve_scenario
 
@@ -82,7 +83,9 @@ class RunConfig(EpisodeSettings):
     begin_s: float | None = None
     """SUMO time to start at instead of the scenario's ``begin``."""
     sumo_args: tuple[str, ...] = ()
-    """Extra SUMO options, passed through (the pre-flight checks them)."""
+    """Extra SUMO options, passed through (the pre-flight checks them); the options the runner sets (seed,
+    times, scale, safety checks) and every option that writes a file are refused
+    (:mod:`~pgmarl_sumo.sumo.sumo_options`)."""
     service_s: float = 30.0
     """Inspection time at a sampled task (s)."""
     q: QConfig = field(default_factory=lambda: SUMO_TRAINING)
@@ -106,6 +109,8 @@ class RunConfig(EpisodeSettings):
                      seed=SEED, service_s=NON_NEGATIVE_TIME, workers=Range(0, 1024))
         super().__post_init__()
         check_names(self, "strategies", SUMO_STRATEGIES)
+        if self.sumo_args and (problem := owned_problem(self.sumo_args)):
+            fail(self, "sumo_args", problem)
         try:
             scenario = resolve_scenario(self.scenario)
         except InputError as exc:

@@ -140,3 +140,15 @@ def sumo_command(job: Job) -> list[str]:
         *(("--scale", f"{job.demand:g}") if job.demand != 1.0 else ()),
         *job.extra_args,
     ]
+
+
+#: Seconds between two dispatches of SUMO's taxi device (``sumo-taxi``).
+TAXI_DISPATCH_PERIOD_S = 5
+
+
+def taxi_args(job: Job, fleet: tuple[str, ...]) -> list[str]:
+    """The options ``sumo-taxi`` adds to :func:`sumo_command`: the fleet as taxis of SUMO's dispatcher."""
+    return ["--device.taxi.explicit", ",".join(fleet), "--device.taxi.vclasses", job.vclass,
+            "--device.taxi.dispatch-algorithm", job.taxi_dispatch,
+            "--device.taxi.dispatch-period", str(TAXI_DISPATCH_PERIOD_S),
+            "--device.taxi.idle-algorithm", "stop"]

@@ -14,9 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from pgmarl_sumo.sumo.episode import Episode
+from pgmarl_sumo.sumo.job import taxi_args
 from pgmarl_sumo.sumo.state import TaskStatus
-
-DISPATCH_PERIOD_S = 5
 
 
 class TaxiEpisode(Episode):
@@ -25,11 +24,7 @@ class TaxiEpisode(Episode):
     person_capacity = 1
 
     def sumo_args(self) -> list[str]:
-        return [*super().sumo_args(), "--device.taxi.explicit", ",".join(self.state.vehicles),
-                "--device.taxi.vclasses", self.job.vclass,
-                "--device.taxi.dispatch-algorithm", self.job.taxi_dispatch,
-                "--device.taxi.dispatch-period", str(DISPATCH_PERIOD_S),
-                "--device.taxi.idle-algorithm", "stop"]
+        return [*super().sumo_args(), *taxi_args(self.job, self.state.vehicles)]
 
     @property
     def service_s(self) -> float:
