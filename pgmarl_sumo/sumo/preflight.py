@@ -8,6 +8,8 @@ into an episode). SUMO's first error becomes one line, ``SCENARIO: SUMO:
 <message>``, raised as :class:`~pgmarl_sumo.core.errors.InputError`. The binary is
 about 4× faster than libsumo in a spawned process (``benchmarks/bench_preflight.py``).
 A ``.net.xml`` given as the scenario is refused with how to write a ``.sumocfg``.
+SUMO runs in a temporary folder, the outputs the configuration names redirected into
+it: the pre-flight writes nothing anywhere else.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from sumolib.miscutils import parseTime
 
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.sumo.adapter import config_files, stamp
+from pgmarl_sumo.sumo.sumo_options import writes_file
 
 #: SUMO's defaults for the options :class:`ScenarioInfo` reports (``sumo --help``).
 SUMO_DEFAULTS: dict[str, str] = {"begin": "0", "end": "-1", "step-length": "1", "time-to-teleport": "300"}
@@ -96,12 +99,12 @@ def _root_tag(path: Path) -> str:
     raise InputError(f"{path}: empty file")
 
 
-def _sumo(scenario: Path, args: Sequence[str]) -> None:
-    """Run SUMO; its error becomes an :class:`InputError` naming the scenario."""
+def _sumo(scenario: Path, args: Sequence[str], cwd: str) -> None:
+    """Run SUMO in ``cwd``; its error becomes an :class:`InputError` naming the scenario."""
     env = {**os.environ, "SUMO_HOME": os.environ.get("SUMO_HOME", sumo.SUMO_HOME)}
     try:
         done = subprocess.run([str(sumo_binary()), *args], capture_output=True, text=True,
-                              timeout=TIMEOUT_S, env=env, check=False)
+                              timeout=TIMEOUT_S, env=env, check=False, cwd=cwd)
     except subprocess.TimeoutExpired:
         raise InputError(f"{scenario}: SUMO: loading took more than {TIMEOUT_S:g} s") from None
     if done.returncode != 0:
@@ -162,10 +165,13 @@ def _load(scenario: Path, tag: str, extra_args: Sequence[str]) -> ScenarioInfo:
                          "expected <configuration>)")
     with tempfile.TemporaryDirectory(prefix="pgmarl-sumo-preflight-") as tmp:
         full = Path(tmp) / "full.sumocfg"
-        _sumo(scenario, ["-c", str(scenario.resolve()), *extra_args, "--save-configuration", str(full)])
+        _sumo(scenario, ["-c", str(scenario.resolve()), *extra_args, "--save-configuration", str(full)], tmp)
         info = _info(scenario, full)
         end = info.begin_s + 2 * info.step_length_s
         if info.end_s > info.begin_s:
             end = min(end, info.end_s)
-        _sumo(scenario, ["-c", str(full), "--end", f"{end:.3f}", *LOAD_ARGS])
+        # the outputs the configuration names go to this folder, as everything of the load run does
+        outputs = [a for o in sumolib.options.readOptions(str(full)) if writes_file(f"--{o.name}")
+                   for a in (f"--{o.name}", str(Path(tmp) / f"out-{o.name}"))]
+        _sumo(scenario, ["-c", str(full), "--end", f"{end:.3f}", *LOAD_ARGS, *outputs], tmp)
     return info

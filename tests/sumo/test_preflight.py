@@ -135,3 +135,12 @@ def test_sumo_error_keeps_the_first_error_and_its_location():
     assert sumo_error(out) == "Bad thing.; In file 'x.xml'"
     assert sumo_error("just this\n") == "just this"
     assert sumo_error("") == "SUMO failed without a message"
+
+
+def test_the_pre_flight_writes_nothing_outside_its_folder(tmp_path, monkeypatch):
+    """A configuration that names outputs of its own: the load run's outputs go to the pre-flight's folder."""
+    monkeypatch.chdir(tmp_path)
+    scenario = _cfg(tmp_path, _input(str(ROUTES)) + '<output><summary-output value="summary.xml"/>'
+                    '<tripinfo-output value="trips.xml"/></output><report><log value="sumo.log"/></report>')
+    check_scenario(scenario)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.sumocfg"]
