@@ -8,7 +8,8 @@ and ``--close`` (:func:`parse_close_option`); SUMO's rerouter files are read by
 :mod:`pgmarl_sumo.sumo.rerouters`. :meth:`ClosureSchedule.apply` makes a topology's
 mask *equal* the schedule's at t (an edge is closed while a closure names it or all
 its fleet lanes are closed); a runner applies it at the first step at or after each
-change time (compare with ``>=``, never ``==``). Simulator-independent: a network
+change time (compare with ``>=``, never ``==``), following the schedule with a
+:class:`ScheduleCursor`, whose cost is linear in the schedule. Simulator-independent: a network
 with lanes describes them through ``lane_map()`` (:class:`LaneMap`).
 ``docs/closures.md`` states the semantics.
 """
@@ -191,7 +192,9 @@ class ResolvedSchedule:
     """A schedule bound to one network: numpy arrays for fast masks.
 
     ``kind`` per closure is edge (0), lane (1) or ignored (2); ``arc`` the arc
-    index (-1 if ignored); ``slot`` the lane's position in the arc's usable lanes.
+    index (-1 if ignored); ``slot`` the lane's position in the arc's usable lanes;
+    ``target`` the index of its target among ``targets`` (the distinct ones, in
+    order of first appearance).
     """
 
     n_arcs: int
@@ -201,6 +204,8 @@ class ResolvedSchedule:
     kind: np.ndarray
     arc: np.ndarray
     slot: np.ndarray
+    target: np.ndarray
+    targets: tuple[str, ...]
 
     def closed_mask(self, t: float) -> np.ndarray:
         """``(m,)`` arcs closed at time ``t``."""
@@ -214,6 +219,72 @@ class ResolvedSchedule:
             closed_lanes = np.bincount(pairs // width, minlength=self.n_arcs)
             mask |= (self.n_lanes > 0) & (closed_lanes >= self.n_lanes)
         return mask
+
+
+class ScheduleCursor:
+    """A resolved schedule followed through non-decreasing times: which targets it closes and the closure
+    mask, kept up to date as closures start and end.
+
+    Each closure starts and ends once, found by binary search in its begin- and end-sorted orders, so
+    following a whole schedule costs time linear in its size (and in the arcs its changes touch), where
+    recomputing the active set at every change would cost its size times the number of changes.
+    """
+
+    def __init__(self, schedule: ResolvedSchedule) -> None:
+        self.schedule = schedule
+        self._by_begin = np.argsort(schedule.begin, kind="stable")
+        self._by_end = np.argsort(schedule.end, kind="stable")
+        self._begins, self._ends = schedule.begin[self._by_begin], schedule.end[self._by_end]
+        self._started = self._ended = 0
+        self._t = -math.inf
+        width = int(schedule.n_lanes.max(initial=0)) + 1
+        self._width = width
+        self._per_target = np.zeros(len(schedule.targets), dtype=np.int64)
+        self._per_arc = np.zeros(schedule.n_arcs, dtype=np.int64)
+        self._per_lane = np.zeros(schedule.n_arcs * width, dtype=np.int64)
+        self._closed_lanes = np.zeros(schedule.n_arcs, dtype=np.int64)
+        self.mask = np.zeros(schedule.n_arcs, dtype=bool)
+        """``(m,)`` arcs closed at the last time advanced to."""
+
+    def advance(self, t: float) -> tuple[list[str], list[str]]:
+        """Move to time ``t`` (not before the last); returns the targets that became closed and those that
+        opened again, each sorted."""
+        if t < self._t:
+            raise ValueError(f"a schedule cursor only moves forward: {t:g} is before {self._t:g}")
+        self._t = t
+        s = self.schedule
+        started = self._by_begin[self._started:int(np.searchsorted(self._begins, t, side="right"))]
+        ended = self._by_end[self._ended:int(np.searchsorted(self._ends, t, side="right"))]
+        self._started += started.size
+        self._ended += ended.size
+        if not (started.size or ended.size):
+            return [], []
+        touched = np.unique(s.target[np.concatenate([started, ended])])
+        before = self._per_target[touched] > 0
+        np.add.at(self._per_target, s.target[started], 1)
+        np.add.at(self._per_target, s.target[ended], -1)
+        after = self._per_target[touched] > 0
+        self._count(started, 1)
+        self._count(ended, -1)
+        names = np.array(s.targets, dtype=object)
+        return sorted(names[touched[after & ~before]]), sorted(names[touched[before & ~after]])
+
+    def _count(self, closures: np.ndarray, sign: int) -> None:
+        """Add ``sign`` for each of ``closures`` to its arc's or lane's count, and update the mask there."""
+        s = self.schedule
+        edge = closures[s.kind[closures] == _EDGE]
+        lane = closures[s.kind[closures] == _LANE]
+        np.add.at(self._per_arc, s.arc[edge], sign)
+        flat = s.arc[lane] * self._width + s.slot[lane]
+        slots = np.unique(flat)
+        was = self._per_lane[slots] > 0
+        np.add.at(self._per_lane, flat, sign)
+        now = self._per_lane[slots] > 0
+        np.add.at(self._closed_lanes, slots[now & ~was] // self._width, 1)
+        np.add.at(self._closed_lanes, slots[was & ~now] // self._width, -1)
+        arcs = np.unique(np.concatenate([s.arc[edge], slots // self._width]))
+        self.mask[arcs] = (self._per_arc[arcs] > 0) | (
+            (s.n_lanes[arcs] > 0) & (self._closed_lanes[arcs] >= s.n_lanes[arcs]))
 
 
 @dataclass(frozen=True)
@@ -279,6 +350,8 @@ class ClosureSchedule:
         kind = np.full(k, _IGNORED, dtype=np.int64)
         arc = np.full(k, -1, dtype=np.int64)
         slot = np.zeros(k, dtype=np.int64)
+        codes: dict[str, int] = {}
+        target = np.array([codes.setdefault(c.target, len(codes)) for c in self.closures], dtype=np.int64)
         for i, c in enumerate(self.closures):
             found = _target(topo, lanes, c)
             if c.closes(lanes.vclass):
@@ -291,6 +364,8 @@ class ClosureSchedule:
             kind=kind,
             arc=arc,
             slot=slot,
+            target=target,
+            targets=tuple(codes),
         )
 
     def validate(self, network: Network) -> ClosureSchedule:

@@ -130,7 +130,7 @@ class ControlledEpisode(Episode):
 
     def stop_lane(self, edge: str) -> int:
         """Index of the first fleet lane of ``edge`` that no closure holds now."""
-        closed = self.closures.targets(self.sim.time)
+        closed = self.closures.closed_targets
         lanes = [lane for lane in self.network.lanes[edge] if lane not in closed] or self.network.lanes[edge]
         return int(lanes[0].rsplit("_", 1)[1])
 

@@ -48,8 +48,8 @@ class Episode:
         self.router = TurnRouter(self.network, job.weight)
         self.sim = sim or Simulator(gui=job.gui)
         self.travel = LiveTravelTimes(self.sim, self.router) if job.weight == "traveltime" else None
-        runtime = ClosureSchedule.from_objects(job.closures).validate(self.network)
-        static = ClosureSchedule.from_objects(job.static_closures).validate(self.network)
+        runtime = ClosureSchedule.from_objects(job.closures)  # validated as LiveClosures resolves them
+        static = ClosureSchedule.from_objects(job.static_closures)
         self.closures = LiveClosures(self.sim, self.network, runtime, static,
                                      ClosureInfo.parse(job.closure_info))
         self.reach = self.router if self.closures.knowledge.exact else TurnRouter(self.closures.truth)

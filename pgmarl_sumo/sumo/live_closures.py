@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from pgmarl_sumo.core.closures import ClosureSchedule
+from pgmarl_sumo.core.closures import ClosureSchedule, ScheduleCursor
 from pgmarl_sumo.sumo.adapter import SumoNetwork
 from pgmarl_sumo.sumo.knowledge import GLOBAL, ClosureInfo, ClosureKnowledge
 from pgmarl_sumo.sumo.sim import Simulator
@@ -38,9 +38,11 @@ class LiveClosures:
         self.knowledge = ClosureKnowledge(info, network)
         self.truth = self.knowledge.truth
         """The network whose closure mask is the schedules' (``network`` itself under ``global``)."""
-        self.runtime = runtime
-        self.schedule = runtime + static
-        self.change_times = sorted(float(t) for t in runtime.change_times())
+        self._runtime = ScheduleCursor(runtime.resolve(network))
+        """The runtime targets closed in SUMO."""
+        self._schedules = ScheduleCursor((runtime + static).resolve(self.truth))
+        """The true closure mask."""
+        self.change_times = runtime.change_times().tolist()
         self._next = 0
         """Index of the first change time not applied yet."""
         self.applied = 0
@@ -49,9 +51,10 @@ class LiveClosures:
         """Background vehicles rerouted around a closure change."""
         self._saved: dict[str, list[tuple[str, tuple[list[str], list[str]]]]] = {}
 
-    def targets(self, t: float) -> set[str]:
-        """Edges and lanes the runtime schedule closes at t."""
-        return {c.target for c in self.runtime.active(t)}
+    @property
+    def closed_targets(self) -> frozenset[str]:
+        """Edges and lanes the runtime schedule closes now (at the last change applied)."""
+        return frozenset(self._saved)
 
     def _lanes_of(self, target: str) -> list[str]:
         """The lanes a closure target names: every lane of an edge, or the lane itself."""
@@ -77,20 +80,21 @@ class LiveClosures:
         """The schedules at t into SUMO and the true mask; returns the arcs whose true state changed."""
         while self._next < len(self.change_times) and self.change_times[self._next] <= t:
             self._next += 1
-        want = self.targets(t)
-        for target in sorted(want - set(self._saved)):
+        closed, opened = self._runtime.advance(t)
+        for target in closed:
             saved = self._saved[target] = []
             for lane in self._lanes_of(target):
                 saved.append((lane, self.sim.lane_permissions(lane)))
                 self.sim.set_lane_disallowed(lane, ["all"])
             self.applied += 1
-        for target in sorted(set(self._saved) - want):
+        for target in opened:
             for lane, (allowed, disallowed) in self._saved.pop(target):
                 if allowed:
                     self.sim.set_lane_allowed(lane, allowed)
                 else:
                     self.sim.set_lane_disallowed(lane, disallowed)
-        changed = self.schedule.apply(self.truth, t)
+        self._schedules.advance(t)
+        changed = self.truth.topology.set_closed(self._schedules.mask)
         if changed.size and not initial:
             self.reroutes += self.sim.reroute_vehicles_through(self._closed_edges(), skip_prefix=FLEET_PREFIX)
         return changed

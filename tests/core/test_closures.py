@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pgmarl_sumo import sumo_nets
-from pgmarl_sumo.core.closures import Closure, ClosureSchedule, parse_close_option, read_csv
+from pgmarl_sumo.core.closures import Closure, ClosureSchedule, ScheduleCursor, parse_close_option, read_csv
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.potentials import Potentials
 from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
@@ -157,6 +157,29 @@ def test_lane_closures_close_an_edge_only_when_all_fleet_lanes_are_closed(distri
     assert _ids(district10, schedule.closed_mask(district10, 1500)) == []
     twice = ClosureSchedule.from_objects([("D5D6_0", 0, 9), ("D5D6_0", 0, 9)])
     assert _ids(district10, twice.closed_mask(district10, 1)) == []
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_cursor_follows_the_schedule_exactly(district10, seed):
+    """Edge and lane closures overlapping, touching and repeating: at every change time (and between) the
+    cursor's mask and the targets it closed are those the schedule holds then."""
+    rng = np.random.default_rng(seed)
+    lanes = [lane for edge_lanes in district10.lanes.values() for lane in edge_lanes]
+    ids = [str(t) for t in rng.choice(list(district10.lanes) + lanes, size=12)]
+    closures = []
+    for _ in range(200):
+        begin = float(rng.integers(0, 50))
+        closures.append(Closure(ids[rng.integers(len(ids))], begin, begin + float(rng.integers(1, 20))))
+    schedule = ClosureSchedule(tuple(closures))
+    cursor = ScheduleCursor(schedule.resolve(district10))
+    closed: set[str] = set()
+    for t in sorted({*schedule.change_times().tolist(), 0.5, 25.5, 99.0}):
+        now, opened = cursor.advance(t)
+        closed = (closed | set(now)) - set(opened)
+        assert closed == {c.target for c in schedule.active(t)}, t
+        np.testing.assert_array_equal(cursor.mask, schedule.closed_mask(district10, t))
+    with pytest.raises(ValueError, match="only moves forward"):
+        cursor.advance(1.0)
 
 
 def test_lanes_the_fleet_cannot_use_are_valid_and_ignored():
