@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
-from matplotlib.collections import LineCollection
+from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -377,32 +378,47 @@ def routes_map(
     return fig
 
 
+#: Rows of a closure timeline that get a tick label each; a longer one is drawn unlabelled.
+MAX_LABELLED_ROWS = 60
+
+
 def closure_timeline(
     closures: pd.DataFrame, horizon_s: float | None = None, title: str = "Closures over time"
 ) -> Figure:
-    """One bar per closure target from begin_s to end_s (open-ended ones to the horizon,
-    marked ▶), coloured by ``source``; a dotted line marks the horizon."""
+    """One row per closed target, a bar per closure from begin_s to end_s (open-ended ones to the
+    horizon, marked ▶), coloured by ``source``; a dotted line marks the horizon. The bars are one
+    collection and the figure's height stops growing past :data:`MAX_LABELLED_ROWS` rows, so a
+    schedule of 100,000 closures draws in seconds."""
     found = closure_frame(closures)
-    fig = Figure(figsize=(8, max(2.2, 0.4 * len(found) + 1.4)), layout="constrained")
+    targets = list(found["target"].drop_duplicates())
+    labelled = len(targets) <= MAX_LABELLED_ROWS
+    fig = Figure(figsize=(8, max(2.2, 0.4 * min(len(targets), MAX_LABELLED_ROWS) + 1.4)),
+                 layout="constrained")
     ax = fig.add_subplot()
-    finite = found["end_s"][np.isfinite(found["end_s"])]
+    begin, end = found["begin_s"].to_numpy(float), found["end_s"].to_numpy(float)
+    finite = end[np.isfinite(end)]
     right = horizon_s or float(max(finite.max() if len(finite) else 0.0,
-                                   found["begin_s"].max() if len(found) else 0.0, 1.0))
+                                   begin.max() if len(begin) else 0.0, 1.0))
     sources = list(found["source"].drop_duplicates())
     colors = {src: f"C{i % 10}" for i, src in enumerate(sources)}
-    for i, row in enumerate(found.itertuples(index=False)):
-        end = min(row.end_s, right) if np.isfinite(row.end_s) else right
-        ax.barh(i, max(end - row.begin_s, 0.0), left=row.begin_s, height=0.6,
-                color=colors[row.source], edgecolor="black")
-        if not np.isfinite(row.end_s) or row.end_s > right:
-            ax.plot(right, i, ">", color="black", ms=6)
+    stop = np.maximum(np.minimum(end, right), begin)
+    rows = found["target"].map({t: i for i, t in enumerate(targets)}).to_numpy(float)
+    corners = np.stack([np.stack([begin, rows - 0.3], -1), np.stack([begin, rows + 0.3], -1),
+                        np.stack([stop, rows + 0.3], -1), np.stack([stop, rows - 0.3], -1)], axis=1)
+    rgba = np.array([to_rgba(colors[src]) for src in sources]).reshape(-1, 4)
+    source = found["source"].map(sources.index).to_numpy(int)
+    ax.add_collection(PolyCollection(corners, facecolors=rgba[source], linewidths=0.8,
+                                     edgecolors="black" if labelled else "none"))
+    beyond = ~np.isfinite(end) | (end > right)
+    if beyond.any():
+        ax.plot(np.full(int(beyond.sum()), right), rows[beyond], ">", color="black", ms=6, ls="")
     if horizon_s:
         ax.axvline(horizon_s, color="black", ls=":", lw=1)
-    ax.set_yticks(range(len(found)), list(found["target"]))
-    ax.invert_yaxis()
+    ax.set_yticks(range(len(targets)) if labelled else [], targets if labelled else [])
+    ax.set_ylim(len(targets) - 0.5, -0.5)
     ax.set_xlim(0, right * 1.03)
     ax.set_xlabel("Simulated time (s)")
-    ax.set_ylabel("Closed edge or lane")
+    ax.set_ylabel("Closed edge or lane" if labelled else f"{len(targets)} closed edges or lanes")
     ax.set_title(title if len(found) else f"{title}: none")
     if sources:
         ax.legend(handles=[Patch(facecolor=colors[s], edgecolor="black",

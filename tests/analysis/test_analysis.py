@@ -447,14 +447,23 @@ def test_routes_map_and_closure_timeline(tmp_path) -> None:
     _saves(fig, tmp_path, "routes")
     closures = pd.DataFrame({"target": ["a", "b_0"], "begin_s": [0.0, 300.0],
                              "end_s": [np.inf, 900.0], "source": ["--close", "x.xml"]})
-    fig = closure_timeline(closures, horizon_s=600)
+    fig = closure_timeline(pd.concat([closures, closures.iloc[[1]].assign(begin_s=950.0, end_s=980.0)]),
+                           horizon_s=600)
     (ax,) = fig.axes
-    bars = ax.patches
-    assert [(b.get_x(), b.get_width()) for b in bars] == [(0.0, 600.0), (300.0, 300.0)]
+    (collection,) = ax.collections
+    corners = (p.vertices[:4].T for p in collection.get_paths())
+    bars = [(x.min(), x.max() - x.min(), y.mean()) for x, y in corners]
+    assert bars == [(0.0, 600.0, 0.0), (300.0, 300.0, 1.0), (950.0, 0.0, 1.0)]  # a row per target
     assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b_0"]
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["--close", "x.xml"]
     _saves(fig, tmp_path, "timeline")
     assert closure_timeline(closures.iloc[:0]).axes[0].get_title().endswith("none")
+    many = pd.DataFrame({"target": [f"e{i % 500}" for i in range(100_000)], "begin_s": 1.0, "end_s": 2.0,
+                         "source": "c.csv"})
+    fig = closure_timeline(many, horizon_s=600)
+    assert len(fig.axes[0].collections[0].get_paths()) == 100_000
+    assert fig.get_size_inches()[1] <= 0.4 * 60 + 1.4
+    assert fig.axes[0].get_ylabel() == "500 closed edges or lanes"
 
 
 def test_ablation_bars(tmp_path) -> None:
