@@ -10,6 +10,7 @@ executor (:mod:`pgmarl_sumo.runs.executor`) and by whatever builds jobs
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 from pathlib import Path
@@ -38,10 +39,31 @@ def former_value(f: dataclasses.Field) -> object:
     return f.metadata.get(_UNLESS, dataclasses.MISSING)
 
 
+@functools.cache
+def _field_names(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def plain(value: object) -> object:
+    """What :func:`dataclasses.asdict` makes of ``value`` (dataclasses as dicts, within tuples, lists and
+    dicts too), without its deep copy of every leaf: the leaves of a job are immutable, and a job holding
+    100,000 closures converts in a fraction of the time."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {name: plain(getattr(value, name)) for name in _field_names(type(value))}
+    if isinstance(value, tuple) and hasattr(value, "_fields"):  # a named tuple
+        return type(value)(*(plain(v) for v in value))
+    if isinstance(value, list | tuple):
+        return type(value)(plain(v) for v in value)
+    if isinstance(value, dict):
+        return {plain(k): plain(v) for k, v in value.items()}
+    return value
+
+
 def key_data(job: object) -> dict:
-    """A dataclass's fields as a key hashes them (``asdict``), less its :data:`KEYED_WHEN_SET` fields at
-    their default and its :func:`keyed_unless` fields at their former value."""
-    data = dataclasses.asdict(job)  # type: ignore[call-overload]
+    """A dataclass's fields as a key hashes them (:func:`plain`, as ``asdict``), less its
+    :data:`KEYED_WHEN_SET` fields at their default and its :func:`keyed_unless` fields at their former
+    value."""
+    data = plain(job)
     for f in dataclasses.fields(job):  # type: ignore[arg-type]
         unkeyed = f.default if f.metadata.get(_WHEN_SET) else former_value(f)
         if unkeyed is not dataclasses.MISSING and data[f.name] == unkeyed:

@@ -22,7 +22,7 @@ import os
 import platform
 import tempfile
 import time
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from importlib import metadata
 from pathlib import Path
 
@@ -31,7 +31,7 @@ import pandas as pd
 
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule
 from pgmarl_sumo.core.errors import InputError
-from pgmarl_sumo.core.jobkeys import former_value, job_key, key_data
+from pgmarl_sumo.core.jobkeys import former_value, job_key, key_data, plain
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
@@ -434,7 +434,7 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
 def config_record(cfg: RunConfig) -> dict:
     """``cfg`` as ``manifest.json`` records it (paths as strings); :func:`config_from_manifest` reads it
     back."""
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()}
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in plain(cfg).items()}
 
 
 def config_from_manifest(path: str | Path):

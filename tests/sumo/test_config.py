@@ -62,3 +62,19 @@ def test_one_rule_for_a_scenarios_own_closures(tmp_path):
     assert [(c.target, c.begin_s, c.end_s) for c in closures] == [("E4F4", 30.0, 600.0)]
     given = (Closure("E4F4", 10, 20),)
     assert RunConfig(scenario=mine / "district10.sumocfg", closures=given).closures == given
+
+
+def test_a_jobs_key_data_is_asdicts_without_its_copies():
+    """Keys hash plain(job); results saved under asdict's keys must keep them."""
+    import dataclasses
+
+    from pgmarl_sumo.core.closures import Closure
+    from pgmarl_sumo.core.jobkeys import plain
+    from pgmarl_sumo.sumo.tasks import Task
+
+    job = Job(strategy="greedy", episode=3, seed=7, sumocfg="s.sumocfg", tasks=(Task("t0", "E", 1.5, 30.0),),
+              depots=(("E", 2.0),), closures=(Closure("E", 1, 5, "x.xml", disallow="passenger"),),
+              static_closures=(Closure("F"),), extra_args=("--time-to-teleport", "-1"))
+    assert plain(job) == dataclasses.asdict(job)
+    cfg = RunConfig(closures=job.closures, depots=(("E4F4", None),) * 3)
+    assert plain(cfg) == dataclasses.asdict(cfg)
