@@ -109,6 +109,17 @@ def _image(path: Path) -> str:
             f"<figcaption>{caption} (<code>{html.escape(path.name)}</code>)</figcaption></figure>")
 
 
+def _shortened(value: object) -> object:
+    """``value`` with every list cut to its first :data:`MAX_ROWS` items and a note of how many more
+    (a run's manifest records each closure and each job's command line; the file holds them all)."""
+    if isinstance(value, dict):
+        return {k: _shortened(v) for k, v in value.items()}
+    if isinstance(value, list):
+        more = [f"... {len(value) - MAX_ROWS} more in the file"] if len(value) > MAX_ROWS else []
+        return [_shortened(v) for v in value[:MAX_ROWS]] + more
+    return value
+
+
 def write_report(folder: str | Path) -> Path:
     """Write ``folder/report.html`` from the folder's files; returns its path."""
     folder = Path(folder)
@@ -129,7 +140,7 @@ def write_report(folder: str | Path) -> Path:
         parts += ["<h2>Records</h2>", *tables]
     for name in CONFIGS:
         if (folder / name).is_file():
-            config = json.dumps(json.loads((folder / name).read_text()), indent=1)
+            config = json.dumps(_shortened(json.loads((folder / name).read_text())), indent=1)
             parts += [f"<h2>Configuration (<code>{name}</code>)</h2>",
                       f"<pre>{html.escape(config)}</pre>"]
             break

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
@@ -626,3 +627,13 @@ def test_report_intervals_stay_in_their_domain(build, kind: str, n: int) -> None
     if n >= 2 and kind == "varied":
         assert found
     assert "−" not in text and " [-" not in text
+
+
+def test_the_report_shows_a_long_manifest_list_cut_short(tmp_path) -> None:
+    from pgmarl_sumo.analysis.html import MAX_ROWS, write_report
+
+    closures = [{"target": f"e{i}", "begin_s": i} for i in range(MAX_ROWS + 700)]
+    (tmp_path / "manifest.json").write_text(json.dumps({"tool": "pgmarl-sumo", "closures": closures}))
+    page = write_report(tmp_path).read_text()
+    assert "... 700 more in the file" in page
+    assert f"&quot;e{MAX_ROWS - 1}&quot;" in page and f"&quot;e{MAX_ROWS}&quot;" not in page
