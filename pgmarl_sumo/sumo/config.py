@@ -140,6 +140,18 @@ def resolve_closures(cfg: RunConfig, network: SumoNetwork) -> tuple[ClosureSched
     return runtime, static
 
 
+def check_open_at_start(runtime: ClosureSchedule, static: ClosureSchedule, network: SumoNetwork,
+                        begin_s: float) -> None:
+    """Refuse schedules that close every edge the fleet can use when the episodes begin: no task or depot
+    could be served (an episode would report its unreachable tasks as done at makespan 0)."""
+    both = runtime + static
+    if network.topology.n_arcs and both.closed_mask(network, begin_s).all():
+        sources = list(dict.fromkeys(c.source for c in both.active(begin_s)))  # the run's own first
+        raise InputError(f"{', '.join(sources[:2])}{' and others' if len(sources) > 2 else ''}: every edge "
+                         f"the fleet can use is closed at the start ({begin_s:g} s): no open edge for tasks "
+                         "or depots")
+
+
 def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
                   depots: tuple[tuple[str, float], ...] = ()):
     """Per episode: (SUMO seed, tasks, depots), the same for every strategy."""
@@ -186,6 +198,7 @@ def prepare(cfg: RunConfig) -> Prepared:
         ("--additional-files", ",".join(own_additional + fleet_files)) if fleet_files else ())))
     depots = check_depots(cfg.depots, network)
     runtime, static = resolve_closures(cfg, network)
+    check_open_at_start(runtime, static, network, info.begin_s)
     plans = plan_episodes(cfg, network, static, depots)
     return Prepared(cfg, network, info.begin_s, vtype, vclass, own_additional, fleet_files, runtime, static,
                     plans)

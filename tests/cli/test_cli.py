@@ -331,7 +331,8 @@ def test_a_scenario_whose_rerouters_close_every_edge_is_refused(tmp_path, capsys
                    f'<additional-files value="all.xml"/></input></configuration>')
     assert main(["run", str(cfg), "--strategies", "greedy", "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "every fleet-usable edge is closed" in err and len(err.strip().splitlines()) == 1
+    assert f"{tmp_path / 'all.xml'}: every edge the fleet can use is closed at the start" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from dataclasses import fields
 
+import pytest
+
+from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.sumo.config import RunConfig, episode_jobs, prepare
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
+from pgmarl_sumo.sumo.rerouters import load_closures
 from pgmarl_sumo.sumo_nets import scenario_path
 
 #: a value other than the default for every episode setting but gui (which needs a display)
@@ -78,3 +82,22 @@ def test_a_jobs_key_data_is_asdicts_without_its_copies():
     assert plain(job) == dataclasses.asdict(job)
     cfg = RunConfig(closures=job.closures, depots=(("E4F4", None),) * 3)
     assert plain(cfg) == dataclasses.asdict(cfg)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".xml"])
+def test_a_schedule_closing_every_edge_at_the_start_is_refused(tmp_path, suffix):
+    import sumolib
+
+    net = scenario_path().with_suffix("").with_suffix(".net.xml")
+    edges = [e.getID() for e in sumolib.net.readNet(str(net)).getEdges(withInternal=False)]
+    path = tmp_path / f"all{suffix}"
+    if suffix == ".csv":
+        path.write_text("target,begin_s,end_s\n" + "".join(f"{e},0,\n" for e in edges))
+    else:
+        closing = "".join(f'<closingReroute id="{e}"/>' for e in edges)
+        path.write_text(f'<additional><rerouter id="r" edges="A0B0"><interval begin="0" end="1e9">{closing}'
+                        "</interval></rerouter></additional>")
+    with pytest.raises(InputError, match=f"^{path}, .*: every edge the fleet can use is closed at the start "
+                       r"\(0 s\): no open edge for tasks or depots$"):
+        prepare(RunConfig(closures=tuple(load_closures(path)), episodes=1))
+    prepare(RunConfig(closures=tuple(load_closures(path))[1:], episodes=1))  # one edge open: it runs
