@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import itertools
+import math
 import os
 import time
 import tomllib
@@ -57,6 +58,12 @@ _PATHS = ("tasks_file", "policy", "vtype_file")
 _EPISODE_FIELDS = ("fleet", "tasks", "tasks_file", "depots", "service_s")
 _NESTED = {"q": QConfig, "rewards": RewardConfig}
 NOT_RUN = "not run yet"
+#: Most values one axis may list (seeds given as a count included).
+MAX_AXIS_VALUES = 1000
+#: Most cells (RunConfigs) a sweep may have: the product of its axes and row groups.
+MAX_CELLS = 10_000
+#: Most jobs a sweep may have: its cells times their strategies times their episodes.
+MAX_JOBS = 100_000
 
 
 @dataclass(frozen=True)
@@ -93,8 +100,10 @@ def _shown(value: object) -> str:
 
 
 def _list(path: Path, key: str, value: object, kind: type | tuple[type, ...]) -> list:
-    """``value`` as a non-empty list of ``kind`` (one value or a list of them)."""
+    """``value`` as a non-empty list of ``kind`` (one value or a list of at most :data:`MAX_AXIS_VALUES`)."""
     items = value if isinstance(value, list) else [value]
+    if len(items) > MAX_AXIS_VALUES:
+        _fail(path, key, f"lists {len(items)} values (at most {MAX_AXIS_VALUES})")
     if not items or not all(isinstance(v, kind) and not isinstance(v, bool) for v in items):
         names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
         _fail(path, key, f"must be a {names} or a non-empty list of them, got {value!r}")
@@ -229,8 +238,8 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     names = _list(path, "axes.scenarios", axes["scenarios"], str)
     seeds = axes.get("seeds", [default.seed])
     if isinstance(seeds, int) and not isinstance(seeds, bool):
-        if seeds < 1:
-            _fail(path, "axes.seeds", f"a count must be at least 1, got {seeds}")
+        if not 1 <= seeds <= MAX_AXIS_VALUES:
+            _fail(path, "axes.seeds", f"a count must be 1 to {MAX_AXIS_VALUES}, got {seeds}")
         seeds = list(range(seeds))
     seeds = _list(path, "axes.seeds", seeds, int)
     if "rows" in data:
@@ -245,8 +254,12 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     closure_entries = axes.get("closures", ["default"])
     if not isinstance(closure_entries, list) or not closure_entries:
         _fail(path, "axes.closures", "must be a non-empty list")
+    if len(closure_entries) > MAX_AXIS_VALUES:
+        _fail(path, "axes.closures", f"lists {len(closure_entries)} values (at most {MAX_AXIS_VALUES})")
     scalars = {a: [options[a]] if a in options else _axis_values(path, axes, a, default) for a in SCALAR_AXES}
     shown = [a for a in SCALAR_AXES if a in axes and a not in ("fleet", "tasks")]
+    _check_size(path, len(names) * len(seeds) * len(closure_entries) * math.prod(map(len, scalars.values())),
+                groups, options.get("episodes", default.episodes))
 
     sets = [_closures(path, e) for e in closure_entries]
     cells = []
@@ -269,6 +282,21 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     if len({c.label for c in cells}) != len(cells):
         _fail(path, "axes", "names the same cell twice")
     return Sweep(path, Path(out), tuple(cells), hashlib.sha256(raw).hexdigest())
+
+
+def _check_size(path: Path, settings: int, groups: dict[str, list], episodes: object) -> None:
+    """Refuse a grid past :data:`MAX_CELLS` cells or :data:`MAX_JOBS` jobs before any cell is built."""
+    cells = settings * len(groups)
+    if cells > MAX_CELLS:
+        _fail(path, "axes", f"the grid has {cells:,} cells (its axes and row groups multiplied; at most "
+              f"{MAX_CELLS:,})")
+    counts = [g[0][2].get("episodes", episodes) for g in groups.values()]
+    if not all(isinstance(n, int) and not isinstance(n, bool) for n in counts):
+        return  # a bad count is RunConfig's to refuse
+    jobs = settings * sum(len(g) * n for g, n in zip(groups.values(), counts, strict=True))
+    if jobs > MAX_JOBS:
+        _fail(path, "axes", f"the grid has {jobs:,} jobs (cells x strategies x episodes; at most "
+              f"{MAX_JOBS:,})")
 
 
 def _run_config(path: Path, axes: dict, row: str, row_options: dict, **kw) -> RunConfig:

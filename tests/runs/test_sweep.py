@@ -100,6 +100,13 @@ def test_closure_info_weight_and_demand_are_axes_or_options(tmp_path):
     (("tasks = 3", 'tasks = 3\nweight = ["foo"]'), "axes.weight"),
     (("tasks = 3", 'tasks = 3\ndemand = ["3"]'), "axes.demand"),
     ("[axes", None),
+    (("seeds = 2", "seeds = 100000000"), "axes.seeds: a count must be 1 to 1000, got 100000000"),
+    (("seeds = 2", f"seeds = {list(range(1001))}"), "axes.seeds: lists 1001 values (at most 1000)"),
+    (("fleet = 2\ntasks = 3", f"fleet = {list(range(1, 101))}\ntasks = {list(range(1, 101))}"),
+     "axes: the grid has 40,000 cells"),
+    (("episodes = 1", "episodes = 30000"), "axes: the grid has 240,000 jobs"),
+    ("\nsumo_args = '--seed \"1'\n", "options.sumo_args: '--seed \"1': no closing quotation"),
+    ("\nsumo_args = \"--end 60\"\n", "options.sumo_args: --end: the runner sets it; use --horizon"),
 ])
 def test_a_bad_sweep_file_is_one_line_naming_file_and_key_exit_2_nothing_written(tmp_path, capsys, edit, key):
     text = SMALL.replace(*edit) if isinstance(edit, tuple) else SMALL + edit
