@@ -8,6 +8,7 @@ from dataclasses import replace
 
 from pgmarl_sumo.cli.common import add_backend_options, backend_options, owning_out
 from pgmarl_sumo.cli.options import add_options, values
+from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.ablation import (
     ABLATION_VARIANTS,
     GENERALISATION_VARIANTS,
@@ -26,6 +27,8 @@ def _ablate(args: argparse.Namespace) -> None:
     out = check_output(args.out, overwrite=args.overwrite)
     run = backend_options(args)
     kw = values(StudyConfig, args, STUDY)
+    if args.variants == ():
+        raise InputError(f"--variants: names no variant; name at least one of: {', '.join(VARIANTS)}")
     names = args.variants or None
     start = time.perf_counter()
     if args.generalisation:

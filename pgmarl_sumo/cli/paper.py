@@ -41,7 +41,10 @@ def register(sub) -> None:
     from pgmarl_sumo.runs.paper import PaperConfig
 
     p = sub.add_parser("paper", help="the paper's grid experiment (Figures 2-6)")
-    add_options(p, PaperConfig, PAPER, listing={"strategies": ALL_STRATEGIES, "variant": tuple(VARIANTS)})
+    flags = add_options(p, PaperConfig, PAPER,
+                        listing={"strategies": ALL_STRATEGIES, "variant": tuple(VARIANTS)})
+    # --max-steps sets the Q-learning's step cap too, whose check may be the first to refuse it
+    p.set_defaults(_flags={**flags, ("QConfig", "max_steps"): "--max-steps"})
     p.add_argument("--scenarios", type=Path, help="evaluate on the scenarios of this JSON file")
     add_backend_options(p, "the strategies' evaluations")
     add_output_options(p, "runs/paper")

@@ -35,6 +35,9 @@ def _train(args: argparse.Namespace) -> None:
     from pgmarl_sumo.sumo.config import RunConfig
 
     out = check_output(args.out, overwrite=args.overwrite, kind="file")
+    if args.grid and args.scenario is not None:
+        raise InputError(f"--grid: trains on the paper's grid, which {args.scenario!r} is not; give a "
+                         "SCENARIO or --grid, not both")
     kw = values(RunConfig, synced(args), [*TRAIN, *TRAIN_SUMO, "rewards.gamma"])
     if args.in_sumo:
         from pgmarl_sumo.runs.sumo_training import train_policy_in_sumo
