@@ -454,14 +454,25 @@ def _send(proc: subprocess.Popen, block: bytes) -> None:
         pass  # the worker died; noticed by poll()
 
 
+#: The name of a :class:`JobRunner`'s folder, the pid of the process that holds it first.
+_RUNNER_FOLDER = re.compile(r"pgmarl-sumo-job-(\d+)-.+")
+
+
 class JobRunner:
     """Runs jobs one after the other in a worker process of its own with a private work folder, as
     :func:`run_jobs` would (a remote backend's unit, e.g. a Ray actor). A worker whose job failed or
     died is ended, and the next job gets a fresh one. The folder is made in ``base`` (default: the
-    system's temporary folder), so a driver that had to kill the runner can remove it."""
+    system's temporary folder, on the runner's own machine) and named by the runner's pid; a new
+    runner removes the folders in ``base`` of runners whose process is gone (killed before
+    :meth:`close`)."""
 
     def __init__(self, base: str | Path | None = None) -> None:
-        self._folder = tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-", dir=base)
+        base = Path(base or tempfile.gettempdir())
+        for old in base.glob("pgmarl-sumo-job-*"):
+            m = _RUNNER_FOLDER.fullmatch(old.name)
+            if m and old.is_dir() and not _alive(int(m[1])):
+                shutil.rmtree(old, ignore_errors=True)
+        self._folder = tempfile.TemporaryDirectory(prefix=f"pgmarl-sumo-job-{os.getpid()}-", dir=base)
         self.work = Path(self._folder.name)
         self._worker: _Worker | None = None
 
@@ -489,6 +500,17 @@ class JobRunner:
         self._folder.cleanup()
         if self._worker is not None:
             self._worker.retire()
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (another user's counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _read_jobs(stdin, jobs: queue.SimpleQueue) -> None:

@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import hashlib
 import tempfile
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Literal
 
 from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, keyed_unless
 from pgmarl_sumo.core.validation import POSITIVE_TIME, Range, check_fields, fail
+from pgmarl_sumo.sumo.adapter import config_files
 from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.sim_outputs import output_args
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
@@ -101,6 +103,23 @@ class Job(EpisodeSettings):
     extra_args: tuple[str, ...] = field(default=())
     additional_files: tuple[str, ...] = ()
     """Replaces the scenario's additional files when given (its own plus the closure rerouters)."""
+
+    def input_files(self) -> list[list[str]]:
+        """The files this job reads, in groups whose layout must be kept where they travel (a backend
+        without a shared file system): the ``.sumocfg`` with the network, route and additional files it
+        names, then each of ``additional_files`` and the policy file on its own. Paths as the job names
+        them (files that those files name, a rerouter's ``file=``, are not followed)."""
+        named = [str(f) for option in ("net-file", "route-files", "additional-files")
+                 for f in config_files(self.sumocfg, option)]
+        alone = [*self.additional_files, *((self.policy_file,) if self.policy_file else ())]
+        return [[self.sumocfg, *named], *([f] for f in alone)]
+
+    def relocated(self, paths: Mapping[str, str], out_dir: str) -> Job:
+        """This job reading its files at ``paths[file]`` (every file of :meth:`input_files` that is a
+        field of the job) and writing into ``out_dir``."""
+        return replace(self, sumocfg=paths[self.sumocfg], out_dir=out_dir,
+                       additional_files=tuple(paths[f] for f in self.additional_files),
+                       policy_file=paths[self.policy_file] if self.policy_file else None)
 
     @property
     def fleet(self) -> tuple[str, ...]:
