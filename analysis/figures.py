@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
-from matplotlib.collections import LineCollection
+from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -435,42 +436,56 @@ def routes_map(
     return fig
 
 
+#: Rows of a closure timeline that get a tick label each; a longer one is drawn unlabelled.
+MAX_LABELLED_ROWS = 60
+
+
 def closure_timeline(
     closures: pd.DataFrame, horizon_s: float | None = None, title: str = "Closures over time", *,
     begin_s: float = 0.0,
 ) -> Figure:
-    """One bar per closure of the run (``permanent`` ones are counted in the title, not drawn) from
-    begin_s to end_s (open-ended ones to the horizon, marked ▶), coloured by ``source``, over the
-    simulated time ``begin_s`` to ``begin_s + horizon_s`` (a dotted line marks its end); closures
-    outside it are counted as never applied."""
+    """One row per closed target of the run, a bar per closure from begin_s to end_s (open-ended ones
+    to the end, marked ▶), coloured by ``source``, over the simulated time ``begin_s`` to
+    ``begin_s + horizon_s`` (a dotted line marks its end). ``permanent`` closures and those outside the
+    simulated time are counted in the title, not drawn. The bars are one collection and the figure's
+    height stops growing past :data:`MAX_LABELLED_ROWS` rows, so 100,000 closures draw in seconds."""
     frame = closure_frame(closures)
     right = begin_s + horizon_s if horizon_s else None
     shown = frame[~frame["permanent"]]
-    outside = ((shown["begin_s"] >= right) | (shown["end_s"] <= begin_s) if right is not None
-               else pd.Series(False, index=shown.index))
+    begin, end = shown["begin_s"].to_numpy(float), shown["end_s"].to_numpy(float)
+    outside = (begin >= right) | (end <= begin_s) if right is not None else np.zeros(len(shown), dtype=bool)
     found = shown[~outside].reset_index(drop=True)
-    fig = Figure(figsize=(8, max(2.2, 0.4 * len(found) + 1.6)), layout="constrained")
-    ax = fig.add_subplot()
+    begin, end = begin[~outside], end[~outside]
     if right is None:
-        finite = found["end_s"][np.isfinite(found["end_s"])]
-        right = float(max(finite.max() if len(finite) else 0.0,
-                          found["begin_s"].max() if len(found) else 0.0, begin_s + 1.0))
+        finite = end[np.isfinite(end)]
+        right = float(max(finite.max() if len(finite) else 0.0, begin.max() if len(begin) else 0.0,
+                          begin_s + 1.0))
+    targets = list(found["target"].drop_duplicates())
+    labelled = len(targets) <= MAX_LABELLED_ROWS
+    fig = Figure(figsize=(8, max(2.2, 0.4 * min(len(targets), MAX_LABELLED_ROWS) + 1.6)),
+                 layout="constrained")
+    ax = fig.add_subplot()
     sources = list(found["source"].drop_duplicates())
     colors = {src: f"C{i % 10}" for i, src in enumerate(sources)}
-    for i, row in enumerate(found.itertuples(index=False)):
-        start = max(row.begin_s, begin_s)
-        end = min(row.end_s, right) if np.isfinite(row.end_s) else right
-        ax.barh(i, max(end - start, 0.0), left=start, height=0.6,
-                color=colors[row.source], edgecolor="black")
-        if not np.isfinite(row.end_s) or row.end_s > right:
-            ax.plot(right, i, ">", color="black", ms=6)
+    start = np.maximum(begin, begin_s)
+    stop = np.maximum(np.minimum(end, right), start)
+    rows = found["target"].map({t: i for i, t in enumerate(targets)}).to_numpy(float)
+    corners = np.stack([np.stack([start, rows - 0.3], -1), np.stack([start, rows + 0.3], -1),
+                        np.stack([stop, rows + 0.3], -1), np.stack([stop, rows - 0.3], -1)], axis=1)
+    rgba = np.array([to_rgba(colors[src]) for src in sources]).reshape(-1, 4)
+    source = found["source"].map(sources.index).to_numpy(int)
+    ax.add_collection(PolyCollection(corners, facecolors=rgba[source], linewidths=0.8,
+                                     edgecolors="black" if labelled else "none"))
+    beyond = ~np.isfinite(end) | (end > right)
+    if beyond.any():
+        ax.plot(np.full(int(beyond.sum()), right), rows[beyond], ">", color="black", ms=6, ls="")
     if horizon_s:
         ax.axvline(right, color="black", ls=":", lw=1)
-    ax.set_yticks(range(len(found)), list(found["target"]))
-    ax.invert_yaxis()
+    ax.set_yticks(range(len(targets)) if labelled else [], targets if labelled else [])
+    ax.set_ylim(max(len(targets), 1) - 0.5, -0.5)
     ax.set_xlim(begin_s, begin_s + (right - begin_s) * 1.03)
     ax.set_xlabel("Simulated time (s)")
-    ax.set_ylabel("Closed edge or lane")
+    ax.set_ylabel("Closed edge or lane" if labelled else f"{len(targets)} closed edges or lanes")
     notes = []
     if frame["permanent"].any():
         notes.append(f"{int(frame['permanent'].sum())} permanent closure(s) of the network not shown")

@@ -6,18 +6,21 @@ import argparse
 import time
 from dataclasses import replace
 
-from pgmarl_sumo.cli.common import add_backend_options, add_output_options, backend_options
+from pgmarl_sumo.cli.common import add_backend_options, add_output_options, backend_options, owning_out
 from pgmarl_sumo.cli.options import add_options, values
+from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
 
 HELP = "PG-MARL ablation (or --generalisation) study"
 STUDY = ["seeds", "seed", "episodes", "tests"]
 
 
+@owning_out()
 def _ablate(args: argparse.Namespace) -> None:
     from pgmarl_sumo.runs.ablation import (
         ABLATION_VARIANTS,
         GENERALISATION_VARIANTS,
+        VARIANTS,
         StudyConfig,
         generalisation_config,
         run_study,
@@ -26,6 +29,8 @@ def _ablate(args: argparse.Namespace) -> None:
     out = check_output(args.out, overwrite=args.overwrite)
     run = backend_options(args)
     kw = values(StudyConfig, args, STUDY)
+    if args.variants == ():
+        raise InputError(f"--variants: names no variant; name at least one of: {', '.join(VARIANTS)}")
     names = args.variants or None
     start = time.perf_counter()
     if args.generalisation:

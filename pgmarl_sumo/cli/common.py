@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import functools
+import math
+from collections.abc import Callable
 from pathlib import Path
 
 from pgmarl_sumo.core.errors import InputError
@@ -36,6 +39,44 @@ def add_output_options(p: argparse.ArgumentParser | argparse._ArgumentGroup, def
     p.add_argument("--overwrite", action="store_true",
                    help=f"replace an existing {what} this tool wrote (others are never replaced)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+Command = Callable[[argparse.Namespace], int | None]
+
+
+def owning_out(kind: str = "dir", default: Callable[[argparse.Namespace], Path] | None = None,
+               ) -> Callable[[Command], Command]:
+    """A command that writes ``args.out`` runs as its owner (:func:`~pgmarl_sumo.runs.outputs.output_lock`,
+    taken once the location passes :func:`~pgmarl_sumo.runs.outputs.check_output`): a second run into it
+    is refused at once. ``default(args)`` gives the location when ``--out`` is not given. The command
+    checks the location again, under the lock."""
+    def wrap(command: Command) -> Command:
+        @functools.wraps(command)
+        def owned(args: argparse.Namespace) -> int | None:
+            from pgmarl_sumo.runs.outputs import check_output, output_lock
+
+            if args.out is None and default is not None:
+                args.out = default(args)
+            with output_lock(check_output(args.out, overwrite=args.overwrite, kind=kind)):
+                return command(args)
+        return owned
+    return wrap
+
+
+def add_job_timeout(p: argparse.ArgumentParser | argparse._ArgumentGroup, what: str = "an episode") -> None:
+    """``--job-timeout SECONDS``."""
+    p.add_argument("--job-timeout", type=float, metavar="SECONDS",
+                   help=f"{what} whose simulation makes no progress (no simulated step) for this long is "
+                   "killed and counted as a dead worker, retried like one (default: the larger of 600 s and "
+                   "the horizon in simulated seconds)")
+
+
+def job_timeout(args: argparse.Namespace) -> float | None:
+    """The checked ``--job-timeout`` (None: the default)."""
+    value = args.job_timeout
+    if value is not None and not 0 < value < math.inf:
+        raise InputError(f"--job-timeout: must be a number of seconds greater than 0, got {value:g}")
+    return value
 
 
 def scenario_path(arg: str | None) -> Path:

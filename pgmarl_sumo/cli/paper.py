@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pgmarl_sumo.cli.common import LEARNING, add_backend_options, add_output_options, backend_options, synced
+from pgmarl_sumo.cli.common import (
+    LEARNING,
+    add_backend_options,
+    add_output_options,
+    backend_options,
+    owning_out,
+    synced,
+)
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.runs.outputs import check_output
 
@@ -19,6 +26,7 @@ GROUPS: dict[str, list] = {
 PAPER = [spec for specs in GROUPS.values() for spec in specs]
 
 
+@owning_out()
 def _paper(args: argparse.Namespace) -> None:
     from pgmarl_sumo.grid.maps import load_scenarios
     from pgmarl_sumo.runs.paper import PaperConfig, run_paper
@@ -42,7 +50,8 @@ def register(sub) -> None:
     for name, specs in GROUPS.items():
         flags.update(add_options(groups[name], PaperConfig, specs,
                                  listing={"strategies": ALL_STRATEGIES, "variant": tuple(VARIANTS)}))
-    p.set_defaults(_flags=flags)
+    # --max-steps sets the Q-learning's step cap too, whose check may be the first to refuse it
+    p.set_defaults(_flags={**flags, ("QConfig", "max_steps"): "--max-steps"})
     groups["scenarios"].add_argument("--scenarios", type=Path,
                                      help="evaluate on the scenarios of this JSON file")
     add_output_options(groups["output"], "runs/paper")

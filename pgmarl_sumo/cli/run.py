@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 from pathlib import Path
 
-from pgmarl_sumo.cli.common import LEARNING, add_output_options, scenario_path, synced
+from pgmarl_sumo.cli.common import (
+    LEARNING,
+    add_job_timeout,
+    add_output_options,
+    job_timeout,
+    owning_out,
+    scenario_path,
+    synced,
+)
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
@@ -39,35 +46,46 @@ def partial_dir(out: Path) -> Path:
     return out.parent / f"{out.name}.partial"
 
 
+def _default_out(args: argparse.Namespace) -> Path:
+    """``--out`` when none is given, from the scenario (the manifest's, with ``--from-manifest``)."""
+    if args.from_manifest:
+        from pgmarl_sumo.runs.sumo_run import config_from_manifest
+
+        return default_out(config_from_manifest(args.from_manifest).scenario)
+    return default_out(scenario_path(args.scenario))
+
+
+@owning_out(default=_default_out)  # OUT and OUT.partial are this run's until it ends
 def _run(args: argparse.Namespace) -> int:
-    from pgmarl_sumo.core.validation import MAX_TABLE_BYTES, check_file_size
     from pgmarl_sumo.runs.executor import remove_work
     from pgmarl_sumo.runs.sumo_run import config_from_manifest, run_scenario
     from pgmarl_sumo.sumo.config import RunConfig
     from pgmarl_sumo.sumo.fleet_def import split_depots
     from pgmarl_sumo.sumo.rerouters import closure_source
+    from pgmarl_sumo.sumo.sumo_options import split_sumo_args
 
-    if args.out is not None:
-        check_output(args.out, overwrite=args.overwrite)
     if args.retries < 0:
         raise InputError(f"--retries: must be at least 0, got {args.retries}")
+    timeout = job_timeout(args)
     if args.from_manifest:
         cfg = config_from_manifest(args.from_manifest)
     else:
         scenario = scenario_path(args.scenario)
-        for path, what in ((args.closures, "closures file"), (args.tasks_file, "tasks file")):
-            if path not in (None, "none", "default"):
-                check_file_size(path, what, MAX_TABLE_BYTES)
         closures = None  # the scenario's example schedule
         if args.closures or args.close:
             closures = ((closure_source(args.closures) or () if args.closures else ())
                         + closure_source(args.close))
-        cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=tuple(shlex.split(args.sumo_args)),
+        try:
+            sumo_args = split_sumo_args(args.sumo_args)
+        except ValueError as exc:
+            raise InputError(f"--sumo-args: {exc}") from None
+        cfg = RunConfig(scenario=scenario, closures=closures, sumo_args=sumo_args,
                         depots=split_depots(args.depots) if args.depots else (),
                         **values(RunConfig, synced(args), [*RUN, "rewards.gamma"]))
-    out = check_output(args.out or default_out(cfg.scenario), overwrite=args.overwrite)
+    out = check_output(args.out, overwrite=args.overwrite)
     work = partial_dir(out)
-    report = run_scenario(cfg, progress=not args.quiet, work=work, resume=args.resume, retries=args.retries)
+    report = run_scenario(cfg, progress=not args.quiet, work=work, resume=args.resume, retries=args.retries,
+                          job_timeout=timeout)
     report.save(out, overwrite=args.overwrite)
     remove_work(work)
     for line in report.errors:
@@ -96,7 +114,8 @@ def register(sub) -> None:
     groups["scenario"].add_argument(
         "--sumo-args", default="", metavar='"OPTIONS"',
         help='extra SUMO options, passed through and checked by the pre-flight, e.g. '
-        '--sumo-args "--time-to-teleport -1"')
+        '--sumo-args "--time-to-teleport -1"; the options the runner sets (--seed, --begin, --end, '
+        '--scale, ...) and those that write files are refused, with the option to use instead')
     groups["fleet and tasks"].add_argument(
         "--depots", metavar="EDGE[:POS],...", help="fixed start points, one per vehicle (POS default: "
         "mid-edge; default: drawn per episode); ids starting with '-': --depots=-123#0,...")
@@ -115,7 +134,9 @@ def register(sub) -> None:
                         help="continue an interrupted run from OUT.partial/, computing only missing episodes")
     output.add_argument("--retries", type=int, default=0,
                         help="run an episode whose worker process died again, up to N times (default: 0)")
+    add_job_timeout(output)
     output.add_argument("--from-manifest", type=Path, metavar="MANIFEST",
                         help="repeat the run a manifest.json records (its configuration; other run options "
                         "are ignored, --out/--overwrite/--quiet/--resume/--retries apply)")
-    p.set_defaults(func=_run)
+    flags = {**p.get_default("_flags"), ("RunConfig", "sumo_args"): "--sumo-args"}
+    p.set_defaults(func=_run, _flags=flags)

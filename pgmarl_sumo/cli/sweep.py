@@ -3,22 +3,28 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
-from pgmarl_sumo.cli.common import backend_options
+from pgmarl_sumo.cli.common import add_job_timeout, backend_options, job_timeout
 
 HELP = "a scenario x strategy x seed x closures grid, resumable"
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from pgmarl_sumo.runs.outputs import output_lock
     from pgmarl_sumo.runs.sweep import NOT_RUN, load_sweep, run_sweep
 
     backend_options(args, least=0)  # 0: options.workers, else one per core
+    timeout = job_timeout(args)
     sweep = load_sweep(args.file, args.out)
-    report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
-                       resume=args.resume, report_only=args.report, progress=not args.quiet)
-    out = report.save(sweep.out / "report")
+    # a second sweep into OUT is refused before any compute; a report alone may be built meanwhile
+    with contextlib.nullcontext() if args.report else output_lock(sweep.out):
+        report = run_sweep(sweep, backend=args.backend, address=args.address, workers=args.workers,
+                           resume=args.resume, report_only=args.report, progress=not args.quiet,
+                           job_timeout=timeout)
+        out = report.save(sweep.out / "report")
     for line in report.errors:
         if not line.endswith(NOT_RUN):
             print(f"pgmarl-sumo: job failed: {line}", file=sys.stderr)
@@ -50,5 +56,6 @@ def register(sub) -> None:
     backend.add_argument("--workers", type=int, default=0,
                          help="jobs at a time (default: options.workers, else one per core; Ray: the "
                          "cluster's CPUs)")
+    add_job_timeout(backend, "a job")
     p.set_defaults(func=_sweep)
 

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import argparse
 
-from pgmarl_sumo.cli.common import LEARNING, add_output_options, scenario_path, synced
+from pgmarl_sumo.cli.common import (
+    LEARNING,
+    add_job_timeout,
+    add_output_options,
+    job_timeout,
+    owning_out,
+    scenario_path,
+    synced,
+)
 from pgmarl_sumo.cli.options import add_options, values
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.runs.outputs import check_output
@@ -18,6 +26,7 @@ TRAIN_SUMO = [("horizon_s", "--horizon"), ("service_s", "--service"), "workers",
               "ties", "sumo_shaping", "demand", "decision_window_s"]
 
 
+@owning_out("file")
 def _train(args: argparse.Namespace) -> None:
     import numpy as np
 
@@ -29,6 +38,9 @@ def _train(args: argparse.Namespace) -> None:
     from pgmarl_sumo.sumo.config import RunConfig
 
     out = check_output(args.out, overwrite=args.overwrite, kind="file")
+    if args.grid and args.scenario is not None:
+        raise InputError(f"--grid: trains on the paper's grid, which {args.scenario!r} is not; give a "
+                         "SCENARIO or --grid, not both")
     kw = values(RunConfig, synced(args), [*TRAIN, *TRAIN_SUMO, "rewards.gamma"])
     if args.in_sumo:
         from pgmarl_sumo.runs.sumo_training import train_policy_in_sumo
@@ -36,7 +48,8 @@ def _train(args: argparse.Namespace) -> None:
         if args.grid or args.scenario is None:
             raise InputError("--in-sumo: name the SUMO scenario to train in")
         cfg = RunConfig(scenario=scenario_path(args.scenario), **kw)
-        log = train_policy_in_sumo(cfg, out, yielding=args.yield_rule, progress=not args.quiet)
+        log = train_policy_in_sumo(cfg, out, yielding=args.yield_rule, progress=not args.quiet,
+                                   job_timeout=job_timeout(args))
         last = log.tail(max(1, len(log) // 10))
         print(f"wrote {out} ({len(log)} SUMO episodes in {log.attrs['train_s']:.0f} s; last {len(last)}: "
               f"tasks done {last.tasks_done.mean():.1f}, conflicts {last.conflicts.mean():.1f}, "
@@ -89,7 +102,9 @@ def register(sub) -> None:
     output = p.add_argument_group("output")
     add_output_options(output, "policy.npz", "policy file")
     flags.update(add_options(p.add_argument_group("training"), RunConfig, TRAIN_Q))
-    flags.update(add_options(p.add_argument_group("--in-sumo rollouts"), RunConfig, TRAIN_SUMO))
+    rollouts = p.add_argument_group("--in-sumo rollouts")
+    flags.update(add_options(rollouts, RunConfig, TRAIN_SUMO))
+    add_job_timeout(rollouts, "a rollout")
     p.set_defaults(_flags={**flags, **{("PaperConfig", f): flags[("RunConfig", g)] for f, g in
                                        (("n_agents", "fleet"), ("n_tasks", "tasks"), ("seed", "seed"))}})
     p.set_defaults(func=_train)

@@ -18,7 +18,7 @@ import numpy as np
 
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.topology import DIRECTION_VECTORS, Topology
-from pgmarl_sumo.core.validation import MAX_MAP_SIDE, check_file_size, json_depth
+from pgmarl_sumo.core.validation import MAX_MAP_SIDE, read_json
 
 #: The default district: 10×10 with three continuous walls (the paper's Figure 1 style).
 PAPER_MAP: tuple[str, ...] = (
@@ -138,7 +138,7 @@ def check_scenario(scenario: Scenario, grid: GridMap) -> None:
                 raise ScenarioError(f"{name}[{k}]: cell ({r}, {c}) is off the {h}x{w} map")
             if grid.node_of_cell[r, c] < 0:
                 raise ScenarioError(f"{name}[{k}]: cell ({r}, {c}) is a barrier")
-    all_cells = [tuple(c) for c in np.vstack([scenario.agents, scenario.tasks])]
+    all_cells = [tuple(c) for c in np.vstack([scenario.agents, scenario.tasks]).tolist()]
     seen: dict[tuple[int, int], str] = {}
     labels = [f"agents[{i}]" for i in range(len(scenario.agents))]
     labels += [f"tasks[{i}]" for i in range(len(scenario.tasks))]
@@ -152,7 +152,7 @@ def check_scenario(scenario: Scenario, grid: GridMap) -> None:
     starts = grid.nodes(scenario.agents)
     for k in range(len(scenario.tasks)):
         if not np.isfinite(dist[k, starts]).any():
-            raise ScenarioError(f"tasks[{k}]: cell {tuple(scenario.tasks[k])} is unreachable")
+            raise ScenarioError(f"tasks[{k}]: cell {tuple(scenario.tasks[k].tolist())} is unreachable")
 
 
 def sample_scenario(
@@ -215,16 +215,10 @@ def load_scenarios(path: str | Path) -> list[Scenario]:
     and cells that are not plain integers are refused.
     """
     path = Path(path)
-    check_file_size(path, "scenario file")
     try:
-        data = json.loads(path.read_bytes(), parse_constant=_reject_constant)
-        json_depth(data)
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: file not found") from None
-    except RecursionError:
-        raise ScenarioError(f"{path}: not valid JSON (nested too deeply)") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ScenarioError(f"{path}: not valid JSON ({exc})") from None
+        data = read_json(path, "scenario file", parse_constant=_reject_constant)
+    except InputError as exc:
+        raise ScenarioError(str(exc)) from None
     items = data.get("scenarios") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:
         raise ScenarioError(f"{path}: 'scenarios' must be a non-empty list")

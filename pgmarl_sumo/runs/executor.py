@@ -7,11 +7,12 @@ interpreters (``python -c``: the caller's ``__main__`` is never re-imported), on
 job at a time each; a :class:`WorkerPool` keeps its workers from one run to the
 next. Each result is saved as it completes (``results/KEY.json`` and
 ``results/KEY.NAME.parquet``, never pickle); with ``resume`` the jobs whose result
-is there are not run again. A worker that dies before its result is saved is
-noticed when its process ends and its job retried up to ``retries`` times, then
-reported as an error; workers exit when their parent does, and an exception in the
-parent stops them. Another backend (Ray) runs each job on a :class:`JobRunner` and
-hands the results back. ``docs/reliability.md`` states the guarantees.
+is there are not run again, and a damaged one is computed again. A worker that dies
+before its result is saved, or whose job makes no progress (:mod:`~pgmarl_sumo.core.heartbeat`)
+for ``job_timeout`` seconds, is noticed and its job retried up to ``retries`` times,
+then reported as an error; workers exit when their parent does, and an exception in
+the parent stops them. Another backend (Ray) runs each job on a :class:`JobRunner`
+and hands the results back. ``docs/reliability.md`` states the guarantees.
 """
 
 from __future__ import annotations
@@ -32,13 +33,16 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from urllib.parse import quote
 
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 from tqdm.auto import tqdm
 
+from pgmarl_sumo.core import heartbeat
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.files import TOOL, is_temporary_sibling, normal_mode, write_bytes_atomic
 from pgmarl_sumo.core.jobkeys import scratch_dir
@@ -55,15 +59,68 @@ STOP_GRACE_S = 3.0
 STRAY_AGE_S = 600.0
 
 
-def open_work(work: Path, *, resume: bool) -> Path:
-    """Create (or, with ``resume``, reopen) the work folder; refuse to mix runs silently."""
+class WorkMismatch(InputError):
+    """A work folder that another configuration wrote: resuming it would mix, or lose, its jobs."""
+
+    def __init__(self, work: Path, fields: Sequence[str]) -> None:
+        super().__init__(f"{work}: holds the finished jobs of another configuration (it differs in "
+                         f"{', '.join(fields)}); --resume continues only the run that wrote it: give that "
+                         "run's options, or another --out")
+        self.work, self.fields = work, tuple(fields)
+
+
+def _marker(work: Path) -> dict | None:
+    """The work folder's record of who made it (None: not a work folder of ours)."""
+    try:
+        data = json.loads((work / _MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("tool") == TOOL else None
+
+
+def _holds_work(work: Path) -> bool:
+    """Whether ``work`` holds anything a run finished (a result, a trained policy, a cell's files), not
+    only its marker, logs, scratch folders and the temporary files of stopped saves."""
+    for path in work.rglob("*"):
+        rel = path.relative_to(work)
+        if rel.parts[0] in ("logs", "scratch") or rel == Path(_MARKER) or path.is_dir() \
+                or is_temporary_sibling(path.name):
+            continue
+        return True
+    return False
+
+
+def open_work(work: Path, *, resume: bool, fingerprint: Mapping[str, str] | None = None) -> Path:
+    """Create (or, with ``resume``, reopen) the work folder; refuse to mix runs silently.
+
+    A folder holding finished work opens only with ``resume``, and then, when ``fingerprint`` (a digest
+    per setting of the configuration) is given, only for the configuration that wrote it: another one
+    raises :class:`WorkMismatch` naming the settings that differ, before anything in the folder changes.
+    With ``fingerprint`` None (a sweep, whose job keys tell its jobs apart) nothing is compared.
+    """
     work = Path(work)
+    try:
+        work.resolve()
+    except (RuntimeError, OSError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
+        raise InputError(f"{work}: cannot be resolved ({exc})") from None
+    if (work.exists() or work.is_symlink()) and not work.is_dir():
+        raise InputError(f"{work}: exists and is not a folder")
     results = work / "results"
-    if work.exists() and not resume and results.exists() and any(results.iterdir()):
-        raise InputError(f"{work}: holds results of an interrupted run; --resume continues it "
-                         "(or remove the folder)")
-    if work.exists() and not (work / _MARKER).exists() and any(work.iterdir()):
+    marker = _marker(work)
+    if work.exists() and marker is None and any(work.iterdir()):
         raise InputError(f"{work}: exists and was not made by {TOOL}; refusing to use it")
+    if work.exists() and _holds_work(work):
+        if not resume:
+            raise InputError(f"{work}: holds results of an interrupted run; --resume continues it "
+                             "(or remove the folder)")
+        if fingerprint is not None:
+            before = (marker or {}).get("fingerprint")
+            if not isinstance(before, dict):
+                raise WorkMismatch(work, ["its configuration, which it does not record (written by an "
+                                          "earlier version)"])
+            differ = sorted(k for k in {*before, *fingerprint} if before.get(k) != fingerprint.get(k))
+            if differ:
+                raise WorkMismatch(work, differ)
     for sub in (work, results):
         if not sub.exists():
             sub.mkdir(parents=True)
@@ -76,7 +133,10 @@ def open_work(work: Path, *, resume: bool) -> Path:
                 stray.unlink()
         except FileNotFoundError:  # renamed or removed meanwhile by the process that wrote it
             pass
-    (work / _MARKER).write_text(json.dumps({"tool": TOOL, "kind": "work folder"}))
+    record = {"tool": TOOL, "kind": "work folder"}
+    if fingerprint is not None:
+        record["fingerprint"] = dict(fingerprint)
+    (work / _MARKER).write_text(json.dumps(record, indent=1, sort_keys=True))
     return work
 
 
@@ -107,23 +167,54 @@ def save_result(folder: Path, key: str, result: dict) -> None:
     write_bytes_atomic(folder / f"{key}.json", text.encode())
 
 
+def _frames_of(folder: Path, key: str, data: dict) -> list[Path]:
+    """The frame files of result ``key`` (results saved before the names were encoded keep theirs)."""
+    out = []
+    for name in data["frames"]:
+        path = _frame_file(folder, key, name)
+        out.append(path if path.exists() else folder / f"{key}.{name}.parquet")
+    return out
+
+
 def load_result(folder: Path, key: str) -> dict | None:
     """A persisted result, or None if the job has none (or a damaged one)."""
     try:
         data = json.loads((folder / f"{key}.json").read_text())
         out = dict(data["scalars"])
-        for name in data["frames"]:
-            path = _frame_file(folder, key, name)
-            # results saved before the names were encoded keep the name as it was
-            out[name] = pd.read_parquet(path if path.exists() else folder / f"{key}.{name}.parquet")
+        for name, path in zip(data["frames"], _frames_of(folder, key, data), strict=True):
+            out[name] = pd.read_parquet(path)
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return out
 
 
+def _intact(folder: Path, key: str) -> bool:
+    """Whether result ``key`` is whole, as far as can be told without reading its frames: its JSON
+    parses and every frame file has a Parquet footer."""
+    try:
+        data = json.loads((folder / f"{key}.json").read_text())
+        for path in _frames_of(folder, key, data):
+            pq.read_metadata(path)
+    except (OSError, ValueError, KeyError, TypeError, pa.ArrowException):
+        return False
+    return True
+
+
 def finished(work: Path, keys: Sequence[str]) -> list[str]:
-    """The keys whose result is already in the work folder (what a resumed run will not recompute)."""
-    return [k for k in keys if (Path(work) / "results" / f"{k}.json").exists()]
+    """The keys whose result is already in the work folder, whole (what a resumed run will not
+    recompute)."""
+    results = Path(work) / "results"
+    return [k for k in keys if (results / f"{k}.json").exists() and _intact(results, k)]
+
+
+def _discard_damaged(results_dir: Path, keys: Sequence[str], out: Sequence[dict | None]) -> None:
+    """Remove every result that is there but cannot be read, so that its job runs again (its frames are
+    written anew before its JSON), and say so on stderr; the files are this module's own."""
+    for key, result in zip(keys, out, strict=True):
+        done = results_dir / f"{key}.json"
+        if result is None and done.exists():
+            done.unlink()
+            print(f"{TOOL}: {done}: damaged result, computed again", file=sys.stderr)
 
 
 def _refuse_while_bootstrapping() -> None:
@@ -133,11 +224,15 @@ def _refuse_while_bootstrapping() -> None:
 
 
 class _Worker:
-    """A worker process and the job it runs now (``index``, ``attempt``, ``key``, ``log``; index −1: idle)."""
+    """A worker process and the job it runs now (``index``, ``attempt``, ``key``, ``log``; index −1: idle).
+
+    The job beats into ``beat`` (:mod:`pgmarl_sumo.core.heartbeat`); ``timed_out`` is the timeout the
+    worker was killed after for making no progress (0: it was not)."""
 
     def __init__(self, proc: subprocess.Popen):
         self.proc = proc
         self.index, self.attempt, self.key, self.log = -1, 0, "", Path()
+        self.beat, self.given, self.timed_out = Path(), 0.0, 0.0
 
     @property
     def busy(self) -> bool:
@@ -145,24 +240,48 @@ class _Worker:
 
     def give(self, target: tuple[str, str], job: object, key: str, work: Path, log: Path, index: int,
              attempt: int) -> None:
-        """Send the worker its next job (its output goes to ``log``)."""
+        """Send the worker its next job (its output goes to ``log``, its heartbeat beside it)."""
         self.index, self.attempt, self.key, self.log = index, attempt, key, log
+        self.beat = log.with_suffix(".beat")
         log.write_bytes(b"")
+        self.beat.write_bytes(b"")
+        self.given, self.timed_out = time.time(), 0.0
         _send(self.proc, pickle.dumps({"target": target, "job": job, "key": key, "work": str(work),
-                                       "log": str(log)}))
+                                       "log": str(log), "beat": str(self.beat)}))
 
     def done(self, results_dir: Path) -> bool:
         """Whether the job's result is saved, or the worker died without saving it."""
         return (results_dir / f"{self.key}.json").exists() or self.proc.poll() is not None
 
+    def stalled(self, timeout: float | None) -> bool:
+        """Whether the running job made no progress for ``timeout`` seconds (None: never); if so the
+        worker is killed (SIGKILL: a stopped process takes no other signal), to be collected as dead."""
+        if timeout is None or not self.busy or self.proc.poll() is not None:
+            return False
+        try:
+            last = max(self.given, self.beat.stat().st_mtime)
+        except FileNotFoundError:
+            last = self.given
+        if time.time() - last <= timeout:
+            return False
+        self.proc.kill()
+        self.proc.wait()
+        self.timed_out = timeout
+        return True
+
     def collect(self, results_dir: Path) -> tuple[dict | None, str]:
         """The done job's result, or ``(None, why the worker died)``. The worker is idle again, or ended
         where its job failed or it died: what a failed job leaves behind serves no other."""
         self.index = -1
+        self.beat.unlink(missing_ok=True)
         result = load_result(results_dir, self.key)
         if result is None or result.get("error"):
             self.retire()
-        return result, "" if result is not None else _death(self.proc.returncode, self.log)
+        if result is not None:
+            return result, ""
+        if self.timed_out:
+            return None, f"no progress for {self.timed_out:g} s (the job timeout): worker killed"
+        return None, _death(self.proc.returncode, self.log)
 
     def retire(self) -> None:
         """End the worker (it has no job left)."""
@@ -208,28 +327,32 @@ def _check_keys(jobs: Sequence[object], keys: Sequence[str]) -> None:
 
 def run_jobs(fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
              workers: int = 1, retries: int = 0, progress: bool = False, desc: str = "jobs",
-             backend: Callable[..., None] | None = None) -> list[dict]:
+             backend: Callable[..., None] | None = None, job_timeout: float | None = None) -> list[dict]:
     """Run ``fn`` on every job not yet done in ``work`` (see the module docstring).
 
     Returns one result per job, in the order of ``jobs``; ``work`` must come
-    from :func:`open_work`. ``backend`` replaces the local worker processes,
-    e.g. :func:`pgmarl_sumo.runs.ray_executor.ray_backend`: it is called as
-    ``backend(target, jobs, keys, pending, out, results_dir, workers=,
-    retries=, bar=)`` to run the ``pending`` ``(index, attempt)`` jobs, saving
-    each result in ``results_dir`` and setting ``out[index]``.
+    from :func:`open_work`. A job silent for ``job_timeout`` seconds (None: no
+    limit) is killed as a dead worker. ``backend`` replaces the local worker
+    processes, e.g. :func:`pgmarl_sumo.runs.ray_executor.ray_backend`: it is
+    called as ``backend(target, jobs, keys, pending, out, results_dir,
+    workers=, retries=, bar=, job_timeout=)`` to run the ``pending`` ``(index,
+    attempt)`` jobs, saving each result in ``results_dir`` and setting
+    ``out[index]``.
     """
     if backend is None:
         with WorkerPool(workers) as pool:
-            return pool.run(fn, jobs, keys, work, retries=retries, progress=progress, desc=desc)
+            return pool.run(fn, jobs, keys, work, retries=retries, progress=progress, desc=desc,
+                            job_timeout=job_timeout)
     _refuse_while_bootstrapping()
     _check_keys(jobs, keys)
     results_dir = Path(work).resolve() / "results"
     out: list[dict | None] = [load_result(results_dir, k) for k in keys]
+    _discard_damaged(results_dir, keys, out)
     pending = deque((i, 0) for i, r in enumerate(out) if r is None)
     with tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
               leave=False) as bar:
         backend((fn.__module__, fn.__qualname__), jobs, keys, pending, out, results_dir, workers=workers,
-                retries=retries, bar=bar)
+                retries=retries, bar=bar, job_timeout=job_timeout)
     return out  # type: ignore[return-value]
 
 
@@ -253,7 +376,8 @@ class WorkerPool:
         self.close()
 
     def run(self, fn: Callable[[object], dict], jobs: Sequence[object], keys: Sequence[str], work: Path, *,
-            retries: int = 0, progress: bool = False, desc: str = "jobs") -> list[dict]:
+            retries: int = 0, progress: bool = False, desc: str = "jobs",
+            job_timeout: float | None = None) -> list[dict]:
         """:func:`run_jobs` on this pool's workers (local processes only)."""
         _refuse_while_bootstrapping()
         _check_keys(jobs, keys)
@@ -262,6 +386,7 @@ class WorkerPool:
         logs.mkdir(exist_ok=True)
         target = (fn.__module__, fn.__qualname__)
         out: list[dict | None] = [load_result(results_dir, k) for k in keys]
+        _discard_damaged(results_dir, keys, out)
         pending = deque((i, 0) for i, r in enumerate(out) if r is None)
         pool = self._workers
         bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc=desc, disable=not progress,
@@ -281,6 +406,8 @@ class WorkerPool:
                         pool.append(w)
                     w.give(target, jobs[i], keys[i], work, logs / f"{keys[i]}.log", i, attempt)
                 time.sleep(0.02)
+                for w in pool:
+                    w.stalled(job_timeout)
                 for w in [w for w in pool if w.busy and w.done(results_dir)]:
                     # the scratch folder first: a stop landing once the job has left the worker leaves none
                     shutil.rmtree(scratch_dir(work, w.key), ignore_errors=True)
@@ -330,19 +457,32 @@ def _send(proc: subprocess.Popen, block: bytes) -> None:
         pass  # the worker died; noticed by poll()
 
 
+#: The name of a :class:`JobRunner`'s folder, the pid of the process that holds it first.
+_RUNNER_FOLDER = re.compile(r"pgmarl-sumo-job-(\d+)-.+")
+
+
 class JobRunner:
     """Runs jobs one after the other in a worker process of its own with a private work folder, as
     :func:`run_jobs` would (a remote backend's unit, e.g. a Ray actor). A worker whose job failed or
     died is ended, and the next job gets a fresh one. The folder is made in ``base`` (default: the
-    system's temporary folder), so a driver that had to kill the runner can remove it."""
+    system's temporary folder, on the runner's own machine) and named by the runner's pid; a new
+    runner removes the folders in ``base`` of runners whose process is gone (killed before
+    :meth:`close`)."""
 
     def __init__(self, base: str | Path | None = None) -> None:
-        self._folder = tempfile.TemporaryDirectory(prefix="pgmarl-sumo-job-", dir=base)
+        base = Path(base or tempfile.gettempdir())
+        for old in base.glob("pgmarl-sumo-job-*"):
+            m = _RUNNER_FOLDER.fullmatch(old.name)
+            if m and old.is_dir() and not _alive(int(m[1])):
+                shutil.rmtree(old, ignore_errors=True)
+        self._folder = tempfile.TemporaryDirectory(prefix=f"pgmarl-sumo-job-{os.getpid()}-", dir=base)
         self.work = Path(self._folder.name)
         self._worker: _Worker | None = None
 
-    def run(self, target: tuple[str, str], job: object, key: str) -> tuple[dict | None, str]:
-        """``(result, "")``, or ``(None, why)`` when the worker died; nothing of it stays here."""
+    def run(self, target: tuple[str, str], job: object, key: str,
+            job_timeout: float | None = None) -> tuple[dict | None, str]:
+        """``(result, "")``, or ``(None, why)`` when the worker died or made no progress for
+        ``job_timeout`` seconds; nothing of it stays here."""
         results, log = self.work / "results", self.work / f"{key}.log"
         results.mkdir(exist_ok=True)
         if self._worker is None or self._worker.proc.poll() is not None:
@@ -350,6 +490,7 @@ class JobRunner:
         w = self._worker
         w.give(target, job, key, self.work, log, 0, 0)
         while not w.done(results):
+            w.stalled(job_timeout)
             time.sleep(0.02)
         result, why = w.collect(results)  # an ended worker is replaced at the next job
         shutil.rmtree(results)
@@ -362,6 +503,17 @@ class JobRunner:
         self._folder.cleanup()
         if self._worker is not None:
             self._worker.retire()
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (another user's counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _read_jobs(stdin, jobs: queue.SimpleQueue) -> None:
@@ -386,6 +538,7 @@ def _child() -> None:
         os.dup2(fd, 1)
         os.dup2(fd, 2)
         os.close(fd)
+        heartbeat.start(msg["beat"])
         module, qualname = msg["target"]
         try:  # a target that cannot be imported fails its job, as one that raises does
             fn = importlib.import_module(module)
@@ -395,6 +548,7 @@ def _child() -> None:
         except Exception as exc:
             traceback.print_exc()
             result = {"error": f"{type(exc).__name__}: {exc}"}
+        heartbeat.start(None)
         sys.stdout.flush()
         sys.stderr.flush()
         save_result(Path(msg["work"]) / "results", msg["key"], result)

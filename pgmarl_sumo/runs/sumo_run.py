@@ -14,13 +14,14 @@ in one executor run): :func:`plan_jobs` trains and makes the jobs,
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 import platform
 import tempfile
 import time
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from importlib import metadata
 from pathlib import Path
 
@@ -30,16 +31,17 @@ import pandas as pd
 from pgmarl_sumo.allocation.bounds import MAX_TASKS
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule
 from pgmarl_sumo.core.errors import InputError
-from pgmarl_sumo.core.jobkeys import former_value, job_key, key_data
+from pgmarl_sumo.core.jobkeys import former_value, job_key, key_data, plain
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
+from pgmarl_sumo.core.validation import MAX_MANIFEST_BYTES, read_json
 from pgmarl_sumo.runs.executor import finished, open_work, remove_work, run_jobs
-from pgmarl_sumo.runs.manifest import PATH_FIELDS, input_path, portable, reproduction
-from pgmarl_sumo.runs.outputs import atomic_dir
+from pgmarl_sumo.runs.manifest import PATH_FIELDS, input_files, input_path, portable, reproduction, sha256
+from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
 from pgmarl_sumo.sumo.adapter import SumoNetwork, edge_segments
 from pgmarl_sumo.sumo.config import Prepared, RunConfig, episode_jobs, prepare
-from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.job import Job, default_job_timeout
 from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 from pgmarl_sumo.sumo.sim_outputs import PREFIX as SUMO_PREFIX
 from pgmarl_sumo.sumo.sim_outputs import write_outputs
@@ -407,27 +409,55 @@ def _trained_policy(cfg: RunConfig, strategy: str, network: SumoNetwork, files: 
     return out, train_policy(cfg, network, out, progress)
 
 
+def fingerprint(cfg: RunConfig) -> dict[str, str]:
+    """A digest of each setting of ``cfg`` that shapes its results (all but ``workers``; nested configs
+    field by field) and of each input file's content: what a resumed run must share with the run it
+    continues (:func:`~pgmarl_sumo.runs.executor.open_work`)."""
+    def digest(value: object) -> str:
+        return hashlib.sha256(json.dumps(value, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    out = {}
+    for name, value in config_record(cfg).items():
+        if name == "workers":
+            continue
+        items = value.items() if isinstance(value, dict) else [(None, value)]
+        out.update({name if sub is None else f"{name}.{sub}": digest(v) for sub, v in items})
+    out.update({f"the content of {p}": sha256(p) for _, p in input_files(cfg) if Path(p).is_file()})
+    return out
+
+
 def run_scenario(cfg: RunConfig, *, progress: bool = True, work: str | Path | None = None,
-                 resume: bool = False, retries: int = 0) -> SumoReport:
+                 resume: bool = False, retries: int = 0, job_timeout: float | None = None) -> SumoReport:
     """Run every strategy for every episode; see the module docstring.
 
     Jobs run through :func:`pgmarl_sumo.runs.executor.run_jobs`: each finished one
     is kept in ``work`` (a temporary folder, removed at the end, when None), so
     with ``resume`` an interrupted run recomputes only the missing jobs (and
-    reuses a policy it trained); a worker that dies is retried ``retries``
-    times, then reported as a failed episode.
+    reuses a policy it trained) — when ``work`` was written by the same
+    configuration (:func:`fingerprint`); a worker that dies, or an episode that
+    makes no progress for ``job_timeout`` seconds (None:
+    :func:`~pgmarl_sumo.sumo.job.default_job_timeout`), is retried ``retries``
+    times, then reported as a failed episode. A ``work`` folder this call made
+    is removed again if the input is refused.
     """
     wall = time.perf_counter()
     prepared = prepare(cfg)
     own = work is None
-    work = open_work(Path(tempfile.mkdtemp(prefix="pgmarl-sumo-")) if own else Path(work), resume=resume)
+    path = Path(tempfile.mkdtemp(prefix="pgmarl-sumo-")) if own else Path(work)
+    made = own or not path.exists()
+    work = open_work(path, resume=resume, fingerprint=fingerprint(cfg))
     try:
         plan = plan_jobs(prepared, work, resume=resume, progress=progress)
         resumed = len(finished(work, plan.keys))
         workers = 1 if cfg.gui else (cfg.workers or os.cpu_count() or 1)
         results = run_jobs(run_job, plan.jobs, plan.keys, work, workers=workers, retries=retries,
-                           progress=progress, desc="episodes")
+                           progress=progress, desc="episodes",
+                           job_timeout=job_timeout or default_job_timeout(cfg.horizon_s))
         report = plan.report(results)
+    except InputError:
+        if made:  # refused before any episode ran: nothing of it stays
+            remove_work(work)
+        raise
     finally:
         if own:
             remove_work(work)
@@ -462,15 +492,10 @@ def collect(cfg: RunConfig, network: SumoNetwork, jobs: list[Job], results: list
     closures = pd.DataFrame(runtime.records(), columns=["target", "begin_s", "end_s", "source"])
     static_closed = sorted({c.target for c in static.active(0.0)})
     ok = timing[episodes.error == ""]
-    manifest = {
-        "config": config_record(cfg),
-        **reproduction(cfg, jobs, runtime, static),
-        "versions": versions(),
-        "static_closed_edges": static_closed,
-        "simulated_s": [first.begin_s, first.begin_s + cfg.horizon_s],
-        "timing": {"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())},
-        "errors": errors,
-    }
+    manifest = manifest_of(
+        "run", config=config_record(cfg), **reproduction(cfg, jobs, runtime, static), versions=versions(),
+        static_closed_edges=static_closed, simulated_s=[first.begin_s, first.begin_s + cfg.horizon_s],
+        timing={"sumo_s": float(ok.sumo_s.sum()), "controller_s": float(ok.compute_s.sum())}, errors=errors)
     depots, task_points = map_points(edges, manifest["episodes"][0])
     return SumoReport(
         config=cfg, episodes=episodes,
@@ -498,15 +523,15 @@ def map_points(edges: pd.DataFrame, episode: dict) -> tuple[pd.DataFrame, pd.Dat
 def config_record(cfg: RunConfig) -> dict:
     """``cfg`` as ``manifest.json`` records it (paths as strings); :func:`config_from_manifest` reads it
     back."""
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()}
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in plain(cfg).items()}
 
 
 def config_from_manifest(path: str | Path):
     """The ``RunConfig`` a run's ``manifest.json`` recorded, its input files found where the folder is
     now (:func:`~pgmarl_sumo.runs.manifest.input_path`); one-line errors name the file."""
     path = Path(path)
+    manifest = read_json(path, "manifest", MAX_MANIFEST_BYTES)
     try:
-        manifest = json.loads(path.read_text())
         data = manifest["config"]
         for name in PATH_FIELDS:
             if data.get(name) is not None:
@@ -527,7 +552,5 @@ def config_from_manifest(path: str | Path):
         return RunConfig(**data)
     except InputError:
         raise
-    except FileNotFoundError:
-        raise InputError(f"{path}: manifest not found") from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise InputError(f"{path}: not a run manifest ({type(exc).__name__}: {exc})") from None

@@ -15,10 +15,11 @@ results at the end, or at any time with ``--report``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
+import math
 import os
-import shlex
 import time
 import tomllib
 from dataclasses import dataclass, fields, replace
@@ -34,12 +35,14 @@ from pgmarl_sumo.core.jobkeys import job_key
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import STRATEGIES
 from pgmarl_sumo.core.rewards import RewardConfig
-from pgmarl_sumo.core.validation import ConfigError
+from pgmarl_sumo.core.validation import ConfigError, read_limited
 from pgmarl_sumo.runs.executor import finished, load_result, open_work, run_jobs
-from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of
+from pgmarl_sumo.runs.outputs import atomic_dir, manifest_of, output_lock, remove_stale_temporaries
 from pgmarl_sumo.runs.sumo_run import JobPlan, plan_jobs, versions, write_records
 from pgmarl_sumo.sumo.config import SUMO_TRAINING, RunConfig, prepare
+from pgmarl_sumo.sumo.job import default_job_timeout
 from pgmarl_sumo.sumo.rerouters import closure_source
+from pgmarl_sumo.sumo.sumo_options import split_sumo_args
 from pgmarl_sumo.sumo.worker import run_job
 
 #: ``[axes]`` keys of one value or a list of them, each the RunConfig field of the same name.
@@ -55,6 +58,12 @@ _PATHS = ("tasks_file", "policy", "vtype_file")
 _EPISODE_FIELDS = ("fleet", "tasks", "tasks_file", "depots", "service_s", "arrivals", "hotspots")
 _NESTED = {"q": QConfig, "rewards": RewardConfig}
 NOT_RUN = "not run yet"
+#: Most values one axis may list (seeds given as a count included).
+MAX_AXIS_VALUES = 1000
+#: Most cells (RunConfigs) a sweep may have: the product of its axes and row groups.
+MAX_CELLS = 10_000
+#: Most jobs a sweep may have: its cells times their strategies times their episodes.
+MAX_JOBS = 100_000
 
 
 @dataclass(frozen=True)
@@ -91,8 +100,10 @@ def _shown(value: object) -> str:
 
 
 def _list(path: Path, key: str, value: object, kind: type | tuple[type, ...]) -> list:
-    """``value`` as a non-empty list of ``kind`` (one value or a list of them)."""
+    """``value`` as a non-empty list of ``kind`` (one value or a list of at most :data:`MAX_AXIS_VALUES`)."""
     items = value if isinstance(value, list) else [value]
+    if len(items) > MAX_AXIS_VALUES:
+        _fail(path, key, f"lists {len(items)} values (at most {MAX_AXIS_VALUES})")
     if not items or not all(isinstance(v, kind) and not isinstance(v, bool) for v in items):
         names = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
         _fail(path, key, f"must be a {names} or a non-empty list of them, got {value!r}")
@@ -149,7 +160,10 @@ def _options(path: Path, table: dict, axes: dict, where: str = "options") -> dic
         elif key in _PATHS and isinstance(value, str):
             value = (path.parent / value).resolve()
         elif key == "sumo_args" and isinstance(value, str):
-            value = tuple(shlex.split(value))
+            try:
+                value = split_sumo_args(value)
+            except ValueError as exc:
+                _fail(path, f"{where}.{key}", str(exc))
         elif key == "depots" and isinstance(value, list):
             value = tuple(tuple(d) if isinstance(d, list) else d for d in value)
         out[key] = value
@@ -197,11 +211,11 @@ def _rows(path: Path, data: dict, axes: dict) -> list[tuple[str, str, dict]]:
 def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     """Parse and check a sweep file (every cell's RunConfig built); ``out`` overrides its ``out``."""
     path = Path(path)
+    raw = read_limited(path, "sweep file")
     try:
-        raw = path.read_bytes()
         data = tomllib.loads(raw.decode())
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the sweep file ({exc.strerror})") from None
+    except RecursionError:
+        raise InputError(f"{path}: not valid TOML (nested too deeply)") from None
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
     for key in data:
@@ -224,8 +238,8 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     names = _list(path, "axes.scenarios", axes["scenarios"], str)
     seeds = axes.get("seeds", [default.seed])
     if isinstance(seeds, int) and not isinstance(seeds, bool):
-        if seeds < 1:
-            _fail(path, "axes.seeds", f"a count must be at least 1, got {seeds}")
+        if not 1 <= seeds <= MAX_AXIS_VALUES:
+            _fail(path, "axes.seeds", f"a count must be 1 to {MAX_AXIS_VALUES}, got {seeds}")
         seeds = list(range(seeds))
     seeds = _list(path, "axes.seeds", seeds, int)
     if "rows" in data:
@@ -240,8 +254,12 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     closure_entries = axes.get("closures", ["default"])
     if not isinstance(closure_entries, list) or not closure_entries:
         _fail(path, "axes.closures", "must be a non-empty list")
+    if len(closure_entries) > MAX_AXIS_VALUES:
+        _fail(path, "axes.closures", f"lists {len(closure_entries)} values (at most {MAX_AXIS_VALUES})")
     scalars = {a: [options[a]] if a in options else _axis_values(path, axes, a, default) for a in SCALAR_AXES}
     shown = [a for a in SCALAR_AXES if a in axes and a not in ("fleet", "tasks")]
+    _check_size(path, len(names) * len(seeds) * len(closure_entries) * math.prod(map(len, scalars.values())),
+                groups, options.get("episodes", default.episodes))
 
     sets = [_closures(path, e) for e in closure_entries]
     cells = []
@@ -266,6 +284,21 @@ def load_sweep(path: str | Path, out: str | Path | None = None) -> Sweep:
     return Sweep(path, Path(out), tuple(cells), hashlib.sha256(raw).hexdigest())
 
 
+def _check_size(path: Path, settings: int, groups: dict[str, list], episodes: object) -> None:
+    """Refuse a grid past :data:`MAX_CELLS` cells or :data:`MAX_JOBS` jobs before any cell is built."""
+    cells = settings * len(groups)
+    if cells > MAX_CELLS:
+        _fail(path, "axes", f"the grid has {cells:,} cells (its axes and row groups multiplied; at most "
+              f"{MAX_CELLS:,})")
+    counts = [g[0][2].get("episodes", episodes) for g in groups.values()]
+    if not all(isinstance(n, int) and not isinstance(n, bool) for n in counts):
+        return  # a bad count is RunConfig's to refuse
+    jobs = settings * sum(len(g) * n for g, n in zip(groups.values(), counts, strict=True))
+    if jobs > MAX_JOBS:
+        _fail(path, "axes", f"the grid has {jobs:,} jobs (cells x strategies x episodes; at most "
+              f"{MAX_JOBS:,})")
+
+
 def _run_config(path: Path, axes: dict, row: str, row_options: dict, **kw) -> RunConfig:
     """``RunConfig(**kw)``, its refusal named by the sweep file's key (``row``: the row's options key)."""
     try:
@@ -285,42 +318,51 @@ def cell_folder(cell: Cell) -> str:
 
 
 def run_sweep(sweep: Sweep, *, backend: str = "local", address: str | None = None, workers: int = 0,
-              resume: bool = False, report_only: bool = False, progress: bool = True) -> SweepReport:
-    """Run the sweep's missing jobs (none with ``report_only``) and merge every saved result."""
-    wall = time.perf_counter()
-    results_dir = sweep.out / "results"
-    if report_only and not results_dir.is_dir():
-        raise InputError(f"{sweep.out}: no results to report yet; run the sweep first")
-    if not (resume or report_only) and results_dir.is_dir() and any(results_dir.iterdir()):
-        raise InputError(f"{sweep.out}: holds results of this or another sweep; --resume runs only the "
-                         "missing jobs, --report rebuilds the report (or remove the folder)")
-    prepared = [prepare(c.cfg) for c in sweep.cells]  # every check before anything is written
-    work = open_work(sweep.out, resume=resume or report_only)
-    plans = [plan_jobs(p, work, work / "cells" / cell_folder(c), resume=True, progress=progress,
-                       train=not report_only) for c, p in zip(sweep.cells, prepared, strict=True)]
-    jobs = [j for p in plans for j in p.jobs]
-    keys = [k for p in plans for k in p.keys]
-    done = len(finished(work, keys))
-    if report_only:
-        results = [load_result(work / "results", k) or {"error": NOT_RUN} for k in keys]
-    else:
-        workers = workers or sweep.cells[0].cfg.workers
-        if backend == "local":
-            workers = workers or os.cpu_count() or 1
-        runner = None
-        if backend == "ray":
-            from pgmarl_sumo.runs.ray_executor import ray_backend
+              resume: bool = False, report_only: bool = False, progress: bool = True,
+              job_timeout: float | None = None) -> SweepReport:
+    """Run the sweep's missing jobs (none with ``report_only``) and merge every saved result; a job that
+    makes no progress for ``job_timeout`` seconds (None: the default of the longest horizon,
+    :func:`~pgmarl_sumo.sumo.job.default_job_timeout`) counts as one whose worker died. The sweep owns
+    its output folder while it runs (:func:`~pgmarl_sumo.runs.outputs.output_lock`); a report alone may be
+    built while another process runs the sweep."""
+    with contextlib.nullcontext() if report_only else output_lock(sweep.out):
+        if not report_only:
+            remove_stale_temporaries(sweep.out / "report")
+        wall = time.perf_counter()
+        results_dir = sweep.out / "results"
+        if report_only and not results_dir.is_dir():
+            raise InputError(f"{sweep.out}: no results to report yet; run the sweep first")
+        if not (resume or report_only) and results_dir.is_dir() and any(results_dir.iterdir()):
+            raise InputError(f"{sweep.out}: holds results of this or another sweep; --resume runs only the "
+                             "missing jobs, --report rebuilds the report (or remove the folder)")
+        prepared = [prepare(c.cfg) for c in sweep.cells]  # every check before anything is written
+        work = open_work(sweep.out, resume=resume or report_only)
+        plans = [plan_jobs(p, work, work / "cells" / cell_folder(c), resume=True, progress=progress,
+                           train=not report_only) for c, p in zip(sweep.cells, prepared, strict=True)]
+        jobs = [j for p in plans for j in p.jobs]
+        keys = [k for p in plans for k in p.keys]
+        done = len(finished(work, keys))
+        if report_only:
+            results = [load_result(work / "results", k) or {"error": NOT_RUN} for k in keys]
+        else:
+            workers = workers or sweep.cells[0].cfg.workers
+            if backend == "local":
+                workers = workers or os.cpu_count() or 1
+            runner = None
+            if backend == "ray":
+                from pgmarl_sumo.runs.ray_executor import ray_backend
 
-            runner = ray_backend(address)
-        results = run_jobs(run_job, jobs, keys, work, workers=workers, progress=progress, desc="sweep",
-                           backend=runner)
-    missing = sum(r.get("error") == NOT_RUN for r in results)
-    report = SweepReport.merge(sweep, plans, results)
-    report.manifest["jobs"] = {"total": len(keys), "resumed": done, "run": len(keys) - done - missing,
-                               "missing": missing}
-    report.manifest["backend"] = None if report_only else backend
-    report.manifest["timing"]["wall_s"] = time.perf_counter() - wall
-    return report
+                runner = ray_backend(address)
+            timeout = job_timeout or default_job_timeout(max(c.cfg.horizon_s for c in sweep.cells))
+            results = run_jobs(run_job, jobs, keys, work, workers=workers, progress=progress, desc="sweep",
+                               backend=runner, job_timeout=timeout)
+        missing = sum(r.get("error") == NOT_RUN for r in results)
+        report = SweepReport.merge(sweep, plans, results)
+        report.manifest["jobs"] = {"total": len(keys), "resumed": done, "run": len(keys) - done - missing,
+                                   "missing": missing}
+        report.manifest["backend"] = None if report_only else backend
+        report.manifest["timing"]["wall_s"] = time.perf_counter() - wall
+        return report
 
 
 @dataclass

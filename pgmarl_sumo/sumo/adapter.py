@@ -24,8 +24,9 @@ from xml.sax import SAXException
 import numpy as np
 
 from pgmarl_sumo.core.closures import LaneMap
-from pgmarl_sumo.core.errors import InputError, read_xml
+from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.topology import Topology
+from pgmarl_sumo.core.validation import read_xml
 
 if TYPE_CHECKING:  # sumolib, scipy and pandas load where they are used, so a parser builds without them
     import pandas as pd

@@ -41,6 +41,7 @@ from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
 from pgmarl_sumo.sumo.strategies import uses_history
 from pgmarl_sumo.sumo.streets import STREET, expand_streets
+from pgmarl_sumo.sumo.sumo_options import owned_problem
 from pgmarl_sumo.sumo.tasks import Task, read_tasks, sample_points, sample_tasks
 from pgmarl_sumo.sumo.worksites import Worksites
 from pgmarl_sumo.sumo_nets import DEFAULT_SCENARIO, example_schedule, resolve_scenario
@@ -100,7 +101,9 @@ class RunConfig(EpisodeSettings):
     begin_s: float | None = None
     """SUMO time to start at instead of the scenario's ``begin``."""
     sumo_args: tuple[str, ...] = ()
-    """Extra SUMO options, passed through (the pre-flight checks them)."""
+    """Extra SUMO options, passed through (the pre-flight checks them); the options the runner sets (seed,
+    times, scale, safety checks) and every option that writes a file are refused
+    (:mod:`~pgmarl_sumo.sumo.sumo_options`)."""
     service_s: float = 30.0
     """Inspection time at a sampled task (s)."""
     q: QConfig = field(default_factory=lambda: SUMO_TRAINING)
@@ -134,6 +137,8 @@ class RunConfig(EpisodeSettings):
             fail(self, "hotspots", "places requests that arrive: give arrivals too")
         if self.tasks_file is not None and self.arrivals != "none":
             fail(self, "arrivals", "a tasks file gives its own release times (release_s)")
+        if self.sumo_args and (problem := owned_problem(self.sumo_args)):
+            fail(self, "sumo_args", problem)
         try:
             scenario = resolve_scenario(self.scenario)
         except InputError as exc:
@@ -163,6 +168,18 @@ def resolve_closures(cfg: RunConfig, network: SumoNetwork) -> tuple[ClosureSched
     runtime = ClosureSchedule.from_objects(cfg.closures).validate(network)
     static = sumocfg_closures(cfg.scenario).validate(network)
     return runtime, static
+
+
+def check_open_at_start(runtime: ClosureSchedule, static: ClosureSchedule, network: SumoNetwork,
+                        begin_s: float) -> None:
+    """Refuse schedules that close every edge the fleet can use when the episodes begin: no task or depot
+    could be served (an episode would report its unreachable tasks as done at makespan 0)."""
+    both = runtime + static
+    if network.topology.n_arcs and both.closed_mask(network, begin_s).all():
+        sources = list(dict.fromkeys(c.source for c in both.active(begin_s)))  # the run's own first
+        raise InputError(f"{', '.join(sources[:2])}{' and others' if len(sources) > 2 else ''}: every edge "
+                         f"the fleet can use is closed at the start ({begin_s:g} s): no open edge for tasks "
+                         "or depots")
 
 
 def plan_episodes(cfg: RunConfig, network: SumoNetwork, static: ClosureSchedule,
@@ -229,6 +246,7 @@ def prepare(cfg: RunConfig) -> Prepared:
     depots = check_depots(cfg.depots, network)
     runtime, static = resolve_closures(cfg, network)
     warn_outside(runtime, info.begin_s, info.begin_s + cfg.horizon_s)
+    check_open_at_start(runtime, static, network, info.begin_s)
     plans = plan_episodes(cfg, network, static, depots)
     return Prepared(cfg, network, info.begin_s, vtype, vclass, own_additional, fleet_files, runtime, static,
                     plans)

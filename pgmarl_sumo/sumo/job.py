@@ -5,17 +5,29 @@ from __future__ import annotations
 
 import hashlib
 import tempfile
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Literal
 
 from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, keyed_unless
 from pgmarl_sumo.core.validation import POSITIVE_TIME, Range, check_fields, fail
+from pgmarl_sumo.sumo.adapter import config_files
 from pgmarl_sumo.sumo.knowledge import ClosureInfo
 from pgmarl_sumo.sumo.sim_outputs import output_args
 from pgmarl_sumo.sumo.state import FLEET_PREFIX
 from pgmarl_sumo.sumo.tasks import Task
+
+#: Least seconds a SUMO job may go without progress (a simulated step) before it counts as hung: the
+#: start of SUMO on a large network and the reading of an episode's outputs take no step.
+MIN_JOB_TIMEOUT_S = 600.0
+
+
+def default_job_timeout(horizon_s: float) -> float:
+    """The default job timeout of episodes with this horizon: ``max(600, horizon_s)`` seconds without a
+    simulated step (a step of a healthy episode takes milliseconds)."""
+    return max(MIN_JOB_TIMEOUT_S, horizon_s)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,6 +118,23 @@ class Job(EpisodeSettings):
     """The training episodes' requests (:mod:`pgmarl_sumo.sumo.history`) for a strategy that uses history
     (``vrp-centroids``); empty for every other."""
 
+    def input_files(self) -> list[list[str]]:
+        """The files this job reads, in groups whose layout must be kept where they travel (a backend
+        without a shared file system): the ``.sumocfg`` with the network, route and additional files it
+        names, then each of ``additional_files`` and the policy file on its own. Paths as the job names
+        them (files that those files name, a rerouter's ``file=``, are not followed)."""
+        named = [str(f) for option in ("net-file", "route-files", "additional-files")
+                 for f in config_files(self.sumocfg, option)]
+        alone = [*self.additional_files, *((self.policy_file,) if self.policy_file else ())]
+        return [[self.sumocfg, *named], *([f] for f in alone)]
+
+    def relocated(self, paths: Mapping[str, str], out_dir: str) -> Job:
+        """This job reading its files at ``paths[file]`` (every file of :meth:`input_files` that is a
+        field of the job) and writing into ``out_dir``."""
+        return replace(self, sumocfg=paths[self.sumocfg], out_dir=out_dir,
+                       additional_files=tuple(paths[f] for f in self.additional_files),
+                       policy_file=paths[self.policy_file] if self.policy_file else None)
+
     @property
     def fleet(self) -> tuple[str, ...]:
         """The fleet's vehicle ids."""
@@ -144,3 +173,15 @@ def sumo_command(job: Job) -> list[str]:
         *(("--scale", f"{job.demand:g}") if job.demand != 1.0 else ()),
         *job.extra_args,
     ]
+
+
+#: Seconds between two dispatches of SUMO's taxi device (``sumo-taxi``).
+TAXI_DISPATCH_PERIOD_S = 5
+
+
+def taxi_args(job: Job, fleet: tuple[str, ...]) -> list[str]:
+    """The options ``sumo-taxi`` adds to :func:`sumo_command`: the fleet as taxis of SUMO's dispatcher."""
+    return ["--device.taxi.explicit", ",".join(fleet), "--device.taxi.vclasses", job.vclass,
+            "--device.taxi.dispatch-algorithm", job.taxi_dispatch,
+            "--device.taxi.dispatch-period", str(TAXI_DISPATCH_PERIOD_S),
+            "--device.taxi.idle-algorithm", "stop"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
@@ -492,10 +493,14 @@ def test_routes_map_and_closure_timeline(tmp_path) -> None:
     _saves(fig, tmp_path, "routes")
     closures = pd.DataFrame({"target": ["a", "b_0"], "begin_s": [0.0, 300.0],
                              "end_s": [np.inf, 900.0], "source": ["--close", "x.xml"]})
-    fig = closure_timeline(closures.assign(permanent=False), horizon_s=600)
+    fig = closure_timeline(pd.concat([closures, closures.iloc[[1]].assign(begin_s=550.0, end_s=580.0)])
+                           .assign(permanent=False),
+                           horizon_s=600)
     (ax,) = fig.axes
-    bars = ax.patches
-    assert [(b.get_x(), b.get_width()) for b in bars] == [(0.0, 600.0), (300.0, 300.0)]
+    (collection,) = ax.collections
+    corners = (p.vertices[:4].T for p in collection.get_paths())
+    bars = [(x.min(), x.max() - x.min(), y.mean()) for x, y in corners]
+    assert bars == [(0.0, 600.0, 0.0), (300.0, 300.0, 1.0), (550.0, 30.0, 1.0)]  # a row per target
     assert [t.get_text() for t in ax.get_yticklabels()] == ["a", "b_0"]
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["--close", "x.xml"]
     _saves(fig, tmp_path, "timeline")
@@ -515,7 +520,17 @@ def test_closure_timeline_shows_the_runs_closures_only() -> None:
     assert fig.get_size_inches()[1] < 4  # two bars, not a hundred
     shifted = closure_timeline(run.assign(begin_s=run.begin_s + 25200, end_s=run.end_s + 25200),
                                horizon_s=1800, begin_s=25200.0)
-    assert shifted.axes[0].get_xlim()[0] == 25200.0 and len(shifted.axes[0].patches) == 2
+    assert shifted.axes[0].get_xlim()[0] == 25200.0
+    assert len(shifted.axes[0].collections[0].get_paths()) == 2
+
+
+def test_closure_timeline_of_many_closures_is_one_collection() -> None:
+    many = pd.DataFrame({"target": [f"e{i % 500}" for i in range(100_000)], "begin_s": 1.0, "end_s": 2.0,
+                         "source": "c.csv", "permanent": False})
+    fig = closure_timeline(many, horizon_s=600)
+    assert len(fig.axes[0].collections[0].get_paths()) == 100_000
+    assert fig.get_size_inches()[1] <= 0.4 * 60 + 1.6
+    assert fig.axes[0].get_ylabel() == "500 closed edges or lanes"
 
 
 def test_ablation_bars(tmp_path) -> None:
@@ -637,3 +652,13 @@ def test_report_intervals_stay_in_their_domain(build, kind: str, n: int) -> None
     if n >= 5 and kind == "zero":
         assert " [0, 0]" not in text and " [0.0, 0.0]" not in text  # never zero-width
     assert "−" not in text and " [-" not in text
+
+
+def test_the_report_shows_a_long_manifest_list_cut_short(tmp_path) -> None:
+    from pgmarl_sumo.analysis.html import MAX_ROWS, write_report
+
+    closures = [{"target": f"e{i}", "begin_s": i} for i in range(MAX_ROWS + 700)]
+    (tmp_path / "manifest.json").write_text(json.dumps({"tool": "pgmarl-sumo", "closures": closures}))
+    page = write_report(tmp_path).read_text()
+    assert "... 700 more in the file" in page
+    assert f"&quot;e{MAX_ROWS - 1}&quot;" in page and f"&quot;e{MAX_ROWS}&quot;" not in page

@@ -188,6 +188,10 @@ def test_bad_policy_files_are_refused_before_any_episode(tmp_path, capsys, kind,
     ("[" * 100_000 + "]" * 100_000, "not valid JSON"),
     ('{"scenarios": ' + "[" * 30 + "]" * 30 + "}", "nested deeper"),
     (json.dumps({"scenarios": [{"map": ["." * 300], "agents": [[0, 0]], "tasks": [[0, 1]]}]}), "sides over"),
+    ('{"scenarios": [{"map": ["...."], "agents": [[0, 1]], "tasks": [[0, 1]]}]}',
+     "tasks[0]: cell (0, 1) duplicates agents[0]"),
+    ('{"scenarios": [{"map": [".#.."], "agents": [[0, 0]], "tasks": [[0, 3]]}]}',
+     "tasks[0]: cell (0, 3) is unreachable"),
 ])
 def test_hostile_scenario_json(tmp_path, capsys, text, needle):
     path = _scenario_file(tmp_path, text)
@@ -371,7 +375,8 @@ def test_a_scenario_whose_rerouters_close_every_edge_is_refused(tmp_path, capsys
                    f'<additional-files value="all.xml"/></input></configuration>')
     assert main(["run", str(cfg), "--strategies", "greedy", "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "every fleet-usable edge is closed" in err and len(err.strip().splitlines()) == 1
+    assert f"{tmp_path / 'all.xml'}: every edge the fleet can use is closed at the start" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_exit_1_when_every_episode_failed(tmp_path, monkeypatch, capsys):

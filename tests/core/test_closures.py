@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pgmarl_sumo import sumo_nets
-from pgmarl_sumo.core.closures import Closure, ClosureSchedule, parse_close_option, read_csv
+from pgmarl_sumo.core.closures import Closure, ClosureSchedule, ScheduleCursor, parse_close_option, read_csv
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.potentials import Potentials
 from pgmarl_sumo.grid.maps import PAPER_MAP, GridMap
@@ -81,9 +81,9 @@ def test_read_csv_rejects_bad_rows(tmp_path, text, match):
 
 
 def test_bad_closure_files(tmp_path):
-    with pytest.raises(InputError, match="nope.csv: file not found"):
+    with pytest.raises(InputError, match="nope.csv: closures file not found"):
         load_closures(tmp_path / "nope.csv")
-    with pytest.raises(InputError, match="nope.xml: file not found"):
+    with pytest.raises(InputError, match="nope.xml: closures file not found"):
         load_closures(tmp_path / "nope.xml")
     (tmp_path / "c.json").write_text("{}")
     with pytest.raises(InputError, match="c.json: closures must be"):
@@ -95,6 +95,14 @@ def test_bad_closure_files(tmp_path):
                                     '<closingReroute id="E"/></interval></rerouter></additional>')
     with pytest.raises(InputError, match="t.xml: rerouter 'r': interval begin: not a time"):
         load_closures(tmp_path / "t.xml")
+
+
+def test_a_network_given_as_closures_is_refused_by_its_root_element():
+    from pgmarl_sumo.sumo_nets import scenario_path
+
+    net = scenario_path().with_suffix("").with_suffix(".net.xml")
+    with pytest.raises(InputError, match=r"not a rerouter file \(root element <net>, expected <additional"):
+        load_closures(net)
 
 
 @pytest.mark.parametrize("suffix", [".xml", ".csv"])
@@ -149,6 +157,29 @@ def test_lane_closures_close_an_edge_only_when_all_fleet_lanes_are_closed(distri
     assert _ids(district10, schedule.closed_mask(district10, 1500)) == []
     twice = ClosureSchedule.from_objects([("D5D6_0", 0, 9), ("D5D6_0", 0, 9)])
     assert _ids(district10, twice.closed_mask(district10, 1)) == []
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_cursor_follows_the_schedule_exactly(district10, seed):
+    """Edge and lane closures overlapping, touching and repeating: at every change time (and between) the
+    cursor's mask and the targets it closed are those the schedule holds then."""
+    rng = np.random.default_rng(seed)
+    lanes = [lane for edge_lanes in district10.lanes.values() for lane in edge_lanes]
+    ids = [str(t) for t in rng.choice(list(district10.lanes) + lanes, size=12)]
+    closures = []
+    for _ in range(200):
+        begin = float(rng.integers(0, 50))
+        closures.append(Closure(ids[rng.integers(len(ids))], begin, begin + float(rng.integers(1, 20))))
+    schedule = ClosureSchedule(tuple(closures))
+    cursor = ScheduleCursor(schedule.resolve(district10))
+    closed: set[str] = set()
+    for t in sorted({*schedule.change_times().tolist(), 0.5, 25.5, 99.0}):
+        now, opened = cursor.advance(t)
+        closed = (closed | set(now)) - set(opened)
+        assert closed == {c.target for c in schedule.active(t)}, t
+        np.testing.assert_array_equal(cursor.mask, schedule.closed_mask(district10, t))
+    with pytest.raises(ValueError, match="only moves forward"):
+        cursor.advance(1.0)
 
 
 def test_lanes_the_fleet_cannot_use_are_valid_and_ignored():

@@ -17,10 +17,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pgmarl_sumo.core import heartbeat
 from pgmarl_sumo.core.errors import InputError
 from pgmarl_sumo.core.jobkeys import scratch_dir
 from pgmarl_sumo.runs import executor
-from pgmarl_sumo.runs.executor import load_result, open_work, run_jobs, save_result
+from pgmarl_sumo.runs.executor import WorkMismatch, finished, load_result, open_work, run_jobs, save_result
 
 HERE = Path(__file__).parent
 
@@ -39,6 +40,16 @@ def toy_job(job: tuple[str, float, str]) -> dict:
         raise ValueError(name)
     time.sleep(sleep_s)
     return {"name": name, "value": len(name), "frame": pd.DataFrame({"i": range(len(name))})}
+
+
+def beating_job(job: tuple[str, float]) -> dict:
+    """``(pid_file, seconds)``: writes its pid, then works for ``seconds`` beating as it goes."""
+    Path(job[0]).write_text(str(os.getpid()))
+    end = time.monotonic() + job[1]
+    while time.monotonic() < end:
+        heartbeat.beat()
+        time.sleep(0.05)
+    return {"pid": os.getpid()}
 
 
 def scratch_job(job: tuple[str, str]) -> dict:
@@ -333,6 +344,79 @@ def test_a_spawned_child_re_importing_an_unguarded_caller_stops_with_one_line(tm
         'calling code under `if __name__ == "__main__":`']
 
 
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_resume_by_another_configuration_is_refused_and_the_folder_left_as_it_was(tmp_path):
+    work = open_work(tmp_path / "w", resume=False, fingerprint={"fleet": "a1", "seed": "b1", "q.alpha": "c"})
+    save_result(work / "results", "greedy-0-k", {"n": 1})
+    before = _tree(work)
+    for other, differ in (({"fleet": "a2", "seed": "b1", "q.alpha": "c"}, "fleet"),
+                          ({"fleet": "a1", "seed": "b2"}, "q.alpha, seed")):
+        with pytest.raises(WorkMismatch, match=f"another configuration \\(it differs in {differ}\\)"):
+            open_work(work, resume=True, fingerprint=other)
+        assert _tree(work) == before
+    assert open_work(work, resume=True, fingerprint={"fleet": "a1", "seed": "b1", "q.alpha": "c"}) == work
+    (work / "work.json").write_text(json.dumps({"tool": "pgmarl-sumo", "kind": "work folder"}))
+    with pytest.raises(WorkMismatch, match="which it does not record"):
+        open_work(work, resume=True, fingerprint={"fleet": "a1"})
+
+
+def test_a_trained_policy_alone_is_finished_work_too(tmp_path):
+    work = open_work(tmp_path / "w", resume=False, fingerprint={"fleet": "a1"})
+    (work / "policy-x.npz").write_bytes(b"trained")
+    with pytest.raises(InputError, match="--resume continues it"):
+        open_work(work, resume=False, fingerprint={"fleet": "a1"})
+    with pytest.raises(WorkMismatch):
+        open_work(work, resume=True, fingerprint={"fleet": "a2"})
+
+
+@pytest.mark.slow
+def test_a_damaged_result_is_computed_again_and_said_so(tmp_path, capsys):
+    log = tmp_path / "log"
+    jobs = [(n, 0.0, str(log)) for n in ("a", "bb")]
+    work = open_work(tmp_path / "w", resume=False)
+    run_jobs(toy_job, jobs, ["a", "bb"], work)
+    frame = work / "results" / "bb.frame.parquet"
+    frame.write_bytes(frame.read_bytes()[:20])  # cut short: a disk that filled up, a copy that stopped
+    assert finished(work, ["a", "bb"]) == ["a"]
+    out = run_jobs(toy_job, jobs, ["a", "bb"], open_work(work, resume=True))
+    assert [len(r["frame"]) for r in out] == [1, 2] and runs(log) == ["a", "bb", "bb"]
+    assert f"{work / 'results' / 'bb.json'}: damaged result, computed again" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_stopped_worker_ends_its_job_after_the_timeout_and_the_others_finish(tmp_path):
+    """A SIGSTOPped worker holds no lock and takes no SIGTERM: only its silent heartbeat shows it hung."""
+    pid_file = tmp_path / "stopped.pid"
+
+    def stop_it() -> None:
+        _wait_for(pid_file.exists)
+        os.kill(int(pid_file.read_text()), signal.SIGSTOP)
+
+    import threading
+
+    stopper = threading.Thread(target=stop_it)
+    stopper.start()
+    jobs = [(str(pid_file), 60.0), (str(tmp_path / "a.pid"), 0.5), (str(tmp_path / "b.pid"), 0.5)]
+    start = time.monotonic()
+    out = run_jobs(beating_job, jobs, ["stopped", "a", "b"], open_work(tmp_path / "w", resume=False),
+                   workers=2, job_timeout=5.0)
+    stopper.join()
+    assert time.monotonic() - start < 40
+    assert out[0] == {"error": "no progress for 5 s (the job timeout): worker killed"}
+    assert "error" not in out[1] and "error" not in out[2]
+    assert not _alive(int(pid_file.read_text()))
+
+
+@pytest.mark.slow
+def test_a_job_that_beats_outlives_its_timeout(tmp_path):
+    work = open_work(tmp_path / "w", resume=False)
+    out = run_jobs(beating_job, [(str(tmp_path / "p"), 12.0)], ["long"], work, job_timeout=5.0)
+    assert "error" not in out[0]
+
+
 def test_work_folder_of_someone_else_is_refused(tmp_path):
     (tmp_path / "w").mkdir()
     (tmp_path / "w" / "thesis.tex").write_text("x")
@@ -366,7 +450,7 @@ def test_an_option_added_later_changes_no_key_until_it_is_set():
 
     job = Job(strategy="pgmarl", episode=0, seed=1, sumocfg="a.sumocfg", tasks=(Task("t", "e", 1.0, 2.0),),
               depots=(("e", 0.5),), closures=(Closure("e", 0.0, 9.0),), static_closures=(), horizon_s=60.0)
-    later = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s")
+    later = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s", "history")
     before = {k: v for k, v in dataclasses.asdict(job).items() if k not in later}
     assert job_key("x", job) == job_key("x", before)
     assert job_key("x", dataclasses.replace(job, switch_margin=0.2)) != job_key("x", job)
@@ -387,7 +471,7 @@ def test_an_option_whose_default_changed_the_rule_keys_the_new_rule_and_keeps_th
               depots=(("e", 0.5),), closures=(), static_closures=(), horizon_s=60.0)
     assert job.ties == "held"
     old = dataclasses.replace(job, ties="solver")
-    later = ("switch_margin", "ties", "objective", "vrp_effort", "vrp_time_limit_s")
+    later = ("switch_margin", "ties", "objective", "vrp_effort", "vrp_time_limit_s", "history")
     before = {k: v for k, v in dataclasses.asdict(old).items() if k not in later}
     assert job_key("x", old) == job_key("x", before)
     assert job_key("x", job) != job_key("x", old)
