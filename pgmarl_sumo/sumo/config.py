@@ -39,7 +39,6 @@ from pgmarl_sumo.sumo.history import HISTORY_EPISODES, history_seeds
 from pgmarl_sumo.sumo.job import EpisodeSettings, Job
 from pgmarl_sumo.sumo.preflight import check_scenario
 from pgmarl_sumo.sumo.rerouters import load_closures, sumocfg_closures
-from pgmarl_sumo.sumo.strategies import uses_history
 from pgmarl_sumo.sumo.streets import STREET, expand_streets
 from pgmarl_sumo.sumo.sumo_options import owned_problem
 from pgmarl_sumo.sumo.tasks import Task, read_tasks, sample_points, sample_tasks
@@ -262,6 +261,8 @@ def request_history(prepared: Prepared) -> tuple[Task, ...]:
 def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> tuple[list[Job], list[str]]:
     """One job per (strategy, episode) with its key, scratch folders in ``work``; each learned strategy
     drives with its file of ``policies``."""
+    from pgmarl_sumo.sumo.strategies import uses_history  # the controllers: not for the CLI's help
+
     cfg, runtime = prepared.cfg, prepared.runtime
     additional = prepared.own_additional + prepared.fleet_files if prepared.fleet_files else ()
     shas = {s: hashlib.sha256(p.read_bytes()).hexdigest() for s, p in policies.items()}

@@ -9,7 +9,6 @@ plan_episodes`), from a subtree of the seed's generator no test episode lies in:
 from __future__ import annotations
 
 import numpy as np
-from scipy.cluster.vq import kmeans2
 
 from pgmarl_sumo.core.topology import Topology
 from pgmarl_sumo.sumo.tasks import Task
@@ -38,5 +37,7 @@ def centroids(points: np.ndarray, k: int, seed: int) -> np.ndarray:
     k = min(k, len(points))
     if k == 0:
         return np.zeros((0, 2))
+    from scipy.cluster.vq import kmeans2  # here: the CLI's help imports this module
+
     centres, _ = kmeans2(np.asarray(points, dtype=float), k, minit="++", seed=np.random.default_rng(seed))
     return centres

@@ -14,8 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.sumo.adapter import SumoNetwork
@@ -86,6 +84,9 @@ def streets(network: SumoNetwork) -> list[tuple[int, ...]]:
 def site_impacts(network: SumoNetwork) -> dict[tuple[int, ...], float]:
     """Per street whose closure leaves every junction pair connected: how much its closure adds to the
     sum of shortest-path lengths (m) between every ordered pair of junctions of the usable network."""
+    from scipy.sparse import csr_matrix  # here: the CLI's help imports this module
+    from scipy.sparse.csgraph import dijkstra
+
     topo = network.topology
     arcs = usable_arcs(network)
     nodes = np.unique(np.concatenate([topo.arc_src[arcs], topo.arc_dst[arcs]]))
