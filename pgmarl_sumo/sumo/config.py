@@ -20,6 +20,7 @@ import numpy as np
 from pgmarl_sumo.core.closures import Closure, ClosureSchedule
 from pgmarl_sumo.core.errors import InputError, InputWarning
 from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, job_key, scratch_dir
+from pgmarl_sumo.core.policy_file import load_policy
 from pgmarl_sumo.core.qtable import QConfig
 from pgmarl_sumo.core.registry import default_names, strategy_names
 from pgmarl_sumo.core.rewards import RewardConfig
@@ -229,6 +230,8 @@ def prepare(cfg: RunConfig) -> Prepared:
     """Load and check the scenario (SUMO pre-flight included), closures and depots; draw the episodes."""
     if cfg.gui and not os.environ.get("DISPLAY"):
         raise InputError("--gui: no display found (DISPLAY is not set); run without --gui, or under xvfb-run")
+    if cfg.policy is not None:
+        load_policy(cfg.policy)  # a bad file is refused whether or not a learned strategy drives with it
     vtype, vclass = read_vtype(cfg.vtype_file) if cfg.vtype_file else (None, cfg.vclass)
     network = load_network(cfg.scenario, vclass=vclass)
     own_additional = tuple(str(p.resolve()) for p in config_files(cfg.scenario, "additional-files"))
