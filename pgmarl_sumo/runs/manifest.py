@@ -34,7 +34,9 @@ PATH_FIELDS: tuple[str, ...] = ("scenario", "tasks_file", "vtype_file", "policy"
 
 
 def sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    """The sha256 of a regular file, read in blocks."""
+    with Path(path).open("rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 def git_commit() -> str | None:
@@ -70,7 +72,7 @@ def input_records(cfg) -> list[dict]:
     the name of a bundled scenario (found in any install)."""
     out = []
     for role, path in input_files(cfg):
-        if path.exists():
+        if path.is_file():
             entry = {"role": role, "absolute": str(path.resolve()), "sha256": sha256(path)}
             if role == "scenario" and (name := _bundled(path)):
                 entry["bundled"] = name

@@ -120,7 +120,4 @@ def closure_source(entry: str | Path | Sequence[str], base: Path = Path(".")) ->
         return None
     if entry == "none":
         return ()
-    file = base / entry
-    if not file.is_file():
-        raise InputError(f"{entry}: closures file not found")
-    return tuple(load_closures(file))
+    return tuple(load_closures(base / entry))  # its reader names a file that is missing or unreadable
