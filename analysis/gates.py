@@ -21,14 +21,17 @@ GATE_RATIO = 0.92
 def headroom_gate(df: pd.DataFrame, metric: str, oracle: str, fair: list[str], reference: str, *,
                   by: str = "strategy", threshold: float = GATE_RATIO) -> pd.Series:
     """The gate of ``oracle`` over the toughest of ``fair``: its name (``toughest``), the oracle's
-    primary ratio and interval against it, the gap and the censored ratio, failures on each side, n, and
+    primary ratio and interval against it, the gap and the censored ratio, failures on each side, n, the
+    success rate of each (``oracle_success``, ``toughest_success``, over all their episodes), and
     ``passes``."""
     against = paired_comparison(df, metric, reference, by=by)
     toughest = str(against.loc[fair, "ratio_gmean"].idxmin())
-    r = paired_comparison(df, metric, toughest, by=by).loc[oracle]
+    table = paired_comparison(df, metric, toughest, by=by)
+    r = table.loc[oracle]
     return pd.Series({
         "toughest": toughest, "ratio": r.ratio_gmean, "low": r.ratio_low, "high": r.ratio_high,
         "gap": 1.0 - r.ratio_gmean, "censored": r.censored_gmean, "n": int(r.n_paired),
         "oracle_failed": int(r.only_it_failed), "toughest_failed": int(r.only_reference_failed),
+        "oracle_success": r.success, "toughest_success": table.loc[toughest, "success"],
         "passes": bool(r.ratio_high < threshold and r.only_it_failed <= r.only_reference_failed),
     })

@@ -45,11 +45,12 @@ def main() -> None:
     fair = args.fair.split(",")
     g = headroom_gate(pd.concat(frames), args.metric, args.oracle, fair, args.reference or fair[0])
     print("| scenario | oracle | toughest fair row | oracle ÷ toughest [95% CI] (n) | gap | censored | "
-          "only oracle / only toughest failed | gate |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+          "success oracle / toughest | only oracle / only toughest failed | gate |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     where = args.scenario or ", ".join(Path(s).stem for s in pd.concat(frames).scenario.unique())
     print(f"| {where} | {args.oracle} | {g.toughest} | {g.ratio:.3f} [{g.low:.3f}, {g.high:.3f}] ({g.n}) | "
-          f"{g.gap:.1%} | {g.censored:.3f} | {g.oracle_failed} / {g.toughest_failed} | "
+          f"{g.gap:.1%} | {g.censored:.3f} | {g.oracle_success:.0%} / {g.toughest_success:.0%} | "
+          f"{g.oracle_failed} / {g.toughest_failed} | "
           f"{'passes' if g.passes else 'fails'} |")
 
 

@@ -37,3 +37,4 @@ def test_an_oracle_that_fails_more_episodes_never_passes():
     df = frame({"ref": BASE, "oracle": BASE * 0.5}, failed={"oracle": [3]})
     g = headroom_gate(df, "metric", "oracle", ["ref"], "ref")
     assert g.high < 0.92 and g.oracle_failed == 1 and not g.passes
+    assert g.oracle_success == 0.95 and g.toughest_success == 1.0
