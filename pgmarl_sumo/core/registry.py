@@ -43,6 +43,12 @@ STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
                  default=False),
     StrategyInfo("vrp-centroids", ("sumo",), "vrp; a vehicle without a task waits at a k-means centre of the "
                  "training episodes' requests (a hand rule that uses history)", default=False),
+    StrategyInfo("vrp-sampled", ("sumo",), "vrp planning, besides the known tasks, requests it samples from "
+                 "the true arrival process (rate and hot spots) to place its vehicles; serves only real ones",
+                 default=False),
+    *(StrategyInfo(f"vrp-value-s{seed}", ("sumo",), "vrp; a vehicle without a task waits at a peak of a "
+                   "value V(junction, time bin) learned by TD(0) from the training episodes of training seed "
+                   f"{seed} (the learned row)", default=False) for seed in (0, 1, 2)),
     StrategyInfo("hungarian-pp", ("grid",), "Hungarian assignment + prioritized space-time planning"),
     StrategyInfo("hungarian-cbs", ("grid",), "Hungarian assignment + conflict-based search per leg "
                  "(collision-free, optimal or bounded)"),

@@ -84,9 +84,18 @@ def sample_arrivals(network: SumoNetwork, count: int, arrivals: Arrivals, hotspo
                     rng: np.random.Generator, service_s: float) -> list[Task]:
     """``count`` requests (ids ``t0``, ``t1``, …) with release times and places as the module says."""
     topo = network.topology
+    release = arrivals.release_times(count, rng)
+    pick, frac = draw_places(network, count, hotspots, rng)
+    return [Task(f"t{i}", topo.arc_ids[a], round(float(f * topo.arc_length[a]), 2), service_s, float(r))
+            for i, (a, f, r) in enumerate(zip(pick.tolist(), frac, release, strict=True))]
+
+
+def draw_places(network: SumoNetwork, count: int, hotspots: Hotspots | None,
+                rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` request places as the module says: their arcs and the fractions of the arcs' lengths."""
+    topo = network.topology
     arcs = usable_arcs(network)
     arcs = arcs[topo.arc_length[arcs] > 2 * EDGE_MARGIN_M]
-    release = arrivals.release_times(count, rng)
     if hotspots is None:
         pick = rng.choice(arcs, size=count)
     else:
@@ -97,6 +106,4 @@ def sample_arrivals(network: SumoNetwork, count: int, arrivals: Arrivals, hotspo
                 for a, c in zip(near, centres, strict=True)]
         spot = rng.integers(0, len(near), size=count)
         pick = np.array([rng.choice(near[s]) for s in spot.tolist()], dtype=np.int64)
-    frac = rng.uniform(0.2, 0.8, size=count)
-    return [Task(f"t{i}", topo.arc_ids[a], round(float(f * topo.arc_length[a]), 2), service_s, float(r))
-            for i, (a, f, r) in enumerate(zip(pick.tolist(), frac, release, strict=True))]
+    return pick, rng.uniform(0.2, 0.8, size=count)

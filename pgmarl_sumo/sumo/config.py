@@ -254,24 +254,27 @@ def prepare(cfg: RunConfig) -> Prepared:
                     plans)
 
 
-def request_history(prepared: Prepared) -> tuple[Task, ...]:
-    """Every request of the run's training episodes (:mod:`pgmarl_sumo.sumo.history`)."""
+def request_history(prepared: Prepared, training_seed: int | None = None) -> tuple[Task, ...]:
+    """Every request of the training episodes of ``training_seed`` (default: the run's seed;
+    :mod:`pgmarl_sumo.sumo.history`)."""
     cfg = replace(prepared.cfg, episodes=HISTORY_EPISODES)
-    plans = plan_episodes(cfg, prepared.network, prepared.static, seeds=history_seeds(cfg.seed))
+    seed = cfg.seed if training_seed is None else training_seed
+    plans = plan_episodes(cfg, prepared.network, prepared.static, seeds=history_seeds(seed))
     return tuple(task for _, tasks, _ in plans for task in tasks)
 
 
 def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> tuple[list[Job], list[str]]:
     """One job per (strategy, episode) with its key, scratch folders in ``work``; each learned strategy
     drives with its file of ``policies``."""
-    from pgmarl_sumo.sumo.strategies import uses_history  # the controllers: not for the CLI's help
+    # the controllers: not for the CLI's help
+    from pgmarl_sumo.sumo.strategies import training_seed, uses_history, uses_process
 
     cfg, runtime = prepared.cfg, prepared.runtime
     additional = prepared.own_additional + prepared.fleet_files if prepared.fleet_files else ()
     shas = {s: hashlib.sha256(p.read_bytes()).hexdigest() for s, p in policies.items()}
     settings = vars(cfg.settings())
-    users = {s for s in cfg.strategies if uses_history(s)}
-    history = request_history(prepared) if users else ()
+    seeds = {s: training_seed(s) for s in cfg.strategies if uses_history(s)}
+    histories = {seed: request_history(prepared, seed) for seed in set(seeds.values())}
     works = Worksites.parse(cfg.worksites)
     sites = works.sites(prepared.network) if works else []
     jobs, keys = [], []
@@ -282,7 +285,8 @@ def episode_jobs(prepared: Prepared, work: Path, policies: dict[str, Path]) -> t
                       depots=depots, closures=closures, static_closures=tuple(prepared.static),
                       begin_s=prepared.begin_s, extra_args=cfg.sumo_args, additional_files=additional,
                       vclass=prepared.vclass, vtype=prepared.vtype, out_dir="",
-                      history=history if s in users else ())
+                      history=histories[seeds[s]] if s in seeds else (),
+                      **({"arrivals": cfg.arrivals, "hotspots": cfg.hotspots} if uses_process(s) else {}))
             key = job_key(f"{s}-{e}", job, shas.get(s))
             jobs.append(replace(job, out_dir=str(scratch_dir(work, key)),
                                 policy_file=str(policies[s].resolve()) if s in policies else None))

@@ -61,6 +61,8 @@ class Controller:
     ties: Ties = "held"
     #: whether its jobs carry the training episodes' requests (``Job.history``)
     uses_history = False
+    #: whether its jobs carry the run's arrival process (``Job.arrivals``, ``Job.hotspots``)
+    uses_process = False
 
     def __init__(self, network: SumoNetwork, router: TurnRouter, commit: Commit = "late") -> None:
         self.network = network

@@ -116,7 +116,11 @@ class Job(EpisodeSettings):
     """Replaces the scenario's additional files when given (its own plus the closure rerouters)."""
     history: tuple[Task, ...] = field(default=(), repr=False, metadata=KEYED_WHEN_SET)
     """The training episodes' requests (:mod:`pgmarl_sumo.sumo.history`) for a strategy that uses history
-    (``vrp-centroids``); empty for every other."""
+    (``vrp-centroids``, ``vrp-value-sN``); empty for every other."""
+    arrivals: str = field(default="none", repr=False, metadata=KEYED_WHEN_SET)
+    hotspots: str = field(default="none", repr=False, metadata=KEYED_WHEN_SET)
+    """The run's ``--arrivals`` and ``--hotspots`` for a strategy told the true arrival process
+    (``vrp-sampled``); ``none`` for every other."""
 
     def input_files(self) -> list[list[str]]:
         """The files this job reads, in groups whose layout must be kept where they travel (a backend

@@ -21,17 +21,30 @@ from pgmarl_sumo.sumo.controllers import (
 )
 from pgmarl_sumo.sumo.informed import VrpCentroidsController, VrpOracleController
 from pgmarl_sumo.sumo.routes import TurnRouter
+from pgmarl_sumo.sumo.sampled import VrpSampledController
+from pgmarl_sumo.sumo.value import VALUE_CONTROLLERS
 from pgmarl_sumo.sumo.vrp import VrpController
 
 CONTROLLERS: dict[str, type[Controller]] = {
     c.name: c for c in (RouteController, ReplanController, VrpController, VrpOracleController,
-                        VrpCentroidsController, GreedyController, QController, LearnedYieldController,
-                        NextHopController)}
+                        VrpCentroidsController, VrpSampledController, GreedyController, QController,
+                        LearnedYieldController, NextHopController, *VALUE_CONTROLLERS)}
 
 
 def uses_history(name: str) -> bool:
     """Whether strategy ``name``'s jobs carry the training episodes' requests (``Job.history``)."""
     return CONTROLLERS.get(name, Controller).uses_history
+
+
+def uses_process(name: str) -> bool:
+    """Whether strategy ``name``'s jobs carry the run's arrival process (``Job.arrivals``,
+    ``Job.hotspots``)."""
+    return CONTROLLERS.get(name, Controller).uses_process
+
+
+def training_seed(name: str) -> int | None:
+    """The training seed of strategy ``name``'s history (None: the run's seed)."""
+    return getattr(CONTROLLERS.get(name, Controller), "training_seed", None)
 
 
 def make_controller(name: str, network: SumoNetwork, router: TurnRouter, policy: QTable | None,

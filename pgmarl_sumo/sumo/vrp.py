@@ -50,6 +50,8 @@ class VrpController(ReplanController):
         """Open tasks no vehicle could reach when the plan was made."""
         self.waits_for: dict[int, int] = {}
         """Free vehicles whose first planned task is not released yet: that task."""
+        self.phantom_posts: dict[int, int] = {}
+        """Vehicles whose plan holds a phantom: the arc of its first (:meth:`_solve`)."""
         self.solve_s: list[float] = []
         """Seconds of each solve."""
         self.timeouts = 0
@@ -91,8 +93,16 @@ class VrpController(ReplanController):
         route = self.router.route(int(state.arc[v]), int(state.task_arc[k])) if k >= 0 else None
         return route[-2] if route is not None and len(route) >= 2 else -1
 
+    def phantoms(self, state: FleetState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Requests the plan imagines besides the tasks (none here): their arcs, positions, service
+        times (s) and releases (s after the begin)."""
+        empty = np.zeros(0)
+        return np.zeros(0, dtype=np.int64), empty, empty, empty
+
     def _solve(self, state: FleetState, planners: np.ndarray, tasks: np.ndarray) -> None:
-        """Plan ``tasks`` (open, or held by committed vehicles, which keep them first) over ``planners``."""
+        """Plan ``tasks`` (open, or held by committed vehicles, which keep them first) and the
+        :meth:`phantoms` over ``planners``; a vehicle is given only the tasks of its plan, the first
+        phantom of which is kept in ``self.phantom_posts``."""
         committed = state.committed[planners] & (state.target[planners] >= 0)
         held = set(state.target[planners[committed]].tolist())
         todo = np.array([k for k in tasks.tolist() if k not in held], dtype=np.int64)
@@ -105,27 +115,41 @@ class VrpController(ReplanController):
             leg = self.router.point_costs([arcs[i]], [at[i]], [state.task_arc[k]], [pos[k]])[0, 0]
             free_at[i] = (leg if np.isfinite(leg) else 0.0) + service[k]
             arcs[i], at[i] = state.task_arc[k], pos[k]
-        start = self.router.point_costs(arcs, at, state.task_arc[todo], pos[todo])
+        p_arc, p_pos, p_service, p_release = self.phantoms(state)
+        ids = np.concatenate([todo, -1 - np.arange(p_arc.size)])  # a phantom i is column id -1 - i
+        col_arc = np.concatenate([state.task_arc[todo], p_arc]).astype(np.int64)
+        col_pos = np.concatenate([pos[todo], p_pos])
+        col_service = np.concatenate([service[todo], p_service * self.cost_per_s])
+        col_release = np.concatenate([state.release_s[todo], p_release])
+        start = self.router.point_costs(arcs, at, col_arc, col_pos)
         reachable = np.isfinite(start).any(axis=0)  # a task no vehicle can reach stays open, unplanned
-        self._unplanned = set(todo[~reachable].tolist())
-        todo, start = todo[reachable], start[:, reachable]
-        between = self.router.point_costs(state.task_arc[todo], pos[todo], state.task_arc[todo], pos[todo])
+        self._unplanned = set(ids[~reachable & (ids >= 0)].tolist())
+        ids, start = ids[reachable], start[:, reachable]
+        col_arc, col_pos = col_arc[reachable], col_pos[reachable]
+        col_service, col_release = col_service[reachable], col_release[reachable]
+        between = self.router.point_costs(col_arc, col_pos, col_arc, col_pos)
         np.fill_diagonal(between, 0.0)
-        column = {k: j for j, k in enumerate(todo.tolist())}
+        column = {k: j for j, k in enumerate(ids.tolist()) if k >= 0}
         initial = [[column[k] for k in self.sequences.get(v, []) if k in column] for v in planners.tolist()]
         began = time.perf_counter()
-        release = np.maximum(state.release_s[todo] - state.elapsed_s, 0.0) * self.cost_per_s
-        routes, stopped = solve(VrpInstance(start, between, service[todo], free_at, release), self.objective,
+        release = np.maximum(col_release - state.elapsed_s, 0.0) * self.cost_per_s
+        routes, stopped = solve(VrpInstance(start, between, col_service, free_at, release), self.objective,
                                 effort=self.effort, time_limit_s=self.time_limit_s, seed=self.seed,
                                 initial=initial)
         self.solve_s.append(time.perf_counter() - began)
         self.timeouts += stopped
         self.sequences = {}
+        self.phantom_posts: dict[int, int] = {}
+        """Vehicles whose plan holds a phantom: the arc of their first (where they wait once their tasks
+        are done)."""
         for i, (v, route) in enumerate(zip(planners.tolist(), routes, strict=True)):
             first = [int(state.target[v])] if committed[i] else []
             # a first leg the vehicle has no route for (the solver had to place an unreachable pair)
-            legs = [int(todo[j]) for j in route] if not route or np.isfinite(start[i, route[0]]) else []
-            self.sequences[v] = first + legs
+            legs = [int(ids[j]) for j in route] if not route or np.isfinite(start[i, route[0]]) else []
+            self.sequences[v] = first + [k for k in legs if k >= 0]
+            ahead = [j for j in route if ids[j] < 0] if legs else []
+            if ahead:
+                self.phantom_posts[v] = int(col_arc[ahead[0]])
 
     def stats(self) -> dict:
         solves = self.solve_s

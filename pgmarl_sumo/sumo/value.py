@@ -1,0 +1,195 @@
+"""``vrp-value``: a value of a vehicle's place and time V(junction, time bin), learned by TD(0) from the
+training episodes' requests, and ``vrp`` whose vehicles without a task wait where it is highest.
+
+The value is learned in the graph world, not in SUMO: per training episode (:mod:`pgmarl_sumo.sumo.
+history`) and time bin b of :data:`BIN_S` seconds, a vehicle waiting at junction j earns the reward
+r(j, b) = Σ exp(−t(j, k) / :data:`TAU_S`) over the requests k released in bin b, where t is the free-flow
+time (length ÷ speed limit over the fleet-usable edges) from j to the request's point: the expected
+number of requests of the bin that come within about TAU_S of j. V(j, b) = r(j, b) + γ V(j, b + 1) is
+learned by TD(0) sweeps over the training episodes (step :data:`ALPHA`, discount :data:`GAMMA`,
+:data:`SWEEPS` sweeps, the episodes in an order seeded with the training seed; V is 0 after the last
+bin). It transfers to the test episodes because they share what it holds: the same network and the
+same arrival process (rate and hot spots fixed per scenario); only the draws differ.
+
+A kernel rather than the mean travel time: the mean time to a bin's requests is least at their
+geometric median, one place between the hot spots, while the kernel's value has a peak at each place
+requests come from, which a fleet can cover one vehicle per peak. The vehicles without a task are sent
+exactly as ``vrp-centroids`` sends them (one vehicle per post, matched by route cost), so the two rows
+differ only in what the posts are: here, per time bin b, up to fleet-size junctions chosen greedily
+by V(·, b), best first, each farther than :data:`PEAK_RADIUS_M` from those before it, among those
+with a value above :data:`MIN_VALUE` (none in a bin with no value left: the vehicles wait where they
+are), the spacing :data:`SPACING_TAU` kernel scales of driving (2 × 20 s at the mean speed limit:
+556 m at 13.9 m/s). TAU_S and the spacing were set by looking at V learned from the training
+episodes of seed 1 (a kernel of 60 s left one post on both districts; posts 300 m apart left a hot
+spot of district10 without one), never at a test episode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from pgmarl_sumo.allocation.assignment import hungarian
+from pgmarl_sumo.core.topology import Topology
+from pgmarl_sumo.sumo.job import Job
+from pgmarl_sumo.sumo.state import FleetState
+from pgmarl_sumo.sumo.tasks import Task, usable_arcs
+from pgmarl_sumo.sumo.vrp import VrpController
+
+#: width of a time bin (s)
+BIN_S = 300.0
+#: TD(0) step size
+ALPHA = 0.1
+#: discount per bin
+GAMMA = 0.9
+#: TD(0) sweeps over the training episodes
+SWEEPS = 30
+#: the kernel's time scale (s): a request this far in free-flow time counts exp(-1)
+TAU_S = 20.0
+#: posts are farther apart than this many kernel time scales of free-flow driving (at the network's
+#: length-weighted mean speed limit), so that no two posts cover the same requests
+SPACING_TAU = 2.0
+#: post spacing where no distance is given (m)
+PEAK_RADIUS_M = 300.0
+#: posts only where V exceeds this (expected requests)
+MIN_VALUE = 0.05
+#: speed of an edge with no known limit (m/s)
+DEFAULT_SPEED_MPS = 13.89
+
+
+def split_episodes(history: tuple[Task, ...]) -> list[tuple[Task, ...]]:
+    """The history's requests per training episode: each episode's ids start again at ``t0``."""
+    out: list[list[Task]] = []
+    for task in history:
+        if not out or task.task_id == "t0":
+            out.append([])
+        out[-1].append(task)
+    return [tuple(e) for e in out]
+
+
+def free_flow_times(topology: Topology, arcs: np.ndarray, speed: np.ndarray,
+                    tasks: tuple[Task, ...]) -> np.ndarray:
+    """``(junctions, tasks)`` free-flow seconds from each junction to each task's point, over ``arcs``."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    n = topology.n_nodes
+    step = topology.arc_length[arcs] / speed[arcs]
+    order = np.lexsort((step, topology.arc_src[arcs], topology.arc_dst[arcs]))  # the fastest of parallel arcs
+    dst, src, step = topology.arc_dst[arcs][order], topology.arc_src[arcs][order], step[order]
+    first = np.ones(step.size, dtype=bool)
+    first[1:] = (dst[1:] != dst[:-1]) | (src[1:] != src[:-1])
+    graph = csr_matrix((step[first], (dst[first], src[first])), shape=(n, n))  # reversed: to the sources
+    index = np.array([topology.arc_index(t.edge) for t in tasks], dtype=np.int64)
+    src, inverse = np.unique(topology.arc_src[index], return_inverse=True)
+    to_src = dijkstra(graph, indices=src).T  # (junctions, sources): from each junction to each source
+    along = np.array([t.pos for t in tasks]) / speed[index]
+    return to_src[:, inverse] + along[None, :]
+
+
+def rewards(times: np.ndarray, release_s: np.ndarray, n_bins: int, tau_s: float = TAU_S) -> np.ndarray:
+    """``(junctions, n_bins)`` r(j, b) of one episode: the kernel summed over the requests of each bin."""
+    kernel = np.exp(-times / tau_s)  # an unreachable request (inf) counts 0
+    out = np.zeros((times.shape[0], n_bins))
+    bins = np.minimum((release_s // BIN_S).astype(np.int64), n_bins - 1)
+    for b in np.unique(bins):
+        out[:, b] = kernel[:, bins == b].sum(axis=1)
+    return out
+
+
+def td_value(episode_rewards: list[np.ndarray], rng: np.random.Generator, alpha: float = ALPHA,
+             gamma: float = GAMMA, sweeps: int = SWEEPS) -> np.ndarray:
+    """``(junctions, bins + 1)`` V learned by TD(0): for each episode (in a seeded order each sweep) and
+    bin b, V(·, b) += α (r(·, b) + γ V(·, b + 1) − V(·, b)); the last column is the terminal 0."""
+    n_nodes, n_bins = episode_rewards[0].shape
+    value = np.zeros((n_nodes, n_bins + 1))
+    for _ in range(sweeps):
+        for e in rng.permutation(len(episode_rewards)).tolist():
+            r = episode_rewards[e]
+            for b in range(n_bins):
+                value[:, b] += alpha * (r[:, b] + gamma * value[:, b + 1] - value[:, b])
+    return value
+
+
+def peaks(value: np.ndarray, xy: np.ndarray, candidates: np.ndarray, count: int,
+          radius_m: float = PEAK_RADIUS_M) -> np.ndarray:
+    """Up to ``count`` of the ``candidates`` (junctions), best-valued first, each farther than
+    ``radius_m`` from every one before it (greedy non-maximum suppression; ties to the lower index)."""
+    order = candidates[np.argsort(-value[candidates], kind="stable")]
+    kept: list[int] = []
+    for j in order.tolist():
+        if len(kept) == count:
+            break
+        if all(np.hypot(*(xy[j] - xy[k])) > radius_m for k in kept):
+            kept.append(j)
+    return np.array(kept, dtype=np.int64)
+
+
+class VrpValueController(VrpController):
+    """``vrp-value-sN``: ``vrp``; a vehicle without a task waits at a peak of the learned V(·, bin)."""
+
+    name = "vrp-value"
+    uses_history = True
+    #: the training seed of its history (None: the run's seed)
+    training_seed: int | None = None
+
+    def use(self, job: Job) -> None:
+        super().use(job)
+        topo = self.topology
+        arcs = usable_arcs(self.network)
+        limits = self.network.speed_limit
+        speed = np.where(np.isfinite(limits) & (limits > 0), limits, DEFAULT_SPEED_MPS) \
+            if limits is not None else np.full(topo.n_arcs, DEFAULT_SPEED_MPS)
+        n_bins = max(1, int(np.ceil(job.horizon_s / BIN_S)))
+        mean_speed = float((topo.arc_length[arcs] * speed[arcs]).sum() / topo.arc_length[arcs].sum())
+        self.spacing_m = SPACING_TAU * TAU_S * mean_speed
+        """Least distance between two posts (m)."""
+        episodes = split_episodes(job.history)
+        if episodes:
+            learned = [rewards(free_flow_times(topo, arcs, speed, e), np.array([t.release_s for t in e]),
+                               n_bins) for e in episodes]
+            seed = job.seed if self.training_seed is None else self.training_seed
+            self.value = td_value(learned, np.random.default_rng(seed))
+        else:
+            self.value = np.zeros((topo.n_nodes, n_bins + 1))
+        """V(junction, bin) learned from the history (0 without one)."""
+        self.wait_arc = np.full(topo.n_nodes, -1, dtype=np.int64)
+        self.wait_arc[topo.arc_dst[arcs[::-1]]] = arcs[::-1]
+        """Per junction, a usable arc into it: a vehicle sent there waits at its end (-1: none)."""
+        candidates = np.flatnonzero(self.wait_arc >= 0)
+        self.posts_by_bin = []
+        """Per bin, the junctions vehicles without a task are sent to, best first."""
+        for b in range(n_bins):
+            live = candidates[self.value[candidates, b] > MIN_VALUE]
+            self.posts_by_bin.append(peaks(self.value[:, b], topo.xy, live, len(job.depots), self.spacing_m))
+
+    def prepare(self, state: FleetState) -> None:
+        super().prepare(state)
+        self.posts: dict[int, int] = {}
+        """Free vehicles without a task: the arc each waits at."""
+
+    def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
+        picks = list(super().assign(state, free))
+        idle = np.array([v for v in free.tolist() if not self.sequences.get(v)], dtype=np.int64)
+        b = min(int(state.elapsed_s // BIN_S), len(self.posts_by_bin) - 1)
+        post_arcs = self.wait_arc[self.posts_by_bin[b]]
+        self.posts = {}
+        if idle.size and post_arcs.size:
+            pick = hungarian(self.router.cost_matrix(state.arc[idle], post_arcs))
+            self.posts = {int(v): int(post_arcs[c]) for v, c in zip(idle, pick, strict=True) if c >= 0}
+        yield from picks
+
+    def station(self, state: FleetState, v: int) -> int:
+        return self.posts.get(v, -1)
+
+
+def seeded(training_seed: int) -> type[VrpValueController]:
+    """``vrp-value-s<seed>``: the controller whose V is learned from training seed ``training_seed``."""
+    return type(f"VrpValueS{training_seed}", (VrpValueController,),
+                {"name": f"vrp-value-s{training_seed}", "training_seed": training_seed,
+                 "__doc__": f"``vrp-value`` learned from the training episodes of seed {training_seed}."})
+
+
+#: the three pre-registered training seeds' rows
+VALUE_CONTROLLERS = tuple(seeded(s) for s in (0, 1, 2))

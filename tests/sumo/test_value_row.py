@@ -1,0 +1,109 @@
+"""``vrp-value-sN``: V(junction, time bin) learned by TD(0) from training episodes, and ``vrp`` whose idle
+vehicles wait at its peaks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fake_sim import lattice_network
+from test_informed_rows import OPEN_4X4, STREAM, drive, episode
+
+from pgmarl_sumo.sumo import value
+from pgmarl_sumo.sumo.config import RunConfig, episode_jobs, prepare, request_history
+from pgmarl_sumo.sumo.tasks import Task, usable_arcs
+from pgmarl_sumo.sumo_nets import scenario_path
+
+CORNER = ["2,3>3,3", "3,3>3,2"]  # edges at the south-east corner of the 4 × 4 lattice
+
+
+def corner_history(episodes=5, release_s=0.0):
+    return tuple(Task(f"t{i}", edge, 50.0, 10.0, release_s=release_s)
+                 for _ in range(episodes) for i, edge in enumerate(CORNER))
+
+
+def learned(history, n_bins=3, **td):
+    net = lattice_network(OPEN_4X4)
+    topo, arcs = net.topology, usable_arcs(net)
+    eps = value.split_episodes(history)
+    r = [value.rewards(value.free_flow_times(topo, arcs, net.speed_limit, e),
+                       np.array([t.release_s for t in e]), n_bins) for e in eps]
+    return topo, value.td_value(r, np.random.default_rng(0), **td)
+
+
+def test_the_history_splits_into_its_episodes():
+    assert [len(e) for e in value.split_episodes(corner_history(4))] == [2, 2, 2, 2]
+
+
+def test_free_flow_time_from_a_tasks_source_junction_is_along_its_edge():
+    net = lattice_network(OPEN_4X4)
+    topo = net.topology
+    task = Task("t0", CORNER[0], 50.0, 10.0)
+    times = value.free_flow_times(topo, usable_arcs(net), net.speed_limit, (task,))
+    src = topo.arc_src[topo.arc_index(task.edge)]
+    assert times[src, 0] == pytest.approx(5.0)  # 50 m at 10 m/s
+    assert (times[:, 0] >= 5.0 - 1e-9).all()
+
+
+def test_after_training_the_hot_spot_is_worth_more_than_the_far_corner():
+    topo, v = learned(corner_history())
+    hot = topo.node_index("3,3")
+    far = topo.node_index("0,0")
+    assert v[hot, 0] > 2 * v[far, 0] > 0
+
+
+def test_td_converges_to_the_discounted_return_and_gamma_carries_later_bins():
+    """Every request in bin 1: V(·, 0) is γ·r(·, 1) and only a working discount puts it there."""
+    history = corner_history(release_s=value.BIN_S + 1.0)
+    topo, v = learned(history, alpha=0.5, sweeps=200)
+    net = lattice_network(OPEN_4X4)
+    r = value.rewards(value.free_flow_times(topo, usable_arcs(net), net.speed_limit, history[:2]),
+                      np.array([value.BIN_S + 1.0] * 2), 3)
+    assert np.allclose(v[:, 1], r[:, 1]) and np.allclose(v[:, 2], 0.0)
+    assert np.allclose(v[:, 0], value.GAMMA * r[:, 1])
+    _, myopic = learned(history, alpha=0.5, sweeps=200, gamma=0.0)
+    assert np.allclose(myopic[:, 0], 0.0)
+
+
+def test_a_td_step_changes_the_value_and_no_step_leaves_it_zero():
+    _, none = learned(corner_history(), sweeps=0)
+    _, one = learned(corner_history(1), sweeps=1)
+    assert not none.any() and one.any()
+
+
+def test_idle_vehicles_wait_at_the_learned_peak_and_serve_its_requests_sooner(tmp_path):
+    tasks = (STREAM[0], STREAM[2])
+    topo = lattice_network(OPEN_4X4).topology
+    corner = {topo.node_index(n) for n in ("2,3", "3,3", "3,2")}  # the ends of the corner's edges
+
+    def at_peak(ep, t):
+        if t == 100.0:
+            posts = ep.controller.posts_by_bin[0].tolist()
+            assert posts[0] in corner  # the best post: at the corner
+            assert any(ep.topology.arc_dst[s] == posts[0] for s in ep.stations if s >= 0)
+
+    learner = drive(episode("vrp-value-s0", tmp_path / "v", tasks, corner_history()), at_peak)
+    vrp = drive(episode("vrp", tmp_path / "vrp", tasks))
+    assert learner["success"] and learner["completion_mean_s"] < vrp["completion_mean_s"]
+    blind = drive(episode("vrp-value-s0", tmp_path / "none", tasks))  # no history: vrp's waits
+    assert blind["tasks"].done_at_s.tolist() == vrp["tasks"].done_at_s.tolist()
+
+
+def test_posts_are_the_best_values_kept_apart():
+    xy = np.array([[0.0, 0.0], [100.0, 0.0], [500.0, 0.0], [900.0, 0.0]])
+    v = np.array([3.0, 2.9, 1.0, 2.0])
+    assert value.peaks(v, xy, np.arange(4), 2, radius_m=300.0).tolist() == [0, 3]
+    assert value.peaks(v, xy, np.arange(4), 5, radius_m=300.0).tolist() == [0, 3, 2]
+    assert value.peaks(v, xy, np.arange(4), 2, radius_m=50.0).tolist() == [0, 1]
+
+
+def test_each_training_seed_learns_from_its_own_training_episodes(tmp_path):
+    cfg = RunConfig(scenario=scenario_path("district10"), seed=1, episodes=2, tasks=4, arrivals="poisson:30",
+                    hotspots="2", strategies=("vrp-centroids", *(f"vrp-value-s{s}" for s in (0, 1, 2))))
+    prepared = prepare(cfg)
+    jobs, _ = episode_jobs(prepared, tmp_path, {})
+    by = {j.strategy: j.history for j in jobs}
+    assert by["vrp-value-s1"] == by["vrp-centroids"] == request_history(prepared)  # run seed 1
+    assert by["vrp-value-s0"] == request_history(prepared, 0) != by["vrp-value-s2"]
+    tested = {(t.edge, t.pos, t.release_s) for _, ts, _ in prepared.plans for t in ts}
+    for s in ("vrp-value-s0", "vrp-value-s1", "vrp-value-s2"):
+        assert not tested & {(t.edge, t.pos, t.release_s) for t in by[s]}
