@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from pgmarl_sumo.analysis.gates import headroom_gate
+from pgmarl_sumo.analysis.gates import against_toughest, headroom_gate
 
 
 def frame(rows: dict[str, np.ndarray], failed: dict[str, list[int]] | None = None) -> pd.DataFrame:
@@ -38,3 +38,20 @@ def test_an_oracle_that_fails_more_episodes_never_passes():
     g = headroom_gate(df, "metric", "oracle", ["ref"], "ref")
     assert g.high < 0.92 and g.oracle_failed == 1 and not g.passes
     assert g.oracle_success == 0.95 and g.toughest_success == 1.0
+
+
+def test_a_learned_row_beats_only_below_the_stricter_threshold():
+    jitter = np.random.default_rng(1).uniform(0.99, 1.01, 20)
+    df = frame({"ref": BASE, "fair": BASE * 0.9, "close": BASE * 0.9 * 0.97 * jitter,
+                "clear": BASE * 0.9 * 0.85 * jitter, "oracle": BASE * 0.6})
+    t = against_toughest(df, "metric", ["ref", "fair"], "ref", "oracle")
+    assert t.attrs["toughest"] == "fair"
+    assert t.loc["close", "ratio_high"] < 1 and not t.loc["close", "beats"]  # below 1, not below 0.95
+    assert t.loc["clear", "beats"] and not t.loc["fair", "beats"]
+    assert np.isclose(t.loc["fair", "oracle_ratio"], 0.9 / 0.6)
+
+
+def test_a_learned_row_that_fails_more_never_beats():
+    df = frame({"ref": BASE, "learned": BASE * 0.5, "oracle": BASE * 0.4}, failed={"learned": [0]})
+    t = against_toughest(df, "metric", ["ref"], "ref", "oracle")
+    assert t.loc["learned", "ratio_high"] < 0.95 and not t.loc["learned", "beats"]
