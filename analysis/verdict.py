@@ -1,9 +1,10 @@
 """The verdict a SUMO run's report opens with: who is best against each reference strategy, by how
 much, who failed how often, and a compact table of what a traffic engineer reads first.
 
-:func:`verdict` takes a run's ``episodes`` records. Every makespan figure follows one rule: a
-failed episode (tasks left) counts at the horizon, as ``makespan_s`` records it, and an episode
-that crashed (a non-empty ``error``) counts in none. The paired measure is the primary one of
+:func:`verdict` takes a run's ``episodes`` records and the measure: ``makespan_s``, or
+``completion_mean_s`` for a run whose tasks arrive. Every figure follows one rule: a failed episode
+(tasks left) counts at the horizon, as the records hold it, and an episode that crashed (a non-empty
+``error``) counts in none. The paired measure is the primary one of
 :func:`~pgmarl_sumo.analysis.paired.paired_comparison` over the episodes both strategies ran;
 "beats" needs its whole interval below 1 and a success rate not lower. Intervals follow
 :mod:`pgmarl_sumo.analysis.stats` (none below :data:`~pgmarl_sumo.analysis.stats.MIN_N` episodes).
@@ -25,6 +26,8 @@ __all__ = ["REFERENCES", "Verdict", "verdict"]
 
 REFERENCES: tuple[str, ...] = ("hungarian-bfs-replan", "nexthop")
 """The strategies every other one is measured against, when the run has them."""
+MEASURES = {"makespan_s": "makespan", "completion_mean_s": "mean completion"}
+"""The measures a verdict may be taken by, and their words."""
 _SAME = 1e-9
 
 
@@ -65,6 +68,8 @@ class Verdict:
     """Per strategy: (episodes that failed, episodes run, episodes crashed)."""
     table: pd.DataFrame
     horizon_s: float
+    measure: str = "makespan"
+    """The measure's words (:data:`MEASURES`)."""
 
     def _count(self, name: str) -> str:
         failed, ran, crashed = self.failed[name]
@@ -82,10 +87,10 @@ class Verdict:
             over = f"geometric mean over {a.n_paired} paired episodes"
             failures = ", ".join(self._count(n) for n in (*a.best, a.reference))
             if a.ratio < 1:
-                found = (f"{who} {'tie as' if len(a.best) > 1 else 'is'} best, makespan ×{a.ratio_text()} of "
+                found = (f"{who} {'tie as' if len(a.best) > 1 else 'is'} best, {self.measure} ×{a.ratio_text()} of "
                          f"the reference's ({100 * (1 - a.ratio):.0f}% shorter; {over}): {a.outcome()}.")
             else:
-                found = (f"no strategy was faster; the closest, {who}, took ×{a.ratio_text()} its makespan "
+                found = (f"no strategy was faster; the closest, {who}, took ×{a.ratio_text()} its {self.measure} "
                          f"({over}).")
             out.append(f"{head}{found} Failed episodes: {failures}.")
         return out
@@ -97,11 +102,12 @@ class Verdict:
 
     def rule(self) -> str:
         """The one rule for failed episodes, stated once."""
-        return (f"A failed episode (tasks left at the horizon) counts at the horizon, {self.horizon_s:g} s, "
-                "in every makespan figure of this report unless a table says 'both finished'; a crashed "
+        left = "counts at the horizon" if self.measure == "makespan" else "counts its tasks left at the horizon"
+        return (f"A failed episode (tasks left at the horizon) {left}, {self.horizon_s:g} s, in every "
+                f"{self.measure} figure of this report unless a table says 'both finished'; a crashed "
                 "episode (an error) counts in none and is listed under the failed episodes. ÷ X: the "
-                "geometric mean of the per-episode makespan ratio to X over the episodes both ran, with a "
-                f"95% bootstrap interval. {INTERVAL_NOTE}")
+                f"geometric mean of the per-episode {self.measure} ratio to X over the episodes both ran, with "
+                f"a 95% bootstrap interval. {INTERVAL_NOTE}")
 
     def markdown(self) -> str:
         """The verdict as markdown: the sentences, the failures, the table and the rule."""
@@ -120,7 +126,7 @@ class Verdict:
             elif a.ratio >= 1:
                 first = f"against {a.reference}: none faster; the closest, {best}, x{a.ratio_text()} {over}"
             else:
-                first = (f"best against {a.reference}: {best}, makespan x{a.ratio_text()} "
+                first = (f"best against {a.reference}: {best}, {self.measure} x{a.ratio_text()} "
                          f"({100 * (1 - a.ratio):.0f}% shorter) {over}; {a.outcome()}")
         return [first, self.failures().replace("`", "")]
 
@@ -136,13 +142,15 @@ def _number(value: float, fmt: str) -> str:
 
 
 def verdict(episodes: pd.DataFrame, *, horizon_s: float, references: tuple[str, ...] = REFERENCES,
-            seed: int = 0) -> Verdict:
-    """The verdict of a run's ``episodes`` (see the module docstring); ``seed`` seeds the bootstrap."""
+            seed: int = 0, metric: str = "makespan_s") -> Verdict:
+    """The verdict of a run's ``episodes`` by ``metric`` (one of :data:`MEASURES`; see the module
+    docstring); ``seed`` seeds the bootstrap."""
+    measure = MEASURES[metric]
     crashed = is_failed(episodes)
     ran = episodes[~crashed].assign(success=lambda d: as_bool(d["success"]), _ran=True)
     names = list(episodes["strategy"].drop_duplicates())
     refs = [r for r in references if r in set(ran["strategy"])]
-    paired = {r: paired_comparison(ran, "makespan_s", r, ok="_ran", seed=seed) for r in refs}
+    paired = {r: paired_comparison(ran, metric, r, ok="_ran", seed=seed) for r in refs}
     groups = {n: ran[ran["strategy"] == n] for n in names}
     rate = {n: g["success"].mean() if len(g) else np.nan for n, g in groups.items()}
     failed = {n: (int((~g["success"]).sum()), len(g), int((crashed & (episodes["strategy"] == n)).sum()))
@@ -171,14 +179,14 @@ def verdict(episodes: pd.DataFrame, *, horizon_s: float, references: tuple[str, 
         cells = {"strategy": n, "n": m,
                  "success [95% CI]": interval(k / m if m else np.nan, low, high, m, ".0%"),
                  "failed": f"{failed[n][0]}/{m}{crashes}",
-                 "makespan median (s)": _number(g["makespan_s"].median(), ".0f")}
+                 f"{measure} median (s)": _number(g[metric].median(), ".0f")}
         for r in refs:
             p = paired[r].loc[n] if n in paired[r].index else None
-            cells[f"makespan ÷ {r} [95% CI]"] = (
+            cells[f"{measure} ÷ {r} [95% CI]"] = (
                 "1 (reference)" if n == r else "n/a" if p is None else
                 _ratio(p.ratio_gmean, p.ratio_low, p.ratio_high, int(p.n_paired)))
         cells["tasks done"] = f"{int(g['tasks_done'].sum())}/{int(g['n_tasks'].sum())}" if m else "n/a"
         cells["fleet lost / episode"] = _number(g["fleet_lost"].mean(), ".2g")
         cells["background time loss / episode (s)"] = _number(g["background_time_loss_s"].mean(), ",.0f")
         rows.append(cells)
-    return Verdict(tuple(against), failed, pd.DataFrame(rows), float(horizon_s))
+    return Verdict(tuple(against), failed, pd.DataFrame(rows), float(horizon_s), measure)

@@ -131,10 +131,12 @@ class SumoReport:
 
     def verdict(self):
         """Who is best against each reference strategy, who failed, the compact table
-        (:func:`pgmarl_sumo.analysis.verdict.verdict`)."""
+        (:func:`pgmarl_sumo.analysis.verdict.verdict`): by makespan, or by the mean completion time
+        when the tasks arrive during the episode."""
         from pgmarl_sumo.analysis.verdict import verdict
 
-        return verdict(self.episodes, horizon_s=self.config.horizon_s, seed=self.config.seed)
+        metric = "completion_mean_s" if self.config.arrivals != "none" else "makespan_s"
+        return verdict(self.episodes, horizon_s=self.config.horizon_s, seed=self.config.seed, metric=metric)
 
     def simulated_s(self) -> tuple[float, float]:
         """The simulated time of every episode: (begin, end) in SUMO seconds."""

@@ -90,6 +90,20 @@ def test_a_run_without_a_reference_says_so() -> None:
     assert list(v.table.columns[:5]) == ["strategy", "n", "success [95% CI]", "failed", "makespan median (s)"]
 
 
+
+def test_a_run_whose_tasks_arrive_is_judged_by_completion_time() -> None:
+    # Equal makespans (the last release holds them), pgmarl's tasks done sooner after release.
+    records = _episodes({"hungarian-bfs-replan": REF, "pgmarl": REF})
+    records["completion_mean_s"] = np.where(records.strategy == "pgmarl", 60.0, 100.0) + records.episode
+    by_makespan = verdict(records, horizon_s=HORIZON)
+    by_completion = verdict(records, horizon_s=HORIZON, metric="completion_mean_s")
+    assert by_makespan.against[0].ratio == pytest.approx(1.0) and not by_makespan.against[0].beats
+    a = by_completion.against[0]
+    assert a.best == ("pgmarl",) and a.ratio < 0.7 and a.beats
+    assert "best, mean completion ×" in by_completion.sentences()[0]
+    assert "mean completion median (s)" in by_completion.table.columns
+    assert "in every mean completion figure" in by_completion.rule()
+
 def test_the_report_opens_with_the_verdict_and_folds_the_rest(tmp_path) -> None:
     v = verdict(_episodes({"hungarian-bfs-replan": REF, "pgmarl": [m * 0.8 for m in REF]}), horizon_s=HORIZON)
     (tmp_path / "summary.md").write_text(f"# Run\n\nOne line.\n\n## Verdict\n\n{v.markdown()}\n\n"
@@ -100,3 +114,17 @@ def test_the_report_opens_with_the_verdict_and_folds_the_rest(tmp_path) -> None:
     assert page.index("<h2>Run</h2>") < verdict_at < details_at
     assert page.index("Every strategy") > details_at  # the full tables follow, collapsed
     assert page[verdict_at:details_at].count("<table>") == 1
+
+
+@pytest.mark.parametrize(("arrivals", "measure"), [("none", "makespan"), ("poisson:30", "mean completion")])
+def test_a_runs_report_takes_its_verdict_by_the_measure_its_tasks_call_for(arrivals, measure) -> None:
+    from pgmarl_sumo import RunConfig
+    from pgmarl_sumo.runs.sumo_run import SumoReport
+
+    records = _episodes({"hungarian-bfs-replan": REF, "pgmarl": REF})
+    records["completion_mean_s"] = np.where(records.strategy == "pgmarl", 60.0, 100.0) + records.episode
+    empty = pd.DataFrame()
+    report = SumoReport(RunConfig(scenario="district10", episodes=6, arrivals=arrivals), records, empty, empty,
+                        pd.DataFrame(columns=["target"]), {}, empty, empty, empty)
+    v = report.verdict()
+    assert v.measure == measure and v.against[0].beats == (measure == "mean completion")
