@@ -59,6 +59,7 @@ def against_toughest(df: pd.DataFrame, metric: str, fair: list[str], reference: 
     table["beats"] = table["verdict"] == BEATS
     table["mean"] = df.groupby(by)[metric].mean()
     to_oracle = paired_comparison(df, metric, oracle, by=by)
-    table[["oracle_ratio", "oracle_low", "oracle_high"]] = to_oracle[["ratio_gmean", "ratio_low", "ratio_high"]]
+    columns = {"ratio_gmean": "oracle_ratio", "ratio_low": "oracle_low", "ratio_high": "oracle_high"}
+    table[list(columns.values())] = to_oracle[list(columns)]
     table.attrs["toughest"] = toughest
     return table

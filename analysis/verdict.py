@@ -87,11 +87,12 @@ class Verdict:
             over = f"geometric mean over {a.n_paired} paired episodes"
             failures = ", ".join(self._count(n) for n in (*a.best, a.reference))
             if a.ratio < 1:
-                found = (f"{who} {'tie as' if len(a.best) > 1 else 'is'} best, {self.measure} ×{a.ratio_text()} of "
-                         f"the reference's ({100 * (1 - a.ratio):.0f}% shorter; {over}): {a.outcome()}.")
+                found = (f"{who} {'tie as' if len(a.best) > 1 else 'is'} best, {self.measure} "
+                         f"×{a.ratio_text()} of the reference's ({100 * (1 - a.ratio):.0f}% shorter; "
+                         f"{over}): {a.outcome()}.")
             else:
-                found = (f"no strategy was faster; the closest, {who}, took ×{a.ratio_text()} its {self.measure} "
-                         f"({over}).")
+                found = (f"no strategy was faster; the closest, {who}, took ×{a.ratio_text()} its "
+                         f"{self.measure} ({over}).")
             out.append(f"{head}{found} Failed episodes: {failures}.")
         return out
 
@@ -102,12 +103,13 @@ class Verdict:
 
     def rule(self) -> str:
         """The one rule for failed episodes, stated once."""
-        left = "counts at the horizon" if self.measure == "makespan" else "counts its tasks left at the horizon"
+        left = ("counts at the horizon" if self.measure == "makespan"
+                else "counts its tasks left at the horizon")
         return (f"A failed episode (tasks left at the horizon) {left}, {self.horizon_s:g} s, in every "
                 f"{self.measure} figure of this report unless a table says 'both finished'; a crashed "
                 "episode (an error) counts in none and is listed under the failed episodes. ÷ X: the "
-                f"geometric mean of the per-episode {self.measure} ratio to X over the episodes both ran, with "
-                f"a 95% bootstrap interval. {INTERVAL_NOTE}")
+                f"geometric mean of the per-episode {self.measure} ratio to X over the episodes both ran, "
+                f"with a 95% bootstrap interval. {INTERVAL_NOTE}")
 
     def markdown(self) -> str:
         """The verdict as markdown: the sentences, the failures, the table and the rule."""

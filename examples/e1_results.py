@@ -47,7 +47,8 @@ def main() -> None:
         for name in part.strategy.unique():
             r = t.loc[name]
             print(f"| `{name}` | {r['mean']:.1f} | {r.success:.0%} | "
-                  f"{interval(r.ratio_gmean, r.ratio_low, r.ratio_high)} | {r.wins} / {r.ties} / {r.losses} | "
+                  f"{interval(r.ratio_gmean, r.ratio_low, r.ratio_high)} | "
+                  f"{r.wins} / {r.ties} / {r.losses} | "
                   f"{r.only_it_failed} / {r.only_reference_failed} | {r.verdict} | "
                   f"{interval(r.oracle_ratio, r.oracle_low, r.oracle_high)} |")
         present = [name for name in learned if name in t.index]
