@@ -148,6 +148,11 @@ def collisions_box(eval: pd.DataFrame) -> Figure:
     return _box_figure(eval, "collisions", "Safety: collisions per test episode")
 
 
+#: the record columns in which what was left undone counts at the horizon, and how the title says so
+AT_THE_HORIZON = {"makespan_s": " (failed at the horizon)",
+                  "completion_mean_s": " (undone tasks at the horizon)"}
+
+
 def episode_boxes(
     episodes: pd.DataFrame,
     metrics: Sequence[str] = ("makespan_s", "distance_m", "conflicts"),
@@ -162,7 +167,7 @@ def episode_boxes(
     for ax, metric in zip(axes, metrics, strict=True):
         _strategy_boxes(ax, episodes, metric, label=str, horizontal=True)
         ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
-        ax.set_title(metric_label(metric) + (" (failed at the horizon)" if metric == "makespan_s" else ""),
+        ax.set_title(metric_label(metric) + AT_THE_HORIZON.get(metric, ""),
                      fontsize="medium")
         ax.set_xlabel("")
     suffix = f" ({n_failed} crashed episode(s) excluded)" if n_failed else ""

@@ -24,6 +24,7 @@ METRIC_LABELS = {
     "return": "Episode return",
     "exec_s": "Execution time (s)",
     "makespan_s": "Makespan (s)",
+    "completion_mean_s": "Mean completion time (s)",
     "distance_m": "Distance driven (m)",
     "conflicts": "Fleet conflicts per episode",
     "fleet_lost": "Fleet vehicles lost per episode",

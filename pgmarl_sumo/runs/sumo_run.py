@@ -129,6 +129,11 @@ class SumoReport:
 
         return markdown_html(f"#### {self.config.scenario.stem}: verdict\n\n{self.verdict().markdown()}")
 
+    def box_metrics(self) -> tuple[str, ...]:
+        """The box plot's panels: the verdict's measure first (the completion time when tasks arrive)."""
+        first = ("completion_mean_s",) if self.config.arrivals != "none" else ()
+        return (*first, "makespan_s", "distance_m", "conflicts")
+
     def verdict(self):
         """Who is best against each reference strategy, who failed, the compact table
         (:func:`pgmarl_sumo.analysis.verdict.verdict`): by makespan, or by the mean completion time
@@ -245,7 +250,7 @@ class SumoReport:
             for s, part in (first.groupby("strategy", sort=False) if first is not None else ())
         }
         return {
-            **({"boxes": figures.episode_boxes(ok)} if len(ok) else {}),
+            **({"boxes": figures.episode_boxes(ok, self.box_metrics())} if len(ok) else {}),
             "map": figures.network_map(self.edges, closures, self.depots, self.task_points,
                                        title=f"{stem}: closures, depots, tasks"),
             "closures": figures.closure_timeline(closures, self.config.horizon_s,

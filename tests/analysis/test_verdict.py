@@ -117,14 +117,16 @@ def test_the_report_opens_with_the_verdict_and_folds_the_rest(tmp_path) -> None:
 
 
 @pytest.mark.parametrize(("arrivals", "measure"), [("none", "makespan"), ("poisson:30", "mean completion")])
-def test_a_runs_report_takes_its_verdict_by_the_measure_its_tasks_call_for(arrivals, measure) -> None:
+def test_a_runs_report_leads_with_the_measure_its_tasks_call_for(arrivals, measure) -> None:
     from pgmarl_sumo import RunConfig
     from pgmarl_sumo.runs.sumo_run import SumoReport
 
     records = _episodes({"hungarian-bfs-replan": REF, "pgmarl": REF})
     records["completion_mean_s"] = np.where(records.strategy == "pgmarl", 60.0, 100.0) + records.episode
     empty = pd.DataFrame()
-    report = SumoReport(RunConfig(scenario="district10", episodes=6, arrivals=arrivals), records, empty, empty,
-                        pd.DataFrame(columns=["target"]), {}, empty, empty, empty)
+    cfg = RunConfig(scenario="district10", episodes=6, arrivals=arrivals)
+    report = SumoReport(cfg, records, empty, empty, pd.DataFrame(columns=["target"]), {}, empty, empty, empty)
     v = report.verdict()
     assert v.measure == measure and v.against[0].beats == (measure == "mean completion")
+    assert (report.box_metrics()[0] == "completion_mean_s") == (measure == "mean completion")
+    assert "makespan_s" in report.box_metrics()  # the makespan stays beside it
