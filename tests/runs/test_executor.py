@@ -450,11 +450,13 @@ def test_an_option_added_later_changes_no_key_until_it_is_set():
 
     job = Job(strategy="pgmarl", episode=0, seed=1, sumocfg="a.sumocfg", tasks=(Task("t", "e", 1.0, 2.0),),
               depots=(("e", 0.5),), closures=(Closure("e", 0.0, 9.0),), static_closures=(), horizon_s=60.0)
-    later = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s", "history")
+    later = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s", "history", "arrivals",
+             "hotspots")
     before = {k: v for k, v in dataclasses.asdict(job).items() if k not in later}
     assert job_key("x", job) == job_key("x", before)
     assert job_key("x", dataclasses.replace(job, switch_margin=0.2)) != job_key("x", job)
     assert job_key("x", dataclasses.replace(job, objective="completion")) != job_key("x", job)
+    assert job_key("x", dataclasses.replace(job, arrivals="poisson:30")) != job_key("x", job)
     assert job_key("x", dataclasses.replace(job, seed=2)) != job_key("x", job)
 
 
