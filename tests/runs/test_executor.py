@@ -439,6 +439,11 @@ def test_ablation_seeds_in_worker_processes_give_the_same_records():
     assert sorted(set(here.records.seed)) == [4, 5]
 
 
+#: the job fields added after results were first saved, keyed only when set
+LATER_OPTIONS = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s", "history", "arrivals",
+                 "hotspots")
+
+
 def test_an_option_added_later_changes_no_key_until_it_is_set():
     """Results saved before an option existed keep their keys; setting it gives new ones."""
     import dataclasses
@@ -450,9 +455,7 @@ def test_an_option_added_later_changes_no_key_until_it_is_set():
 
     job = Job(strategy="pgmarl", episode=0, seed=1, sumocfg="a.sumocfg", tasks=(Task("t", "e", 1.0, 2.0),),
               depots=(("e", 0.5),), closures=(Closure("e", 0.0, 9.0),), static_closures=(), horizon_s=60.0)
-    later = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s", "history", "arrivals",
-             "hotspots")
-    before = {k: v for k, v in dataclasses.asdict(job).items() if k not in later}
+    before = {k: v for k, v in dataclasses.asdict(job).items() if k not in LATER_OPTIONS}
     assert job_key("x", job) == job_key("x", before)
     assert job_key("x", dataclasses.replace(job, switch_margin=0.2)) != job_key("x", job)
     assert job_key("x", dataclasses.replace(job, objective="completion")) != job_key("x", job)
@@ -473,8 +476,7 @@ def test_an_option_whose_default_changed_the_rule_keys_the_new_rule_and_keeps_th
               depots=(("e", 0.5),), closures=(), static_closures=(), horizon_s=60.0)
     assert job.ties == "held"
     old = dataclasses.replace(job, ties="solver")
-    later = ("switch_margin", "ties", "objective", "vrp_effort", "vrp_time_limit_s", "history")
-    before = {k: v for k, v in dataclasses.asdict(old).items() if k not in later}
+    before = {k: v for k, v in dataclasses.asdict(old).items() if k not in ("ties", *LATER_OPTIONS)}
     assert job_key("x", old) == job_key("x", before)
     assert job_key("x", job) != job_key("x", old)
 
