@@ -48,6 +48,7 @@ nav:
   - Results:
       - Overview: results/index.md
       - "SUMO: an equal race": results/sumo-race.md
+      - "SUMO: a race worth running": results/race.md
       - "SUMO: closure information": results/closure-info.md
       - "SUMO: the study": results/study.md
       - "Policies across worlds": results/policies.md
