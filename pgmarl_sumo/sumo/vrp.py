@@ -51,7 +51,8 @@ class VrpController(ReplanController):
         self.waits_for: dict[int, int] = {}
         """Free vehicles whose first planned task is not released yet: that task."""
         self.phantom_posts: dict[int, int] = {}
-        """Vehicles whose plan holds a phantom: the arc of its first (:meth:`_solve`)."""
+        """Vehicles whose plan holds a phantom: the arc of the first, where the vehicle waits once its
+        tasks are done (:meth:`_solve`)."""
         self.solve_s: list[float] = []
         """Seconds of each solve."""
         self.timeouts = 0
@@ -139,9 +140,7 @@ class VrpController(ReplanController):
         self.solve_s.append(time.perf_counter() - began)
         self.timeouts += stopped
         self.sequences = {}
-        self.phantom_posts: dict[int, int] = {}
-        """Vehicles whose plan holds a phantom: the arc of their first (where they wait once their tasks
-        are done)."""
+        self.phantom_posts = {}
         for i, (v, route) in enumerate(zip(planners.tolist(), routes, strict=True)):
             first = [int(state.target[v])] if committed[i] else []
             # a first leg the vehicle has no route for (the solver had to place an unreachable pair)
