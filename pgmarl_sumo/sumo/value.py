@@ -59,12 +59,16 @@ DEFAULT_SPEED_MPS = 13.89
 
 
 def split_episodes(history: tuple[Task, ...]) -> list[tuple[Task, ...]]:
-    """The history's requests per training episode: each episode's ids start again at ``t0``."""
+    """The history's requests per training episode: an episode ends where a task id comes again (the
+    drawn ids start at ``t0`` in every episode; a tasks file repeats its own)."""
     out: list[list[Task]] = []
+    seen: set[str] = set()
     for task in history:
-        if not out or task.task_id == "t0":
+        if not out or task.task_id in seen:
             out.append([])
+            seen = set()
         out[-1].append(task)
+        seen.add(task.task_id)
     return [tuple(e) for e in out]
 
 

@@ -32,6 +32,9 @@ def learned(history, n_bins=3, **td):
 
 def test_the_history_splits_into_its_episodes():
     assert [len(e) for e in value.split_episodes(corner_history(4))] == [2, 2, 2, 2]
+    from_a_file = tuple(Task(name, edge, 50.0, 10.0) for _ in range(3)
+                        for name, edge in zip("ab", CORNER, strict=True))
+    assert [len(e) for e in value.split_episodes(from_a_file)] == [2, 2, 2]  # ids that never say t0
 
 
 def test_free_flow_time_from_a_tasks_source_junction_is_along_its_edge():
