@@ -212,11 +212,11 @@ def _makespan(inst: VrpInstance, start: list[list[int]], iterations: int, time_l
 MOVES = ("use_relocate", "use_exchange", "use_cross", "use_two_opt", "use_or_opt")
 
 
-def _completion(inst: VrpInstance, start: list[list[int]], solutions: int,
-                time_limit_s: float) -> list[list[int]]:
-    """Guided local search on the sum of arrival times (soft upper bounds of 0), ties by total work."""
-    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
-    from ortools.util import optional_boolean_pb2
+def ortools_model(inst: VrpInstance):
+    """OR-Tools' routing model of ``inst``: each vehicle from its own start node to one sink free of cost,
+    the arc cost the travel plus the service at the task left (solver units). Returns the index
+    manager, the model, the registered transit callback and the transit matrix."""
+    from ortools.constraint_solver import pywrapcp
 
     n, m = inst.n_vehicles, inst.n_tasks
     sink, size = m + n, m + n + 1
@@ -231,16 +231,16 @@ def _completion(inst: VrpInstance, start: list[list[int]], solutions: int,
     routing = pywrapcp.RoutingModel(manager)
     cost = routing.RegisterTransitMatrix(transit.tolist())
     routing.SetArcCostEvaluatorOfAllVehicles(cost)
-    free_at, ready = _units(inst.free_at), _units(inst.ready())
-    horizon = int(max(free_at.max(), ready.max(initial=0)) + min(transit.sum(), NO_ROUTE)) + 1
-    # a vehicle may wait (slack) only where a release lies ahead
-    routing.AddDimension(cost, 0 if inst.released else horizon, horizon, False, "time")
-    clock = routing.GetDimensionOrDie("time")
-    for i in range(n):
-        clock.CumulVar(routing.Start(i)).SetValue(int(free_at[i]))
-    for k in range(m):
-        clock.CumulVar(manager.NodeToIndex(k)).SetMin(int(ready[k]))
-        clock.SetCumulVarSoftUpperBound(manager.NodeToIndex(k), 0, PRIMARY_WEIGHT)
+    return manager, routing, cost, transit
+
+
+def ortools_search(manager, routing, start: list[list[int]], solutions: int,
+                   time_limit_s: float) -> list[list[int]] | None:
+    """Guided local search with :data:`MOVES` from ``start``, at most ``solutions`` solutions and
+    ``time_limit_s`` seconds: the routes found (tasks of the instance), or None."""
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+    from ortools.util import optional_boolean_pb2
+
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     moves = params.local_search_operators
@@ -252,15 +252,34 @@ def _completion(inst: VrpInstance, start: list[list[int]], solutions: int,
     found = routing.SolveFromAssignmentWithParameters(
         routing.ReadAssignmentFromRoutes([[manager.NodeToIndex(k) for k in r] for r in start], True), params)
     if found is None:
-        return start
+        return None
     routes = []
-    for i in range(n):
+    for i in range(routing.vehicles()):
         route, index = [], found.Value(routing.NextVar(routing.Start(i)))
         while not routing.IsEnd(index):
             route.append(manager.IndexToNode(index))
             index = found.Value(routing.NextVar(index))
         routes.append(route)
     return routes
+
+
+def _completion(inst: VrpInstance, start: list[list[int]], solutions: int,
+                time_limit_s: float) -> list[list[int]]:
+    """Guided local search on the sum of arrival times (soft upper bounds of 0), ties by total work."""
+    n, m = inst.n_vehicles, inst.n_tasks
+    manager, routing, cost, transit = ortools_model(inst)
+    free_at, ready = _units(inst.free_at), _units(inst.ready())
+    horizon = int(max(free_at.max(), ready.max(initial=0)) + min(transit.sum(), NO_ROUTE)) + 1
+    # a vehicle may wait (slack) only where a release lies ahead
+    routing.AddDimension(cost, 0 if inst.released else horizon, horizon, False, "time")
+    clock = routing.GetDimensionOrDie("time")
+    for i in range(n):
+        clock.CumulVar(routing.Start(i)).SetValue(int(free_at[i]))
+    for k in range(m):
+        clock.CumulVar(manager.NodeToIndex(k)).SetMin(int(ready[k]))
+        clock.SetCumulVarSoftUpperBound(manager.NodeToIndex(k), 0, PRIMARY_WEIGHT)
+    routes = ortools_search(manager, routing, start, solutions, time_limit_s)
+    return start if routes is None else routes
 
 
 def solve(inst: VrpInstance, objective: Objective, *, effort: int = 20, time_limit_s: float = 5.0,

@@ -55,41 +55,10 @@ def instances(scenario: str, fleet: int, tasks: int, count: int, seed: int) -> l
 
 def ortools_makespan(inst: VrpInstance, start: list[list[int]], solutions: int, limit_s: float):
     """OR-Tools with the makespan as a global span cost, from ``start``."""
-    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
-    from ortools.util import optional_boolean_pb2
-
-    n, m = inst.n_vehicles, inst.n_tasks
-    sink, size = m + n, m + n + 1
-    transit = np.full((size, size), vrp.NO_ROUTE, dtype=np.int64)
-    service = vrp._units(inst.service)
-    transit[:m, :m] = np.minimum(vrp._units(inst.between) + service[:, None], vrp.NO_ROUTE)
-    transit[m:m + n, :m] = vrp._units(inst.start)
-    transit[:m, sink] = service
-    transit[m:m + n, sink] = 0
-    np.fill_diagonal(transit, 0)
-    manager = pywrapcp.RoutingIndexManager(size, n, [m + i for i in range(n)], [sink] * n)
-    routing = pywrapcp.RoutingModel(manager)
-    cost = routing.RegisterTransitMatrix(transit.tolist())
-    routing.SetArcCostEvaluatorOfAllVehicles(cost)
+    manager, routing, cost, transit = vrp.ortools_model(inst)
     routing.AddDimension(cost, 0, int(min(transit.sum(), vrp.NO_ROUTE)) + 1, True, "time")
     routing.GetDimensionOrDie("time").SetGlobalSpanCostCoefficient(vrp.PRIMARY_WEIGHT)
-    params = pywrapcp.DefaultRoutingSearchParameters()
-    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
-    for f in params.local_search_operators.DESCRIPTOR.fields:
-        setattr(params.local_search_operators, f.name, optional_boolean_pb2.BOOL_TRUE if f.name in vrp.MOVES
-                else optional_boolean_pb2.BOOL_FALSE)
-    params.solution_limit = solutions
-    params.time_limit.FromMilliseconds(int(limit_s * 1000))
-    found = routing.SolveFromAssignmentWithParameters(
-        routing.ReadAssignmentFromRoutes([[manager.NodeToIndex(k) for k in r] for r in start], True), params)
-    routes = []
-    for i in range(n):
-        route, index = [], found.Value(routing.NextVar(routing.Start(i)))
-        while not routing.IsEnd(index):
-            route.append(manager.IndexToNode(index))
-            index = found.Value(routing.NextVar(index))
-        routes.append(route)
-    return routes
+    return vrp.ortools_search(manager, routing, start, solutions, limit_s)
 
 
 def main() -> None:
