@@ -4,10 +4,12 @@ A :class:`VrpInstance` holds costs from each vehicle's start to each task, betwe
 service time, the time each vehicle is free at its start and, optionally, each task's release (the
 earliest start of its service: a vehicle that comes sooner waits; routes are open: a vehicle ends at
 its last task). Two objectives: ``makespan`` (the latest end of any vehicle's sequence) and
-``completion`` (the sum of the tasks' service ends). :func:`solve` states each with the solver that
-does it well (``benchmarks/bench_vrp.py``): the makespan with PyVRP's hybrid genetic search, whose
-objective is a sum, as a bisection over a shift duration every route must keep; the completion sum
-with OR-Tools' routing library (soft bounds on the arrival times). Both start from a previous plan
+``completion`` (the sum of the tasks' service ends), to which an instance may add a cost for where each
+route ends (``terminal``: what leaving a vehicle there costs, in the objective's unit; completion
+only). :func:`solve` states each with the solver that does it well (``benchmarks/bench_vrp.py``): the
+makespan with PyVRP's hybrid genetic search, whose objective is a sum, as a bisection over a shift
+duration every route must keep; the completion sum with OR-Tools' routing library (soft bounds on the
+arrival times). Both start from a previous plan
 completed earliest-end first (:func:`append_greedily`) and are bounded by iterations or solutions
 (deterministic for a seed) and a wall-clock safety limit. :func:`exact_cost` is the exact dynamic
 program over subsets for small instances (the test oracle); :func:`plan_cost` evaluates sequences.
@@ -39,13 +41,16 @@ BISECTION_TOLERANCE = 0.005
 class VrpInstance:
     """Open-route VRP data: ``start[i, k]`` from vehicle i's start to task k, ``between[j, k]`` from task j
     to task k, ``service[k]``, ``free_at[i]`` (when vehicle i is free at its start), ``release[k]`` (no
-    service of task k starts before it; None: every task is released)."""
+    service of task k starts before it; None: every task is released), ``terminal`` (``(vehicles +
+    tasks,)``, non-negative: the cost of a route that ends at vehicle i's start, entry i, or at task k,
+    entry vehicles + k; None: no such cost)."""
 
     start: np.ndarray
     between: np.ndarray
     service: np.ndarray
     free_at: np.ndarray
     release: np.ndarray | None = None
+    terminal: np.ndarray | None = None
 
     @property
     def released(self) -> bool:
@@ -66,8 +71,9 @@ class VrpInstance:
 
 
 def plan_cost(inst: VrpInstance, routes: list[list[int]], objective: Objective) -> float:
-    """The objective of ``routes`` (one task sequence per vehicle)."""
+    """The objective of ``routes`` (one task sequence per vehicle), the terminal costs included."""
     ends, completions, ready = [], [], inst.ready()
+    terminal = 0.0
     for i, route in enumerate(routes):
         t, here = float(inst.free_at[i]), None
         for k in route:
@@ -76,7 +82,9 @@ def plan_cost(inst: VrpInstance, routes: list[list[int]], objective: Objective) 
             completions.append(t)
             here = k
         ends.append(t)
-    return max(ends, default=0.0) if objective == "makespan" else float(np.sum(completions))
+        if inst.terminal is not None:
+            terminal += float(inst.terminal[i if here is None else inst.n_vehicles + here])
+    return max(ends, default=0.0) if objective == "makespan" else float(np.sum(completions)) + terminal
 
 
 def _latencies(start: np.ndarray, between: np.ndarray, service: np.ndarray) -> np.ndarray:
@@ -104,9 +112,10 @@ def _latencies(start: np.ndarray, between: np.ndarray, service: np.ndarray) -> n
 
 def exact_cost(inst: VrpInstance, objective: Objective) -> float:
     """The optimum of ``inst`` by dynamic programming over subsets (exponential: small instances only;
-    ``ValueError`` for an instance with releases ahead, whose waits the program does not model)."""
-    if not inst.released:
-        raise ValueError("exact_cost: the dynamic program does not model release times")
+    ``ValueError`` for an instance with releases ahead or terminal costs, which the program does not
+    model)."""
+    if not inst.released or inst.terminal is not None:
+        raise ValueError("exact_cost: the dynamic program models neither release times nor terminal costs")
     start = inst.start + inst.free_at[:, None]
     if objective == "makespan":
         walks = walk_costs(start, inst.between, inst.service)
@@ -212,10 +221,11 @@ def _makespan(inst: VrpInstance, start: list[list[int]], iterations: int, time_l
 MOVES = ("use_relocate", "use_exchange", "use_cross", "use_two_opt", "use_or_opt")
 
 
-def ortools_model(inst: VrpInstance):
-    """OR-Tools' routing model of ``inst``: each vehicle from its own start node to one sink free of cost,
-    the arc cost the travel plus the service at the task left (solver units). Returns the index
-    manager, the model, the registered transit callback and the transit matrix."""
+def ortools_model(inst: VrpInstance, terminal_weight: int = 1):
+    """OR-Tools' routing model of ``inst``: each vehicle from its own start node to one sink, the arc cost
+    the travel plus the service at the task left (solver units), and into the sink the instance's
+    terminal cost times ``terminal_weight`` (the transit, which a time dimension reads, leaves it out).
+    Returns the index manager, the model, the registered transit callback and the transit matrix."""
     from ortools.constraint_solver import pywrapcp
 
     n, m = inst.n_vehicles, inst.n_tasks
@@ -230,7 +240,16 @@ def ortools_model(inst: VrpInstance):
     manager = pywrapcp.RoutingIndexManager(size, n, [m + i for i in range(n)], [sink] * n)
     routing = pywrapcp.RoutingModel(manager)
     cost = routing.RegisterTransitMatrix(transit.tolist())
-    routing.SetArcCostEvaluatorOfAllVehicles(cost)
+    if inst.terminal is None:
+        routing.SetArcCostEvaluatorOfAllVehicles(cost)
+    else:
+        arc_cost = transit.copy()
+        ends = _units(np.asarray(inst.terminal, dtype=float)) * terminal_weight
+        arc_cost[:m, sink] += ends[n:]
+        arc_cost[m:m + n, sink] += ends[:n]
+        routing.SetArcCostEvaluatorOfAllVehicles(routing.RegisterTransitMatrix(arc_cost.tolist()))
+        for i in range(n):  # an empty route pays for where it leaves its vehicle too
+            routing.SetVehicleUsedWhenEmpty(True, i)
     return manager, routing, cost, transit
 
 
@@ -267,7 +286,7 @@ def _completion(inst: VrpInstance, start: list[list[int]], solutions: int,
                 time_limit_s: float) -> list[list[int]]:
     """Guided local search on the sum of arrival times (soft upper bounds of 0), ties by total work."""
     n, m = inst.n_vehicles, inst.n_tasks
-    manager, routing, cost, transit = ortools_model(inst)
+    manager, routing, cost, transit = ortools_model(inst, terminal_weight=PRIMARY_WEIGHT)
     free_at, ready = _units(inst.free_at), _units(inst.ready())
     horizon = int(max(free_at.max(), ready.max(initial=0)) + min(transit.sum(), NO_ROUTE)) + 1
     # a vehicle may wait (slack) only where a release lies ahead
@@ -288,7 +307,10 @@ def solve(inst: VrpInstance, objective: Objective, *, effort: int = 20, time_lim
     search before its ``effort`` (PyVRP iterations per bisection probe, or OR-Tools solutions): then
     the plan depends on the machine's speed. ``initial`` (tasks of the instance only) is completed by
     :func:`append_greedily`. A task no vehicle can reach still gets a place; the caller leaves those
-    out."""
+    out. Terminal costs need the ``completion`` objective (``ValueError`` otherwise: a makespan has no
+    sum to add them to)."""
+    if inst.terminal is not None and objective != "completion":
+        raise ValueError("terminal costs need the completion objective")
     start = append_greedily(inst, initial)
     if inst.n_tasks == 0:
         return start, False

@@ -88,3 +88,28 @@ def test_greedy_appends_where_a_service_ends_first():
                        np.array([1.0, 1.0]), np.zeros(2))
     assert append_greedily(inst) == [[0], [1]]
     assert append_greedily(inst, [[1], []]) == [[1], [0]]  # a kept plan, completed where it ends first
+
+
+def test_a_terminal_cost_changes_where_the_plan_leaves_its_vehicle():
+    """One vehicle, two tasks on a line 0 — a — b: without terminal costs it serves a then b; leaving it
+    at b costs more than the detour back, so it serves b first and ends at a."""
+    start = np.array([[10.0, 20.0]])
+    between = np.array([[0.0, 10.0], [10.0, 0.0]])
+    plain = VrpInstance(start, between, np.zeros(2), np.zeros(1))
+    assert solve(plain, "completion")[0] == [[0, 1]]
+    costly_b = VrpInstance(start, between, np.zeros(2), np.zeros(1), terminal=np.array([0.0, 0.0, 100.0]))
+    routes, _ = solve(costly_b, "completion")
+    assert routes == [[1, 0]]
+    assert plan_cost(costly_b, routes, "completion") == pytest.approx(20.0 + 30.0)
+    assert plan_cost(costly_b, [[0, 1]], "completion") == pytest.approx(10.0 + 20.0 + 100.0)
+    with pytest.raises(ValueError, match="completion"):
+        solve(costly_b, "makespan")
+
+
+def test_an_empty_route_pays_the_terminal_cost_of_its_vehicles_start():
+    """Two vehicles, one task nearer vehicle 0; vehicle 1 standing where it is costs a lot, so it serves."""
+    inst = VrpInstance(np.array([[10.0], [30.0]]), np.zeros((1, 1)), np.zeros(1), np.zeros(2))
+    assert solve(inst, "completion")[0] == [[0], []]
+    weighted = VrpInstance(inst.start, inst.between, inst.service, inst.free_at,
+                           terminal=np.array([0.0, 100.0, 0.0]))
+    assert solve(weighted, "completion")[0] == [[], [0]]
