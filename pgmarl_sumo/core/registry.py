@@ -24,6 +24,8 @@ class StrategyInfo:
     """Needs a trained policy."""
     default: bool = True
     """Run when no strategies are named."""
+    completion_only: bool = False
+    """Plans with weights only the ``completion`` objective sums."""
 
 
 STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
@@ -48,7 +50,15 @@ STRATEGIES: dict[str, StrategyInfo] = {s.name: s for s in (
                  default=False),
     *(StrategyInfo(f"vrp-value-s{seed}", ("sumo",), "vrp; a vehicle without a task waits at a peak of a "
                    "value V(junction, time bin) learned by TD(0) from the training episodes of training seed "
-                   f"{seed} (the learned row)", default=False) for seed in (0, 1, 2)),
+                   f"{seed}", default=False) for seed in (0, 1, 2)),
+    *(StrategyInfo(f"vrp-value-weighted-s{seed}", ("sumo",), f"vrp-value-s{seed} whose plan also pays "
+                   "--value-weight seconds per unit of V it gives up where it leaves a vehicle (the learned "
+                   "row; --objective completion)", default=False, completion_only=True)
+      for seed in (0, 1, 2)),
+    *(StrategyInfo(f"vrp-potential-s{seed}", ("sumo",), f"vrp-value-weighted-s{seed} with V as the "
+                   "potential of the PG-MARL executor's idle moves: a vehicle without a task climbs V "
+                   "junction by junction (--objective completion)", default=False, completion_only=True)
+      for seed in (0, 1, 2)),
     StrategyInfo("hungarian-pp", ("grid",), "Hungarian assignment + prioritized space-time planning"),
     StrategyInfo("hungarian-cbs", ("grid",), "Hungarian assignment + conflict-based search per leg "
                  "(collision-free, optimal or bounded)"),

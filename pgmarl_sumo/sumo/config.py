@@ -22,7 +22,7 @@ from pgmarl_sumo.core.errors import InputError, InputWarning
 from pgmarl_sumo.core.jobkeys import KEYED_WHEN_SET, job_key, scratch_dir
 from pgmarl_sumo.core.policy_file import load_policy
 from pgmarl_sumo.core.qtable import QConfig
-from pgmarl_sumo.core.registry import default_names, strategy_names
+from pgmarl_sumo.core.registry import STRATEGIES, default_names, strategy_names
 from pgmarl_sumo.core.rewards import RewardConfig
 from pgmarl_sumo.core.validation import (
     NON_NEGATIVE_TIME,
@@ -127,6 +127,10 @@ class RunConfig(EpisodeSettings):
                      seed=SEED, service_s=NON_NEGATIVE_TIME, workers=Range(0, 1024))
         super().__post_init__()
         check_names(self, "strategies", SUMO_STRATEGIES)
+        weighted = [s for s in self.strategies if STRATEGIES[s].completion_only]
+        if weighted and self.objective != "completion":
+            fail(self, "objective", f"{weighted[0]} weighs where its plan leaves vehicles, which only the "
+                 "completion objective sums: give completion")
         for name, parse in (("arrivals", Arrivals.parse), ("hotspots", Hotspots.parse),
                             ("worksites", Worksites.parse)):
             try:

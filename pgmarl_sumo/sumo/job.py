@@ -73,6 +73,10 @@ class EpisodeSettings:
     vrp_effort: int = field(default=20, repr=False, metadata=KEYED_WHEN_SET)
     """The ``vrp`` solver's search per solve, deterministic for a seed: PyVRP iterations per bisection
     probe (makespan) or OR-Tools solutions (completion)."""
+    value_weight_s: float = field(default=5.0, repr=False, metadata=KEYED_WHEN_SET)
+    """What the plan of ``vrp-value-weighted-sN`` and ``vrp-potential-sN`` pays, in seconds of completion,
+    per unit of the learned value it gives up where it leaves a vehicle (set on training episodes:
+    ``docs/results/learning.md``)."""
     vrp_time_limit_s: float = field(default=2.0, repr=False, metadata=KEYED_WHEN_SET)
     """Wall-clock safety limit of a ``vrp`` solve (s); a solve it stops is counted in
     ``planner_timeouts``, and its plan depends on the machine's speed."""
@@ -80,7 +84,7 @@ class EpisodeSettings:
     def __post_init__(self) -> None:
         check_fields(self, horizon_s=POSITIVE_TIME, decision_window_s=POSITIVE_TIME, stall_s=POSITIVE_TIME,
                      demand=Range(0.0, 100.0), switch_margin=Range(0.0, 0.99), vrp_effort=Range(1, 100_000),
-                     vrp_time_limit_s=POSITIVE_TIME)
+                     vrp_time_limit_s=POSITIVE_TIME, value_weight_s=Range(0.0, 1e6))
         try:
             ClosureInfo.parse(self.closure_info)
         except ValueError as exc:

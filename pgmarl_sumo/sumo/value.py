@@ -1,27 +1,21 @@
-"""``vrp-value``: a value of a vehicle's place and time V(junction, time bin), learned by TD(0) from the
-training episodes' requests, and ``vrp`` whose vehicles without a task wait where it is highest.
+"""A value of a vehicle's place and time V(junction, time bin), learned by TD(0) from the training
+episodes' requests, and the three rows that use it.
 
-The value is learned in the graph world, not in SUMO: per training episode (:mod:`pgmarl_sumo.sumo.
-history`) and time bin b of :data:`BIN_S` seconds, a vehicle waiting at junction j earns the reward
-r(j, b) = Σ exp(−t(j, k) / :data:`TAU_S`) over the requests k released in bin b, where t is the free-flow
-time (length ÷ speed limit over the fleet-usable edges) from j to the request's point: the expected
-number of requests of the bin that come within about TAU_S of j. V(j, b) = r(j, b) + γ V(j, b + 1) is
-learned by TD(0) sweeps over the training episodes (step :data:`ALPHA`, discount :data:`GAMMA`,
-:data:`SWEEPS` sweeps, the episodes in an order seeded with the training seed; V is 0 after the last
-bin). It transfers to the test episodes because they share what it holds: the same network and the
-same arrival process (rate and hot spots fixed per scenario); only the draws differ.
+V is learned in the graph world, not in SUMO: per training episode (:mod:`pgmarl_sumo.sumo.history`)
+and bin b of :data:`BIN_S` seconds, a vehicle waiting at junction j earns r(j, b) = Σ exp(−t(j, k) /
+:data:`TAU_S`) over the requests k released in the bin, t the free-flow time from j to the request's
+point; V(j, b) = r(j, b) + γ V(j, b + 1) by TD(0) sweeps over the episodes (V is 0 after the last bin).
+It transfers to the test episodes because they share the network and the arrival process; only the
+draws differ. The rows, all ``vrp`` whose dispatch and legs are ``vrp``'s:
 
-A kernel rather than the mean travel time: the mean time to a bin's requests is least at their
-geometric median, one place between the hot spots, while the kernel's value has a peak at each place
-requests come from, which a fleet can cover one vehicle per peak. The vehicles without a task are sent
-exactly as ``vrp-centroids`` sends them (one vehicle per post, matched by route cost), so the two rows
-differ only in what the posts are: here, per time bin b, up to fleet-size junctions chosen greedily
-by V(·, b), best first, each farther than :data:`PEAK_RADIUS_M` from those before it, among those
-with a value above :data:`MIN_VALUE` (none in a bin with no value left: the vehicles wait where they
-are), the spacing :data:`SPACING_TAU` kernel scales of driving (2 × 20 s at the mean speed limit:
-556 m at 13.9 m/s). TAU_S and the spacing were set by looking at V learned from the training
-episodes of seed 1 (a kernel of 60 s left one post on both districts; posts 300 m apart left a hot
-spot of district10 without one), never at a test episode.
+- ``vrp-value-sN``: a vehicle without a task waits at a post, the posts of a bin the spaced peaks of
+  V(·, b), one vehicle per post matched by route cost (as ``vrp-centroids`` sends them);
+- ``vrp-value-weighted-sN`` (the learned row): those posts, and a plan that pays ``value_weight_s``
+  seconds of completion per unit of V it gives up where it leaves each vehicle;
+- ``vrp-potential-sN``: that plan, and V as the potential of the PG-MARL executor's idle moves: a
+  vehicle without a task climbs V(·, b) junction by junction to a local peak.
+
+N is the training seed. ``docs/strategies.md`` states the rules and how the constants were set.
 """
 
 from __future__ import annotations
@@ -173,27 +167,86 @@ class VrpValueController(VrpController):
         self.posts: dict[int, int] = {}
         """Free vehicles without a task: the arc each waits at."""
 
+    def bin(self, state: FleetState) -> int:
+        """The time bin of ``state``'s moment (the last bin from the horizon on)."""
+        return min(int(state.elapsed_s // BIN_S), len(self.posts_by_bin) - 1)
+
     def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
         picks = list(super().assign(state, free))
         idle = np.array([v for v in free.tolist() if not self.sequences.get(v)], dtype=np.int64)
-        b = min(int(state.elapsed_s // BIN_S), len(self.posts_by_bin) - 1)
-        post_arcs = self.wait_arc[self.posts_by_bin[b]]
-        self.posts = {}
-        if idle.size and post_arcs.size:
-            pick = hungarian(self.router.cost_matrix(state.arc[idle], post_arcs))
-            self.posts = {int(v): int(post_arcs[c]) for v, c in zip(idle, pick, strict=True) if c >= 0}
+        self.posts = self.place(state, idle) if idle.size else {}
         yield from picks
+
+    def place(self, state: FleetState, idle: np.ndarray) -> dict[int, int]:
+        """Where each of the ``idle`` vehicles waits (vehicle: arc): one per post of this bin, matched by
+        route cost."""
+        post_arcs = self.wait_arc[self.posts_by_bin[self.bin(state)]]
+        if not post_arcs.size:
+            return {}
+        pick = hungarian(self.router.cost_matrix(state.arc[idle], post_arcs))
+        return {int(v): int(post_arcs[c]) for v, c in zip(idle, pick, strict=True) if c >= 0}
 
     def station(self, state: FleetState, v: int) -> int:
         return self.posts.get(v, -1)
 
 
-def seeded(training_seed: int) -> type[VrpValueController]:
-    """``vrp-value-s<seed>``: the controller whose V is learned from training seed ``training_seed``."""
-    return type(f"VrpValueS{training_seed}", (VrpValueController,),
-                {"name": f"vrp-value-s{training_seed}", "training_seed": training_seed,
-                 "__doc__": f"``vrp-value`` learned from the training episodes of seed {training_seed}."})
+class VrpValueWeightedController(VrpValueController):
+    """``vrp-value-weighted-sN``: ``vrp-value`` whose plan also pays for the value it gives up where it
+    leaves each vehicle."""
+
+    name = "vrp-value-weighted"
+
+    def use(self, job: Job) -> None:
+        super().use(job)
+        self.value_weight_s = job.value_weight_s
+        """Seconds of completion per unit of V given up."""
+
+    def plan_facts(self, state: FleetState) -> object:
+        return self.bin(state)  # the weights change with the bin
+
+    def terminal(self, state: FleetState, ends: np.ndarray) -> np.ndarray:
+        v = self.value[:, self.bin(state)]
+        return self.value_weight_s * self.cost_per_s * (v.max() - v[self.topology.arc_dst[ends]])
 
 
-#: the three pre-registered training seeds' rows
-VALUE_CONTROLLERS = tuple(seeded(s) for s in (0, 1, 2))
+class VrpPotentialController(VrpValueWeightedController):
+    """``vrp-potential-sN``: the weighted plan; a vehicle without a task climbs V junction by junction."""
+
+    name = "vrp-potential"
+
+    def use(self, job: Job) -> None:
+        super().use(job)
+        topo, arcs = self.topology, usable_arcs(self.network)
+        self.out_arcs = [arcs[topo.arc_src[arcs] == u] for u in range(topo.n_nodes)]
+        """Per junction, the usable arcs leaving it."""
+
+    def place(self, state: FleetState, idle: np.ndarray) -> dict[int, int]:
+        """Each idle vehicle (in index order) climbs from the junction ahead of it to a local peak of V(·,
+        this bin), passing junctions the vehicles before it wait at, and waits at the arc into it."""
+        v, topo = self.value[:, self.bin(state)], self.topology
+        held: set[int] = set()
+        out: dict[int, int] = {}
+        for w in idle.tolist():
+            u, into = int(topo.arc_dst[state.arc[w]]), -1
+            while True:
+                steps = [a for a in self.out_arcs[u].tolist() if int(topo.arc_dst[a]) not in held]
+                best = max(steps, key=lambda a: v[topo.arc_dst[a]], default=-1)
+                if best < 0 or v[topo.arc_dst[best]] <= v[u]:
+                    break
+                u, into = int(topo.arc_dst[best]), best
+            if into >= 0:
+                out[w] = into
+            held.add(u)
+        return out
+
+
+def seeded(base: type[VrpValueController], training_seed: int) -> type[VrpValueController]:
+    """``<base's name>-s<seed>``: ``base`` with its V learned from training seed ``training_seed``."""
+    return type(f"{base.__name__}S{training_seed}", (base,),
+                {"name": f"{base.name}-s{training_seed}", "training_seed": training_seed,
+                 "__doc__": f"``{base.name}`` learned from the training episodes of seed {training_seed}."})
+
+
+#: the three pre-registered training seeds' rows of each use of V
+VALUE_CONTROLLERS = tuple(seeded(base, s) for base in (VrpValueController, VrpValueWeightedController,
+                                                       VrpPotentialController) for s in (0, 1, 2))

@@ -70,7 +70,8 @@ class VrpController(ReplanController):
         tasks = self.planned_tasks(state)
         done = state.status == TaskStatus.DONE
         self.sequences = {v: [k for k in seq if not done[k]] for v, seq in self.sequences.items()}
-        facts = (tuple(planners.tolist()), self.topology.version, id(self.router.step_cost))
+        facts = (tuple(planners.tolist()), self.topology.version, id(self.router.step_cost),
+                 self.plan_facts(state))
         foreseen = {k for seq in self.sequences.values() for k in seq} | self._unplanned
         if facts != self._facts or foreseen != set(tasks.tolist()):
             self._solve(state, planners, tasks)
@@ -93,6 +94,16 @@ class VrpController(ReplanController):
         k = self.waits_for.get(v, -1)
         route = self.router.route(int(state.arc[v]), int(state.task_arc[k])) if k >= 0 else None
         return route[-2] if route is not None and len(route) >= 2 else -1
+
+    def plan_facts(self, state: FleetState) -> object:
+        """What else the plan depends on, beyond the vehicles, closures and costs (nothing here): a
+        change of it solves the plan again."""
+        return None
+
+    def terminal(self, state: FleetState, ends: np.ndarray) -> np.ndarray | None:
+        """``(ends,)`` what a plan pays for leaving a vehicle at the end of each arc of ``ends`` (the
+        planners' starts, then the columns' arcs), in the router's unit; None: nothing (``vrp``)."""
+        return None
 
     def phantoms(self, state: FleetState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Requests the plan imagines besides the tasks (none here): their arcs, positions, service
@@ -134,9 +145,10 @@ class VrpController(ReplanController):
         initial = [[column[k] for k in self.sequences.get(v, []) if k in column] for v in planners.tolist()]
         began = time.perf_counter()
         release = np.maximum(col_release - state.elapsed_s, 0.0) * self.cost_per_s
-        routes, stopped = solve(VrpInstance(start, between, col_service, free_at, release), self.objective,
-                                effort=self.effort, time_limit_s=self.time_limit_s, seed=self.seed,
-                                initial=initial)
+        terminal = self.terminal(state, np.concatenate([arcs, col_arc]))
+        routes, stopped = solve(VrpInstance(start, between, col_service, free_at, release, terminal),
+                                self.objective, effort=self.effort, time_limit_s=self.time_limit_s,
+                                seed=self.seed, initial=initial)
         self.solve_s.append(time.perf_counter() - began)
         self.timeouts += stopped
         self.sequences = {}

@@ -247,7 +247,7 @@ def test_help_shows_defaults_strategy_names_and_version(capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "400")
     help_text = build_parser()._subparsers._group_actions[0].choices["run"].format_help()
     names = f"Names: {', '.join(strategy_names('sumo'))}"
-    assert names in help_text
+    assert "".join(names.split()) in "".join(help_text.split())  # however argparse wraps the list
     assert "(default: 5)" in help_text and "--eta" in help_text and "--close=" in help_text
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("pgmarl-sumo ")

@@ -440,8 +440,8 @@ def test_ablation_seeds_in_worker_processes_give_the_same_records():
 
 
 #: the job fields added after results were first saved, keyed only when set
-LATER_OPTIONS = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s", "history", "arrivals",
-                 "hotspots")
+LATER_OPTIONS = ("switch_margin", "objective", "vrp_effort", "vrp_time_limit_s", "value_weight_s", "history",
+                 "arrivals", "hotspots")
 
 
 def test_an_option_added_later_changes_no_key_until_it_is_set():

@@ -30,8 +30,10 @@ def test_the_files_hold_the_pre_registered_settings():
     arrivals = load_sweep(EXAMPLES / "exp-arrivals.toml", EXAMPLES / "unused").cells
     assert {c.cfg.scenario.stem for c in arrivals} == {"district10", "irregular"}
     for c in arrivals:
-        assert c.cfg.strategies == ("hungarian-bfs-replan", "vrp", "vrp-centroids", "vrp-sampled",
-                                    "vrp-value-s0", "vrp-value-s1", "vrp-value-s2", "vrp-oracle")
+        learned = tuple(f"{row}-s{seed}" for row in ("vrp-value", "vrp-value-weighted", "vrp-potential")
+                        for seed in (0, 1, 2))
+        assert c.cfg.strategies == ("hungarian-bfs-replan", "vrp", "vrp-centroids", "vrp-sampled", *learned,
+                                    "vrp-oracle")
         assert (c.cfg.fleet, c.cfg.tasks, c.cfg.arrivals, c.cfg.hotspots, c.cfg.horizon_s, c.cfg.objective,
                 c.cfg.seed, c.cfg.closures) == (3, 12, "poisson:30", "3:300", 3600, "completion", 1, ())
     works = load_sweep(EXAMPLES / "exp-worksites.toml", EXAMPLES / "unused").cells

@@ -110,3 +110,66 @@ def test_each_training_seed_learns_from_its_own_training_episodes(tmp_path):
     tested = {(t.edge, t.pos, t.release_s) for _, ts, _ in prepared.plans for t in ts}
     for s in ("vrp-value-s0", "vrp-value-s1", "vrp-value-s2"):
         assert not tested & {(t.edge, t.pos, t.release_s) for t in by[s]}
+
+
+#: a request between the fleet's places, then one at the corner the history says requests come from
+BETWEEN_THEN_CORNER = (Task("a", "1,2>1,3", 50.0, 10.0, release_s=100.0),
+                       Task("b", CORNER[0], 50.0, 10.0, release_s=140.0))
+
+
+def test_the_value_weight_reaches_the_plan_and_keeps_the_vehicle_at_the_peak_there(tmp_path):
+    """Weight 0 is ``vrp-value`` to the second; a heavy weight sends the vehicle off the peak to both
+    requests, so the one at the peak serves none."""
+    def run(strategy, **options):
+        ep = episode(strategy, tmp_path / f"{strategy}{options}", BETWEEN_THEN_CORNER, corner_history(),
+                     **options)
+        return drive(ep)["tasks"]
+
+    posts = run("vrp-value-s0")
+    unweighted = run("vrp-value-weighted-s0", value_weight_s=0.0)
+    assert unweighted.done_at_s.tolist() == posts.done_at_s.tolist()
+    assert unweighted.vehicle.tolist() == ["insp0", "insp1"]  # the nearest vehicle serves each
+    heavy = run("vrp-value-weighted-s0", value_weight_s=1000.0)
+    assert heavy.vehicle.tolist() == ["insp0", "insp0"]
+
+
+def test_the_terminal_cost_is_the_value_given_up_times_the_weight(tmp_path):
+    ep = episode("vrp-value-weighted-s0", tmp_path, BETWEEN_THEN_CORNER, corner_history(), value_weight_s=2.0)
+    c, topo = ep.controller, ep.topology
+    c.prepare(ep.state)
+    arcs = np.array([topo.arc_index(CORNER[0]), topo.arc_index("0,0>0,1"), topo.arc_index("1,0>1,1")])
+    v = c.value[:, 0]
+    expected = 2.0 * c.cost_per_s * (v.max() - v[topo.arc_dst[arcs]])
+    assert np.allclose(c.terminal(ep.state, arcs), expected)
+    assert c.terminal(ep.state, arcs)[0] == pytest.approx(0.0) and (expected[1:] > 0).all()
+
+
+def test_idle_vehicles_climb_the_value_to_distinct_local_peaks(tmp_path):
+    """Both vehicles idle until the first release: each climbs from where it is, the first to the top
+    of V at the corner, the second to the best junction it can reach without the first's."""
+    placed = []
+
+    def first_places(ep, t):
+        if ep.controller.posts and not placed:
+            placed.append({v: int(ep.topology.arc_dst[a]) for v, a in ep.controller.posts.items()})
+
+    ep = episode("vrp-potential-s0", tmp_path, BETWEEN_THEN_CORNER, corner_history())
+    result = drive(ep, first_places)
+    topo, v = ep.topology, ep.controller.value[:, 0]
+    (places,) = placed
+    assert len(set(places.values())) == 2
+    top = max(places.values(), key=v.__getitem__)
+    assert top in {topo.node_index(n) for n in ("2,3", "3,3", "3,2")} and v[top] == pytest.approx(v.max())
+    for u in places.values():  # no out-neighbour but the other's place is worth more
+        others = set(places.values()) - {u}
+        out = [int(topo.arc_dst[a]) for a in ep.controller.out_arcs[u].tolist()]
+        assert all(v[w] <= v[u] for w in out if w not in others)
+    assert result["success"]
+
+
+def test_the_weighted_rows_refuse_the_makespan_objective():
+    from pgmarl_sumo.core.validation import ConfigError
+
+    for row in ("vrp-value-weighted-s0", "vrp-potential-s1"):
+        with pytest.raises(ConfigError, match="objective.*completion"):
+            RunConfig(scenario=scenario_path("district10"), strategies=(row,), objective="makespan")
