@@ -163,10 +163,10 @@ def _lower_bound(inst: VrpInstance) -> float:
     return float(max(reachable.max(initial=0.0), inst.free_at.max(initial=0.0)))
 
 
-def _pyvrp_data(inst: VrpInstance, shift_end: int):
-    """The instance for PyVRP with every route ending by ``shift_end`` (solver units): depots are the
-    vehicles' starts and one sink every route ends at (free of cost), clients the tasks; a route starts
-    when its vehicle is free (a later start would let a wait for a release escape the shift)."""
+def _pyvrp_data(inst: VrpInstance):
+    """The instance for PyVRP, every route's shift still open: depots are the vehicles' starts and one
+    sink every route ends at (free of cost), clients the tasks; a route starts when its vehicle is free
+    (a later start would let a wait for a release escape the shift)."""
     import pyvrp
 
     n, m = inst.n_vehicles, inst.n_tasks
@@ -183,29 +183,55 @@ def _pyvrp_data(inst: VrpInstance, shift_end: int):
          for k, (d, r) in enumerate(zip(_units(inst.service), ready, strict=True))],
         [pyvrp.Depot(location=i) for i in range(n + 1)],
         [pyvrp.VehicleType(1, start_depot=i, end_depot=n, tw_early=int(free_at[i]),
-                           start_late=int(free_at[i]), shift_duration=max(0, shift_end - int(free_at[i])),
-                           unit_distance_cost=0, unit_duration_cost=1) for i in range(n)],
+                           start_late=int(free_at[i]), unit_distance_cost=0, unit_duration_cost=1)
+         for i in range(n)],
         [matrix], [matrix])
+
+
+def _within(data, shift_end: int):
+    """``data`` with every route ending by ``shift_end`` (solver units)."""
+    return data.replace(vehicle_types=[t.replace(shift_duration=max(0, shift_end - t.tw_early))
+                                       for t in data.vehicle_types()])
+
+
+def _search(data, neighbours, stop, seed: int, initial):
+    """PyVRP's iterated local search from ``initial`` as ``pyvrp.solve`` runs it, with the granular
+    ``neighbours`` given (computed once per instance: a shift does not change them)."""
+    import pyvrp
+    from pyvrp.search import LocalSearch, PerturbationManager
+
+    params = pyvrp.SolveParams()
+    search = LocalSearch(data, pyvrp.RandomNumberGenerator(seed=seed), neighbours,
+                         PerturbationManager(params.perturbation))
+    for op in params.operators:
+        if op.supports(data):
+            search.add_operator(op(data))
+    penalties = pyvrp.PenaltyManager(params.penalty.midpoint_penalties(data), params.penalty)
+    ils = pyvrp.IteratedLocalSearch(data, penalties, search, initial, params.ils)
+    return ils.run(stop, False, False).best
 
 
 def _makespan(inst: VrpInstance, start: list[list[int]], iterations: int, time_limit_s: float,
               seed: int) -> list[list[int]]:
-    """Bisection over the shift end: the least PyVRP finds every route keeping, each probe warm-started
-    from the best plan so far."""
+    """Bisection over the shift end: the least at which PyVRP finds every route keeping it. Each probe
+    asks only whether such a plan exists, so it stops at the first it finds (or after ``iterations``),
+    warm-started from the best plan so far."""
     import pyvrp
-    from pyvrp.stop import MaxIterations, MaxRuntime, MultipleCriteria
+    from pyvrp.search import compute_neighbours
+    from pyvrp.stop import FirstFeasible, MaxIterations, MaxRuntime, MultipleCriteria
 
     best, deadline = start, time.perf_counter() + time_limit_s
     high = int(np.ceil(plan_cost(inst, best, "makespan") * SCALE))
     low = int(_lower_bound(inst) * SCALE)
+    open_shift = _pyvrp_data(inst)
+    neighbours = compute_neighbours(open_shift)
     while high - low > max(1, BISECTION_TOLERANCE * high) and time.perf_counter() < deadline:
         mid = (low + high) // 2
-        data = _pyvrp_data(inst, mid)
+        data = _within(open_shift, mid)
         warm = pyvrp.Solution(data, [pyvrp.Route(data, r, i) for i, r in enumerate(best) if r])
         left = max(deadline - time.perf_counter(), 0.0)
-        stop = MultipleCriteria([MaxIterations(iterations), MaxRuntime(left)])
-        found = pyvrp.solve(data, stop=stop, seed=seed, display=False, collect_stats=False,
-                            initial_solution=warm).best
+        stop = MultipleCriteria([MaxIterations(iterations), MaxRuntime(left), FirstFeasible()])
+        found = _search(data, neighbours, stop, seed, warm)
         if found.is_feasible():
             routes = [[] for _ in range(inst.n_vehicles)]
             for r in found.routes():
