@@ -75,8 +75,8 @@ class EpisodeSettings:
     probe (makespan) or OR-Tools solutions (completion)."""
     value_weight_s: float = field(default=5.0, repr=False, metadata=KEYED_WHEN_SET)
     """What the plan of ``vrp-value-weighted-sN`` and ``vrp-potential-sN`` pays, in seconds of completion,
-    per unit of the learned value it gives up where it leaves a vehicle (set on training episodes:
-    ``docs/results/learning.md``)."""
+    per unit of the learned value it gives up where it leaves a vehicle (set on tuning episodes:
+    ``examples/tune-value-weight.toml``)."""
     vrp_time_limit_s: float = field(default=2.0, repr=False, metadata=KEYED_WHEN_SET)
     """Wall-clock safety limit of a ``vrp`` solve (s); a solve it stops is counted in
     ``planner_timeouts``, and its plan depends on the machine's speed."""

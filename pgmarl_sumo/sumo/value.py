@@ -6,7 +6,7 @@ and bin b of :data:`BIN_S` seconds, a vehicle waiting at junction j earns r(j, b
 :data:`TAU_S`) over the requests k released in the bin, t the free-flow time from j to the request's
 point; V(j, b) = r(j, b) + γ V(j, b + 1) by TD(0) sweeps over the episodes (V is 0 after the last bin).
 It transfers to the test episodes because they share the network and the arrival process; only the
-draws differ. The rows, all ``vrp`` whose dispatch and legs are ``vrp``'s:
+draws differ. The rows, all ``vrp`` with its legs driven as ``vrp`` drives them:
 
 - ``vrp-value-sN``: a vehicle without a task waits at a post, the posts of a bin the spaced peaks of
   V(·, b), one vehicle per post matched by route cost (as ``vrp-centroids`` sends them);
