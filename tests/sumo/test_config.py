@@ -16,7 +16,7 @@ from pgmarl_sumo.sumo_nets import scenario_path
 CHANGED = {"horizon_s": 600.0, "decision_window_s": 4.0, "gui": False, "taxi_dispatch": "greedyClosest",
            "commit": "dispatch", "stall_s": 120.0, "demand": 0.5, "closure_info": "delayed:30",
            "weight": "traveltime", "switch_margin": 0.2, "ties": "solver", "objective": "completion",
-           "vrp_effort": 7, "vrp_time_limit_s": 0.5}
+           "vrp_effort": 7, "vrp_time_limit_s": 0.5, "value_weight_s": 12.5}
 
 
 def test_the_settings_are_the_fields_run_and_job_share():
