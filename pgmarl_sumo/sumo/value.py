@@ -217,8 +217,10 @@ class VrpPotentialController(VrpValueWeightedController):
     def use(self, job: Job) -> None:
         super().use(job)
         topo, arcs = self.topology, usable_arcs(self.network)
-        self.out_arcs = [arcs[topo.arc_src[arcs] == u] for u in range(topo.n_nodes)]
-        """Per junction, the usable arcs leaving it."""
+        by_source = arcs[np.argsort(topo.arc_src[arcs], kind="stable")]
+        bounds = np.searchsorted(topo.arc_src[by_source], np.arange(topo.n_nodes + 1))
+        self.out_arcs = [by_source[bounds[u]:bounds[u + 1]] for u in range(topo.n_nodes)]
+        """Per junction, the usable arcs leaving it (in the order of ``usable_arcs``)."""
 
     def place(self, state: FleetState, idle: np.ndarray) -> dict[int, int]:
         """Each idle vehicle (in index order) climbs from the junction ahead of it to a local peak of V(·,
