@@ -25,6 +25,7 @@ from pgmarl_sumo.analysis.paired import paired_comparison
 from pgmarl_sumo.sumo import value
 from pgmarl_sumo.sumo.adapter import load_network
 from pgmarl_sumo.sumo.config import RunConfig, episode_jobs, prepare
+from pgmarl_sumo.sumo.rerouters import sumocfg_closures
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo.strategies import make_controller
 from pgmarl_sumo.sumo.tasks import usable_arcs
@@ -44,6 +45,7 @@ def e1_config(scenario: str, strategies: tuple[str, ...]) -> RunConfig:
 def posts(scenario: str) -> None:
     prepared = prepare(e1_config(scenario, ("vrp-centroids", *LEARNED)))
     net = load_network(prepared.cfg.scenario)
+    sumocfg_closures(prepared.cfg.scenario).validate(net).apply(net, 0.0)  # as the episode starts
     topo, arcs, limits = net.topology, usable_arcs(net), net.speed_limit
     speed = np.where(np.isfinite(limits) & (limits > 0), limits, value.DEFAULT_SPEED_MPS)
     tests = tuple(t for _, tasks, _ in prepared.plans for t in tasks)
@@ -53,8 +55,8 @@ def posts(scenario: str) -> None:
     for job in (j for j in jobs if j.episode == 0):
         c = make_controller(job.strategy, net, TurnRouter(net, "length"), None, np.random.default_rng(0))
         c.use(job)
+        c.learn()
         if job.strategy == "vrp-centroids":
-            c.prepare(None)  # places its centres on arcs; reads no state
             by_bin = [topo.arc_dst[c.centre_arcs]]
         else:
             by_bin = c.posts_by_bin

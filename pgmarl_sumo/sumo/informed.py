@@ -15,12 +15,10 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from pgmarl_sumo.allocation.assignment import hungarian
 from pgmarl_sumo.sumo.history import centroids, task_xy
-from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
 from pgmarl_sumo.sumo.tasks import usable_arcs
-from pgmarl_sumo.sumo.vrp import VrpController
+from pgmarl_sumo.sumo.vrp import PostedVrpController, VrpController
 
 
 class VrpOracleController(VrpController):
@@ -43,38 +41,22 @@ class VrpOracleController(VrpController):
         yield from super().assign(state, free)
 
 
-class VrpCentroidsController(VrpController):
+class VrpCentroidsController(PostedVrpController):
     """``vrp-centroids``: ``vrp``; a vehicle without a task waits at a centre of past requests."""
 
     name = "vrp-centroids"
     uses_history = True
 
-    def use(self, job: Job) -> None:
-        super().use(job)
-        self.centres = centroids(task_xy(self.topology, job.history), len(job.depots), job.seed) \
+    def learn(self) -> None:
+        job, topo = self.job, self.topology
+        self.centres = centroids(task_xy(topo, job.history), len(job.depots), job.seed) \
             if job.history else np.zeros((0, 2))
         """The k-means centres of the history's requests."""
-
-    def prepare(self, state: FleetState) -> None:
-        super().prepare(state)
-        topo = self.topology
         arcs = usable_arcs(self.network)
         mid = (topo.xy[topo.arc_src[arcs]] + topo.xy[topo.arc_dst[arcs]]) / 2
         self.centre_arcs = np.array([arcs[np.argmin(np.linalg.norm(mid - c, axis=1))] for c in self.centres],
                                     dtype=np.int64)
         """The usable arc whose midpoint is nearest each centre: where a vehicle waits for it."""
-        self.posts: dict[int, int] = {}
-        """Free vehicles without a task: the arc each waits at."""
 
-    def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
-        picks = list(super().assign(state, free))
-        idle = np.array([v for v in free.tolist() if not self.sequences.get(v)], dtype=np.int64)
-        self.posts = {}
-        if idle.size and self.centre_arcs.size:
-            cost = self.router.cost_matrix(state.arc[idle], self.centre_arcs)
-            pick = hungarian(cost)
-            self.posts = {int(v): int(self.centre_arcs[c]) for v, c in zip(idle, pick, strict=True) if c >= 0}
-        yield from picks
-
-    def station(self, state: FleetState, v: int) -> int:
-        return self.posts.get(v, -1)
+    def post_arcs(self, state: FleetState) -> np.ndarray:
+        return self.centre_arcs

@@ -20,16 +20,13 @@ N is the training seed. ``docs/strategies.md`` states the rules and how the cons
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 
-from pgmarl_sumo.allocation.assignment import hungarian
 from pgmarl_sumo.core.topology import Topology
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.state import FleetState
 from pgmarl_sumo.sumo.tasks import Task, usable_arcs
-from pgmarl_sumo.sumo.vrp import VrpController
+from pgmarl_sumo.sumo.vrp import PostedVrpController
 
 #: width of a time bin (s)
 BIN_S = 300.0
@@ -124,7 +121,7 @@ def peaks(value: np.ndarray, xy: np.ndarray, candidates: np.ndarray, count: int,
     return np.array(kept, dtype=np.int64)
 
 
-class VrpValueController(VrpController):
+class VrpValueController(PostedVrpController):
     """``vrp-value-sN``: ``vrp``; a vehicle without a task waits at a peak of the learned V(·, bin)."""
 
     name = "vrp-value"
@@ -132,9 +129,8 @@ class VrpValueController(VrpController):
     #: the training seed of its history (None: the run's seed)
     training_seed: int | None = None
 
-    def use(self, job: Job) -> None:
-        super().use(job)
-        topo = self.topology
+    def learn(self) -> None:
+        job, topo = self.job, self.topology
         arcs = usable_arcs(self.network)
         limits = self.network.speed_limit
         speed = np.where(np.isfinite(limits) & (limits > 0), limits, DEFAULT_SPEED_MPS) \
@@ -162,32 +158,12 @@ class VrpValueController(VrpController):
             live = candidates[self.value[candidates, b] > MIN_VALUE]
             self.posts_by_bin.append(peaks(self.value[:, b], topo.xy, live, len(job.depots), self.spacing_m))
 
-    def prepare(self, state: FleetState) -> None:
-        super().prepare(state)
-        self.posts: dict[int, int] = {}
-        """Free vehicles without a task: the arc each waits at."""
-
     def bin(self, state: FleetState) -> int:
         """The time bin of ``state``'s moment (the last bin from the horizon on)."""
         return min(int(state.elapsed_s // BIN_S), len(self.posts_by_bin) - 1)
 
-    def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
-        picks = list(super().assign(state, free))
-        idle = np.array([v for v in free.tolist() if not self.sequences.get(v)], dtype=np.int64)
-        self.posts = self.place(state, idle) if idle.size else {}
-        yield from picks
-
-    def place(self, state: FleetState, idle: np.ndarray) -> dict[int, int]:
-        """Where each of the ``idle`` vehicles waits (vehicle: arc): one per post of this bin, matched by
-        route cost."""
-        post_arcs = self.wait_arc[self.posts_by_bin[self.bin(state)]]
-        if not post_arcs.size:
-            return {}
-        pick = hungarian(self.router.cost_matrix(state.arc[idle], post_arcs))
-        return {int(v): int(post_arcs[c]) for v, c in zip(idle, pick, strict=True) if c >= 0}
-
-    def station(self, state: FleetState, v: int) -> int:
-        return self.posts.get(v, -1)
+    def post_arcs(self, state: FleetState) -> np.ndarray:
+        return self.wait_arc[self.posts_by_bin[self.bin(state)]]
 
 
 class VrpValueWeightedController(VrpValueController):
@@ -214,8 +190,8 @@ class VrpPotentialController(VrpValueWeightedController):
 
     name = "vrp-potential"
 
-    def use(self, job: Job) -> None:
-        super().use(job)
+    def learn(self) -> None:
+        super().learn()
         topo, arcs = self.topology, usable_arcs(self.network)
         by_source = arcs[np.argsort(topo.arc_src[arcs], kind="stable")]
         bounds = np.searchsorted(topo.arc_src[by_source], np.arange(topo.n_nodes + 1))

@@ -19,6 +19,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from pgmarl_sumo.allocation.assignment import hungarian
 from pgmarl_sumo.allocation.vrp import Objective, VrpInstance, solve
 from pgmarl_sumo.sumo.controllers import ReplanController
 from pgmarl_sumo.sumo.job import Job
@@ -166,3 +167,45 @@ class VrpController(ReplanController):
         solves = self.solve_s
         return {"replans": len(solves), "planner_timeouts": self.timeouts,
                 "replan_median_s": float(np.median(solves)) if solves else float("nan")}
+
+
+class PostedVrpController(VrpController):
+    """``vrp`` whose vehicles without a task wait at posts (:meth:`post_arcs`), one vehicle per post,
+    matched by route cost; the rows told where requests come from build on it."""
+
+    def use(self, job: Job) -> None:
+        super().use(job)
+        self.job = job
+        """The episode's job: :meth:`learn` reads its history."""
+
+    def prepare(self, state: FleetState) -> None:
+        super().prepare(state)
+        self.learn()
+        self.posts: dict[int, int] = {}
+        """Free vehicles without a task: the arc each waits at."""
+
+    def learn(self) -> None:
+        """Where the posts are, from the job's history, on the network as the episode starts (the
+        closures in force then applied: posts only on edges the fleet can use)."""
+        raise NotImplementedError
+
+    def post_arcs(self, state: FleetState) -> np.ndarray:
+        """The arcs at whose ends vehicles without a task wait now."""
+        raise NotImplementedError
+
+    def assign(self, state: FleetState, free: np.ndarray) -> Iterator[tuple[int, int]]:
+        picks = list(super().assign(state, free))
+        idle = np.array([v for v in free.tolist() if not self.sequences.get(v)], dtype=np.int64)
+        self.posts = self.place(state, idle) if idle.size else {}
+        yield from picks
+
+    def place(self, state: FleetState, idle: np.ndarray) -> dict[int, int]:
+        """Where each of the ``idle`` vehicles waits (vehicle: arc): one per post, matched by route cost."""
+        posts = self.post_arcs(state)
+        if not posts.size:
+            return {}
+        pick = hungarian(self.router.cost_matrix(state.arc[idle], posts))
+        return {int(v): int(posts[c]) for v, c in zip(idle, pick, strict=True) if c >= 0}
+
+    def station(self, state: FleetState, v: int) -> int:
+        return self.posts.get(v, -1)

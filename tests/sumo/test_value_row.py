@@ -3,13 +3,17 @@ vehicles wait at its peaks."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
-from fake_sim import lattice_network
+from fake_sim import FakeSim, lattice_network
 from test_informed_rows import OPEN_4X4, STREAM, drive, episode
 
+from pgmarl_sumo.core.closures import Closure
 from pgmarl_sumo.sumo import value
 from pgmarl_sumo.sumo.config import RunConfig, episode_jobs, prepare, request_history
+from pgmarl_sumo.sumo.controlled import ControlledEpisode
 from pgmarl_sumo.sumo.tasks import Task, usable_arcs
 from pgmarl_sumo.sumo_nets import scenario_path
 
@@ -173,3 +177,26 @@ def test_the_weighted_rows_refuse_the_makespan_objective():
     for row in ("vrp-value-weighted-s0", "vrp-potential-s1"):
         with pytest.raises(ConfigError, match="objective.*completion"):
             RunConfig(scenario=scenario_path("district10"), strategies=(row,), objective="makespan")
+
+
+@pytest.mark.parametrize("strategy", ["vrp-centroids", "vrp-value-s0", "vrp-potential-s0"])
+def test_posts_are_learned_on_the_network_as_the_episode_starts(strategy, tmp_path):
+    """The corner's edges closed for the whole episode (a scenario's permanent closures): no post,
+    wait arc or climbing step of a row that posts its vehicles lies on one of them."""
+    ep = episode(strategy, tmp_path, BETWEEN_THEN_CORNER[:1], corner_history())
+    job = replace(ep.job, static_closures=tuple(Closure(e) for e in ("2,3>3,3", "3,3>3,2", "3,2>3,3",
+                                                                     "3,3>2,3")))
+    net = lattice_network(OPEN_4X4)
+    ep = ControlledEpisode(job, sim=FakeSim(net), network=net)
+    steps = ep.steps()
+    next(steps)
+    c, closed = ep.controller, set(np.flatnonzero(ep.topology.closed).tolist())
+    assert closed
+    if strategy == "vrp-centroids":
+        assert not set(c.centre_arcs.tolist()) & closed
+    else:
+        assert not set(c.wait_arc[c.wait_arc >= 0].tolist()) & closed
+        assert not set(c.wait_arc[np.concatenate(c.posts_by_bin)].tolist()) & closed
+    if strategy == "vrp-potential-s0":
+        assert not set(np.concatenate(c.out_arcs).tolist()) & closed
+    steps.close()
