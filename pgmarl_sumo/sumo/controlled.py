@@ -39,7 +39,8 @@ class ControlledEpisode(Episode):
         self.controller.use(job)
         self.dispatched = False
         self.released = False
-        """A task was released since the last dispatch (its vehicle was lost or missed its stop)."""
+        """A task was released since the last dispatch (its vehicle was lost or missed its stop, or SUMO
+        refused the route to it)."""
         self.stations = np.full(self.state.n, -1, dtype=np.int64)
         """Per vehicle, the arc at whose end it is parked or heading to park (-1: none)."""
 
@@ -132,6 +133,9 @@ class ControlledEpisode(Episode):
                     return
             st.target[v] = -1
             self.park(v)
+            # SUMO refused a route there is (mid-junction): dispatch again next step, or a fleet with
+            # no event ahead would leave the task open to the horizon
+            self.released |= bool(d.options)
         elif isinstance(d, Hop):
             if st.stop_set[v] and st.task_arc[st.target[v]] not in d.route:
                 self.drop_stop(v)  # a new way that leaves out the task edge (it closed ahead)

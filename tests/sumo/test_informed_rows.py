@@ -103,3 +103,31 @@ def test_the_history_is_drawn_from_training_episodes_only(tmp_path):
     assert {j.strategy: bool(j.history) for j in jobs} == {"vrp": False, "vrp-centroids": True}
     more, _ = episode_jobs(prepare(RunConfig(**{**vars(cfg), "episodes": 6})), tmp_path, {})
     assert {j.history for j in more if j.history} == {history}  # the same whatever the test episodes
+
+
+class RefusingSim(FakeSim):
+    """Refuses the first route it is asked for towards ``edge``, as SUMO refuses one mid-junction."""
+
+    def __init__(self, net, edge: str) -> None:
+        super().__init__(net)
+        self.edge, self.refused = edge, 0
+
+    def set_route(self, vehicle: str, edges: list[str]) -> bool:
+        if edges and edges[-1] == self.edge and not self.refused:
+            self.refused += 1
+            return False
+        return super().set_route(vehicle, edges)
+
+
+@pytest.mark.parametrize("strategy", ["vrp", "hungarian-bfs-replan"])
+def test_a_route_sumo_refuses_is_dispatched_again_though_no_event_follows(strategy, tmp_path):
+    """One request, the fleet idle: its only dispatch is refused once, and nothing else will happen
+    before the horizon; the task is given again at the next step and served."""
+    net = lattice_network(OPEN_4X4)
+    task = Task("late", "2,3>3,3", 50.0, 10.0, release_s=60.0)
+    job = Job(strategy=strategy, episode=0, seed=1, sumocfg="fake", tasks=(task,), depots=DEPOTS, closures=(),
+              static_closures=(), horizon_s=900, out_dir=str(tmp_path), objective="completion")
+    sim = RefusingSim(net, task.edge)
+    result = drive(ControlledEpisode(job, sim=sim, network=net))
+    assert sim.refused == 1
+    assert result["success"] and result["tasks"].service_start_s.iloc[0] < 200.0
