@@ -73,7 +73,7 @@ class EpisodeSettings:
     vrp_effort: int = field(default=20, repr=False, metadata=KEYED_WHEN_SET)
     """The ``vrp`` solver's search per solve, deterministic for a seed: PyVRP iterations per bisection
     probe (makespan) or OR-Tools solutions (completion)."""
-    value_weight_s: float = field(default=5.0, repr=False, metadata=KEYED_WHEN_SET)
+    value_weight_s: float = field(default=0.0, repr=False, metadata=KEYED_WHEN_SET)
     """What the plan of ``vrp-value-weighted-sN`` and ``vrp-potential-sN`` pays, in seconds of completion,
     per unit of the learned value it gives up where it leaves a vehicle (set on tuning episodes:
     ``examples/tune-value-weight.toml``)."""
