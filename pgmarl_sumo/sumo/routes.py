@@ -7,15 +7,22 @@ vehicle already on it may leave. A step costs the length of the edge entered
 :mod:`pgmarl_sumo.sumo.traveltimes`). Dispatch costs, routes and the next-hop
 potential all come from one cached single-target field per target
 (:meth:`TurnRouter.costs_to`); a closure change drops only the fields it can alter.
+
+A field is searched on the *class graph*, the turn graph with the arcs that have
+the same successors merged (their costs to any target but themselves are equal):
+a class per junction where every turn is allowed, so about a third of the turn
+graph's size on a city, with the same sums in the same order as a search on the
+turn graph (:mod:`pgmarl_sumo.sumo.field_kernel`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.sparse import csr_matrix, diags
-from scipy.sparse.csgraph import shortest_path
 
+from pgmarl_sumo.sumo import field_kernel
 from pgmarl_sumo.sumo.adapter import SumoNetwork
+from pgmarl_sumo.sumo.field_kernel import TurnClasses
 
 _TOL = 1e-9
 #: what a step on the turn graph costs: the edge's length, 1, or its travel time
@@ -40,12 +47,17 @@ class TurnRouter:
         else:
             self.step_cost = topo.arc_length / network.speed_limit
         self._preds = network.successors.T.tocsr()
+        self._classes = TurnClasses(network.successors)
+        field_kernel.load()
         self._version = -1
         self._closed = np.zeros(topo.n_arcs, dtype=bool)
         self._graph: csr_matrix | None = None
-        self._reverse: csr_matrix | None = None
-        self._fields = np.empty((topo.n_arcs, 0))  # column j: the field of the target in row j
-        self._col: dict[int, int] = {}
+        self._entry_cost = self.step_cost
+        """What entering each arc costs now: its step cost, inf while it is closed."""
+        self._fields = np.empty((topo.n_arcs, 0))  # columns [0, self._n): the cached fields
+        self._n = 0
+        self._col = np.full(topo.n_arcs, -1, dtype=np.int64)
+        """Each arc's column in ``_fields`` as a target, -1 while its field is not cached."""
         self._csr_lists: tuple | None = None
         self._hops: dict[int, dict[int, int]] = {}
         """Per target, the successor each arc's route to it takes (dropped with the fields)."""
@@ -60,9 +72,9 @@ class TurnRouter:
             open_ = diags(np.where(topo.closed, 0.0, self.step_cost))
             self._graph = (self.network.successors @ open_).tocsr()
             self._graph.eliminate_zeros()
-            self._reverse = self._graph.T.tocsr()
-            self._keep([t for t, j in self._col.items()
-                        if not self._alters(self._fields[:, j], changed, topo.closed)])
+            self._entry_cost = np.where(topo.closed, np.inf, self.step_cost)
+            self._keep([t for t in np.flatnonzero(self._col >= 0)
+                        if not self._alters(self._fields[:, self._col[t]], changed, topo.closed)])
             self._closed = topo.closed.copy()
             self._version = topo.version
         return self._graph
@@ -92,39 +104,41 @@ class TurnRouter:
     def costs_to(self, target: int) -> np.ndarray:
         """``(arcs,)`` cost from being on each arc to being on ``target`` (0 on it; cached)."""
         self.graph()
-        if target not in self._col:
-            self._solve([target])
+        if self._col[target] < 0:
+            self._solve(np.array([target]))
         return self._fields[:, self._col[target]]
 
-    def _solve(self, targets: list[int]) -> None:
-        """Solve the fields of ``targets`` (not cached yet) in one call and cache them."""
+    def _solve(self, targets: np.ndarray) -> None:
+        """Solve the fields of ``targets`` (distinct, not cached yet) in one call and cache them."""
         self.solves += len(targets)
-        fields = shortest_path(self._reverse, directed=True, unweighted=self.weight == "hops",
-                               indices=targets)
-        n, cap = len(self._col), self._fields.shape[1]
-        if n + len(targets) > cap:  # grow by doubling; earlier columns are copied, not changed
-            grown = np.empty((self._fields.shape[0], max(2 * cap, n + len(targets), 16)))
+        n, k = self._n, len(targets)
+        if n + k > self._fields.shape[1]:  # grow by doubling; earlier columns are copied, not changed
+            grown = np.empty((self._fields.shape[0], max(2 * self._fields.shape[1], n + k, 16)))
             grown[:, :n] = self._fields[:, :n]
             self._fields = grown
-        self._fields[:, n:n + len(targets)] = fields.T
-        self._col.update(zip(targets, range(n, n + len(targets)), strict=True))
+        field_kernel.solve_fields(self._classes, self._entry_cost, targets, self._fields, n)
+        self._col[targets] = np.arange(n, n + k)
+        self._n = n + k
 
-    def _keep(self, targets: list[int]) -> None:
+    def _keep(self, targets: list[int] | np.ndarray) -> None:
         """Drop every cached field but those of ``targets``, into a new array (a field handed out
         earlier never changes)."""
-        self._fields = self._fields[:, [self._col[t] for t in targets]]
-        self._col = {t: j for j, t in enumerate(targets)}
+        targets = np.asarray(targets, dtype=np.int64)
+        self._fields = self._fields[:, self._col[targets]]
+        self._col[:] = -1
+        self._col[targets] = np.arange(len(targets))
+        self._n = len(targets)
         self._hops = {}
 
     def cost_matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """``(len(sources), len(targets))`` route costs from each source arc to each target arc."""
         self.graph()
-        targets = np.asarray(targets).tolist()
-        cols = [self._col.get(t, -1) for t in targets]
-        if -1 in cols:
-            self._solve(list(dict.fromkeys(t for t, j in zip(targets, cols, strict=True) if j < 0)))
-            cols = [self._col[t] for t in targets]
-        return self._fields[np.asarray(sources, dtype=np.int64)][:, cols]
+        targets = np.asarray(targets, dtype=np.int64)
+        cols = self._col[targets]
+        if (cols < 0).any():
+            self._solve(np.unique(targets[cols < 0]))
+            cols = self._col[targets]
+        return field_kernel.gather(self._fields, np.ascontiguousarray(sources, dtype=np.int64), cols)
 
     def point_costs(self, source_arcs: np.ndarray, source_pos: np.ndarray, target_arcs: np.ndarray,
                     target_pos: np.ndarray) -> np.ndarray:

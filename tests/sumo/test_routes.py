@@ -5,8 +5,11 @@ from __future__ import annotations
 import networkx as nx
 import numpy as np
 import pytest
+from scenario_factory import GRID, SPECS, Spec, build_net
+from scipy.sparse.csgraph import shortest_path
 
 from pgmarl_sumo.sumo.adapter import load_network
+from pgmarl_sumo.sumo.field_kernel import TurnClasses
 from pgmarl_sumo.sumo.routes import TurnRouter
 from pgmarl_sumo.sumo_nets import scenario_path
 
@@ -55,6 +58,37 @@ def test_fields_and_routes_match_networkx_through_closure_changes(irregular):
     assert kept > 0  # some fields survived a closure change they could not affect
 
 
+NETS = {"spider": SPECS["spider"].net, "oneway": SPECS["random-oneway"].net, "osm": SPECS["osm"].net,
+        "no-uturn": (*GRID, "--no-turnarounds")}
+
+
+@pytest.mark.parametrize("net_args", list(NETS.values()), ids=list(NETS))
+def test_fields_equal_a_search_on_the_turn_graph_itself_to_the_last_bit(net_args, tmp_path):
+    """The class graph merges arcs with the same successors; its fields must be the turn graph's exactly,
+    under closures and each weight, also where an arc is entered from several classes (no U-turns)."""
+    path = tmp_path / "net.net.xml"
+    build_net(Spec(net_args), path)
+    net = load_network(path)
+    topo, rng = net.topology, np.random.default_rng(3)
+    classes = TurnClasses(net.successors)
+    if "--no-turnarounds" in net_args:
+        assert np.diff(classes.label_ptr).max() > 1  # some arc is entered from two classes
+    else:
+        assert classes.n < topo.n_arcs  # arcs into a junction with every turn allowed are one class
+    for share in (0.0, 0.1):
+        topo.set_closed(rng.random(topo.n_arcs) < share)
+        for weight in ("length", "hops", "traveltime"):
+            router = TurnRouter(net, weight)
+            targets = rng.choice(topo.n_arcs, min(40, topo.n_arcs), replace=False)
+            want = shortest_path(router.graph().T.tocsr(), directed=True, unweighted=weight == "hops",
+                                 indices=targets).T
+            np.testing.assert_array_equal(router.cost_matrix(np.arange(topo.n_arcs), targets), want)
+    router = TurnRouter(net, "length")  # steps from 1 mm to 1 km: buckets wider than the cheapest step
+    router.set_step_cost(10.0 ** rng.uniform(-3, 3, topo.n_arcs))
+    want = shortest_path(router.graph().T.tocsr(), directed=True, indices=targets).T
+    np.testing.assert_array_equal(router.cost_matrix(np.arange(topo.n_arcs), targets), want)
+
+
 def test_a_closure_off_every_shortest_path_keeps_the_field(irregular):
     topo = irregular.topology
     topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))
@@ -101,9 +135,13 @@ def test_cost_matrix_solves_each_missing_target_once_and_matches_the_fields(irre
         np.testing.assert_array_equal(wide[:, j], fresh.costs_to(int(t))[sources])
     handed_out = router.costs_to(int(targets[0]))  # column 0 of the store
     held = handed_out.copy()
-    topo.close([int(targets[0])])  # drops column 0's field and keeps most others
+    topo.close([int(targets[0])])  # drops column 0's field and keeps some others
+    before = router.solves
     router.cost_matrix(sources, more)
-    assert int(targets[0]) not in router._col and len(router._col) > len(more) // 2
+    assert router.solves - before < len(more)  # some fields survive the closure
+    kept = router.solves
+    router.costs_to(int(targets[0]))
+    assert int(targets[0]) not in more and router.solves == kept + 1  # column 0's field was dropped
     np.testing.assert_array_equal(handed_out, held)  # a field handed out earlier never changes
     topo.set_closed(np.zeros(topo.n_arcs, dtype=bool))
 

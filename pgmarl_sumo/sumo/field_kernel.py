@@ -1,0 +1,187 @@
+"""Single-target cost fields on the turn graph's class graph, compiled (numba).
+
+:func:`solve_fields` searches backwards from each target over the classes of
+:class:`TurnClasses` with a bucket queue: bucket i holds
+the classes whose cost lies in ``[i w, (i + 1) w)``, ``w`` the cheapest step (so a
+class is final when its bucket comes up, as in Dijkstra's search, without a heap's
+comparisons); a class that a rounding lands in its own bucket again is relaxed
+again, so every field is the exact fixed point. Each cost is a sum of the same
+step costs in the same order as on the turn graph, so the fields are equal to
+the last bit. Compiled code is cached on disk.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from scipy.sparse import csr_matrix
+
+from pgmarl_sumo.core.jit import cached_njit
+
+
+class TurnClasses:
+    """The turn graph's arcs grouped by their successor sets, as the field search reads them.
+
+    ``of[a]`` is arc a's class; class c's out-arcs are the arcs its members may enter, so
+    an arc of the class graph is labelled by the turn-graph arc it enters. For the search
+    backwards from a target: ``into_ptr``/``into_src``/``into_label`` list, per class d,
+    the class graph's arcs into d (their source class and label); ``label_ptr``/``label_src``
+    list, per turn-graph arc b, the classes that may enter b.
+    """
+
+    def __init__(self, successors: csr_matrix) -> None:
+        succ = successors.tocsr().sorted_indices()
+        degree = np.diff(succ.indptr)
+        padded = np.full((succ.shape[0], max(int(degree.max(initial=0)), 1)), -1, dtype=np.int64)
+        padded[np.repeat(np.arange(succ.shape[0]), degree), _ranks(degree)] = succ.indices
+        _, first, self.of = np.unique(padded, axis=0, return_index=True, return_inverse=True)
+        self.of = self.of.reshape(-1).astype(np.int64)
+        src = np.repeat(np.arange(first.size), degree[first])
+        rows = padded[first]
+        label = rows[rows >= 0]  # each class's successors, class by class
+        self.into_ptr, order = _grouped(self.of[label], first.size)
+        self.into_src, self.into_label = src[order], label[order]
+        self.label_ptr, order = _grouped(label, succ.shape[0])
+        self.label_src = src[order]
+
+    @property
+    def n(self) -> int:
+        """How many classes."""
+        return self.into_ptr.size - 1
+
+
+def _ranks(degree: np.ndarray) -> np.ndarray:
+    """0, 1, …, d - 1 for each row's degree d, concatenated."""
+    starts = np.repeat(np.cumsum(degree) - degree, degree)
+    return np.arange(int(degree.sum())) - starts
+
+
+def _grouped(keys: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A CSR pointer over ``n`` keys and the stable order that groups ``keys`` by it."""
+    order = np.argsort(keys, kind="stable")
+    return np.concatenate([[0], np.cumsum(np.bincount(keys, minlength=n))]).astype(np.int64), order
+
+
+#: the most buckets: a bucket is at least the dearest step ÷ this wide
+_MAX_BUCKETS = 4096
+#: targets searched before their fields are copied out together (rows of the store stay in cache)
+_BLOCK = 16
+
+
+@cached_njit
+def _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, target, inv, mask, dist, done, head,
+            nxt, node):
+    """``dist[c]``: the cheapest cost from class c to entering arc ``target`` (inf: none). The bucket
+    lists share the entries ``nxt``/``node`` (grown when full, returned) and leave ``head`` empty."""
+    dist[:] = np.inf
+    done[:] = -1.0
+    used, free, live = 0, -1, 0
+    first = cost[target]
+    if not np.isfinite(first):
+        return nxt, node
+    for k in range(label_ptr[target], label_ptr[target + 1]):
+        c = label_src[k]
+        if first < dist[c]:
+            dist[c] = first
+            b = int(first * inv) & mask
+            nxt[used], node[used], head[b] = head[b], c, used
+            used += 1
+            live += 1
+    i = int(first * inv)
+    while live > 0:
+        b = i & mask
+        while head[b] >= 0:
+            e = head[b]
+            head[b], c = nxt[e], node[e]
+            nxt[e], free = free, e
+            live -= 1
+            d = dist[c]
+            if d == done[c] or int(d * inv) != i:
+                continue  # relaxed at this cost already, or an entry left behind by a cheaper one
+            done[c] = d
+            for k in range(into_ptr[c], into_ptr[c + 1]):
+                nd = d + into_cost[k]  # inf through a closed arc: never taken
+                p = into_src[k]
+                if nd < dist[p]:
+                    dist[p] = nd
+                    if free >= 0:
+                        e, free = free, nxt[free]
+                    else:
+                        if used == nxt.size:
+                            nxt, node = _grown(nxt, used), _grown(node, used)
+                        e = used
+                        used += 1
+                    pb = int(nd * inv) & mask
+                    nxt[e], node[e], head[pb] = head[pb], p, e
+                    live += 1
+        i += 1
+    return nxt, node
+
+
+@cached_njit
+def _grown(a, used):
+    out = np.empty(2 * used, dtype=a.dtype)
+    out[:used] = a[:used]
+    return out
+
+
+@cached_njit
+def _solve(into_ptr, into_src, into_label, label_ptr, label_src, of, cost, targets, out, first_col):
+    n = into_ptr.size - 1
+    into_cost = cost[into_label]
+    width, top = np.inf, 0.0
+    for w in into_cost:
+        if 0.0 < w < width:
+            width = w
+        if np.isfinite(w) and w > top:
+            top = w
+    width = 1.0 if not np.isfinite(width) else max(width, top / _MAX_BUCKETS)
+    buckets = 1
+    while buckets < int(top / width) + 2:  # every open cost lies within this many buckets of the current
+        buckets *= 2
+    dist, done = np.empty((_BLOCK, n)), np.empty(n)
+    head = np.full(buckets, -1, dtype=np.int64)
+    nxt = np.empty(into_src.size + label_src.size + 1, dtype=np.int64)
+    node = np.empty_like(nxt)
+    for j0 in range(0, targets.size, _BLOCK):
+        m = min(_BLOCK, targets.size - j0)
+        for i in range(m):
+            nxt, node = _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, targets[j0 + i],
+                                1.0 / width, buckets - 1, dist[i], done, head, nxt, node)
+        for a in range(of.size):
+            for i in range(m):
+                out[a, first_col + j0 + i] = dist[i, of[a]]
+        for i in range(m):
+            out[targets[j0 + i], first_col + j0 + i] = 0.0
+
+
+@cached_njit
+def gather(store, rows, cols):
+    """``store[rows][:, cols]`` in one pass (no copy of whole rows first)."""
+    out = np.empty((rows.size, cols.size))
+    for i in range(rows.size):
+        r = rows[i]
+        for j in range(cols.size):
+            out[i, j] = store[r, cols[j]]
+    return out
+
+
+def load() -> None:
+    """Load the search and :func:`gather` for the router's argument types (compiling them on a
+    machine's first run), so that the first field of an episode is not charged the load."""
+    index, value = np.zeros(1, dtype=np.int64), np.zeros(1)
+    _solve.compile((*(numba.typeof(index),) * 6, numba.typeof(value), numba.typeof(index),
+                    numba.typeof(np.zeros((1, 1))), numba.int64))
+    gather.compile((numba.typeof(np.zeros((1, 1))), numba.typeof(index), numba.typeof(index)))
+
+
+def solve_fields(classes: TurnClasses, cost: np.ndarray, targets: np.ndarray, out: np.ndarray,
+                 first_col: int) -> None:
+    """Write into column ``first_col + j`` of ``out`` (``(arcs, columns)``, C-contiguous: the router's
+    store) the cheapest cost from each arc to being on ``targets[j]`` (0 on it).
+
+    ``cost[b]`` is what entering arc b costs, inf where b is closed; it must not be negative.
+    """
+    _solve(classes.into_ptr, classes.into_src, classes.into_label, classes.label_ptr, classes.label_src,
+           classes.of, np.asarray(cost, dtype=np.float64), np.asarray(targets, dtype=np.int64), out,
+           first_col)
