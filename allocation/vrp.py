@@ -140,14 +140,20 @@ def append_greedily(inst: VrpInstance, routes: list[list[int]] | None = None) ->
             left[k], here = False, k
         arrive[i] = np.maximum(end[i] + (inst.start[i] if here is None else inst.between[here]), ready) \
             + inst.service
+    arrive[:, ~left] = np.inf
+    best = arrive.argmin(axis=1) if m else np.zeros(n, dtype=np.int64)  # per vehicle, its soonest task
     for _ in range(int(left.sum())):
-        pick = np.where(left[None, :], arrive, np.inf)
-        i, k = np.unravel_index(np.argmin(pick), pick.shape)
-        if not np.isfinite(pick[i, k]):  # no vehicle reaches the rest: the first task each is left
+        i = int(np.argmin(arrive[np.arange(n), best]))  # the first vehicle of the soonest (first) task
+        k = int(best[i])
+        if not np.isfinite(arrive[i, k]):  # no vehicle reaches the rest: the first task each is left
             i, k = 0, int(np.flatnonzero(left)[0])
-        routes[i].append(int(k))
-        left[k], end[i] = False, pick[i, k]
-        arrive[i] = np.maximum(end[i] + inst.between[k], ready) + inst.service
+        routes[i].append(k)
+        left[k], end[i] = False, arrive[i, k]
+        arrive[:, k] = np.inf
+        arrive[i] = np.where(left, np.maximum(end[i] + inst.between[k], ready) + inst.service, np.inf)
+        stale = np.flatnonzero(best == k)
+        best[stale] = arrive[stale].argmin(axis=1)
+        best[i] = arrive[i].argmin()
     return routes
 
 

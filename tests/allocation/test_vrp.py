@@ -90,6 +90,36 @@ def test_greedy_appends_where_a_service_ends_first():
     assert append_greedily(inst, [[1], []]) == [[1], [0]]  # a kept plan, completed where it ends first
 
 
+def soonest_first(inst: VrpInstance) -> list[list[int]]:
+    """The greedy rule as stated: over every vehicle and left task, the service that would end first
+    (the first vehicle, then the first task, among equals); the first left task when none is reachable."""
+    routes, end, here = [[] for _ in range(inst.n_vehicles)], inst.free_at.astype(float).copy(), {}
+    left, ready = list(range(inst.n_tasks)), inst.ready()
+    while left:
+        ends = [[max(end[i] + (inst.start[i, k] if i not in here else inst.between[here[i], k]), ready[k])
+                 + inst.service[k] for k in left] for i in range(inst.n_vehicles)]
+        i, j = divmod(int(np.argmin(ends)), len(left))
+        if not np.isfinite(ends[i][j]):
+            i, j = 0, 0
+        routes[i].append(left[j])
+        end[i], here[i] = ends[i][j], left.pop(j)
+    return routes
+
+
+def test_greedy_start_follows_its_rule_among_ties_and_unreachable_pairs():
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        n, m = int(rng.integers(1, 5)), int(rng.integers(0, 10))
+        start, between = rng.integers(0, 4, (n, m)).astype(float), rng.integers(0, 4, (m, m)).astype(float)
+        if trial % 3 == 0:
+            start[rng.random((n, m)) < 0.3], between[rng.random((m, m)) < 0.3] = np.inf, np.inf
+        np.fill_diagonal(between, 0.0)
+        release = rng.integers(0, 5, m).astype(float) if trial % 2 else None
+        inst = VrpInstance(start, between, rng.integers(0, 3, m).astype(float),
+                           rng.integers(0, 3, n).astype(float), release)
+        assert append_greedily(inst) == soonest_first(inst)
+
+
 def test_a_terminal_cost_changes_where_the_plan_leaves_its_vehicle():
     """One vehicle, two tasks on a line 0 — a — b: without terminal costs it serves a then b; leaving it
     at b costs more than the detour back, so it serves b first and ends at a."""
