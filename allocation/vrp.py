@@ -333,6 +333,16 @@ def _completion(inst: VrpInstance, start: list[list[int]], solutions: int,
     return start if routes is None else routes
 
 
+def load(objective: Objective) -> None:
+    """Import the solver of ``objective`` now (PyVRP for makespan, OR-Tools for completion), so that
+    the first :func:`solve` is not charged the import."""
+    if objective == "makespan":
+        import pyvrp.search
+        import pyvrp.stop  # noqa: F401
+    else:
+        import ortools.constraint_solver.pywrapcp  # noqa: F401
+
+
 def solve(inst: VrpInstance, objective: Objective, *, effort: int = 20, time_limit_s: float = 5.0,
           seed: int = 0, initial: list[list[int]] | None = None) -> tuple[list[list[int]], bool]:
     """A task sequence per vehicle covering every task, and whether the wall-clock limit stopped the

@@ -20,7 +20,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from pgmarl_sumo.allocation.assignment import hungarian
-from pgmarl_sumo.allocation.vrp import Objective, VrpInstance, solve
+from pgmarl_sumo.allocation.vrp import Objective, VrpInstance, load, solve
 from pgmarl_sumo.sumo.controllers import ReplanController
 from pgmarl_sumo.sumo.job import Job
 from pgmarl_sumo.sumo.state import FleetState, TaskStatus
@@ -43,6 +43,7 @@ class VrpController(ReplanController):
         self.seed = job.seed
 
     def prepare(self, state: FleetState) -> None:
+        load(self.objective)  # outside the controller's time, like the compiled kernels
         self.sequences: dict[int, list[int]] = {}
         """Per vehicle, its planned tasks in order (a committed vehicle's target first)."""
         self._facts: tuple | None = None
