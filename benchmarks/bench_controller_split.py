@@ -4,10 +4,10 @@ Builds the seeded city of ``bench_scale.py`` (same ``--junctions``, ``--seed``
 and horizon), runs one episode of ``--strategy`` at ``--size`` through
 :func:`pgmarl_sumo.sumo.worker.run_job`, and splits ``compute_s`` (the
 controller's time in ``timing.csv``) into the calls that make it up. Timers
-are wrapped round the router's field solves (scipy's Dijkstra), the
+are wrapped round the router's field solves (the compiled search), the
 cost-matrix gather, the Hungarian solver (scipy's ``linear_sum_assignment``),
 libsumo's ``setRoute``/``setStop`` and the edge-by-edge decisions. The
-library calls alone are the floor that no change to our own code removes; the
+library calls and the field search are the floor that no change to the dispatch removes; the
 script prints it as a fraction of SUMO's time, next to ``compute_s / sumo_s``.
 The timers' own cost counts in ``compute_s``. It also counts the dispatcher's target changes
 and how many of them hand a vehicle back a task it held before (assignment churn under late
@@ -90,7 +90,7 @@ def main() -> None:
     ap.add_argument("--ties", default="held", choices=("held", "solver"), help="the dispatch's tie rule")
     args = ap.parse_args()
     fleet, tasks = map(int, args.size.split("/"))
-    timed(routes.TurnRouter, "_solve", "router: field solves (scipy dijkstra)")
+    timed(routes.TurnRouter, "_solve", "router: field solves (numba)")
     timed(routes.TurnRouter, "cost_matrix", "router: cost matrices (solves included)")
     timed(controllers, "hungarian", "dispatch: hungarian (scipy)")
     timed(sim.Simulator, "set_route", "libsumo: setRoute")
@@ -120,8 +120,8 @@ def main() -> None:
     print(f"{'part':<42} {'calls':>6} {'seconds':>8} {'÷ SUMO':>7}")
     for label in sorted(seconds):
         print(f"{label:<42} {calls[label]:>6} {seconds[label]:>8.3f} {seconds[label] / sumo_s:>7.3f}")
-    floor = sum(seconds[k] for k in seconds if "scipy" in k or k.startswith("libsumo"))
-    print(f"{'library calls (scipy, libsumo) together':<42} {'':>6} {floor:>8.3f} {floor / sumo_s:>7.3f}")
+    floor = sum(seconds[k] for k in seconds if "scipy" in k or "numba" in k or k.startswith("libsumo"))
+    print(f"{'library calls and the field search':<42} {'':>6} {floor:>8.3f} {floor / sumo_s:>7.3f}")
     changes = sum(len(h) - 1 for h in held.values())
     back = sum(h[i] in h[:i - 1] for h in held.values() for i in range(2, len(h)))
     print(f"target changes after a vehicle's first target: {changes}, of them back to a task it held "

@@ -45,12 +45,17 @@ TOOLS = Path(sumo.SUMO_HOME) / "tools"
 BIN = Path(sumo.SUMO_HOME) / "bin"
 
 
-def build_city(folder: Path, junctions: int, seed: int, horizon: float) -> Path:
-    """A random city with background traffic; returns its .sumocfg."""
-    net, trips = folder / "city.net.xml", folder / "city.rou.xml"
+def build_net(net: Path, junctions: int, seed: int) -> Path:
+    """A random city's network (``netgenerate --rand``), written to ``net``."""
     subprocess.run([str(BIN / "netgenerate"), "--rand", "--rand.iterations", str(junctions),
                     "--seed", str(seed), "--default.lanenumber", "2", "--tls.guess", "true", "-o", str(net)],
                    check=True, capture_output=True)
+    return net
+
+
+def build_city(folder: Path, junctions: int, seed: int, horizon: float) -> Path:
+    """A random city with background traffic; returns its .sumocfg."""
+    net, trips = build_net(folder / "city.net.xml", junctions, seed), folder / "city.rou.xml"
     subprocess.run([sys.executable, str(TOOLS / "randomTrips.py"), "-n", str(net), "-r", str(trips),
                     "-o", str(folder / "city.trips.xml"),
                     "-e", str(horizon), "-p", "1.5", "--seed", str(seed), "--validate",
