@@ -64,6 +64,8 @@ def _grouped(keys: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 #: the most buckets: a bucket is at least the dearest step ÷ this wide
 _MAX_BUCKETS = 4096
+#: bucket entries the search starts with (doubled while it needs more)
+_FIRST_ENTRIES = 16
 #: targets searched before their fields are copied out together (rows of the store stay in cache)
 _BLOCK = 16
 
@@ -141,7 +143,7 @@ def _solve(into_ptr, into_src, into_label, label_ptr, label_src, of, cost, targe
         buckets *= 2
     dist, done = np.empty((_BLOCK, n)), np.empty(n)
     head = np.full(buckets, -1, dtype=np.int64)
-    nxt = np.empty(into_src.size + label_src.size + 1, dtype=np.int64)
+    nxt = np.empty(_FIRST_ENTRIES, dtype=np.int64)  # grown on demand: every search takes that path
     node = np.empty_like(nxt)
     for j0 in range(0, targets.size, _BLOCK):
         m = min(_BLOCK, targets.size - j0)
