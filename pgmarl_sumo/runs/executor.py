@@ -367,6 +367,8 @@ class WorkerPool:
 
     def __init__(self, workers: int = 1) -> None:
         self.size = max(1, workers)
+        self.threads = max(1, (os.cpu_count() or 1) // self.size)
+        """Threads of each worker's compiled kernels: the machine's cores shared among the workers."""
         self._workers: list[_Worker] = []
 
     def __enter__(self) -> WorkerPool:
@@ -402,7 +404,7 @@ class WorkerPool:
                     if idle:
                         w = idle.pop()
                     else:
-                        w = _spawn(logs / f"{keys[i]}.log")
+                        w = _spawn(logs / f"{keys[i]}.log", self.threads)
                         pool.append(w)
                     w.give(target, jobs[i], keys[i], work, logs / f"{keys[i]}.log", i, attempt)
                 time.sleep(0.02)
@@ -440,11 +442,14 @@ class WorkerPool:
         self._workers.clear()
 
 
-def _spawn(log: Path) -> _Worker:
-    """A new worker process (its start-up output goes to ``log``)."""
+def _spawn(log: Path, threads: int) -> _Worker:
+    """A new worker process (its start-up output goes to ``log``) whose compiled kernels run on
+    ``threads`` threads, unless ``NUMBA_NUM_THREADS`` is set already."""
+    env = {**os.environ}
+    env.setdefault("NUMBA_NUM_THREADS", str(max(1, threads)))
     with log.open("wb") as fh:
         proc = subprocess.Popen([sys.executable, "-P", "-c", _CHILD], stdin=subprocess.PIPE, stdout=fh,
-                                stderr=subprocess.STDOUT)
+                                stderr=subprocess.STDOUT, env=env)
     _send(proc, json.dumps(sys.path).encode())
     return _Worker(proc)
 
@@ -486,7 +491,7 @@ class JobRunner:
         results, log = self.work / "results", self.work / f"{key}.log"
         results.mkdir(exist_ok=True)
         if self._worker is None or self._worker.proc.poll() is not None:
-            self._worker = _spawn(log)
+            self._worker = _spawn(log, 1)  # a remote backend's unit holds one CPU
         w = self._worker
         w.give(target, job, key, self.work, log, 0, 0)
         while not w.done(results):

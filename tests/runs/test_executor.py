@@ -60,6 +60,13 @@ def scratch_job(job: tuple[str, str]) -> dict:
     return {"key": job[1]}
 
 
+def threads_job(job: str) -> dict:
+    """The thread count the worker's compiled kernels run on."""
+    import numba
+
+    return {"key": job, "threads": numba.get_num_threads()}
+
+
 def runs(log: Path) -> list[str]:
     return [line.split()[0] for line in log.read_text().splitlines()] if log.exists() else []
 
@@ -139,6 +146,20 @@ def test_a_worker_pool_keeps_its_workers_from_one_run_to_the_next(tmp_path):
     assert len(procs) == 1 and procs[0].poll() is not None
 
 
+@pytest.mark.parametrize("workers", [1, 2, 64])
+def test_workers_share_the_cores_among_their_kernels_threads(tmp_path, monkeypatch, workers):
+    """Each of ``workers`` workers gets the cores ÷ workers threads (at least one), so a full pool does
+    not oversubscribe the machine; a NUMBA_NUM_THREADS the user set is kept."""
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 4)
+    out = run_jobs(threads_job, ["a", "b"], ["a", "b"], open_work(tmp_path / "w", resume=False),
+                   workers=workers)
+    assert [r["threads"] for r in out] == [max(1, 4 // workers)] * 2
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "3")
+    out = run_jobs(threads_job, ["c"], ["c"], open_work(tmp_path / "v", resume=False), workers=workers)
+    assert out[0]["threads"] == 3
+
+
 def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
     """JobRunner (a Ray actor's unit): job after job in one worker, a fresh one after a failure or a
     death, and no result left in its own folder (the driver saves them)."""
@@ -154,6 +175,8 @@ def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
     pid = pids(log)
     assert pid["a"] == pid["raise"] != pid["b"] == pid["die"] != pid["c"]
     assert not list(runner.work.rglob("*.json"))
+    threads = runner.run((threads_job.__module__, threads_job.__qualname__), "t", "t")[0]["threads"]
+    assert threads == 1 or "NUMBA_NUM_THREADS" in os.environ  # its actor holds one CPU
     runner.close()
     assert not runner.work.exists()
 
