@@ -25,6 +25,8 @@ import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
+import numba
+
 sys.path.insert(0, str(Path(__file__).parent))
 
 from bench_scale import build_city, grid_policy  # noqa: E402
@@ -90,7 +92,7 @@ def main() -> None:
     ap.add_argument("--ties", default="held", choices=("held", "solver"), help="the dispatch's tie rule")
     args = ap.parse_args()
     fleet, tasks = map(int, args.size.split("/"))
-    timed(routes.TurnRouter, "_solve", "router: field solves (numba)")
+    timed(routes.TurnRouter, "_solve", f"router: field solves (numba, {numba.get_num_threads()} threads)")
     timed(routes.TurnRouter, "cost_matrix", "router: cost matrices (solves included)")
     timed(controllers, "hungarian", "dispatch: hungarian (scipy)")
     timed(sim.Simulator, "set_route", "libsumo: setRoute")

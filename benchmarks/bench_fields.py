@@ -7,8 +7,8 @@ vehicle edges to every target) twice in the same run: with a fresh
 :class:`~pgmarl_sumo.sumo.routes.TurnRouter` (its fields on the class graph,
 compiled) and with ``scipy.sparse.csgraph.shortest_path`` on the router's own turn
 graph, one call for all targets. Prints the graphs' sizes, seconds per field of each
-(best of ``--repeats``), their ratio, and whether the whole fields are equal to the
-last bit, for each step weight.
+(best of ``--repeats``; the router on one thread and on all of numba's), their ratios, and
+whether the whole fields are equal to the last bit, for each step weight.
 
     python benchmarks/bench_fields.py
     python benchmarks/bench_fields.py --junctions 1500 --targets 400 --closed 0.05
@@ -21,6 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 from bench_scale import build_net
 from scipy.sparse.csgraph import shortest_path
@@ -67,18 +68,25 @@ def main() -> None:
           f"class graph {classes.n} nodes, {classes.into_src.size} arcs; {topo.closed.sum()} edges closed")
     targets = rng.choice(topo.n_arcs, min(args.targets, topo.n_arcs), replace=False)
     sources = rng.choice(topo.n_arcs, min(200, topo.n_arcs), replace=False)  # a dispatch's vehicles
-    print(f"{'weight':<11} {'router ms/field':>15} {'scipy ms/field':>14} {'scipy ÷ router':>14} "
-          f"{'equal':>6}")
+    threads = numba.config.NUMBA_NUM_THREADS
+    print(f"ms per field; the router on 1 and on {threads} threads, scipy on one")
+    print(f"{'weight':<11} {'router 1':>9} {f'router {threads}':>9} {'scipy':>7} {'scipy ÷ router 1':>16} "
+          f"{f'scipy ÷ router {threads}':>16} {'equal':>6}")
     every = np.arange(topo.n_arcs)
     for weight in ("length", "traveltime", "hops"):
         router = TurnRouter(net, weight)  # loads the compiled search before the clock starts
         graph = router.graph().T.tocsr()
-        router_s = best_of(args.repeats, router_costs, net, weight, sources, targets)
+        want = scipy_costs(graph, weight, every, targets)
+        router_s, equal = {}, True
+        for k in (1, threads):
+            numba.set_num_threads(k)
+            router_s[k] = best_of(args.repeats, router_costs, net, weight, sources, targets)
+            equal &= np.array_equal(router_costs(net, weight, every, targets), want)
         scipy_s = best_of(args.repeats, scipy_costs, graph, weight, sources, targets)
-        equal = np.array_equal(router.cost_matrix(every, targets), scipy_costs(graph, weight, every, targets))
         n = len(targets)
-        print(f"{weight:<11} {1e3 * router_s / n:>15.3f} {1e3 * scipy_s / n:>14.3f} "
-              f"{scipy_s / router_s:>14.2f} {str(equal):>6}")
+        one, all_ = router_s[1], router_s[threads]
+        print(f"{weight:<11} {1e3 * one / n:>9.3f} {1e3 * all_ / n:>9.3f} {1e3 * scipy_s / n:>7.3f} "
+              f"{scipy_s / one:>16.2f} {scipy_s / all_:>16.2f} {str(equal):>6}")
 
 if __name__ == "__main__":
     main()

@@ -9,6 +9,7 @@ unless ``NUMBA_CACHE_DIR`` names another; numba's global setting is left as it w
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -23,11 +24,14 @@ def cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pgmarl-sumo" / "numba"
 
 
-def cached_njit(fn: Callable) -> Callable:
-    """``numba.njit(cache=True)(fn)``, cached in :func:`cache_dir`."""
+def cached_njit(fn: Callable | None = None, *, parallel: bool = False) -> Callable:
+    """``numba.njit(cache=True, parallel=parallel)``, cached in :func:`cache_dir`; ``@cached_njit`` or
+    ``@cached_njit(parallel=True)``."""
+    if fn is None:
+        return functools.partial(cached_njit, parallel=parallel)
     previous = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = str(cache_dir())
     try:
-        return numba.njit(cache=True)(fn)
+        return numba.njit(cache=True, parallel=parallel)(fn)
     finally:
         numba.config.CACHE_DIR = previous

@@ -66,7 +66,8 @@ def _grouped(keys: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 _MAX_BUCKETS = 4096
 #: bucket entries the search starts with (doubled while it needs more)
 _FIRST_ENTRIES = 16
-#: targets searched before their fields are copied out together (rows of the store stay in cache)
+#: targets searched before their fields are copied out together (rows of the store stay in cache); blocks
+#: are searched on numba's threads
 _BLOCK = 16
 
 
@@ -128,9 +129,8 @@ def _grown(a, used):
 
 
 @cached_njit
-def _solve(into_ptr, into_src, into_label, label_ptr, label_src, of, cost, targets, out, first_col):
-    n = into_ptr.size - 1
-    into_cost = cost[into_label]
+def _buckets(into_cost):
+    """``(1 / width, count)`` of the search's buckets for these step costs."""
     width, top = np.inf, 0.0
     for w in into_cost:
         if 0.0 < w < width:
@@ -138,23 +138,45 @@ def _solve(into_ptr, into_src, into_label, label_ptr, label_src, of, cost, targe
         if np.isfinite(w) and w > top:
             top = w
     width = 1.0 if not np.isfinite(width) else max(width, top / _MAX_BUCKETS)
-    buckets = 1
-    while buckets < int(top / width) + 2:  # every open cost lies within this many buckets of the current
-        buckets *= 2
-    dist, done = np.empty((_BLOCK, n)), np.empty(n)
+    count = 1
+    while count < int(top / width) + 2:  # every open cost lies within this many buckets of the current
+        count *= 2
+    return 1.0 / width, count
+
+
+@cached_njit
+def _block(into_ptr, into_src, into_cost, label_ptr, label_src, of, cost, targets, out, col, inv, buckets):
+    """Search ``targets`` (at most :data:`_BLOCK`) with scratch of its own, then copy their fields out
+    together into columns ``col, col + 1, …`` of ``out`` (its rows stay in cache)."""
+    m, n = targets.size, into_ptr.size - 1
+    dist, done = np.empty((m, n)), np.empty(n)
     head = np.full(buckets, -1, dtype=np.int64)
     nxt = np.empty(_FIRST_ENTRIES, dtype=np.int64)  # grown on demand: every search takes that path
     node = np.empty_like(nxt)
-    for j0 in range(0, targets.size, _BLOCK):
-        m = min(_BLOCK, targets.size - j0)
+    for i in range(m):
+        nxt, node = _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, targets[i], inv,
+                            buckets - 1, dist[i], done, head, nxt, node)
+    for a in range(of.size):
         for i in range(m):
-            nxt, node = _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, targets[j0 + i],
-                                1.0 / width, buckets - 1, dist[i], done, head, nxt, node)
-        for a in range(of.size):
-            for i in range(m):
-                out[a, first_col + j0 + i] = dist[i, of[a]]
-        for i in range(m):
-            out[targets[j0 + i], first_col + j0 + i] = 0.0
+            out[a, col + i] = dist[i, of[a]]
+    for i in range(m):
+        out[targets[i], col + i] = 0.0
+
+
+@cached_njit(parallel=True)
+def _solve(into_ptr, into_src, into_label, label_ptr, label_src, of, cost, targets, out, first_col):
+    into_cost = cost[into_label]
+    inv, buckets = _buckets(into_cost)
+    blocks = (targets.size + _BLOCK - 1) // _BLOCK
+    if blocks == 1:  # one block: no threads to start
+        _block(into_ptr, into_src, into_cost, label_ptr, label_src, of, cost, targets, out, first_col, inv,
+               buckets)
+        return
+    for b in numba.prange(blocks):  # blocks write disjoint columns: the fields do not depend on threads
+        j0 = b * _BLOCK
+        j1 = min(j0 + _BLOCK, targets.size)
+        _block(into_ptr, into_src, into_cost, label_ptr, label_src, of, cost, targets[j0:j1], out,
+               first_col + j0, inv, buckets)
 
 
 @cached_njit
