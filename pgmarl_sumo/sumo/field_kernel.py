@@ -1,7 +1,7 @@
 """Single-target cost fields on the turn graph's class graph, compiled (numba).
 
 :func:`solve_fields` searches backwards from each target over the classes of
-:class:`TurnClasses` with a bucket queue: bucket i holds
+:class:`TurnClasses` with a bucket queue: bucket i, a stack, holds
 the classes whose cost lies in ``[i w, (i + 1) w)``, ``w`` the cheapest step (so a
 class is final when its bucket comes up, as in Dijkstra's search, without a heap's
 comparisons); a class that a rounding lands in its own bucket again is relaxed
@@ -64,7 +64,7 @@ def _grouped(keys: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 #: the most buckets: a bucket is at least the dearest step ÷ this wide
 _MAX_BUCKETS = 4096
-#: bucket entries the search starts with (doubled while it needs more)
+#: entries per bucket the search starts with (doubled while it needs more)
 _FIRST_ENTRIES = 16
 #: targets searched before their fields are copied out together (rows of the store stay in cache); blocks
 #: are searched on numba's threads
@@ -72,31 +72,32 @@ _BLOCK = 16
 
 
 @cached_njit
-def _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, target, inv, mask, dist, done, head,
-            nxt, node):
-    """``dist[c]``: the cheapest cost from class c to entering arc ``target`` (inf: none). The bucket
-    lists share the entries ``nxt``/``node`` (grown when full, returned) and leave ``head`` empty."""
+def _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, target, inv, dist, done, stack, size):
+    """``dist[c]``: the cheapest cost from class c to entering arc ``target`` (inf: none). Bucket b is
+    a stack, ``stack[b, :size[b]]``; ``stack`` is grown when a bucket is full (and returned), and every
+    bucket is left empty."""
     dist[:] = np.inf
     done[:] = -1.0
-    used, free, live = 0, -1, 0
+    mask, live = stack.shape[0] - 1, 0
     first = cost[target]
     if not np.isfinite(first):
-        return nxt, node
+        return stack
     for k in range(label_ptr[target], label_ptr[target + 1]):
         c = label_src[k]
         if first < dist[c]:
             dist[c] = first
             b = int(first * inv) & mask
-            nxt[used], node[used], head[b] = head[b], c, used
-            used += 1
+            if size[b] == stack.shape[1]:
+                stack = _widened(stack)
+            stack[b, size[b]] = c
+            size[b] += 1
             live += 1
     i = int(first * inv)
     while live > 0:
         b = i & mask
-        while head[b] >= 0:
-            e = head[b]
-            head[b], c = nxt[e], node[e]
-            nxt[e], free = free, e
+        while size[b] > 0:
+            size[b] -= 1
+            c = stack[b, size[b]]
             live -= 1
             d = dist[c]
             if d == done[c] or int(d * inv) != i:
@@ -107,24 +108,21 @@ def _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, target, i
                 p = into_src[k]
                 if nd < dist[p]:
                     dist[p] = nd
-                    if free >= 0:
-                        e, free = free, nxt[free]
-                    else:
-                        if used == nxt.size:
-                            nxt, node = _grown(nxt, used), _grown(node, used)
-                        e = used
-                        used += 1
                     pb = int(nd * inv) & mask
-                    nxt[e], node[e], head[pb] = head[pb], p, e
+                    if size[pb] == stack.shape[1]:
+                        stack = _widened(stack)
+                    stack[pb, size[pb]] = p
+                    size[pb] += 1
                     live += 1
         i += 1
-    return nxt, node
+    return stack
 
 
 @cached_njit
-def _grown(a, used):
-    out = np.empty(2 * used, dtype=a.dtype)
-    out[:used] = a[:used]
+def _widened(stack):
+    """``stack`` with room for twice the entries per bucket."""
+    out = np.empty((stack.shape[0], 2 * stack.shape[1]), dtype=stack.dtype)
+    out[:, :stack.shape[1]] = stack
     return out
 
 
@@ -150,12 +148,11 @@ def _block(into_ptr, into_src, into_cost, label_ptr, label_src, of, cost, target
     together into columns ``col, col + 1, …`` of ``out`` (its rows stay in cache)."""
     m, n = targets.size, into_ptr.size - 1
     dist, done = np.empty((m, n)), np.empty(n)
-    head = np.full(buckets, -1, dtype=np.int64)
-    nxt = np.empty(_FIRST_ENTRIES, dtype=np.int64)  # grown on demand: every search takes that path
-    node = np.empty_like(nxt)
+    stack = np.empty((buckets, _FIRST_ENTRIES), dtype=np.int64)  # grown on demand: every search does
+    size = np.zeros(buckets, dtype=np.int64)
     for i in range(m):
-        nxt, node = _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, targets[i], inv,
-                            buckets - 1, dist[i], done, head, nxt, node)
+        stack = _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, targets[i], inv, dist[i],
+                        done, stack, size)
     for a in range(of.size):
         for i in range(m):
             out[a, col + i] = dist[i, of[a]]
