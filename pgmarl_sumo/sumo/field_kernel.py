@@ -78,21 +78,16 @@ def _search(into_ptr, into_src, into_cost, label_ptr, label_src, cost, target, i
     bucket is left empty."""
     dist[:] = np.inf
     done[:] = -1.0
-    mask, live = stack.shape[0] - 1, 0
-    first = cost[target]
+    first, mask = cost[target], stack.shape[0] - 1
     if not np.isfinite(first):
         return stack
-    for k in range(label_ptr[target], label_ptr[target + 1]):
-        c = label_src[k]
-        if first < dist[c]:
-            dist[c] = first
-            b = int(first * inv) & mask
-            if size[b] == stack.shape[1]:
-                stack = _widened(stack)
-            stack[b, size[b]] = c
-            size[b] += 1
-            live += 1
+    seeds = label_src[label_ptr[target]:label_ptr[target + 1]]  # the classes that enter the target
+    while stack.shape[1] < seeds.size:
+        stack = _widened(stack)
     i = int(first * inv)
+    dist[seeds] = first
+    stack[i & mask, :seeds.size] = seeds  # every bucket is empty when a search starts
+    size[i & mask] = live = seeds.size
     while live > 0:
         b = i & mask
         while size[b] > 0:
