@@ -160,10 +160,13 @@ def test_workers_share_the_cores_among_their_kernels_threads(tmp_path, monkeypat
     assert out[0]["threads"] == 3
 
 
-def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
+def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path, monkeypatch):
     """JobRunner (a Ray actor's unit): job after job in one worker, a fresh one after a failure or a
-    death, and no result left in its own folder (the driver saves them)."""
+    death, and no result left in its own folder (the driver saves them); its worker's kernels run on
+    one thread, the CPU its actor holds."""
     from pgmarl_sumo.runs.executor import JobRunner
+
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
 
     log = tmp_path / "log"
     runner = JobRunner()
@@ -176,7 +179,7 @@ def test_a_job_runner_serves_a_remote_backend_as_the_local_pool_does(tmp_path):
     assert pid["a"] == pid["raise"] != pid["b"] == pid["die"] != pid["c"]
     assert not list(runner.work.rglob("*.json"))
     threads = runner.run((threads_job.__module__, threads_job.__qualname__), "t", "t")[0]["threads"]
-    assert threads == 1 or "NUMBA_NUM_THREADS" in os.environ  # its actor holds one CPU
+    assert threads == 1
     runner.close()
     assert not runner.work.exists()
 
